@@ -1,0 +1,64 @@
+"""One root exception and one subclass per pipeline stage.
+
+Every message says what went wrong and, where it can, what to do. Each class carries a
+documentation ``slug`` so the CLI can point at the matching section of the user guide.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConfigError",
+    "LogReadError",
+    "ReplayError",
+    "ReportError",
+    "SafetyAuditError",
+    "SafetyAuditWarning",
+    "ScoringError",
+    "TimelineError",
+]
+
+
+class SafetyAuditError(Exception):
+    """Root of every error that safety-audit raises on purpose."""
+
+    slug = "errors"
+
+
+class LogReadError(SafetyAuditError):
+    """A recording could not be opened or read at all."""
+
+    slug = "errors-reading"
+
+
+class ConfigError(SafetyAuditError):
+    """A profile or option is invalid; the message names the key path."""
+
+    slug = "errors-profile"
+
+
+class TimelineError(SafetyAuditError):
+    """The extracted signals cannot be put on one time axis."""
+
+    slug = "errors-timeline"
+
+
+class ScoringError(SafetyAuditError):
+    """A model input lies outside the paper's domains."""
+
+    slug = "errors-scoring"
+
+
+class ReplayError(SafetyAuditError):
+    """The supervisor replay was given events it cannot process."""
+
+    slug = "errors-replay"
+
+
+class ReportError(SafetyAuditError):
+    """A report could not be built or written."""
+
+    slug = "errors-report"
+
+
+class SafetyAuditWarning(UserWarning):
+    """A recoverable oddity worth telling the user about."""

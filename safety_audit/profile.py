@@ -1,0 +1,640 @@
+"""The robot profile: one YAML file, read once into frozen, validated dataclasses.
+
+A profile says which topics and fields carry which signals, which tasks, skills and primitives
+the mission has with the paper's static factors, the supervisor's parameters, and the detector
+settings. A user audits another robot by writing another profile, not code.
+
+Unknown keys are rejected rather than ignored (coverage.py only warns): for a safety tool a typo
+must not silently disable a check. Every error names the key path, for example
+``skills.goto.primitives.line.severity must be one of 0, 2, 6, got 3``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Literal, TypeVar, cast
+
+import yaml
+
+from safety_audit.errors import ConfigError, ScoringError
+from safety_audit.model.domains import (
+    Availability,
+    Extent,
+    FaultSource,
+    Occurrence,
+    Severity,
+    coerce,
+)
+
+__all__ = [
+    "DetectorParams",
+    "ModelParams",
+    "PrimitiveSpec",
+    "Profile",
+    "SignalSpec",
+    "SkillSpec",
+    "SupervisorParams",
+    "TaskSpec",
+    "default_profile_path",
+    "load_profile",
+    "parse_profile",
+]
+
+ReconfigPolicy = Literal["auto", "logged", "assume_success", "assume_failure", "score_drop"]
+UnknownPolicy = Literal["hold", "worst"]
+TimeoutScope = Literal["all", "active_only"]
+ThresholdMode = Literal["absolute", "percent"]
+
+SKILL_PARAM_KEYS = (
+    "tolerance_m",
+    "tolerance_deg",
+    "vn_mps",
+    "timeout_s",
+    "p1_s",
+    "p2_s",
+    "a_max_mps2",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class SignalSpec:
+    """Where one canonical signal lives in a recording.
+
+    Attributes:
+        name: Canonical signal name (``odom``, ``gps1``...).
+        topic: Topic name in the recording.
+        msgtype: ROS 2 spelling of the message type (``nav_msgs/msg/Odometry``).
+        fields: Column name to attribute path in the decoded message (``data[0]`` indexes).
+        period_s: Expected period; a longer silence is a gap. None for event topics. [s]
+        required: Whether a recording without this topic is missing data.
+        stamp: ``log`` for the recording's log time, ``header`` for the message header stamp.
+    """
+
+    name: str
+    topic: str
+    msgtype: str
+    fields: Mapping[str, str]
+    period_s: float | None = None
+    required: bool = True
+    stamp: Literal["log", "header"] = "log"
+
+
+@dataclass(frozen=True, slots=True)
+class PrimitiveSpec:
+    """One primitive of a skill with its static factors (paper §3.2).
+
+    Attributes:
+        name: snake_case id, unique in its skill.
+        severity: Functional severity.
+        extent: Isolated or external.
+        occurrence: Static occurrence level.
+        chi_by_source: χ for a fault of each source; an unknown source not listed is Singular.
+        inputs: Signals the primitive's detectors need; when any is missing or stale the
+            primitive is UNKNOWN over that interval.
+    """
+
+    name: str
+    severity: Severity
+    extent: Extent
+    occurrence: Occurrence
+    chi_by_source: Mapping[FaultSource, Availability]
+    inputs: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class SkillSpec:
+    """One operational skill.
+
+    Attributes:
+        name: snake_case id (``goto``).
+        essential: Whether the skill counts in the task's cumulative score S.
+        primitives: Its primitives, in id order for tie-breaking.
+        params: Default skill parameters for recordings whose events lack them.
+    """
+
+    name: str
+    essential: bool
+    primitives: tuple[PrimitiveSpec, ...]
+    params: Mapping[str, float]
+
+    def primitive(self, name: str) -> PrimitiveSpec:
+        """Return the primitive called ``name``.
+
+        Raises:
+            KeyError: The skill has no such primitive.
+        """
+        for prim in self.primitives:
+            if prim.name == name:
+                return prim
+        raise KeyError(name)
+
+
+@dataclass(frozen=True, slots=True)
+class TaskSpec:
+    """A task: the skills whose scores add up to its S."""
+
+    name: str
+    skills: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorParams:
+    """The fault-supervision parameters (MODEL.md 4.7), absolute scores by default.
+
+    Attributes:
+        zcrit: Fatal threshold for a single skill's R.
+        zzcrit: Mission-abort threshold for S.
+        zmin: Above it, reconfigure; at or below, re-evaluate Fault Mode (E6).
+        xcrit: Above it, enter Fault Mode.
+        ycrit: Below it, return to Normal.
+        w: Failed reconfigurations allowed in one fault episode.
+        abort_on_exhausted: Abort instead of holding when W is used up (MODEL.md 6.1).
+        threshold_mode: ``absolute``, or ``percent`` of ``percent_reference`` (E9).
+        percent_reference: Reference for percent mode; default 120 × counted skills.
+        reconfig_policy: How a replay decides a reconfiguration's outcome (MODEL.md 6.3);
+            ``auto`` is ``logged`` where the profile maps ``reconfig_result``, else ``score_drop``.
+        settle_s: Time a reconfiguration has to lower its skill's score under ``score_drop``. [s]
+        unknown_policy: How UNKNOWN scores enter the replay (MODEL.md 6.6).
+        dedupe_shared_faults: Count a fault shared by several skills once in S (MODEL.md 6.2).
+    """
+
+    zcrit: float = 61
+    zzcrit: float = 61
+    zmin: float = 42
+    xcrit: float = 20
+    ycrit: float = 11
+    w: int = 1
+    abort_on_exhausted: bool = False
+    threshold_mode: ThresholdMode = "absolute"
+    percent_reference: float | None = None
+    reconfig_policy: ReconfigPolicy = "auto"
+    settle_s: float = 10.0
+    unknown_policy: UnknownPolicy = "hold"
+    dedupe_shared_faults: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class ModelParams:
+    """Scoring options (MODEL.md 4.2-4.5).
+
+    Attributes:
+        cutpoints: Upper bounds of High, Medium, Weak and Serious; strictly increasing.
+        timeout_scope: ``all`` primitives become permanent at /timeout, or ``active_only``.
+        coefficients: Optional per-factor multipliers (§3.2); all 1 reproduces the paper.
+    """
+
+    cutpoints: tuple[float, float, float, float] = (5, 20, 42, 60)
+    timeout_scope: TimeoutScope = "all"
+    coefficients: Mapping[str, float] = field(
+        default_factory=lambda: {
+            "severity": 1.0,
+            "extent": 1.0,
+            "availability": 1.0,
+            "persistence": 1.0,
+            "occurrence": 1.0,
+        }
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class DetectorParams:
+    """Settings of the GoTo rules beyond the skill parameters.
+
+    Attributes:
+        distance_margin_m: How much the distance to goal must fall within P1. [m]
+        orientation_margin_deg: How much the orientation error must fall within P1. [deg]
+        thrust_tolerance: |feedback - command| above which a thruster departs. [normalised]
+        thrust_min_s: How long a departure must last to count as hardware evidence. [s]
+        stale_factor: A signal silent for more than this many periods is stale. [1]
+    """
+
+    distance_margin_m: float = 0.05
+    orientation_margin_deg: float = 1.0
+    thrust_tolerance: float = 0.2
+    thrust_min_s: float = 0.5
+    stale_factor: float = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class Profile:
+    """A robot profile, validated.
+
+    Attributes:
+        name: Profile name.
+        description: Free text.
+        signals: Canonical signal name to where it lives.
+        tasks: The mission's tasks.
+        skills: Skill name to its spec.
+        supervisor: Fault-supervision parameters.
+        model: Scoring options.
+        detectors: Detector settings per skill.
+        sha256: SHA-256 of the profile's YAML text.
+        source: Where the profile was read from.
+    """
+
+    name: str
+    description: str
+    signals: Mapping[str, SignalSpec]
+    tasks: tuple[TaskSpec, ...]
+    skills: Mapping[str, SkillSpec]
+    supervisor: SupervisorParams
+    model: ModelParams
+    detectors: Mapping[str, DetectorParams]
+    sha256: str
+    source: str
+
+    def skill_order(self) -> tuple[str, ...]:
+        """Return the skill names in a stable id order (used for tie-breaking)."""
+        return tuple(sorted(self.skills))
+
+
+def default_profile_path() -> Path:
+    """Return the path of the shipped Zarco profile."""
+    return Path(str(resources.files("safety_audit") / "profiles" / "zarco.yaml"))
+
+
+def load_profile(path: Path | str | None = None) -> Profile:
+    """Read and validate a profile; the shipped Zarco profile when ``path`` is None.
+
+    Raises:
+        ConfigError: The file is missing, not YAML, or not a valid profile (every message names
+            the key path).
+    """
+    file = Path(path) if path is not None else default_profile_path()
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as err:
+        msg = f"{file}: cannot read profile: {err.strerror or err}"
+        raise ConfigError(msg) from err
+    except UnicodeDecodeError as err:
+        msg = f"{file}: profile is not UTF-8 text"
+        raise ConfigError(msg) from err
+    return parse_profile(text, source=str(file))
+
+
+def parse_profile(text: str, source: str = "<string>") -> Profile:
+    """Validate a profile's YAML text.
+
+    Args:
+        text: The YAML document.
+        source: Where it came from, for messages and provenance.
+
+    Raises:
+        ConfigError: The text is not a valid profile.
+    """
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        msg = f"{source}: not valid YAML: {err}"
+        raise ConfigError(msg) from err
+    root = _Node(doc, "", source)
+    top = root.mapping(
+        required=("name", "signals", "tasks", "skills"),
+        optional=("description", "supervisor", "model", "detectors"),
+    )
+    skills = _skills(top["skills"])
+    signals = _signals(top["signals"])
+    tasks = _tasks(top["tasks"], skills)
+    for skill in skills.values():
+        for prim in skill.primitives:
+            for i, sig in enumerate(prim.inputs):
+                if sig not in signals:
+                    path = f"skills.{skill.name}.primitives.{prim.name}.inputs[{i}]"
+                    msg = f"{source}: {path} names signal {sig!r}, which signals does not declare"
+                    raise ConfigError(msg)
+    return Profile(
+        name=top["name"].string(),
+        description=top["description"].string() if "description" in top else "",
+        signals=signals,
+        tasks=tasks,
+        skills=skills,
+        supervisor=_supervisor(top.get("supervisor")),
+        model=_model(top.get("model")),
+        detectors=_detectors(top.get("detectors"), skills),
+        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        source=source,
+    )
+
+
+# --- validation helpers -----------------------------------------------------------------------
+
+
+class _Node:
+    """A YAML value with its key path, so every error can say where it is."""
+
+    __slots__ = ("path", "source", "value")
+
+    def __init__(self, value: object, path: str, source: str) -> None:
+        self.value = value
+        self.path = path
+        self.source = source
+
+    def fail(self, expected: str) -> ConfigError:
+        where = self.path or "the profile"
+        return ConfigError(f"{self.source}: {where} must be {expected}, got {self.value!r}")
+
+    def child(self, key: str | int) -> _Node:
+        sub = f"{self.path}[{key}]" if isinstance(key, int) else _join(self.path, key)
+        if isinstance(self.value, Mapping):
+            return _Node(self.value[key], sub, self.source)
+        if isinstance(self.value, list) and isinstance(key, int):
+            return _Node(self.value[key], sub, self.source)
+        raise self.fail("a mapping")
+
+    def mapping(
+        self, required: tuple[str, ...] = (), optional: tuple[str, ...] = ()
+    ) -> dict[str, _Node]:
+        if not isinstance(self.value, Mapping):
+            raise self.fail("a mapping")
+        known = set(required) | set(optional)
+        for key in self.value:
+            if not isinstance(key, str):
+                raise _Node(key, self.path, self.source).fail("a mapping with string keys")
+            if key not in known:
+                where = _join(self.path, key)
+                allowed = ", ".join(sorted(known))
+                msg = f"{self.source}: unknown key {where} (allowed here: {allowed})"
+                raise ConfigError(msg)
+        for key in required:
+            if key not in self.value:
+                msg = f"{self.source}: missing key {_join(self.path, key)}"
+                raise ConfigError(msg)
+        return {key: self.child(key) for key in self.value}
+
+    def free_mapping(self) -> dict[str, _Node]:
+        if not isinstance(self.value, Mapping) or not all(isinstance(k, str) for k in self.value):
+            raise self.fail("a mapping with string keys")
+        return {key: self.child(key) for key in self.value}
+
+    def items(self) -> list[_Node]:
+        if not isinstance(self.value, list):
+            raise self.fail("a list")
+        return [self.child(i) for i in range(len(self.value))]
+
+    def string(self) -> str:
+        if not isinstance(self.value, str) or not self.value:
+            raise self.fail("a non-empty string")
+        return self.value
+
+    def number(self, minimum: float | None = None, *, positive: bool = False) -> float:
+        if isinstance(self.value, bool) or not isinstance(self.value, int | float):
+            raise self.fail("a number")
+        number = float(self.value)
+        if positive and not number > 0:
+            raise self.fail("a number > 0")
+        if minimum is not None and number < minimum:
+            raise self.fail(f"a number >= {minimum:g}")
+        return number
+
+    def integer(self, minimum: int = 0) -> int:
+        if isinstance(self.value, bool) or not isinstance(self.value, int):
+            raise self.fail("an integer")
+        if self.value < minimum:
+            raise self.fail(f"an integer >= {minimum}")
+        return self.value
+
+    def boolean(self) -> bool:
+        if not isinstance(self.value, bool):
+            raise self.fail("true or false")
+        return self.value
+
+    def choice(self, *options: str) -> str:
+        if self.value not in options:
+            raise self.fail("one of " + ", ".join(options))
+        return cast(str, self.value)
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _signals(node: _Node) -> dict[str, SignalSpec]:
+    out: dict[str, SignalSpec] = {}
+    for name, sub in node.free_mapping().items():
+        keys = sub.mapping(
+            required=("topic", "type", "fields"),
+            optional=("period_s", "required", "stamp"),
+        )
+        fields = {col: path.string() for col, path in keys["fields"].free_mapping().items()}
+        if not fields:
+            raise keys["fields"].fail("a mapping of at least one column to a field path")
+        out[name] = SignalSpec(
+            name=name,
+            topic=keys["topic"].string(),
+            msgtype=keys["type"].string(),
+            fields=fields,
+            period_s=keys["period_s"].number(positive=True) if "period_s" in keys else None,
+            required=keys["required"].boolean() if "required" in keys else True,
+            stamp=cast(
+                Literal["log", "header"],
+                keys["stamp"].choice("log", "header") if "stamp" in keys else "log",
+            ),
+        )
+    return out
+
+
+_D = TypeVar("_D", Severity, Extent, Occurrence, Availability)
+
+
+def _domain(node: _Node, enum: type[_D]) -> _D:
+    try:
+        return coerce(enum, node.value, node.path)
+    except ScoringError as err:
+        raise ConfigError(f"{node.source}: {err}") from None
+
+
+def _skills(node: _Node) -> dict[str, SkillSpec]:
+    out: dict[str, SkillSpec] = {}
+    for name, sub in node.free_mapping().items():
+        keys = sub.mapping(required=("primitives",), optional=("essential", "params"))
+        prims: list[PrimitiveSpec] = []
+        for pname, pnode in keys["primitives"].free_mapping().items():
+            pkeys = pnode.mapping(
+                required=("severity", "extent", "occurrence"),
+                optional=("chi_by_source", "inputs"),
+            )
+            chi: dict[FaultSource, Availability] = {}
+            if "chi_by_source" in pkeys:
+                for src, cnode in pkeys["chi_by_source"].free_mapping().items():
+                    if src not in {s.value for s in FaultSource}:
+                        raise ConfigError(
+                            f"{node.source}: unknown key {cnode.path} "
+                            "(allowed here: hardware, software, unknown)"
+                        )
+                    chi[FaultSource(src)] = _domain(cnode, Availability)
+            inputs = (
+                tuple(i.string() for i in pkeys["inputs"].items()) if "inputs" in pkeys else ()
+            )
+            prims.append(
+                PrimitiveSpec(
+                    name=pname,
+                    severity=_domain(pkeys["severity"], Severity),
+                    extent=_domain(pkeys["extent"], Extent),
+                    occurrence=_domain(pkeys["occurrence"], Occurrence),
+                    chi_by_source=chi,
+                    inputs=inputs,
+                )
+            )
+        if not prims:
+            raise keys["primitives"].fail("a mapping of at least one primitive")
+        params: dict[str, float] = {}
+        if "params" in keys:
+            pmap = keys["params"].mapping(optional=SKILL_PARAM_KEYS)
+            params = {k: v.number(positive=True) for k, v in pmap.items()}
+        out[name] = SkillSpec(
+            name=name,
+            essential=keys["essential"].boolean() if "essential" in keys else True,
+            primitives=tuple(sorted(prims, key=lambda p: p.name)),
+            params=params,
+        )
+    if not out:
+        raise node.fail("a mapping of at least one skill")
+    return out
+
+
+def _tasks(node: _Node, skills: Mapping[str, SkillSpec]) -> tuple[TaskSpec, ...]:
+    out: list[TaskSpec] = []
+    for item in node.items():
+        keys = item.mapping(required=("name", "skills"))
+        names: list[str] = []
+        for sk in keys["skills"].items():
+            skill = sk.string()
+            if skill not in skills:
+                raise ConfigError(f"{node.source}: {sk.path} names skill {skill!r}, not declared")
+            names.append(skill)
+        out.append(TaskSpec(name=keys["name"].string(), skills=tuple(names)))
+    if not out:
+        raise node.fail("a list of at least one task")
+    return tuple(out)
+
+
+_SUPERVISOR_KEYS = (
+    "zcrit",
+    "zzcrit",
+    "zmin",
+    "xcrit",
+    "ycrit",
+    "w",
+    "abort_on_exhausted",
+    "threshold_mode",
+    "percent_reference",
+    "reconfig_policy",
+    "settle_s",
+    "unknown_policy",
+    "dedupe_shared_faults",
+)
+
+
+def _supervisor(node: _Node | None) -> SupervisorParams:
+    if node is None:
+        return SupervisorParams()
+    keys = node.mapping(optional=_SUPERVISOR_KEYS)
+    base = SupervisorParams()
+
+    def num(key: str, default: float) -> float:
+        return keys[key].number(minimum=0) if key in keys else default
+
+    ref = keys.get("percent_reference")
+    params = SupervisorParams(
+        zcrit=num("zcrit", base.zcrit),
+        zzcrit=num("zzcrit", base.zzcrit),
+        zmin=num("zmin", base.zmin),
+        xcrit=num("xcrit", base.xcrit),
+        ycrit=num("ycrit", base.ycrit),
+        w=keys["w"].integer() if "w" in keys else base.w,
+        abort_on_exhausted=(
+            keys["abort_on_exhausted"].boolean()
+            if "abort_on_exhausted" in keys
+            else base.abort_on_exhausted
+        ),
+        threshold_mode=cast(
+            ThresholdMode,
+            keys["threshold_mode"].choice("absolute", "percent")
+            if "threshold_mode" in keys
+            else base.threshold_mode,
+        ),
+        percent_reference=(
+            ref.number(positive=True) if ref is not None and ref.value is not None else None
+        ),
+        reconfig_policy=cast(
+            ReconfigPolicy,
+            keys["reconfig_policy"].choice(
+                "auto", "logged", "assume_success", "assume_failure", "score_drop"
+            )
+            if "reconfig_policy" in keys
+            else base.reconfig_policy,
+        ),
+        settle_s=keys["settle_s"].number(positive=True) if "settle_s" in keys else base.settle_s,
+        unknown_policy=cast(
+            UnknownPolicy,
+            keys["unknown_policy"].choice("hold", "worst")
+            if "unknown_policy" in keys
+            else base.unknown_policy,
+        ),
+        dedupe_shared_faults=(
+            keys["dedupe_shared_faults"].boolean()
+            if "dedupe_shared_faults" in keys
+            else base.dedupe_shared_faults
+        ),
+    )
+    where = f"{node.source}: supervisor"
+    if params.ycrit > params.xcrit:
+        msg = f"{where}.ycrit ({params.ycrit:g}) must be <= xcrit ({params.xcrit:g}): hysteresis"
+        raise ConfigError(msg)
+    if params.xcrit >= params.zzcrit:
+        msg = f"{where}.xcrit ({params.xcrit:g}) must be < zzcrit ({params.zzcrit:g})"
+        raise ConfigError(msg)
+    if params.zmin >= params.zzcrit:
+        msg = f"{where}.zmin ({params.zmin:g}) must be < zzcrit ({params.zzcrit:g})"
+        raise ConfigError(msg)
+    return params
+
+
+def _model(node: _Node | None) -> ModelParams:
+    if node is None:
+        return ModelParams()
+    keys = node.mapping(optional=("cutpoints", "timeout_scope", "coefficients"))
+    base = ModelParams()
+    cutpoints = base.cutpoints
+    if "cutpoints" in keys:
+        items = keys["cutpoints"].items()
+        values = [i.number(minimum=0) for i in items]
+        if len(values) != 4 or any(b <= a for a, b in zip(values, values[1:], strict=False)):
+            raise keys["cutpoints"].fail("four strictly increasing numbers")
+        cutpoints = (values[0], values[1], values[2], values[3])
+    coefficients = dict(base.coefficients)
+    if "coefficients" in keys:
+        cmap = keys["coefficients"].mapping(optional=tuple(base.coefficients))
+        coefficients.update({k: v.number(positive=True) for k, v in cmap.items()})
+    return ModelParams(
+        cutpoints=cutpoints,
+        timeout_scope=cast(
+            TimeoutScope,
+            keys["timeout_scope"].choice("all", "active_only")
+            if "timeout_scope" in keys
+            else base.timeout_scope,
+        ),
+        coefficients=coefficients,
+    )
+
+
+def _detectors(node: _Node | None, skills: Mapping[str, SkillSpec]) -> dict[str, DetectorParams]:
+    out = {name: DetectorParams() for name in skills}
+    if node is None:
+        return out
+    fields = (
+        "distance_margin_m",
+        "orientation_margin_deg",
+        "thrust_tolerance",
+        "thrust_min_s",
+        "stale_factor",
+    )
+    for name, sub in node.mapping(optional=tuple(skills)).items():
+        keys = sub.mapping(optional=fields)
+        values = {k: v.number(positive=True) for k, v in keys.items()}
+        out[name] = DetectorParams(**values)
+    return out
