@@ -15,13 +15,13 @@ import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
+from itertools import pairwise
 from pathlib import Path
 from typing import Literal, TypeVar, cast
 
 import yaml
 
-from safety_audit.errors import ConfigError, ScoringError
-from safety_audit.model.domains import (
+from safety_audit.domains import (
     Availability,
     Extent,
     FaultSource,
@@ -29,6 +29,7 @@ from safety_audit.model.domains import (
     Severity,
     coerce,
 )
+from safety_audit.errors import ConfigError, ScoringError
 
 __all__ = [
     "DetectorParams",
@@ -159,7 +160,6 @@ class SupervisorParams:
             ``auto`` is ``logged`` where the profile maps ``reconfig_result``, else ``score_drop``.
         settle_s: Time a reconfiguration has to lower its skill's score under ``score_drop``. [s]
         unknown_policy: How UNKNOWN scores enter the replay (MODEL.md 6.6).
-        dedupe_shared_faults: Count a fault shared by several skills once in S (MODEL.md 6.2).
     """
 
     zcrit: float = 61
@@ -174,7 +174,6 @@ class SupervisorParams:
     reconfig_policy: ReconfigPolicy = "auto"
     settle_s: float = 10.0
     unknown_policy: UnknownPolicy = "hold"
-    dedupe_shared_faults: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -405,7 +404,7 @@ class _Node:
     def choice(self, *options: str) -> str:
         if self.value not in options:
             raise self.fail("one of " + ", ".join(options))
-        return cast(str, self.value)
+        return str(self.value)
 
 
 def _join(path: str, key: str) -> str:
@@ -466,9 +465,7 @@ def _skills(node: _Node) -> dict[str, SkillSpec]:
                             "(allowed here: hardware, software, unknown)"
                         )
                     chi[FaultSource(src)] = _domain(cnode, Availability)
-            inputs = (
-                tuple(i.string() for i in pkeys["inputs"].items()) if "inputs" in pkeys else ()
-            )
+            inputs = tuple(i.string() for i in pkeys["inputs"].items()) if "inputs" in pkeys else ()
             prims.append(
                 PrimitiveSpec(
                     name=pname,
@@ -525,7 +522,6 @@ _SUPERVISOR_KEYS = (
     "reconfig_policy",
     "settle_s",
     "unknown_policy",
-    "dedupe_shared_faults",
 )
 
 
@@ -575,11 +571,6 @@ def _supervisor(node: _Node | None) -> SupervisorParams:
             if "unknown_policy" in keys
             else base.unknown_policy,
         ),
-        dedupe_shared_faults=(
-            keys["dedupe_shared_faults"].boolean()
-            if "dedupe_shared_faults" in keys
-            else base.dedupe_shared_faults
-        ),
     )
     where = f"{node.source}: supervisor"
     if params.ycrit > params.xcrit:
@@ -603,7 +594,7 @@ def _model(node: _Node | None) -> ModelParams:
     if "cutpoints" in keys:
         items = keys["cutpoints"].items()
         values = [i.number(minimum=0) for i in items]
-        if len(values) != 4 or any(b <= a for a, b in zip(values, values[1:], strict=False)):
+        if len(values) != 4 or any(b <= a for a, b in pairwise(values)):
             raise keys["cutpoints"].fail("four strictly increasing numbers")
         cutpoints = (values[0], values[1], values[2], values[3])
     coefficients = dict(base.coefficients)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from safety_audit.model.domains import Availability, FaultSource, Persistence
+from safety_audit.domains import Availability, FaultSource, Persistence
 
 __all__ = ["Detection", "FaultRecord", "ReconfigOutcome", "RecordedMode", "SkillRun", "Unknown"]
 

@@ -129,7 +129,6 @@ supervisor:
   reconfig_policy: auto
   settle_s: 10.0
   unknown_policy: hold
-  dedupe_shared_faults: false
 
 model:
   cutpoints: [5, 20, 42, 60]

@@ -1,4 +1,4 @@
-"""The paper's factor domains as integer Enums (MODEL.md section 4.1).
+"""The paper's factor domains as integer Enums (MODEL.md section 4.1), shared by every stage.
 
 Every factor of Eq. (1)-(3) of Leite, Pinto and Matos (2018) takes one of a few integer values.
 Anything else is rejected with a :class:`~safety_audit.errors.ScoringError` (or a

@@ -1,0 +1,190 @@
+"""The pipeline in one readable function: read, detect, score, replay, judge."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from safety_audit.detectors import detect
+from safety_audit.detectors._records import Detection
+from safety_audit.model.score import Level
+from safety_audit.model.timeline import ScoreTimeline, score
+from safety_audit.profile import Profile, load_profile
+from safety_audit.readers import extract_signals
+from safety_audit.readers._types import IntegrityKind, Signals
+from safety_audit.supervisor.machine import Mode
+from safety_audit.supervisor.replay import Replay, replay
+
+__all__ = ["AuditResult", "RecordingInfo", "Verdict", "audit", "judge", "tool_version"]
+
+_LOSSY = (IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED, IntegrityKind.DECODE_ERROR)
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingInfo:
+    """Provenance of the audited recording.
+
+    Attributes:
+        path: As given by the user.
+        sha256: SHA-256 of the file, or of the bag directory's files in name order.
+        format: ``mcap``, ``ros2`` or ``ros1``.
+        start_ns: First message, log time. [ns]
+        end_ns: Last message, log time. [ns]
+        size_bytes: Total size on disk. [B]
+    """
+
+    path: Path
+    sha256: str
+    format: str
+    start_ns: int
+    end_ns: int
+    size_bytes: int
+
+
+@dataclass(frozen=True, slots=True)
+class Verdict:
+    """What a reader of the report wants first.
+
+    Attributes:
+        final_mode: The supervisor's mode at the end (the first task's, or the aborted one's).
+        aborted: Whether the supervisor would have aborted the mission.
+        abort_t_ns: When, log time. [ns]
+        abort_reason: The guard and its numbers.
+        worst_level: Worst skill level over the recording; None for UNKNOWN.
+        assessable: False when some primitive was UNKNOWN or the file was lossy.
+        not_assessed: Why not, one line each (most important first).
+        nothing_assessed: True when no skill could be assessed at any time: exit code 3.
+    """
+
+    final_mode: Mode
+    aborted: bool
+    abort_t_ns: int | None
+    abort_reason: str | None
+    worst_level: Level | None
+    assessable: bool
+    not_assessed: tuple[str, ...]
+    nothing_assessed: bool
+
+
+@dataclass(frozen=True, slots=True)
+class AuditResult:
+    """Everything one audit produced, for the report and the JSON result."""
+
+    recording: RecordingInfo
+    profile: Profile
+    signals: Signals
+    detection: Detection
+    scores: ScoreTimeline
+    replay: Replay
+    verdict: Verdict
+    tool_version: str
+
+
+def tool_version() -> str:
+    """Return the installed safety-audit version."""
+    try:
+        return version("safety-audit")
+    except PackageNotFoundError:  # running from a source tree without installing
+        return "0+unknown"
+
+
+def _fingerprint(path: Path) -> tuple[str, int]:
+    digest = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    size = 0
+    for file in files:
+        if path.is_dir():
+            digest.update(file.relative_to(path).as_posix().encode())
+        with file.open("rb") as fh:
+            while chunk := fh.read(1 << 20):
+                digest.update(chunk)
+                size += len(chunk)
+    return digest.hexdigest(), size
+
+
+def audit(path: Path | str, profile: Profile | None = None) -> AuditResult:
+    """Audit one recording.
+
+    Args:
+        path: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
+        profile: The robot profile; the shipped Zarco profile when None.
+
+    Raises:
+        LogReadError: The recording cannot be read at all.
+    """
+    profile = profile if profile is not None else load_profile()
+    file = Path(path)
+    signals = extract_signals(file, profile)
+    detection = detect(signals, profile)
+    timeline = score(detection, profile, signals.start_ns, signals.end_ns)
+    supervised = replay(timeline, profile, detection)
+    sha, size = _fingerprint(file)
+    return AuditResult(
+        recording=RecordingInfo(
+            path=file,
+            sha256=sha,
+            format=signals.format,
+            start_ns=signals.start_ns,
+            end_ns=signals.end_ns,
+            size_bytes=size,
+        ),
+        profile=profile,
+        signals=signals,
+        detection=detection,
+        scores=timeline,
+        replay=supervised,
+        verdict=judge(signals, detection, timeline, supervised, profile),
+        tool_version=tool_version(),
+    )
+
+
+def judge(
+    signals: Signals,
+    detection: Detection,
+    timeline: ScoreTimeline,
+    supervised: Replay,
+    profile: Profile,
+) -> Verdict:
+    """Condense an audit into its verdict. Missing data is never reported as safety."""
+    first = supervised.first_abort()
+    lead = first if first is not None else supervised.tasks[0]
+    reasons: list[str] = []
+    for issue in signals.integrity:
+        if issue.kind in _LOSSY or issue.kind is IntegrityKind.MISSING_TOPIC:
+            reasons.append(f"{issue.kind.value} {issue.topic}: {issue.detail}".strip())
+    spans: dict[tuple[str, str], float] = {}
+    for u in detection.unknown:
+        key = (u.skill, u.primitive)
+        spans[key] = spans.get(key, 0.0) + (u.end_ns - u.start_ns) / 1e9
+    reasons.extend(
+        f"{skill}.{prim} UNKNOWN for {secs:.1f} s (inputs missing or stale)"
+        for (skill, prim), secs in sorted(spans.items())
+    )
+    if not detection.runs:
+        reasons.append("no skill execution found in the mission events")
+    worst: Level | None = None
+    any_known = False
+    unknown_skill = False
+    for name in profile.skill_order():
+        level = timeline.worst_level(name)
+        column = timeline.skills[name]
+        if column.notna().any():
+            any_known = True
+        if level is None:
+            unknown_skill = True
+        elif worst is None or level > worst:
+            worst = level
+    if unknown_skill and (worst is None or worst is Level.HIGH):
+        worst = None
+    return Verdict(
+        final_mode=lead.final_mode,
+        aborted=supervised.aborted,
+        abort_t_ns=lead.abort_t_ns if first is not None else None,
+        abort_reason=lead.abort_reason if first is not None else None,
+        worst_level=worst,
+        assessable=not reasons,
+        not_assessed=tuple(reasons),
+        nothing_assessed=not any_known or (not detection.runs and bool(reasons)),
+    )

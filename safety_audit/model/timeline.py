@@ -1,0 +1,212 @@
+"""Primitive, skill and task scores over time, from fault records (MODEL.md 4.2-4.6).
+
+Scores are step functions: they change only where a fault is raised or cleared or an UNKNOWN
+interval starts or ends. So the timeline is evaluated on those change points, vectorised over
+them with numpy, never sample by sample.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from safety_audit.detectors._records import Detection, FaultRecord
+from safety_audit.domains import Availability
+from safety_audit.errors import SafetyAuditWarning
+from safety_audit.model.score import Level, leite2018_score, levels_of
+from safety_audit.profile import PrimitiveSpec, Profile
+
+__all__ = ["ScoreTimeline", "fault_chi", "fault_score", "score"]
+
+
+@dataclass(frozen=True, slots=True)
+class ScoreTimeline:
+    """Scores as step functions over the recording.
+
+    Row k of every frame holds from ``t_ns[k]`` until ``t_ns[k + 1]`` (the last row until
+    ``end_ns``). Every frame is indexed by ``t_ns`` (int64 nanoseconds, log time).
+
+    Attributes:
+        t_ns: Change points, sorted, the first at the recording start. [ns]
+        end_ns: End of the recording. [ns]
+        primitives: One column per ``skill.primitive``; NaN where UNKNOWN.
+        skills: One column per skill, R = max over its primitives; NaN where UNKNOWN (some
+            primitive UNKNOWN and none with a known fault).
+        argmax: Per skill, the primitive giving R ('' when R is 0 or UNKNOWN); ties go to the
+            first primitive in id order.
+        partial_unknown: Per skill, True where any primitive is UNKNOWN.
+        tasks: Per task, S = Σ R over its essential skills, UNKNOWN counted as 0.
+        cutpoints: The level cut points used.
+    """
+
+    t_ns: npt.NDArray[np.int64]
+    end_ns: int
+    primitives: pd.DataFrame
+    skills: pd.DataFrame
+    argmax: pd.DataFrame
+    partial_unknown: pd.DataFrame
+    tasks: pd.DataFrame
+    cutpoints: tuple[float, float, float, float]
+
+    def levels(self) -> pd.DataFrame:
+        """Return skill level codes (0-4, -1 UNKNOWN) on the same index."""
+        codes = levels_of(self.skills.to_numpy(dtype=np.float64), self.cutpoints)
+        return pd.DataFrame(codes, index=self.skills.index, columns=self.skills.columns)
+
+    def worst_level(self, skill: str) -> Level | None:
+        """Return the skill's worst level; None (UNKNOWN) when it was never fully assessed.
+
+        A skill whose only known level is High but which was UNKNOWN at some time is reported
+        UNKNOWN: missing data is not safety.
+        """
+        values = self.skills[skill].to_numpy(dtype=np.float64)
+        known = values[~np.isnan(values)]
+        any_unknown = bool(self.partial_unknown[skill].any()) or len(known) < len(values)
+        if len(known) == 0:
+            return None
+        worst = Level(int(levels_of([known.max()], self.cutpoints)[0]))
+        if worst is Level.HIGH and any_unknown:
+            return None
+        return worst
+
+
+def fault_chi(fault: FaultRecord, primitive: PrimitiveSpec) -> Availability:
+    """χ of a fault, by MODEL.md's precedence.
+
+    1. An explicit χ on the fault record.
+    2. Otherwise the primitive's ``chi_by_source`` for the fault's source.
+    3. Otherwise Singular, the conservative choice (an unknown source, or a source the profile
+       does not list).
+    """
+    if fault.chi is not None:
+        return fault.chi
+    return primitive.chi_by_source.get(fault.source, Availability.SINGULAR)
+
+
+def fault_score(
+    fault: FaultRecord, primitive: PrimitiveSpec, coefficients: dict[str, float] | None = None
+) -> float:
+    """Score of one active fault on its primitive (MODEL.md 4.2)."""
+    return leite2018_score(
+        int(primitive.severity),
+        int(primitive.extent),
+        int(fault_chi(fault, primitive)),
+        int(fault.persistence),
+        int(primitive.occurrence),
+        coefficients=coefficients,
+    )
+
+
+def _active(
+    grid: npt.NDArray[np.int64], start: npt.NDArray[np.int64], end: npt.NDArray[np.int64]
+) -> npt.NDArray[np.bool_]:
+    """Mask (intervals × grid) of grid points inside [start, end)."""
+    return (grid[None, :] >= start[:, None]) & (grid[None, :] < end[:, None])
+
+
+def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) -> ScoreTimeline:
+    """Score every primitive, skill and task over the recording.
+
+    Args:
+        detection: Fault records and UNKNOWN intervals.
+        profile: Static factors, task composition and scoring options.
+        start_ns: Recording start. [ns]
+        end_ns: Recording end. [ns]
+
+    Returns:
+        The score timeline.
+    """
+    never = np.iinfo(np.int64).max
+    points = [start_ns]
+    for f in detection.faults:
+        points.append(f.raised_ns)
+        if f.cleared_ns is not None:
+            points.append(f.cleared_ns)
+    for u in detection.unknown:
+        points.extend((u.start_ns, u.end_ns))
+    grid = np.unique(np.asarray(points, dtype=np.int64))
+    grid = grid[(grid >= start_ns) & (grid <= max(end_ns, start_ns))]
+    if len(grid) == 0 or grid[0] != start_ns:
+        grid = np.concatenate([np.asarray([start_ns], dtype=np.int64), grid])
+    index = pd.Index(grid, name="t_ns")
+    coefficients = dict(profile.model.coefficients)
+    unit = all(v == 1.0 for v in coefficients.values())
+
+    prim_cols: dict[str, npt.NDArray[np.float64]] = {}
+    skill_cols: dict[str, npt.NDArray[np.float64]] = {}
+    argmax_cols: dict[str, npt.NDArray[np.object_]] = {}
+    partial_cols: dict[str, npt.NDArray[np.bool_]] = {}
+    for skill_name in profile.skill_order():
+        skill = profile.skills[skill_name]
+        names = [p.name for p in skill.primitives]
+        block = np.zeros((len(names), len(grid)), dtype=np.float64)
+        unknown = np.zeros((len(names), len(grid)), dtype=np.bool_)
+        for row, prim in enumerate(skill.primitives):
+            faults = [
+                f for f in detection.faults if f.skill == skill_name and f.primitive == prim.name
+            ]
+            if faults:
+                values = np.asarray(
+                    [fault_score(f, prim, None if unit else coefficients) for f in faults]
+                )
+                start = np.asarray([f.raised_ns for f in faults], dtype=np.int64)
+                end = np.asarray(
+                    [never if f.cleared_ns is None else f.cleared_ns for f in faults],
+                    dtype=np.int64,
+                )
+                active = _active(grid, start, end)
+                block[row] = np.where(active, values[:, None], 0.0).max(axis=0)
+            gaps = [
+                u for u in detection.unknown if u.skill == skill_name and u.primitive == prim.name
+            ]
+            if gaps:
+                start = np.asarray([u.start_ns for u in gaps], dtype=np.int64)
+                end = np.asarray([u.end_ns for u in gaps], dtype=np.int64)
+                unknown[row] = _active(grid, start, end).any(axis=0)
+        # A detected fault is known even where some input is missing; no fault is not.
+        prim_values = np.where(unknown & (block == 0.0), np.nan, block)
+        for row, name in enumerate(names):
+            prim_cols[f"{skill_name}.{name}"] = prim_values[row]
+        best = block.max(axis=0)
+        first = block.argmax(axis=0)  # first maximum, so ties go to the first id
+        any_unknown = np.asarray(unknown.any(axis=0), dtype=np.bool_)
+        skill_cols[skill_name] = np.where((best == 0.0) & any_unknown, np.nan, best)
+        labels = np.asarray(names, dtype=object)[first]
+        argmax_cols[skill_name] = np.where(best > 0.0, labels, "")
+        partial_cols[skill_name] = any_unknown
+
+    skills = pd.DataFrame(skill_cols, index=index)
+    task_cols: dict[str, npt.NDArray[np.float64]] = {}
+    for task in profile.tasks:
+        counted = [s for s in task.skills if profile.skills[s].essential]
+        if counted:
+            task_cols[task.name] = skills[counted].fillna(0.0).sum(axis=1).to_numpy()
+        else:
+            task_cols[task.name] = np.zeros(len(grid))
+    _warn_shared(detection.faults)
+    return ScoreTimeline(
+        t_ns=grid,
+        end_ns=end_ns,
+        primitives=pd.DataFrame(prim_cols, index=index),
+        skills=skills,
+        argmax=pd.DataFrame(argmax_cols, index=index),
+        partial_unknown=pd.DataFrame(partial_cols, index=index),
+        tasks=pd.DataFrame(task_cols, index=index),
+        cutpoints=profile.model.cutpoints,
+    )
+
+
+def _warn_shared(faults: Sequence[FaultRecord]) -> None:
+    """Warn when one fault id feeds more than one skill (erratum E11, double counting in S)."""
+    skills_of: dict[str, set[str]] = {}
+    for f in faults:
+        skills_of.setdefault(f.id, set()).add(f.skill)
+    shared = sorted(fid for fid, skills in skills_of.items() if len(skills) > 1)
+    if shared:
+        msg = f"faults {', '.join(shared)} feed several skills and count once per skill in S"
+        warnings.warn(msg, SafetyAuditWarning, stacklevel=2)
