@@ -1,0 +1,204 @@
+"""Safety primitives: rebuild every fault's persistence, source and time span from signals.
+
+The detectors read only signals and the profile; they never score. Missing data is not safety:
+where a primitive's inputs are missing or stale during a skill's execution, the primitive is
+UNKNOWN over that interval.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from safety_audit.detectors._records import (
+    Detection,
+    FaultRecord,
+    ReconfigOutcome,
+    RecordedMode,
+    SkillRun,
+    Unknown,
+)
+from safety_audit.detectors.goto import FaultDraft, goto_faults, sort_key, to_record
+from safety_audit.errors import SafetyAuditWarning
+from safety_audit.profile import SKILL_PARAM_KEYS, Profile
+from safety_audit.readers._types import IntegrityKind, Signals
+
+__all__ = [
+    "Detection",
+    "FaultRecord",
+    "ReconfigOutcome",
+    "RecordedMode",
+    "SkillRun",
+    "Unknown",
+    "detect",
+    "skill_runs",
+]
+
+Rule = Callable[
+    [SkillRun, int, dict[str, pd.DataFrame], Profile], tuple[list[FaultDraft], list[Unknown]]
+]
+_RULES: Mapping[str, Rule] = {"goto": goto_faults}
+"""Detector rules per skill. A skill without rules is UNKNOWN whenever it runs."""
+
+
+def skill_runs(signals: Signals, profile: Profile) -> tuple[SkillRun, ...]:
+    """Rebuild skill executions from the mission events (``skill_start`` / ``skill_end``).
+
+    Parameters come from the skill_start event over the profile's defaults. Events that are not
+    JSON objects are skipped with a :class:`SafetyAuditWarning`.
+    """
+    frame = signals.frames.get("events")
+    if frame is None or "text" not in frame:
+        return ()
+    runs: list[SkillRun] = []
+    open_runs: dict[str, SkillRun] = {}
+    bad = 0
+    for t_ns, text in zip(frame.index.to_numpy(dtype=np.int64), frame["text"], strict=True):
+        try:
+            event = json.loads(str(text))
+        except ValueError:
+            bad += 1
+            continue
+        if not isinstance(event, dict):
+            bad += 1
+            continue
+        kind, skill = event.get("event"), event.get("skill")
+        if not isinstance(skill, str) or skill not in profile.skills:
+            continue
+        if kind == "skill_start":
+            if skill in open_runs:  # a start without an end: the earlier run ends here
+                runs.append(_close(open_runs.pop(skill), int(t_ns), None))
+            params = dict(profile.skills[skill].params)
+            given = event.get("params")
+            if isinstance(given, dict):
+                for key in SKILL_PARAM_KEYS:
+                    value = given.get(key)
+                    if isinstance(value, int | float) and not isinstance(value, bool) and value > 0:
+                        params[key] = float(value)
+            open_runs[skill] = SkillRun(
+                skill=skill,
+                task=str(event.get("task", "")),
+                index=0,
+                start_ns=int(t_ns),
+                end_ns=None,
+                params=params,
+            )
+        elif kind == "skill_end" and skill in open_runs:
+            result = event.get("result")
+            runs.append(
+                _close(open_runs.pop(skill), int(t_ns), result if isinstance(result, str) else None)
+            )
+    runs.extend(open_runs.values())
+    if bad:
+        warnings.warn(
+            f"{bad} mission event(s) are not JSON objects and were skipped",
+            SafetyAuditWarning,
+            stacklevel=2,
+        )
+    runs.sort(key=lambda r: (r.start_ns, r.skill))
+    return tuple(
+        SkillRun(r.skill, r.task, i, r.start_ns, r.end_ns, r.params, r.result)
+        for i, r in enumerate(runs)
+    )
+
+
+def _close(run: SkillRun, end_ns: int, result: str | None) -> SkillRun:
+    return SkillRun(run.skill, run.task, run.index, run.start_ns, end_ns, run.params, result)
+
+
+def _missing_params(run: SkillRun) -> list[str]:
+    return [key for key in SKILL_PARAM_KEYS if key not in run.params]
+
+
+def _unknown_from_integrity(
+    signals: Signals, profile: Profile, run: SkillRun, stop_ns: int
+) -> list[Unknown]:
+    """UNKNOWN intervals where a primitive's inputs are absent or silent during a run."""
+    out: list[Unknown] = []
+    by_topic: dict[str, list[tuple[int, int, str]]] = {}
+    for issue in signals.integrity:
+        if issue.kind in (IntegrityKind.GAP, IntegrityKind.MISSING_TOPIC, IntegrityKind.TRUNCATED):
+            by_topic.setdefault(issue.topic, []).append(
+                (issue.start_ns, issue.end_ns, issue.kind.value)
+            )
+    for prim in profile.skills[run.skill].primitives:
+        for name in prim.inputs:
+            spec = profile.signals[name]
+            if name not in signals.frames:
+                out.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, f"no {name} data"))
+                continue
+            for start, end, kind in by_topic.get(spec.topic, []):
+                lo, hi = max(start, run.start_ns), min(end, stop_ns)
+                if hi > lo:
+                    out.append(Unknown(run.skill, prim.name, lo, hi, f"{name} {kind}"))
+    return out
+
+
+def detect(signals: Signals, profile: Profile) -> Detection:
+    """Run every skill's rules over its executions.
+
+    Args:
+        signals: The extracted signals.
+        profile: Skills, parameters and detector settings.
+
+    Returns:
+        Fault records (ids ``F001``... in raise order), UNKNOWN intervals and skill runs.
+    """
+    frames = dict(signals.frames)
+    runs = skill_runs(signals, profile)
+    faults: list[FaultRecord] = []
+    unknown: list[Unknown] = []
+    drafts_by_skill: list[tuple[str, FaultDraft]] = []
+    for run in runs:
+        stop_ns = run.end_ns if run.end_ns is not None else signals.end_ns
+        rule = _RULES.get(run.skill)
+        if rule is None:
+            for prim in profile.skills[run.skill].primitives:
+                reason = f"no detector rules for skill {run.skill}"
+                unknown.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, reason))
+            continue
+        missing = _missing_params(run)
+        if missing:
+            for prim in profile.skills[run.skill].primitives:
+                reason = "skill parameters missing: " + ", ".join(missing)
+                unknown.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, reason))
+            continue
+        drafts, gaps = rule(run, stop_ns, frames, profile)
+        unknown.extend(gaps)
+        unknown.extend(_unknown_from_integrity(signals, profile, run, stop_ns))
+        drafts_by_skill.extend((run.skill, d) for d in drafts)
+    drafts_by_skill.sort(key=lambda item: (*sort_key(item[1]), item[0]))
+    for i, (skill, draft) in enumerate(drafts_by_skill, start=1):
+        faults.append(to_record(draft, f"F{i:03d}", skill))
+    unknown.sort(key=lambda u: (u.start_ns, u.skill, u.primitive))
+    return Detection(
+        faults=tuple(faults),
+        unknown=tuple(unknown),
+        runs=runs,
+        reconfig_outcomes=_outcomes(signals.frames.get("reconfig_result")),
+        recorded_modes=_modes(signals.frames.get("supervisor_mode")),
+    )
+
+
+def _outcomes(frame: pd.DataFrame | None) -> tuple[ReconfigOutcome, ...]:
+    """Logged reconfiguration outcomes: a ``success`` column, true/false or 1/0 or text."""
+    if frame is None or "success" not in frame:
+        return ()
+    out = []
+    for t_ns, value in zip(frame.index.to_numpy(dtype=np.int64), frame["success"], strict=True):
+        text = str(value).strip().lower()
+        out.append(ReconfigOutcome(int(t_ns), text in {"1", "1.0", "true", "success", "ok"}))
+    return tuple(out)
+
+
+def _modes(frame: pd.DataFrame | None) -> tuple[RecordedMode, ...]:
+    if frame is None or "mode" not in frame:
+        return ()
+    return tuple(
+        RecordedMode(int(t), str(m).strip().upper())
+        for t, m in zip(frame.index.to_numpy(dtype=np.int64), frame["mode"], strict=True)
+    )

@@ -1,0 +1,378 @@
+"""The paper's GoTo rules (§4; MODEL.md 4.3), rebuilt from a recording.
+
+GoTo runs Rotation, Line, Rotation with AccelerationControl in parallel. The phases are
+reconstructed with the controller's own one-shot switching: Rotation until the heading first
+points at the goal (within the orientation tolerance), Line until the distance first falls within
+the position tolerance, then Rotation to the goal's orientation.
+
+- Distance not decreasing within P1 s during Line: intermittent fault on Line.
+- Orientation error not decreasing within P1 s during a Rotation: intermittent fault on Rotation.
+- Horizontal acceleration above the maximum for more than P2 s: intermittent fault on
+  AccelerationControl.
+- Skill time beyond /timeout: every primitive permanent (``timeout_scope = all``), or only the
+  ones with an active fault (``active_only``).
+
+A fault's source is hardware when a thruster's feedback departs from its command in the window
+before the fault, software when both follow their commands, and unknown when the thruster data is
+missing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from safety_audit.detectors._records import FaultRecord, SkillRun, Unknown
+from safety_audit.detectors._signal_ops import (
+    Floats,
+    Ints,
+    episodes,
+    lagged,
+    time_above,
+    trailing_mean,
+    wrap_deg,
+)
+from safety_audit.domains import FaultSource, Persistence
+from safety_audit.profile import DetectorParams, Profile
+
+__all__ = ["ACC_SMOOTHING_S", "FaultDraft", "goto_faults", "sort_key", "to_record"]
+
+ACC_SMOOTHING_S = 0.2
+"""Trailing mean over the IMU's horizontal acceleration, so one noisy sample is not a fault. [s]"""
+
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class FaultDraft:
+    """A fault before it gets its id."""
+
+    primitive: str
+    rule: str
+    persistence: Persistence
+    source: FaultSource
+    raised_ns: int
+    cleared_ns: int | None
+    evidence: dict[str, float | int | str]
+
+
+def _yaw_deg(qz: Floats, qw: Floats) -> Floats:
+    """Return the yaw in degrees (ENU) of a rotation about z from its quaternion."""
+    return np.asarray(np.degrees(2.0 * np.arctan2(qz, qw)), dtype=np.float64)
+
+
+def _window(frame: pd.DataFrame, start_ns: int, stop_ns: int) -> pd.DataFrame:
+    index = frame.index.to_numpy(dtype=np.int64)
+    lo, hi = np.searchsorted(index, [start_ns, stop_ns], side="left")
+    return frame.iloc[int(lo) : int(hi)]
+
+
+class _Source:
+    """Decides hardware or software from thruster command against feedback."""
+
+    def __init__(self, frames: dict[str, pd.DataFrame], params: DetectorParams) -> None:
+        self.params = params
+        cmd, fb = frames.get("thrust_cmd"), frames.get("thrust_fb")
+        self.available = cmd is not None and fb is not None and len(cmd) > 1 and len(fb) > 1
+        if cmd is None or fb is None or not self.available:
+            self.t_ns: Ints = np.zeros(0, dtype=np.int64)
+            self.dev: Floats = np.zeros(0)
+            return
+        t_cmd = cmd.index.to_numpy(dtype=np.int64)
+        t_fb = fb.index.to_numpy(dtype=np.int64)
+        # Compare each feedback sample with the command in force at its time (zero-order hold).
+        at = np.clip(np.searchsorted(t_cmd, t_fb, side="right") - 1, 0, len(t_cmd) - 1)
+        dev = np.zeros(len(t_fb))
+        for side in ("left", "right"):
+            c = cmd[side].to_numpy(dtype=np.float64)[at]
+            f = fb[side].to_numpy(dtype=np.float64)
+            dev = np.fmax(dev, np.abs(f - c))
+        self.t_ns, self.dev = t_fb, dev
+
+    def decide(self, start_ns: int, stop_ns: int) -> tuple[FaultSource, dict[str, float | str]]:
+        """Source of a fault raised at ``stop_ns`` whose window began at ``start_ns``."""
+        if not self.available:
+            return FaultSource.UNKNOWN, {"source_reason": "no thruster command and feedback"}
+        inside = (self.t_ns >= start_ns) & (self.t_ns <= stop_ns)
+        if inside.sum() < 2:
+            return FaultSource.UNKNOWN, {"source_reason": "thruster data missing in the window"}
+        departed = self.dev > self.params.thrust_tolerance
+        seconds = time_above(self.t_ns, departed, start_ns, stop_ns)
+        evidence: dict[str, float | str] = {
+            "thrust_max_deviation": float(self.dev[inside].max()),
+            "thrust_departed_s": seconds,
+        }
+        if seconds >= self.params.thrust_min_s:
+            evidence["source_reason"] = "thruster feedback departed from its command"
+            return FaultSource.HARDWARE, evidence
+        evidence["source_reason"] = "thrusters followed their commands"
+        return FaultSource.SOFTWARE, evidence
+
+
+def _trend_faults(
+    t_ns: Ints,
+    error: Floats,
+    active: np.ndarray,
+    phase_start_ns: Ints,
+    p1_ns: int,
+    margin: float,
+    primitive: str,
+    rule: str,
+    unit: str,
+    phase_end_ns: Ints,
+    source: _Source,
+) -> list[FaultDraft]:
+    """Faults where ``error`` has not fallen by ``margin`` over the last P1 seconds."""
+    before = lagged(t_ns, error, p1_ns)
+    full_window = (t_ns - p1_ns) >= phase_start_ns
+    stuck = active & full_window & ~np.isnan(before) & (error > before - margin)
+    drafts = []
+    for a, b in episodes(stuck):
+        raised = int(t_ns[a])
+        cleared = int(t_ns[b]) if b < len(t_ns) and active[b] else int(phase_end_ns[b - 1])
+        src, src_evidence = source.decide(raised - p1_ns, raised)
+        evidence: dict[str, float | int | str] = {
+            f"error_{unit}": float(error[a]),
+            f"error_{unit}_p1_before": float(before[a]),
+            f"margin_{unit}": margin,
+            "p1_s": p1_ns / _NS,
+            **src_evidence,
+        }
+        drafts.append(
+            FaultDraft(primitive, rule, Persistence.INTERMITTENT, src, raised, cleared, evidence)
+        )
+    return drafts
+
+
+def goto_faults(
+    run: SkillRun,
+    run_stop_ns: int,
+    frames: dict[str, pd.DataFrame],
+    profile: Profile,
+) -> tuple[list[FaultDraft], list[Unknown]]:
+    """Rebuild the faults of one GoTo execution.
+
+    Args:
+        run: The execution, with resolved parameters.
+        run_stop_ns: Its end, or the recording's end while it was still running. [ns]
+        frames: The recording's signal frames.
+        profile: Detector settings.
+
+    Returns:
+        Fault drafts (ids are assigned by the caller) and UNKNOWN intervals.
+    """
+    params = profile.detectors.get(run.skill, DetectorParams())
+    p = run.params
+    tol_m, tol_deg = p["tolerance_m"], p["tolerance_deg"]
+    p1_ns, p2_ns = int(p["p1_s"] * _NS), int(p["p2_s"] * _NS)
+    source = _Source(frames, params)
+    drafts: list[FaultDraft] = []
+    unknown: list[Unknown] = []
+
+    odom = frames.get("odom")
+    goal = _goal(frames.get("goal"), run.start_ns, run_stop_ns)
+    if odom is not None and goal is not None:
+        drafts += _motion_faults(
+            _window(odom, run.start_ns, run_stop_ns + 1),
+            goal,
+            tol_m,
+            tol_deg,
+            p1_ns,
+            params,
+            source,
+        )
+    else:
+        missing = "odom" if odom is None else "a goal for this run"
+        for prim in ("line", "rotation"):
+            reason = f"no {missing}"
+            unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
+
+    imu = frames.get("imu")
+    if imu is not None:
+        drafts += _acceleration_faults(
+            _window(imu, run.start_ns, run_stop_ns + 1), p["a_max_mps2"], p2_ns, run_stop_ns, source
+        )
+    else:
+        unknown.append(
+            Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, "no imu")
+        )
+
+    drafts += _timeout_faults(run, run_stop_ns, drafts, profile)
+    return drafts, unknown
+
+
+def _goal(
+    goal: pd.DataFrame | None, start_ns: int, stop_ns: int
+) -> tuple[float, float, float] | None:
+    """The goal in force for a run: the last one published up to one second after its start."""
+    if goal is None or len(goal) == 0:
+        return None
+    index = goal.index.to_numpy(dtype=np.int64)
+    candidates = np.flatnonzero(index <= min(start_ns + _NS, stop_ns))
+    if len(candidates) == 0:
+        return None
+    row = goal.iloc[int(candidates[-1])]
+    theta = float(_yaw_deg(np.asarray([row["qz"]]), np.asarray([row["qw"]]))[0])
+    return float(row["x_m"]), float(row["y_m"]), theta
+
+
+def _motion_faults(
+    odom: pd.DataFrame,
+    goal: tuple[float, float, float],
+    tol_m: float,
+    tol_deg: float,
+    p1_ns: int,
+    params: DetectorParams,
+    source: _Source,
+) -> list[FaultDraft]:
+    if len(odom) < 2:
+        return []
+    t = odom.index.to_numpy(dtype=np.int64)
+    x, y = odom["x_m"].to_numpy(np.float64), odom["y_m"].to_numpy(np.float64)
+    yaw = _yaw_deg(odom["qz"].to_numpy(np.float64), odom["qw"].to_numpy(np.float64))
+    gx, gy, gtheta = goal
+    distance = np.hypot(gx - x, gy - y)
+    bearing = np.degrees(np.arctan2(gy - y, gx - x))
+    bearing_error = np.abs(wrap_deg(bearing - yaw))
+    final_error = np.abs(wrap_deg(gtheta - yaw))
+
+    # One-shot phase switching, as the onboard controller does it.
+    aligned = np.flatnonzero(bearing_error <= tol_deg)
+    line_start = int(aligned[0]) if len(aligned) else len(t)
+    arrived = np.flatnonzero((distance <= tol_m) & (np.arange(len(t)) >= line_start))
+    rot2_start = int(arrived[0]) if len(arrived) else len(t)
+    idx = np.arange(len(t))
+    rot1, line, rot2 = idx < line_start, (idx >= line_start) & (idx < rot2_start), idx >= rot2_start
+
+    end = t[-1]
+
+    def bounds(mask: np.ndarray) -> tuple[Ints, Ints]:
+        on = np.flatnonzero(mask)
+        if len(on) == 0:
+            return np.full(len(t), end), np.full(len(t), end)
+        first, last = int(on[0]), int(on[-1])
+        stop = t[last + 1] if last + 1 < len(t) else end
+        return np.full(len(t), t[first]), np.full(len(t), stop)
+
+    drafts: list[FaultDraft] = []
+    line_start_ns, line_end_ns = bounds(line)
+    drafts += _trend_faults(
+        t,
+        distance,
+        line & (distance > tol_m),
+        line_start_ns,
+        p1_ns,
+        params.distance_margin_m,
+        "line",
+        "p1_distance",
+        "m",
+        line_end_ns,
+        source,
+    )
+    orientation = np.where(rot1, bearing_error, final_error)
+    for phase in (rot1, rot2):
+        start_ns, end_ns = bounds(phase)
+        drafts += _trend_faults(
+            t,
+            orientation,
+            phase & (orientation > tol_deg),
+            start_ns,
+            p1_ns,
+            params.orientation_margin_deg,
+            "rotation",
+            "p1_orientation",
+            "deg",
+            end_ns,
+            source,
+        )
+    return drafts
+
+
+def _acceleration_faults(
+    imu: pd.DataFrame, a_max: float, p2_ns: int, run_stop_ns: int, source: _Source
+) -> list[FaultDraft]:
+    if len(imu) < 2:
+        return []
+    t = imu.index.to_numpy(dtype=np.int64)
+    horizontal = np.hypot(imu["ax_mps2"].to_numpy(np.float64), imu["ay_mps2"].to_numpy(np.float64))
+    smooth = trailing_mean(t, horizontal, int(ACC_SMOOTHING_S * _NS))
+    drafts = []
+    for a, b in episodes(smooth > a_max):
+        start = int(t[a])
+        stop = int(t[b]) if b < len(t) else run_stop_ns
+        if stop - start <= p2_ns:
+            continue
+        raised = start + p2_ns
+        src, src_evidence = source.decide(start, raised)
+        evidence: dict[str, float | int | str] = {
+            "a_max_mps2": a_max,
+            "a_peak_mps2": float(smooth[a:b].max()),
+            "above_since_s": (raised - start) / _NS,
+            "p2_s": p2_ns / _NS,
+            **src_evidence,
+        }
+        cleared = stop if b < len(t) else None
+        drafts.append(
+            FaultDraft(
+                "acceleration_control",
+                "p2_acceleration",
+                Persistence.INTERMITTENT,
+                src,
+                raised,
+                cleared,
+                evidence,
+            )
+        )
+    return drafts
+
+
+def _timeout_faults(
+    run: SkillRun, run_stop_ns: int, drafts: list[FaultDraft], profile: Profile
+) -> list[FaultDraft]:
+    timeout_ns = int(run.params["timeout_s"] * _NS)
+    at = run.start_ns + timeout_ns
+    if run_stop_ns <= at:
+        return []
+    cleared = run.end_ns  # permanent until the skill stops; None while it still runs
+    out = []
+    for prim in profile.skills[run.skill].primitives:
+        prior = [d for d in drafts if d.primitive == prim.name and d.raised_ns <= at]
+        active = [d for d in prior if d.cleared_ns is None or d.cleared_ns > at]
+        if profile.model.timeout_scope == "active_only" and not active:
+            continue
+        # A promoted primitive keeps its last fault's source; without one it is unknown (χ
+        # Singular, MODEL.md 4.3).
+        src = prior[-1].source if prior else FaultSource.UNKNOWN
+        evidence: dict[str, float | int | str] = {
+            "timeout_s": timeout_ns / _NS,
+            "elapsed_s": (run_stop_ns - run.start_ns) / _NS,
+            "source_reason": "source of the primitive's last fault"
+            if prior
+            else "no prior fault: source unknown",
+        }
+        out.append(
+            FaultDraft(prim.name, "timeout", Persistence.PERMANENT, src, at, cleared, evidence)
+        )
+    return out
+
+
+def sort_key(d: FaultDraft) -> tuple[int, str, str]:
+    """Order of fault ids: raise time, then primitive, then rule."""
+    return d.raised_ns, d.primitive, d.rule
+
+
+def to_record(d: FaultDraft, fault_id: str, skill: str) -> FaultRecord:
+    """Give a draft its id."""
+    return FaultRecord(
+        id=fault_id,
+        skill=skill,
+        primitive=d.primitive,
+        rule=d.rule,
+        persistence=d.persistence,
+        source=d.source,
+        raised_ns=d.raised_ns,
+        cleared_ns=d.cleared_ns,
+        evidence=d.evidence,
+    )

@@ -1,0 +1,197 @@
+"""The GoTo rules on synthetic signals with a known truth."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from safety_audit.detectors import detect, skill_runs
+from safety_audit.domains import FaultSource, Persistence
+from safety_audit.profile import load_profile
+from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
+
+NS = 1_000_000_000
+PROFILE = load_profile()
+PARAMS = {
+    "tolerance_m": 1.0,
+    "tolerance_deg": 5.0,
+    "vn_mps": 1.0,
+    "timeout_s": 120.0,
+    "p1_s": 5.0,
+    "p2_s": 2.0,
+    "a_max_mps2": 0.5,
+}
+
+
+def frame(t_s: np.ndarray, **cols: np.ndarray) -> pd.DataFrame:
+    index = pd.Index((t_s * NS).round().astype(np.int64), name="t_ns")
+    return pd.DataFrame({k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}, index=index)
+
+
+def events(start_s: float, end_s: float | None, timeout_s: float = 120.0) -> pd.DataFrame:
+    rows = [
+        (0.0, {"event": "mission_start", "task": "inspection"}),
+        (
+            start_s,
+            {
+                "event": "skill_start",
+                "task": "inspection",
+                "skill": "goto",
+                "params": {**PARAMS, "timeout_s": timeout_s},
+            },
+        ),
+    ]
+    if end_s is not None:
+        rows.append(
+            (
+                end_s,
+                {"event": "skill_end", "task": "inspection", "skill": "goto", "result": "success"},
+            )
+        )
+    index = pd.Index([round(t * NS) for t, _ in rows], dtype=np.int64, name="t_ns")
+    return pd.DataFrame({"text": [json.dumps(e) for _, e in rows]}, index=index, dtype=object)
+
+
+def mission(
+    x_of_t: np.ndarray | None = None,
+    duration_s: float = 60.0,
+    accel_burst: tuple[float, float] | None = None,
+    thrust_cut: tuple[float, float] | None = None,
+    drop: tuple[str, ...] = (),
+    timeout_s: float = 120.0,
+    end: bool = True,
+) -> Signals:
+    """A GoTo along +x from the origin to (50, 0), heading already aligned, final theta 0."""
+    t = np.arange(0.0, duration_s, 0.02)
+    x = np.minimum(50.0, 1.0 * t) if x_of_t is None else x_of_t(t)
+    zeros = np.zeros_like(t)
+    frames = {
+        "odom": frame(
+            t, x_m=x, y_m=zeros, qz=zeros, qw=np.ones_like(t), vx_mps=zeros + 1.0, wz_radps=zeros
+        ),
+        "goal": frame(
+            np.asarray([0.0]),
+            x_m=np.asarray([50.0]),
+            y_m=np.asarray([0.0]),
+            qz=np.asarray([0.0]),
+            qw=np.asarray([1.0]),
+        ),
+        "events": events(0.0, duration_s - 0.5 if end else None, timeout_s),
+    }
+    ti = np.arange(0.0, duration_s, 0.01)
+    ax = np.full_like(ti, 0.05)
+    if accel_burst is not None:
+        ax[(ti >= accel_burst[0]) & (ti < accel_burst[1])] = 0.9
+    frames["imu"] = frame(
+        ti,
+        ax_mps2=ax,
+        ay_mps2=np.zeros_like(ti),
+        az_mps2=np.full_like(ti, 9.8),
+        wz_radps=np.zeros_like(ti),
+    )
+    tt = np.arange(0.0, duration_s, 0.05)
+    cmd = np.full_like(tt, 0.5)
+    fb = cmd.copy()
+    if thrust_cut is not None:
+        fb[(tt >= thrust_cut[0]) & (tt < thrust_cut[1])] = 0.0
+    frames["thrust_cmd"] = frame(tt, left=cmd, right=cmd)
+    frames["thrust_fb"] = frame(tt, left=fb, right=cmd)
+    for name in drop:
+        frames.pop(name)
+    integrity = tuple(
+        IntegrityIssue(
+            IntegrityKind.MISSING_TOPIC,
+            PROFILE.signals[n].topic,
+            0,
+            round(duration_s * NS),
+            "not in the recording",
+        )
+        for n in drop
+    )
+    return Signals(Path("synthetic.mcap"), "mcap", 0, round(duration_s * NS), frames, integrity)
+
+
+def test_runs_take_event_params() -> None:
+    runs = skill_runs(mission(timeout_s=90.0), PROFILE)
+    assert len(runs) == 1
+    assert runs[0].params["timeout_s"] == 90.0
+    assert runs[0].result == "success"
+
+
+def test_nominal_has_no_fault() -> None:
+    detection = detect(mission(), PROFILE)
+    assert detection.faults == ()
+    assert detection.unknown == ()
+
+
+def test_stall_raises_intermittent_line_fault_that_clears() -> None:
+    def x(t: np.ndarray) -> np.ndarray:
+        # Moves, stalls from 10 s to 20 s, moves again.
+        return np.minimum(50.0, np.where(t < 10, t, np.where(t < 20, 10.0, t - 10.0)))
+
+    detection = detect(mission(x_of_t=x, thrust_cut=(9.0, 20.0)), PROFILE)
+    line = [f for f in detection.faults if f.primitive == "line"]
+    assert len(line) == 1
+    fault = line[0]
+    assert fault.persistence is Persistence.INTERMITTENT
+    # Raised once the distance has not fallen by 0.05 m over P1 = 5 s: about 15 s.
+    assert 14.9 * NS <= fault.raised_ns <= 15.1 * NS
+    assert fault.cleared_ns is not None
+    assert 20.0 * NS <= fault.cleared_ns <= 20.2 * NS
+    assert fault.source is FaultSource.HARDWARE
+    assert fault.evidence["thrust_departed_s"] >= 0.5
+
+
+def test_stall_without_thruster_departure_is_software() -> None:
+    def x(t: np.ndarray) -> np.ndarray:
+        return np.minimum(50.0, np.where(t < 10, t, np.where(t < 20, 10.0, t - 10.0)))
+
+    detection = detect(mission(x_of_t=x), PROFILE)
+    assert [f.source for f in detection.faults] == [FaultSource.SOFTWARE]
+
+
+def test_acceleration_above_max_for_more_than_p2() -> None:
+    detection = detect(mission(accel_burst=(30.0, 33.0), thrust_cut=(29.0, 33.0)), PROFILE)
+    acc = [f for f in detection.faults if f.primitive == "acceleration_control"]
+    assert len(acc) == 1
+    assert 32.0 * NS <= acc[0].raised_ns <= 32.3 * NS
+    assert acc[0].source is FaultSource.HARDWARE
+
+
+def test_short_acceleration_burst_is_not_a_fault() -> None:
+    detection = detect(mission(accel_burst=(30.0, 31.5)), PROFILE)
+    assert detection.faults == ()
+
+
+def test_timeout_makes_every_primitive_permanent() -> None:
+    def crawl(t: np.ndarray) -> np.ndarray:
+        return 0.2 * t  # never arrives
+
+    detection = detect(mission(x_of_t=crawl, duration_s=40.0, timeout_s=30.0), PROFILE)
+    permanent = [f for f in detection.faults if f.persistence is Persistence.PERMANENT]
+    assert sorted(f.primitive for f in permanent) == ["acceleration_control", "line", "rotation"]
+    assert all(f.raised_ns == 30 * NS for f in permanent)
+    assert all(f.source is FaultSource.UNKNOWN for f in permanent)  # no prior fault
+
+
+def test_missing_odom_makes_motion_primitives_unknown() -> None:
+    detection = detect(mission(drop=("odom",)), PROFILE)
+    assert {u.primitive for u in detection.unknown} == {"line", "rotation"}
+    assert all(u.end_ns > u.start_ns for u in detection.unknown)
+
+
+@pytest.mark.parametrize("text", ["not json", "[1, 2]"])
+def test_bad_event_text_is_skipped_with_a_warning(text: str) -> None:
+    signals = mission()
+    ev = signals.frames["events"].copy()
+    ev.loc[1] = text
+    ev = ev.sort_index()
+    frames = {**signals.frames, "events": ev}
+    bad = Signals(signals.path, signals.format, 0, signals.end_ns, frames, ())
+    with pytest.warns(UserWarning, match="not JSON objects"):
+        runs = skill_runs(bad, PROFILE)
+    assert len(runs) == 1
