@@ -1,0 +1,206 @@
+"""The ``safety-audit`` command: a thin shell over the library, with named exit codes."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
+
+import click
+
+from safety_audit.errors import ConfigError, SafetyAuditError
+
+if TYPE_CHECKING:
+    from safety_audit.audit import AuditResult
+
+__all__ = ["EXIT_FINDING", "EXIT_OK", "EXIT_UNASSESSABLE", "EXIT_USAGE", "main"]
+
+EXIT_OK = 0
+"""The audit ran and nothing reached ``--fail-on``."""
+EXIT_FINDING = 1
+"""A finding reached ``--fail-on`` (for example: the supervisor would have aborted)."""
+EXIT_USAGE = 2
+"""Usage or profile error (click's own convention)."""
+EXIT_UNASSESSABLE = 3
+"""The recording could not be assessed: unreadable, or nothing in it could be scored."""
+
+LEVELS = ("HIGH", "MEDIUM", "WEAK", "SERIOUS", "FATAL")
+DOCS = "docs/user-guide.md#"
+
+_F = TypeVar("_F", bound=Callable[..., object])
+
+
+def _fail(message: str, code: int) -> click.exceptions.Exit:
+    """Print one line to stderr and return the exit to raise."""
+    click.echo(f"safety-audit: {_one_line(message)}", err=True)
+    return click.exceptions.Exit(code)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _error(err: SafetyAuditError) -> click.exceptions.Exit:
+    code = EXIT_USAGE if isinstance(err, ConfigError) else EXIT_UNASSESSABLE
+    return _fail(f"{err} (see {DOCS}{err.slug})", code)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="safety-audit")
+def cli() -> None:
+    """Audit mobile-robot recordings with the Leite-Pinto-Matos (2018) safety model."""
+
+
+def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) -> str | None:
+    if value is None:
+        return None
+    upper = value.upper()
+    if upper != "ABORT" and upper not in LEVELS:
+        choices = ", ".join(level.lower() for level in LEVELS)
+        msg = f"must be one of {choices} or abort, got {value!r}"
+        raise click.BadParameter(msg)
+    return upper
+
+
+@cli.command()
+@click.argument("recording", type=click.Path(path_type=Path))
+@click.option(
+    "--profile",
+    "profile_path",
+    type=click.Path(path_type=Path, exists=True, dir_okay=False),
+    help="Robot profile (YAML); the shipped Zarco profile by default.",
+)
+@click.option(
+    "-o",
+    "--output",
+    "html_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write the HTML report here.",
+)
+@click.option(
+    "--json", "json_path", type=click.Path(path_type=Path, dir_okay=False), help="Write JSON here."
+)
+@click.option(
+    "--fail-on",
+    callback=_fail_on,
+    metavar="LEVEL|abort",
+    help="Exit 1 when the worst level reaches LEVEL (UNKNOWN counts as reaching it), or when "
+    "the supervisor would have aborted (abort).",
+)
+def audit(
+    recording: Path,
+    profile_path: Path | None,
+    html_path: Path | None,
+    json_path: Path | None,
+    fail_on: str | None,
+) -> None:
+    """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
+    from safety_audit.audit import audit as run_audit  # noqa: PLC0415 - keeps --help light
+    from safety_audit.profile import load_profile  # noqa: PLC0415
+
+    try:
+        profile = load_profile(profile_path)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = run_audit(recording, profile)
+        for warning in caught:
+            click.echo(f"safety-audit: warning: {_one_line(str(warning.message))}", err=True)
+        _write_outputs(result, html_path, json_path)
+    except SafetyAuditError as err:
+        raise _error(err) from None
+    except OSError as err:
+        where = err.filename or recording
+        raise _fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+    _summarise(result, html_path, json_path)
+    if result.verdict.nothing_assessed:
+        reason = result.verdict.not_assessed[0] if result.verdict.not_assessed else "no data"
+        raise _fail(f"{recording}: could not be assessed: {reason}", EXIT_UNASSESSABLE)
+    if _reached(result, fail_on):
+        raise click.exceptions.Exit(EXIT_FINDING)
+
+
+def _write_outputs(result: AuditResult, html_path: Path | None, json_path: Path | None) -> None:
+    from safety_audit.reports import build_report, render_html, write_json  # noqa: PLC0415
+
+    if json_path is not None:
+        write_json(result, json_path)
+    if html_path is not None:
+        render_html(build_report(result), html_path)
+
+
+def _reached(result: AuditResult, fail_on: str | None) -> bool:
+    if fail_on is None:
+        return False
+    verdict = result.verdict
+    if fail_on == "ABORT":
+        return verdict.aborted
+    if verdict.worst_level is None:
+        return True  # missing data is not safety
+    return LEVELS.index(verdict.worst_level.name) >= LEVELS.index(fail_on)
+
+
+def _summarise(result: AuditResult, html_path: Path | None, json_path: Path | None) -> None:
+    v = result.verdict
+    start = result.recording.start_ns
+    name = click.format_filename(result.recording.path)
+    if v.aborted and v.abort_t_ns is not None:
+        head = f"ABORT at {(v.abort_t_ns - start) / 1e9:.1f} s: {v.abort_reason}"
+    else:
+        head = f"no abort, final mode {v.final_mode.value}"
+    worst = v.worst_level.name if v.worst_level is not None else "UNKNOWN"
+    click.echo(f"{name}: {head}")
+    n_tr = sum(len(t.transitions) for t in result.replay.tasks)
+    facts = f"worst level {worst}, {len(result.detection.faults)} fault(s), {n_tr} transition(s)"
+    click.echo(f"  {facts}, {'assessable' if v.assessable else 'NOT fully assessable'}")
+    for reason in v.not_assessed[:5]:
+        click.echo(f"  not assessed: {_one_line(reason)}", err=True)
+    for label, path in (("report", html_path), ("json", json_path)):
+        if path is not None:
+            click.echo(f"  {label}: {click.format_filename(path)}")
+
+
+@cli.command()
+@click.argument("scenario")
+@click.option(
+    "-o", "--output", "out", type=click.Path(path_type=Path), required=True, help="Output path."
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["mcap", "ros2"]),
+    default="mcap",
+    show_default=True,
+    help="An MCAP file or a ROS 2 bag directory (sqlite3).",
+)
+def simulate(scenario: str, out: Path, seed: int, fmt: str) -> None:
+    """Simulate a Zarco GoTo mission in SCENARIO and write it as a recording."""
+    from safety_audit import sim  # noqa: PLC0415
+
+    if scenario not in sim.SCENARIOS:
+        choices = ", ".join(sim.SCENARIOS)
+        raise _fail(f"unknown scenario {scenario!r} (choose from {choices})", EXIT_USAGE)
+    try:
+        sim.simulate(scenario, out, seed=seed, fmt="ros2" if fmt == "ros2" else "mcap")
+    except SafetyAuditError as err:
+        raise _error(err) from None
+    except OSError as err:
+        raise _fail(f"{err.filename or out}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+    click.echo(f"wrote {click.format_filename(out)} ({scenario}, seed {seed})")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit code instead of exiting when ``argv`` is given."""
+    try:
+        cli.main(args=list(argv) if argv is not None else None, standalone_mode=False)
+    except click.exceptions.Exit as exit_:
+        return int(exit_.exit_code)
+    except click.ClickException as err:
+        err.show()
+        return err.exit_code
+    except click.exceptions.Abort:
+        click.echo("Aborted!", err=True)
+        return 1
+    return EXIT_OK
+
