@@ -26,7 +26,7 @@ EXIT_UNASSESSABLE = 3
 """The recording could not be assessed: unreadable, or nothing in it could be scored."""
 
 LEVELS = ("HIGH", "MEDIUM", "WEAK", "SERIOUS", "FATAL")
-DOCS = "docs/user-guide.md#"
+DOCS = "docs/errors.md#"
 
 _F = TypeVar("_F", bound=Callable[..., object])
 

@@ -1,0 +1,131 @@
+"""The command line, end to end on the shipped samples and on bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
+
+ROOT = Path(__file__).resolve().parent.parent
+NOMINAL = ROOT / "sample_logs" / "zarco_nominal.mcap"
+THRUSTER = ROOT / "sample_logs" / "zarco_thruster_fault.mcap"
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "safety_audit", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+
+
+@pytest.fixture(scope="module")
+def thruster_result(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    out = tmp_path_factory.mktemp("thruster")
+    code = main(["audit", str(THRUSTER), "-o", str(out / "r.html"), "--json", str(out / "r.json")])
+    assert code == EXIT_OK
+    assert (out / "r.html").stat().st_size > 0
+    result: dict[str, object] = json.loads((out / "r.json").read_text())
+    return result
+
+
+def test_thruster_fault_aborts_after_timeout(thruster_result: dict[str, object]) -> None:
+    verdict = thruster_result["verdict"]
+    assert isinstance(verdict, dict)
+    assert verdict["aborted"] is True
+    assert verdict["final_mode"] == "ABORT"
+    assert "ABORT_SINGLE" in verdict["abort_reason"]
+    # The GoTo starts at its skill_start event; the abort comes after its /timeout.
+    runs = thruster_result["runs"]
+    assert isinstance(runs, list)
+    start_s = runs[0]["start_t_s"]
+    timeout_s = runs[0]["params"]["timeout_s"]
+    assert verdict["abort_t_s"] >= start_s + timeout_s
+
+
+def test_thruster_fault_transition_story(thruster_result: dict[str, object]) -> None:
+    transitions = thruster_result["transitions"]
+    assert isinstance(transitions, list)
+    pairs = [(t["from"], t["to"]) for t in transitions]
+    first_fault = pairs.index(("NORMAL", "FAULT"))
+    first_reconfig = pairs.index(("ASSESSMENT", "RECONFIGURING"))
+    assert first_fault < first_reconfig
+    assert pairs[-1][1] == "ABORT"
+    assert transitions[-1]["guard"] == "ABORT_SINGLE"
+    assert transitions[-1]["max_R"] >= 61
+
+
+def test_thruster_fault_faults_are_hardware_on_all_primitives(
+    thruster_result: dict[str, object],
+) -> None:
+    faults = thruster_result["faults"]
+    assert isinstance(faults, list)
+    intermittent = {f["primitive"] for f in faults if f["persistence"] == "INTERMITTENT"}
+    assert intermittent == {"line", "rotation", "acceleration_control"}
+    assert {f["source"] for f in faults if f["persistence"] == "INTERMITTENT"} == {"hardware"}
+    permanent = {f["primitive"] for f in faults if f["persistence"] == "PERMANENT"}
+    assert permanent == {"line", "rotation", "acceleration_control"}
+
+
+def test_fail_on_abort_exits_1() -> None:
+    assert main(["audit", str(THRUSTER), "--fail-on", "abort"]) == EXIT_FINDING
+
+
+def test_nominal_audits_clean(tmp_path: Path) -> None:
+    out = tmp_path / "n.json"
+    assert main(["audit", str(NOMINAL), "--json", str(out), "--fail-on", "abort"]) == EXIT_OK
+    verdict = json.loads(out.read_text())["verdict"]
+    assert verdict["aborted"] is False
+    assert verdict["worst_level"] in {"HIGH", "MEDIUM"}
+    assert verdict["assessable"] is True
+    assert main(["audit", str(NOMINAL), "--fail-on", "weak"]) == EXIT_OK
+
+
+@pytest.mark.parametrize("kind", ["missing", "empty", "text"])
+def test_unreadable_input_is_one_line_and_exit_3(tmp_path: Path, kind: str) -> None:
+    path = tmp_path / "mission.mcap"
+    if kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "text":
+        path.write_text("this is not a recording\n" * 20)
+    proc = run_cli("audit", str(path))
+    assert proc.returncode == EXIT_UNASSESSABLE, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "mission.mcap" in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_bad_option_is_usage_error() -> None:
+    proc = run_cli("audit", str(NOMINAL), "--fail-on", "purple")
+    assert proc.returncode == EXIT_USAGE
+    assert "Traceback" not in proc.stderr
+
+
+def test_bad_profile_is_usage_error_naming_the_key(tmp_path: Path) -> None:
+    from safety_audit.profile import default_profile_path
+
+    text = default_profile_path().read_text().replace("severity: 2", "severity: 3", 1)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    proc = run_cli("audit", str(NOMINAL), "--profile", str(bad))
+    assert proc.returncode == EXIT_USAGE
+    assert "skills.goto.primitives.rotation.severity must be one of 0, 2, 6, got 3" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_simulate_writes_a_recording_that_audits(tmp_path: Path) -> None:
+    out = tmp_path / "sim.mcap"
+    assert main(["simulate", "nominal", "-o", str(out), "--seed", "3"]) == EXIT_OK
+    assert main(["audit", str(out), "--fail-on", "abort"]) == EXIT_OK
+
+
+def test_simulate_unknown_scenario_is_usage_error(tmp_path: Path) -> None:
+    assert main(["simulate", "kraken", "-o", str(tmp_path / "x.mcap")]) == EXIT_USAGE
