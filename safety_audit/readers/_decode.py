@@ -1,0 +1,189 @@
+"""Message decoding: rosbags typestores built from a recording's own definitions, and JSON.
+
+Every message type is registered from the definition text the recording carries. One
+unparsable definition (a service-event schema with ``---``, say) makes only its own topic
+undecodable, not the whole recording; two incompatible definitions of one type name (ROS 1 and
+ROS 2 headers in one MCAP) each get their own typestore.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Literal
+
+from rosbags.typesys import (
+    Stores,
+    TypesysError,
+    get_types_from_idl,
+    get_types_from_msg,
+    get_typestore,
+)
+from rosbags.typesys.store import Typestore
+
+from safety_audit.readers._source import MessageDecodeError, one_line
+
+if TYPE_CHECKING:
+    from rosbags.interfaces.typing import Typesdict
+
+__all__ = [
+    "Decoder",
+    "DefinitionFormat",
+    "JsonMessage",
+    "TypeRegistry",
+    "decode_json",
+    "failing_decoder",
+    "ros2_msgtype",
+    "store_by_distro",
+]
+
+Decoder = Callable[[bytes], object]
+DefinitionFormat = Literal["msg", "idl", "none"]
+
+_IDL_SEPARATOR = "=" * 80 + "\n"
+
+
+def ros2_msgtype(name: str) -> str:
+    """Return a message type name in ROS 2 spelling (``pkg/Type`` becomes ``pkg/msg/Type``)."""
+    parts = name.split("/")
+    if len(parts) == 2 and all(parts):
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name
+
+
+def store_by_distro(distro: str | None) -> Stores:
+    """Pick the rosbags type store for a ROS 2 distribution name (Humble when unknown)."""
+    if distro:
+        for store in Stores:
+            if store.value == f"ros2_{distro.strip().lower()}":
+                return store
+    return Stores.ROS2_HUMBLE
+
+
+def _parse_definition(msgtype: str, fmt: DefinitionFormat, text: str) -> Typesdict:
+    if fmt == "msg":
+        return get_types_from_msg(text, msgtype)
+    types: Typesdict = {}
+    if text.startswith(_IDL_SEPARATOR + "IDL: "):
+        for part in text.split(_IDL_SEPARATOR)[1:]:
+            _, _, idl = part.partition("\n")
+            types.update(get_types_from_idl(idl))
+    else:
+        types.update(get_types_from_idl(text))
+    return types
+
+
+class TypeRegistry:
+    """Typestores for one recording, keyed by type name and definition text.
+
+    Args:
+        fallback: Store for types whose definition the recording does not carry (ROS 2 sqlite
+            bags written before Iron); None to treat them as undecodable.
+    """
+
+    def __init__(self, fallback: Stores | None = None) -> None:
+        self._shared = get_typestore(Stores.EMPTY)
+        self._fallback_id = fallback
+        self._fallback: Typestore | None = None
+        self._cache: dict[tuple[str, DefinitionFormat, str], Typestore | str] = {}
+
+    def store_for(self, msgtype: str, fmt: DefinitionFormat, text: str) -> Typestore:
+        """Return a typestore that knows ``msgtype``.
+
+        Raises:
+            MessageDecodeError: The definition is missing or cannot be parsed.
+        """
+        key = (msgtype, fmt, text)
+        found = self._cache.get(key)
+        if found is None:
+            found = self._build(msgtype, fmt, text)
+            self._cache[key] = found
+        if isinstance(found, str):
+            raise MessageDecodeError(found)
+        return found
+
+    def _fallback_store(self) -> Typestore | None:
+        if self._fallback is None and self._fallback_id is not None:
+            self._fallback = get_typestore(self._fallback_id)
+        return self._fallback
+
+    def _build(self, msgtype: str, fmt: DefinitionFormat, text: str) -> Typestore | str:
+        if fmt == "none" or not text.strip():
+            store = self._fallback_store()
+            if store is not None and msgtype in store.fielddefs:
+                return store
+            where = f" nor in the {self._fallback_id.value} type store" if self._fallback_id else ""
+            return f"no definition of {msgtype!r} in the recording{where}"
+        try:
+            # rosbags raises assorted exceptions on malformed definition text.
+            types = _parse_definition(msgtype, fmt, text)
+        except Exception as err:
+            return f"cannot parse the definition of {msgtype!r}: {one_line(err)}"
+        if msgtype not in types:
+            return f"the stored definition does not define {msgtype!r}"
+        try:
+            self._shared.register(types)
+        except TypesysError:
+            own = get_typestore(Stores.EMPTY)
+            try:
+                own.register(types)
+            except Exception as err:
+                return f"cannot register the definition of {msgtype!r}: {one_line(err)}"
+            return own
+        except Exception as err:
+            return f"cannot register the definition of {msgtype!r}: {one_line(err)}"
+        return self._shared
+
+
+def cdr_decoder(store: Typestore, msgtype: str) -> Decoder:
+    """Return a decoder of CDR payloads (ROS 2)."""
+
+    def decode(data: bytes) -> object:
+        return store.deserialize_cdr(data, msgtype)
+
+    return decode
+
+
+def ros1_decoder(store: Typestore, msgtype: str) -> Decoder:
+    """Return a decoder of ROS 1 serialised payloads."""
+
+    def decode(data: bytes) -> object:
+        return store.deserialize_ros1(data, msgtype)
+
+    return decode
+
+
+def failing_decoder(reason: str) -> Decoder:
+    """Return a decoder that always fails with ``reason``."""
+
+    def decode(data: bytes) -> object:
+        raise MessageDecodeError(reason)
+
+    return decode
+
+
+class JsonMessage:
+    """Attribute access over one decoded JSON object (``msg.pose.position.x``).
+
+    Args:
+        fields: The JSON object's members.
+    """
+
+    __slots__ = ("_fields",)
+
+    def __init__(self, fields: dict[str, object]) -> None:
+        self._fields = fields
+
+    def __getattr__(self, name: str) -> object:
+        try:
+            return self._fields[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __repr__(self) -> str:
+        return f"JsonMessage({self._fields!r})"
+
+
+def decode_json(data: bytes) -> object:
+    """Decode a JSON payload; objects become ``JsonMessage``, arrays stay lists."""
+    return json.loads(data, object_hook=JsonMessage)

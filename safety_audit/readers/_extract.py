@@ -1,0 +1,421 @@
+"""``extract_signals``: the profile's signals as frames, with the record of the data's integrity.
+
+One pass over the mapped topics only. Each message is decoded once, however many signals read
+it; field values go into preallocated per-column lists and every frame is built once at the
+end, so no pandas operation runs per message.
+
+Integrity findings and the time they refer to:
+
+- MISSING_TOPIC: a required signal's topic is absent or empty (interval: the recording span).
+- DECODE_ERROR: per topic, messages that do not deserialise, lack a mapped field, or carry a
+  type other than the profile's (interval: first to last failing message).
+- GAP: a periodic signal silent for longer than ``gap_factor`` periods, counted on the log times
+  of the rows its frame holds, including the edges of the recording.
+- OUT_OF_ORDER / DUPLICATE: per topic, stamps (the frame's index stamps: log time, or header
+  stamp) that go backwards or repeat, in the order the messages were logged.
+- UNREADABLE: a topic from which fewer messages could be read than the recording's index lists.
+- TRUNCATED / UNREADABLE with topic '': damage the reader met in the file itself.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from safety_audit.errors import ConfigError
+from safety_audit.profile import Profile, SignalSpec
+from safety_audit.readers._decode import ros2_msgtype
+from safety_audit.readers._fields import (
+    FieldError,
+    Getter,
+    compile_path,
+    describe_failure,
+    header_stamp_ns,
+    leaf,
+)
+from safety_audit.readers._open import open_log
+from safety_audit.readers._source import LogSource, MessageDecodeError, one_line
+from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
+
+__all__ = ["extract_signals"]
+
+_NS_PER_S = 1_000_000_000
+_KIND_ORDER = {kind: i for i, kind in enumerate(IntegrityKind)}
+_INITIAL_CAPACITY = 64
+_ACCESS_ERRORS = (AttributeError, IndexError, KeyError, TypeError, ValueError)
+
+
+@dataclass(frozen=True, slots=True)
+class _Plan:
+    """A signal's field paths, compiled once."""
+
+    spec: SignalSpec
+    msgtype: str
+    columns: tuple[str, ...]
+    paths: tuple[str, ...]
+    getters: tuple[Getter, ...]
+
+
+def _compile(profile: Profile) -> list[_Plan]:
+    plans: list[_Plan] = []
+    for name, spec in profile.signals.items():
+        getters: list[Getter] = []
+        for column, path in spec.fields.items():
+            try:
+                getters.append(compile_path(path))
+            except ValueError as err:
+                msg = f"{profile.source}: signals.{name}.fields.{column}: {err}"
+                raise ConfigError(msg) from None
+        plans.append(
+            _Plan(
+                spec=spec,
+                msgtype=ros2_msgtype(spec.msgtype),
+                columns=tuple(spec.fields),
+                paths=tuple(spec.fields.values()),
+                getters=tuple(getters),
+            )
+        )
+    return plans
+
+
+class _Buffer:
+    """Rows of one signal, in preallocated lists that double when full."""
+
+    __slots__ = ("capacity", "columns", "header", "log_ns", "n", "plan", "stamp_ns")
+
+    def __init__(self, plan: _Plan, expected: int) -> None:
+        self.plan = plan
+        self.header = plan.spec.stamp == "header"
+        self.capacity = max(expected, _INITIAL_CAPACITY)
+        self.n = 0
+        self.log_ns: list[int] = [0] * self.capacity
+        self.stamp_ns: list[int] = [0] * self.capacity if self.header else self.log_ns
+        self.columns: list[list[float | str]] = [[math.nan] * self.capacity for _ in plan.getters]
+
+    def _grow(self) -> None:
+        extra = self.capacity
+        self.log_ns.extend([0] * extra)
+        if self.header:
+            self.stamp_ns.extend([0] * extra)
+        for column in self.columns:
+            column.extend([math.nan] * extra)
+        self.capacity += extra
+
+    def append(self, message: object, log_ns: int) -> str | None:
+        """Add one message's row; return why it cannot be added, or None."""
+        i = self.n
+        if i == self.capacity:
+            self._grow()
+        getters = self.plan.getters
+        columns = self.columns
+        j = 0
+        try:
+            for j, get in enumerate(getters):  # j names the failing field
+                columns[j][i] = leaf(get(message))
+            j = len(getters)
+            if self.header:
+                self.stamp_ns[i] = header_stamp_ns(message)
+        except FieldError as err:
+            where = "header.stamp" if j == len(getters) else self.plan.paths[j]
+            return f"signal {self.plan.spec.name!r}: field {where!r} {err}"
+        except _ACCESS_ERRORS as err:
+            where = "header.stamp" if j == len(getters) else self.plan.paths[j]
+            return f"signal {self.plan.spec.name!r}: {describe_failure(where, err)}"
+        self.log_ns[i] = log_ns
+        self.n = i + 1
+        return None
+
+
+class _Topic:
+    """What one pass learns about one mapped topic."""
+
+    __slots__ = (
+        "buffers",
+        "fail_first_ns",
+        "fail_last_ns",
+        "failed",
+        "first_error",
+        "first_ns",
+        "last_ns",
+        "read",
+    )
+
+    def __init__(self, buffers: list[_Buffer]) -> None:
+        self.buffers = buffers
+        self.read = 0
+        self.first_ns = 0
+        self.last_ns = 0
+        self.failed = 0
+        self.first_error = ""
+        self.fail_first_ns = 0
+        self.fail_last_ns = 0
+
+    def fail(self, log_ns: int, reason: str) -> None:
+        if not self.failed:
+            self.first_error = reason
+            self.fail_first_ns = log_ns
+        self.failed += 1
+        self.fail_last_ns = log_ns
+
+
+def extract_signals(
+    path_or_source: LogSource | Path | str,
+    profile: Profile,
+    *,
+    gap_factor: float = 5.0,
+) -> Signals:
+    """Extract the profile's signals from a recording.
+
+    Args:
+        path_or_source: A recording path (opened and closed here) or an open ``LogSource``
+            (left open).
+        profile: Which topics and fields carry which signals.
+        gap_factor: A periodic signal silent for more than this many periods has a GAP.
+
+    Returns:
+        One frame per signal found, and every integrity finding, sorted by (start_ns, kind,
+        topic).
+
+    Raises:
+        LogReadError: The recording cannot be opened.
+        ConfigError: A field path in the profile is malformed.
+        ValueError: ``gap_factor`` is not a positive number.
+    """
+    if not (math.isfinite(gap_factor) and gap_factor > 0):
+        msg = f"gap_factor must be a positive number, got {gap_factor!r}"
+        raise ValueError(msg)
+    plans = _compile(profile)
+    if isinstance(path_or_source, LogSource):
+        return _extract(path_or_source, plans, gap_factor)
+    with open_log(path_or_source) as source:
+        return _extract(source, plans, gap_factor)
+
+
+def _extract(source: LogSource, plans: list[_Plan], gap_factor: float) -> Signals:
+    present = source.topics
+    states: dict[str, _Topic] = {}
+    issues: list[IntegrityIssue] = []
+    for plan in plans:
+        topic = plan.spec.topic
+        declared = present.get(topic)
+        if declared is None or declared[1] == 0:
+            if plan.spec.required:
+                issues.append(_missing(source, plan, declared is not None))
+            continue
+        states.setdefault(topic, _Topic([])).buffers.append(_Buffer(plan, declared[1]))
+
+    if states:
+        _read(source, states)
+
+    frames: dict[str, pd.DataFrame] = {}
+    damaged = any(i.topic == "" for i in source.integrity)
+    for topic, state in states.items():
+        if state.failed:
+            issues.append(_decode_issue(topic, state))
+        declared_count = present[topic][1]
+        if not damaged and state.read < declared_count:
+            issues.append(_short_read(source, topic, state, declared_count))
+        for buf in state.buffers:
+            if buf.n == 0:
+                continue
+            frames[buf.plan.spec.name] = _frame(buf)
+            issues.extend(_stamp_issues(topic, buf))
+            if buf.plan.spec.period_s is not None:
+                issues.extend(_gaps(source, topic, buf, gap_factor))
+    issues.extend(source.integrity)
+    ordered = {p.spec.name: frames[p.spec.name] for p in plans if p.spec.name in frames}
+    return Signals(
+        path=source.path,
+        format=source.format,
+        start_ns=source.start_ns,
+        end_ns=source.end_ns,
+        frames=ordered,
+        integrity=_sorted_unique(issues),
+        topics=dict(source.topics),
+    )
+
+
+def _read(source: LogSource, states: Mapping[str, _Topic]) -> None:
+    for raw in source.iter_messages(topics=states):
+        state = states[raw.topic]
+        log_ns = raw.log_time_ns
+        if not state.read:
+            state.first_ns = log_ns
+        state.read += 1
+        state.last_ns = log_ns
+        failure = _rows(source, raw, state.buffers)
+        if failure is not None:
+            state.fail(log_ns, failure)
+
+
+def _rows(source: LogSource, raw: RawMessage, buffers: list[_Buffer]) -> str | None:
+    """Add the message's row to each buffer; return the first failure, if any."""
+    failure: str | None = None
+    message: object = None
+    decoded = False
+    for buf in buffers:
+        expected = buf.plan.msgtype
+        if raw.msgtype != expected:
+            failure = failure or (
+                f"topic carries {raw.msgtype or 'untyped messages'!r}, but signal "
+                f"{buf.plan.spec.name!r} expects {expected!r}"
+            )
+            continue
+        if not decoded:
+            decoded = True
+            try:
+                message = source.deserialize(raw)
+            except MessageDecodeError as err:
+                return failure or f"cannot deserialise: {one_line(err)}"
+        problem = buf.append(message, raw.log_time_ns)
+        if problem is not None:
+            failure = failure or problem
+    return failure
+
+
+# --- frames -------------------------------------------------------------------------------
+
+
+def _column(values: list[float | str]) -> npt.NDArray[np.float64] | npt.NDArray[np.object_]:
+    if all(type(v) is float for v in values):
+        return np.asarray(values, dtype=np.float64)
+    column = np.empty(len(values), dtype=object)
+    column[:] = values
+    return column
+
+
+def _frame(buf: _Buffer) -> pd.DataFrame:
+    n = buf.n
+    stamps = np.asarray(buf.stamp_ns[:n], dtype=np.int64)
+    order: npt.NDArray[np.intp] | None = None
+    if n > 1 and bool(np.any(stamps[1:] < stamps[:-1])):
+        order = np.argsort(stamps, kind="stable")
+        stamps = stamps[order]
+    index = pd.Index(stamps, dtype="int64", name="t_ns")
+    data: dict[str, pd.Series] = {}
+    for name, values in zip(buf.plan.columns, buf.columns, strict=True):
+        column = _column(values[:n])
+        if order is not None:
+            column = column[order]
+        data[name] = pd.Series(column, index=index, dtype=column.dtype, copy=False)
+    return pd.DataFrame(data, index=index)
+
+
+# --- integrity ------------------------------------------------------------------------------
+
+
+def _missing(source: LogSource, plan: _Plan, declared: bool) -> IntegrityIssue:
+    spec = plan.spec
+    why = "has no messages on it" if declared else "does not have it"
+    detail = (
+        f"required signal {spec.name!r} needs topic {spec.topic!r} ({plan.msgtype}); "
+        f"the recording {why}"
+    )
+    return IntegrityIssue(
+        IntegrityKind.MISSING_TOPIC, spec.topic, source.start_ns, source.end_ns, detail
+    )
+
+
+def _decode_issue(topic: str, state: _Topic) -> IntegrityIssue:
+    detail = (
+        f"{state.failed} of {state.read} messages could not be used; "
+        f"first error: {one_line(state.first_error)}"
+    )
+    return IntegrityIssue(
+        IntegrityKind.DECODE_ERROR, topic, state.fail_first_ns, state.fail_last_ns, detail
+    )
+
+
+def _short_read(source: LogSource, topic: str, state: _Topic, declared: int) -> IntegrityIssue:
+    detail = (
+        f"the recording's index lists {declared} messages on this topic, "
+        f"but only {state.read} could be read"
+    )
+    start = state.last_ns if state.read else source.start_ns
+    return IntegrityIssue(IntegrityKind.UNREADABLE, topic, start, source.end_ns, detail)
+
+
+def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
+    n = buf.n
+    if n < 2:
+        return []
+    stamps = np.asarray(buf.stamp_ns[:n], dtype=np.int64)
+    log_ns = np.asarray(buf.log_ns[:n], dtype=np.int64)
+    which = "header" if buf.header else "log-time"
+    out: list[IntegrityIssue] = []
+    step = np.diff(stamps)
+    back = np.flatnonzero(step < 0) + 1
+    if back.size:
+        worst_s = float(-step.min()) / _NS_PER_S
+        detail = (
+            f"{back.size} of {n} {which} stamps go backwards (largest step back {worst_s:.6g} s)"
+        )
+        out.append(
+            IntegrityIssue(
+                IntegrityKind.OUT_OF_ORDER,
+                topic,
+                int(log_ns[back[0]]),
+                int(log_ns[back[-1]]),
+                detail,
+            )
+        )
+    order = np.argsort(stamps, kind="stable")
+    ordered = stamps[order]
+    repeats = order[1:][ordered[1:] == ordered[:-1]]
+    if repeats.size:
+        when = log_ns[repeats]
+        distinct = int(np.unique(ordered[1:][ordered[1:] == ordered[:-1]]).size)
+        detail = f"{repeats.size} of {n} {which} stamps repeat an earlier one ({distinct} values)"
+        out.append(
+            IntegrityIssue(IntegrityKind.DUPLICATE, topic, int(when.min()), int(when.max()), detail)
+        )
+    return out
+
+
+def _gaps(source: LogSource, topic: str, buf: _Buffer, gap_factor: float) -> list[IntegrityIssue]:
+    period_s = buf.plan.spec.period_s
+    assert period_s is not None  # only periodic signals come here
+    log_ns = np.asarray(buf.log_ns[: buf.n], dtype=np.int64)
+    start = min(source.start_ns, int(log_ns[0]))
+    end = max(source.end_ns, int(log_ns[-1]))
+    edges = np.concatenate(([start], log_ns, [end]))
+    limit_ns = gap_factor * period_s * _NS_PER_S
+    silent = np.diff(edges)
+    out: list[IntegrityIssue] = []
+    for i in np.flatnonzero(silent > limit_ns):
+        begin, finish = int(edges[i]), int(edges[i + 1])
+        if i == 0:
+            where = "before its first message"
+        elif i == len(silent) - 1:
+            where = "after its last message"
+        else:
+            where = "between two messages"
+        detail = (
+            f"signal {buf.plan.spec.name!r} silent for {(finish - begin) / _NS_PER_S:.6g} s "
+            f"{where} (period {period_s:g} s, gap limit {gap_factor * period_s:g} s)"
+        )
+        out.append(IntegrityIssue(IntegrityKind.GAP, topic, begin, finish, detail))
+    return out
+
+
+def _sorted_unique(issues: list[IntegrityIssue]) -> tuple[IntegrityIssue, ...]:
+    seen: set[tuple[IntegrityKind, str, int, int]] = set()
+    once: set[tuple[IntegrityKind, str]] = set()
+    kept: list[IntegrityIssue] = []
+    for issue in issues:
+        key = (issue.kind, issue.topic, issue.start_ns, issue.end_ns)
+        per_topic = issue.kind in (IntegrityKind.OUT_OF_ORDER, IntegrityKind.DUPLICATE)
+        if key in seen or (per_topic and (issue.kind, issue.topic) in once):
+            continue
+        seen.add(key)
+        if per_topic:
+            once.add((issue.kind, issue.topic))
+        kept.append(issue)
+    kept.sort(key=lambda i: (i.start_ns, _KIND_ORDER[i.kind], i.topic))
+    return tuple(kept)

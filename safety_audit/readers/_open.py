@@ -1,0 +1,96 @@
+"""``open_log``: tell the recording's format from its content and open the matching reader."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from safety_audit.errors import LogReadError
+from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
+from safety_audit.readers._rosbag import BagSource
+from safety_audit.readers._source import LogSource, one_line, read_error
+
+__all__ = ["open_log"]
+
+_ROS1_MAGIC = b"#ROSBAG V2.0\n"
+_ROSBAG_PREFIX = b"#ROSBAG V"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+_STORAGE_SUFFIXES = (".db3", ".mcap", ".zstd")
+_SIGNATURE_BYTES = 16
+
+
+def open_log(path: Path | str) -> LogSource:
+    """Open a recording, detecting its format from its content rather than its name.
+
+    MCAP files are recognised by their magic bytes, ROS 1 bags by ``#ROSBAG V2.0``, ROS 2 bags
+    by the ``metadata.yaml`` of their directory (sqlite3 or mcap storage); a lone rosbag2
+    ``.db3`` storage file is read too. Use the result as a context manager.
+
+    Args:
+        path: File or bag directory.
+
+    Returns:
+        The open recording.
+
+    Raises:
+        LogReadError: The path does not exist, cannot be read, is empty, or is not a
+            recording. The message is one line naming the file and the cause.
+    """
+    file = Path(path)
+    try:
+        if file.is_dir():
+            return _open_directory(file)
+        if not file.exists():
+            raise read_error(file, "no such file or directory")
+        with file.open("rb") as stream:
+            head = stream.read(_SIGNATURE_BYTES)
+    except PermissionError:
+        raise read_error(file, "permission denied") from None
+    except OSError as err:
+        raise read_error(file, f"cannot read: {err.strerror or err}") from None
+    if not head:
+        raise read_error(file, "empty file (0 bytes), not a recording")
+    try:
+        if head.startswith(MCAP_MAGIC):
+            return McapSource(file)
+        if head.startswith(_ROS1_MAGIC):
+            return BagSource(file, "ros1")
+        if head.startswith(_ROSBAG_PREFIX):
+            version = head[len(_ROSBAG_PREFIX) :].split(b"\n", 1)[0].decode("ascii", "replace")
+            raise read_error(file, f"ROS bag format version {version} is not supported (2.0 is)")
+        if head.startswith(_SQLITE_MAGIC):
+            if file.suffix == ".db3":
+                return BagSource(file, "ros2")
+            raise read_error(
+                file, "an SQLite file not named .db3; if it is rosbag2 storage, open its bag"
+            )
+        if head.startswith(_ZSTD_MAGIC):
+            raise read_error(
+                file, "zstd-compressed file; open the bag directory that holds it, or decompress"
+            )
+    except LogReadError:
+        raise
+    except PermissionError:
+        raise read_error(file, "permission denied") from None
+    except OSError as err:
+        raise read_error(file, f"cannot read: {err.strerror or err}") from None
+    except Exception as err:  # never let a library traceback escape for bad input
+        raise read_error(file, f"cannot open: {one_line(err)}") from None
+    raise read_error(file, "not a recording: no MCAP or ROS bag signature")
+
+
+def _open_directory(folder: Path) -> LogSource:
+    if (folder / "metadata.yaml").is_file():
+        if not os.access(folder / "metadata.yaml", os.R_OK):
+            raise read_error(folder, "permission denied on metadata.yaml")
+        return BagSource(folder, "ros2")
+    storage = sorted(p.name for p in folder.iterdir() if p.name.endswith(_STORAGE_SUFFIXES))
+    if storage:
+        shown = ", ".join(storage[:3]) + (", ..." if len(storage) > 3 else "")
+        raise read_error(
+            folder,
+            f"directory without metadata.yaml holding rosbag2 storage files ({shown}); "
+            "run `ros2 bag reindex` on it, or open one MCAP file directly",
+        )
+    raise read_error(folder, "directory holds no bag (no metadata.yaml)")

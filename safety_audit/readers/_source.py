@@ -1,0 +1,157 @@
+"""The open-recording interface every format reader implements, and its error helpers."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Iterator, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Literal, Self
+
+from safety_audit.errors import LogReadError, SafetyAuditError
+from safety_audit.readers._types import IntegrityIssue, RawMessage
+
+__all__ = ["LogSource", "MessageDecodeError", "one_line"]
+
+Format = Literal["mcap", "ros2", "ros1"]
+
+_MAX_CAUSE_CHARS = 300
+
+
+class MessageDecodeError(SafetyAuditError):
+    """One message could not be deserialised (its recording stays readable)."""
+
+    slug = "errors-reading"
+
+
+def one_line(text: object, limit: int = _MAX_CAUSE_CHARS) -> str:
+    """Collapse an error or text to one line of at most ``limit`` characters.
+
+    Library messages can hold whole message definitions with newlines; a report line must not.
+    """
+    if isinstance(text, BaseException):
+        body = str(text).strip()
+        text = f"{type(text).__name__}: {body}" if body else type(text).__name__
+    flat = " ".join(str(text).split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+def read_error(path: Path, cause: object) -> LogReadError:
+    """Build the one-line ``LogReadError`` that names the file and the cause."""
+    return LogReadError(one_line(f"{path}: {one_line(cause)}", limit=2 * _MAX_CAUSE_CHARS))
+
+
+class LogSource(ABC):
+    """An open recording: its topics, time span, integrity findings and raw messages.
+
+    Use it as a context manager (``with open_log(path) as src:``); ``close()`` releases the
+    file. Reading never raises for damaged data: what cannot be read is recorded in
+    ``integrity`` and iteration ends or skips it.
+
+    Attributes:
+        path: The recording (file, or directory for a ROS 2 bag).
+        format: ``mcap``, ``ros2`` or ``ros1``.
+    """
+
+    def __init__(self, path: Path, fmt: Format) -> None:
+        self._path = path
+        self._format: Format = fmt
+        self._topics: dict[str, tuple[str, int]] = {}
+        self._start_ns = 0
+        self._end_ns = 0
+        self._issues: list[IntegrityIssue] = []
+        self._closed = False
+
+    @property
+    def path(self) -> Path:
+        """The recording."""
+        return self._path
+
+    @property
+    def format(self) -> Format:
+        """``mcap``, ``ros2`` or ``ros1``."""
+        return self._format
+
+    @property
+    def topics(self) -> Mapping[str, tuple[str, int]]:
+        """Topic name to (message type in ROS 2 spelling, message count)."""
+        return self._topics
+
+    @property
+    def start_ns(self) -> int:
+        """Log time of the first message in ns (0 for a recording without messages)."""
+        return self._start_ns
+
+    @property
+    def end_ns(self) -> int:
+        """Log time of the last message in ns (0 for a recording without messages)."""
+        return self._end_ns
+
+    @property
+    def integrity(self) -> tuple[IntegrityIssue, ...]:
+        """Issues found so far while opening and reading (reading may add more)."""
+        return tuple(self._issues)
+
+    def iter_messages(
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        stop_ns: int | None = None,
+    ) -> Iterator[RawMessage]:
+        """Yield undecoded messages in log-time order.
+
+        Args:
+            topics: Only these topics; None for all.
+            start_ns: Only messages logged at or after this time. [ns]
+            stop_ns: Only messages logged before this time. [ns]
+
+        Raises:
+            LogReadError: The source is closed.
+        """
+        if self._closed:
+            raise read_error(self._path, "the recording is closed")
+        wanted = None if topics is None else frozenset(topics)
+        return self._iter(wanted, start_ns, stop_ns)
+
+    @abstractmethod
+    def _iter(
+        self, topics: frozenset[str] | None, start_ns: int | None, stop_ns: int | None
+    ) -> Iterator[RawMessage]:
+        """Format-specific iteration behind ``iter_messages``."""
+
+    @abstractmethod
+    def deserialize(self, raw: RawMessage) -> object:
+        """Decode one message of this recording.
+
+        Raises:
+            MessageDecodeError: The payload or its type definition cannot be decoded.
+        """
+
+    @abstractmethod
+    def _release(self) -> None:
+        """Close the underlying files."""
+
+    def close(self) -> None:
+        """Release the recording; closing twice is harmless."""
+        if not self._closed:
+            self._closed = True
+            self._release()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc_val: BaseException | None,
+        exc_tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _note(self, issue: IntegrityIssue) -> None:
+        """Record an integrity finding once."""
+        if issue not in self._issues:
+            self._issues.append(issue)
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self._format} {str(self._path)!r}>"
