@@ -1,0 +1,240 @@
+"""The versioned, machine-readable audit result (``safety-audit/result``, schema version 1).
+
+The JSON is derived from :class:`~safety_audit.reports._data.ReportData`, the same data the
+HTML report shows, so the two cannot disagree. Its shape is ``result.schema.json`` beside this
+module (JSON Schema draft 2020-12). Every ``*_t_s`` is seconds since the recording's first
+message (log time); an UNKNOWN score is ``null`` with level ``"UNKNOWN"``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from safety_audit.reports._data import ReportData, build_report
+
+if TYPE_CHECKING:
+    from safety_audit.audit import AuditResult
+
+__all__ = ["SCHEMA", "SCHEMA_VERSION", "dumps", "report_to_dict", "result_to_dict", "write_json"]
+
+SCHEMA = "safety-audit/result"
+"""The value of the result's ``schema`` key."""
+
+SCHEMA_VERSION = 1
+"""Bumped whenever a key is removed or changes meaning; new keys do not bump it."""
+
+
+def result_to_dict(result: AuditResult) -> dict[str, object]:
+    """Return the versioned JSON result of an audit as plain Python values.
+
+    Args:
+        result: The audit result.
+
+    Returns:
+        A dict of str, int, float, bool, None, lists and dicts only; no NaN.
+    """
+    return report_to_dict(build_report(result))
+
+
+def write_json(result: AuditResult, path: Path | str) -> None:
+    """Write the versioned JSON result of an audit.
+
+    Args:
+        result: The audit result.
+        path: Output file; overwritten.
+    """
+    Path(path).write_text(dumps(result_to_dict(result)), encoding="utf-8")
+
+
+def dumps(result: dict[str, object]) -> str:
+    """Serialise a result dict the one way the tool writes it: indented, key order kept."""
+    return json.dumps(result, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def report_to_dict(data: ReportData) -> dict[str, object]:
+    """Return the versioned JSON result of already-built report data."""
+    prov = data.provenance
+    verdict = data.verdict
+    return {
+        "schema": SCHEMA,
+        "schema_version": SCHEMA_VERSION,
+        "tool_version": prov.tool_version,
+        "recording": {
+            "path": prov.recording_path,
+            "sha256": prov.recording_sha256,
+            "format": prov.recording_format,
+            "start_ns": prov.start_ns,
+            "end_ns": prov.end_ns,
+            "duration_s": data.mission.duration_s,
+            "size_bytes": prov.recording_size_bytes,
+        },
+        "profile": {
+            "name": prov.profile_name,
+            "sha256": prov.profile_sha256,
+            "source": prov.profile_source,
+            "supervisor": dict(prov.supervisor),
+            "cutpoints": list(prov.cutpoints),
+            "coefficients": dict(prov.coefficients),
+        },
+        "policy": {
+            "reconfig": data.policy.reconfig,
+            "reconfig_configured": data.policy.reconfig_configured,
+            "settle_s": data.policy.settle_s,
+            "unknown": data.policy.unknown,
+            "abort_on_exhausted": data.policy.abort_on_exhausted,
+            "threshold_mode": data.policy.threshold_mode,
+            "timeout_scope": data.policy.timeout_scope,
+        },
+        "verdict": {
+            "final_mode": verdict.final_mode,
+            "aborted": verdict.aborted,
+            "abort_task": verdict.abort_task,
+            "abort_t_s": verdict.abort_t_s,
+            "abort_reason": verdict.abort_reason,
+            "worst_level": verdict.worst_level,
+            "assessable": verdict.assessable,
+            "not_assessed": list(verdict.not_assessed),
+            "nothing_assessed": verdict.nothing_assessed,
+        },
+        "integrity": [
+            {
+                "kind": i.kind,
+                "topic": i.topic,
+                "start_t_s": i.start_t_s,
+                "end_t_s": i.end_t_s,
+                "detail": i.detail,
+            }
+            for i in data.integrity
+        ],
+        "runs": [
+            {
+                "skill": r.skill,
+                "task": r.task,
+                "index": r.index,
+                "start_t_s": r.start_t_s,
+                "end_t_s": r.end_t_s,
+                "result": r.result,
+                "params": dict(r.params),
+            }
+            for r in data.mission.runs
+        ],
+        "skills": [
+            {
+                "name": s.name,
+                "essential": s.essential,
+                "tasks": list(s.tasks),
+                "max_score": s.max_score,
+                "worst_level": s.worst_level,
+                "timeline": [
+                    {
+                        "t_s": step.t_s,
+                        "score": step.score,
+                        "level": step.level,
+                        "partial_unknown": step.partial_unknown,
+                        "primitive": step.primitive,
+                    }
+                    for step in s.steps
+                ],
+            }
+            for s in data.skills
+        ],
+        "tasks": [
+            {
+                "name": t.name,
+                "skills": list(t.skills),
+                "counted": list(t.counted),
+                "final_mode": t.final_mode,
+                "abort_t_s": t.abort_t_s,
+                "abort_reason": t.abort_reason,
+                "thresholds": {
+                    "zcrit": t.thresholds.zcrit,
+                    "zzcrit": t.thresholds.zzcrit,
+                    "zmin": t.thresholds.zmin,
+                    "xcrit": t.thresholds.xcrit,
+                    "ycrit": t.thresholds.ycrit,
+                    "w": t.thresholds.w,
+                },
+                "modes": [
+                    {"start_t_s": m.start_t_s, "end_t_s": m.end_t_s, "mode": m.mode}
+                    for m in t.modes
+                ],
+                "unknown_intervals": [
+                    {"start_t_s": a, "end_t_s": b} for a, b in t.unknown_intervals
+                ],
+            }
+            for t in data.tasks
+        ],
+        "faults": [
+            {
+                "id": f.id,
+                "skill": f.skill,
+                "primitive": f.primitive,
+                "rule": f.rule,
+                "persistence": f.persistence,
+                "source": f.source,
+                "chi": f.chi,
+                "score": f.score,
+                "level": f.level,
+                "raised_t_s": f.raised_t_s,
+                "cleared_t_s": f.cleared_t_s,
+                "evidence": dict(f.evidence),
+            }
+            for f in data.faults
+        ],
+        "unknown": [
+            {
+                "skill": u.skill,
+                "primitive": u.primitive,
+                "start_t_s": u.start_t_s,
+                "end_t_s": u.end_t_s,
+                "reason": u.reason,
+            }
+            for u in data.unknown
+        ],
+        "transitions": [
+            {
+                "task": t.task,
+                "t_s": t.t_s,
+                "from": t.src,
+                "to": t.dst,
+                "guard": t.guard,
+                "S": t.s,
+                "max_R": t.max_r,
+                "skill": t.skill,
+                "fails": t.fails,
+            }
+            for t in data.transitions
+        ],
+        "requests": [
+            {
+                "task": r.task,
+                "t_s": r.t_s,
+                "skills": list(r.skills),
+                "scores": list(r.scores),
+                "outcome": r.outcome,
+                "outcome_t_s": r.outcome_t_s,
+                "decided_by": r.decided_by,
+            }
+            for r in data.requests
+        ],
+        "outcomes": [
+            {
+                "task": o.task,
+                "t_s": o.t_s,
+                "success": o.success,
+                "decided_by": o.decided_by,
+                "request": o.request_seq,
+            }
+            for o in data.outcomes
+        ],
+        "anomalies": [
+            {"task": a.task, "t_s": a.t_s, "kind": a.kind, "detail": a.detail}
+            for a in data.anomalies
+        ],
+        "advisory": [
+            {"task": a.task, "t_s": a.t_s, "level": a.level, "measure": a.measure}
+            for a in data.advisory
+        ],
+    }

@@ -1,0 +1,264 @@
+"""render_html: one self-contained, deterministic, escaped HTML file."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from collections.abc import Callable
+from datetime import UTC, datetime
+from html.parser import HTMLParser
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from safety_audit.audit import AuditResult
+from safety_audit.errors import ReportError
+from safety_audit.reports import build_report, render_html, result_to_dict
+from safety_audit.reports._html import resolve_generated_at
+
+NETWORK = re.compile(r"(?i)\b(?:https?:)?//[a-z0-9.-]+\.[a-z]")
+
+
+class Page(HTMLParser):
+    """Every element with its attributes, the text, the ids and the script bodies of a page."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.tags: list[tuple[str, dict[str, str]]] = []
+        self.ids: list[str] = []
+        self.text: list[str] = []
+        self.scripts: list[tuple[dict[str, str], str]] = []
+        self._script: dict[str, str] | None = None
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        values = {k: v or "" for k, v in attrs}
+        self.tags.append((tag, values))
+        if "id" in values:
+            self.ids.append(values["id"])
+        if tag == "script":
+            self._script = values
+
+    def handle_startendtag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        self.handle_starttag(tag, attrs)
+        if tag == "script":
+            self._script = None
+
+    def handle_data(self, data: str) -> None:
+        if self._script is not None:
+            self.scripts.append((self._script, data))
+        else:
+            self.text.append(data)
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "script":
+            self._script = None
+
+    def classes(self, tag: str) -> list[str]:
+        return [c for t, a in self.tags if t == tag for c in a.get("class", "").split()]
+
+
+def parse(path: Path) -> Page:
+    page = Page()
+    page.feed(path.read_text(encoding="ascii"))
+    page.close()
+    return page
+
+
+@pytest.fixture(scope="module")
+def rendered(
+    tmp_path_factory: pytest.TempPathFactory,
+    abort_result: AuditResult,
+    unknown_result: AuditResult,
+    ok_result: AuditResult,
+    hostile_result: AuditResult,
+) -> dict[str, Path]:
+    """Each case rendered once (matplotlib is the slow part)."""
+    out = tmp_path_factory.mktemp("html")
+    paths: dict[str, Path] = {}
+    for name, result in (
+        ("abort", abort_result),
+        ("unknown", unknown_result),
+        ("ok", ok_result),
+        ("hostile", hostile_result),
+    ):
+        paths[name] = out / f"{name}.html"
+        render_html(build_report(result), paths[name])
+    return paths
+
+
+def test_importing_reports_loads_neither_matplotlib_nor_jinja2() -> None:
+    code = (
+        "import sys, safety_audit.reports; "
+        "print(','.join(m for m in ('matplotlib', 'jinja2') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+@pytest.mark.parametrize("case", ["abort", "unknown", "ok", "hostile"])
+def test_one_file_and_nothing_from_the_network(rendered: dict[str, Path], case: str) -> None:
+    path = rendered[case]
+    assert sorted(p.name for p in path.parent.iterdir()) == [
+        "abort.html",
+        "hostile.html",
+        "ok.html",
+        "unknown.html",
+    ]
+    raw = path.read_bytes()
+    raw.decode("ascii")  # written as ASCII with character references
+    text = raw.decode("ascii")
+    assert "http://" not in text
+    assert "https://" not in text
+    assert not NETWORK.search(text)
+    page = parse(path)
+    loaders = {"link", "img", "iframe", "object", "embed", "video", "audio", "source", "base"}
+    assert [t for t, _ in page.tags if t in loaders] == []
+    for tag, attrs in page.tags:
+        for name in ("src", "href", "xlink:href", "action", "srcset", "poster", "data"):
+            if name in attrs:
+                assert attrs[name].startswith("#"), (tag, name, attrs[name])
+        if tag == "script":
+            assert attrs.get("type") == "application/json"
+            assert "src" not in attrs
+        assert not any(name.startswith("on") for name in attrs), (tag, attrs)
+    for ref in re.findall(r"url\(([^)]*)\)", text):
+        assert ref.startswith("#"), ref
+
+
+@pytest.mark.parametrize("case", ["abort", "unknown", "ok"])
+def test_anchors_resolve_and_ids_are_unique(rendered: dict[str, Path], case: str) -> None:
+    page = parse(rendered[case])
+    assert len(page.ids) == len(set(page.ids)), "duplicate ids (several inline SVGs?)"
+    targets = set(page.ids)
+    for _, attrs in page.tags:
+        for name in ("href", "xlink:href"):
+            if name in attrs:
+                assert attrs[name][1:] in targets, attrs[name]
+    for ref in re.findall(r"url\(#([^)]*)\)", rendered[case].read_text()):
+        assert ref in targets
+
+
+def test_renders_byte_identically(tmp_path: Path, abort_result: AuditResult) -> None:
+    data = build_report(abort_result)
+    render_html(data, tmp_path / "a.html")
+    render_html(build_report(abort_result), tmp_path / "b.html")
+    assert (tmp_path / "a.html").read_bytes() == (tmp_path / "b.html").read_bytes()
+
+
+def test_timestamp_is_injected_never_the_clock(
+    tmp_path: Path, abort_result: AuditResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    data = build_report(abort_result)
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    end = datetime(2023, 11, 14, 22, 14, 20, 123456, tzinfo=UTC)  # the recording's end
+    assert resolve_generated_at(data) == end
+    given = datetime(2030, 1, 2, 3, 4, 5, tzinfo=UTC)
+    assert resolve_generated_at(data, given) == given
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1000000000")
+    assert resolve_generated_at(data) == datetime(2001, 9, 9, 1, 46, 40, tzinfo=UTC)
+    render_html(data, tmp_path / "epoch.html")
+    assert "2001-09-09T01:46:40Z" in (tmp_path / "epoch.html").read_text()
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "yesterday")
+    with pytest.raises(ReportError, match="SOURCE_DATE_EPOCH"):
+        resolve_generated_at(data)
+
+
+def test_hostile_text_is_escaped(rendered: dict[str, Path], cases: Any) -> None:
+    hostile = cases.hostile
+    path = rendered["hostile"]
+    page = parse(path)
+    assert [t for t, _ in page.tags if t == "img"] == []
+    assert [t for t, _ in page.tags if t == "script"] == ["script"]
+    text = "".join(page.text)
+    assert hostile in text  # shown as text, in the integrity table and the fault evidence
+    assert text.count(hostile) >= 3
+    raw = path.read_text()
+    assert raw.count("</script") == 1  # the JSON result's own closing tag only
+    ((attrs, body),) = page.scripts
+    assert attrs == {"type": "application/json", "id": "result"}
+    assert "<" not in body
+    embedded = json.loads(body)
+    assert embedded["integrity"][0]["topic"] == hostile
+    assert embedded["faults"][0]["evidence"]["why"] == hostile
+
+
+def test_embedded_json_is_the_result(
+    rendered: dict[str, Path], abort_result: AuditResult, validate: Callable[[object], list[str]]
+) -> None:
+    ((_, body),) = parse(rendered["abort"]).scripts
+    embedded = json.loads(body)
+    assert validate(embedded) == []
+    report = embedded.pop("report")
+    assert report == {"generated_at": "2023-11-14T22:14:20Z"}
+    assert embedded == json.loads(json.dumps(result_to_dict(abort_result)))
+
+
+def test_the_verdict_comes_first_and_looks_different(rendered: dict[str, Path]) -> None:
+    looks = {}
+    for case in ("abort", "unknown", "ok"):
+        page = parse(rendered[case])
+        first = page.tags.index(next(t for t in page.tags if t[0] == "header"))
+        integrity = page.tags.index(next(t for t in page.tags if t[1].get("id") == "integrity"))
+        assert first < integrity  # the banner precedes every section
+        looks[case] = (page.classes("body"), page.classes("header"))
+    assert looks["abort"] == (["status-abort"], ["banner", "banner-abort"])
+    assert looks["ok"] == (["status-ok"], ["banner", "banner-ok"])
+    assert looks["unknown"] == (
+        ["status-unassessable", "not-assessable"],
+        ["banner", "banner-unassessable"],
+    )
+
+
+def test_not_assessable_reasons_are_listed_at_the_top(rendered: dict[str, Path]) -> None:
+    html = rendered["unknown"].read_text()
+    banner = html[html.index("<body") : html.index('<section id="integrity">')]
+    assert "NOT FULLY ASSESSABLE" in banner
+    assert "goto.acceleration_control UNKNOWN for 10.0 s" in banner
+    assert "banner-ok" not in banner
+
+
+def test_abort_banner_states_when_and_why(rendered: dict[str, Path]) -> None:
+    html = rendered["abort"].read_text()
+    banner = html[html.index("<body") : html.index("<nav")]
+    assert "ABORT at 40.000 s" in banner
+    assert "ABORT_SINGLE: skill goto reached R = 96 &gt;= Zcrit 61 (Fatal)" in banner
+
+
+def test_sections_in_order(rendered: dict[str, Path]) -> None:
+    html = rendered["abort"].read_text()
+    order = [
+        'id="verdict"',
+        'id="integrity"',
+        'id="timelines"',
+        "<svg",
+        'id="transitions"',
+        'id="faults"',
+        'id="reconfiguration"',
+        'id="provenance"',
+        'id="result"',
+    ]
+    positions = [html.index(marker) for marker in order]
+    assert positions == sorted(positions)
+
+
+def test_figure_is_labelled(rendered: dict[str, Path]) -> None:
+    # Text is drawn as paths; matplotlib keeps each string as a comment beside its glyphs.
+    svg = rendered["abort"].read_text()
+    for label in (
+        "mission time [s]",
+        "safety state R of the skill [score]",
+        "Fatal 61-120",
+        "High 0-5",
+        "Zcrit = ZZcrit = 61",
+        "Zmin = 42",
+        "Xcrit = 20",
+        "Ycrit = 11",
+        "supervisor mode",
+        "Reconfiguring",
+        "ABORT at 40.000 s",
+        "R UNKNOWN",
+    ):
+        assert label in svg, label
