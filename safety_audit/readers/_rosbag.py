@@ -122,7 +122,10 @@ class BagSource(LogSource):
         storage = self._reader.storage
         storages = getattr(storage, "storages", None)
         metadata = getattr(storage, "metadata", None)
-        if not isinstance(storages, list) or getattr(metadata, "compression_mode", None):
+        if (
+            not isinstance(storages, list)
+            or getattr(metadata, "compression_mode", None) == "message"
+        ):
             return None  # a lone storage file, or per-message compression: rosbags' own path
         return cast("list[_Storage]", storages)
 

@@ -18,7 +18,7 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import Writer as Ros1Writer
-from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
@@ -204,10 +204,16 @@ def write_mcap(
 
 
 def write_ros2(
-    path: Path, recs: Iterable[Rec], storage: StoragePlugin = StoragePlugin.SQLITE3
+    path: Path,
+    recs: Iterable[Rec],
+    storage: StoragePlugin = StoragePlugin.SQLITE3,
+    compression: CompressionMode | None = None,
 ) -> Path:
-    """Write a rosbag2 directory (version 9)."""
-    with Ros2Writer(path, version=9, storage_plugin=storage) as writer:
+    """Write a rosbag2 directory (version 9), optionally zstd-compressed per file or message."""
+    writer = Ros2Writer(path, version=9, storage_plugin=storage)
+    if compression is not None:
+        writer.set_compression(compression, CompressionFormat.ZSTD)
+    with writer:
         conns = {}
         for rec in recs:
             if rec.topic not in conns:
@@ -248,8 +254,9 @@ class Recorder:
         recs: Iterable[Rec],
         name: str = "bag",
         storage: StoragePlugin = StoragePlugin.SQLITE3,
+        compression: CompressionMode | None = None,
     ) -> Path:
-        return write_ros2(self.root / name, recs, storage)
+        return write_ros2(self.root / name, recs, storage, compression)
 
     def ros1(self, recs: Iterable[Rec], name: str = "rec.bag") -> Path:
         return write_ros1(self.root / name, recs)

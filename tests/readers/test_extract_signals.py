@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from mcap.writer import Writer as McapWriter
-from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import CompressionMode, StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 
 from safety_audit.errors import ConfigError
@@ -60,6 +60,24 @@ def test_all_formats_give_identical_frames(rec) -> None:
         assert other.topics == reference.topics
         assert (other.start_ns, other.end_ns) == (reference.start_ns, reference.end_ns)
     assert [r.format for r in results] == ["mcap", "ros2", "ros2", "ros1"]
+
+
+@pytest.mark.parametrize(
+    "mode", [CompressionMode.FILE, CompressionMode.MESSAGE], ids=lambda m: m.name.lower()
+)
+@pytest.mark.parametrize(
+    "storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP], ids=lambda s: s.name.lower()
+)
+def test_compressed_ros2_bags_read_like_plain_ones(
+    rec, mode: CompressionMode, storage: StoragePlugin
+) -> None:
+    recs = rec.zarco(0.5)
+    plain = extract_signals(rec.mcap(recs), ZARCO)
+    packed = extract_signals(rec.ros2(recs, storage=storage, compression=mode), ZARCO)
+    assert packed.integrity == ()
+    assert list(packed.frames) == list(plain.frames)
+    for name, frame in plain.frames.items():
+        pd.testing.assert_frame_equal(packed.frames[name], frame)
 
 
 def test_frame_layout_and_values(rec) -> None:

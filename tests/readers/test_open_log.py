@@ -116,6 +116,15 @@ def test_damaged_mcap_chunk_is_skipped_and_recorded(rec, indexed: bool) -> None:
     assert issues[0].start_ns <= issues[0].end_ns
 
 
+def test_truncated_ros1_bag_is_a_clean_error(rec) -> None:
+    path = rec.ros1(rec.zarco(1.0))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(LogReadError) as err:
+        open_log(path)
+    _assert_one_line(err, path, "index is missing or damaged", "rosbag reindex")
+
+
 def test_undecodable_payload_raises_message_decode_error(rec) -> None:
     recs = rec.zarco(0.2)
     path = rec.mcap(recs, payload=lambda r: b"\x00\x01" if r.topic.endswith("odom") else rec.cdr(r))
