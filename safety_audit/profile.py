@@ -208,14 +208,12 @@ class DetectorParams:
         orientation_margin_deg: How much the orientation error must fall within P1. [deg]
         thrust_tolerance: |feedback - command| above which a thruster departs. [normalised]
         thrust_min_s: How long a departure must last to count as hardware evidence. [s]
-        stale_factor: A signal silent for more than this many periods is stale. [1]
     """
 
     distance_margin_m: float = 0.05
     orientation_margin_deg: float = 1.0
     thrust_tolerance: float = 0.2
     thrust_min_s: float = 0.5
-    stale_factor: float = 5.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -622,7 +620,6 @@ def _detectors(node: _Node | None, skills: Mapping[str, SkillSpec]) -> dict[str,
         "orientation_margin_deg",
         "thrust_tolerance",
         "thrust_min_s",
-        "stale_factor",
     )
     for name, sub in node.mapping(optional=tuple(skills)).items():
         keys = sub.mapping(optional=fields)

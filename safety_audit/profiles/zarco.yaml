@@ -140,4 +140,3 @@ detectors:
     orientation_margin_deg: 1.0
     thrust_tolerance: 0.2
     thrust_min_s: 0.5
-    stale_factor: 5.0
