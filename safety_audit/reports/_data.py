@@ -718,6 +718,10 @@ def _skill(result: AuditResult, name: str, start: int, unknown: list[UnknownRow]
     end = seconds_since(scores.end_ns, start)
     raw: list[tuple[float, float | None, int, bool, str]] = []
     for i, t in enumerate(times):
+        if 0 < i == len(times) - 1 and scores.t_ns[i] >= scores.end_ns:
+            # The grid keeps a change point at the very end (a fault cleared, or an UNKNOWN
+            # interval ended, at end_ns); that row holds for no time, so it is no step.
+            continue
         value = float(values[i])
         score = None if math.isnan(value) else value
         row = (t, score, int(codes[i]), bool(partial[i]), str(argmax[i]))
@@ -736,14 +740,14 @@ def _skill(result: AuditResult, name: str, start: int, unknown: list[UnknownRow]
         )
         for k, (t, score, code, part, prim) in enumerate(raw)
     )
-    known = values[~np.isnan(values)]
+    known = [step.score for step in steps if step.score is not None]
     worst = scores.worst_level(name)
     spec = result.profile.skills[name]
     return SkillView(
         name=name,
         essential=spec.essential,
         tasks=tuple(t.name for t in result.profile.tasks if name in t.skills),
-        max_score=float(known.max()) if len(known) else None,
+        max_score=max(known) if known else None,
         worst_level=UNKNOWN if worst is None else worst.name,
         steps=steps,
         unknown=tuple(unknown),

@@ -61,6 +61,7 @@ MODE_COLOURS = {
 """Colour of each supervisor mode in the mode band (and in the report's tables)."""
 
 THRESHOLD_COLOUR = "#1a3a6b"
+S_COLOUR = "#00796b"
 ABORT_COLOUR = "#c62828"
 UNKNOWN_HATCH = "///"
 PARTIAL_HATCH = ".."
@@ -104,19 +105,22 @@ def skill_figure(data: ReportData, skill: SkillView, figure_id: str) -> str:
             gridspec_kw={"height_ratios": [7.0, 0.55 + 0.45 * rows]},
         )
         duration = max(data.mission.duration_s, 1e-3)
-        top = max(120.0, *(s.score for s in skill.steps if s.score is not None))
+        cumulative = _cumulative(skill, tasks)
+        values = [s.score for s in skill.steps if s.score is not None]
+        values += [v for task in cumulative for _, v in task.s_steps]
+        top = max([120.0, *values]) * (1.04 if cumulative else 1.0)
+        ax.set_xlim(0.0, duration)
         _draw_bands(ax, data, top)
         _draw_unknown(ax, skill)
         _draw_thresholds(ax, skill, tasks, top)
         _draw_score(ax, skill)
-        _draw_s(ax, skill, tasks)
+        _draw_s(ax, skill, cumulative)
         times = sorted(
             {t.t_s for t in data.transitions if t.task in skill.tasks and t.t_s <= duration}
         )
         _draw_transitions(ax, band, times, top)
         _draw_abort(ax, band, tasks, top)
         _draw_modes(band, tasks)
-        ax.set_xlim(0.0, duration)
         ax.set_ylim(-0.025 * top, top)  # below 0, so that R = 0 shows above the axis
         ax.set_ylabel("safety state R of the skill [score]")
         band.set_xlabel("mission time [s] (since the recording's first message)")
@@ -147,7 +151,7 @@ def _draw_bands(ax: Axes, data: ReportData, top: float) -> None:
             color=BAND_TEXT[band.level],
             fontweight="bold",
         )
-        ticks.append(high)
+        ticks.append(min(band.high, top))
     ax.set_yticks(ticks)
     ax.set_yticklabels([fmt(t, 0) for t in ticks])
     ax.grid(axis="x", color="#ffffff", lw=0.8, alpha=0.7)
@@ -231,16 +235,30 @@ def _draw_score(ax: Axes, skill: SkillView) -> None:
     ax.step(xs, ys, where="post", color="#111111", lw=2.2, zorder=5)
 
 
+def _cumulative(skill: SkillView, tasks: Sequence[TaskView]) -> list[TaskView]:
+    """Return the tasks whose S counts this skill and is not just this skill's R."""
+    return [
+        t for t in tasks if skill.name in t.counted and t.counted != (skill.name,) and t.s_steps
+    ]
+
+
 def _draw_s(ax: Axes, skill: SkillView, tasks: Sequence[TaskView]) -> None:
-    """Draw the task's cumulative S where it differs from this skill's R."""
+    """Draw each task's cumulative S (the thresholds other than Zcrit apply to it)."""
     end = skill.steps[-1].end_t_s if skill.steps else 0.0
     for task in tasks:
-        if task.counted == (skill.name,) or not task.s_steps:
-            continue
         xs = [t for t, _ in task.s_steps] + [end]
         ys = [s for _, s in task.s_steps]
         ys.append(ys[-1])
-        ax.step(xs, ys, where="post", color="#555555", lw=1.2, ls="--", zorder=4)
+        ax.step(
+            xs,
+            ys,
+            where="post",
+            color=S_COLOUR,
+            lw=1.6,
+            ls="-.",
+            zorder=4,
+            label=f"S of task {task.name}",
+        )
 
 
 def _draw_transitions(ax: Axes, band: Axes, times: Sequence[float], top: float) -> None:
@@ -266,12 +284,13 @@ def _draw_abort(ax: Axes, band: Axes, tasks: Sequence[TaskView], top: float) -> 
             continue
         ax.axvline(task.abort_t_s, color=ABORT_COLOUR, lw=1.8, zorder=6)
         band.axvline(task.abort_t_s, color=ABORT_COLOUR, lw=1.8, zorder=6)
+        late = task.abort_t_s > ax.get_xlim()[1] / 2.0
         ax.text(
             task.abort_t_s,
             top * 0.965,
             f" ABORT at {fmt(task.abort_t_s)} s ",
             va="top",
-            ha="right",
+            ha="right" if late else "left",
             fontsize=9,
             fontweight="bold",
             color="white",
@@ -325,11 +344,12 @@ def _legend_main(ax: Axes) -> None:
         Line2D([], [], color=THRESHOLD_COLOUR, lw=1.0, ls=(0, (5, 3)), label="threshold"),
         Line2D([], [], color="#333333", lw=0.7, ls=":", marker="v", ms=6, label="mode transition"),
     ]
+    handles += [h for h in ax.get_lines() if not str(h.get_label()).startswith("_")]
     ax.legend(
         handles=handles,
         loc="lower left",
         bbox_to_anchor=(0.0, 1.0),
-        ncol=len(handles),
+        ncol=len(handles) if len(handles) <= 5 else (len(handles) + 1) // 2,
         frameon=False,
         fontsize=8.5,
         borderaxespad=0.3,

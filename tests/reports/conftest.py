@@ -8,6 +8,7 @@ detectors are skipped, so these tests do not depend on sample logs.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from collections.abc import Callable, Iterable, Mapping
@@ -23,7 +24,7 @@ from safety_audit.audit import AuditResult, RecordingInfo, judge
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.model.timeline import score
-from safety_audit.profile import Profile, load_profile
+from safety_audit.profile import Profile, load_profile, parse_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.supervisor.replay import replay
 
@@ -332,3 +333,35 @@ def validate(result_schema: dict[str, object]) -> Callable[[object], list[str]]:
         return schema_errors(instance, result_schema, result_schema)
 
     return check
+
+
+def multi_skill_profile() -> Profile:
+    """The Zarco profile with three skills in two tasks, one of them not essential."""
+    text = load_profile().source
+    yaml_text = Path(text).read_text(encoding="utf-8")
+    goto = yaml_text[yaml_text.index("  goto:\n    essential") : yaml_text.index("\nsupervisor:")]
+    survey = goto.replace("  goto:\n", "  survey:\n", 1)
+    dock = goto.replace("  goto:\n    essential: true", "  dock:\n    essential: false", 1)
+    yaml_text = yaml_text.replace(goto, goto + survey + dock)
+    yaml_text = yaml_text.replace(
+        "  - name: inspection\n    skills: [goto]",
+        "  - name: inspection\n    skills: [goto, survey]\n  - name: docking\n    skills: [dock]",
+    )
+    yaml_text = yaml_text.replace("  zzcrit: 61\n", "  zzcrit: 100\n")
+    return parse_profile(yaml_text, source="multi-skill test profile")
+
+
+@pytest.fixture(scope="session")
+def multi_result() -> AuditResult:
+    """Two tasks, three skills: goto and survey add up in S, dock is not essential."""
+    profile = multi_skill_profile()
+    faults = [
+        dataclasses.replace(f, skill=skill, id=f"{f.id}{skill[0]}")
+        for f in thruster_faults()[:3]
+        for skill in ("goto", "survey")
+    ]
+    runs = tuple(
+        SkillRun(skill, task, 0, at(2.0), at(55.0), dict(profile.skills[skill].params), "success")
+        for skill, task in (("goto", "inspection"), ("survey", "inspection"), ("dock", "docking"))
+    )
+    return make_result(faults=faults, runs=runs, profile=profile)

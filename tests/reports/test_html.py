@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 
 from safety_audit.audit import AuditResult
+from safety_audit.detectors._records import Unknown
 from safety_audit.errors import ReportError
 from safety_audit.reports import build_report, render_html, result_to_dict
 from safety_audit.reports._html import resolve_generated_at
@@ -262,3 +263,37 @@ def test_figure_is_labelled(rendered: dict[str, Path]) -> None:
         "R UNKNOWN",
     ):
         assert label in svg, label
+
+
+def test_several_skills_and_tasks(tmp_path: Path, multi_result: AuditResult) -> None:
+    data = build_report(multi_result)
+    assert [s.name for s in data.skills] == ["dock", "goto", "survey"]
+    assert [t.name for t in data.tasks] == ["inspection", "docking"]
+    assert data.tasks[0].counted == ("goto", "survey")
+    assert data.transitions[0].s == 120.0  # 60 + 60: S sums the essential skills
+    assert data.verdict.abort_reason is not None
+    assert data.verdict.abort_reason.startswith("ABORT_CUM")
+    render_html(data, tmp_path / "multi.html")
+    page = parse(tmp_path / "multi.html")
+    assert len(page.ids) == len(set(page.ids))  # three inline SVGs, no clashing ids
+    assert sum(1 for t, _ in page.tags if t == "svg") == 3
+    svg = (tmp_path / "multi.html").read_text()
+    assert "Xcrit on S = 20" in svg  # S is not R when two skills add up
+    assert "not essential" in svg
+
+
+def test_nothing_assessed(tmp_path: Path, cases: Any) -> None:
+    at = cases.at
+    unknown = [
+        Unknown("goto", prim, at(0.0), at(60.0), "no odometry, no IMU")
+        for prim in ("acceleration_control", "line", "rotation")
+    ]
+    result = cases.make_result(unknown=unknown, runs=())
+    data = build_report(result)
+    assert data.verdict.nothing_assessed
+    assert data.verdict.status == "unassessable"
+    assert data.skills[0].max_score is None
+    render_html(data, tmp_path / "none.html")
+    html = (tmp_path / "none.html").read_text()
+    assert "No skill could be assessed at any time" in html
+    assert "no skill execution found" in html
