@@ -954,7 +954,7 @@ def _provenance(result: AuditResult) -> Provenance:
         ("xcrit", float(sup.xcrit)),
         ("ycrit", float(sup.ycrit)),
         ("w", sup.w),
-        ("abort_on_exhausted", str(sup.abort_on_exhausted).lower()),
+        ("abort_on_exhausted", sup.abort_on_exhausted),
         ("threshold_mode", sup.threshold_mode),
         ("percent_reference", None if sup.percent_reference is None else sup.percent_reference),
         ("reconfig_policy", sup.reconfig_policy),
