@@ -151,7 +151,8 @@ def judge(
     first = supervised.first_abort()
     lead = first if first is not None else supervised.tasks[0]
     reasons: list[str] = []
-    for issue in signals.integrity:
+    order = list(IntegrityKind)
+    for issue in sorted(signals.integrity, key=lambda i: (order.index(i.kind), i.start_ns)):
         if issue.kind in _LOSSY or issue.kind is IntegrityKind.MISSING_TOPIC:
             reasons.append(f"{issue.kind.value} {issue.topic}: {issue.detail}".strip())
     spans: dict[tuple[str, str], float] = {}

@@ -347,7 +347,7 @@ def _timeout_faults(
         src = prior[-1].source if prior else FaultSource.UNKNOWN
         evidence: dict[str, float | int | str] = {
             "timeout_s": timeout_ns / _NS,
-            "elapsed_s": (run_stop_ns - run.start_ns) / _NS,
+            "run_duration_s": (run_stop_ns - run.start_ns) / _NS,
             "source_reason": "source of the primitive's last fault"
             if prior
             else "no prior fault: source unknown",

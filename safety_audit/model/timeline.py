@@ -130,7 +130,8 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     for u in detection.unknown:
         points.extend((u.start_ns, u.end_ns))
     grid = np.unique(np.asarray(points, dtype=np.int64))
-    grid = grid[(grid >= start_ns) & (grid <= max(end_ns, start_ns))]
+    # A change at the very end would make a row of zero length: it holds for no time.
+    grid = grid[(grid >= start_ns) & (grid < end_ns)]
     if len(grid) == 0 or grid[0] != start_ns:
         grid = np.concatenate([np.asarray([start_ns], dtype=np.int64), grid])
     index = pd.Index(grid, name="t_ns")
