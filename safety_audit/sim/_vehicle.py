@@ -1,0 +1,139 @@
+"""Zarco's surge and yaw dynamics, and its two thrusters.
+
+Zarco is a 1.5 m, 50 kg catamaran pushed by two fixed thrusters in differential configuration.
+The model keeps surge speed ``u`` and yaw rate ``r`` (no sway: the hulls resist it strongly and
+the thrusters cannot excite it), with linear plus quadratic drag on both:
+
+    m_u du/dt = T_l + T_r - X_u u - X_uu |u| u + f_u
+    I_z dr/dt = a (T_r - T_l) - N_r r - N_rr |r| r + n_r
+
+where ``a`` is the lateral arm of each thruster (the right one at y = -a pushes the bow left,
+positive yaw in ENU) and ``f_u``, ``n_r`` are slow wave and wind disturbances. ``u`` is the
+speed through the water; a uniform river current adds to it over the ground. Each thruster
+follows its set-point with a first-order lag. Numbers are plausible for the real vehicle, not
+identified from it: both thrusters at full give a top speed of 1.5 m/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["VehicleParams", "VehicleState", "step"]
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParams:
+    """Physical constants of the simulated Zarco.
+
+    Attributes:
+        mass_surge_kg: Mass plus surge added mass. [kg]
+        inertia_yaw_kgm2: Yaw inertia plus added inertia. [kg m^2]
+        drag_lin_surge_nspm: Linear surge drag X_u. [N s/m]
+        drag_quad_surge_ns2pm2: Quadratic surge drag X_uu. [N s^2/m^2]
+        drag_lin_yaw_nms: Linear yaw drag N_r. [N m s]
+        drag_quad_yaw_nms2: Quadratic yaw drag N_rr. [N m s^2]
+        thruster_arm_m: Lateral distance of each thruster from the centre line. [m]
+        thrust_max_n: Thrust of one thruster at a normalised command of 1. [N]
+        thruster_tau_s: Time constant of a thruster's response. [s]
+    """
+
+    mass_surge_kg: float = 55.0
+    inertia_yaw_kgm2: float = 15.0
+    drag_lin_surge_nspm: float = 17.5
+    drag_quad_surge_ns2pm2: float = 10.0
+    drag_lin_yaw_nms: float = 6.0
+    drag_quad_yaw_nms2: float = 8.0
+    thruster_arm_m: float = 0.35
+    thrust_max_n: float = 24.375
+    thruster_tau_s: float = 0.1
+
+    def surge_drag_n(self, u_mps: float) -> float:
+        """Surge drag in newtons at speed ``u_mps``, signed like the speed."""
+        return self.drag_lin_surge_nspm * u_mps + self.drag_quad_surge_ns2pm2 * abs(u_mps) * u_mps
+
+    def yaw_drag_nm(self, r_radps: float) -> float:
+        """Yaw drag moment in newton metres at rate ``r_radps``, signed like the rate."""
+        return self.drag_lin_yaw_nms * r_radps + self.drag_quad_yaw_nms2 * abs(r_radps) * r_radps
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """Kinematic and actuator state.
+
+    Attributes:
+        x_m: East position in ``map``. [m]
+        y_m: North position in ``map``. [m]
+        yaw_rad: ENU yaw (0 east, counter-clockwise), unwrapped. [rad]
+        u_mps: Surge speed through the water. [m/s]
+        r_radps: Yaw rate. [rad/s]
+        thrust_left: Delivered thrust of the left thruster, normalised. [1]
+        thrust_right: Delivered thrust of the right thruster, normalised. [1]
+        du_mps2: Surge acceleration over the last step. [m/s^2]
+    """
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    u_mps: float = 0.0
+    r_radps: float = 0.0
+    thrust_left: float = 0.0
+    thrust_right: float = 0.0
+    du_mps2: float = 0.0
+
+
+def step(
+    params: VehicleParams,
+    state: VehicleState,
+    setpoint_left: float,
+    setpoint_right: float,
+    disturbance_surge_n: float,
+    disturbance_yaw_nm: float,
+    dt_s: float,
+    current_mps: tuple[float, float] = (0.0, 0.0),
+) -> VehicleState:
+    """Advance the vehicle by one step (exact thruster lag, semi-implicit Euler for the hull).
+
+    Args:
+        params: Vehicle constants.
+        state: State at the start of the step.
+        setpoint_left: Normalised thrust the left thruster is driving towards. [1]
+        setpoint_right: Normalised thrust the right thruster is driving towards. [1]
+        disturbance_surge_n: External surge force over the step. [N]
+        disturbance_yaw_nm: External yaw moment over the step. [N m]
+        dt_s: Step length. [s]
+        current_mps: Water current over the ground, east and north. [m/s]
+
+    Returns:
+        The state at the end of the step.
+    """
+    alpha = 1.0 - math.exp(-dt_s / params.thruster_tau_s)
+    thrust_left = state.thrust_left + alpha * (setpoint_left - state.thrust_left)
+    thrust_right = state.thrust_right + alpha * (setpoint_right - state.thrust_right)
+    force_left_n = thrust_left * params.thrust_max_n
+    force_right_n = thrust_right * params.thrust_max_n
+
+    surge_n = force_left_n + force_right_n - params.surge_drag_n(state.u_mps) + disturbance_surge_n
+    du_mps2 = surge_n / params.mass_surge_kg
+    yaw_nm = (
+        params.thruster_arm_m * (force_right_n - force_left_n)
+        - params.yaw_drag_nm(state.r_radps)
+        + disturbance_yaw_nm
+    )
+    dr_radps2 = yaw_nm / params.inertia_yaw_kgm2
+
+    u_mps = state.u_mps + du_mps2 * dt_s
+    r_radps = state.r_radps + dr_radps2 * dt_s
+    yaw_rad = state.yaw_rad + r_radps * dt_s
+    x_m = state.x_m + (u_mps * math.cos(yaw_rad) + current_mps[0]) * dt_s
+    y_m = state.y_m + (u_mps * math.sin(yaw_rad) + current_mps[1]) * dt_s
+    return VehicleState(
+        x_m=x_m,
+        y_m=y_m,
+        yaw_rad=yaw_rad,
+        u_mps=u_mps,
+        r_radps=r_radps,
+        thrust_left=thrust_left,
+        thrust_right=thrust_right,
+        du_mps2=du_mps2,
+    )
