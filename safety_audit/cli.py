@@ -204,4 +204,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         click.echo("Aborted!", err=True)
         return 1
     return code if isinstance(code, int) else EXIT_OK
-

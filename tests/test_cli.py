@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
+from safety_audit.profile import default_profile_path
 
 ROOT = Path(__file__).resolve().parent.parent
 NOMINAL = ROOT / "sample_logs" / "zarco_nominal.mcap"
@@ -110,7 +111,6 @@ def test_bad_option_is_usage_error() -> None:
 
 
 def test_bad_profile_is_usage_error_naming_the_key(tmp_path: Path) -> None:
-    from safety_audit.profile import default_profile_path
 
     text = default_profile_path().read_text().replace("severity: 2", "severity: 3", 1)
     bad = tmp_path / "bad.yaml"
