@@ -154,7 +154,8 @@ def judge(
     order = list(IntegrityKind)
     for issue in sorted(signals.integrity, key=lambda i: (order.index(i.kind), i.start_ns)):
         if issue.kind in _LOSSY or issue.kind is IntegrityKind.MISSING_TOPIC:
-            reasons.append(f"{issue.kind.value} {issue.topic}: {issue.detail}".strip())
+            where = f"{issue.kind.value} {issue.topic}" if issue.topic else issue.kind.value
+            reasons.append(f"{where}: {issue.detail}")
     spans: dict[tuple[str, str], float] = {}
     for u in detection.unknown:
         key = (u.skill, u.primitive)

@@ -15,6 +15,8 @@ from safety_audit.profile import default_profile_path
 ROOT = Path(__file__).resolve().parent.parent
 NOMINAL = ROOT / "sample_logs" / "zarco_nominal.mcap"
 THRUSTER = ROOT / "sample_logs" / "zarco_thruster_fault.mcap"
+NO_IMU = ROOT / "sample_logs" / "zarco_nominal_no_imu.mcap"
+TRUNCATED = ROOT / "sample_logs" / "zarco_thruster_fault_truncated.mcap"
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
@@ -129,3 +131,51 @@ def test_simulate_writes_a_recording_that_audits(tmp_path: Path) -> None:
 
 def test_simulate_unknown_scenario_is_usage_error(tmp_path: Path) -> None:
     assert main(["simulate", "kraken", "-o", str(tmp_path / "x.mcap")]) == EXIT_USAGE
+
+
+def audit_json(path: Path, tmp_path: Path, *extra: str) -> tuple[int, dict[str, object]]:
+    out = tmp_path / "result.json"
+    code = main(["audit", str(path), "--json", str(out), *extra])
+    result: dict[str, object] = json.loads(out.read_text())
+    return code, result
+
+
+def test_missing_imu_is_unknown_not_high(tmp_path: Path) -> None:
+    code, result = audit_json(NO_IMU, tmp_path)
+    assert code == EXIT_OK
+    verdict = result["verdict"]
+    assert isinstance(verdict, dict)
+    assert verdict["worst_level"] == "UNKNOWN"
+    assert verdict["assessable"] is False
+    assert "missing_topic /zarco/imu/data" in verdict["not_assessed"][0]
+    unknown = result["unknown"]
+    assert isinstance(unknown, list)
+    assert [u["primitive"] for u in unknown] == ["acceleration_control"]
+    assert main(["audit", str(NO_IMU), "--fail-on", "medium"]) == EXIT_FINDING
+
+
+def test_truncated_recording_keeps_what_was_read(tmp_path: Path) -> None:
+    code, result = audit_json(TRUNCATED, tmp_path)
+    assert code == EXIT_OK
+    verdict = result["verdict"]
+    assert isinstance(verdict, dict)
+    assert verdict["assessable"] is False
+    assert verdict["not_assessed"][0].startswith("truncated")
+    integrity = result["integrity"]
+    assert isinstance(integrity, list)
+    assert "truncated" in {i["kind"] for i in integrity}
+    faults = result["faults"]
+    assert isinstance(faults, list)
+    assert len(faults) >= 3  # the faults before the cut are still found
+
+
+def test_ros2_bag_audits_like_the_mcap(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    assert main(["simulate", "thruster_intermittent", "-o", str(bag), "--format", "ros2"]) == 0
+    mcap = tmp_path / "run.mcap"
+    assert main(["simulate", "thruster_intermittent", "-o", str(mcap)]) == 0
+    _, from_bag = audit_json(bag, tmp_path)
+    _, from_mcap = audit_json(mcap, tmp_path)
+    assert from_bag["recording"]["format"] == "ros2"  # type: ignore[index]
+    for key in ("verdict", "faults", "transitions", "skills"):
+        assert from_bag[key] == from_mcap[key], key

@@ -174,14 +174,35 @@ def detect(signals: Signals, profile: Profile) -> Detection:
     drafts_by_skill.sort(key=lambda item: (*sort_key(item[1]), item[0]))
     for i, (skill, draft) in enumerate(drafts_by_skill, start=1):
         faults.append(to_record(draft, f"F{i:03d}", skill))
-    unknown.sort(key=lambda u: (u.start_ns, u.skill, u.primitive))
     return Detection(
         faults=tuple(faults),
-        unknown=tuple(unknown),
+        unknown=_merged(unknown),
         runs=runs,
         reconfig_outcomes=_outcomes(signals.frames.get("reconfig_result")),
         recorded_modes=_modes(signals.frames.get("supervisor_mode")),
     )
+
+
+def _merged(intervals: list[Unknown]) -> tuple[Unknown, ...]:
+    """Union of overlapping UNKNOWN intervals per primitive, their reasons joined."""
+    out: list[Unknown] = []
+    ordered = sorted(intervals, key=lambda u: (u.skill, u.primitive, u.start_ns, u.end_ns))
+    for u in ordered:
+        last = out[-1] if out else None
+        if (
+            last
+            and (last.skill, last.primitive) == (u.skill, u.primitive)
+            and u.start_ns <= last.end_ns
+        ):
+            reasons = (
+                last.reason if u.reason in last.reason.split("; ") else f"{last.reason}; {u.reason}"
+            )
+            out[-1] = Unknown(
+                u.skill, u.primitive, last.start_ns, max(last.end_ns, u.end_ns), reasons
+            )
+        else:
+            out.append(u)
+    return tuple(sorted(out, key=lambda u: (u.start_ns, u.skill, u.primitive)))
 
 
 def _outcomes(frame: pd.DataFrame | None) -> tuple[ReconfigOutcome, ...]:

@@ -184,7 +184,7 @@ def goto_faults(
             source,
         )
     else:
-        missing = "odom" if odom is None else "a goal for this run"
+        missing = "odom data" if odom is None else "goal for this run"
         for prim in ("line", "rotation"):
             reason = f"no {missing}"
             unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
@@ -196,7 +196,7 @@ def goto_faults(
         )
     else:
         unknown.append(
-            Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, "no imu")
+            Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, "no imu data")
         )
 
     drafts += _timeout_faults(run, run_stop_ns, drafts, profile)

@@ -181,6 +181,7 @@ def test_timeout_makes_every_primitive_permanent() -> None:
 def test_missing_odom_makes_motion_primitives_unknown() -> None:
     detection = detect(mission(drop=("odom",)), PROFILE)
     assert {u.primitive for u in detection.unknown} == {"line", "rotation"}
+    assert len(detection.unknown) == 2  # one interval per primitive, however many reasons
     assert all(u.end_ns > u.start_ns for u in detection.unknown)
 
 
