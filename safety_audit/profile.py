@@ -262,6 +262,9 @@ def load_profile(path: Path | str | None = None) -> Profile:
             the key path).
     """
     file = Path(path) if path is not None else default_profile_path()
+    # The shipped profile is named by its package path, not by where it was installed, so that
+    # reports of the same recording are the same bytes on every machine.
+    source = str(file) if path is not None else "safety_audit/profiles/zarco.yaml (shipped)"
     try:
         text = file.read_text(encoding="utf-8")
     except OSError as err:
@@ -270,7 +273,7 @@ def load_profile(path: Path | str | None = None) -> Profile:
     except UnicodeDecodeError as err:
         msg = f"{file}: profile is not UTF-8 text"
         raise ConfigError(msg) from err
-    return parse_profile(text, source=str(file))
+    return parse_profile(text, source=source)
 
 
 def parse_profile(text: str, source: str = "<string>") -> Profile:

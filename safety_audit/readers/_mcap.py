@@ -100,7 +100,6 @@ class McapSource(LogSource):
         self._size = os.fstat(self._file.fileno()).st_size
         self._channels: dict[int, _ChannelInfo] = {}
         self._by_name: dict[tuple[str, str], _ChannelInfo] = {}
-        self._decoders: dict[tuple[str, str], Decoder] = {}
         self._types = TypeRegistry()
         self._summary: Summary | None = None
         self._in_order = True
@@ -319,27 +318,6 @@ class McapSource(LogSource):
                 yielded -= 1
                 continue
             yield self._raw(cid, message)
-
-    def deserialize(self, raw: RawMessage) -> object:
-        """Decode one message by its channel's message encoding.
-
-        Supports ``cdr`` with ``ros2msg``/``ros2idl`` schemas, ``ros1`` with ``ros1msg``
-        schemas, and ``json`` (decoded into attribute-access objects).
-
-        Raises:
-            MessageDecodeError: Unsupported encoding, bad schema or bad payload.
-        """
-        key = (raw.topic, raw.msgtype)
-        decoder = self._decoders.get(key)
-        if decoder is None:
-            decoder = self._make_decoder(key)
-            self._decoders[key] = decoder
-        try:
-            return decoder(raw.data)
-        except MessageDecodeError:
-            raise
-        except Exception as err:  # deserialisers raise anything on corrupt payloads
-            raise MessageDecodeError(one_line(err)) from None
 
     def _make_decoder(self, key: tuple[str, str]) -> Decoder:
         info = self._by_name.get(key)

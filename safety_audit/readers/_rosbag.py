@@ -103,7 +103,6 @@ class BagSource(LogSource):
             self._reader.close()
             raise read_error(path, _explain(fmt, err)) from None
         self._types = TypeRegistry(fallback=store_by_distro(distro) if fmt == "ros2" else None)
-        self._decoders: dict[tuple[str, str], Decoder] = {}
         topics: dict[str, tuple[str, int]] = {}
         for conn in self._connections:
             msgtype, count = topics.get(conn.topic, (conn.msgtype, 0))
@@ -198,24 +197,6 @@ class BagSource(LogSource):
                 )
 
     # --- decoding -----------------------------------------------------------------------------
-
-    def deserialize(self, raw: RawMessage) -> object:
-        """Decode one message (CDR for ROS 2, ROS 1 serialisation for ROS 1).
-
-        Raises:
-            MessageDecodeError: Missing or bad definition, or a bad payload.
-        """
-        key = (raw.topic, raw.msgtype)
-        decoder = self._decoders.get(key)
-        if decoder is None:
-            decoder = self._make_decoder(key)
-            self._decoders[key] = decoder
-        try:
-            return decoder(raw.data)
-        except MessageDecodeError:
-            raise
-        except Exception as err:  # deserialisers raise anything on corrupt payloads
-            raise MessageDecodeError(one_line(err)) from None
 
     def _make_decoder(self, key: tuple[str, str]) -> Decoder:
         topic, msgtype = key

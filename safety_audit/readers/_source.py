@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Literal, Self
@@ -61,6 +61,7 @@ class LogSource(ABC):
         self._end_ns = 0
         self._issues: list[IntegrityIssue] = []
         self._closed = False
+        self._decoders: dict[tuple[str, str], Callable[[bytes], object]] = {}
 
     @property
     def path(self) -> Path:
@@ -119,13 +120,27 @@ class LogSource(ABC):
     ) -> Iterator[RawMessage]:
         """Format-specific iteration behind ``iter_messages``."""
 
-    @abstractmethod
     def deserialize(self, raw: RawMessage) -> object:
-        """Decode one message of this recording.
+        """Decode one message of this recording, with one decoder per (topic, type).
 
         Raises:
             MessageDecodeError: The payload or its type definition cannot be decoded.
         """
+        key = (raw.topic, raw.msgtype)
+        decoder = self._decoders.get(key)
+        if decoder is None:
+            decoder = self._make_decoder(key)
+            self._decoders[key] = decoder
+        try:
+            return decoder(raw.data)
+        except MessageDecodeError:
+            raise
+        except Exception as err:  # deserialisers raise anything on corrupt payloads
+            raise MessageDecodeError(one_line(err)) from None
+
+    @abstractmethod
+    def _make_decoder(self, key: tuple[str, str]) -> Callable[[bytes], object]:
+        """Build the decoder of one (topic, type); a failing one when it cannot be decoded."""
 
     @abstractmethod
     def _release(self) -> None:
