@@ -208,7 +208,9 @@ def main() -> int:
         (HERE / f"{name}.truth.json").write_text(text, encoding="utf-8")
         size_kib = path.stat().st_size / 1024
         sys.stdout.write(f"wrote {path.name} ({size_kib:.0f} KiB) and {name}.truth.json\n")
-    without_topic(HERE / "zarco_nominal.mcap", HERE / "zarco_nominal_no_imu.mcap", "/zarco/imu/data")
+    without_topic(
+        HERE / "zarco_nominal.mcap", HERE / "zarco_nominal_no_imu.mcap", "/zarco/imu/data"
+    )
     truncated(HERE / "zarco_thruster_fault.mcap", HERE / "zarco_thruster_fault_truncated.mcap")
     for name, info in DAMAGED.items():
         (HERE / f"{name}.truth.json").write_text(
