@@ -100,9 +100,9 @@ def audit(
     from safety_audit.profile import load_profile  # noqa: PLC0415
 
     try:
-        profile = load_profile(profile_path)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
+            profile = load_profile(profile_path)
             result = run_audit(recording, profile)
         for warning in caught:
             click.echo(f"safety-audit: warning: {_one_line(str(warning.message))}", err=True)

@@ -12,6 +12,7 @@ must not silently disable a check. Every error names the key path, for example
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -29,7 +30,7 @@ from safety_audit.domains import (
     Severity,
     coerce,
 )
-from safety_audit.errors import ConfigError, ScoringError
+from safety_audit.errors import ConfigError, SafetyAuditWarning, ScoringError
 
 __all__ = [
     "DetectorParams",
@@ -306,13 +307,15 @@ def parse_profile(text: str, source: str = "<string>") -> Profile:
                     path = f"skills.{skill.name}.primitives.{prim.name}.inputs[{i}]"
                     msg = f"{source}: {path} names signal {sig!r}, which signals does not declare"
                     raise ConfigError(msg)
+    supervisor = _supervisor(top.get("supervisor"))
+    _warn_thresholds(supervisor, tasks, source)
     return Profile(
         name=top["name"].string(),
         description=top["description"].string() if "description" in top else "",
         signals=signals,
         tasks=tasks,
         skills=skills,
-        supervisor=_supervisor(top.get("supervisor")),
+        supervisor=supervisor,
         model=_model(top.get("model")),
         detectors=_detectors(top.get("detectors"), skills),
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
@@ -584,6 +587,28 @@ def _supervisor(node: _Node | None) -> SupervisorParams:
         msg = f"{where}.zmin ({params.zmin:g}) must be < zzcrit ({params.zzcrit:g})"
         raise ConfigError(msg)
     return params
+
+
+def _warn_thresholds(params: SupervisorParams, tasks: tuple[TaskSpec, ...], source: str) -> None:
+    """Warn about thresholds that are legal but probably not meant (MODEL.md 4.7)."""
+    notes = []
+    if params.zmin < params.xcrit:
+        notes.append(
+            f"supervisor.zmin ({params.zmin:g}) < xcrit ({params.xcrit:g}): every Fault Mode "
+            "entry reconfigures"
+        )
+    if params.ycrit > params.zmin:
+        notes.append(
+            f"supervisor.ycrit ({params.ycrit:g}) > zmin ({params.zmin:g}): the supervisor "
+            "returns to Normal above the reconfiguration threshold"
+        )
+    if any(len(t.skills) == 1 for t in tasks) and params.zzcrit != params.zcrit:
+        notes.append(
+            f"supervisor.zzcrit ({params.zzcrit:g}) != zcrit ({params.zcrit:g}) with a "
+            "single-skill task: R and S are the same there, so the paper sets ZZcrit = Zcrit"
+        )
+    for note in notes:
+        warnings.warn(f"{source}: {note}", SafetyAuditWarning, stacklevel=3)
 
 
 def _model(node: _Node | None) -> ModelParams:
