@@ -94,6 +94,7 @@ def test_GT_05_hysteresis() -> None:
 def test_GT_06_fatal_goes_straight_to_abort() -> None:
     m = goto()
     assert run(m, [r(1, 72)]) == [[(N, AB)]]
+    assert m.transitions[0].guard is Guard.ABORT_SINGLE
 
 
 def test_GT_07_abort_absorbs() -> None:
@@ -120,6 +121,7 @@ def test_GT_09_duplicate_update_is_noop() -> None:
 def test_GT_10_fatal_while_reconfiguring() -> None:
     m = goto()
     assert run(m, [r(1, 60), r(2, 96)])[1] == [(RC, AB)]
+    assert m.transitions[-1].guard is Guard.ABORT_SINGLE
 
 
 def test_GT_11_zcrit_boundary() -> None:
@@ -128,6 +130,7 @@ def test_GT_11_zcrit_boundary() -> None:
     assert (N, AB) not in steps[0]
     assert AB not in [dst for _, dst in steps[0]]
     assert steps[1] == [(RC, AB)]
+    assert m.transitions[-1].guard is Guard.ABORT_SINGLE  # R = 61 reaches Zcrit itself
 
 
 def test_GT_12_zmin_boundary() -> None:
@@ -189,3 +192,41 @@ def test_MS_06_non_essential_skill() -> None:
     assert m.mode is N
     assert run(m, [Update(2, {"B": 61})]) == [[(N, AB)]]
     assert m.transitions[-1].guard is Guard.ABORT_SINGLE
+
+
+# Boundaries MODEL.md's table does not pin, each a guard at equality.
+
+
+def test_ycrit_boundary_stays_in_fault() -> None:
+    m = goto()
+    steps = run(m, [r(1, 24), r(2, 11)])
+    assert steps[1] == [(F, A), (A, F)]  # BACK needs S < Ycrit: 11 is not below 11
+
+
+def test_failed_reconfiguration_at_zmin_reevaluates() -> None:
+    m = goto(w=2)
+    steps = run(m, [r(1, 43), r(2, 42), fail(3)])
+    assert steps[1] == []  # waiting for the outcome
+    assert steps[2] == [(RC, F)]  # S = 42 <= Zmin: no retry, although budget is left
+    assert m.transitions[-1].guard is Guard.RECONFIG_FAIL
+
+
+def test_failed_reconfiguration_below_ycrit_ends_the_episode() -> None:
+    m = goto(w=2)
+    steps = run(m, [r(1, 48), r(2, 8), fail(3)])
+    assert steps[2] == [(RC, F), (F, N)]
+    assert m.fails == 0
+
+
+def test_success_keeps_fault_mode_until_next_update() -> None:
+    m = goto()
+    steps = run(m, [r(1, 48), ok(2), r(3, 60)])
+    assert steps[1] == [(RC, F)]  # no re-assessment on the outcome itself
+    assert steps[2] == [(F, A), (A, RC)]  # the next update re-assesses; success kept the budget
+
+
+def test_zzcrit_boundary_aborts_at_equality() -> None:
+    m = multi(["A", "B"])
+    assert run(m, [Update(1, {"A": 50, "B": 49})]) == [[(N, F), (F, A), (A, RC)]]
+    assert run(m, [Update(2, {"B": 50})]) == [[(RC, AB)]]  # S = 100 = ZZcrit
+    assert m.transitions[-1].guard is Guard.ABORT_CUM
