@@ -24,7 +24,7 @@ from safety_audit.audit import AuditResult, RecordingInfo, judge
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.model.timeline import score
-from safety_audit.profile import Profile, load_profile, parse_profile
+from safety_audit.profile import Profile, default_profile_path, load_profile, parse_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.supervisor.replay import replay
 
@@ -337,8 +337,7 @@ def validate(result_schema: dict[str, object]) -> Callable[[object], list[str]]:
 
 def multi_skill_profile() -> Profile:
     """The Zarco profile with three skills in two tasks, one of them not essential."""
-    text = load_profile().source
-    yaml_text = Path(text).read_text(encoding="utf-8")
+    yaml_text = default_profile_path().read_text(encoding="utf-8")
     goto = yaml_text[yaml_text.index("  goto:\n    essential") : yaml_text.index("\nsupervisor:")]
     survey = goto.replace("  goto:\n", "  survey:\n", 1)
     dock = goto.replace("  goto:\n    essential: true", "  dock:\n    essential: false", 1)
