@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -23,6 +24,7 @@ import pytest
 from safety_audit.audit import AuditResult, RecordingInfo, judge
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
 from safety_audit.domains import FaultSource, Persistence
+from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.timeline import score
 from safety_audit.profile import Profile, default_profile_path, load_profile, parse_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
@@ -347,7 +349,10 @@ def multi_skill_profile() -> Profile:
         "  - name: inspection\n    skills: [goto, survey]\n  - name: docking\n    skills: [dock]",
     )
     yaml_text = yaml_text.replace("  zzcrit: 61\n", "  zzcrit: 100\n")
-    return parse_profile(yaml_text, source="multi-skill test profile")
+    with warnings.catch_warnings():
+        # One of its tasks has a single skill with ZZcrit != Zcrit: warned about, on purpose.
+        warnings.simplefilter("ignore", SafetyAuditWarning)
+        return parse_profile(yaml_text, source="multi-skill test profile")
 
 
 @pytest.fixture(scope="session")
