@@ -6,6 +6,7 @@ findings).
 """
 
 from safety_audit.readers._extract import extract_signals
+from safety_audit.readers._info import RecordingInfo, TopicInfo, describe
 from safety_audit.readers._open import open_log
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
@@ -16,7 +17,10 @@ __all__ = [
     "LogSource",
     "MessageDecodeError",
     "RawMessage",
+    "RecordingInfo",
     "Signals",
+    "TopicInfo",
+    "describe",
     "extract_signals",
     "open_log",
 ]
