@@ -8,10 +8,14 @@ ROS 2 headers in one MCAP) each get their own typestore.
 
 from __future__ import annotations
 
+import bz2
+import io
 import json
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Literal
 
+import lz4.frame  # type: ignore[import-untyped]
+import zstandard
 from rosbags.typesys import (
     Stores,
     TypesysError,
@@ -27,11 +31,14 @@ if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
 
 __all__ = [
+    "MAX_CHUNK_BYTES",
+    "CorruptChunkError",
     "Decoder",
     "DefinitionFormat",
     "JsonMessage",
     "TypeRegistry",
     "decode_json",
+    "decompress_bounded",
     "failing_decoder",
     "ros2_msgtype",
     "store_by_distro",
@@ -41,6 +48,92 @@ Decoder = Callable[[bytes], object]
 DefinitionFormat = Literal["msg", "idl", "none"]
 
 _IDL_SEPARATOR = "=" * 80 + "\n"
+
+MAX_CHUNK_BYTES = 1 << 31
+"""Largest decompressed chunk accepted (2 GiB); a larger declared size is taken as damage."""
+
+_PIECE_BYTES = 1 << 20
+
+
+class CorruptChunkError(Exception):
+    """A chunk's data cannot be decompressed to the size its record declares."""
+
+
+def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = False) -> bytes:
+    """Decompress one chunk of a recording without ever holding more than ``size`` bytes.
+
+    The declared size comes from the file and may be damaged, so nothing is allocated from it:
+    output grows piece by piece and decompression stops as soon as it exceeds ``size``.
+
+    Args:
+        method: ``""`` or ``"none"`` (stored), ``"zstd"``, ``"lz4"`` (frame format) or ``"bz2"``.
+        data: The compressed bytes.
+        size: The decompressed size the chunk declares. [bytes]
+        partial: ``data`` is the start of a chunk cut short by the end of the file: return
+            whatever decompresses from it instead of requiring ``size`` bytes.
+
+    Returns:
+        The decompressed bytes (exactly ``size`` of them unless ``partial``).
+
+    Raises:
+        CorruptChunkError: Unknown method, a declared size over ``MAX_CHUNK_BYTES``, a corrupt
+            stream, or output of another size than declared.
+    """
+    if size < 0 or size > MAX_CHUNK_BYTES:
+        raise CorruptChunkError(f"declares {size} decompressed bytes, beyond any real chunk")
+    if method in ("", "none"):
+        out = data
+    elif method == "zstd":
+        out = _unzstd(data, size, partial=partial)
+    elif method in ("lz4", "bz2"):
+        out = _unstream(method, data, size, partial=partial)
+    else:
+        raise CorruptChunkError(f"unsupported compression {method!r}")
+    if len(out) > size or (not partial and len(out) != size):
+        raise CorruptChunkError(
+            f"decompresses to {'more than ' if len(out) > size else ''}{len(out)} bytes, "
+            f"not the {size} its record declares"
+        )
+    return out
+
+
+def _unzstd(data: bytes, size: int, *, partial: bool) -> bytes:
+    pieces: list[bytes] = []
+    total = 0
+    reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
+    try:
+        while total <= size:
+            piece = reader.read(min(_PIECE_BYTES, size + 1 - total))
+            if not piece:
+                break
+            pieces.append(piece)
+            total += len(piece)
+    except zstandard.ZstdError as err:
+        if not partial:
+            raise CorruptChunkError(f"zstd: {one_line(err)}") from None
+    return b"".join(pieces)
+
+
+def _unstream(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
+    decompressor = lz4.frame.LZ4FrameDecompressor() if method == "lz4" else bz2.BZ2Decompressor()
+    pieces: list[bytes] = []
+    total = 0
+    feed = data
+    try:
+        while total <= size and not decompressor.eof:
+            piece = decompressor.decompress(feed, max_length=min(_PIECE_BYTES, size + 1 - total))
+            feed = b""
+            pieces.append(piece)
+            total += len(piece)
+            if decompressor.needs_input:
+                break  # the stream ends before its end-of-frame mark
+    except (OSError, EOFError, RuntimeError, ValueError) as err:
+        if not partial:
+            raise CorruptChunkError(f"{method}: {one_line(err)}") from None
+    else:
+        if not partial and not decompressor.eof and total <= size:
+            raise CorruptChunkError(f"{method}: the compressed stream ends early")
+    return b"".join(pieces)
 
 
 def ros2_msgtype(name: str) -> str:

@@ -51,6 +51,16 @@ def open_log(path: Path | str) -> LogSource:
         raise read_error(file, f"cannot read: {err.strerror or err}") from None
     if not head:
         raise read_error(file, "empty file (0 bytes), not a recording")
+    starts = (
+        (MCAP_MAGIC, "an MCAP file"),
+        (_ROS1_MAGIC, "a ROS 1 bag"),
+        (_SQLITE_MAGIC, "an SQLite file"),
+    )
+    for magic, name in starts:
+        if len(head) < len(magic) and magic.startswith(head):
+            unit = "byte" if len(head) == 1 else "bytes"
+            cause = f"cut short: {len(head)} {unit}, the start of {name} and nothing more"
+            raise read_error(file, cause)
     try:
         if head.startswith(MCAP_MAGIC):
             return McapSource(file)

@@ -12,30 +12,48 @@ For a ROS 2 bag directory the messages of its storage files are merged by log ti
 storage connections to the bag's topics by topic name and type only: rosbags also compares the
 QoS strings of ``metadata.yaml`` with those inside the storage and silently yields nothing when
 they differ.
+
+A ROS 1 bag's index (the connection and chunk-info records at its end, and the index records
+after each chunk) is checked here before rosbags reads it: every length must fit in the file, so
+a damaged length field cannot make rosbags allocate gigabytes. A bag whose index is missing (the
+recorder was killed), cut off or damaged is read record by record from its start instead, as
+``rosbag reindex`` would: the messages before the damage are kept and the loss is recorded.
 """
 
 from __future__ import annotations
 
 import heapq
 import itertools
+import os
+import struct
 from collections.abc import Collection, Iterator
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Protocol, cast
+from typing import BinaryIO, NamedTuple, Protocol, cast
 
-from rosbags.interfaces import Connection, MessageDefinitionFormat
+from rosbags.interfaces import (
+    Connection,
+    ConnectionExtRosbag1,
+    MessageDefinition,
+    MessageDefinitionFormat,
+)
 from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag2 import Reader as Ros2Reader
+from rosbags.typesys.msg import normalize_msgtype
 
+from safety_audit.errors import LogReadError
 from safety_audit.readers._decode import (
+    CorruptChunkError,
     Decoder,
     DefinitionFormat,
     TypeRegistry,
     cdr_decoder,
+    decompress_bounded,
     failing_decoder,
     ros1_decoder,
     store_by_distro,
 )
+from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._source import (
     Format,
     LogSource,
@@ -48,6 +66,20 @@ from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessag
 __all__ = ["BagSource"]
 
 _NO_MESSAGES_START = 2**63 - 1
+
+_ROS1_MAGIC = b"#ROSBAG V2.0\n"
+_OP_MESSAGE = 0x02
+_OP_BAG_HEADER = 0x03
+_OP_INDEX = 0x04
+_OP_CHUNK = 0x05
+_OP_CHUNK_INFO = 0x06
+_OP_CONNECTION = 0x07
+_ROS1_COMPRESSIONS = ("none", "bz2", "lz4")
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<II")  # sec, nsec
+_LZ4_MAGIC = b"\x04\x22\x4d\x18"
+_LZ4_CONTENT_SIZE_FLAG = 0x08
+_NS_PER_S = 1_000_000_000
 
 _DEFINITION_FORMATS: dict[MessageDefinitionFormat, DefinitionFormat] = {
     MessageDefinitionFormat.MSG: "msg",
@@ -82,35 +114,129 @@ class BagSource(LogSource):
         fmt: ``ros1`` or ``ros2``.
 
     Raises:
-        LogReadError: rosbags cannot open the bag (damaged index, unsupported serialisation,
-            unreadable metadata...).
+        LogReadError: The bag cannot be opened (an unreadable ROS 1 bag header, unsupported
+            serialisation, unreadable metadata, an sqlite file sqlite refuses...).
     """
 
     def __init__(self, path: Path, fmt: Format) -> None:
         super().__init__(path, fmt)
-        self._reader: Ros1Reader | Ros2Reader
-        try:
-            self._reader = Ros1Reader(path) if fmt == "ros1" else Ros2Reader(path)
-            self._reader.open()
-        except PermissionError:
-            raise read_error(path, "permission denied") from None
-        except Exception as err:  # rosbags raises assorted errors on damaged bags
-            raise read_error(path, _explain(fmt, err)) from None
-        try:
-            self._connections: list[Connection] = list(self._reader.connections)
-            distro = self._reader.ros_distro if isinstance(self._reader, Ros2Reader) else None
-        except Exception as err:
-            self._reader.close()
-            raise read_error(path, _explain(fmt, err)) from None
-        self._types = TypeRegistry(fallback=store_by_distro(distro) if fmt == "ros2" else None)
+        self._reader: Ros1Reader | Ros2Reader | None = None
+        self._scan: _Ros1Scan | None = None
+        self._connections: list[Connection] = []
+        self._in_order = True
+        if fmt == "ros1":
+            self._open_ros1()
+        else:
+            self._open_ros2()
+        self._types = TypeRegistry(
+            fallback=store_by_distro(self._distro()) if fmt == "ros2" else None
+        )
         topics: dict[str, tuple[str, int]] = {}
         for conn in self._connections:
             msgtype, count = topics.get(conn.topic, (conn.msgtype, 0))
             topics[conn.topic] = (msgtype, count + conn.msgcount)
         self._topics = dict(sorted(topics.items()))
-        start, end = self._reader.start_time, self._reader.end_time
-        if start != _NO_MESSAGES_START and end > start and any(n for _, n in topics.values()):
+
+    def _distro(self) -> str | None:
+        return self._reader.ros_distro if isinstance(self._reader, Ros2Reader) else None
+
+    # --- opening ------------------------------------------------------------------------------
+
+    def _open_rosbags(self, reader: Ros1Reader | Ros2Reader) -> None:
+        """Open a rosbags reader and take its connections and time span."""
+        try:
+            reader.open()
+        except PermissionError:
+            raise read_error(self._path, "permission denied") from None
+        try:
+            self._connections = list(reader.connections)
+            start, end = reader.start_time, reader.end_time
+        except BaseException:
+            reader.close()
+            raise
+        self._reader = reader
+        if (
+            start != _NO_MESSAGES_START
+            and end > start
+            and any(c.msgcount for c in self._connections)
+        ):
             self._start_ns, self._end_ns = start, end - 1  # rosbags' end is one past the last
+
+    def _open_ros2(self) -> None:
+        if self._path.is_dir():
+            for storage in sorted(self._path.glob("*.mcap")):
+                damage = _mcap_storage_damage(storage)
+                if damage is not None:
+                    raise read_error(self._path, damage)
+        try:
+            self._open_rosbags(Ros2Reader(self._path))
+        except LogReadError:
+            raise
+        except Exception as err:  # rosbags raises assorted errors on damaged bags
+            cut = _sqlite_shortfalls(self._path)
+            cause = _explain("ros2", err)
+            if cut:
+                cause = f"{cut[0]}, and sqlite cannot open a cut database ({one_line(err)})"
+            raise read_error(self._path, cause) from None
+        for shortfall in _sqlite_shortfalls(self._path):
+            detail = f"{shortfall}; only what sqlite could still read is kept"
+            self._note(
+                IntegrityIssue(IntegrityKind.TRUNCATED, "", self._end_ns, self._end_ns, detail)
+            )
+
+    def _open_ros1(self) -> None:
+        try:
+            with self._path.open("rb") as file:
+                problem = _ros1_index_problem(_BagFile(file))
+        except PermissionError:
+            raise read_error(self._path, "permission denied") from None
+        if problem is None:
+            try:
+                self._open_rosbags(Ros1Reader(self._path))
+                return
+            except LogReadError:
+                raise
+            except Exception as err:  # rosbags raises assorted errors on damaged bags
+                problem = (IntegrityKind.UNREADABLE, _explain("ros1", err))
+        self._recover(*problem)
+
+    def _recover(self, kind: IntegrityKind, problem: str) -> None:
+        """Read a ROS 1 bag whose index cannot be used by scanning its records in order."""
+        file = self._path.open("rb")
+        try:
+            scan = _Ros1Scan(_BagFile(file), self._path, problem)
+            read = self._count_scanned(scan)
+            if scan.orphans and scan.connections:
+                # A connection record found late (in the index section, after the chunks)
+                # makes the earlier messages on it readable: count again, knowing it.
+                read = self._count_scanned(scan)
+        except BaseException:
+            file.close()
+            raise
+        self._scan = scan
+        for issue in scan.issues(kind, read, self._end_ns):
+            self._note(issue)
+
+    def _count_scanned(self, scan: _Ros1Scan) -> int:
+        """One pass over a scanned bag: connections with counts, time span, order."""
+        counts: dict[int, int] = {}
+        first: int | None = None
+        last: int | None = None
+        previous = -1
+        read = 0
+        self._in_order = True
+        for cid, t, _ in scan.messages():
+            counts[cid] = counts.get(cid, 0) + 1
+            read += 1
+            if t < previous:
+                self._in_order = False
+            previous = t
+            first = t if first is None or t < first else first
+            last = t if last is None or t > last else last
+        if first is not None and last is not None:
+            self._start_ns, self._end_ns = first, last
+        self._connections = [c._replace(msgcount=counts.get(c.id, 0)) for c in scan.connections]
+        return read
 
     # --- iteration ----------------------------------------------------------------------------
 
@@ -135,6 +261,8 @@ class BagSource(LogSource):
         stop_ns: int | None,
         stack: ExitStack,
     ) -> Iterator[tuple[Connection, int, bytes]]:
+        if self._scan is not None:
+            return self._scanned(topics, start_ns, stop_ns)
         storages = self._storages()
         if storages is not None:
             streams = []
@@ -144,11 +272,28 @@ class BagSource(LogSource):
                     streams.append(storage.messages(conns, start_ns, stop_ns))
             return heapq.merge(*streams, key=_log_time)
         conns = [c for c in self._connections if topics is None or c.topic in topics]
-        if not conns:
+        if not conns or self._reader is None:
             return iter(())
         if isinstance(self._reader, Ros1Reader) and len(conns) > 1 and self._chunks_overlap():
             return self._ros1_per_connection(conns, start_ns, stop_ns, stack)
         return self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+
+    def _scanned(
+        self, topics: frozenset[str] | None, start_ns: int | None, stop_ns: int | None
+    ) -> Iterator[tuple[Connection, int, bytes]]:
+        """Messages of a bag read without its index, in log-time order."""
+        assert self._scan is not None
+        by_id = {c.id: c for c in self._connections}
+        selected = (
+            (by_id[cid], t, data)
+            for cid, t, data in self._scan.messages()
+            if (topics is None or by_id[cid].topic in topics)
+            and (start_ns is None or t >= start_ns)
+            and (stop_ns is None or t < stop_ns)
+        )
+        if self._in_order:
+            return selected
+        return iter(sorted(selected, key=_log_time))  # stable: file order breaks ties
 
     def _chunks_overlap(self) -> bool:
         """Whether the ROS 1 bag's chunks overlap in time (bags merged after recording)."""
@@ -212,7 +357,10 @@ class BagSource(LogSource):
         return make(store, msgtype)
 
     def _release(self) -> None:
-        self._reader.close()
+        if self._reader is not None:
+            self._reader.close()
+        if self._scan is not None:
+            self._scan.close()
 
 
 def _explain(fmt: Format, err: Exception) -> str:
@@ -224,3 +372,475 @@ def _explain(fmt: Format, err: Exception) -> str:
         )
     label = "ROS 1 bag" if fmt == "ros1" else "ROS 2 bag"
     return f"cannot open the {label}: {cause}"
+
+
+# --- ROS 1 bags, record by record -----------------------------------------------------------------
+
+
+class _BagCutError(Exception):
+    """A record runs past the end of the file."""
+
+
+class _BagRecordError(Exception):
+    """A record is malformed."""
+
+
+class _BagRecord(NamedTuple):
+    """One ROS 1 record: its header fields and where its data lies."""
+
+    fields: dict[str, bytes]
+    op: int
+    data_at: int
+    data_length: int
+
+    @property
+    def end(self) -> int:
+        """Offset just past the record (past the file's end for a record cut short)."""
+        return self.data_at + self.data_length
+
+
+def _header_fields(raw: bytes) -> dict[str, bytes]:
+    """Parse a record header: fields of ``<u32 length><name>=<value>``."""
+    fields: dict[str, bytes] = {}
+    pos = 0
+    while pos < len(raw):
+        if pos + 4 > len(raw):
+            raise _BagRecordError("a header field's length runs past its header")
+        (size,) = _U32.unpack_from(raw, pos)
+        pos += 4
+        if size > len(raw) - pos:
+            raise _BagRecordError(f"a header field of {size} bytes runs past its header")
+        name, sep, value = raw[pos : pos + size].partition(b"=")
+        if not sep:
+            raise _BagRecordError("a header field has no '='")
+        fields[name.decode("utf-8", "replace")] = value
+        pos += size
+    return fields
+
+
+def _field_int(fields: dict[str, bytes], name: str, size: int) -> int:
+    value = fields.get(name)
+    if value is None or len(value) != size:
+        raise _BagRecordError(f"no {size}-byte field {name!r}")
+    return int.from_bytes(value, "little")
+
+
+def _field_time(fields: dict[str, bytes], name: str) -> int:
+    value = fields.get(name)
+    if value is None or len(value) != 8:
+        raise _BagRecordError(f"no time field {name!r}")
+    sec, nsec = _TIME.unpack(value)
+    return int(sec) * _NS_PER_S + int(nsec)
+
+
+def _field_text(fields: dict[str, bytes], name: str) -> str:
+    value = fields.get(name)
+    if value is None:
+        raise _BagRecordError(f"no field {name!r}")
+    return value.decode("utf-8", "replace")
+
+
+def _record_in(data: bytes, pos: int) -> tuple[_BagRecord, bytes]:
+    """Parse the record at ``pos`` of an in-memory buffer (a chunk); return it and its data.
+
+    Raises:
+        _BagCutError: The record runs past the end of ``data``.
+        _BagRecordError: It is malformed.
+    """
+    if pos + 4 > len(data):
+        raise _BagCutError("a record's header length runs past the chunk")
+    (header_length,) = _U32.unpack_from(data, pos)
+    at = pos + 4 + header_length
+    if at + 4 > len(data):
+        raise _BagCutError(f"a record header of {header_length} bytes runs past the chunk")
+    fields = _header_fields(data[pos + 4 : at])
+    (data_length,) = _U32.unpack_from(data, at)
+    if at + 4 + data_length > len(data):
+        raise _BagCutError(f"a record's {data_length} data bytes run past the chunk")
+    record = _BagRecord(fields, _field_int(fields, "op", 1), at + 4, data_length)
+    return record, data[at + 4 : at + 4 + data_length]
+
+
+class _BagFile:
+    """Bounded reads of a ROS 1 bag: nothing is read or allocated past the end of the file."""
+
+    def __init__(self, file: BinaryIO) -> None:
+        self.file = file
+        self.size = os.fstat(file.fileno()).st_size
+
+    def read(self, pos: int, n: int) -> bytes:
+        """Read ``n`` bytes at ``pos``.
+
+        Raises:
+            _BagCutError: The file is shorter.
+        """
+        if n < 0 or pos < 0 or pos + n > self.size:
+            raise _BagCutError(f"{n} bytes at byte {pos} run past the end of the file")
+        self.file.seek(pos)
+        data = self.file.read(n)
+        if len(data) != n:
+            raise _BagCutError(f"the file ends early at byte {pos + len(data)}")
+        return data
+
+    def record(self, pos: int) -> _BagRecord:
+        """The record at ``pos``; its data may run past the end of the file (check ``end``).
+
+        Raises:
+            _BagCutError: Its header runs past the end of the file.
+            _BagRecordError: Its header is malformed.
+        """
+        (header_length,) = _U32.unpack(self.read(pos, 4))
+        if header_length > self.size - pos - 8:
+            raise _BagCutError(
+                f"a record header of {header_length} bytes at byte {pos} runs past the end"
+            )
+        fields = _header_fields(self.read(pos + 4, header_length))
+        (data_length,) = _U32.unpack(self.read(pos + 4 + header_length, 4))
+        return _BagRecord(fields, _field_int(fields, "op", 1), pos + 8 + header_length, data_length)
+
+    def whole(self, pos: int, op: int, limit: int | None = None) -> _BagRecord:
+        """The record at ``pos``, which must be an ``op`` record ending by ``limit``.
+
+        Raises:
+            _BagCutError: It runs past ``limit`` (the end of the file by default).
+            _BagRecordError: It is malformed or another kind of record.
+        """
+        record = self.record(pos)
+        if record.op != op:
+            raise _BagRecordError(
+                f"expected a record of op {op:#04x} at byte {pos}, found {record.op:#04x}"
+            )
+        if record.end > (self.size if limit is None else limit):
+            raise _BagCutError(f"the record at byte {pos} runs past byte {limit or self.size}")
+        return record
+
+
+def _ros1_index_problem(bag: _BagFile) -> tuple[IntegrityKind, str] | None:
+    """Why the bag's index cannot be handed to rosbags, or None when every length in it fits.
+
+    The kind says whether the bag looks cut short (TRUNCATED) or damaged (UNREADABLE).
+    """
+    try:
+        header = bag.whole(len(_ROS1_MAGIC), _OP_BAG_HEADER)
+        index_pos = _field_int(header.fields, "index_pos", 8)
+        conn_count = _field_int(header.fields, "conn_count", 4)
+        chunk_count = _field_int(header.fields, "chunk_count", 4)
+    except (_BagCutError, _BagRecordError) as err:
+        return IntegrityKind.UNREADABLE, f"its bag header is unreadable ({err})"
+    if index_pos == 0:
+        return IntegrityKind.TRUNCATED, "it has no index: its recorder did not close it"
+    if index_pos > bag.size:
+        return (
+            IntegrityKind.TRUNCATED,
+            f"its index should start at byte {index_pos}, past the end of the file",
+        )
+    if index_pos < header.end:
+        return IntegrityKind.UNREADABLE, f"its index position {index_pos} points into its header"
+    try:
+        pos = index_pos
+        for _ in range(conn_count):
+            record = bag.whole(pos, _OP_CONNECTION)
+            _header_fields(bag.read(record.data_at, record.data_length))
+            pos = record.end
+        chunks: list[tuple[int, int]] = []
+        for _ in range(chunk_count):
+            record = bag.whole(pos, _OP_CHUNK_INFO)
+            count = _field_int(record.fields, "count", 4)
+            if _field_int(record.fields, "ver", 4) != 1 or record.data_length != 8 * count:
+                raise _BagRecordError(f"the chunk info record at byte {pos} is malformed")
+            chunks.append((_field_int(record.fields, "chunk_pos", 8), count))
+            pos = record.end
+        for chunk_pos, count in chunks:
+            pos = _check_chunk(bag, chunk_pos, index_pos)
+            for _ in range(count):
+                record = bag.whole(pos, _OP_INDEX, index_pos)
+                entries = _field_int(record.fields, "count", 4)
+                if _field_int(record.fields, "ver", 4) != 1 or record.data_length != 12 * entries:
+                    raise _BagRecordError(f"the index record at byte {pos} is malformed")
+                pos = record.end
+    except _BagCutError as err:
+        return IntegrityKind.TRUNCATED, f"its index is cut short ({err})"
+    except _BagRecordError as err:
+        return IntegrityKind.UNREADABLE, f"its index is damaged ({err})"
+    return None
+
+
+def _check_chunk(bag: _BagFile, pos: int, limit: int) -> int:
+    """Check the chunk record at ``pos`` as the index lists it; return where it ends."""
+    record = bag.whole(pos, _OP_CHUNK, limit)
+    compression = _field_text(record.fields, "compression")
+    size = _field_int(record.fields, "size", 4)
+    if compression not in _ROS1_COMPRESSIONS:
+        raise _BagRecordError(f"the chunk at byte {pos} has unknown compression {compression!r}")
+    if compression == "none" and size != record.data_length:
+        raise _BagRecordError(
+            f"the uncompressed chunk at byte {pos} declares {size} bytes but holds "
+            f"{record.data_length}"
+        )
+    if compression == "lz4" and record.data_length >= 14:
+        frame = bag.read(record.data_at, 14)
+        if frame[:4] == _LZ4_MAGIC and frame[4] & _LZ4_CONTENT_SIZE_FLAG:
+            declared = int.from_bytes(frame[6:14], "little")
+            if declared != size:
+                raise _BagRecordError(
+                    f"the lz4 chunk at byte {pos} declares {declared} bytes, its record {size}"
+                )
+    return record.end
+
+
+def _ros1_topic(name: str) -> str:
+    """A topic name with empty path segments dropped (``//a//b`` becomes ``/a/b``)."""
+    lead = "/" if name.startswith("/") else ""
+    return lead + "/".join(part for part in name.split("/") if part)
+
+
+class _Ros1Scan:
+    """A ROS 1 bag read record by record from its start, without its index.
+
+    Args:
+        bag: The open file.
+        path: The bag, for error messages.
+        problem: Why its index is not used.
+
+    Raises:
+        LogReadError: Not even the bag header record can be read.
+    """
+
+    def __init__(self, bag: _BagFile, path: Path, problem: str) -> None:
+        self._bag = bag
+        self._problem = problem
+        self._by_id: dict[int, Connection] = {}
+        self._bad_chunks: list[tuple[int, str, int | None]] = []
+        self._first_ns: int | None = None
+        self._orphans = 0
+        self._stop: tuple[bool, int, str] | None = None
+        try:
+            header = bag.whole(len(_ROS1_MAGIC), _OP_BAG_HEADER)
+        except (_BagCutError, _BagRecordError) as err:
+            hint = (
+                "a ROS 1 bag header is unreadable, as in a truncated or damaged recording "
+                f"({err}); `rosbag reindex` may recover it"
+            )
+            raise read_error(path, hint) from None
+        self._first = header.end
+
+    @property
+    def connections(self) -> list[Connection]:
+        """The connections found so far, by id."""
+        return [self._by_id[cid] for cid in sorted(self._by_id)]
+
+    @property
+    def orphans(self) -> int:
+        """Messages of the last pass whose connection was not known when they were read."""
+        return self._orphans
+
+    def close(self) -> None:
+        """Close the file."""
+        self._bag.file.close()
+
+    def messages(self) -> Iterator[tuple[int, int, bytes]]:
+        """Yield (connection id, log time, payload) in file order, up to the first damage."""
+        self._bad_chunks = []
+        self._orphans = 0
+        self._stop = None
+        self._first_ns = None
+        last_ns: int | None = None
+        pos = self._first
+        size = self._bag.size
+        while pos < size:
+            try:
+                record = self._bag.record(pos)
+            except _BagCutError as err:
+                self._stop = (True, pos, str(err))
+                break
+            except _BagRecordError as err:
+                self._stop = (False, pos, f"unrecognisable bytes: {err}")
+                break
+            cut = record.end > size
+            if record.op == _OP_CHUNK:
+                for cid, t, data in self._chunk(pos, record, cut=cut, last_ns=last_ns):
+                    if self._first_ns is None:
+                        self._first_ns = t
+                    last_ns = t
+                    yield cid, t, data
+            elif record.op == _OP_CONNECTION and not cut:
+                self._connection(record.fields, self._bag.read(record.data_at, record.data_length))
+            elif record.op == _OP_MESSAGE and not cut:
+                message = self._message(
+                    record.fields, self._bag.read(record.data_at, record.data_length)
+                )
+                if message is not None:
+                    if self._first_ns is None:
+                        self._first_ns = message[1]
+                    last_ns = message[1]
+                    yield message
+            elif record.op not in (_OP_INDEX, _OP_CHUNK_INFO, _OP_BAG_HEADER, _OP_CHUNK):
+                self._stop = (False, pos, f"a record of unknown op {record.op:#04x}")
+                break
+            if cut:
+                self._stop = (
+                    True,
+                    pos,
+                    f"a record of {record.data_length} data bytes is cut short",
+                )
+                break
+            pos = record.end
+
+    def _chunk(
+        self, pos: int, record: _BagRecord, *, cut: bool, last_ns: int | None
+    ) -> Iterator[tuple[int, int, bytes]]:
+        """The messages of one chunk (of its first part, when the file ends inside it)."""
+        size = self._bag.size
+        try:
+            compression = _field_text(record.fields, "compression")
+            declared = _field_int(record.fields, "size", 4)
+            raw = self._bag.read(record.data_at, min(record.data_length, size - record.data_at))
+            data = decompress_bounded(compression, raw, declared, partial=cut)
+        except (_BagRecordError, CorruptChunkError) as err:
+            if not cut:
+                self._bad_chunks.append((pos, str(err), last_ns))
+            return
+        at = 0
+        while at < len(data):
+            try:
+                inner, payload = _record_in(data, at)
+            except _BagCutError as err:
+                if not cut:
+                    self._bad_chunks.append((pos, str(err), last_ns))
+                return
+            except _BagRecordError as err:
+                self._bad_chunks.append((pos, str(err), last_ns))
+                return
+            if inner.op == _OP_CONNECTION:
+                self._connection(inner.fields, payload)
+            elif inner.op == _OP_MESSAGE:
+                message = self._message(inner.fields, payload)
+                if message is not None:
+                    last_ns = message[1]
+                    yield message
+            at = inner.end
+
+    def _connection(self, fields: dict[str, bytes], data: bytes) -> None:
+        try:
+            cid = _field_int(fields, "conn", 4)
+            if cid in self._by_id:
+                return
+            described = _header_fields(data)
+            topic = _ros1_topic(_field_text(fields, "topic"))
+            msgtype = normalize_msgtype(_field_text(described, "type"))
+            definition = described.get("message_definition", b"").decode("utf-8", "replace")
+            digest = described.get("md5sum", b"").decode("ascii", "replace")
+            callerid = described.get("callerid")
+            latching = described.get("latching", b"").decode("ascii", "replace")
+        except _BagRecordError:
+            return  # its messages count as orphans
+        self._by_id[cid] = Connection(
+            cid,
+            topic,
+            msgtype,
+            MessageDefinition(MessageDefinitionFormat.MSG, definition),
+            digest,
+            0,
+            ConnectionExtRosbag1(
+                None if callerid is None else callerid.decode("utf-8", "replace"),
+                int(latching) if latching.isdigit() else None,
+            ),
+            None,
+        )
+
+    def _message(self, fields: dict[str, bytes], data: bytes) -> tuple[int, int, bytes] | None:
+        try:
+            cid = _field_int(fields, "conn", 4)
+            t = _field_time(fields, "time")
+        except _BagRecordError:
+            self._orphans += 1
+            return None
+        if cid not in self._by_id:
+            self._orphans += 1
+            return None
+        return cid, t, data
+
+    def issues(self, kind: IntegrityKind, read: int, last_ns: int) -> list[IntegrityIssue]:
+        """The findings of the last full pass of :meth:`messages`."""
+        size = self._bag.size
+        out: list[IntegrityIssue] = []
+        if self._stop is not None and self._stop[0]:
+            kind = IntegrityKind.TRUNCATED
+        if self._stop is None:
+            where = "to the end of the file"
+        else:
+            cut, pos, why = self._stop
+            what = "ends early" if cut else "is damaged"
+            where = f"up to where the file {what}, near byte {pos} of {size} ({why})"
+        detail = (
+            f"the bag's index cannot be used: {self._problem}; {read} messages were read "
+            f"record by record {where}; the rest is lost, and `rosbag reindex` may recover more"
+        )
+        out.append(IntegrityIssue(kind, "", last_ns, last_ns, detail))
+        first_ns = self._first_ns or 0
+        for pos, why, t in self._bad_chunks:
+            at = first_ns if t is None else t  # damage before the first message: dated by it
+            detail = f"a chunk at byte {pos} cannot be read ({why}); its messages are skipped"
+            out.append(IntegrityIssue(IntegrityKind.UNREADABLE, "", at, at, detail))
+        if self._orphans:
+            detail = (
+                f"{self._orphans} messages whose connection record is missing or damaged "
+                "are skipped"
+            )
+            out.append(IntegrityIssue(IntegrityKind.UNREADABLE, "", last_ns, last_ns, detail))
+        return out
+
+
+# --- rosbag2 storage files ------------------------------------------------------------------------
+
+
+def _mcap_storage_damage(path: Path) -> str | None:
+    """Why an MCAP storage file must not be handed to rosbags, or None when it is sound.
+
+    rosbags' MCAP storage reader trusts the lengths it reads (a damaged one makes it allocate
+    gigabytes), so each storage file is first read through :class:`McapSource`, which checks
+    every length against the file. A damaged or cut one is refused; opened on its own, as an
+    MCAP file, it yields what precedes the damage.
+    """
+    try:
+        with McapSource(path) as source:
+            found = source.integrity[0].detail if source.integrity else source.summary_damage
+    except LogReadError as err:
+        found = str(err)
+    if found is None:
+        return None
+    return (
+        f"its MCAP storage file {path.name} is damaged or cut ({found}); "
+        "open that file on its own to read what it holds"
+    )
+
+
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_SQLITE_HEADER = 100
+
+
+def _sqlite_shortfalls(path: Path) -> list[str]:
+    """Say which sqlite storage files of a bag are shorter than their own header declares."""
+    files = [path] if path.is_file() else sorted(path.glob("*.db3"))
+    out: list[str] = []
+    for file in files:
+        try:
+            with file.open("rb") as stream:
+                head = stream.read(_SQLITE_HEADER)
+                size = os.fstat(stream.fileno()).st_size
+        except OSError:
+            continue
+        if len(head) < _SQLITE_HEADER:
+            if head.startswith(_SQLITE_MAGIC[: len(head)]) and head:
+                out.append(f"sqlite file {file.name} is cut short: {size} bytes, not even a header")
+            continue
+        if not head.startswith(_SQLITE_MAGIC):
+            continue
+        (page_size,) = struct.unpack_from(">H", head, 16)
+        page_size = 65536 if page_size == 1 else page_size
+        (changes, pages) = struct.unpack_from(">II", head, 24)
+        (valid_for,) = struct.unpack_from(">I", head, 92)
+        expected = pages * page_size
+        if valid_for == changes and pages and size < expected:
+            out.append(f"sqlite file {file.name} is cut short: {size} of its {expected} bytes")
+    return out

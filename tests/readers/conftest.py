@@ -222,9 +222,24 @@ def write_ros2(
     return path
 
 
-def write_ros1(path: Path, recs: Iterable[Rec]) -> Path:
-    """Write a ROS 1 bag with Noetic definitions (headers carry ``seq``)."""
-    with Ros1Writer(path) as writer:
+def write_ros1(
+    path: Path,
+    recs: Iterable[Rec],
+    *,
+    chunk_bytes: int | None = None,
+    compression: Ros1Writer.CompressionFormat | None = None,
+) -> Path:
+    """Write a ROS 1 bag with Noetic definitions (headers carry ``seq``).
+
+    ``chunk_bytes`` starts a new chunk once one holds that many bytes (rosbags: 1 MiB);
+    ``compression`` compresses the chunks (bz2 or lz4).
+    """
+    writer = Ros1Writer(path)
+    if chunk_bytes is not None:
+        writer.chunk_threshold = chunk_bytes
+    if compression is not None:
+        writer.set_compression(compression)
+    with writer:
         conns = {}
         for rec in recs:
             if rec.topic not in conns:
@@ -258,8 +273,14 @@ class Recorder:
     ) -> Path:
         return write_ros2(self.root / name, recs, storage, compression)
 
-    def ros1(self, recs: Iterable[Rec], name: str = "rec.bag") -> Path:
-        return write_ros1(self.root / name, recs)
+    def ros1(
+        self,
+        recs: Iterable[Rec],
+        name: str = "rec.bag",
+        chunk_bytes: int | None = None,
+        compression: Ros1Writer.CompressionFormat | None = None,
+    ) -> Path:
+        return write_ros1(self.root / name, recs, chunk_bytes=chunk_bytes, compression=compression)
 
 
 @pytest.fixture

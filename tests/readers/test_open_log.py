@@ -116,13 +116,32 @@ def test_damaged_mcap_chunk_is_skipped_and_recorded(rec, indexed: bool) -> None:
     assert issues[0].start_ns <= issues[0].end_ns
 
 
-def test_truncated_ros1_bag_is_a_clean_error(rec) -> None:
-    path = rec.ros1(rec.zarco(1.0))
+def test_truncated_ros1_bag_keeps_what_precedes_the_cut(rec) -> None:
+    """The index is at the end of a ROS 1 bag: a cut bag is read record by record."""
+    recs = rec.zarco(2.0)
+    path = rec.ros1(recs, chunk_bytes=4096)
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 2])
+    with open_log(path) as src:
+        got = list(src.iter_messages())
+        assert 0 < len(got) < len(recs)
+        assert [m.log_time_ns for m in got] == [r.log_ns for r in recs[: len(got)]]
+        assert sum(n for _, n in src.topics.values()) == len(got)
+        assert src.deserialize(got[0]) is not None
+        (issue,) = src.integrity
+    assert issue.kind is IntegrityKind.TRUNCATED
+    assert issue.topic == ""
+    assert issue.start_ns == got[-1].log_time_ns
+    assert "ends early" in issue.detail
+    assert "rosbag reindex" in issue.detail
+
+
+def test_ros1_bag_cut_inside_its_header_is_a_clean_error(rec) -> None:
+    path = rec.ros1(rec.zarco(0.5))
+    path.write_bytes(path.read_bytes()[:200])
     with pytest.raises(LogReadError) as err:
         open_log(path)
-    _assert_one_line(err, path, "index is missing or damaged", "rosbag reindex")
+    _assert_one_line(err, path, "ROS 1 bag header is unreadable", "rosbag reindex")
 
 
 def test_undecodable_payload_raises_message_decode_error(rec) -> None:
