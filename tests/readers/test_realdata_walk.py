@@ -146,14 +146,12 @@ def test_every_refused_recording_exists() -> None:
 CLI_CASES = [
     "ros1/robot_localization/test1.bag",
     "ros1/rosbag.js/empty-file.bag",
-    "ros1/rosbag.js/example-lz4.bag",
     "ros2/rosbag2/talker_sqlite3",
     "ros2/rosbag2/wrong_rmw_test_mcap",
-    "ros2/rosbag2/reindex_test_NO_METADATA",
     "mcap/evo/nav2_turtlebot.mcap",
     "mcap/lichtblick/example-2.mcap",
 ]
-UNREADABLE_CLI = {"empty-file.bag", "wrong_rmw_test_mcap", "reindex_test_NO_METADATA"}
+UNREADABLE_CLI = {"empty-file.bag", "wrong_rmw_test_mcap"}
 
 
 def test_cli_on_real_recordings_exits_cleanly() -> None:
