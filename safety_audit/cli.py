@@ -280,33 +280,65 @@ def _echo_info(summary: RecordingInfo) -> None:
 
 
 @cli.command()
-@click.argument("scenario")
+@click.argument("scenario", required=False)
 @click.option(
-    "-o", "--output", "out", type=click.Path(path_type=Path), required=True, help="Output path."
+    "-o", "--output", "out", type=click.Path(path_type=Path), help="Output path (unless --list)."
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--seed", type=click.IntRange(min=0), help="Random seed [default: the scenario's].")
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["mcap", "ros2"]),
+    type=click.Choice(["mcap", "ros2", "ros1"]),
     default="mcap",
     show_default=True,
-    help="An MCAP file or a ROS 2 bag directory (sqlite3).",
+    help="An MCAP file, a ROS 2 bag directory (sqlite3) or a ROS 1 bag.",
 )
-def simulate(scenario: str, out: Path, seed: int, fmt: str) -> None:
-    """Simulate a Zarco GoTo mission in SCENARIO and write it as a recording."""
+@click.option(
+    "--compress",
+    is_flag=True,
+    help="Compress a bag as the ROS tools do: zstd per file (ROS 2), LZ4 chunks (ROS 1).",
+)
+@click.option(
+    "--truth/--no-truth",
+    default=True,
+    show_default=True,
+    help="Also write the ground truth beside the recording, as <name>.truth.json.",
+)
+@click.option("--list", "list_", is_flag=True, help="List the shipped scenarios and exit.")
+def simulate(
+    scenario: str | None,
+    out: Path | None,
+    seed: int | None,
+    fmt: str,
+    compress: bool,
+    truth: bool,
+    list_: bool,
+) -> None:
+    """Simulate a Zarco mission in SCENARIO (a shipped name or a YAML file) as a recording."""
     from safety_audit import sim  # noqa: PLC0415
 
-    if scenario not in sim.SCENARIOS:
-        choices = ", ".join(sim.SCENARIOS)
-        raise _fail(f"unknown scenario {scenario!r} (choose from {choices})", EXIT_USAGE)
     try:
-        sim.simulate(scenario, out, seed=seed, fmt="ros2" if fmt == "ros2" else "mcap")
+        if list_:
+            entries = sim.list_scenarios()
+            width = max(len(name) for name, _ in entries)
+            for name, description in entries:
+                click.echo(f"{name.ljust(width)}  {description}")
+            return
+        if scenario is None or out is None:
+            missing = "a SCENARIO" if scenario is None else "-o/--output"
+            raise _fail(f"simulate needs {missing} (or --list to see the scenarios)", EXIT_USAGE)
+        chosen = next(f for f in sim.FORMATS if f == fmt)
+        result = sim.simulate(scenario, out, seed=seed, fmt=chosen, compress=compress)
+        if truth:
+            sim.write_truth(result, sim.truth_path(out))
     except SafetyAuditError as err:
         raise _error(err) from None
     except OSError as err:
         raise _fail(f"{err.filename or out}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
-    click.echo(f"wrote {click.format_filename(out)} ({scenario}, seed {seed})")
+    name = result.scenario.name
+    click.echo(f"wrote {click.format_filename(out)} ({name}, seed {result.seed}, {fmt})")
+    if truth:
+        click.echo(f"  truth: {click.format_filename(sim.truth_path(out))}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

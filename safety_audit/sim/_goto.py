@@ -11,6 +11,11 @@ Commands are computed at the thruster command rate from the latest odometry samp
 AccelerationControl ramps the speed and yaw-rate references, caps the centripetal acceleration
 and limits how fast each thruster command may change, so the nominal horizontal acceleration
 stays well below a_max.
+
+A software fault makes one primitive's controller misbehave while the thrusters obey it
+(:class:`Misbehaviour`): Rotation can stall (no yaw-rate reference) or turn the wrong way; Line
+can stall (no speed or yaw-rate reference, so the boat drifts) or veer (steer to a bearing
+offset from the goal's).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import Enum
+from typing import NamedTuple
 
 from safety_audit.sim._vehicle import VehicleParams
 
@@ -26,6 +32,7 @@ __all__ = [
     "ControllerState",
     "GoToParams",
     "Goal",
+    "Misbehaviour",
     "OdomSample",
     "Phase",
     "command",
@@ -47,6 +54,19 @@ class Phase(Enum):
     """Rotate in place to the goal orientation."""
     DONE = "done"
     """The goal pose is reached."""
+
+
+class Misbehaviour(Enum):
+    """A software fault of one primitive's controller."""
+
+    ROTATION_STALL = "rotation.stall"
+    """Rotation outputs no yaw-rate reference: the boat stops turning."""
+    ROTATION_REVERSE = "rotation.reverse"
+    """Rotation's yaw-rate reference has the wrong sign: the boat turns away from its target."""
+    LINE_STALL = "line.stall"
+    """Line outputs no speed and no yaw-rate reference: the boat drifts."""
+    LINE_VEER = "line.veer"
+    """Line steers to the bearing to the goal plus an offset."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,8 +119,7 @@ class Goal:
     theta_rad: float
 
 
-@dataclass(frozen=True, slots=True)
-class OdomSample:
+class OdomSample(NamedTuple):
     """The fused estimate the controller sees, exactly as published on the odometry topic.
 
     Attributes:
@@ -235,6 +254,8 @@ def command(
     gains: ControllerGains,
     vehicle: VehicleParams,
     dt_s: float,
+    misbehaviour: Misbehaviour | None = None,
+    veer_rad: float = 0.0,
 ) -> ControllerState:
     """Compute the next thruster commands.
 
@@ -246,6 +267,8 @@ def command(
         gains: Controller tuning.
         vehicle: The controller's model of the vehicle (drag and thrust feed-forward).
         dt_s: Time since the previous command tick. [s]
+        misbehaviour: An active software fault, applied when its primitive is running.
+        veer_rad: Bearing offset of :attr:`Misbehaviour.LINE_VEER`. [rad]
 
     Returns:
         The new state, whose ``cmd_left`` and ``cmd_right`` are the commands to publish.
@@ -253,7 +276,10 @@ def command(
     if state.phase is Phase.DONE:
         return replace(state, u_ref_mps=0.0, r_ref_radps=0.0, cmd_left=0.0, cmd_right=0.0)
 
+    rotating = state.phase in (Phase.ROT1, Phase.ROT2)
     error_rad = orientation_error_rad(state.phase, odom, goal)
+    if misbehaviour is Misbehaviour.LINE_VEER and state.phase is Phase.LINE:
+        error_rad = wrap_rad(error_rad + veer_rad)
     r_goal_radps = _clip(gains.rot_gain_1ps * error_rad, gains.rot_rate_max_radps)
     if state.phase is Phase.LINE:
         slow = max(0.0, 1.0 - abs(error_rad) / gains.heading_slow_rad)
@@ -262,6 +288,12 @@ def command(
         u_goal_mps = min(params.vn_mps * slow, approach_mps)
     else:
         u_goal_mps = 0.0
+    if misbehaviour is Misbehaviour.ROTATION_STALL and rotating:
+        r_goal_radps = 0.0
+    elif misbehaviour is Misbehaviour.ROTATION_REVERSE and rotating:
+        r_goal_radps = -r_goal_radps
+    elif misbehaviour is Misbehaviour.LINE_STALL and state.phase is Phase.LINE:
+        u_goal_mps = r_goal_radps = 0.0
 
     # AccelerationControl: ramped references and a centripetal cap.
     u_ref_mps = _toward(state.u_ref_mps, u_goal_mps, gains.accel_max_mps2 * dt_s)

@@ -12,14 +12,20 @@ positive yaw in ENU) and ``f_u``, ``n_r`` are slow wave and wind disturbances. `
 speed through the water; a uniform river current adds to it over the ground. Each thruster
 follows its set-point with a first-order lag. Numbers are plausible for the real vehicle, not
 identified from it: both thrusters at full give a top speed of 1.5 m/s.
+
+Wind (:func:`wind_load`) pushes on the hulls and the electronics box above the water: a surge
+force along the apparent wind's body-x component, a yaw moment of the usual sin(2 gamma) shape in
+the apparent wind angle gamma (it turns the bow into a wind from ahead: the windage sits aft),
+and a leeway drift downwind of a small fraction of the wind speed.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-__all__ = ["VehicleParams", "VehicleState", "step"]
+__all__ = ["VehicleParams", "VehicleState", "step", "wind_load"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,6 +42,10 @@ class VehicleParams:
         thruster_arm_m: Lateral distance of each thruster from the centre line. [m]
         thrust_max_n: Thrust of one thruster at a normalised command of 1. [N]
         thruster_tau_s: Time constant of a thruster's response. [s]
+        wind_surge_nspm2: Surge force per squared apparent wind speed, ½ ρ C A. [N s^2/m^2]
+        wind_yaw_nms2pm2: Yaw moment per product of the apparent wind's body components.
+            [N m s^2/m^2]
+        leeway: Downwind drift over the ground per wind speed. [1]
     """
 
     mass_surge_kg: float = 55.0
@@ -47,6 +57,9 @@ class VehicleParams:
     thruster_arm_m: float = 0.35
     thrust_max_n: float = 24.375
     thruster_tau_s: float = 0.1
+    wind_surge_nspm2: float = 0.17
+    wind_yaw_nms2pm2: float = 0.05
+    leeway: float = 0.02
 
     def surge_drag_n(self, u_mps: float) -> float:
         """Surge drag in newtons at speed ``u_mps``, signed like the speed."""
@@ -57,9 +70,8 @@ class VehicleParams:
         return self.drag_lin_yaw_nms * r_radps + self.drag_quad_yaw_nms2 * abs(r_radps) * r_radps
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleState:
-    """Kinematic and actuator state.
+class VehicleState(NamedTuple):
+    """Kinematic and actuator state (a NamedTuple: it is made twice per 10 ms step).
 
     Attributes:
         x_m: East position in ``map``. [m]
@@ -137,3 +149,30 @@ def step(
         thrust_right=thrust_right,
         du_mps2=du_mps2,
     )
+
+
+def wind_load(
+    params: VehicleParams,
+    state: VehicleState,
+    wind_mps: tuple[float, float],
+    current_mps: tuple[float, float],
+) -> tuple[float, float]:
+    """Surge force and yaw moment of the wind on the vehicle.
+
+    Args:
+        params: Vehicle constants.
+        state: Current state.
+        wind_mps: True wind velocity (where the air goes), east and north. [m/s]
+        current_mps: Water current over the ground, east and north. [m/s]
+
+    Returns:
+        Surge force [N] and yaw moment [N m].
+    """
+    c, s = math.cos(state.yaw_rad), math.sin(state.yaw_rad)
+    ground_e = state.u_mps * c + current_mps[0]
+    ground_n = state.u_mps * s + current_mps[1]
+    rel_e, rel_n = wind_mps[0] - ground_e, wind_mps[1] - ground_n
+    rel_x = rel_e * c + rel_n * s
+    rel_y = -rel_e * s + rel_n * c
+    speed = math.hypot(rel_x, rel_y)
+    return params.wind_surge_nspm2 * speed * rel_x, params.wind_yaw_nms2pm2 * rel_x * rel_y
