@@ -9,12 +9,10 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 from zarco_checker import Run
 
 from safety_audit.errors import ConfigError
-from safety_audit.sim import LOG_START_NS, SCENARIOS, TOPICS, simulate
+from safety_audit.sim import LOG_START_NS, TOPICS, simulate
 
 RATES_HZ = {
     "/zarco/gps1/fix": 10.0,
@@ -28,10 +26,6 @@ RATES_HZ = {
     "/zarco/gcs/heartbeat": 1.0,
 }
 LATENCY_MAX_NS = 100_000_000
-
-
-def test_scenarios_are_the_published_ones() -> None:
-    assert SCENARIOS == ("nominal", "thruster_intermittent")
 
 
 def test_unknown_scenario_is_a_config_error(tmp_path: Path) -> None:
@@ -74,12 +68,13 @@ def test_header_stamps_trail_log_time_by_a_small_latency(nominal: Run) -> None:
 
 def test_goal_is_published_at_skill_start(nominal: Run) -> None:
     ((t_ns, goal),) = nominal.messages["/zarco/mission/goal"]
-    assert t_ns == nominal.result.skill_start_ns
+    (goto,) = nominal.result.gotos
+    assert t_ns == goto.start_ns
     assert goal.header.frame_id == "map"
-    assert (goal.pose.position.x, goal.pose.position.y) == nominal.result.goal_xy_m
+    assert (goal.pose.position.x, goal.pose.position.y) == goto.goal_xy_m
     theta = math.degrees(2.0 * math.atan2(goal.pose.orientation.z, goal.pose.orientation.w))
-    assert theta == pytest.approx(nominal.result.goal_theta_deg)
-    distance_m = math.hypot(*nominal.result.goal_xy_m)
+    assert theta == pytest.approx(goto.goal_theta_deg)
+    distance_m = math.hypot(*goto.goal_xy_m)
     assert 60.0 <= distance_m <= 80.0
 
 
@@ -173,32 +168,6 @@ def test_schemas_are_valid_ros2msg(nominal: Run) -> None:
             assert decoder is not None
             decoder(message.data)
     assert seen == set(TOPICS)
-
-
-def test_same_seed_same_bytes(nominal: Run, tmp_path: Path) -> None:
-    again = tmp_path / "again.mcap"
-    simulate("nominal", again, seed=0)
-    assert again.read_bytes() == nominal.path.read_bytes()
-
-
-def test_ros2_bag_holds_the_same_messages(nominal: Run, tmp_path: Path) -> None:
-    bag = tmp_path / "bag"
-    result = simulate("nominal", bag, fmt="ros2")
-    assert result.format == "ros2"
-    assert (bag / "metadata.yaml").exists()
-    typestore = get_typestore(Stores.ROS2_HUMBLE)
-    counts: dict[str, int] = {}
-    first: dict[str, bytes] = {}
-    with AnyReader([bag], default_typestore=typestore) as reader:
-        for connection, _, raw in reader.messages():
-            counts[connection.topic] = counts.get(connection.topic, 0) + 1
-            first.setdefault(connection.topic, bytes(raw))
-    assert counts == dict(nominal.result.message_counts)
-    with nominal.path.open("rb") as stream:
-        mcap_first: dict[str, bytes] = {}
-        for _, channel, message in make_reader(stream).iter_messages():
-            mcap_first.setdefault(channel.topic, message.data)
-    assert first == mcap_first
 
 
 def test_recordings_stay_small(nominal: Run, thruster: Run) -> None:

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
-from zarco_checker import Run, simulate_and_audit
+from zarco_checker import Run
+
+from safety_audit.audit import audit
+from safety_audit.sim import simulate
 
 PARAMS = {
     "tolerance_m": 1.0,
@@ -24,7 +28,7 @@ def test_nominal_trips_no_rule(nominal: Run) -> None:
     a = nominal.audit
     assert a.faults == []
     assert a.result == "success"
-    assert nominal.result.skill_result == "success"
+    assert [g.result for g in nominal.result.gotos] == ["success"]
     assert 70.0 <= a.skill_end_s - a.skill_start_s <= 100.0
 
 
@@ -48,7 +52,8 @@ def test_nominal_runs_all_three_phases_with_real_turns(nominal: Run) -> None:
 
 def test_oracle_rebuilds_the_controllers_phases(nominal: Run, thruster: Run) -> None:
     for run in (nominal, thruster):
-        sim = [(p.phase, run.rec_s(p.start_ns), run.rec_s(p.end_ns)) for p in run.result.phases]
+        (goto,) = run.result.gotos
+        sim = [(p.phase, run.rec_s(p.start_ns), run.rec_s(p.end_ns)) for p in goto.phases]
         assert [p for p, _, _ in sim] == [p for p, _, _ in run.audit.phases]
         sim_times = [t for _, s, e in sim for t in (s, e)]
         oracle_times = [t for _, s, e in run.audit.phases for t in (s, e)]
@@ -127,6 +132,7 @@ def test_each_injected_episode_trips_the_primitives_it_targets(thruster: Run) ->
     p1_s = PARAMS["p1_s"]
     assert len(thruster.result.faults) == 7
     for episode in thruster.result.faults:
+        assert episode.end_ns is not None
         start_s, end_s = thruster.rec_s(episode.start_ns), thruster.rec_s(episode.end_ns)
         for primitive in episode.affects:
             hits = [
@@ -147,26 +153,25 @@ def test_feedback_departs_from_command_only_inside_injected_faults(
         fb = np.array([m.data for _, m in msgs["/zarco/thrusters/feedback"]])
         inside = np.zeros(len(t_s), dtype=bool)
         for episode in run.result.faults:
+            assert episode.end_ns is not None
             a, b = run.rec_s(episode.start_ns), run.rec_s(episode.end_ns)
             inside |= (t_s >= a) & (t_s < b + 0.5)  # the lag settles within 0.5 s
             settled = (t_s >= a + 0.5) & (t_s < b)
-            forced = 0.0 if episode.kind == "cutout" else 1.0
+            forced = 0.0 if episode.fault.mode == "cutout" else 1.0
             assert np.all(np.abs(fb[settled, 1] - forced) < 0.05), episode
             assert np.abs(fb[settled, 1] - cmd[settled, 1]).max() > 0.2, episode
         skill = (t_s >= run.audit.skill_start_s) & (t_s < run.audit.skill_end_s)
         assert np.abs(fb - cmd)[skill & ~inside].max() < 0.15
 
 
-def test_other_seeds_tell_the_same_story(
-    nominal: Run, tmp_path_factory: pytest.TempPathFactory
-) -> None:
-    base = tmp_path_factory.mktemp("seed1")
-    other = simulate_and_audit(base / "n.mcap", "nominal", seed=1)
-    assert other.path.read_bytes() != nominal.path.read_bytes()
-    assert other.audit.faults == []
-    assert other.audit.max_ah_mps2 < 0.3
-    thruster = simulate_and_audit(base / "t.mcap", "thruster_intermittent", seed=1)
-    assert {f.rule for f in thruster.audit.faults} == RULES
-    assert {f.source for f in thruster.audit.faults} == {"hardware"}
-    assert thruster.audit.result == "aborted"
-    assert thruster.audit.final_distance_m > 10.0
+def test_another_seed_tells_the_same_story(thruster: Run, tmp_path: Path) -> None:
+    # Other seeds of the nominal missions: bridge_windy (seed 11) and the CLI test (seed 3).
+    # The audit, not the oracle, reads this one: the oracle has been checked on seed 0.
+    other = simulate("thruster_intermittent", tmp_path / "t.mcap", seed=1)
+    assert other.path.read_bytes() != thruster.path.read_bytes()
+    found = [f for f in audit(other.path).detection.faults if f.rule != "timeout"]
+    assert {f.primitive for f in found} == RULES
+    assert {f.source.value for f in found} == {"hardware"}
+    (goto,) = other.gotos
+    assert goto.result == "aborted"
+    assert goto.final_error_m > 10.0

@@ -5,8 +5,9 @@ summary: >-
   steel pier, or a bad calibration). The fusion trusts it, so the odometry's yaw is 25 deg off
   the truth: Zarco sails curved paths and ends every GoTo facing 25 deg away from the pier
   while the odometry says it is aligned. A perfect auditor, comparing the compass with the
-  IMU's own yaw and the GNSS track, finds a permanent hardware fault of Rotation (24, Weak):
-  Fault Mode, held, no abort. The GoTo rules read the odometry and see nothing.
+  IMU's own yaw and the GNSS track, finds a permanent hardware fault of Rotation (24, Weak) in
+  every GoTo: Fault Mode while each runs, held (24 is not above Zmin), Normal again between
+  them; no abort. The GoTo rules read the odometry and see nothing.
 seed: 0
 mission:
   start: {x_m: 0.0, y_m: 0.0, yaw_deg: 60.0}
