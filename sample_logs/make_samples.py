@@ -2,12 +2,15 @@
 
 Run from anywhere with the package installed::
 
-    python sample_logs/make_samples.py
+    python sample_logs/make_samples.py [--out DIR]
 
-Writes ``zarco_nominal.mcap`` and ``zarco_thruster_fault.mcap`` beside this script, each with a
-``.truth.json`` giving the injected faults (seconds since the recording's first message), the
-primitives they are meant to trip and the verdict the audit is expected to reach. The same
-seeds always give the same files (with the same library versions).
+Writes each sample beside this script (or into DIR), with a ``.truth.json`` beside it: the
+injected faults (seconds since the recording's first message), the primitives they impair, the
+GoTos as the controller ran them, and what a perfect auditor would conclude under the shipped
+profile (format: ``docs/simulator.md``). The same seeds always give the same bytes (with the
+same library versions). Each sample is also what ``safety-audit simulate`` writes::
+
+    safety-audit simulate SCENARIO -o sample_logs/NAME.mcap --seed SEED [--format F --compress]
 
 Two damaged copies show what the audit does with missing data:
 
@@ -20,113 +23,35 @@ Two damaged copies show what the audit does with missing data:
 
 from __future__ import annotations
 
+import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
-from typing import Any
 
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from safety_audit.sim import SimResult, simulate
+from safety_audit.sim import Format, SimResult, run_scenario, write_recording, write_truth
 
 HERE = Path(__file__).resolve().parent
-NS = 1_000_000_000
 
-SAMPLES = (
-    ("zarco_nominal", "nominal", 0),
-    ("zarco_thruster_fault", "thruster_intermittent", 0),
+SAMPLES: tuple[tuple[str, int, tuple[tuple[str, Format], ...]], ...] = (
+    ("nominal", 0, (("zarco_nominal.mcap", "mcap"),)),
+    ("thruster_intermittent", 0, (("zarco_thruster_fault.mcap", "mcap"),)),
+    ("bridge_inspection", 0, (("zarco_bridge_inspection.mcap", "mcap"),)),
+    ("onboard_misconfigured", 0, (("zarco_onboard_misconfigured.mcap", "mcap"),)),
+    (
+        "gps_jumps",
+        0,
+        (
+            ("zarco_gps_jumps.mcap", "mcap"),
+            ("zarco_gps_jumps_ros2", "ros2"),
+            ("zarco_gps_jumps_ros1.bag", "ros1"),
+        ),
+    ),
 )
-
-PARAMS = {
-    "tolerance_m": 1.0,
-    "tolerance_deg": 5.0,
-    "vn_mps": 1.0,
-    "timeout_s": 120.0,
-    "p1_s": 5.0,
-    "p2_s": 2.0,
-    "a_max_mps2": 0.5,
-}
-
-EXPECTED = {
-    "nominal": {
-        "faults": [],
-        "aborted": False,
-        "final_mode": "NORMAL",
-        "worst_level_at_most": "MEDIUM",
-        "exit_code": 0,
-        "summary": "Clean GoTo: no Line, Rotation or AccelerationControl fault, skill_end "
-        "success well inside timeout_s; the supervisor stays in Normal Mode.",
-    },
-    "thruster_intermittent": {
-        "faults_on": ["rotation", "line", "acceleration_control"],
-        "source": "hardware",
-        "persistence_before_timeout": "intermittent",
-        "aborted": True,
-        "final_mode": "ABORT",
-        "abort_guard": "ABORT_SINGLE",
-        "abort_at_s": None,  # filled in: skill start + timeout_s
-        "goto_risk_at_abort": 96,
-        "worst_level": "FATAL",
-        "exit_code": 0,
-        "summary": "The supervisor enters Fault Mode on the intermittent hardware faults, "
-        "reconfigures (the paper's software reconfiguration halves vn), and aborts once the "
-        "GoTo's /timeout makes its primitives permanent and GoTo reaches 96 (Fatal): "
-        "single-skill Fatal guard.",
-    },
-}
-
-
-def _s(result: SimResult, t_ns: int) -> float:
-    return round((t_ns - result.start_ns) / NS, 3)
-
-
-def truth(name: str, result: SimResult) -> dict[str, Any]:
-    skill_start_s = _s(result, result.skill_start_ns)
-    expected = dict(EXPECTED[result.scenario])
-    if "abort_at_s" in expected:
-        expected["abort_at_s"] = round(skill_start_s + PARAMS["timeout_s"], 3)
-    return {
-        "recording": f"{name}.mcap",
-        "scenario": result.scenario,
-        "seed": result.seed,
-        "generator": "safety_audit.sim via sample_logs/make_samples.py",
-        "times": "seconds since the recording's first message",
-        "start_log_time_ns": result.start_ns,
-        "duration_s": _s(result, result.end_ns),
-        "origin_lat_lon_deg": list(result.origin_lat_lon_deg),
-        "goal": {
-            "x_m": result.goal_xy_m[0],
-            "y_m": result.goal_xy_m[1],
-            "theta_deg": round(result.goal_theta_deg, 6),
-        },
-        "skill": {
-            "task": "inspection",
-            "skill": "goto",
-            "params": PARAMS,
-            "start_s": skill_start_s,
-            "end_s": _s(result, result.skill_end_ns),
-            "timeout_at_s": round(skill_start_s + PARAMS["timeout_s"], 3),
-            "result": result.skill_result,
-            "phases": [
-                {"phase": p.phase, "start_s": _s(result, p.start_ns), "end_s": _s(result, p.end_ns)}
-                for p in result.phases
-            ],
-        },
-        "injected_faults": [
-            {
-                "kind": f.kind,
-                "thruster": f.thruster,
-                "start_s": _s(result, f.start_ns),
-                "end_s": _s(result, f.end_ns),
-                "phase": f.phase,
-                "affects": list(f.affects),
-            }
-            for f in result.faults
-        ],
-        "expected": expected,
-        "message_counts": dict(result.message_counts),
-    }
+"""(scenario, seed, ((recording, format), ...)); bags are written compressed."""
 
 
 def without_topic(source: Path, target: Path, topic: str) -> None:
@@ -159,7 +84,7 @@ def without_topic(source: Path, target: Path, topic: str) -> None:
                 message.publish_time,
                 message.sequence,
             )
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]
 
 
 def truncated(source: Path, target: Path) -> None:
@@ -200,24 +125,51 @@ DAMAGED = {
 }
 
 
-def main() -> int:
-    for name, scenario, seed in SAMPLES:
-        path = HERE / f"{name}.mcap"
-        result = simulate(scenario, path, seed=seed)
-        text = json.dumps(truth(name, result), indent=2) + "\n"
-        (HERE / f"{name}.truth.json").write_text(text, encoding="utf-8")
-        size_kib = path.stat().st_size / 1024
-        sys.stdout.write(f"wrote {path.name} ({size_kib:.0f} KiB) and {name}.truth.json\n")
-    without_topic(
-        HERE / "zarco_nominal.mcap", HERE / "zarco_nominal_no_imu.mcap", "/zarco/imu/data"
-    )
-    truncated(HERE / "zarco_thruster_fault.mcap", HERE / "zarco_thruster_fault_truncated.mcap")
+def _size_kib(path: Path) -> float:
+    files = [p for p in path.rglob("*") if p.is_file()] if path.is_dir() else [path]
+    return sum(p.stat().st_size for p in files) / 1024
+
+
+def _truth_name(recording: str) -> str:
+    return recording.removesuffix(".mcap").removesuffix(".bag") + ".truth.json"
+
+
+def generate(out: Path) -> dict[str, SimResult]:
+    """Write every sample and its ground truth into ``out``.
+
+    Returns:
+        The simulator's result for each simulated recording, by file name.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, SimResult] = {}
+    for scenario, seed, recordings in SAMPLES:
+        sim = run_scenario(scenario, seed=seed)
+        for recording, fmt in recordings:
+            path = out / recording
+            if path.is_dir():
+                shutil.rmtree(path)
+            result = write_recording(sim, path, fmt, compress=fmt != "mcap")
+            truth = out / _truth_name(recording)
+            write_truth(result, truth, recording=recording)
+            results[recording] = result
+            sys.stdout.write(f"wrote {recording} ({_size_kib(path):.0f} KiB) and {truth.name}\n")
+    without_topic(out / "zarco_nominal.mcap", out / "zarco_nominal_no_imu.mcap", "/zarco/imu/data")
+    truncated(out / "zarco_thruster_fault.mcap", out / "zarco_thruster_fault_truncated.mcap")
     for name, info in DAMAGED.items():
-        (HERE / f"{name}.truth.json").write_text(
+        truth = out / f"{name}.truth.json"
+        truth.write_text(
             json.dumps({"recording": f"{name}.mcap", **info}, indent=2) + "\n", encoding="utf-8"
         )
-        size_kib = (HERE / f"{name}.mcap").stat().st_size / 1024
-        sys.stdout.write(f"wrote {name}.mcap ({size_kib:.0f} KiB) and {name}.truth.json\n")
+        kib = _size_kib(out / f"{name}.mcap")
+        sys.stdout.write(f"wrote {name}.mcap ({kib:.0f} KiB) and {truth.name}\n")
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=HERE, help="where to write (default: here)")
+    args = parser.parse_args(argv)
+    generate(args.out)
     return 0
 
 
