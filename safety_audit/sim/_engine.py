@@ -389,6 +389,14 @@ class _Battery:
         self.locked_until = 0
         self.restart_steps = round(self.spec.restart_s / DT_S)
 
+    def can_cut_out(self, n_steps: int) -> bool:
+        """Whether a healthy pack could fall below the cut-off within ``n_steps`` at full load."""
+        spec = self.spec
+        worst_a = spec.hotel_a + 2.0 * spec.full_thrust_a
+        floor_soc = max(0.0, self.soc - worst_a * n_steps * DT_S / 3600.0 / spec.capacity_ah)
+        lowest_v = spec.ocv_empty_v + spec.ocv_span_v * floor_soc - spec.resistance_ohm * worst_a
+        return lowest_v < spec.cutoff_v
+
     def advance(self, k: int, state: VehicleState, r_factor: float, drop_v: float) -> bool:
         """Advance one step; return whether the drives are cut out."""
         spec = self.spec
@@ -479,13 +487,18 @@ def run(
         + MISSION_END_AFTER_STEPS
         + RECORDING_END_AFTER_STEPS
     )
-    odom_errors = _odom_errors(rng_odom, max_steps // ODOM_EVERY + 1)
+    # Python lists, not arrays: the loop reads one value at a time.
+    odom_errors: list[list[float]] = _odom_errors(rng_odom, max_steps // ODOM_EVERY + 1).tolist()
     phi = math.exp(-DT_S / env.wave_tau_s)
-    env_noise = rng_env.standard_normal((max_steps + 1, 2)) * math.sqrt(1.0 - phi * phi)
+    env_noise: list[list[float]] = (
+        rng_env.standard_normal((max_steps + 1, 2)) * math.sqrt(1.0 - phi * phi)
+    ).tolist()
     wind = env.wind
     if wind is not None:
         wind_phi = math.exp(-DT_S / wind.gust_tau_s)
-        gust_noise = rng_env.standard_normal(max_steps + 1) * math.sqrt(1.0 - wind_phi**2)
+        gust_noise: list[float] = (
+            rng_env.standard_normal(max_steps + 1) * math.sqrt(1.0 - wind_phi**2)
+        ).tolist()
         from_rad = math.radians(wind.from_deg)
         wind_dir = (-math.sin(from_rad), -math.cos(from_rad))  # where the air goes, east/north
     faults = _Faults(scenario, rng_faults)
@@ -495,12 +508,17 @@ def run(
     fusion = _Fusion(scenario, rng_faults)
     fused = any(f.target in _FUSION_TARGETS for f in scenario.faults)
     battery = _Battery(scenario)
+    # Without a sag a healthy pack never nears the cut-off in a mission: skip its bookkeeping.
+    battery_live = battery.can_cut_out(max_steps) or any(
+        f.target == "battery" for f in scenario.faults
+    )
     hold_steps = round(onboard.link_loss_hold_s / DT_S) if onboard.link_loss_hold_s else None
     lag = ODOM_LATENCY_STEPS
     current = (env.current_east_mps, env.current_north_mps)
     current_e, current_n = current
 
-    hist = np.zeros((max_steps + 1, 10))
+    hist: list[tuple[float, ...]] = []  # the true state at each step, as (x, y, yaw, u, r, du,
+    # thrust_left, thrust_right, drift_east, drift_north)
     compass_fault = np.zeros(max_steps + 1)
     undervoltage = np.zeros(max_steps + 1, dtype=bool)
     sag = np.zeros((max_steps + 1, 2))
@@ -550,24 +568,26 @@ def run(
     while True:
         drift = current
         if wind is not None:
-            gust = wind_phi * gust + wind.gust_std_mps * float(gust_noise[k])
+            gust = wind_phi * gust + wind.gust_std_mps * gust_noise[k]
             speed = max(0.0, wind.speed_mps + gust)
             wind_mps = (speed * wind_dir[0], speed * wind_dir[1])
             drift = (
                 current_e + vehicle.leeway * wind_mps[0],
                 current_n + vehicle.leeway * wind_mps[1],
             )
-        hist[k] = (
-            state.x_m,
-            state.y_m,
-            state.yaw_rad,
-            state.u_mps,
-            state.r_radps,
-            state.du_mps2,
-            state.thrust_left,
-            state.thrust_right,
-            drift[0],
-            drift[1],
+        hist.append(
+            (
+                state.x_m,
+                state.y_m,
+                state.yaw_rad,
+                state.u_mps,
+                state.r_radps,
+                state.du_mps2,
+                state.thrust_left,
+                state.thrust_right,
+                drift[0],
+                drift[1],
+            )
         )
         if k == MISSION_START_STEP:
             events.append((k, _event("mission_start", mission.task)))
@@ -601,34 +621,35 @@ def run(
 
         if fused and k % compass_every == 0:
             src = max(k - fusion.compass_latency, 0)
-            heading = 90.0 - math.degrees(float(hist[src, 2]))
+            heading = 90.0 - math.degrees(hist[src][2])
             compass_fault[k] = fusion.compass(k, active, heading)
         elif fused:
             compass_fault[k] = compass_fault[k - 1] if k else 0.0
 
         if k % ODOM_EVERY == 0:
-            x_m, y_m, yaw_rad, u_mps, r_radps = (float(v) for v in hist[max(k - lag, 0), :5])
+            past = hist[max(k - lag, 0)]
+            x_m, y_m, yaw_rad, u_mps, r_radps = past[:5]
             err = odom_errors[k // ODOM_EVERY]
             if fused:
                 ex, ey, eyaw, er = fusion.odometry(active)
                 x_m, y_m, yaw_rad, r_radps = x_m + ex, y_m + ey, yaw_rad + eyaw, r_radps + er
-            yaw_est = yaw_rad + float(err[2])
+            yaw_est = yaw_rad + err[2]
             qz, qw = math.sin(yaw_est / 2.0), math.cos(yaw_est / 2.0)
             if qw < 0.0:
                 qz, qw = -qz, -qw
             # Twist over the ground in the body frame: speed through the water plus drift.
-            drift_e, drift_n = (float(v) for v in hist[max(k - lag, 0), 8:10])
+            drift_e, drift_n = past[8], past[9]
             c, s_ = math.cos(yaw_rad), math.sin(yaw_rad)
             u_ground = u_mps + drift_e * c + drift_n * s_
             v_ground = -drift_e * s_ + drift_n * c
             row = (
-                _round(x_m + float(err[0]), _RES_POS_M),
-                _round(y_m + float(err[1]), _RES_POS_M),
+                _round(x_m + err[0], _RES_POS_M),
+                _round(y_m + err[1], _RES_POS_M),
                 _round(qz, _RES_QUAT),
                 _round(qw, _RES_QUAT),
-                _round(u_ground + float(err[3]), _RES_SPEED_MPS),
-                _round(v_ground + float(err[4]), _RES_SPEED_MPS),
-                _round(r_radps + float(err[5]), _RES_RATE_RADPS),
+                _round(u_ground + err[3], _RES_SPEED_MPS),
+                _round(v_ground + err[4], _RES_SPEED_MPS),
+                _round(r_radps + err[5], _RES_RATE_RADPS),
             )
             odom_steps.append(k)
             odom_rows.append(row)
@@ -685,33 +706,34 @@ def run(
             if occ.fault.target == "battery":
                 r_factor *= occ.fault.params["resistance_factor"]
                 drop_v += occ.fault.params["ocv_drop_v"]
-        sag[k] = (drop_v, r_factor)
-        if battery.advance(k, state, r_factor, drop_v):
+        if drop_v or r_factor != 1.0:
+            sag[k] = (drop_v, r_factor)
+        if battery_live and battery.advance(k, state, r_factor, drop_v):
             undervoltage[k] = True
             set_left = set_right = 0.0
         disturbance = (
-            phi * disturbance[0] + env.wave_surge_std_n * float(env_noise[k, 0]),
-            phi * disturbance[1] + env.wave_yaw_std_nm * float(env_noise[k, 1]),
+            phi * disturbance[0] + env.wave_surge_std_n * env_noise[k][0],
+            phi * disturbance[1] + env.wave_yaw_std_nm * env_noise[k][1],
         )
         surge_n, yaw_nm = disturbance
         if wind is not None:
             wind_surge_n, wind_yaw_nm = wind_load(vehicle, state, wind_mps, drift)
             surge_n, yaw_nm = surge_n + wind_surge_n, yaw_nm + wind_yaw_nm
-        for _ in range(SUBSTEPS):
-            state = step(
-                vehicle,
-                state,
-                set_left,
-                set_right,
-                surge_n,
-                yaw_nm,
-                dt_s=DT_S / SUBSTEPS,
-                current_mps=drift,
-            )
+        state = step(
+            vehicle,
+            state,
+            set_left,
+            set_right,
+            surge_n,
+            yaw_nm,
+            dt_s=DT_S / SUBSTEPS,
+            current_mps=drift,
+            substeps=SUBSTEPS,
+        )
         k += 1
 
     n_steps = end_step + 1
-    h = hist[:n_steps]
+    h = np.asarray(hist, dtype=np.float64)
     last_end = runs[-1].end_step if runs else -1
     return Trajectory(
         n_steps=n_steps,

@@ -103,8 +103,9 @@ def step(
     disturbance_yaw_nm: float,
     dt_s: float,
     current_mps: tuple[float, float] = (0.0, 0.0),
+    substeps: int = 1,
 ) -> VehicleState:
-    """Advance the vehicle by one step (exact thruster lag, semi-implicit Euler for the hull).
+    """Advance the vehicle (exact thruster lag, semi-implicit Euler for the hull).
 
     Args:
         params: Vehicle constants.
@@ -113,42 +114,43 @@ def step(
         setpoint_right: Normalised thrust the right thruster is driving towards. [1]
         disturbance_surge_n: External surge force over the step. [N]
         disturbance_yaw_nm: External yaw moment over the step. [N m]
-        dt_s: Step length. [s]
+        dt_s: Length of one substep. [s]
         current_mps: Water current over the ground, east and north. [m/s]
+        substeps: Substeps of ``dt_s`` to take with the same inputs.
 
     Returns:
-        The state at the end of the step.
+        The state at the end of the last substep.
     """
+    # Plain floats in the loop: this runs twice per 10 ms of every mission.
     alpha = 1.0 - math.exp(-dt_s / params.thruster_tau_s)
-    thrust_left = state.thrust_left + alpha * (setpoint_left - state.thrust_left)
-    thrust_right = state.thrust_right + alpha * (setpoint_right - state.thrust_right)
-    force_left_n = thrust_left * params.thrust_max_n
-    force_right_n = thrust_right * params.thrust_max_n
-
-    surge_n = force_left_n + force_right_n - params.surge_drag_n(state.u_mps) + disturbance_surge_n
-    du_mps2 = surge_n / params.mass_surge_kg
-    yaw_nm = (
-        params.thruster_arm_m * (force_right_n - force_left_n)
-        - params.yaw_drag_nm(state.r_radps)
-        + disturbance_yaw_nm
-    )
-    dr_radps2 = yaw_nm / params.inertia_yaw_kgm2
-
-    u_mps = state.u_mps + du_mps2 * dt_s
-    r_radps = state.r_radps + dr_radps2 * dt_s
-    yaw_rad = state.yaw_rad + r_radps * dt_s
-    x_m = state.x_m + (u_mps * math.cos(yaw_rad) + current_mps[0]) * dt_s
-    y_m = state.y_m + (u_mps * math.sin(yaw_rad) + current_mps[1]) * dt_s
-    return VehicleState(
-        x_m=x_m,
-        y_m=y_m,
-        yaw_rad=yaw_rad,
-        u_mps=u_mps,
-        r_radps=r_radps,
-        thrust_left=thrust_left,
-        thrust_right=thrust_right,
-        du_mps2=du_mps2,
-    )
+    thrust_max_n = params.thrust_max_n
+    x_m, y_m, yaw_rad, u_mps, r_radps, thrust_left, thrust_right, du_mps2 = state
+    current_e, current_n = current_mps
+    for _ in range(substeps):
+        thrust_left = thrust_left + alpha * (setpoint_left - thrust_left)
+        thrust_right = thrust_right + alpha * (setpoint_right - thrust_right)
+        force_left_n = thrust_left * thrust_max_n
+        force_right_n = thrust_right * thrust_max_n
+        surge_drag_n = (
+            params.drag_lin_surge_nspm * u_mps + params.drag_quad_surge_ns2pm2 * abs(u_mps) * u_mps
+        )
+        surge_n = force_left_n + force_right_n - surge_drag_n + disturbance_surge_n
+        du_mps2 = surge_n / params.mass_surge_kg
+        yaw_drag_nm = (
+            params.drag_lin_yaw_nms * r_radps + params.drag_quad_yaw_nms2 * abs(r_radps) * r_radps
+        )
+        yaw_nm = (
+            params.thruster_arm_m * (force_right_n - force_left_n)
+            - yaw_drag_nm
+            + disturbance_yaw_nm
+        )
+        dr_radps2 = yaw_nm / params.inertia_yaw_kgm2
+        u_mps = u_mps + du_mps2 * dt_s
+        r_radps = r_radps + dr_radps2 * dt_s
+        yaw_rad = yaw_rad + r_radps * dt_s
+        x_m = x_m + (u_mps * math.cos(yaw_rad) + current_e) * dt_s
+        y_m = y_m + (u_mps * math.sin(yaw_rad) + current_n) * dt_s
+    return VehicleState(x_m, y_m, yaw_rad, u_mps, r_radps, thrust_left, thrust_right, du_mps2)
 
 
 def wind_load(

@@ -123,11 +123,11 @@ def test_mcap_and_ros2_hold_the_same_cdr(tmp_path: Path) -> None:
     assert sorted(from_bag) == sorted(from_mcap)
 
 
-def test_same_seed_same_bag_bytes(tmp_path: Path) -> None:
-    scenario = short(load_scenario("link_loss"))
+def test_the_bag_writers_are_deterministic(tmp_path: Path) -> None:
+    # The samples test covers the same seed giving the same simulation and compressed bags.
+    sim = run_scenario(short(load_scenario("link_loss")))
     for i in (0, 1):
-        sim = run_scenario(scenario)
         write_recording(sim, tmp_path / str(i) / "r2", "ros2")
-        write_recording(sim, tmp_path / str(i) / "r.bag", "ros1", compress=True)
+        write_recording(sim, tmp_path / str(i) / "r.bag", "ros1")
     for rel in ("r2/metadata.yaml", "r2/r2.db3", "r.bag"):
         assert (tmp_path / "0" / rel).read_bytes() == (tmp_path / "1" / rel).read_bytes(), rel
