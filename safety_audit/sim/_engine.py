@@ -311,8 +311,8 @@ class _Fusion:
         self.compass_alpha = 1.0 - math.exp(-ODOM_EVERY * DT_S / spec.compass_tau_s)
         self.lost_alpha = 1.0 - math.exp(-ODOM_EVERY * DT_S / IMU_LOST_YAW_TAU_S)
 
-    def compass(self, k: int, active: list[Occurrence], heading_deg: float) -> float:
-        """Return the fault error in degrees of the compass sample at step ``k``."""
+    def compass(self, active: list[Occurrence], heading_deg: float) -> float:
+        """Return what the active faults add to a compass reading, in degrees."""
         err = 0.0
         for occ in active:
             fault = occ.fault
@@ -622,7 +622,7 @@ def run(
         if fused and k % compass_every == 0:
             src = max(k - fusion.compass_latency, 0)
             heading = 90.0 - math.degrees(hist[src][2])
-            compass_fault[k] = fusion.compass(k, active, heading)
+            compass_fault[k] = fusion.compass(active, heading)
         elif fused:
             compass_fault[k] = compass_fault[k - 1] if k else 0.0
 
