@@ -102,10 +102,11 @@ def test_existing_samples_keep_their_meaning(samples: Samples) -> None:
     assert task.abort_reason.startswith("ABORT_SINGLE")
 
 
-def test_the_same_sample_from_the_command_line(tmp_path: Path, samples: Samples) -> None:
-    out = tmp_path / "zarco_onboard_misconfigured.mcap"
-    assert main(["simulate", "onboard_misconfigured", "-o", str(out), "--seed", "0"]) == 0
+def test_the_same_sample_from_the_command_line(tmp_path: Path) -> None:
+    out = tmp_path / "zarco_gps_jumps_ros1.bag"
+    args = ["simulate", "gps_jumps", "-o", str(out), "--seed", "0", "--format", "ros1"]
+    assert main([*args, "--compress"]) == 0
     assert out.read_bytes() == (SHIPPED / out.name).read_bytes()
-    written = json.loads((tmp_path / "zarco_onboard_misconfigured.truth.json").read_text())
-    shipped = json.loads((SHIPPED / "zarco_onboard_misconfigured.truth.json").read_text())
+    written = json.loads((tmp_path / "zarco_gps_jumps_ros1.truth.json").read_text())
+    shipped = json.loads((SHIPPED / "zarco_gps_jumps_ros1.truth.json").read_text())
     assert written == shipped
