@@ -1,8 +1,12 @@
 """``extract_signals``: the profile's signals as frames, with the record of the data's integrity.
 
-One pass over the mapped topics only. Each message is decoded once, however many signals read
-it; field values go into preallocated per-column lists and every frame is built once at the
-end, so no pandas operation runs per message.
+Two paths give the same rows. The fast path (:mod:`._fast`) reads whole topics without a
+Python step per message: MCAP chunks through their message indexes, rosbag2 sqlite3 rows and
+ROS 1 chunks, with the mapped fields decoded by numpy; it takes the topics and files it can
+reproduce exactly and leaves the rest. The library path reads those in one pass over the
+remaining mapped topics: each message is decoded once, however many signals read it, field
+values go into preallocated per-column lists, and every frame is built once at the end, so no
+pandas operation runs per message.
 
 Integrity findings and the time they refer to:
 
@@ -31,6 +35,7 @@ import pandas as pd
 from safety_audit.errors import ConfigError
 from safety_audit.profile import Profile, SignalSpec
 from safety_audit.readers._decode import ros2_msgtype
+from safety_audit.readers._fast import Request, TopicRows, read_fast
 from safety_audit.readers._fields import (
     FieldError,
     Getter,
@@ -40,6 +45,7 @@ from safety_audit.readers._fields import (
     leaf,
 )
 from safety_audit.readers._open import open_log
+from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import LogSource, MessageDecodeError, one_line
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
 
@@ -49,6 +55,7 @@ _NS_PER_S = 1_000_000_000
 _KIND_ORDER = {kind: i for i, kind in enumerate(IntegrityKind)}
 _INITIAL_CAPACITY = 64
 _ACCESS_ERRORS = (AttributeError, IndexError, KeyError, TypeError, ValueError)
+_PROGRESS_EVERY = 4096
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,10 +91,29 @@ def _compile(profile: Profile) -> list[_Plan]:
     return plans
 
 
-class _Buffer:
-    """Rows of one signal, in preallocated lists that double when full."""
+@dataclass(frozen=True, slots=True)
+class _Rows:
+    """A signal's rows once read, in the order the messages were logged.
 
-    __slots__ = ("capacity", "columns", "header", "log_ns", "n", "plan", "stamp_ns")
+    Attributes:
+        log_ns: Log times. [ns]
+        stamp_ns: The frame's index stamps (the log times, or the header stamps).
+        columns: One array per mapped field (float64, or object for text).
+    """
+
+    log_ns: npt.NDArray[np.int64]
+    stamp_ns: npt.NDArray[np.int64]
+    columns: tuple[npt.NDArray[np.float64] | npt.NDArray[np.object_], ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.log_ns)
+
+
+class _Buffer:
+    """Rows of one signal, in preallocated lists that double when full (library path)."""
+
+    __slots__ = ("capacity", "columns", "done", "header", "log_ns", "n", "plan", "stamp_ns")
 
     def __init__(self, plan: _Plan, expected: int) -> None:
         self.plan = plan
@@ -97,6 +123,25 @@ class _Buffer:
         self.log_ns: list[int] = [0] * self.capacity
         self.stamp_ns: list[int] = [0] * self.capacity if self.header else self.log_ns
         self.columns: list[list[float | str]] = [[math.nan] * self.capacity for _ in plan.getters]
+        self.done: _Rows | None = None
+
+    def rows(self) -> _Rows:
+        """The rows read (what the fast path adopted, or the lists turned into arrays)."""
+        if self.done is None:
+            n = self.n
+            log_ns = np.asarray(self.log_ns[:n], dtype=np.int64)
+            stamps = np.asarray(self.stamp_ns[:n], dtype=np.int64) if self.header else log_ns
+            columns = tuple(_column(values[:n]) for values in self.columns)
+            self.done = _Rows(log_ns, stamps, columns)
+        return self.done
+
+    def adopt(self, topic: TopicRows) -> None:
+        """Take the rows the fast path read for this signal's topic."""
+        stamps = topic.stamp_ns if self.header else topic.log_ns
+        assert stamps is not None  # requested for header-stamped signals
+        columns = tuple(topic.columns[path] for path in self.plan.paths)
+        self.done = _Rows(topic.log_ns, stamps, columns)
+        self.n = topic.read
 
     def _grow(self) -> None:
         extra = self.capacity
@@ -169,6 +214,8 @@ def extract_signals(
     profile: Profile,
     *,
     gap_factor: float = 5.0,
+    progress: bool | None = None,
+    fast: bool = True,
 ) -> Signals:
     """Extract the profile's signals from a recording.
 
@@ -177,6 +224,11 @@ def extract_signals(
             (left open).
         profile: Which topics and fields carry which signals.
         gap_factor: A periodic signal silent for more than this many periods has a GAP.
+        progress: Draw a progress bar on stderr while reading: True always, False never, None
+            (the default) when stderr is a terminal. It appears only for reads longer than
+            half a second and is erased at the end.
+        fast: Use the fast path where it applies (the default). False reads everything
+            through the message libraries; the result is the same, only slower.
 
     Returns:
         One frame per signal found, and every integrity finding, sorted by (start_ns, kind,
@@ -192,12 +244,32 @@ def extract_signals(
         raise ValueError(msg)
     plans = _compile(profile)
     if isinstance(path_or_source, LogSource):
-        return _extract(path_or_source, plans, gap_factor)
+        return _extract(path_or_source, plans, gap_factor, progress, fast)
     with open_log(path_or_source) as source:
-        return _extract(source, plans, gap_factor)
+        return _extract(source, plans, gap_factor, progress, fast)
 
 
-def _extract(source: LogSource, plans: list[_Plan], gap_factor: float) -> Signals:
+def _requests(states: Mapping[str, _Topic]) -> dict[str, Request]:
+    out: dict[str, Request] = {}
+    for topic, state in states.items():
+        paths: dict[str, None] = {}
+        for buf in state.buffers:
+            paths.update(dict.fromkeys(buf.plan.paths))
+        out[topic] = Request(
+            msgtypes=frozenset(buf.plan.msgtype for buf in state.buffers),
+            paths=tuple(paths),
+            stamp=any(buf.header for buf in state.buffers),
+        )
+    return out
+
+
+def _extract(
+    source: LogSource,
+    plans: list[_Plan],
+    gap_factor: float,
+    progress: bool | None,
+    fast: bool,
+) -> Signals:
     present = source.topics
     states: dict[str, _Topic] = {}
     issues: list[IntegrityIssue] = []
@@ -211,7 +283,20 @@ def _extract(source: LogSource, plans: list[_Plan], gap_factor: float) -> Signal
         states.setdefault(topic, _Topic([])).buffers.append(_Buffer(plan, declared[1]))
 
     if states:
-        _read(source, states)
+        total = sum(present[topic][1] for topic in states)
+        with Progress(total, f"reading {source.path.name}", progress) as bar:
+            done = read_fast(source, _requests(states), bar) if fast else {}
+            for topic, rows in done.items():
+                state = states[topic]
+                state.read = rows.read
+                if rows.read:
+                    state.first_ns = int(rows.log_ns[0])
+                    state.last_ns = int(rows.log_ns[-1])
+                for buf in state.buffers:
+                    buf.adopt(rows)
+            rest = {topic: state for topic, state in states.items() if topic not in done}
+            if rest:
+                _read(source, rest, bar)
 
     frames: dict[str, pd.DataFrame] = {}
     damaged = any(i.topic == "" for i in source.integrity)
@@ -241,7 +326,8 @@ def _extract(source: LogSource, plans: list[_Plan], gap_factor: float) -> Signal
     )
 
 
-def _read(source: LogSource, states: Mapping[str, _Topic]) -> None:
+def _read(source: LogSource, states: Mapping[str, _Topic], bar: Progress) -> None:
+    count = 0
     for raw in source.iter_messages(topics=states):
         state = states[raw.topic]
         log_ns = raw.log_time_ns
@@ -252,6 +338,10 @@ def _read(source: LogSource, states: Mapping[str, _Topic]) -> None:
         failure = _rows(source, raw, state.buffers)
         if failure is not None:
             state.fail(log_ns, failure)
+        count += 1
+        if count == _PROGRESS_EVERY:
+            bar.advance(count)
+            count = 0
 
 
 def _rows(source: LogSource, raw: RawMessage, buffers: list[_Buffer]) -> str | None:
@@ -291,20 +381,19 @@ def _column(values: list[float | str]) -> npt.NDArray[np.float64] | npt.NDArray[
 
 
 def _frame(buf: _Buffer) -> pd.DataFrame:
-    n = buf.n
-    stamps = np.asarray(buf.stamp_ns[:n], dtype=np.int64)
+    rows = buf.rows()
+    n = rows.n
+    stamps = rows.stamp_ns
     order: npt.NDArray[np.intp] | None = None
     if n > 1 and bool(np.any(stamps[1:] < stamps[:-1])):
         order = np.argsort(stamps, kind="stable")
         stamps = stamps[order]
     index = pd.Index(stamps, dtype="int64", name="t_ns")
     data: dict[str, pd.Series] = {}
-    for name, values in zip(buf.plan.columns, buf.columns, strict=True):
-        column = _column(values[:n])
-        if order is not None:
-            column = column[order]
+    for name, values in zip(buf.plan.columns, rows.columns, strict=True):
+        column = values if order is None else values[order]
         data[name] = pd.Series(column, index=index, dtype=column.dtype, copy=False)
-    return pd.DataFrame(data, index=index)
+    return pd.DataFrame(data, index=index, copy=False)
 
 
 # --- integrity ------------------------------------------------------------------------------
@@ -342,11 +431,12 @@ def _short_read(source: LogSource, topic: str, state: _Topic, declared: int) -> 
 
 
 def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
-    n = buf.n
+    rows = buf.rows()
+    n = rows.n
     if n < 2:
         return []
-    stamps = np.asarray(buf.stamp_ns[:n], dtype=np.int64)
-    log_ns = np.asarray(buf.log_ns[:n], dtype=np.int64)
+    stamps = rows.stamp_ns
+    log_ns = rows.log_ns
     which = "header" if buf.header else "log-time"
     out: list[IntegrityIssue] = []
     step = np.diff(stamps)
@@ -381,7 +471,7 @@ def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
 def _gaps(source: LogSource, topic: str, buf: _Buffer, gap_factor: float) -> list[IntegrityIssue]:
     period_s = buf.plan.spec.period_s
     assert period_s is not None  # only periodic signals come here
-    log_ns = np.asarray(buf.log_ns[: buf.n], dtype=np.int64)
+    log_ns = buf.rows().log_ns
     start = min(source.start_ns, int(log_ns[0]))
     end = max(source.end_ns, int(log_ns[-1]))
     edges = np.concatenate(([start], log_ns, [end]))

@@ -308,7 +308,8 @@ def test_two_signals_on_one_topic_decode_it_once(rec) -> None:
             return original(raw)
 
         src.deserialize = counting  # type: ignore[method-assign]
-        signals = extract_signals(src, prof)
+        # The library path; the fast path decodes only its cross-check samples this way.
+        signals = extract_signals(src, prof, fast=False)
         assert len(calls) == 51
         assert sum(1 for _ in src.iter_messages()) > 0  # the caller's source stays open
     assert len(signals.frames["pos"]) == len(signals.frames["vel"]) == 51

@@ -1,0 +1,420 @@
+"""Benchmark signal extraction on hours-long Zarco missions: ``python benchmarks/run.py``.
+
+1. Generates (once; cached in ``benchmarks/.data/``) a 1-hour and a 4-hour mission in the
+   three recording formats: MCAP with zstd chunks, a rosbag2 sqlite3 bag and a ROS 1 bag.
+2. Times each task in its own subprocess, several runs interleaved, and takes medians. A task's
+   time is the operation only (after its imports); its peak RSS is the whole child process's
+   (interpreter and imports included), from ``os.wait4``.
+3. Prints the table of medians, ratios to the anchors and peak RSS, checks the targets, and
+   writes it all to ``benchmarks/results.md``.
+
+Anchors (what the targets compare with): the ``mcap`` library's bare iteration over every
+message, ``mcap-ros2-support``'s decoding of every message, and rosbags' ``AnyReader`` with
+every message deserialised (ROS 2 sqlite3 and ROS 1). Ours: ``extract_signals`` with the
+shipped Zarco profile on each format, and the whole audit to JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from multiprocessing import Process
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+DATA = HERE / ".data"
+RESULTS = HERE / "results.md"
+
+FORMATS = ("mcap", "ros2", "ros1")
+
+
+def _stamp() -> str:
+    """Identity of the generator: a cached mission is regenerated when its code changes."""
+    return hashlib.sha256((HERE / "zarco_mission.py").read_bytes()).hexdigest()[:16]
+
+
+def mission_paths(hours: int, root: Path = DATA) -> dict[str, Path]:
+    """Where the mission of ``hours`` hours is cached, per format."""
+    return {
+        "mcap": root / f"zarco_{hours}h.mcap",
+        "ros2": root / f"zarco_{hours}h_ros2",
+        "ros1": root / f"zarco_{hours}h.bag",
+    }
+
+
+def _write_cdr(hours: int, tmp: Path) -> None:
+    from zarco_mission import plan_mission, write_cdr_formats
+
+    paths = mission_paths(hours, tmp)
+    write_cdr_formats(plan_mission(hours * 3600.0), paths["mcap"], paths["ros2"])
+
+
+def _write_ros1(hours: int, tmp: Path) -> None:
+    from zarco_mission import plan_mission, write_ros1
+
+    write_ros1(plan_mission(hours * 3600.0), mission_paths(hours, tmp)["ros1"])
+
+
+def ensure_mission(hours: int) -> dict[str, Path]:
+    """Generate the mission unless it is cached with the current generator."""
+    paths = mission_paths(hours)
+    stamp = DATA / f"zarco_{hours}h.stamp"
+    if stamp.is_file() and stamp.read_text() == _stamp() and all(p.exists() for p in paths.values()):
+        return paths
+    DATA.mkdir(parents=True, exist_ok=True)
+    print(f"generating the {hours}-hour mission in {DATA} (cached for later runs)...", flush=True)
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(dir=DATA) as tmp_name:
+        tmp = Path(tmp_name)
+        workers = [
+            Process(target=_write_cdr, args=(hours, tmp)),
+            Process(target=_write_ros1, args=(hours, tmp)),
+        ]
+        for worker in workers:
+            worker.start()
+        for worker in workers:
+            worker.join()
+        if any(worker.exitcode != 0 for worker in workers):
+            raise SystemExit("mission generation failed")
+        for fmt, path in paths.items():
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+            os.replace(mission_paths(hours, tmp)[fmt], path)
+    stamp.write_text(_stamp())
+    print(f"  done in {time.perf_counter() - started:.0f} s", flush=True)
+    return paths
+
+
+# --- the tasks, each run in a child process --------------------------------------------------------
+
+
+def _task_mcap_bare(path: Path) -> int:
+    from mcap.reader import make_reader
+
+    count = 0
+    with path.open("rb") as stream:
+        for _, _, message in make_reader(stream).iter_messages():
+            count += len(message.data) >= 0
+    return count
+
+
+def _task_mcap_ros2(path: Path) -> int:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    count = 0
+    with path.open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _ in reader.iter_decoded_messages():
+            count += 1
+    return count
+
+
+def _task_rosbags(path: Path) -> int:
+    from rosbags.highlevel import AnyReader
+
+    count = 0
+    with AnyReader([path]) as reader:
+        for connection, _, raw in reader.messages():
+            reader.deserialize(raw, connection.msgtype)
+            count += 1
+    return count
+
+
+def _task_extract(path: Path, *, fast: bool = True) -> int:
+    from safety_audit.profile import load_profile
+    from safety_audit.readers import extract_signals
+
+    signals = extract_signals(path, load_profile(), progress=False, fast=fast)
+    return sum(len(frame) for frame in signals.frames.values())
+
+
+def _task_library(path: Path) -> int:
+    return _task_extract(path, fast=False)
+
+
+def _task_audit(path: Path) -> int:
+    from safety_audit.audit import audit
+    from safety_audit.reports import write_json
+
+    result = audit(path)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_json(result, Path(tmp) / "result.json")
+    return sum(len(frame) for frame in result.signals.frames.values())
+
+
+TASKS = {
+    "mcap_bare": _task_mcap_bare,
+    "mcap_ros2": _task_mcap_ros2,
+    "rosbags": _task_rosbags,
+    "extract": _task_extract,
+    "library": _task_library,
+    "audit": _task_audit,
+}
+
+
+def child(task: str, path: str) -> None:
+    """Run one task on one file; print its time and result as one JSON line."""
+    function = TASKS[task]
+    started = time.perf_counter()
+    count = function(Path(path))
+    seconds = time.perf_counter() - started
+    print(json.dumps({"seconds": seconds, "count": count}))
+
+
+# --- running and reporting -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Job:
+    """One row of the table: a task on one format of one mission."""
+
+    label: str
+    task: str
+    fmt: str
+    hours: int
+
+
+@dataclass
+class Timing:
+    """The runs of one job."""
+
+    seconds: list[float]
+    rss_mb: list[float]
+    count: int
+
+    @property
+    def median(self) -> float:
+        return statistics.median(self.seconds)
+
+    @property
+    def peak_mb(self) -> float:
+        return max(self.rss_mb)
+
+
+def run_child(task: str, path: Path) -> tuple[float, float, int]:
+    """(seconds, peak RSS in MB, count) of one task in a fresh interpreter."""
+    command = [sys.executable, str(Path(__file__).resolve()), "--task", task, str(path)]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, env=env, cwd=HERE.parent)
+    assert proc.stdout is not None
+    out = proc.stdout.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(f"task {task} on {path} failed with exit code {proc.returncode}")
+    result = json.loads(out.decode().strip().splitlines()[-1])
+    return float(result["seconds"]), usage.ru_maxrss / 1024.0, int(result["count"])
+
+
+def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
+    jobs: list[Job] = []
+    for h in hours:
+        jobs += [
+            Job("mcap bare iteration", "mcap_bare", "mcap", h),
+            Job("mcap-ros2 decode all", "mcap_ros2", "mcap", h),
+            Job("rosbags AnyReader + deserialise (ROS 2 sqlite3)", "rosbags", "ros2", h),
+            Job("rosbags AnyReader + deserialise (ROS 1)", "rosbags", "ros1", h),
+        ]
+        jobs += [Job(f"extract_signals ({fmt})", "extract", fmt, h) for fmt in FORMATS]
+        jobs += [Job(f"audit to JSON ({fmt})", "audit", fmt, h) for fmt in FORMATS]
+        if baseline and h == min(hours):
+            jobs += [Job(f"extract_signals, library path ({fmt})", "library", fmt, h) for fmt in FORMATS]
+    return jobs
+
+
+ANCHOR = {"mcap": ("mcap_bare", "mcap"), "ros2": ("rosbags", "ros2"), "ros1": ("rosbags", "ros1")}
+LIMIT = {"mcap": 0.25, "ros2": 0.5, "ros1": 0.5}
+SCALE_LIMIT = 4.4
+RSS_PER_HOUR_MB = 250.0
+
+
+def _git_head() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE, check=True
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return out.stdout.strip()
+
+
+def _versions() -> str:
+    from importlib.metadata import version
+
+    names = ("mcap", "mcap-ros2-support", "rosbags", "numpy", "pandas", "zstandard", "apsw")
+    parts = []
+    for name in names:
+        try:
+            parts.append(f"{name} {version(name)}")
+        except Exception:  # noqa: BLE001 - a missing optional package is just not listed
+            continue
+    return ", ".join(parts)
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def report(
+    timings: dict[Job, Timing], hours: list[int], runs: int, loads: tuple[str, str], counts: dict[int, int]
+) -> str:
+    lines: list[str] = []
+    out = lines.append
+    out("# Signal extraction benchmark")
+    out("")
+    out(
+        f"`python benchmarks/run.py` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, commit "
+        f"{_git_head()}; {os.cpu_count()} cores ({_cpu()}), Python {platform.python_version()}; "
+        f"{_versions()}."
+    )
+    out("")
+    out(
+        f"Medians of {runs} runs, each task in its own subprocess, runs interleaved. Time is the "
+        "operation only (imports excluded); peak RSS is the whole child process's (interpreter and "
+        "imports, about 80 MB for ours, included). The machine is shared with other work "
+        f"(load average {loads[0]} at the start, {loads[1]} at the end), so single runs vary; "
+        "ratios are taken within this run."
+    )
+    out("")
+    for h in hours:
+        out(f"Mission of {h} h: {counts.get(h, 0):,} messages in each format.".replace(",", " "))
+    out("")
+    out("| mission | task | median (s) | min-max (s) | x anchor | peak RSS (MB) |")
+    out("|---|---|---:|---:|---:|---:|")
+    for job, timing in timings.items():
+        ratio = ""
+        if job.task in ("extract", "audit", "library"):
+            anchor = timings.get(Job(*_anchor_job(job)))
+            if anchor is not None:
+                ratio = f"{timing.median / anchor.median:.3f}"
+        low, high = min(timing.seconds), max(timing.seconds)
+        out(
+            f"| {job.hours} h | {job.label} | {timing.median:.2f} | {low:.2f}-{high:.2f} | "
+            f"{ratio} | {timing.peak_mb:.0f} |"
+        )
+    out("")
+    out("Anchors: MCAP rows are compared with the mcap bare iteration of the same file, ROS 2 and ")
+    out("ROS 1 rows with rosbags AnyReader + deserialise of the same bag.")
+    out("")
+    out("## Targets")
+    out("")
+    out("| target | measured | holds |")
+    out("|---|---|---|")
+    for target, measured, holds in targets(timings, hours):
+        out(f"| {target} | {measured} | {'yes' if holds else '**no**'} |")
+    out("")
+    return "\n".join(lines)
+
+
+def _anchor_job(job: Job) -> tuple[str, str, str, int]:
+    task, fmt = ANCHOR[job.fmt]
+    labels = {
+        ("mcap_bare", "mcap"): "mcap bare iteration",
+        ("rosbags", "ros2"): "rosbags AnyReader + deserialise (ROS 2 sqlite3)",
+        ("rosbags", "ros1"): "rosbags AnyReader + deserialise (ROS 1)",
+    }
+    return labels[(task, fmt)], task, fmt, job.hours
+
+
+def targets(timings: dict[Job, Timing], hours: list[int]) -> list[tuple[str, str, bool]]:
+    rows: list[tuple[str, str, bool]] = []
+    for fmt in FORMATS:
+        for h in hours:
+            ours = timings.get(Job(f"extract_signals ({fmt})", "extract", fmt, h))
+            anchor = timings.get(Job(*_anchor_job(Job("", "extract", fmt, h))))
+            if ours and anchor:
+                ratio = ours.median / anchor.median
+                rows.append(
+                    (
+                        f"{fmt} {h} h: extract_signals <= {LIMIT[fmt]} x anchor",
+                        f"{ratio:.3f} x ({ours.median:.2f} s / {anchor.median:.2f} s)",
+                        ratio <= LIMIT[fmt],
+                    )
+                )
+        if 1 in hours and 4 in hours:
+            one = timings.get(Job(f"extract_signals ({fmt})", "extract", fmt, 1))
+            four = timings.get(Job(f"extract_signals ({fmt})", "extract", fmt, 4))
+            if one and four:
+                scale = four.median / one.median
+                rows.append(
+                    (
+                        f"{fmt}: 4 h time <= {SCALE_LIMIT} x 1 h time",
+                        f"{scale:.2f} x ({four.median:.2f} s / {one.median:.2f} s)",
+                        scale <= SCALE_LIMIT,
+                    )
+                )
+        for h in hours:
+            ours = timings.get(Job(f"extract_signals ({fmt})", "extract", fmt, h))
+            if ours:
+                per_hour = ours.peak_mb / h
+                rows.append(
+                    (
+                        f"{fmt} {h} h: peak RSS <= {RSS_PER_HOUR_MB:.0f} MB per hour",
+                        f"{ours.peak_mb:.0f} MB ({per_hour:.0f} MB/h)",
+                        per_hour <= RSS_PER_HOUR_MB,
+                    )
+                )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=3, help="runs per task (default 3)")
+    parser.add_argument("--hours", type=int, nargs="+", default=[1, 4], help="missions (default 1 4)")
+    parser.add_argument(
+        "--no-baseline", action="store_true", help="skip the library-path extraction (slow)"
+    )
+    parser.add_argument("--no-write", action="store_true", help="do not write results.md")
+    parser.add_argument("--task", nargs=2, metavar=("TASK", "PATH"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.task:
+        child(*args.task)
+        return
+    hours = sorted(set(args.hours))
+    missions = {h: ensure_mission(h) for h in hours}
+    loads = (" ".join(f"{x:.2f}" for x in os.getloadavg()), "")
+    jobs = jobs_for(hours, baseline=not args.no_baseline)
+    timings: dict[Job, Timing] = {}
+    counts: dict[int, int] = {}
+    for run in range(args.runs):
+        for job in jobs:
+            if job.task == "library" and run > 0:
+                continue  # the old path, once: it is there for scale, not for a target
+            seconds, rss, count = run_child(job.task, missions[job.hours][job.fmt])
+            timing = timings.setdefault(job, Timing([], [], count))
+            timing.seconds.append(seconds)
+            timing.rss_mb.append(rss)
+            if job.task in ("mcap_bare", "rosbags"):
+                counts[job.hours] = count
+            print(f"run {run + 1}/{args.runs}  {job.hours} h  {job.label:52s} {seconds:7.2f} s  {rss:6.0f} MB", flush=True)
+    loads = (loads[0], " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    text = report(timings, hours, args.runs, loads, counts)
+    print()
+    print(text)
+    if not args.no_write:
+        RESULTS.write_text(text, encoding="utf-8")
+        print(f"written to {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()

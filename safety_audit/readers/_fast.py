@@ -1,0 +1,553 @@
+"""The fast path of ``extract_signals``: the mapped fields of whole topics, decoded with numpy.
+
+For each mapped topic it can handle, the fast path finds the topic's messages in the file
+without a Python step per message (MCAP chunks through their message indexes, rosbag2 sqlite3
+rows, ROS 1 chunks through their index records), decodes the mapped fields with a compiled
+:class:`~._fastcdr.MessageLayout`, and orders the rows the way the library path's iterator
+yields them. It gives, topic by topic, exactly what the library path would put in its buffers;
+or nothing for that topic, which is then read through the library:
+
+- a topic whose type, encoding or mapped paths the layout does not handle, or whose signals
+  expect another type than it carries, or whose channels disagree on the definition;
+- a topic where any message would fail to deserialise (the library reports the failure);
+- a topic whose order the fast path cannot reproduce (equal log times where the library's
+  order among them is not known);
+- a topic where a few sample messages, decoded by the library's own decoder and read by the
+  library's field getters, do not give the same values (a last guard against any difference
+  in how the type was resolved).
+
+Anything wrong with the file itself (a damaged or unindexed chunk, an index that does not
+account for every message, a truncated file) makes the fast path give up on the whole file, so
+the library path, which handles damage, reads it and reports it.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Schema
+
+from safety_audit.readers._decode import (
+    DefinitionFormat,
+    TypeRegistry,
+    ros2_msgtype,
+    store_by_distro,
+)
+from safety_audit.readers._fastcdr import Encoding, MessageLayout
+from safety_audit.readers._fields import compile_path, header_stamp_ns, leaf
+from safety_audit.readers._mcap import McapSource
+from safety_audit.readers._mcap_scan import ScanError, scan_chunks
+from safety_audit.readers._progress import Progress
+from safety_audit.readers._ros1_scan import Bag1Error, iter_groups, open_bag1
+from safety_audit.readers._rosbag import BagSource
+from safety_audit.readers._source import LogSource, MessageDecodeError
+from safety_audit.readers._sqlite_scan import Bag2Error, iter_rows, open_bag2
+from safety_audit.readers._types import RawMessage
+
+__all__ = ["Request", "TopicRows", "read_fast"]
+
+Int64Array = npt.NDArray[np.int64]
+Column = npt.NDArray[Any]
+"""float64 values, or an object array of ``str``."""
+
+_RECORD_SIZE_LIMIT = 1 << 31
+_SAMPLES_PER_BATCH = 2
+
+
+@dataclass(frozen=True, slots=True)
+class Request:
+    """What the extraction needs from one topic.
+
+    Attributes:
+        msgtypes: The message types its signals expect.
+        paths: The mapped field paths of all its signals, each once.
+        stamp: Whether some signal is stamped by the header.
+    """
+
+    msgtypes: frozenset[str]
+    paths: tuple[str, ...]
+    stamp: bool
+
+
+@dataclass(frozen=True, slots=True)
+class TopicRows:
+    """One topic's messages as the library path would have buffered them, in its order.
+
+    Attributes:
+        log_ns: Log times. [ns]
+        stamp_ns: Header stamps when requested. [ns]
+        columns: Field path to values (float64, or object arrays of ``str``).
+    """
+
+    log_ns: Int64Array
+    stamp_ns: Int64Array | None
+    columns: Mapping[str, Column]
+
+    @property
+    def read(self) -> int:
+        """Messages read."""
+        return len(self.log_ns)
+
+
+@dataclass(slots=True)
+class _Sample:
+    row: int
+    log_ns: int
+    data: bytes
+
+
+class _Topic:
+    """The fast decoding of one topic, batch by batch, into arrays sized from its count.
+
+    Batches must come in the order in which the library breaks ties between equal log times
+    (file order), or with ``ties_known=False`` when that order is not known.
+    """
+
+    def __init__(
+        self,
+        topic: str,
+        msgtype: str,
+        request: Request,
+        layout: MessageLayout,
+        expected: int,
+        *,
+        ties_known: bool,
+        ranked: bool = False,
+    ) -> None:
+        self.topic = topic
+        self.msgtype = msgtype
+        self.request = request
+        self.layout = layout
+        self.ties_known = ties_known
+        self.capacity = max(expected, 16)
+        self.log_ns = np.empty(self.capacity, dtype=np.int64)
+        self.stamp_ns = np.empty(self.capacity, dtype=np.int64) if request.stamp else None
+        self.ranks = np.empty(self.capacity, dtype=np.int64) if ranked else None
+        self.columns: list[Column | None] = [None] * len(request.paths)
+        self.samples: list[_Sample] = []
+        self.rows = 0
+        self.failed = False
+
+    def add(
+        self,
+        buf: npt.NDArray[np.uint8],
+        starts: Int64Array,
+        sizes: Int64Array,
+        log_ns: Int64Array,
+        rank: int = 0,
+    ) -> int:
+        """Decode one batch; return how many messages it held (0 once the topic failed).
+
+        ``rank`` orders the batches of several sources (connections) of one topic: at equal log
+        times the library yields the lower rank first.
+        """
+        n = len(starts)
+        if self.failed or n == 0:
+            return 0
+        decoded = self.layout.decode(buf, starts, sizes)
+        if decoded is None:
+            self.fail()
+            return 0
+        at = self.rows
+        if at + n > self.capacity:
+            self._grow(at + n)
+        self.log_ns[at : at + n] = log_ns
+        if self.ranks is not None:
+            self.ranks[at : at + n] = rank
+        if self.stamp_ns is not None:
+            assert decoded.stamp_ns is not None
+            self.stamp_ns[at : at + n] = decoded.stamp_ns
+        for j, values in enumerate(decoded.columns):
+            column = self.columns[j]
+            if column is None:
+                column = np.empty(self.capacity, dtype=values.dtype)
+                self.columns[j] = column
+            column[at : at + n] = values
+        for i in sorted({0, n - 1}):
+            s, size = int(starts[i]), int(sizes[i])
+            self.samples.append(_Sample(at + i, int(log_ns[i]), buf[s : s + size].tobytes()))
+        self.rows = at + n
+        return n
+
+    def _grow(self, needed: int) -> None:
+        capacity = max(needed, 2 * self.capacity)
+
+        def grown(array: npt.NDArray[Any]) -> npt.NDArray[Any]:
+            out = np.empty(capacity, dtype=array.dtype)
+            out[: self.rows] = array[: self.rows]
+            return out
+
+        self.log_ns = grown(self.log_ns)
+        if self.ranks is not None:
+            self.ranks = grown(self.ranks)
+        if self.stamp_ns is not None:
+            self.stamp_ns = grown(self.stamp_ns)
+        self.columns = [None if c is None else grown(c) for c in self.columns]
+        self.capacity = capacity
+
+    def fail(self) -> None:
+        self.failed = True
+        self.columns = []
+        self.samples.clear()
+
+    def finish(self, source: LogSource) -> TopicRows | None:
+        """The rows in the library's order, after checking the samples; None to fall back."""
+        if self.failed:
+            return None
+        n = self.rows
+        log_ns = self.log_ns[:n]
+        permutation: Int64Array | None = None
+        if n > 1 and self.ranks is not None:
+            step = np.diff(log_ns)
+            if bool((step <= 0).any()):
+                ranks = self.ranks[:n]
+                permutation = np.lexsort((np.arange(n), ranks, log_ns)).astype(np.int64)
+        elif n > 1:
+            step = np.diff(log_ns)
+            if bool((step < 0).any()):
+                permutation = np.argsort(log_ns, kind="stable").astype(np.int64)
+                if not self.ties_known:
+                    ordered = log_ns[permutation]
+                    if bool((ordered[1:] == ordered[:-1]).any()):
+                        return None
+            elif not self.ties_known and bool((step == 0).any()):
+                return None
+
+        def arrange(array: npt.NDArray[Any]) -> npt.NDArray[Any]:
+            return array[:n] if permutation is None else array[:n][permutation]
+
+        stamp_ns = arrange(self.stamp_ns) if self.stamp_ns is not None else None
+        columns: dict[str, Column] = {}
+        for path, column in zip(self.request.paths, self.columns, strict=True):
+            columns[path] = np.empty(0, dtype=np.float64) if column is None else arrange(column)
+        rows = TopicRows(arrange(self.log_ns), stamp_ns, columns)
+        if permutation is None:
+            where: Int64Array | None = None
+        else:
+            where = np.empty(n, dtype=np.int64)
+            where[permutation] = np.arange(n)
+        if not self._samples_agree(source, rows, where):
+            return None
+        return rows
+
+    def _samples_agree(self, source: LogSource, rows: TopicRows, where: Int64Array | None) -> bool:
+        """Decode the samples with the library; compare with the fast rows."""
+        getters = [compile_path(p) for p in self.request.paths]
+        for sample in self.samples:
+            row = sample.row if where is None else int(where[sample.row])
+            if int(rows.log_ns[row]) != sample.log_ns:
+                return False
+            raw = RawMessage(self.topic, self.msgtype, sample.log_ns, sample.data)
+            try:
+                message = source.deserialize(raw)
+                for path, get in zip(self.request.paths, getters, strict=True):
+                    if not _same(leaf(get(message)), rows.columns[path][row]):
+                        return False
+                if rows.stamp_ns is not None and header_stamp_ns(message) != int(
+                    rows.stamp_ns[row]
+                ):
+                    return False
+            except Exception:
+                return False
+        return True
+
+
+def _same(expected: float | str, got: object) -> bool:
+    if type(expected) is str:
+        return type(got) is str and got == expected
+    if not isinstance(got, float | np.floating):
+        return False
+    return struct.pack("<d", expected) == struct.pack("<d", float(got))
+
+
+def read_fast(
+    source: LogSource, requests: Mapping[str, Request], progress: Progress
+) -> dict[str, TopicRows]:
+    """Read what the fast path can of the requested topics.
+
+    Args:
+        source: The open recording.
+        requests: Topic to what its signals need (topics present in the recording).
+        progress: Advanced by the messages decoded here.
+
+    Returns:
+        The topics read, each exactly as the library path would have read it; the others are
+        left to the library path.
+    """
+    if source.integrity:
+        return {}  # damage found on opening: the library path reads and reports it
+    if isinstance(source, McapSource):
+        return _read_mcap(source, requests, progress)
+    if isinstance(source, BagSource) and source.format == "ros2":
+        return _read_ros2(source, requests, progress)
+    if isinstance(source, BagSource) and source.format == "ros1":
+        return _read_ros1(source, requests, progress)
+    return {}
+
+
+# --- MCAP ---------------------------------------------------------------------------------------
+
+
+def _schema_format(
+    schema: Schema | None, message_encoding: str
+) -> tuple[Encoding, DefinitionFormat] | None:
+    if schema is None:
+        return None
+    if message_encoding == "cdr" and schema.encoding == "ros2msg":
+        return "cdr", "msg"
+    if message_encoding == "cdr" and schema.encoding == "ros2idl":
+        return "cdr", "idl"
+    if message_encoding == "ros1" and schema.encoding == "ros1msg":
+        return "ros1", "msg"
+    return None
+
+
+def _layout(
+    registry: TypeRegistry,
+    msgtype: str,
+    fmt: DefinitionFormat,
+    text: str,
+    request: Request,
+    encoding: Encoding,
+) -> MessageLayout | None:
+    if request.msgtypes != {msgtype}:
+        return None  # some signal expects another type: the library reports it
+    try:
+        store = registry.store_for(msgtype, fmt, text)
+    except MessageDecodeError:
+        return None
+    return MessageLayout.compile(
+        store, msgtype, request.paths, stamp=request.stamp, encoding=encoding
+    )
+
+
+def _mcap_topic(
+    registry: TypeRegistry,
+    topic: str,
+    channels: list[Channel],
+    schemas: Mapping[int, Schema],
+    request: Request,
+    expected: int,
+) -> _Topic | None:
+    first = channels[0]
+    schema = schemas.get(first.schema_id)
+    for other in channels[1:]:
+        theirs = schemas.get(other.schema_id)
+        if other.message_encoding != first.message_encoding or (
+            (theirs.name, theirs.encoding, theirs.data) if theirs else None
+        ) != ((schema.name, schema.encoding, schema.data) if schema else None):
+            return None
+    formats = _schema_format(schema, first.message_encoding)
+    if formats is None or schema is None:
+        return None
+    encoding, fmt = formats
+    msgtype = ros2_msgtype(schema.name)
+    text = schema.data.decode("utf-8", errors="replace")
+    layout = _layout(registry, msgtype, fmt, text, request, encoding)
+    if layout is None:
+        return None
+    return _Topic(topic, msgtype, request, layout, expected, ties_known=True)
+
+
+def _read_mcap(
+    source: McapSource, requests: Mapping[str, Request], progress: Progress
+) -> dict[str, TopicRows]:
+    if not source.indexed:
+        return {}
+    path: Path = source.path
+    try:
+        stream = path.open("rb")
+    except OSError:
+        return {}
+    with stream:
+        try:
+            summary = SeekingReader(stream, record_size_limit=_RECORD_SIZE_LIMIT).get_summary()
+        except Exception:
+            return {}
+        if summary is None or not summary.chunk_indexes:
+            return {}
+        by_topic: dict[str, list[Channel]] = {}
+        for cid in sorted(summary.channels):
+            channel = summary.channels[cid]
+            if channel.topic in requests:
+                by_topic.setdefault(channel.topic, []).append(channel)
+        registry = TypeRegistry()
+        counts = summary.statistics.channel_message_counts if summary.statistics else {}
+        topics: dict[str, _Topic] = {}
+        for topic, channels in by_topic.items():
+            expected = sum(counts.get(c.id, 0) for c in channels)
+            state = _mcap_topic(
+                registry, topic, channels, summary.schemas, requests[topic], expected
+            )
+            if state is not None:
+                topics[topic] = state
+        if not topics:
+            return {}
+        wanted = frozenset(ch.id for chs in by_topic.values() for ch in chs)
+        try:
+            for group in scan_chunks(stream, summary.chunk_indexes, wanted):
+                for topic, state in topics.items():
+                    parts = [group.rows[c.id] for c in by_topic[topic] if c.id in group.rows]
+                    if not parts:
+                        continue
+                    if len(parts) == 1:
+                        rows = parts[0]
+                        batch = (rows.starts, rows.sizes, rows.log_ns)
+                    else:  # several channels: back to file order
+                        joined = [
+                            np.concatenate([getattr(r, a) for r in parts])
+                            for a in (
+                                "starts",
+                                "sizes",
+                                "log_ns",
+                                "chunk_offsets",
+                                "record_offsets",
+                            )
+                        ]
+                        order = np.lexsort((joined[4], joined[3]))
+                        batch = (joined[0][order], joined[1][order], joined[2][order])
+                    progress.advance(state.add(group.buffer, *batch))
+        except (ScanError, OSError):
+            return {}
+    out: dict[str, TopicRows] = {}
+    for topic, state in topics.items():
+        rows_or_none = state.finish(source)
+        if rows_or_none is not None:
+            out[topic] = rows_or_none
+    return out
+
+
+# --- ROS 2 (sqlite3) ----------------------------------------------------------------------------
+
+
+def _read_ros2(
+    source: BagSource, requests: Mapping[str, Request], progress: Progress
+) -> dict[str, TopicRows]:
+    folder = source.path
+    if not (folder / "metadata.yaml").is_file():
+        return {}
+    try:
+        bag = open_bag2(folder)
+    except Bag2Error:
+        return {}
+    registry = TypeRegistry(fallback=store_by_distro(bag.distro))
+    topics: dict[str, _Topic] = {}
+    for topic, request in requests.items():
+        types = {t for s in bag.storages for name, t in s.topics.values() if name == topic}
+        if len(types) != 1:
+            continue
+        (msgtype,) = types
+        if (topic, msgtype) not in bag.topics:
+            continue  # the library finds no connection to decode it with
+        fmt, text = bag.definition(msgtype)
+        fmts: dict[str, DefinitionFormat] = {"msg": "msg", "idl": "idl", "none": "none"}
+        layout = _layout(registry, msgtype, fmts[fmt], text, request, "cdr")
+        if layout is not None:
+            expected = source.topics[topic][1]
+            topics[topic] = _Topic(topic, msgtype, request, layout, expected, ties_known=True)
+    if not topics:
+        return {}
+    try:
+        for storage in bag.storages:
+            wanted = [tid for tid, (name, _) in storage.topics.items() if name in requests]
+            if not wanted:
+                continue
+            own = {
+                topic: np.array(
+                    [tid for tid, (name, _) in storage.topics.items() if name == topic],
+                    dtype=np.int64,
+                )
+                for topic in topics
+            }
+            for batch in iter_rows(storage, wanted):
+                for topic, state in topics.items():
+                    if len(own[topic]) == 1:
+                        chosen = np.flatnonzero(batch.topic_ids == own[topic][0])
+                    else:
+                        chosen = np.flatnonzero(np.isin(batch.topic_ids, own[topic]))
+                    if len(chosen) == 0:
+                        continue
+                    done = state.add(
+                        batch.buffer,
+                        batch.starts[chosen],
+                        batch.sizes[chosen],
+                        batch.log_ns[chosen],
+                    )
+                    progress.advance(done)
+    except Bag2Error:
+        return {}
+    out: dict[str, TopicRows] = {}
+    for topic, state in topics.items():
+        rows = state.finish(source)
+        if rows is not None:
+            out[topic] = rows
+    return out
+
+
+# --- ROS 1 --------------------------------------------------------------------------------------
+
+
+def _read_ros1(
+    source: BagSource, requests: Mapping[str, Request], progress: Progress
+) -> dict[str, TopicRows]:
+    try:
+        stream = source.path.open("rb")
+    except OSError:
+        return {}
+    with stream:
+        try:
+            bag = open_bag1(stream)
+        except Bag1Error:
+            return {}
+        by_topic: dict[str, list[int]] = {}
+        definitions: dict[str, tuple[str, str]] = {}
+        for conn in bag.connections:
+            if conn.topic in requests:
+                by_topic.setdefault(conn.topic, []).append(conn.id)
+                definitions.setdefault(conn.topic, (conn.msgtype, conn.definition))
+        types: dict[str, set[str]] = {c.topic: set() for c in bag.connections}
+        for conn in bag.connections:
+            types[conn.topic].add(conn.msgtype)
+        registry = TypeRegistry()
+        topics: dict[str, _Topic] = {}
+        for topic, conns in by_topic.items():
+            msgtype, text = definitions[topic]
+            if types[topic] != {msgtype} or source.topics[topic][0] != msgtype:
+                continue
+            layout = _layout(registry, msgtype, "msg", text, requests[topic], "ros1")
+            if layout is not None:
+                expected = source.topics[topic][1]
+                topics[topic] = _Topic(
+                    topic,
+                    msgtype,
+                    requests[topic],
+                    layout,
+                    expected,
+                    ties_known=True,
+                    ranked=len(conns) > 1,
+                )
+        if not topics:
+            return {}
+        wanted = frozenset(cid for conns in by_topic.values() for cid in conns)
+        try:
+            for group in iter_groups(stream, bag, wanted):
+                for topic, state in topics.items():
+                    for rank, cid in enumerate(by_topic[topic]):
+                        found = group.rows.get(cid)
+                        if found is not None:
+                            progress.advance(state.add(group.buffer, *found, rank=rank))
+        except (Bag1Error, OSError):
+            return {}
+    out: dict[str, TopicRows] = {}
+    for topic, state in topics.items():
+        rows = state.finish(source)
+        if rows is not None:
+            out[topic] = rows
+    return out

@@ -1,0 +1,297 @@
+"""Indexed MCAP files scanned chunk by chunk with numpy, for the channels asked for only.
+
+The ``mcap`` library's indexed reader (what the library path uses) reads every chunk whose
+chunk index lists a wanted channel, validates its CRC, breaks it up record by record in Python
+and yields the wanted channels' messages in (log time, chunk offset, position) order. This
+scanner reads the same chunks and gives the same messages, without a Python step per message:
+the chunk's message index records give every message record's offset, and numpy gathers their
+lengths, channels and log times at once.
+
+A message index is only trusted when it accounts for the whole chunk: the indexed message
+records of all channels, and the records between them (schemas, channels, unknown records,
+walked one by one), must tile the decompressed chunk exactly as the library's record-by-record
+walk would. Anything else (a chunk without message indexes, an unindexed message, a bad CRC, a
+failing decompression, a record that runs past its chunk, a log time past 2**63) raises
+:class:`ScanError`, and the caller reads the file through the library, which handles damage.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from io import BytesIO
+from typing import BinaryIO
+
+import lz4.frame  # type: ignore[import-untyped]
+import numpy as np
+import numpy.typing as npt
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, ChunkIndex, Schema
+
+__all__ = ["ChannelRows", "ChunkGroup", "ScanError", "scan_chunks"]
+
+Int64Array = npt.NDArray[np.int64]
+U8Array = npt.NDArray[np.uint8]
+
+_OP_SCHEMA = 0x03
+_OP_CHANNEL = 0x04
+_OP_MESSAGE = 0x05
+_OP_CHUNK = 0x06
+_OP_MESSAGE_INDEX = 0x07
+_RECORD_HEAD = 9  # opcode and uint64 length
+_MESSAGE_FIXED = 22  # channel id, sequence, log time, publish time
+_GROUP_BYTES = 8 << 20
+_MAX_CHUNK_BYTES = 1 << 30
+_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
+_U64_LE = np.dtype("<u8")
+_U16_LE = np.dtype("<u2")
+
+
+class ScanError(Exception):
+    """The file cannot be scanned safely; read it through the library instead."""
+
+
+@dataclass(slots=True)
+class ChannelRows:
+    """Where one channel's messages are in a group's buffer, in file order (chunk by chunk).
+
+    Attributes:
+        starts: Payload offsets in the group buffer.
+        sizes: Payload sizes. [B]
+        log_ns: Log times. [ns]
+        chunk_offsets: File offset of each message's chunk (the library's tie-break).
+        record_offsets: Offset of each message record inside its chunk (the next tie-break).
+    """
+
+    starts: Int64Array
+    sizes: Int64Array
+    log_ns: Int64Array
+    chunk_offsets: Int64Array
+    record_offsets: Int64Array
+
+
+@dataclass(slots=True)
+class ChunkGroup:
+    """Consecutive decompressed chunks in one buffer, and the wanted channels' rows in it."""
+
+    buffer: U8Array
+    rows: dict[int, ChannelRows] = field(default_factory=dict)
+
+
+def _parse_chunk(raw: bytes, index: ChunkIndex) -> tuple[bytes, int]:
+    """Decompress the chunk record at the start of ``raw``; check its size and CRC.
+
+    Only what every reader of the library path reads the same way is accepted: stored, zstd
+    and lz4 chunks that decompress to exactly the size they declare.
+    """
+    try:
+        if raw[0] != _OP_CHUNK:
+            raise ScanError("not a chunk record")
+        (length,) = struct.unpack_from("<Q", raw, 1)
+        if _RECORD_HEAD + length != index.chunk_length:
+            raise ScanError("chunk length disagrees with its index")
+        pos = _RECORD_HEAD + 24
+        (crc, name_len) = struct.unpack_from("<II", raw, pos)
+        pos += 8
+        compression = raw[pos : pos + name_len].decode()
+        pos += name_len
+        (records_len,) = struct.unpack_from("<Q", raw, pos)
+        pos += 8
+        if pos + records_len != _RECORD_HEAD + length:
+            raise ScanError("chunk records do not fill the chunk")
+        (uncompressed,) = struct.unpack_from("<Q", raw, _RECORD_HEAD + 16)
+        if uncompressed > _MAX_CHUNK_BYTES:
+            raise ScanError("chunk declares an implausible size")
+        records = raw[pos : pos + records_len]
+        if compression == "zstd":
+            declared = zstandard.frame_content_size(records)
+            if declared != zstandard.CONTENTSIZE_UNKNOWN and declared > uncompressed:
+                raise ScanError("zstd frame larger than its chunk declares")
+            data: bytes = zstandard.decompress(records, uncompressed)
+        elif compression == "lz4":
+            data = lz4.frame.decompress(records)
+        elif compression in ("", "none"):
+            data = records
+        else:
+            raise ScanError(f"chunk compression {compression!r}")
+    except ScanError:
+        raise
+    except Exception as err:  # decompressors raise assorted errors on damaged data
+        raise ScanError(f"chunk at {index.chunk_start_offset}: {err}") from None
+    if len(data) != uncompressed:
+        raise ScanError("chunk decompresses to another size than it declares")
+    if crc != 0 and zlib.crc32(data) != crc:
+        raise ScanError("chunk CRC mismatch")
+    return data, _RECORD_HEAD + length
+
+
+def _message_indexes(raw: bytes, index: ChunkIndex) -> dict[int, npt.NDArray[np.void]]:
+    """Every channel's message index entries of the chunk."""
+    out: dict[int, npt.NDArray[np.void]] = {}
+    for cid, absolute in index.message_index_offsets.items():
+        at = absolute - index.chunk_start_offset
+        if at < index.chunk_length or at + 15 > len(raw) or raw[at] != _OP_MESSAGE_INDEX:
+            raise ScanError("message index record not where the chunk index says")
+        (length, channel, size) = struct.unpack_from("<QHI", raw, at + 1)
+        if channel != cid or size % 16 or size + 6 != length or at + 15 + size > len(raw):
+            raise ScanError("malformed message index record")
+        out[cid] = np.frombuffer(raw, dtype=_INDEX_ENTRY, count=size // 16, offset=at + 15)
+    return out
+
+
+def _walk(data: bytes, start: int, stop: int) -> None:
+    """Walk the non-message records in ``data[start:stop]`` as the library's chunk walk would.
+
+    Raises:
+        ScanError: A message record (not in any message index), or records that do not end
+            exactly at ``stop``, or a schema or channel record the library could not parse.
+    """
+    pos = start
+    while pos < stop:
+        if pos + _RECORD_HEAD > len(data):
+            raise ScanError("record header past the chunk")
+        opcode = data[pos]
+        (length,) = struct.unpack_from("<Q", data, pos + 1)
+        body = pos + _RECORD_HEAD
+        if opcode == _OP_MESSAGE:
+            raise ScanError("a message record missing from the message index")
+        if body + length > stop:
+            raise ScanError("record runs past the next message")
+        if opcode in (_OP_SCHEMA, _OP_CHANNEL):
+            # Parsed the way readers that follow the fields and readers that follow the
+            # record's length both accept: the fields must fill the record exactly.
+            stream = ReadDataStream(BytesIO(data[body : body + length]))
+            try:
+                if opcode == _OP_SCHEMA:
+                    Schema.read(stream)
+                else:
+                    Channel.read(stream)
+            except Exception as err:  # mcap raises assorted errors on bad records
+                raise ScanError(f"unreadable record in a chunk: {err}") from None
+            if stream.count != length:
+                raise ScanError("a schema or channel record with bytes left over")
+        pos = body + length
+    if pos != stop:
+        raise ScanError("chunk records do not line up with the message index")
+
+
+def _index_chunk(
+    data: bytes, entries: Mapping[int, npt.NDArray[np.void]], wanted: frozenset[int]
+) -> dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]]:
+    """Check the message index tiles the chunk; return the wanted channels' rows.
+
+    Rows are (record offsets, payload offsets, payload sizes, log times), chunk-relative.
+    """
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    size = len(data)
+    spans: list[tuple[int, int, int]] = []  # channel, first, stop in the concatenation
+    pieces: list[npt.NDArray[np.uint64]] = []
+    at = 0
+    for cid, found in entries.items():
+        if len(found):
+            pieces.append(found["offset"])
+            spans.append((cid, at, at + len(found)))
+            at += len(found)
+    if not pieces:
+        _walk(data, 0, size)
+        return {}
+    raw_offsets = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
+    if int(raw_offsets.max()) > size - _RECORD_HEAD - _MESSAGE_FIXED:
+        raise ScanError("message index offset past the chunk")
+    off = raw_offsets.astype(np.int64)
+    head = u8[off[:, None] + np.arange(_RECORD_HEAD + _MESSAGE_FIXED)]
+    if (head[:, 0] != _OP_MESSAGE).any():
+        raise ScanError("message index points at a non-message record")
+    declared = np.ascontiguousarray(head[:, 1:9]).view(_U64_LE).reshape(-1)
+    if (declared < _MESSAGE_FIXED).any() or (declared > (size - _RECORD_HEAD) - off).any():
+        raise ScanError("message record of impossible length")
+    length: Int64Array = declared.astype(np.int64)
+    channel = np.ascontiguousarray(head[:, 9:11]).view(_U16_LE).reshape(-1)
+    log_raw = np.ascontiguousarray(head[:, 15:23]).view(_U64_LE).reshape(-1)
+    rows: dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]] = {}
+    for cid, first, stop in spans:
+        if (channel[first:stop] != cid).any():
+            raise ScanError("message record of another channel")
+        if cid in wanted:
+            if (log_raw[first:stop] >= np.uint64(1 << 63)).any():
+                raise ScanError("log time beyond int64")
+            rows[cid] = (
+                off[first:stop],
+                off[first:stop] + _RECORD_HEAD + _MESSAGE_FIXED,
+                length[first:stop] - _MESSAGE_FIXED,
+                log_raw[first:stop].astype(np.int64),
+            )
+    order = np.argsort(off, kind="stable")
+    every = off[order]
+    ends = every + _RECORD_HEAD + length[order]
+    if (ends[:-1] > every[1:]).any():
+        raise ScanError("message records overlap")
+    _walk(data, 0, int(every[0]))
+    for i in np.flatnonzero(ends[:-1] != every[1:]).tolist():
+        _walk(data, int(ends[i]), int(every[i + 1]))
+    _walk(data, int(ends[-1]), size)
+    return rows
+
+
+def scan_chunks(
+    stream: BinaryIO,
+    chunk_indexes: Sequence[ChunkIndex],
+    wanted: frozenset[int],
+    group_bytes: int = _GROUP_BYTES,
+) -> Iterator[ChunkGroup]:
+    """Yield the wanted channels' messages, a group of decompressed chunks at a time.
+
+    Reads the chunks whose index lists a wanted channel (the ones the library reads), in file
+    order, so each channel's rows come out in file order too.
+
+    Raises:
+        ScanError: Some chunk cannot be scanned safely (raised before its group is yielded).
+    """
+    chosen: list[ChunkIndex] = []
+    for index in chunk_indexes:
+        if not index.message_index_offsets:
+            raise ScanError("a chunk without message indexes")
+        if wanted.intersection(index.message_index_offsets):
+            chosen.append(index)
+    chosen.sort(key=lambda c: c.chunk_start_offset)
+    planned: list[ChunkIndex] = []
+    planned_bytes = 0
+    for index in chosen:
+        planned.append(index)
+        planned_bytes += index.uncompressed_size
+        if planned_bytes >= group_bytes:
+            yield _read_group(stream, planned, planned_bytes, wanted)
+            planned, planned_bytes = [], 0
+    if planned:
+        yield _read_group(stream, planned, planned_bytes, wanted)
+
+
+def _read_group(
+    stream: BinaryIO, indexes: list[ChunkIndex], size: int, wanted: frozenset[int]
+) -> ChunkGroup:
+    """Decompress the chunks into one buffer; find the wanted channels' messages in it."""
+    buffer = np.empty(size, dtype=np.uint8)
+    parts: dict[int, list[tuple[Int64Array, ...]]] = {}
+    base = 0
+    for index in indexes:
+        stream.seek(index.chunk_start_offset)
+        raw = stream.read(index.chunk_length + index.message_index_length)
+        if len(raw) < index.chunk_length:
+            raise ScanError("chunk past the end of the file")
+        data, _ = _parse_chunk(raw, index)
+        if base + len(data) > size:
+            raise ScanError("chunk larger than its index says")
+        rows = _index_chunk(data, _message_indexes(raw, index), wanted)
+        buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
+        for cid, (off, start, length, log_ns) in rows.items():
+            chunk_offsets = np.full(len(off), index.chunk_start_offset, dtype=np.int64)
+            parts.setdefault(cid, []).append((start + base, length, log_ns, chunk_offsets, off))
+        base += len(data)
+    group = ChunkGroup(buffer[:base])
+    for cid, pieces in parts.items():
+        columns = [np.concatenate(c) if len(c) > 1 else c[0] for c in zip(*pieces, strict=True)]
+        group.rows[cid] = ChannelRows(*columns)
+    return group

@@ -1,0 +1,379 @@
+"""Indexed ROS 1 bags scanned chunk by chunk with numpy, for the connections asked for only.
+
+The library path reads an indexed bag through rosbags: at opening it parses every index entry
+(time, chunk, offset) into Python objects, sorts each connection's entries by time, and while
+iterating it decompresses each chunk, parses each message record's header and yields its data.
+This scanner reads the same index records and chunks, but takes a chunk's entries as numpy
+arrays and finds every message record at once: its header length, header bytes (which must
+match, byte for byte outside the connection and time values, the first message record of that
+header length in the chunk), connection id and time (which must equal the index entry's, as
+rosbags asserts), and payload.
+
+What it does not reproduce exactly (a chunk it cannot decompress, a record that is not where the
+index says, a header of another shape, a payload that runs past its chunk) raises
+:class:`Bag1Error`, and the caller reads the bag through the library, which handles damage.
+"""
+
+from __future__ import annotations
+
+import bz2
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import BinaryIO
+
+import lz4.frame  # type: ignore[import-untyped]
+import numpy as np
+import numpy.typing as npt
+from rosbags.typesys.msg import normalize_msgtype
+
+__all__ = ["Bag1", "Bag1Error", "Connection1", "Group1", "iter_groups", "open_bag1"]
+
+Int64Array = npt.NDArray[np.int64]
+
+_MAGIC = b"#ROSBAG V2.0\n"
+_OP_MESSAGE = 0x02
+_OP_BAG_HEADER = 0x03
+_OP_INDEX = 0x04
+_OP_CHUNK = 0x05
+_OP_CHUNK_INFO = 0x06
+_OP_CONNECTION = 0x07
+_GROUP_BYTES = 8 << 20
+_MAX_CHUNK_BYTES = 1 << 30
+_NS_PER_S = 1_000_000_000
+_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
+_U32 = np.dtype("<u4")
+
+
+class Bag1Error(Exception):
+    """The bag cannot be scanned safely; read it through the library instead."""
+
+
+@dataclass(frozen=True, slots=True)
+class Connection1:
+    """A connection record of the index section.
+
+    Attributes:
+        id: Connection id.
+        topic: Topic name, normalised as rosbags normalises it.
+        msgtype: Message type in ROS 2 spelling.
+        definition: The message definition text.
+    """
+
+    id: int
+    topic: str
+    msgtype: str
+    definition: str
+
+
+@dataclass(frozen=True, slots=True)
+class _ChunkInfo:
+    pos: int
+    connections: tuple[int, ...]
+
+
+@dataclass(slots=True)
+class Bag1:
+    """The index of a ROS 1 bag: its connections and its chunks, in file-index order."""
+
+    connections: list[Connection1] = field(default_factory=list)
+    chunks: list[_ChunkInfo] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class Group1:
+    """Consecutive decompressed chunks in one buffer, and the wanted connections' rows in it.
+
+    Attributes:
+        buffer: The chunks' data, one after the other.
+        rows: Connection id to (payload offsets, payload sizes, log times), in index order.
+    """
+
+    buffer: npt.NDArray[np.uint8]
+    rows: dict[int, tuple[Int64Array, Int64Array, Int64Array]] = field(default_factory=dict)
+
+
+def _fields(raw: bytes) -> dict[str, bytes]:
+    """The ``name=value`` fields of a record header."""
+    out: dict[str, bytes] = {}
+    pos = 0
+    while pos < len(raw):
+        if pos + 4 > len(raw):
+            raise Bag1Error("header field length cut short")
+        (size,) = struct.unpack_from("<I", raw, pos)
+        pos += 4
+        item = raw[pos : pos + size]
+        if len(item) != size or b"=" not in item:
+            raise Bag1Error("malformed header field")
+        name, _, value = item.partition(b"=")
+        out[name.decode()] = value
+        pos += size
+    return out
+
+
+def _number(fields: dict[str, bytes], name: str, size: int) -> int:
+    value = fields.get(name)
+    if value is None or len(value) != size:
+        raise Bag1Error(f"header field {name!r} missing or malformed")
+    return int.from_bytes(value, "little")
+
+
+class _File:
+    def __init__(self, stream: BinaryIO) -> None:
+        self.stream = stream
+        stream.seek(0, 2)
+        self.size = stream.tell()
+
+    def read(self, pos: int, n: int) -> bytes:
+        if pos < 0 or n < 0 or pos + n > self.size:
+            raise Bag1Error("read past the end of the file")
+        self.stream.seek(pos)
+        data = self.stream.read(n)
+        if len(data) != n:
+            raise Bag1Error("short read")
+        return data
+
+    def record(self, pos: int, op: int) -> tuple[dict[str, bytes], int, int]:
+        """(header fields, data offset, data length) of the record at ``pos``."""
+        (header_len,) = struct.unpack("<I", self.read(pos, 4))
+        fields = _fields(self.read(pos + 4, header_len))
+        if _number(fields, "op", 1) != op:
+            raise Bag1Error(f"expected record op {op:#x} at byte {pos}")
+        data_at = pos + 8 + header_len
+        (data_len,) = struct.unpack("<I", self.read(pos + 4 + header_len, 4))
+        if data_at + data_len > self.size:
+            raise Bag1Error("record data past the end of the file")
+        return fields, data_at, data_len
+
+
+def _normalize_topic(name: str) -> str:
+    """The topic name as rosbags spells it: repeated and trailing slashes dropped."""
+    parts = [part for part in name.split("/") if part]
+    return ("/" if name.startswith("/") else "") + "/".join(parts)
+
+
+def open_bag1(stream: BinaryIO) -> Bag1:
+    """Read a bag's header, connection records and chunk infos.
+
+    Raises:
+        Bag1Error: Anything unexpected; the library path reads (or reports) the bag.
+    """
+    try:
+        file = _File(stream)
+        if file.read(0, len(_MAGIC)) != _MAGIC:
+            raise Bag1Error("not a ROS 1 bag v2.0")
+        header, _, _ = file.record(len(_MAGIC), _OP_BAG_HEADER)
+        if header.get("encryptor"):
+            raise Bag1Error("encrypted bag")
+        pos = _number(header, "index_pos", 8)
+        conn_count = _number(header, "conn_count", 4)
+        chunk_count = _number(header, "chunk_count", 4)
+        if pos == 0:
+            raise Bag1Error("bag without index")
+        bag = Bag1()
+        for _ in range(conn_count):
+            fields, data_at, data_len = file.record(pos, _OP_CONNECTION)
+            inner = _fields(file.read(data_at, data_len))
+            bag.connections.append(
+                Connection1(
+                    id=_number(fields, "conn", 4),
+                    topic=_normalize_topic(fields["topic"].decode()),
+                    msgtype=normalize_msgtype(inner["type"].decode()),
+                    definition=inner["message_definition"].decode(),
+                )
+            )
+            pos = data_at + data_len
+        for _ in range(chunk_count):
+            fields, data_at, data_len = file.record(pos, _OP_CHUNK_INFO)
+            count = _number(fields, "count", 4)
+            if _number(fields, "ver", 4) != 1 or data_len != 8 * count:
+                raise Bag1Error("malformed chunk info")
+            pairs = np.frombuffer(file.read(data_at, data_len), dtype=_U32).reshape(-1, 2)
+            bag.chunks.append(
+                _ChunkInfo(_number(fields, "chunk_pos", 8), tuple(pairs[:, 0].tolist()))
+            )
+            pos = data_at + data_len
+    except Bag1Error:
+        raise
+    except (KeyError, UnicodeDecodeError, ValueError, struct.error, OSError) as err:
+        raise Bag1Error(str(err)) from None
+    return bag
+
+
+def _decompress(compression: str, data: bytes) -> bytes:
+    if compression == "none":
+        return data
+    try:
+        if compression == "bz2":
+            return bz2.decompress(data)
+        if compression == "lz4":
+            out: bytes = lz4.frame.decompress(data)
+            return out
+    except Exception as err:  # decompressors raise assorted errors on damaged data
+        raise Bag1Error(f"chunk: {err}") from None
+    raise Bag1Error(f"chunk compression {compression!r}")
+
+
+def _gather(u8: npt.NDArray[np.uint8], positions: Int64Array, width: int) -> npt.NDArray[np.uint8]:
+    rows: npt.NDArray[np.uint8] = u8[positions[:, None] + np.arange(width)]
+    return rows
+
+
+def _u32(u8: npt.NDArray[np.uint8], positions: Int64Array) -> Int64Array:
+    raw = np.ascontiguousarray(_gather(u8, positions, 4))
+    return raw.view(_U32).reshape(-1).astype(np.int64)
+
+
+def _locate(
+    data: bytes, indexed: list[tuple[int, npt.NDArray[np.void]]]
+) -> dict[int, tuple[Int64Array, Int64Array, Int64Array]]:
+    """(payload offsets, sizes, log times) of each connection's entries in one chunk."""
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    size = len(data)
+    entries = np.concatenate([e for _, e in indexed]) if len(indexed) > 1 else indexed[0][1]
+    expected = np.concatenate([np.full(len(e), conn, dtype=np.uint32) for conn, e in indexed])
+    off = entries["offset"].astype(np.int64)
+    log_ns = entries["sec"].astype(np.int64) * _NS_PER_S + entries["nsec"].astype(np.int64)
+    if bool((off + 4 > size).any()):
+        raise Bag1Error("index offset past its chunk")
+    header_len = _u32(u8, off)
+    if bool((off + 8 + header_len > size).any()):
+        raise Bag1Error("message header past its chunk")
+    lengths = np.unique(header_len).tolist()
+    for length in lengths:
+        chosen = np.flatnonzero(header_len == length) if len(lengths) > 1 else None
+        first = int(off[0] if chosen is None else off[chosen[0]])
+        fields = _fields(data[first + 4 : first + 4 + length])
+        if _number(fields, "op", 1) != _OP_MESSAGE:
+            raise Bag1Error("index entry not at a message record")
+        if len(fields.get("conn", b"")) != 4 or len(fields.get("time", b"")) != 8:
+            raise Bag1Error("malformed message header")
+        conn_at = _value_at(data, first, length, "conn")
+        time_at = _value_at(data, first, length, "time")
+        heads = _gather(u8, (off if chosen is None else off[chosen]) + 4, length)
+        fixed = np.ones(length, dtype=bool)
+        fixed[conn_at : conn_at + 4] = False
+        fixed[time_at : time_at + 8] = False
+        if bool((heads[:, fixed] != heads[0, fixed]).any()):
+            raise Bag1Error("message headers of different shapes")
+        conns = np.ascontiguousarray(heads[:, conn_at : conn_at + 4]).view(_U32).reshape(-1)
+        times = np.ascontiguousarray(heads[:, time_at : time_at + 8]).view(_U32).reshape(-1, 2)
+        want = expected if chosen is None else expected[chosen]
+        if bool((conns != want).any()):
+            raise Bag1Error("message record of another connection")
+        stamped = times[:, 0].astype(np.int64) * _NS_PER_S + times[:, 1].astype(np.int64)
+        if bool((stamped != (log_ns if chosen is None else log_ns[chosen])).any()):
+            raise Bag1Error("message time differs from its index entry")
+    data_len = _u32(u8, off + 4 + header_len)
+    start = off + 8 + header_len
+    if bool((start + data_len > size).any()):
+        raise Bag1Error("message data past its chunk")
+    out: dict[int, tuple[Int64Array, Int64Array, Int64Array]] = {}
+    at = 0
+    for conn, e in indexed:
+        stop = at + len(e)
+        out[conn] = (start[at:stop], data_len[at:stop], log_ns[at:stop])
+        at = stop
+    return out
+
+
+def _value_at(data: bytes, record: int, length: int, name: str) -> int:
+    """Offset, inside a record's header, of field ``name``'s value."""
+    pos = record + 4
+    end = pos + length
+    key = name.encode() + b"="
+    found = -1
+    while pos < end:
+        (size,) = struct.unpack_from("<I", data, pos)
+        if data[pos + 4 : pos + 4 + len(key)] == key:
+            found = pos + 4 + len(key) - (record + 4)  # the last one counts, as in rosbags
+        pos += 4 + size
+    if found < 0:
+        raise Bag1Error(f"message header without {name!r}")
+    return found
+
+
+@dataclass(slots=True)
+class _Planned:
+    """A chunk to read: where its data is, how it is compressed, its wanted index entries."""
+
+    data_at: int
+    data_len: int
+    compression: str
+    size: int
+    entries: list[tuple[int, npt.NDArray[np.void]]]
+
+
+def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | None:
+    """Read a chunk's record header and index records; None when it holds nothing wanted."""
+    fields, data_at, data_len = file.record(info.pos, _OP_CHUNK)
+    pos = data_at + data_len
+    entries: list[tuple[int, npt.NDArray[np.void]]] = []
+    for _ in info.connections:
+        index_fields, entries_at, entries_len = file.record(pos, _OP_INDEX)
+        count = _number(index_fields, "count", 4)
+        conn = _number(index_fields, "conn", 4)
+        if _number(index_fields, "ver", 4) != 1 or entries_len != 12 * count:
+            raise Bag1Error("malformed index record")
+        if conn in wanted and count:
+            if any(c == conn for c, _ in entries):
+                raise Bag1Error("two index records of one connection in a chunk")
+            raw = file.read(entries_at, entries_len)
+            entries.append((conn, np.frombuffer(raw, dtype=_ENTRY)))
+        pos = entries_at + entries_len
+    if not entries:
+        return None
+    size = _number(fields, "size", 4)
+    if size > _MAX_CHUNK_BYTES:
+        raise Bag1Error("chunk declares an implausible size")
+    return _Planned(data_at, data_len, fields["compression"].decode(), size, entries)
+
+
+def iter_groups(
+    stream: BinaryIO, bag: Bag1, wanted: frozenset[int], group_bytes: int = _GROUP_BYTES
+) -> Iterator[Group1]:
+    """Yield the wanted connections' messages, a group of decompressed chunks at a time.
+
+    Chunks come in the order of the bag's chunk infos, and each chunk's entries in the order
+    of its index records: the order in which rosbags collects them.
+
+    Raises:
+        Bag1Error: Some chunk cannot be scanned safely (raised before its group is yielded).
+    """
+    file = _File(stream)
+    try:
+        planned: list[_Planned] = []
+        planned_bytes = 0
+        for info in bag.chunks:
+            chunk = _plan(file, info, wanted)
+            if chunk is None:
+                continue
+            planned.append(chunk)
+            planned_bytes += chunk.size
+            if planned_bytes >= group_bytes:
+                yield _read_group(file, planned, planned_bytes)
+                planned, planned_bytes = [], 0
+        if planned:
+            yield _read_group(file, planned, planned_bytes)
+    except (KeyError, UnicodeDecodeError, ValueError, struct.error, OSError) as err:
+        raise Bag1Error(str(err)) from None
+
+
+def _read_group(file: _File, chunks: list[_Planned], size: int) -> Group1:
+    """Decompress the chunks into one buffer; find the wanted messages in it."""
+    buffer = np.empty(size, dtype=np.uint8)
+    parts: dict[int, list[tuple[Int64Array, Int64Array, Int64Array]]] = {}
+    base = 0
+    for chunk in chunks:
+        data = _decompress(chunk.compression, file.read(chunk.data_at, chunk.data_len))
+        if len(data) != chunk.size:
+            raise Bag1Error("chunk decompresses to another size than it declares")
+        for conn, (start, length, log_ns) in _locate(data, chunk.entries).items():
+            parts.setdefault(conn, []).append((start + base, length, log_ns))
+        buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
+        base += len(data)
+    group = Group1(buffer)
+    for conn, pieces in parts.items():
+        starts, lengths, times = zip(*pieces, strict=True)
+        group.rows[conn] = (np.concatenate(starts), np.concatenate(lengths), np.concatenate(times))
+    return group

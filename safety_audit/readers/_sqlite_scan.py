@@ -1,0 +1,207 @@
+"""rosbag2 sqlite3 bags read in batches of rows straight into numpy.
+
+The library path reads a rosbag2 directory through rosbags: one sqlite3 storage reader per file
+(apsw, ``immutable=1``), its messages merged by log time. This module runs the query rosbags
+runs, on the same files through the same binding, so rows come in the same order with the same
+pages read; only what happens to each row differs: rows are fetched in batches and turned
+into one buffer of payloads and arrays of topic ids and log times.
+
+It also resolves what the library path needs to decode a topic the way rosbags' reader does:
+the topic's storage ids and type, and the message definition (the first storage connection of
+that type that carries one) or, without one, the distribution's type store.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path, PurePath
+
+import apsw
+import numpy as np
+import numpy.typing as npt
+import yaml
+
+__all__ = ["Bag2", "Bag2Error", "RowBatch", "Storage", "iter_rows", "open_bag2"]
+
+Int64Array = npt.NDArray[np.int64]
+
+_BATCH_ROWS = 1 << 14
+_MAX_METADATA_VERSION = 9
+
+
+class Bag2Error(Exception):
+    """The bag is not one the fast path reads; the library path reads it."""
+
+
+@dataclass(frozen=True, slots=True)
+class Storage:
+    """One sqlite3 storage file of the bag.
+
+    Attributes:
+        path: The ``.db3`` file.
+        topics: Storage topic id to (topic name, type), in id order.
+        definitions: Type name to (``msg`` or ``idl``, text): the first definition of the type
+            in the file's ``message_definitions`` table.
+    """
+
+    path: Path
+    topics: dict[int, tuple[str, str]]
+    definitions: dict[str, tuple[str, str]]
+
+
+@dataclass(frozen=True, slots=True)
+class Bag2:
+    """What the fast path needs of a rosbag2 sqlite3 directory.
+
+    Attributes:
+        distro: ``ros_distro`` of its metadata (None when absent).
+        topics: (topic, type) of its metadata's ``topics_with_message_count``, in order.
+        storages: Its storage files, in metadata order.
+    """
+
+    distro: str | None
+    topics: list[tuple[str, str]]
+    storages: list[Storage] = field(default_factory=list)
+
+    def definition(self, msgtype: str) -> tuple[str, str]:
+        """(format, text) the library path decodes ``msgtype`` with; ``("none", "")`` if none."""
+        for storage in self.storages:
+            found = storage.definitions.get(msgtype)
+            if found is not None and any(t == msgtype for _, t in storage.topics.values()):
+                return found
+        return ("none", "")
+
+
+@dataclass(frozen=True, slots=True)
+class RowBatch:
+    """Consecutive rows of the query.
+
+    Attributes:
+        buffer: The payloads, one after the other.
+        starts: Offset of each payload in ``buffer``.
+        sizes: Size of each payload. [B]
+        topic_ids: Storage topic id of each row.
+        log_ns: Log time of each row. [ns]
+    """
+
+    buffer: npt.NDArray[np.uint8]
+    starts: Int64Array
+    sizes: Int64Array
+    topic_ids: Int64Array
+    log_ns: Int64Array
+
+
+def _connect(path: Path) -> apsw.Connection:
+    return apsw.Connection(
+        f"file:{path}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI
+    )
+
+
+def _storage(path: Path) -> Storage:
+    connection = _connect(path)
+    try:
+        names = {
+            row[0]
+            for row in connection.execute(
+                "SELECT name FROM sqlite_master WHERE type='table' AND name IN "
+                "('messages', 'topics', 'schema', 'message_definitions')"
+            )
+        }
+        if not {"messages", "topics"} <= names:
+            raise Bag2Error("storage without messages or topics")
+        schema = 0
+        if "schema" in names:
+            row = connection.execute("SELECT schema_version FROM schema").fetchone()
+            schema = int(row[0]) if row else -1
+        topics = {
+            int(tid): (str(name), str(typ))
+            for tid, name, typ in connection.execute(
+                "SELECT id, name, type FROM topics ORDER BY id"
+            )
+        }
+        definitions: dict[str, tuple[str, str]] = {}
+        if schema >= 4 and "message_definitions" in names:
+            formats = {"ros2msg": "msg", "ros2idl": "idl"}
+            for name, encoding, text in connection.execute(
+                "SELECT topic_type, encoding, encoded_message_definition "
+                "FROM message_definitions ORDER BY id"
+            ):
+                if name in definitions:
+                    continue
+                if encoding not in formats:
+                    raise Bag2Error(f"definition encoding {encoding!r}")
+                definitions[str(name)] = (formats[encoding], str(text))
+    finally:
+        connection.close()
+    return Storage(path, topics, definitions)
+
+
+def open_bag2(folder: Path) -> Bag2:
+    """Read the metadata and the storage tables of an uncompressed sqlite3 bag directory.
+
+    Raises:
+        Bag2Error: Another storage plugin, compression, an unreadable metadata file or
+            storage: the library path reads (or reports) it.
+    """
+    try:
+        document = yaml.safe_load((folder / "metadata.yaml").read_text(encoding="utf-8"))
+        info = document["rosbag2_bagfile_information"]
+        if int(info["version"]) > _MAX_METADATA_VERSION:
+            raise Bag2Error("metadata version")
+        if info["storage_identifier"] != "sqlite3":
+            raise Bag2Error("not sqlite3 storage")
+        if str(info.get("compression_mode", "") or "").lower() not in ("", "none"):
+            raise Bag2Error("compressed bag")
+        paths = [folder / PurePath(str(p)).name for p in info["relative_file_paths"]]
+        topics = [
+            (str(t["topic_metadata"]["name"]), str(t["topic_metadata"]["type"]))
+            for t in info["topics_with_message_count"]
+        ]
+        distro = info.get("ros_distro")
+        bag = Bag2(str(distro) if distro is not None else None, topics)
+        for path in paths:
+            bag.storages.append(_storage(path))
+    except Bag2Error:
+        raise
+    except Exception as err:  # yaml, apsw and key errors: let the library path report it
+        raise Bag2Error(str(err)) from None
+    return bag
+
+
+def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
+    """The rows of these topic ids, in the order of rosbags' own query (log time).
+
+    Raises:
+        Bag2Error: sqlite fails while reading.
+    """
+    query = (
+        "SELECT topics.id,messages.timestamp,messages.data "
+        "FROM messages JOIN topics ON messages.topic_id=topics.id "
+        f"WHERE topics.id IN ({','.join('?' for _ in topic_ids)}) ORDER BY timestamp"
+    )
+    connection = _connect(storage.path)
+    try:
+        cursor = connection.execute(query, tuple(topic_ids))
+        while True:
+            rows = list(itertools.islice(cursor, _BATCH_ROWS))
+            if not rows:
+                break
+            ids, stamps, payloads = zip(*rows, strict=True)
+            sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+            starts = np.zeros(len(sizes), dtype=np.int64)
+            np.cumsum(sizes[:-1], out=starts[1:])
+            buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+            del rows, payloads
+            yield RowBatch(
+                buffer,
+                starts,
+                sizes,
+                np.fromiter(ids, dtype=np.int64, count=len(ids)),
+                np.fromiter(stamps, dtype=np.int64, count=len(stamps)),
+            )
+    except apsw.Error as err:
+        raise Bag2Error(str(err)) from None
+    finally:
+        connection.close()
