@@ -28,6 +28,7 @@ __all__ = ["Bag2", "Bag2Error", "RowBatch", "Storage", "iter_rows", "open_bag2"]
 Int64Array = npt.NDArray[np.int64]
 
 _BATCH_ROWS = 1 << 14
+_CACHE_KIB = 16 << 10
 _MAX_METADATA_VERSION = 9
 
 
@@ -183,6 +184,8 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     )
     connection = _connect(storage.path)
     try:
+        # Rows come in index order, each looked up in the table: keep its inner pages cached.
+        connection.execute(f"PRAGMA cache_size = -{_CACHE_KIB}")
         cursor = connection.execute(query, tuple(topic_ids))
         while True:
             rows = list(itertools.islice(cursor, _BATCH_ROWS))
