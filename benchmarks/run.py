@@ -28,7 +28,7 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from multiprocessing import Process
 from pathlib import Path
 
@@ -70,7 +70,11 @@ def ensure_mission(hours: int) -> dict[str, Path]:
     """Generate the mission unless it is cached with the current generator."""
     paths = mission_paths(hours)
     stamp = DATA / f"zarco_{hours}h.stamp"
-    if stamp.is_file() and stamp.read_text() == _stamp() and all(p.exists() for p in paths.values()):
+    if (
+        stamp.is_file()
+        and stamp.read_text() == _stamp()
+        and all(p.exists() for p in paths.values())
+    ):
         return paths
     DATA.mkdir(parents=True, exist_ok=True)
     print(f"generating the {hours}-hour mission in {DATA} (cached for later runs)...", flush=True)
@@ -98,7 +102,7 @@ def ensure_mission(hours: int) -> dict[str, Path]:
     return paths
 
 
-# --- the tasks, each run in a child process --------------------------------------------------------
+# --- the tasks, each run in a child process ---------------------------------------------
 
 
 def _task_mcap_bare(path: Path) -> int:
@@ -175,7 +179,7 @@ def child(task: str, path: str) -> None:
     print(json.dumps({"seconds": seconds, "count": count}))
 
 
-# --- running and reporting -------------------------------------------------------------------------
+# --- running and reporting --------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -208,7 +212,9 @@ class Timing:
 def run_child(task: str, path: Path) -> tuple[float, float, int]:
     """(seconds, peak RSS in MB, count) of one task in a fresh interpreter."""
     command = [sys.executable, str(Path(__file__).resolve()), "--task", task, str(path)]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])
+    )
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, env=env, cwd=HERE.parent)
     assert proc.stdout is not None
     out = proc.stdout.read()
@@ -232,7 +238,9 @@ def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
         jobs += [Job(f"extract_signals ({fmt})", "extract", fmt, h) for fmt in FORMATS]
         jobs += [Job(f"audit to JSON ({fmt})", "audit", fmt, h) for fmt in FORMATS]
         if baseline and h == min(hours):
-            jobs += [Job(f"extract_signals, library path ({fmt})", "library", fmt, h) for fmt in FORMATS]
+            jobs += [
+                Job(f"extract_signals, library path ({fmt})", "library", fmt, h) for fmt in FORMATS
+            ]
     return jobs
 
 
@@ -245,7 +253,11 @@ RSS_PER_HOUR_MB = 250.0
 def _git_head() -> str:
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=HERE, check=True
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=HERE,
+            check=True,
         )
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -260,7 +272,7 @@ def _versions() -> str:
     for name in names:
         try:
             parts.append(f"{name} {version(name)}")
-        except Exception:  # noqa: BLE001 - a missing optional package is just not listed
+        except Exception:
             continue
     return ", ".join(parts)
 
@@ -276,14 +288,18 @@ def _cpu() -> str:
 
 
 def report(
-    timings: dict[Job, Timing], hours: list[int], runs: int, loads: tuple[str, str], counts: dict[int, int]
+    timings: dict[Job, Timing],
+    hours: list[int],
+    runs: int,
+    loads: tuple[str, str],
+    counts: dict[int, int],
 ) -> str:
     lines: list[str] = []
     out = lines.append
     out("# Signal extraction benchmark")
     out("")
     out(
-        f"`python benchmarks/run.py` on {datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, commit "
+        f"`python benchmarks/run.py` on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, commit "
         f"{_git_head()}; {os.cpu_count()} cores ({_cpu()}), Python {platform.python_version()}; "
         f"{_versions()}."
     )
@@ -378,9 +394,13 @@ def targets(timings: dict[Job, Timing], hours: list[int]) -> list[tuple[str, str
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--runs", type=int, default=3, help="runs per task (default 3)")
-    parser.add_argument("--hours", type=int, nargs="+", default=[1, 4], help="missions (default 1 4)")
+    parser.add_argument(
+        "--hours", type=int, nargs="+", default=[1, 4], help="missions (default 1 4)"
+    )
     parser.add_argument(
         "--no-baseline", action="store_true", help="skip the library-path extraction (slow)"
     )
@@ -406,7 +426,11 @@ def main() -> None:
             timing.rss_mb.append(rss)
             if job.task in ("mcap_bare", "rosbags"):
                 counts[job.hours] = count
-            print(f"run {run + 1}/{args.runs}  {job.hours} h  {job.label:52s} {seconds:7.2f} s  {rss:6.0f} MB", flush=True)
+            print(
+                f"run {run + 1}/{args.runs}  {job.hours} h  {job.label:52s} "
+                f"{seconds:7.2f} s  {rss:6.0f} MB",
+                flush=True,
+            )
     loads = (loads[0], " ".join(f"{x:.2f}" for x in os.getloadavg()))
     text = report(timings, hours, args.runs, loads, counts)
     print()
