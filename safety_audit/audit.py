@@ -104,19 +104,22 @@ def _fingerprint(path: Path) -> tuple[str, int]:
     return digest.hexdigest(), size
 
 
-def audit(path: Path | str, profile: Profile | None = None) -> AuditResult:
+def audit(
+    path: Path | str, profile: Profile | None = None, *, progress: bool | None = None
+) -> AuditResult:
     """Audit one recording.
 
     Args:
         path: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
         profile: The robot profile; the shipped Zarco profile when None.
+        progress: Progress bar on stderr while reading; None shows it only on a terminal.
 
     Raises:
         LogReadError: The recording cannot be read at all.
     """
     profile = profile if profile is not None else load_profile()
     file = Path(path)
-    signals = extract_signals(file, profile)
+    signals = extract_signals(file, profile, progress=progress)
     detection = detect(signals, profile)
     timeline = score(detection, profile, signals.start_ns, signals.end_ns)
     supervised = replay(timeline, profile, detection)

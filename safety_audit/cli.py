@@ -89,12 +89,14 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     help="Exit 1 when the worst level reaches LEVEL (UNKNOWN counts as reaching it), or when "
     "the supervisor would have aborted (abort).",
 )
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
     profile_path: Path | None,
     html_path: Path | None,
     json_path: Path | None,
     fail_on: str | None,
+    quiet: bool,
 ) -> None:
     """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
     from safety_audit.audit import audit as run_audit  # noqa: PLC0415 - keeps --help light
@@ -104,7 +106,7 @@ def audit(
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             profile = load_profile(profile_path)
-            result = run_audit(recording, profile)
+            result = run_audit(recording, profile, progress=False if quiet else None)
         for warning in caught:
             click.echo(f"safety-audit: warning: {_one_line(str(warning.message))}", err=True)
         _write_outputs(result, html_path, json_path)

@@ -179,3 +179,10 @@ def test_ros2_bag_audits_like_the_mcap(tmp_path: Path) -> None:
     assert from_bag["recording"]["format"] == "ros2"  # type: ignore[index]
     for key in ("verdict", "faults", "transitions", "skills"):
         assert from_bag[key] == from_mcap[key], key
+
+
+def test_quiet_audit_prints_no_progress(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["audit", "-q", str(NOMINAL)]) == EXIT_OK
+    captured = capsys.readouterr()
+    assert "reading" not in captured.err
+    assert "no abort" in captured.out
