@@ -56,6 +56,9 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publis
 _FOOTER_BODY = 20  # summary start, summary offset start, summary CRC
 _FOOTER_RECORD = _RECORD_HEAD.size + _FOOTER_BODY
 _CRC_BLOCK = 1 << 20
+_OP_MESSAGE = int(Opcode.MESSAGE)  # plain ints: compared once per record in the hot loop
+_OP_CHANNEL = int(Opcode.CHANNEL)
+_OP_SCHEMA = int(Opcode.SCHEMA)
 
 _R = TypeVar("_R")
 
@@ -68,12 +71,11 @@ class _BadRecordError(Exception):
     """A record's fields do not fit inside it, or make no sense."""
 
 
-class _Message(NamedTuple):
-    """One message record: what iteration needs of it."""
+_Message = tuple[int, int, bytes]
+"""One message record as iteration needs it: channel id, log time, payload.
 
-    channel_id: int
-    log_time: int
-    data: bytes
+A plain tuple, not a named one: chunks hold thousands of messages and this is the hot path.
+"""
 
 
 class _Body:
@@ -110,11 +112,15 @@ def _as_io(body: _Body) -> IO[bytes]:
     return body  # type: ignore[return-value]  # ReadDataStream only calls read()
 
 
+def _log_time(message: _Message) -> int:
+    return message[1]
+
+
 def _message(body: bytes) -> _Message:
     if len(body) < _MESSAGE_HEAD.size:
         raise _BadRecordError(f"a message record of {len(body)} bytes is too short")
     channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(body)
-    return _Message(channel_id, log_time, body[_MESSAGE_HEAD.size :])
+    return channel_id, log_time, body[_MESSAGE_HEAD.size :]
 
 
 @dataclass(frozen=True, slots=True)
@@ -321,9 +327,8 @@ class McapSource(LogSource):
         last: int | None = None
         previous = -1
         for message in self._stream(note=True):
-            cid = message.channel_id
+            cid, t, _ = message
             counts[cid] = counts.get(cid, 0) + 1
-            t = message.log_time
             if t < previous:
                 self._in_order = False
             previous = t
@@ -391,8 +396,8 @@ class McapSource(LogSource):
             except _CutError as err:
                 for message in self._salvage(pos, schemas, orphans):
                     if not read:
-                        self._first_ns = message.log_time
-                    last_ns = message.log_time
+                        self._first_ns = message[1]
+                    last_ns = message[1]
                     read += 1
                     yield message
                 if note:
@@ -419,8 +424,8 @@ class McapSource(LogSource):
                     self._note_bad_record(pos, opcode, str(err), last_ns)
             for message in self._take(inner, schemas, orphans):
                 if not read:
-                    self._first_ns = message.log_time
-                last_ns = message.log_time
+                    self._first_ns = message[1]
+                last_ns = message[1]
                 read += 1
                 yield message
             pos = body + length
@@ -448,18 +453,21 @@ class McapSource(LogSource):
 
     def _take(
         self, records: list[object], schemas: dict[int, Schema], orphans: dict[int, int]
-    ) -> Iterator[_Message]:
-        """Learn schemas and channels from ``records``; yield their messages of known channels."""
+    ) -> list[_Message]:
+        """Learn schemas and channels from ``records``; return their messages of known channels."""
+        out: list[_Message] = []
+        known = self._channels
         for item in records:
-            if isinstance(item, _Message):
-                if item.channel_id in self._channels:
-                    yield item
+            if type(item) is tuple:
+                if item[0] in known:
+                    out.append(item)
                 else:
-                    orphans[item.channel_id] = orphans.get(item.channel_id, 0) + 1
+                    orphans[item[0]] = orphans.get(item[0], 0) + 1
             elif isinstance(item, Schema):
                 schemas[item.id] = item
-            elif isinstance(item, Channel) and item.id not in self._channels:
+            elif isinstance(item, Channel) and item.id not in known:
                 self._remember(item.id, _channel_info(item, schemas.get(item.schema_id)))
+        return out
 
     def _note_dated(self, kind: IntegrityKind, at_ns: int | None, detail: str) -> None:
         """Note a file-wide issue at ``at_ns``; None: before the first message (dated later)."""
@@ -523,12 +531,19 @@ class McapSource(LogSource):
     def _stream_filtered(
         self, topics: frozenset[str] | None, start_ns: int | None, stop_ns: int | None
     ) -> Iterator[_Message]:
+        if topics is None and start_ns is None and stop_ns is None:
+            return self._stream(note=False)
+        return self._filter(topics, start_ns, stop_ns)
+
+    def _filter(
+        self, topics: frozenset[str] | None, start_ns: int | None, stop_ns: int | None
+    ) -> Iterator[_Message]:
         for message in self._stream(note=False):
-            if topics is not None and self._channels[message.channel_id].topic not in topics:
+            if topics is not None and self._channels[message[0]].topic not in topics:
                 continue
-            if start_ns is not None and message.log_time < start_ns:
+            if start_ns is not None and message[1] < start_ns:
                 continue
-            if stop_ns is not None and message.log_time >= stop_ns:
+            if stop_ns is not None and message[1] >= stop_ns:
                 continue
             yield message
 
@@ -560,12 +575,12 @@ class McapSource(LogSource):
         orphans: dict[int, int] = {}
         while queue:
             _, _kind, offset, _, item = heapq.heappop(queue)
-            if isinstance(item, _Message):
+            if not isinstance(item, ChunkIndex):
                 yield item
                 continue
             for message in self._take(self._indexed_chunk(item), schemas, orphans):
-                t = message.log_time
-                if wanted is not None and message.channel_id not in wanted:
+                t = message[1]
+                if wanted is not None and message[0] not in wanted:
                     continue
                 if (start_ns is not None and t < start_ns) or (
                     stop_ns is not None and t >= stop_ns
@@ -588,10 +603,6 @@ class McapSource(LogSource):
 
     # --- LogSource ----------------------------------------------------------------------------
 
-    def _raw(self, message: _Message) -> RawMessage:
-        info = self._channels[message.channel_id]
-        return RawMessage(info.topic, info.msgtype, message.log_time, message.data)
-
     def _iter(
         self, topics: frozenset[str] | None, start_ns: int | None, stop_ns: int | None
     ) -> Iterator[RawMessage]:
@@ -601,10 +612,12 @@ class McapSource(LogSource):
             messages = self._stream_filtered(topics, start_ns, stop_ns)
         else:
             selected = list(self._stream_filtered(topics, start_ns, stop_ns))
-            selected.sort(key=lambda m: m.log_time)  # stable: file order breaks ties
+            selected.sort(key=_log_time)  # stable: file order breaks ties
             messages = iter(selected)
-        for message in messages:
-            yield self._raw(message)
+        channels = self._channels
+        for cid, log_time, data in messages:
+            info = channels[cid]
+            yield RawMessage(info.topic, info.msgtype, log_time, data)
 
     def _make_decoder(self, key: tuple[str, str]) -> Decoder:
         info = self._by_name.get(key)
@@ -683,14 +696,14 @@ def _inner_records(data: bytes, *, partial: bool) -> list[object]:
             if partial:
                 break
             raise _BadRecordError(f"a record of {length} bytes runs past the end of the chunk")
-        if opcode == Opcode.MESSAGE:
+        if opcode == _OP_MESSAGE:
             if length < _MESSAGE_HEAD.size:
                 raise _BadRecordError(f"a message record of {length} bytes is too short")
             channel_id, _, log_time, _ = message_head(data, body)
-            out.append(_Message(channel_id, log_time, data[body + _MESSAGE_HEAD.size : pos]))
-        elif opcode == Opcode.CHANNEL:
+            out.append((channel_id, log_time, data[body + _MESSAGE_HEAD.size : pos]))
+        elif opcode == _OP_CHANNEL:
             out.append(_parse(Channel, data[body:pos]))
-        elif opcode == Opcode.SCHEMA:
+        elif opcode == _OP_SCHEMA:
             out.append(_parse(Schema, data[body:pos]))
     return out
 

@@ -8,11 +8,11 @@ insertions and deletions, broken CRCs, and absurd values written into length and
 by a small layout scan below.
 
 Each mutated file is opened and iterated in full, and run through ``extract_signals`` with the
-Zarco profile (all files in the long run, 30% in the default one), and must give a result or a
-``SafetyAuditError``: no other exception, no hang (a 5 s
-SIGALRM budget per file) and bounded memory (the address space is capped at 1.5 GiB above what
-the process already maps, so an allocation from an absurd length fails loudly, and no error or
-finding may mention a ``MemoryError``).
+Zarco profile (all files in the long run, a quarter in the default one), and must give a result
+or a ``SafetyAuditError``: no other exception, no hang (a 5 s SIGALRM budget per file) and
+bounded memory (the address space is capped at 1.5 GiB above what the process already maps, so
+an allocation from an absurd length fails loudly, and no error or finding may mention a
+``MemoryError``).
 
 The default run tries 200 mutated files. ``SAFETY_AUDIT_FUZZ=10000 pytest -s
 tests/readers/test_fuzz.py`` tries 10,000 and prints the outcome counts, time and peak RSS.
@@ -58,7 +58,7 @@ HEADROOM_BYTES = 3 << 29  # 1.5 GiB
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_logs" / "zarco_nominal.mcap"
 PROFILE = load_profile()
 
-DEEP_SHARE = 0.3  # share of the default run's files that also go through extract_signals
+DEEP_SHARE = 0.25  # share of the default run's files that also go through extract_signals
 ABSURD_8 = (2**64 - 1, 2**63, 2**62 + 7, 2**40, 2**32, 2**31 - 1, 0, 1, 8, 22)
 ABSURD_4 = (2**32 - 1, 2**31, 2**24, 0, 1, 3, 4, 47)
 

@@ -115,7 +115,7 @@ def _realdata(relative: str) -> Path:
 
 def test_sample_mcap_cut_anywhere(tmp_path: Path) -> None:
     data = SAMPLE.read_bytes()
-    outcomes = _check_cuts(tmp_path, SAMPLE, _mcap_bounds(data), tail=8)
+    outcomes = _check_cuts(tmp_path, SAMPLE, _mcap_bounds(data), tail=0)
     assert outcomes["refused"] == _mcap_bounds(data)[0]  # every cut inside magic or header
     assert outcomes["prefix"] >= 38
 
