@@ -106,8 +106,10 @@ class _Sample:
 class _Topic:
     """The fast decoding of one topic, batch by batch, into arrays sized from its count.
 
-    Batches must come in the order in which the library breaks ties between equal log times
-    (file order), or with ``ties_known=False`` when that order is not known.
+    Batches must come in the order in which the library yields messages of equal log times
+    (file order, query order), so that a stable sort by log time reproduces its order; with
+    ``ranked``, each batch carries the rank of its source (connection) among the topic's, and
+    equal log times go by rank first.
     """
 
     def __init__(
@@ -118,14 +120,12 @@ class _Topic:
         layout: MessageLayout,
         expected: int,
         *,
-        ties_known: bool,
         ranked: bool = False,
     ) -> None:
         self.topic = topic
         self.msgtype = msgtype
         self.request = request
         self.layout = layout
-        self.ties_known = ties_known
         self.capacity = max(expected, 16)
         self.log_ns = np.empty(self.capacity, dtype=np.int64)
         self.stamp_ns = np.empty(self.capacity, dtype=np.int64) if request.stamp else None
@@ -209,16 +209,8 @@ class _Topic:
             if bool((step <= 0).any()):
                 ranks = self.ranks[:n]
                 permutation = np.lexsort((np.arange(n), ranks, log_ns)).astype(np.int64)
-        elif n > 1:
-            step = np.diff(log_ns)
-            if bool((step < 0).any()):
-                permutation = np.argsort(log_ns, kind="stable").astype(np.int64)
-                if not self.ties_known:
-                    ordered = log_ns[permutation]
-                    if bool((ordered[1:] == ordered[:-1]).any()):
-                        return None
-            elif not self.ties_known and bool((step == 0).any()):
-                return None
+        elif n > 1 and bool((np.diff(log_ns) < 0).any()):
+            permutation = np.argsort(log_ns, kind="stable").astype(np.int64)
 
         def arrange(array: npt.NDArray[Any]) -> npt.NDArray[Any]:
             return array[:n] if permutation is None else array[:n][permutation]
@@ -257,6 +249,19 @@ class _Topic:
             except Exception:
                 return False
         return True
+
+
+def _row_limit(path: Path) -> int:
+    """A bound on the rows to preallocate for a recording (grown past it when needed).
+
+    The counts that size the arrays come from the file's own index or metadata; a damaged one
+    must not make the reader allocate more than the file could hold.
+    """
+    try:
+        files = [path] if path.is_file() else [p for p in path.iterdir() if p.is_file()]
+        return sum(p.stat().st_size for p in files) // 8
+    except OSError:
+        return 0
 
 
 def _same(expected: float | str, got: object) -> bool:
@@ -353,7 +358,7 @@ def _mcap_topic(
     layout = _layout(registry, msgtype, fmt, text, request, encoding)
     if layout is None:
         return None
-    return _Topic(topic, msgtype, request, layout, expected, ties_known=True)
+    return _Topic(topic, msgtype, request, layout, expected)
 
 
 def _read_mcap(
@@ -380,9 +385,10 @@ def _read_mcap(
                 by_topic.setdefault(channel.topic, []).append(channel)
         registry = TypeRegistry()
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
+        limit = _row_limit(path)
         topics: dict[str, _Topic] = {}
         for topic, channels in by_topic.items():
-            expected = sum(counts.get(c.id, 0) for c in channels)
+            expected = min(sum(counts.get(c.id, 0) for c in channels), limit)
             state = _mcap_topic(
                 registry, topic, channels, summary.schemas, requests[topic], expected
             )
@@ -438,6 +444,7 @@ def _read_ros2(
     except Bag2Error:
         return {}
     registry = TypeRegistry(fallback=store_by_distro(bag.distro))
+    limit = _row_limit(folder)
     topics: dict[str, _Topic] = {}
     for topic, request in requests.items():
         types = {t for s in bag.storages for name, t in s.topics.values() if name == topic}
@@ -450,8 +457,8 @@ def _read_ros2(
         fmts: dict[str, DefinitionFormat] = {"msg": "msg", "idl": "idl", "none": "none"}
         layout = _layout(registry, msgtype, fmts[fmt], text, request, "cdr")
         if layout is not None:
-            expected = source.topics[topic][1]
-            topics[topic] = _Topic(topic, msgtype, request, layout, expected, ties_known=True)
+            expected = min(source.topics[topic][1], limit)
+            topics[topic] = _Topic(topic, msgtype, request, layout, expected)
     if not topics:
         return {}
     try:
@@ -516,6 +523,7 @@ def _read_ros1(
         for conn in bag.connections:
             types[conn.topic].add(conn.msgtype)
         registry = TypeRegistry()
+        limit = _row_limit(source.path)
         topics: dict[str, _Topic] = {}
         for topic, conns in by_topic.items():
             msgtype, text = definitions[topic]
@@ -523,14 +531,13 @@ def _read_ros1(
                 continue
             layout = _layout(registry, msgtype, "msg", text, requests[topic], "ros1")
             if layout is not None:
-                expected = source.topics[topic][1]
+                expected = min(source.topics[topic][1], limit)
                 topics[topic] = _Topic(
                     topic,
                     msgtype,
                     requests[topic],
                     layout,
                     expected,
-                    ties_known=True,
                     ranked=len(conns) > 1,
                 )
         if not topics:
