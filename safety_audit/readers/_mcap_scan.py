@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 from io import BytesIO
 from typing import BinaryIO
 
-import lz4.frame  # type: ignore[import-untyped]
 import numpy as np
 import numpy.typing as npt
-import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Schema
+
+from safety_audit.readers._decode import decompress_bounded
 
 __all__ = ["ChannelRows", "ChunkGroup", "ScanError", "scan_chunks"]
 
@@ -106,23 +106,14 @@ def _parse_chunk(raw: bytes, index: ChunkIndex) -> tuple[bytes, int]:
         if uncompressed > _MAX_CHUNK_BYTES:
             raise ScanError("chunk declares an implausible size")
         records = raw[pos : pos + records_len]
-        if compression == "zstd":
-            declared = zstandard.frame_content_size(records)
-            if declared != zstandard.CONTENTSIZE_UNKNOWN and declared > uncompressed:
-                raise ScanError("zstd frame larger than its chunk declares")
-            data: bytes = zstandard.decompress(records, uncompressed)
-        elif compression == "lz4":
-            data = lz4.frame.decompress(records)
-        elif compression in ("", "none"):
-            data = records
-        else:
+        if compression not in ("", "none", "zstd", "lz4"):
             raise ScanError(f"chunk compression {compression!r}")
+        # Bounded: a damaged size (or a zstd frame without one) must not reserve memory.
+        data = decompress_bounded(compression, records, uncompressed)
     except ScanError:
         raise
-    except Exception as err:  # decompressors raise assorted errors on damaged data
+    except Exception as err:  # struct, slicing and text errors of a damaged record
         raise ScanError(f"chunk at {index.chunk_start_offset}: {err}") from None
-    if len(data) != uncompressed:
-        raise ScanError("chunk decompresses to another size than it declares")
     if crc != 0 and zlib.crc32(data) != crc:
         raise ScanError("chunk CRC mismatch")
     return data, _RECORD_HEAD + length

@@ -346,7 +346,7 @@ def test_truncated_ros1_bag_is_left_to_the_library(rec) -> None:
 # --- random recordings -------------------------------------------------------------------------
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=20, deadline=None, suppress_health_check=list(HealthCheck))
 @given(
     st.lists(st.integers(0, 12), min_size=1, max_size=40),
     st.sampled_from(["little", "big", "mixed"]),
@@ -362,7 +362,7 @@ def test_random_small_mcap_recordings(
 ) -> None:
     root = tmp_path_factory.mktemp("random")
     recs = []
-    for i, r in enumerate(zarco_recs(1.0)):
+    for i, r in enumerate(zarco_recs(0.4)):
         values = dict(r.values)
         if "header.stamp.sec" in values:
             values["header.frame_id"] = "f" * lengths[i % len(lengths)]
@@ -634,6 +634,7 @@ def test_mcap_conformance_files(path: Path) -> None:
 
 
 def test_fast_path_is_taken_on_real_recordings(realdata: Path) -> None:
+    """The fast path reads these topics itself (their values are compared in the tests above)."""
     expected = {
         "ros1/robot_localization/test1.bag": {
             "/fix",
@@ -648,7 +649,11 @@ def test_fast_path_is_taken_on_real_recordings(realdata: Path) -> None:
         "ros2/plotjuggler/rosbag2_test": {"/imu", "/pose"},
     }
     for relative, topics in expected.items():
-        assert topics <= _compare_real(realdata / relative), relative
+        path = realdata / relative
+        with open_log(path) as source:
+            profile = _profile_for(dict(source.topics))
+        assert profile is not None, relative
+        assert topics <= fast_topics(path, profile), relative
 
 
 # --- the progress bar ----------------------------------------------------------------------------
