@@ -33,10 +33,13 @@ from safety_audit.domains import (
 from safety_audit.errors import ConfigError, SafetyAuditWarning, ScoringError
 
 __all__ = [
+    "MONITOR_RULES",
     "DetectorParams",
     "ModelParams",
+    "MonitorSpec",
     "PrimitiveSpec",
     "Profile",
+    "ResourceSpec",
     "SignalSpec",
     "SkillSpec",
     "SupervisorParams",
@@ -50,6 +53,31 @@ ReconfigPolicy = Literal["auto", "logged", "assume_success", "assume_failure", "
 UnknownPolicy = Literal["hold", "worst"]
 TimeoutScope = Literal["all", "active_only"]
 ThresholdMode = Literal["absolute", "percent"]
+
+MONITOR_RULES: Mapping[str, tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]] = {
+    "limit": (("x",), (), ("lo", "hi")),
+    "floor": (("x",), ("minimum",), ()),
+    "rate": (("x",), ("max_rate",), ("wrap",)),
+    "trend": (("x",), ("window_s", "margin"), ("floor",)),
+    "watchdog": (("signal",), (), ("factor",)),
+    "cross_check": (("a", "b"), ("tolerance",), ("max_age_s", "wrap")),
+    "distance_check": (("a", "b"), ("tolerance_m",), ("max_age_s",)),
+    "tracking": (("command", "feedback"), ("tolerance",), ("max_age_s",)),
+}
+"""Per generic rule: its input roles, required and optional numeric parameters."""
+
+_SIGNAL_ROLES = {"watchdog": ("signal",), "distance_check": ("a", "b")}
+"""Roles that name a whole signal rather than ``signal.column``."""
+
+_SIGNED_PARAMS = {"lo", "hi", "minimum", "margin", "floor"}
+"""Parameters that may be zero or negative; every other one must be > 0."""
+
+DERIVED_COLUMNS: Mapping[str, tuple[str, ...]] = {
+    "yaw_rad": ("qz", "qw"),
+    "yaw_from_heading_rad": ("heading_deg",),
+}
+"""Columns a monitor may read that are computed from declared ones (ENU yaw from a planar
+quaternion; ENU yaw from a compass heading, 0 north and clockwise)."""
 
 SKILL_PARAM_KEYS = (
     "tolerance_m",
@@ -86,6 +114,55 @@ class SignalSpec:
 
 
 @dataclass(frozen=True, slots=True)
+class ResourceSpec:
+    """Interchangeable units a primitive depends on, and how many it needs (paper §3.2, χ).
+
+    χ of a fault follows what is still healthy: more than ``need`` units healthy is Redundant,
+    exactly ``need`` is Eminent (one more failure removes the service), fewer is Singular. With
+    the paper's four motors and ``need: 2``: one lost is Redundant, two lost Eminent, and a
+    power fault taking all four Singular.
+
+    Attributes:
+        name: snake_case id.
+        units: The units (``gps1``, ``gps2``).
+        need: How many must be healthy for the service to exist at all.
+    """
+
+    name: str
+    units: tuple[str, ...]
+    need: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class MonitorSpec:
+    """One generic safety rule bound to a primitive (see ``safety_audit.detectors.generic``).
+
+    Attributes:
+        rule: ``limit``, ``floor``, ``rate``, ``trend``, ``watchdog``, ``cross_check``,
+            ``distance_check`` or ``tracking``.
+        name: Rule id in the fault records (``rule`` unless the profile names it).
+        refs: The rule's inputs by role: ``x``, ``a``/``b``, ``command``/``feedback`` to
+            ``(signal, column)``; ``signal`` to ``(signal, "")`` for a watchdog or a whole fix.
+        params: The rule's numeric parameters, units in the names.
+        source: The fault source a raised episode is attributed to.
+        unit: ``resource.unit`` a raised episode takes out of its resource, if any.
+        confirm_s: How long the condition must hold before the fault is raised. [s]
+        heal_s: How long it must be gone before the fault clears. [s]
+        permanent_after_s: An episode lasting this long becomes permanent. [s]
+    """
+
+    rule: str
+    name: str
+    refs: Mapping[str, tuple[str, str]]
+    params: Mapping[str, float]
+    source: FaultSource = FaultSource.HARDWARE
+    unit: str | None = None
+    confirm_s: float = 0.0
+    heal_s: float = 0.0
+    permanent_after_s: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class PrimitiveSpec:
     """One primitive of a skill with its static factors (paper §3.2).
 
@@ -97,6 +174,8 @@ class PrimitiveSpec:
         chi_by_source: χ for a fault of each source; an unknown source not listed is Singular.
         inputs: Signals the primitive's detectors need; when any is missing or stale the
             primitive is UNKNOWN over that interval.
+        resources: Resources whose healthy units decide χ over time.
+        monitors: Generic safety rules that raise its faults.
     """
 
     name: str
@@ -105,6 +184,8 @@ class PrimitiveSpec:
     occurrence: Occurrence
     chi_by_source: Mapping[FaultSource, Availability]
     inputs: tuple[str, ...] = ()
+    resources: tuple[str, ...] = ()
+    monitors: tuple[MonitorSpec, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,12 +197,15 @@ class SkillSpec:
         essential: Whether the skill counts in the task's cumulative score S.
         primitives: Its primitives, in id order for tie-breaking.
         params: Default skill parameters for recordings whose events lack them.
+        active: ``events``: the skill runs from each skill_start to its skill_end event;
+            ``always``: it runs over the whole recording (localisation, the link, energy).
     """
 
     name: str
     essential: bool
     primitives: tuple[PrimitiveSpec, ...]
     params: Mapping[str, float]
+    active: Literal["events", "always"] = "events"
 
     def primitive(self, name: str) -> PrimitiveSpec:
         """Return the primitive called ``name``.
@@ -185,10 +269,17 @@ class ModelParams:
         cutpoints: Upper bounds of High, Medium, Weak and Serious; strictly increasing.
         timeout_scope: ``all`` primitives become permanent at /timeout, or ``active_only``.
         coefficients: Optional per-factor multipliers (§3.2); all 1 reproduces the paper.
+        occurrence: Score with each primitive's ``declared`` occurrence (the paper's static
+            level) or the level ``observed`` in the recording.
+        occurrence_rates_per_h: Upper bounds of Very low, Low and High for the observed level,
+            in fault episodes per hour of the skill's running time; above the last is
+            Relatively high. [1/h]
     """
 
     cutpoints: tuple[float, float, float, float] = (5, 20, 42, 60)
     timeout_scope: TimeoutScope = "all"
+    occurrence: Literal["declared", "observed"] = "declared"
+    occurrence_rates_per_h: tuple[float, float, float] = (0.5, 2.0, 10.0)
     coefficients: Mapping[str, float] = field(
         default_factory=lambda: {
             "severity": 1.0,
@@ -232,6 +323,7 @@ class Profile:
         detectors: Detector settings per skill.
         sha256: SHA-256 of the profile's YAML text.
         source: Where the profile was read from.
+        resources: Resources (redundant units) primitives depend on.
     """
 
     name: str
@@ -244,6 +336,7 @@ class Profile:
     detectors: Mapping[str, DetectorParams]
     sha256: str
     source: str
+    resources: Mapping[str, ResourceSpec] = field(default_factory=dict)
 
     def skill_order(self) -> tuple[str, ...]:
         """Return the skill names in a stable id order (used for tie-breaking)."""
@@ -295,9 +388,10 @@ def parse_profile(text: str, source: str = "<string>") -> Profile:
     root = _Node(doc, "", source)
     top = root.mapping(
         required=("name", "signals", "tasks", "skills"),
-        optional=("description", "supervisor", "model", "detectors"),
+        optional=("description", "supervisor", "model", "detectors", "resources"),
     )
-    skills = _skills(top["skills"])
+    resources = _resources(top["resources"]) if "resources" in top else {}
+    skills = _skills(top["skills"], resources)
     signals = _signals(top["signals"])
     tasks = _tasks(top["tasks"], skills)
     for skill in skills.values():
@@ -307,6 +401,9 @@ def parse_profile(text: str, source: str = "<string>") -> Profile:
                     path = f"skills.{skill.name}.primitives.{prim.name}.inputs[{i}]"
                     msg = f"{source}: {path} names signal {sig!r}, which signals does not declare"
                     raise ConfigError(msg)
+            for i, mon in enumerate(prim.monitors):
+                path = f"skills.{skill.name}.primitives.{prim.name}.monitors[{i}]"
+                _check_refs(mon, signals, f"{source}: {path}")
     supervisor = _supervisor(top.get("supervisor"))
     _warn_thresholds(supervisor, tasks, source)
     return Profile(
@@ -320,7 +417,36 @@ def parse_profile(text: str, source: str = "<string>") -> Profile:
         detectors=_detectors(top.get("detectors"), skills),
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
         source=source,
+        resources=resources,
     )
+
+
+def _check_refs(mon: MonitorSpec, signals: Mapping[str, SignalSpec], where: str) -> None:
+    """Every input of a monitor names a declared signal and one of its (derived) columns."""
+    for role, (sig, column) in mon.refs.items():
+        if sig not in signals:
+            msg = f"{where}.{role} names signal {sig!r}, which signals does not declare"
+            raise ConfigError(msg)
+        fields = signals[sig].fields
+        if column and column not in fields:
+            needs = DERIVED_COLUMNS.get(column)
+            if needs is None or not all(f in fields for f in needs):
+                known = ", ".join(
+                    [
+                        *fields,
+                        *(d for d, n in DERIVED_COLUMNS.items() if all(f in fields for f in n)),
+                    ]
+                )
+                msg = f"{where}.{role}: signal {sig} has no column {column!r} (it has {known})"
+                raise ConfigError(msg)
+        if mon.rule == "watchdog" and signals[sig].period_s is None:
+            msg = f"{where}.{role}: a watchdog needs signals.{sig}.period_s"
+            raise ConfigError(msg)
+        if not column and mon.rule == "distance_check":
+            planar = {"lat_deg", "lon_deg"} <= set(fields) or {"x_m", "y_m"} <= set(fields)
+            if not planar:
+                msg = f"{where}.{role}: signal {sig} has neither lat_deg/lon_deg nor x_m/y_m"
+                raise ConfigError(msg)
 
 
 # --- validation helpers -----------------------------------------------------------------------
@@ -450,16 +576,94 @@ def _domain(node: _Node, enum: type[_D]) -> _D:
         raise ConfigError(f"{node.source}: {err}") from None
 
 
-def _skills(node: _Node) -> dict[str, SkillSpec]:
+def _resources(node: _Node) -> dict[str, ResourceSpec]:
+    out: dict[str, ResourceSpec] = {}
+    for name, sub in node.free_mapping().items():
+        keys = sub.mapping(required=("units",), optional=("need",))
+        units = tuple(u.string() for u in keys["units"].items())
+        if not units or len(set(units)) != len(units):
+            raise keys["units"].fail("a list of distinct unit names")
+        need = keys["need"].integer(minimum=1) if "need" in keys else 1
+        if need > len(units):
+            raise keys["need"].fail(f"at most the number of units ({len(units)})")
+        out[name] = ResourceSpec(name=name, units=units, need=need)
+    return out
+
+
+def _monitor(node: _Node, resources: Mapping[str, ResourceSpec]) -> MonitorSpec:
+    if not isinstance(node.value, Mapping) or "rule" not in node.value:
+        raise node.fail("a mapping with a rule")
+    rule = node.child("rule").choice(*MONITOR_RULES)
+    roles, required, optional = MONITOR_RULES[rule]
+    common = ("rule", "name", "source", "unit", "confirm_s", "heal_s", "permanent_after_s")
+    keys = node.mapping(required=(*roles, *required), optional=(*common, *optional))
+    refs: dict[str, tuple[str, str]] = {}
+    for role in roles:
+        text = keys[role].string()
+        if role in _SIGNAL_ROLES.get(rule, ()):
+            if "." in text:
+                raise keys[role].fail("a signal name")
+            refs[role] = (text, "")
+        else:
+            sig, dot, column = text.partition(".")
+            if not dot or not sig or not column:
+                raise keys[role].fail("signal.column")
+            refs[role] = (sig, column)
+    params = {
+        k: keys[k].number() if k in _SIGNED_PARAMS else keys[k].number(positive=True)
+        for k in (*required, *optional)
+        if k in keys
+    }
+    if rule == "limit" and not params:
+        raise node.fail("a limit with lo, hi or both")
+    if rule == "limit" and "lo" in params and "hi" in params and params["lo"] >= params["hi"]:
+        raise keys["hi"].fail(f"a number > lo ({params['lo']:g})")
+    unit = keys["unit"].string() if "unit" in keys else None
+    if unit is not None:
+        res, dot, name = unit.partition(".")
+        if not dot or res not in resources or name not in resources[res].units:
+            raise keys["unit"].fail("resource.unit naming a unit of a declared resource")
+    return MonitorSpec(
+        rule=rule,
+        name=keys["name"].string() if "name" in keys else rule,
+        refs=refs,
+        params=params,
+        source=FaultSource(
+            keys["source"].choice(*(s.value for s in FaultSource))
+            if "source" in keys
+            else "hardware"
+        ),
+        unit=unit,
+        confirm_s=keys["confirm_s"].number(minimum=0) if "confirm_s" in keys else 0.0,
+        heal_s=keys["heal_s"].number(minimum=0) if "heal_s" in keys else 0.0,
+        permanent_after_s=(
+            keys["permanent_after_s"].number(positive=True) if "permanent_after_s" in keys else None
+        ),
+    )
+
+
+def _skills(node: _Node, resources: Mapping[str, ResourceSpec]) -> dict[str, SkillSpec]:
     out: dict[str, SkillSpec] = {}
     for name, sub in node.free_mapping().items():
-        keys = sub.mapping(required=("primitives",), optional=("essential", "params"))
+        keys = sub.mapping(required=("primitives",), optional=("essential", "params", "active"))
         prims: list[PrimitiveSpec] = []
         for pname, pnode in keys["primitives"].free_mapping().items():
             pkeys = pnode.mapping(
                 required=("severity", "extent", "occurrence"),
-                optional=("chi_by_source", "inputs"),
+                optional=("chi_by_source", "inputs", "resources", "monitors"),
             )
+            used: list[str] = []
+            for rnode in pkeys["resources"].items() if "resources" in pkeys else []:
+                if rnode.string() not in resources:
+                    raise rnode.fail("a resource declared under resources")
+                used.append(rnode.string())
+            monitors = tuple(
+                _monitor(m, resources)
+                for m in (pkeys["monitors"].items() if "monitors" in pkeys else [])
+            )
+            names = [m.name for m in monitors]
+            if len(set(names)) != len(names):
+                raise pkeys["monitors"].fail("monitors with distinct names (set name:)")
             chi: dict[FaultSource, Availability] = {}
             if "chi_by_source" in pkeys:
                 for src, cnode in pkeys["chi_by_source"].free_mapping().items():
@@ -478,6 +682,8 @@ def _skills(node: _Node) -> dict[str, SkillSpec]:
                     occurrence=_domain(pkeys["occurrence"], Occurrence),
                     chi_by_source=chi,
                     inputs=inputs,
+                    resources=tuple(used),
+                    monitors=monitors,
                 )
             )
         if not prims:
@@ -491,6 +697,10 @@ def _skills(node: _Node) -> dict[str, SkillSpec]:
             essential=keys["essential"].boolean() if "essential" in keys else True,
             primitives=tuple(sorted(prims, key=lambda p: p.name)),
             params=params,
+            active=cast(
+                Literal["events", "always"],
+                keys["active"].choice("events", "always") if "active" in keys else "events",
+            ),
         )
     if not out:
         raise node.fail("a mapping of at least one skill")
@@ -614,7 +824,15 @@ def _warn_thresholds(params: SupervisorParams, tasks: tuple[TaskSpec, ...], sour
 def _model(node: _Node | None) -> ModelParams:
     if node is None:
         return ModelParams()
-    keys = node.mapping(optional=("cutpoints", "timeout_scope", "coefficients"))
+    keys = node.mapping(
+        optional=(
+            "cutpoints",
+            "timeout_scope",
+            "coefficients",
+            "occurrence",
+            "occurrence_rates_per_h",
+        )
+    )
     base = ModelParams()
     cutpoints = base.cutpoints
     if "cutpoints" in keys:
@@ -627,6 +845,12 @@ def _model(node: _Node | None) -> ModelParams:
     if "coefficients" in keys:
         cmap = keys["coefficients"].mapping(optional=tuple(base.coefficients))
         coefficients.update({k: v.number(positive=True) for k, v in cmap.items()})
+    rates = base.occurrence_rates_per_h
+    if "occurrence_rates_per_h" in keys:
+        values = [i.number(positive=True) for i in keys["occurrence_rates_per_h"].items()]
+        if len(values) != 3 or any(b <= a for a, b in pairwise(values)):
+            raise keys["occurrence_rates_per_h"].fail("three strictly increasing rates")
+        rates = (values[0], values[1], values[2])
     return ModelParams(
         cutpoints=cutpoints,
         timeout_scope=cast(
@@ -636,6 +860,13 @@ def _model(node: _Node | None) -> ModelParams:
             else base.timeout_scope,
         ),
         coefficients=coefficients,
+        occurrence=cast(
+            Literal["declared", "observed"],
+            keys["occurrence"].choice("declared", "observed")
+            if "occurrence" in keys
+            else base.occurrence,
+        ),
+        occurrence_rates_per_h=rates,
     )
 
 

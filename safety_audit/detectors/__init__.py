@@ -7,6 +7,7 @@ UNKNOWN over that interval.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from collections.abc import Callable, Mapping
@@ -22,7 +23,8 @@ from safety_audit.detectors._records import (
     SkillRun,
     Unknown,
 )
-from safety_audit.detectors.goto import FaultDraft, goto_faults, sort_key, to_record
+from safety_audit.detectors.generic import monitor_faults, resource_chi
+from safety_audit.detectors.goto import FaultDraft, goto_faults, to_record
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import SKILL_PARAM_KEYS, Profile
 from safety_audit.readers._types import IntegrityKind, Signals
@@ -138,8 +140,20 @@ def _unknown_from_integrity(
     return out
 
 
+def _always_runs(signals: Signals, profile: Profile, first: int) -> list[SkillRun]:
+    """One execution over the whole recording for every skill that is ``active: always``."""
+    return [
+        SkillRun(name, "", first + i, signals.start_ns, None, dict(spec.params))
+        for i, (name, spec) in enumerate(sorted(profile.skills.items()))
+        if spec.active == "always"
+    ]
+
+
 def detect(signals: Signals, profile: Profile) -> Detection:
     """Run every skill's rules over its executions.
+
+    A skill's own rules (GoTo's) and its primitives' generic monitors both run; a primitive with
+    neither is UNKNOWN whenever its skill runs.
 
     Args:
         signals: The extracted signals.
@@ -150,30 +164,40 @@ def detect(signals: Signals, profile: Profile) -> Detection:
     """
     frames = dict(signals.frames)
     runs = skill_runs(signals, profile)
-    faults: list[FaultRecord] = []
+    runs = (*runs, *_always_runs(signals, profile, len(runs)))
+    found: list[FaultRecord] = []
     unknown: list[Unknown] = []
-    drafts_by_skill: list[tuple[str, FaultDraft]] = []
     for run in runs:
         stop_ns = run.end_ns if run.end_ns is not None else signals.end_ns
+        skill = profile.skills[run.skill]
         rule = _RULES.get(run.skill)
+        monitored = {p.name for p in skill.primitives if p.monitors}
+        if monitored:
+            records, gaps = monitor_faults(
+                run, stop_ns, frames, profile, recording_end_ns=signals.end_ns
+            )
+            found.extend(records)
+            unknown.extend(gaps)
         if rule is None:
-            for prim in profile.skills[run.skill].primitives:
-                reason = f"no detector rules for skill {run.skill}"
-                unknown.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, reason))
+            for prim in skill.primitives:
+                if prim.name not in monitored:
+                    reason = f"no detector rules for {run.skill}.{prim.name}"
+                    unknown.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, reason))
+            unknown.extend(_unknown_from_integrity(signals, profile, run, stop_ns))
             continue
         missing = _missing_params(run)
         if missing:
-            for prim in profile.skills[run.skill].primitives:
+            for prim in skill.primitives:
                 reason = "skill parameters missing: " + ", ".join(missing)
                 unknown.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, reason))
             continue
         drafts, gaps = rule(run, stop_ns, frames, profile)
         unknown.extend(gaps)
         unknown.extend(_unknown_from_integrity(signals, profile, run, stop_ns))
-        drafts_by_skill.extend((run.skill, d) for d in drafts)
-    drafts_by_skill.sort(key=lambda item: (*sort_key(item[1]), item[0]))
-    for i, (skill, draft) in enumerate(drafts_by_skill, start=1):
-        faults.append(to_record(draft, f"F{i:03d}", skill))
+        found.extend(to_record(d, "", run.skill) for d in drafts)
+    found.sort(key=lambda f: (f.raised_ns, f.primitive, f.rule, f.skill))
+    faults = [dataclasses.replace(f, id=f"F{i:03d}") for i, f in enumerate(found, start=1)]
+    faults = resource_chi(faults, profile)
     return Detection(
         faults=tuple(faults),
         unknown=_merged(unknown),

@@ -50,6 +50,12 @@ class FaultRecord:
         cleared_ns: When it cleared, or None while active at the end of the recording. [ns]
         chi: Explicit availability; None to take it from the primitive's chi_by_source.
         evidence: Values that decided it (names carry units), including what decided the source.
+        permanent_ns: For a PERMANENT fault that began intermittent, when it became permanent
+            (it scores as intermittent before). None: permanent, or intermittent, throughout. [ns]
+        chi_steps: χ from each time on, as the redundancy left changes while it is active;
+            overrides ``chi`` from the first step on. [ns]
+        unit: ``resource.unit`` the fault takes out while it is active, if any.
+        episode: 1-based count of this rule's episodes on the primitive.
     """
 
     id: str
@@ -62,6 +68,10 @@ class FaultRecord:
     cleared_ns: int | None
     chi: Availability | None = None
     evidence: Evidence = field(default_factory=dict)
+    permanent_ns: int | None = None
+    chi_steps: tuple[tuple[int, Availability], ...] = ()
+    unit: str | None = None
+    episode: int = 1
 
 
 @dataclass(frozen=True, slots=True)

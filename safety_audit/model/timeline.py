@@ -16,7 +16,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from safety_audit.detectors._records import Detection, FaultRecord
-from safety_audit.domains import Availability
+from safety_audit.domains import Availability, Persistence
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.score import Level, leite2018_score, levels_of
 from safety_audit.profile import PrimitiveSpec, Profile
@@ -102,6 +102,45 @@ def fault_score(
     )
 
 
+def _segments(
+    fault: FaultRecord, primitive: PrimitiveSpec, coefficients: dict[str, float] | None
+) -> list[tuple[int, int | None, float]]:
+    """The fault's score as pieces ``(start, end, score)``.
+
+    The score changes where the fault turns permanent (``permanent_ns``) and where the
+    redundancy left changes χ (``chi_steps``).
+    """
+    cuts = {fault.raised_ns}
+    if fault.permanent_ns is not None and fault.persistence is Persistence.PERMANENT:
+        cuts.add(fault.permanent_ns)
+    cuts.update(t for t, _ in fault.chi_steps)
+    starts = sorted(
+        c
+        for c in cuts
+        if c >= fault.raised_ns and (fault.cleared_ns is None or c < fault.cleared_ns)
+    )
+    pieces: list[tuple[int, int | None, float]] = []
+    for i, start in enumerate(starts):
+        end = starts[i + 1] if i + 1 < len(starts) else fault.cleared_ns
+        persistence = fault.persistence
+        if fault.permanent_ns is not None and start < fault.permanent_ns:
+            persistence = Persistence.INTERMITTENT
+        chi = fault_chi(fault, primitive)
+        for t, step in fault.chi_steps:
+            if t <= start:
+                chi = step
+        value = leite2018_score(
+            int(primitive.severity),
+            int(primitive.extent),
+            int(chi),
+            int(persistence),
+            int(primitive.occurrence),
+            coefficients=coefficients,
+        )
+        pieces.append((start, end, float(value)))
+    return pieces
+
+
 def _active(
     grid: npt.NDArray[np.int64], start: npt.NDArray[np.int64], end: npt.NDArray[np.int64]
 ) -> npt.NDArray[np.bool_]:
@@ -127,6 +166,9 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         points.append(f.raised_ns)
         if f.cleared_ns is not None:
             points.append(f.cleared_ns)
+        if f.permanent_ns is not None:
+            points.append(f.permanent_ns)
+        points.extend(t for t, _ in f.chi_steps)
     for u in detection.unknown:
         points.extend((u.start_ns, u.end_ns))
     grid = np.unique(np.asarray(points, dtype=np.int64))
@@ -152,14 +194,14 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
                 f for f in detection.faults if f.skill == skill_name and f.primitive == prim.name
             ]
             if faults:
-                values = np.asarray(
-                    [fault_score(f, prim, None if unit else coefficients) for f in faults]
-                )
-                start = np.asarray([f.raised_ns for f in faults], dtype=np.int64)
-                end = np.asarray(
-                    [never if f.cleared_ns is None else f.cleared_ns for f in faults],
-                    dtype=np.int64,
-                )
+                pieces = [
+                    piece
+                    for f in faults
+                    for piece in _segments(f, prim, None if unit else coefficients)
+                ]
+                values = np.asarray([v for _, _, v in pieces])
+                start = np.asarray([s for s, _, _ in pieces], dtype=np.int64)
+                end = np.asarray([never if e is None else e for _, e, _ in pieces], dtype=np.int64)
                 active = _active(grid, start, end)
                 block[row] = np.where(active, values[:, None], 0.0).max(axis=0)
             gaps = [

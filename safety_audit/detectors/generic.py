@@ -1,0 +1,360 @@
+"""The generic safety rules of a profile, run over a skill's executions.
+
+A primitive declares ``monitors`` in the profile (limit, floor, rate, trend, watchdog,
+cross_check, distance_check, tracking); this module reads each monitor's inputs from the
+signals, runs its rule from :mod:`safety_audit.detectors.rules` over the execution, and turns
+every episode into a fault: raised when the rule confirmed it, cleared when it healed, with the
+monitor's source, permanent once it has lasted ``permanent_after_s``, and the unit of a
+resource it takes out. χ over time then follows the healthy units of the primitive's resources
+(:func:`resource_chi`).
+
+Missing data is not safety: where a monitor's input is silent or unusable, the primitive is
+UNKNOWN over exactly that stretch, unless a fault it raised covers it (a watchdog turns a
+silence into a fault; the scorer keeps a known fault known).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from safety_audit.detectors import rules
+from safety_audit.detectors._records import FaultRecord, SkillRun, Unknown
+from safety_audit.domains import Availability, Persistence
+from safety_audit.profile import MonitorSpec, PrimitiveSpec, Profile, ResourceSpec, SignalSpec
+
+__all__ = ["WATCHDOG_FACTOR", "monitor_faults", "resource_chi"]
+
+Ints = npt.NDArray[np.int64]
+Floats = npt.NDArray[np.float64]
+
+WATCHDOG_FACTOR = 3.0
+"""Periods without a message that make a silence, where a watchdog does not set ``factor``."""
+_MAX_AGE_S = 1.0
+"""Oldest sample a two-source rule compares with, where the profile does not set it. [s]"""
+_NS = 1_000_000_000
+
+
+def _series(frame: pd.DataFrame, column: str) -> tuple[Ints, Floats]:
+    """A column of a signal's frame as times and float values, derived columns computed."""
+    t = frame.index.to_numpy(dtype=np.int64)
+    if column == "yaw_rad":
+        qz = frame["qz"].to_numpy(dtype=np.float64)
+        qw = frame["qw"].to_numpy(dtype=np.float64)
+        return t, np.asarray(2.0 * np.arctan2(qz, qw), dtype=np.float64)
+    if column == "yaw_from_heading_rad":
+        heading = frame["heading_deg"].to_numpy(dtype=np.float64)
+        yaw = np.radians(90.0 - heading)
+        return t, np.asarray((yaw + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
+    values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=np.float64)
+    return t, values
+
+
+def _planar(frame: pd.DataFrame, origin: tuple[float, float] | None) -> tuple[Ints, Floats, Floats]:
+    """East and north metres of a fix (lat/lon about ``origin``) or a planar pose (x/y)."""
+    t = frame.index.to_numpy(dtype=np.int64)
+    if "lat_deg" in frame and "lon_deg" in frame:
+        lat = frame["lat_deg"].to_numpy(dtype=np.float64)
+        lon = frame["lon_deg"].to_numpy(dtype=np.float64)
+        if origin is None:
+            return t, np.full(len(t), np.nan), np.full(len(t), np.nan)
+        east, north = rules.latlon_to_local(lat, lon, origin[0], origin[1])
+        return t, east, north
+    return t, frame["x_m"].to_numpy(dtype=np.float64), frame["y_m"].to_numpy(dtype=np.float64)
+
+
+def _origin(frames: Mapping[str, pd.DataFrame], names: Sequence[str]) -> tuple[float, float] | None:
+    """The first finite latitude/longitude of the first of ``names`` that has one."""
+    for name in names:
+        frame = frames.get(name)
+        if frame is None or "lat_deg" not in frame or "lon_deg" not in frame:
+            continue
+        lat = frame["lat_deg"].to_numpy(dtype=np.float64)
+        lon = frame["lon_deg"].to_numpy(dtype=np.float64)
+        ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
+        if len(ok):
+            return float(lat[ok[0]]), float(lon[ok[0]])
+    return None
+
+
+def _window(frame: pd.DataFrame, start_ns: int, stop_ns: int) -> pd.DataFrame:
+    index = frame.index.to_numpy(dtype=np.int64)
+    lo = int(np.searchsorted(index, start_ns, side="left"))
+    hi = int(np.searchsorted(index, stop_ns, side="right"))
+    return frame.iloc[lo:hi]
+
+
+def _gap_s(spec: SignalSpec) -> float | None:
+    return None if spec.period_s is None else spec.period_s * WATCHDOG_FACTOR
+
+
+def _run_rule(
+    mon: MonitorSpec,
+    frames: Mapping[str, pd.DataFrame],
+    signals: Mapping[str, SignalSpec],
+    start_ns: int,
+    stop_ns: int,
+) -> tuple[list[rules.Episode], list[tuple[int, int, str]]]:
+    """Episodes of one monitor over [start, stop], and where its inputs were unusable."""
+    p = mon.params
+    timing = {"confirm_s": mon.confirm_s, "heal_s": mon.heal_s}
+    blind: list[tuple[int, int, str]] = []
+    cut: dict[str, pd.DataFrame] = {}
+    for role, (sig, _column) in mon.refs.items():
+        frame = frames.get(sig)
+        cut[role] = (
+            _window(frame, start_ns, stop_ns) if frame is not None else pd.DataFrame(index=[])
+        )
+    if mon.rule == "watchdog":
+        sig = mon.refs["signal"][0]
+        period = signals[sig].period_s
+        assert period is not None  # the profile checks it
+        t = cut["signal"].index.to_numpy(dtype=np.int64)
+        factor = p.get("factor", WATCHDOG_FACTOR)
+        found = rules.watchdog(t, period_s=period, factor=factor, start_ns=start_ns, end_ns=stop_ns)
+        return found, blind
+
+    def series(role: str) -> tuple[Ints, Floats]:
+        sig, column = mon.refs[role]
+        frame = cut[role]
+        if len(frame) == 0:
+            blind.append((start_ns, stop_ns, f"no {sig} data for {mon.name}"))
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        t, x = _series(frame, column)
+        spec = signals[sig]
+        if spec.period_s is not None:
+            for lo, hi in rules.unknown_intervals(
+                t,
+                np.isfinite(x),
+                period_s=spec.period_s,
+                factor=WATCHDOG_FACTOR,
+                start_ns=start_ns,
+                end_ns=stop_ns,
+            ):
+                blind.append((lo, hi, f"{sig} unusable for {mon.name}"))
+        return t, x
+
+    if mon.rule in ("limit", "floor", "rate", "trend"):
+        sig = mon.refs["x"][0]
+        t, x = series("x")
+        gap = _gap_s(signals[sig])
+        if mon.rule == "limit":
+            found = rules.limit(t, x, lo=p.get("lo"), hi=p.get("hi"), max_gap_s=gap, **timing)
+        elif mon.rule == "floor":
+            found = rules.floor(t, x, minimum=p["minimum"], max_gap_s=gap, **timing)
+        elif mon.rule == "rate":
+            found = rules.rate_of_change(
+                t, x, max_rate=p["max_rate"], wrap=p.get("wrap"), max_gap_s=gap, **timing
+            )
+        else:
+            found = rules.trend(
+                t,
+                x,
+                window_s=p["window_s"],
+                margin=p["margin"],
+                floor=p.get("floor"),
+                max_gap_s=gap,
+                **timing,
+            )
+        return found, blind
+    max_age = p.get("max_age_s", _MAX_AGE_S)
+    if mon.rule == "distance_check":
+        names = [mon.refs["a"][0], mon.refs["b"][0]]
+        origin = _origin(frames, names)
+        ta, xa, ya = _planar(cut["a"], origin) if len(cut["a"]) else _empty3()
+        tb, xb, yb = _planar(cut["b"], origin) if len(cut["b"]) else _empty3()
+        for name, t, x in ((names[0], ta, xa), (names[1], tb, xb)):
+            period = signals[name].period_s
+            if period is not None:
+                for lo, hi in rules.unknown_intervals(
+                    t,
+                    np.isfinite(x),
+                    period_s=period,
+                    factor=WATCHDOG_FACTOR,
+                    start_ns=start_ns,
+                    end_ns=stop_ns,
+                ):
+                    blind.append((lo, hi, f"{name} unusable for {mon.name}"))
+        found = rules.distance_check(
+            ta, xa, ya, tb, xb, yb, tolerance=p["tolerance_m"], max_age_s=max_age, **timing
+        )
+        return found, blind
+    first, second = ("a", "b") if mon.rule == "cross_check" else ("command", "feedback")
+    ta, a = series(first)
+    tb, b = series(second)
+    if mon.rule == "cross_check":
+        found = rules.cross_check(
+            ta, a, tb, b, tolerance=p["tolerance"], max_age_s=max_age, wrap=p.get("wrap"), **timing
+        )
+    else:
+        found = rules.tracking(ta, a, tb, b, tolerance=p["tolerance"], max_age_s=max_age, **timing)
+    return found, blind
+
+
+def _empty3() -> tuple[Ints, Floats, Floats]:
+    return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+
+
+def monitor_faults(
+    run: SkillRun,
+    stop_ns: int,
+    frames: Mapping[str, pd.DataFrame],
+    profile: Profile,
+    *,
+    recording_end_ns: int,
+) -> tuple[list[FaultRecord], list[Unknown]]:
+    """Run every monitor of the run's skill over the run.
+
+    Args:
+        run: The skill execution.
+        stop_ns: When it stopped (its end, or the recording's end). [ns]
+        frames: Signal frames by name.
+        profile: The profile (monitors, signals).
+        recording_end_ns: The recording's end: a fault still active there stays open. [ns]
+
+    Returns:
+        Fault records with empty ids (:func:`~safety_audit.detectors.detect` numbers them) and
+        UNKNOWN intervals where a monitor could not see.
+    """
+    faults: list[FaultRecord] = []
+    unknown: list[Unknown] = []
+    for prim in profile.skills[run.skill].primitives:
+        covered: list[tuple[int, int]] = []
+        blind_all: list[tuple[int, int, str]] = []
+        for mon in prim.monitors:
+            found, blind = _run_rule(mon, frames, profile.signals, run.start_ns, stop_ns)
+            blind_all.extend(blind)
+            for n, ep in enumerate(found, start=1):
+                record = _record(run, prim, mon, ep, n, stop_ns, recording_end_ns)
+                faults.append(record)
+                end = record.cleared_ns if record.cleared_ns is not None else stop_ns
+                covered.append((ep.onset_ns, end))
+        for lo, hi, reason in blind_all:
+            for a, b in _minus((lo, hi), covered):
+                unknown.append(Unknown(run.skill, prim.name, a, b, reason))
+    return faults, unknown
+
+
+def _minus(span: tuple[int, int], covered: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Parts of ``span`` outside every covered interval."""
+    pieces = [span]
+    for c_lo, c_hi in covered:
+        nxt: list[tuple[int, int]] = []
+        for lo, hi in pieces:
+            if c_hi <= lo or c_lo >= hi:
+                nxt.append((lo, hi))
+                continue
+            if c_lo > lo:
+                nxt.append((lo, c_lo))
+            if c_hi < hi:
+                nxt.append((c_hi, hi))
+        pieces = nxt
+    return [(lo, hi) for lo, hi in pieces if hi > lo]
+
+
+def _record(
+    run: SkillRun,
+    prim: PrimitiveSpec,
+    mon: MonitorSpec,
+    ep: rules.Episode,
+    episode: int,
+    stop_ns: int,
+    recording_end_ns: int,
+) -> FaultRecord:
+    cleared = ep.end_ns
+    if cleared is None and stop_ns < recording_end_ns:
+        cleared = stop_ns  # the skill stopped running: so did its fault
+    lasted_ns = (cleared if cleared is not None else recording_end_ns) - ep.start_ns
+    persistence, permanent_ns = Persistence.INTERMITTENT, None
+    if mon.permanent_after_s is not None:
+        after_ns = round(mon.permanent_after_s * _NS)
+        if lasted_ns >= after_ns:
+            persistence, permanent_ns = Persistence.PERMANENT, ep.start_ns + after_ns
+    evidence: dict[str, float | int | str] = {
+        "onset_ns": ep.onset_ns,
+        "peak": ep.peak if math.isfinite(ep.peak) else str(ep.peak),
+        "inputs": ", ".join(f"{s}.{c}" if c else s for s, c in mon.refs.values()),
+        "source_from": f"the profile's monitor {mon.name} ({mon.rule})",
+    }
+    evidence.update({k: float(v) for k, v in mon.params.items()})
+    return FaultRecord(
+        id="",
+        skill=run.skill,
+        primitive=prim.name,
+        rule=mon.name,
+        persistence=persistence,
+        source=mon.source,
+        raised_ns=ep.start_ns,
+        cleared_ns=cleared,
+        evidence=evidence,
+        permanent_ns=permanent_ns,
+        unit=mon.unit,
+        episode=episode,
+    )
+
+
+def _availability(healthy: int, resource: ResourceSpec) -> Availability:
+    if healthy > resource.need:
+        return Availability.REDUNDANT
+    if healthy == resource.need:
+        return Availability.EMINENT
+    return Availability.SINGULAR
+
+
+def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultRecord]:
+    """Give every fault on a primitive with resources its χ over time.
+
+    A fault with a ``unit`` takes that unit out while it is active; one without (two receivers
+    disagree, and which one is wrong is not known) counts as one unit lost. At every moment a
+    fault is active its χ is the worst over the primitive's resources of: Redundant while more
+    than ``need`` units are healthy, Eminent at exactly ``need``, Singular below.
+
+    Returns:
+        The faults, in the same order, with ``chi_steps`` set where the primitive has resources.
+    """
+    outages: dict[str, list[tuple[int, int, str]]] = {}
+    never = np.iinfo(np.int64).max
+    for f in faults:
+        if f.unit is not None:
+            res, _, unit = f.unit.partition(".")
+            end = never if f.cleared_ns is None else f.cleared_ns
+            outages.setdefault(res, []).append((f.raised_ns, end, unit))
+    out: list[FaultRecord] = []
+    for f in faults:
+        prim = _primitive(profile, f)
+        if prim is None or not prim.resources:
+            out.append(f)
+            continue
+        end = never if f.cleared_ns is None else f.cleared_ns
+        times = {f.raised_ns}
+        for res in prim.resources:
+            for lo, hi, _ in outages.get(res, []):
+                times.update(t for t in (lo, hi) if f.raised_ns < t < end)
+        steps: list[tuple[int, Availability]] = []
+        for t in sorted(times):
+            worst = Availability.REDUNDANT
+            for res in prim.resources:
+                spec = profile.resources[res]
+                down = {u for lo, hi, u in outages.get(res, []) if lo <= t < hi}
+                # A fault with a unit is among the outages; one without takes out one unit.
+                lost = len(down) + (1 if f.unit is None else 0)
+                worst = max(worst, _availability(len(spec.units) - lost, spec))
+            if not steps or steps[-1][1] != worst:
+                steps.append((t, worst))
+        out.append(dataclasses.replace(f, chi_steps=tuple(steps)))
+    return out
+
+
+def _primitive(profile: Profile, f: FaultRecord) -> PrimitiveSpec | None:
+    skill = profile.skills.get(f.skill)
+    if skill is None:
+        return None
+    try:
+        return skill.primitive(f.primitive)
+    except KeyError:
+        return None

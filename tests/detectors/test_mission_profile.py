@@ -1,0 +1,177 @@
+"""The multi-skill Zarco profile on simulated missions: the generic rules against injected faults.
+
+Each scenario is simulated once per session, written as MCAP and audited with
+``profiles/zarco_mission.yaml``. The checks are the issue's: one receiver lost raises
+Localization without aborting (the other is left), both lost leaves none (Singular), a link loss
+raises Communication, a sagging pack raises Energy, and nominal missions raise nothing in the
+skills the generic rules watch, whatever the seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+from safety_audit.audit import AuditResult, audit
+from safety_audit.detectors import FaultRecord
+from safety_audit.domains import Availability, FaultSource, Persistence
+from safety_audit.model.score import Level
+from safety_audit.profile import Profile, load_profile
+from safety_audit.sim import FaultInterval, SimResult, run_scenario, write_recording
+
+MISSION = load_profile(
+    Path(str(resources.files("safety_audit") / "profiles" / "zarco_mission.yaml"))
+)
+GENERIC_SKILLS = ("localization", "communication", "energy")
+NS = 1_000_000_000
+
+Run = tuple[SimResult, AuditResult]
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Run]:
+    cache: dict[tuple[str, int | None], Run] = {}
+    base = tmp_path_factory.mktemp("mission")
+
+    def get(name: str, seed: int | None = None) -> Run:
+        key = (name, seed)
+        if key not in cache:
+            path = base / f"{name}_{seed}.mcap"
+            sim = write_recording(run_scenario(name, seed=seed), path)
+            cache[key] = (sim, audit(path, MISSION, progress=False))
+        return cache[key]
+
+    return get
+
+
+def generic(result: AuditResult) -> list[FaultRecord]:
+    return [f for f in result.detection.faults if f.skill in GENERIC_SKILLS]
+
+
+def injected(sim: SimResult, fault_id: str) -> FaultInterval:
+    return next(f for f in sim.faults if f.id == fault_id)
+
+
+def worst(result: AuditResult, skill: str) -> Level | None:
+    return result.scores.worst_level(skill)
+
+
+def test_the_mission_profile_declares_four_skills_over_one_sum() -> None:
+    assert set(MISSION.skills) == {"goto", *GENERIC_SKILLS}
+    assert MISSION.tasks[0].skills == ("goto", "localization", "communication", "energy")
+    assert MISSION.supervisor.zzcrit > MISSION.supervisor.zcrit
+    assert all(MISSION.skills[s].active == "always" for s in GENERIC_SKILLS)
+
+
+@pytest.mark.parametrize(
+    ("name", "seed"), [("nominal", 0), ("nominal", 1), ("nominal", 7), ("bridge_windy", 0)]
+)
+def test_nominal_missions_raise_nothing_in_the_generic_skills(
+    mission: Callable[..., Run], name: str, seed: int
+) -> None:
+    sim, result = mission(name, seed)
+    assert generic(result) == []
+    for skill in GENERIC_SKILLS:
+        assert worst(result, skill) is Level.HIGH, skill
+    assert not result.verdict.aborted
+    assert sim.mission_result == "success"
+
+
+def test_one_receiver_lost_raises_localization_without_aborting(
+    mission: Callable[..., Run],
+) -> None:
+    sim, result = mission("sensors_degraded")
+    lost = injected(sim, "GPS1_OUT")
+    (fault,) = [f for f in generic(result) if f.rule == "gps1_silent"]
+    assert (fault.skill, fault.primitive, fault.unit) == ("localization", "gnss", "gnss.gps1")
+    assert fault.source is FaultSource.HARDWARE
+    assert fault.persistence is Persistence.INTERMITTENT  # 20 s, under permanent_after_s
+    # Detected within the watchdog's three periods (plus one), cleared with the first fix back.
+    assert 0 < fault.raised_ns - lost.start_ns <= 0.4 * NS
+    assert lost.end_ns is not None
+    assert fault.cleared_ns is not None
+    assert abs(fault.cleared_ns - lost.end_ns) <= 0.2 * NS
+    assert fault.chi_steps == ((fault.raised_ns, Availability.EMINENT),)  # gps2 is left
+    assert worst(result, "localization") is Level.WEAK  # 12 x (1 + 1 x 2) = 36
+    assert not result.verdict.aborted
+
+
+def test_the_second_receivers_jumps_are_a_disagreement_of_unknown_unit(
+    mission: Callable[..., Run],
+) -> None:
+    sim, result = mission("sensors_degraded")
+    jumps = [f for f in sim.faults if f.id.startswith("GPS2_JUMP")]
+    found = [f for f in generic(result) if f.rule == "gps_disagree"]
+    assert len(found) == len(jumps) == 3
+    for jump, fault in zip(jumps, found, strict=True):
+        assert fault.unit is None
+        assert 0 <= fault.raised_ns - jump.start_ns <= (0.5 + 0.2) * NS
+        assert fault.chi_steps[0][1] is Availability.EMINENT  # one of two, not known which
+
+
+def test_both_receivers_lost_leave_no_position(mission: Callable[..., Run]) -> None:
+    _, result = mission("gps_no_fix_under_deck")
+    found = [f for f in generic(result) if f.primitive == "gnss"]
+    assert {f.rule for f in found} == {"gps1_no_fix", "gps2_no_fix"}
+    for fault in found:
+        assert fault.chi_steps[-1][1] is Availability.SINGULAR
+    assert worst(result, "localization") is Level.SERIOUS  # 12 x (2 + 1 x 2) = 48
+
+
+def test_a_link_loss_raises_communication(mission: Callable[..., Run]) -> None:
+    sim, result = mission("link_loss")
+    loss = injected(sim, "WIFI")
+    (fault,) = [f for f in generic(result) if f.skill == "communication"]
+    assert (fault.primitive, fault.rule) == ("link", "heartbeat_lost")
+    period_ns = 1 * NS
+    assert 2 * period_ns <= fault.raised_ns - loss.start_ns <= 4 * period_ns
+    assert loss.end_ns is not None
+    assert fault.cleared_ns is not None
+    assert abs(fault.cleared_ns - loss.end_ns) <= period_ns
+    assert worst(result, "communication") is Level.MEDIUM  # 4 x (2 + 1 x 3) = 20
+
+
+def test_a_sagging_pack_raises_energy_and_turns_permanent(mission: Callable[..., Run]) -> None:
+    sim, result = mission("battery_sag")
+    cell = injected(sim, "CELL")
+    battery = [f for f in generic(result) if f.primitive == "battery"]
+    assert [f.rule for f in battery] == ["under_voltage"]
+    (fault,) = battery
+    assert fault.raised_ns >= cell.start_ns
+    assert fault.persistence is Persistence.PERMANENT
+    assert fault.permanent_ns == fault.raised_ns + 30 * NS
+    drives = {f.rule for f in generic(result) if f.primitive == "drives"}
+    assert drives == {"left_departs", "right_departs"}  # the under-voltage cut-outs
+
+
+def test_a_lost_thruster_is_seen_by_its_drive_tracking(mission: Callable[..., Run]) -> None:
+    sim, result = mission("thruster_loss")
+    (fault,) = [f for f in generic(result) if f.primitive == "drives"]
+    assert (fault.rule, fault.unit) == ("right_departs", "drives.right")
+    assert fault.chi_steps[0][1] is Availability.SINGULAR  # a differential drive needs both
+    assert fault.raised_ns >= sim.faults[0].start_ns
+
+
+def test_a_silent_input_is_unknown_not_safe(tmp_path: Path, mission: Callable[..., Run]) -> None:
+    """Without the compass, the heading cross-check is blind: UNKNOWN, unless a fault covers it."""
+    text = (
+        Path(str(resources.files("safety_audit") / "profiles" / "zarco_mission.yaml"))
+    ).read_text()
+    text = text.replace("/zarco/compass/heading", "/zarco/compass/absent")
+    watchdog = "          - {rule: watchdog, name: compass_silent, signal: compass,"
+    start = text.index(watchdog)
+    text = text[:start] + text[text.index("\n", text.index("\n", start) + 1) + 1 :]
+    path = tmp_path / "no_compass_watchdog.yaml"
+    path.write_text(text)
+    profile: Profile = load_profile(path)
+    sim, _ = mission("nominal", 0)
+    result = audit(sim.path, profile, progress=False)
+    gaps = [
+        u for u in result.detection.unknown if (u.skill, u.primitive) == ("localization", "heading")
+    ]
+    assert gaps
+    assert gaps[0].start_ns == result.signals.start_ns
+    assert worst(result, "localization") is None  # never High for data it did not have
