@@ -69,8 +69,9 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
 @click.option(
     "--profile",
     "profile_path",
-    type=click.Path(path_type=Path, exists=True, dir_okay=False),
-    help="Robot profile (YAML); the shipped Zarco profile by default.",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Robot profile: a YAML file, or a shipped profile's name (zarco, zarco_mission); "
+    "zarco by default.",
 )
 @click.option(
     "-o",
@@ -173,8 +174,9 @@ def _printable(text: str) -> str:
 @click.option(
     "--profile",
     "profile_path",
-    type=click.Path(path_type=Path, exists=True, dir_okay=False),
-    help="Also check the topics a robot profile needs, with its expected periods.",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Also check the topics a robot profile needs, with its expected periods (a YAML file "
+    "or a shipped profile's name).",
 )
 @click.option(
     "--format",
@@ -192,8 +194,12 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
     from safety_audit.readers import describe  # noqa: PLC0415
 
     try:
-        profile = load_profile(profile_path) if profile_path is not None else None
-        summary = describe(recording, profile)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            profile = load_profile(profile_path) if profile_path is not None else None
+            summary = describe(recording, profile)
+        for warning in caught:
+            click.echo(f"safety-audit: warning: {_one_line(str(warning.message))}", err=True)
     except SafetyAuditError as err:
         raise _error(err) from None
     except OSError as err:

@@ -47,6 +47,7 @@ __all__ = [
     "default_profile_path",
     "load_profile",
     "parse_profile",
+    "shipped_profiles",
 ]
 
 ReconfigPolicy = Literal["auto", "logged", "assume_success", "assume_failure", "score_drop"]
@@ -348,21 +349,35 @@ def default_profile_path() -> Path:
     return Path(str(resources.files("safety_audit") / "profiles" / "zarco.yaml"))
 
 
+def shipped_profiles() -> tuple[str, ...]:
+    """Return the names of the profiles shipped with the package (``zarco``...)."""
+    folder = resources.files("safety_audit") / "profiles"
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
+
+
 def load_profile(path: Path | str | None = None) -> Profile:
-    """Read and validate a profile; the shipped Zarco profile when ``path`` is None.
+    """Read and validate a profile: a YAML file, a shipped profile's name, or None for Zarco.
 
     Raises:
         ConfigError: The file is missing, not YAML, or not a valid profile (every message names
             the key path).
     """
-    file = Path(path) if path is not None else default_profile_path()
-    # The shipped profile is named by its package path, not by where it was installed, so that
+    name = None if path is not None else "zarco"
+    if path is not None and not Path(path).exists() and str(path) in shipped_profiles():
+        name = str(path)
+    file = (
+        Path(str(resources.files("safety_audit") / "profiles" / f"{name}.yaml"))
+        if name
+        else Path(str(path))
+    )
+    # A shipped profile is named by its package path, not by where it was installed, so that
     # reports of the same recording are the same bytes on every machine.
-    source = str(file) if path is not None else "safety_audit/profiles/zarco.yaml (shipped)"
+    source = str(file) if name is None else f"safety_audit/profiles/{name}.yaml (shipped)"
     try:
         text = file.read_text(encoding="utf-8")
     except OSError as err:
-        msg = f"{file}: cannot read profile: {err.strerror or err}"
+        shipped = ", ".join(shipped_profiles())
+        msg = f"{file}: cannot read profile: {err.strerror or err} (shipped profiles: {shipped})"
         raise ConfigError(msg) from err
     except UnicodeDecodeError as err:
         msg = f"{file}: profile is not UTF-8 text"

@@ -21,7 +21,7 @@ from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.score import Level, leite2018_score, levels_of
 from safety_audit.profile import PrimitiveSpec, Profile
 
-__all__ = ["ScoreTimeline", "fault_chi", "fault_score", "score"]
+__all__ = ["ScoreTimeline", "fault_chi", "fault_score", "score", "worst_piece"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,10 +102,24 @@ def fault_score(
     )
 
 
+def worst_piece(
+    fault: FaultRecord, primitive: PrimitiveSpec, coefficients: dict[str, float] | None = None
+) -> tuple[Availability, float]:
+    """χ and score of the fault at its worst moment; the first such moment on a tie.
+
+    Both change over a fault's life as it turns permanent or as the redundancy left changes.
+    """
+    pieces = _segments(fault, primitive, coefficients)
+    if not pieces:  # cleared as it was raised
+        return fault_chi(fault, primitive), fault_score(fault, primitive, coefficients)
+    best = max(range(len(pieces)), key=lambda i: (pieces[i][2], -i))
+    return pieces[best][3], pieces[best][2]
+
+
 def _segments(
     fault: FaultRecord, primitive: PrimitiveSpec, coefficients: dict[str, float] | None
-) -> list[tuple[int, int | None, float]]:
-    """The fault's score as pieces ``(start, end, score)``.
+) -> list[tuple[int, int | None, float, Availability]]:
+    """The fault's score as pieces ``(start, end, score, chi)``.
 
     The score changes where the fault turns permanent (``permanent_ns``) and where the
     redundancy left changes χ (``chi_steps``).
@@ -119,7 +133,7 @@ def _segments(
         for c in cuts
         if c >= fault.raised_ns and (fault.cleared_ns is None or c < fault.cleared_ns)
     )
-    pieces: list[tuple[int, int | None, float]] = []
+    pieces: list[tuple[int, int | None, float, Availability]] = []
     for i, start in enumerate(starts):
         end = starts[i + 1] if i + 1 < len(starts) else fault.cleared_ns
         persistence = fault.persistence
@@ -137,7 +151,7 @@ def _segments(
             int(primitive.occurrence),
             coefficients=coefficients,
         )
-        pieces.append((start, end, float(value)))
+        pieces.append((start, end, float(value), chi))
     return pieces
 
 
@@ -199,9 +213,11 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
                     for f in faults
                     for piece in _segments(f, prim, None if unit else coefficients)
                 ]
-                values = np.asarray([v for _, _, v in pieces])
-                start = np.asarray([s for s, _, _ in pieces], dtype=np.int64)
-                end = np.asarray([never if e is None else e for _, e, _ in pieces], dtype=np.int64)
+                values = np.asarray([v for _, _, v, _ in pieces])
+                start = np.asarray([s for s, _, _, _ in pieces], dtype=np.int64)
+                end = np.asarray(
+                    [never if e is None else e for _, e, _, _ in pieces], dtype=np.int64
+                )
                 active = _active(grid, start, end)
                 block[row] = np.where(active, values[:, None], 0.0).max(axis=0)
             gaps = [

@@ -17,7 +17,7 @@ import numpy as np
 
 from safety_audit.detectors._records import FaultRecord
 from safety_audit.model.score import Level, levels_of
-from safety_audit.model.timeline import fault_chi, fault_score
+from safety_audit.model.timeline import worst_piece
 from safety_audit.readers._types import IntegrityKind
 from safety_audit.reports._format import SCORE_PLACES_REAL, seconds_since
 from safety_audit.supervisor.machine import Guard, Mode, Thresholds
@@ -405,12 +405,15 @@ class FaultRow:
         rule: Detector rule that raised it.
         persistence: ``INTERMITTENT`` or ``PERMANENT``.
         source: ``hardware``, ``software`` or ``unknown``.
-        chi: χ used (explicit, or from the primitive's table), or None for an unknown primitive.
-        score: Υ × (χ + ψ) of this fault, or None for an unknown primitive.
+        chi: χ at the fault's worst moment (explicit, from the redundancy left, or from the
+            primitive's table), or None for an unknown primitive.
+        score: Υ × (χ + ψ) of this fault at its worst moment, or None for an unknown primitive.
         level: Level name of that score, or ``UNKNOWN``.
         raised_t_s: When it became active. [s]
         cleared_t_s: When it cleared, or None while active at the end. [s]
         evidence: (name, value) pairs sorted by name; strings are untrusted and kept verbatim.
+        permanent_t_s: When an intermittent fault became permanent, or None. [s]
+        unit: ``resource.unit`` it took out, or None.
     """
 
     id: str
@@ -425,6 +428,8 @@ class FaultRow:
     raised_t_s: float
     cleared_t_s: float | None
     evidence: tuple[tuple[str, Scalar], ...]
+    permanent_t_s: float | None = None
+    unit: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -864,9 +869,11 @@ def _fault(f: FaultRecord, profile: Profile, start: int) -> FaultRow:
     if skill is not None:
         prim = next((p for p in skill.primitives if p.name == f.primitive), None)
     if prim is not None:
-        chi = int(fault_chi(f, prim))
         coefficients = dict(profile.model.coefficients)
-        value = fault_score(f, prim, None if _unit_coefficients(profile) else coefficients)
+        worst_chi, value = worst_piece(
+            f, prim, None if _unit_coefficients(profile) else coefficients
+        )
+        chi = int(worst_chi)
         level = _level_name(int(levels_of([value], profile.model.cutpoints)[0]))
     evidence: list[tuple[str, Scalar]] = []
     for key, item in sorted(f.evidence.items()):
@@ -884,6 +891,8 @@ def _fault(f: FaultRecord, profile: Profile, start: int) -> FaultRow:
         raised_t_s=seconds_since(f.raised_ns, start),
         cleared_t_s=None if f.cleared_ns is None else seconds_since(f.cleared_ns, start),
         evidence=tuple(evidence),
+        permanent_t_s=None if f.permanent_ns is None else seconds_since(f.permanent_ns, start),
+        unit=f.unit,
     )
 
 

@@ -179,6 +179,8 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
                 "level": f.level,
                 "raised_t_s": f.raised_t_s,
                 "cleared_t_s": f.cleared_t_s,
+                "permanent_t_s": f.permanent_t_s,
+                "unit": f.unit,
                 "evidence": dict(f.evidence),
             }
             for f in data.faults
