@@ -311,8 +311,11 @@ def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultR
 
     A fault with a ``unit`` takes that unit out while it is active; one without (two receivers
     disagree, and which one is wrong is not known) counts as one unit lost. At every moment a
-    fault is active its χ is the worst over the primitive's resources of: Redundant while more
-    than ``need`` units are healthy, Eminent at exactly ``need``, Singular below.
+    fault is active its χ is the worst over the primitive's resources that have lost a unit
+    (every one of them, for a fault whose unit is not known) of: Redundant while more than
+    ``need`` units are healthy, Eminent at exactly ``need``, Singular below. A resource that has
+    lost nothing takes nothing away, so a single power pack listed beside four motors does not
+    make a motor's loss Eminent.
 
     Returns:
         The faults, in the same order, with ``chi_steps`` set where the primitive has resources.
@@ -341,6 +344,8 @@ def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultR
             for res in prim.resources:
                 spec = profile.resources[res]
                 down = {u for lo, hi, u in outages.get(res, []) if lo <= t < hi}
+                if not down and f.unit is not None:
+                    continue  # nothing of this resource is lost: it takes nothing away
                 # A fault with a unit is among the outages; one without takes out one unit.
                 lost = len(down) + (1 if f.unit is None else 0)
                 worst = max(worst, _availability(len(spec.units) - lost, spec))
