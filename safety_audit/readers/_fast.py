@@ -18,7 +18,8 @@ or nothing for that topic, which is then read through the library:
 
 Anything wrong with the file itself (a damaged or unindexed chunk, an index that does not
 account for every message, a truncated file) makes the fast path give up on the whole file, so
-the library path, which handles damage, reads it and reports it.
+the library path, which handles damage, reads it and reports it. So does a rosbag2 directory
+without ``metadata.yaml``: the library path reads it from its storage files.
 """
 
 from __future__ import annotations
@@ -438,6 +439,8 @@ def _read_ros2(
 ) -> dict[str, TopicRows]:
     folder = source.path
     if not (folder / "metadata.yaml").is_file():
+        # A lone storage file, or a directory without metadata.yaml that the library path
+        # reads from its storage files (split order, counts, compression): it reads them all.
         return {}
     try:
         bag = open_bag2(folder)

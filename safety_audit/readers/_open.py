@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
-from safety_audit.errors import LogReadError
+from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
-from safety_audit.readers._rosbag import BagSource
+from safety_audit.readers._rosbag import BagSource, storage_files
 from safety_audit.readers._source import LogSource, one_line, read_error
 
 __all__ = ["open_log"]
@@ -16,8 +17,8 @@ _ROS1_MAGIC = b"#ROSBAG V2.0\n"
 _ROSBAG_PREFIX = b"#ROSBAG V"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
-_STORAGE_SUFFIXES = (".db3", ".mcap", ".zstd")
 _SIGNATURE_BYTES = 16
+_NAMED_FILES = 5
 
 
 def open_log(path: Path | str) -> LogSource:
@@ -25,7 +26,10 @@ def open_log(path: Path | str) -> LogSource:
 
     MCAP files are recognised by their magic bytes, ROS 1 bags by ``#ROSBAG V2.0``, ROS 2 bags
     by the ``metadata.yaml`` of their directory (sqlite3 or mcap storage); a lone rosbag2
-    ``.db3`` storage file is read too. Use the result as a context manager.
+    ``.db3`` storage file is read too. A bag directory without ``metadata.yaml`` is read from
+    its storage files (``.db3``, ``.mcap``, and their ``.zstd`` forms, in split order), with a
+    :class:`~safety_audit.errors.SafetyAuditWarning` that names them. Use the result as a
+    context manager.
 
     Args:
         path: File or bag directory.
@@ -35,7 +39,12 @@ def open_log(path: Path | str) -> LogSource:
 
     Raises:
         LogReadError: The path does not exist, cannot be read, is empty, or is not a
-            recording. The message is one line naming the file and the cause.
+            recording (a directory with neither ``metadata.yaml`` nor storage files). The
+            message is one line naming the file and the cause.
+
+    Warns:
+        SafetyAuditWarning: A bag directory without ``metadata.yaml`` was read from its
+            storage files (one line, naming them).
     """
     file = Path(path)
     try:
@@ -95,12 +104,27 @@ def _open_directory(folder: Path) -> LogSource:
         if not os.access(folder / "metadata.yaml", os.R_OK):
             raise read_error(folder, "permission denied on metadata.yaml")
         return BagSource(folder, "ros2")
-    storage = sorted(p.name for p in folder.iterdir() if p.name.endswith(_STORAGE_SUFFIXES))
-    if storage:
-        shown = ", ".join(storage[:3]) + (", ..." if len(storage) > 3 else "")
+    if not storage_files(folder):
         raise read_error(
-            folder,
-            f"directory without metadata.yaml holding rosbag2 storage files ({shown}); "
-            "run `ros2 bag reindex` on it, or open one MCAP file directly",
+            folder, "directory holds no bag (no metadata.yaml, no rosbag2 .db3 or .mcap file)"
         )
-    raise read_error(folder, "directory holds no bag (no metadata.yaml)")
+    source = BagSource(folder, "ros2")
+    try:
+        warnings.warn(_read_without_metadata(folder, source), SafetyAuditWarning, stacklevel=3)
+    except BaseException:  # warnings turned into errors: do not leak the open files
+        source.close()
+        raise
+    return source
+
+
+def _read_without_metadata(folder: Path, source: BagSource) -> str:
+    names = [p.name for p in source.storage_files]
+    shown = ", ".join(names[:_NAMED_FILES])
+    if len(names) > _NAMED_FILES:
+        shown += f" and {len(names) - _NAMED_FILES} more"
+    files = "file" if len(names) == 1 else "files"
+    return one_line(
+        f"{folder}: metadata.yaml is missing, so the bag was read from its {len(names)} "
+        f"storage {files} ({shown}); `ros2 bag reindex` would restore metadata.yaml",
+        limit=600,
+    )

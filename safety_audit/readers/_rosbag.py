@@ -13,6 +13,16 @@ storage connections to the bag's topics by topic name and type only: rosbags als
 QoS strings of ``metadata.yaml`` with those inside the storage and silently yields nothing when
 they differ.
 
+A ROS 2 bag directory without ``metadata.yaml`` (its recorder was killed, or the file was lost)
+is read from its storage files, as ``ros2 bag reindex`` would rebuild it: the ``.db3`` and
+``.mcap`` files (and their zstd-compressed ``.zstd`` forms) in split order, ``name_0``,
+``name_1``... Topics, types, counts and the time span come from the storage files themselves
+(sqlite's ``topics`` and ``messages`` tables, the MCAP summary or a scan), message definitions
+from the first storage that carries one, and per-message zstd compression, which only
+``metadata.yaml`` declares, is recognised by the zstd frame that starts each payload (a CDR
+payload starts with a zero byte). Nothing is written next to the bag; compressed storage files
+are decompressed into a temporary directory, as rosbags does for a bag with metadata.
+
 A ROS 1 bag's index (the connection and chunk-info records at its end, and the index records
 after each chunk) is checked here before rosbags reads it: every length must fit in the file, so
 a damaged length field cannot make rosbags allocate gigabytes. A bag whose index is missing (the
@@ -23,26 +33,37 @@ recorder was killed), cut off or damaged is read record by record from its start
 from __future__ import annotations
 
 import heapq
+import io
 import itertools
 import os
+import re
+import shutil
 import struct
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Generator, Iterable, Iterator, Mapping
 from contextlib import ExitStack
 from pathlib import Path
-from typing import BinaryIO, NamedTuple, Protocol, cast
+from tempfile import TemporaryDirectory
+from typing import TYPE_CHECKING, BinaryIO, NamedTuple, Protocol, cast
 
+import zstandard
 from rosbags.interfaces import (
     Connection,
     ConnectionExtRosbag1,
+    ConnectionExtRosbag2,
     MessageDefinition,
     MessageDefinitionFormat,
 )
 from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag2 import Reader as Ros2Reader
+from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+from rosbags.rosbag2.metadata import ReaderMetadata
+from rosbags.rosbag2.storage_mcap import McapReader
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from rosbags.typesys.msg import normalize_msgtype
 
 from safety_audit.errors import LogReadError
 from safety_audit.readers._decode import (
+    MAX_CHUNK_BYTES,
     CorruptChunkError,
     Decoder,
     DefinitionFormat,
@@ -63,7 +84,11 @@ from safety_audit.readers._source import (
 )
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
 
-__all__ = ["BagSource"]
+if TYPE_CHECKING:
+    from rosbags.interfaces.typing import RPath
+    from rosbags.rosbag2.reader import ReaderProtocol
+
+__all__ = ["BagSource", "storage_files"]
 
 _NO_MESSAGES_START = 2**63 - 1
 
@@ -109,6 +134,9 @@ def _log_time(item: tuple[Connection, int, bytes]) -> int:
 class BagSource(LogSource):
     """An open ROS 1 bag or ROS 2 bag (directory, or a lone ``.db3`` storage file).
 
+    A ROS 2 bag directory without ``metadata.yaml`` is read from its storage files (see
+    :attr:`storage_files`).
+
     Args:
         path: The bag.
         fmt: ``ros1`` or ``ros2``.
@@ -136,6 +164,15 @@ class BagSource(LogSource):
             msgtype, count = topics.get(conn.topic, (conn.msgtype, 0))
             topics[conn.topic] = (msgtype, count + conn.msgcount)
         self._topics = dict(sorted(topics.items()))
+
+    @property
+    def storage_files(self) -> tuple[Path, ...]:
+        """The storage files a ROS 2 bag directory without ``metadata.yaml`` was read from.
+
+        In split order; empty for any other bag (one with metadata, a lone storage file, ROS 1).
+        """
+        storage = self._reader.storage if isinstance(self._reader, Ros2Reader) else None
+        return tuple(storage.paths) if isinstance(storage, _StorageDirectory) else ()
 
     def _distro(self) -> str | None:
         return self._reader.ros_distro if isinstance(self._reader, Ros2Reader) else None
@@ -169,7 +206,10 @@ class BagSource(LogSource):
                 if damage is not None:
                     raise read_error(self._path, damage)
         try:
-            self._open_rosbags(Ros2Reader(self._path))
+            if self._path.is_dir() and not (self._path / "metadata.yaml").is_file():
+                self._open_rosbags(_StorageFilesReader(self._path))
+            else:
+                self._open_rosbags(Ros2Reader(self._path))
         except LogReadError:
             raise
         except Exception as err:  # rosbags raises assorted errors on damaged bags
@@ -792,6 +832,222 @@ class _Ros1Scan:
 
 
 # --- rosbag2 storage files ------------------------------------------------------------------------
+
+_ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+_STORAGE_NAME = re.compile(r"(?P<stem>.*?)(?:_(?P<index>\d+))?\.(?:db3|mcap)(?:\.zstd)?", re.DOTALL)
+
+
+def _split_order(path: Path) -> tuple[str, int, str]:
+    match = _STORAGE_NAME.fullmatch(path.name)
+    assert match is not None
+    index = match.group("index")
+    return match.group("stem"), -1 if index is None else int(index), path.name
+
+
+def storage_files(folder: Path) -> list[Path]:
+    """The rosbag2 storage files directly in ``folder``, in split order (``name_0``, ``name_1``...).
+
+    They are the ``.db3`` (sqlite3) and ``.mcap`` files and their zstd-compressed forms
+    (``.db3.zstd``, ``.mcap.zstd``); a compressed file whose uncompressed twin is there too (the
+    recorder stopped while compressing it) is left out.
+
+    Raises:
+        OSError: The directory cannot be listed.
+    """
+    found = {p.name: p for p in folder.iterdir() if _STORAGE_NAME.fullmatch(p.name) and p.is_file()}
+    kept = [p for name, p in found.items() if not (name.endswith(".zstd") and name[:-5] in found)]
+    return sorted(kept, key=_split_order)
+
+
+def _unzstd_file(source: Path, target: Path) -> None:
+    """Decompress a file-compressed storage file (one or more zstd frames)."""
+    with source.open("rb") as packed, target.open("wb") as unpacked:
+        decompressor = zstandard.ZstdDecompressor()
+        with decompressor.stream_reader(packed, read_across_frames=True) as reader:
+            shutil.copyfileobj(reader, unpacked)
+
+
+def _unzstd_message(data: bytes) -> bytes:
+    """Decompress one per-message-compressed payload, never past ``MAX_CHUNK_BYTES``."""
+    out = bytearray()
+    with zstandard.ZstdDecompressor().stream_reader(
+        io.BytesIO(data), read_across_frames=True
+    ) as reader:
+        while piece := reader.read(1 << 20):
+            out += piece
+            if len(out) > MAX_CHUNK_BYTES:
+                msg = f"a compressed message decompresses to more than {MAX_CHUNK_BYTES} bytes"
+                raise Ros2ReaderError(msg)
+    return bytes(out)
+
+
+def _compressed_messages(storage: Sqlite3Reader | McapReader) -> bool:
+    """Whether the storage's payloads are zstd frames (per-message compression), not CDR."""
+    if not any(c.msgcount for c in storage.connections):
+        return False
+    if isinstance(storage, Sqlite3Reader):
+        assert storage.dbconn is not None
+        row = storage.dbconn.execute("SELECT data FROM messages LIMIT 1").fetchone()
+        first = bytes(row[0] or b"") if row else b""
+    else:
+        stream = storage.messages(storage.connections)
+        try:
+            item = next(stream, None)
+        finally:
+            stream.close()
+        first = b"" if item is None else bytes(item[2][:4])
+    return first.startswith(_ZSTD_MAGIC)
+
+
+def _relabel(
+    messages: Iterable[tuple[Connection, int, bytes]],
+    own: Mapping[int, Connection],
+    *,
+    compressed: bool,
+) -> Iterator[tuple[Connection, int, bytes]]:
+    """One storage's messages on the bag's connections, decompressed if need be."""
+    for conn, t, data in messages:
+        yield own[conn.id], t, _unzstd_message(data) if compressed else data
+
+
+class _StorageDirectory:
+    """A rosbag2 directory without ``metadata.yaml``, as rosbags' directory reader would see it.
+
+    It implements the storage protocol of ``rosbags.rosbag2.Reader`` (``connections``,
+    ``metadata``, ``open``, ``close``, ``messages``) and, like rosbags' own directory reader,
+    lists its open storage readers in ``storages``. What ``metadata.yaml`` would say is taken
+    from the storage files: one connection per (topic, type), in order of first appearance, with
+    the message counts of every file summed and the message definition of the first storage that
+    carries one for the type; the time span and count of all files. No ``ros_distro`` is taken
+    (``metadata.yaml`` before version 8 has none either): a type without a stored definition
+    decodes with the default type store.
+
+    Args:
+        path: The bag directory.
+    """
+
+    def __init__(self, path: RPath) -> None:
+        self.path = Path(str(path))
+        self.paths: list[Path] = []
+        self.connections: list[Connection] = []
+        self.metadata = ReaderMetadata(0, _NO_MESSAGES_START, 0, 0, None, None, None, None)
+        self.storages: list[Sqlite3Reader | McapReader] = []
+        self._compressed: list[bool] = []
+        self._stack: ExitStack | None = None
+
+    def open(self) -> None:
+        """Open every storage file and derive the bag's connections and time span.
+
+        Raises:
+            rosbags.rosbag2.ReaderError: No storage file, a storage rosbags cannot open, or a
+                serialisation other than CDR.
+        """
+        stack = ExitStack()
+        try:
+            self._open(stack)
+        except BaseException:
+            self.storages = []
+            self._compressed = []
+            stack.close()
+            raise
+        self._stack = stack
+
+    def _open(self, stack: ExitStack) -> None:
+        self.paths = storage_files(self.path)
+        if not self.paths:
+            msg = "no metadata.yaml and no rosbag2 storage file (.db3, .mcap)"
+            raise Ros2ReaderError(msg)
+        unpacked: Path | None = None
+        for file in self.paths:
+            path = file
+            if file.suffix == ".zstd":
+                if unpacked is None:
+                    unpacked = Path(stack.enter_context(TemporaryDirectory(prefix="safety-audit-")))
+                path = unpacked / file.stem
+                _unzstd_file(file, path)
+            storage = Sqlite3Reader(path) if path.suffix == ".db3" else McapReader(path)
+            storage.open()
+            stack.callback(storage.close)
+            self.storages.append(storage)
+            self._compressed.append(_compressed_messages(storage))
+        merged: dict[tuple[str, str], Connection] = {}
+        definitions: dict[str, MessageDefinition] = {}
+        for storage in self.storages:
+            for conn in storage.connections:
+                if conn.msgdef.format != MessageDefinitionFormat.NONE:
+                    definitions.setdefault(conn.msgtype, conn.msgdef)
+                key = (conn.topic, conn.msgtype)
+                known = merged.get(key)
+                if known is None:
+                    merged[key] = conn._replace(id=len(merged) + 1, owner=self)
+                else:
+                    merged[key] = known._replace(msgcount=known.msgcount + conn.msgcount)
+        self.connections = [
+            c._replace(msgdef=definitions.get(c.msgtype, c.msgdef)) for c in merged.values()
+        ]
+        formats = {
+            c.ext.serialization_format
+            for c in self.connections
+            if isinstance(c.ext, ConnectionExtRosbag2)
+        }
+        if noncdr := formats - {"cdr"}:
+            msg = f"Serialization format {noncdr!r} is not supported."
+            raise Ros2ReaderError(msg)
+        spans = [s.metadata for s in self.storages if s.metadata.message_count]
+        count = sum(m.message_count for m in spans)
+        start = min((m.start_time for m in spans), default=_NO_MESSAGES_START)
+        end = max((m.end_time for m in spans), default=0)
+        mode = "message" if any(self._compressed) else "file" if unpacked is not None else None
+        self.metadata = ReaderMetadata(
+            duration=end - start if count else 0,
+            start_time=start,
+            end_time=end,
+            message_count=count,
+            compression_format="zstd" if mode else None,
+            compression_mode=mode,
+            ros_distro=None,
+            custom=None,
+        )
+
+    def close(self) -> None:
+        """Close every storage file (and remove the decompressed ones)."""
+        stack, self._stack = self._stack, None
+        self.connections = []
+        self.storages = []
+        self._compressed = []
+        self.metadata = ReaderMetadata(0, _NO_MESSAGES_START, 0, 0, None, None, None, None)
+        if stack is not None:
+            stack.close()
+
+    def messages(
+        self,
+        connections: Collection[Connection],
+        start: int | None = None,
+        stop: int | None = None,
+    ) -> Generator[tuple[Connection, int, bytes], None, None]:
+        """Yield (connection, log time, payload) of these connections, merged by log time."""
+        wanted = {(c.topic, c.msgtype): c for c in connections}
+        streams = []
+        for storage, compressed in zip(self.storages, self._compressed, strict=True):
+            own = {
+                c.id: wanted[(c.topic, c.msgtype)]
+                for c in storage.connections
+                if (c.topic, c.msgtype) in wanted
+            }
+            if own:
+                conns = [c for c in storage.connections if c.id in own]
+                stream = storage.messages(conns, start, stop)
+                streams.append(_relabel(stream, own, compressed=compressed))
+        yield from heapq.merge(*streams, key=_log_time)
+
+
+class _StorageFilesReader(Ros2Reader):
+    """rosbags' rosbag2 reader, over the storage files of a directory without metadata.yaml."""
+
+    STORAGE_PLUGINS: Mapping[str, type[ReaderProtocol]] = {
+        **Ros2Reader.STORAGE_PLUGINS,
+        "dir": _StorageDirectory,
+    }
 
 
 def _mcap_storage_damage(path: Path) -> str | None:

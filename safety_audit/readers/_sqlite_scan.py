@@ -9,6 +9,9 @@ into one buffer of payloads and arrays of topic ids and log times.
 It also resolves what the library path needs to decode a topic the way rosbags' reader does:
 the topic's storage ids and type, and the message definition (the first storage connection of
 that type that carries one) or, without one, the distribution's type store.
+
+Only directories with a ``metadata.yaml`` are read here; the library path reads a directory
+without one from its storage files.
 """
 
 from __future__ import annotations
@@ -143,8 +146,8 @@ def open_bag2(folder: Path) -> Bag2:
     """Read the metadata and the storage tables of an uncompressed sqlite3 bag directory.
 
     Raises:
-        Bag2Error: Another storage plugin, compression, an unreadable metadata file or
-            storage: the library path reads (or reports) it.
+        Bag2Error: Another storage plugin, compression, a missing or unreadable metadata file,
+            or an unreadable storage: the library path reads (or reports) it.
     """
     try:
         document = yaml.safe_load((folder / "metadata.yaml").read_text(encoding="utf-8"))

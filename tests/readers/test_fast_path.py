@@ -623,6 +623,7 @@ def _compare_real(path: Path) -> set[str]:
     return fast_topics(path, profile)
 
 
+@pytest.mark.filterwarnings("ignore::safety_audit.errors.SafetyAuditWarning")  # no metadata.yaml
 @pytest.mark.parametrize("path", _params(_recordings()))
 def test_real_recordings(path: Path) -> None:
     _compare_real(path)

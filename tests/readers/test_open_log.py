@@ -10,7 +10,7 @@ import pytest
 from mcap.writer import CompressionType
 from rosbags.rosbag2 import StoragePlugin
 
-from safety_audit.errors import LogReadError
+from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.readers import IntegrityKind, LogSource, MessageDecodeError, open_log
 
 NS = 1_000_000_000
@@ -219,12 +219,19 @@ def test_directory_without_a_bag(tmp_path: Path) -> None:
     _assert_one_line(err, tmp_path, "no metadata.yaml")
 
 
-def test_directory_with_storage_but_no_metadata(rec) -> None:
-    bag = rec.ros2(rec.zarco(0.2))
+def test_directory_with_storage_but_no_metadata_is_read_with_a_warning(rec) -> None:
+    recs = rec.zarco(0.2)
+    bag = rec.ros2(recs)
     (bag / "metadata.yaml").unlink()
-    with pytest.raises(LogReadError) as err:
-        open_log(bag)
-    _assert_one_line(err, bag, "reindex", ".db3")
+    with pytest.warns(SafetyAuditWarning, match="metadata.yaml is missing") as record:
+        src = open_log(bag)
+    with src:
+        assert dict(src.topics) == _expected_topics(recs)
+        assert sum(1 for _ in src.iter_messages()) == len(recs)
+    (warning,) = record
+    assert "\n" not in str(warning.message)
+    assert "(bag.db3)" in str(warning.message)
+    assert "ros2 bag reindex" in str(warning.message)
 
 
 def test_bag_directory_with_broken_metadata(rec) -> None:

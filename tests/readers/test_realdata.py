@@ -228,7 +228,6 @@ def test_mcap_conformance_variants(realdata: Path, name: str) -> None:
     ("relative", "words"),
     [
         ("ros1/rosbag.js/empty-file.bag", "empty file"),
-        ("ros2/rosbag2/reindex_test_NO_METADATA", "metadata.yaml"),
         ("ros2/rosbag2/wrong_rmw_test_sqlite3", "wrong_format"),
     ],
 )

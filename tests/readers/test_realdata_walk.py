@@ -4,7 +4,9 @@ Each one either yields its messages, as many per topic as ../shared/realdata/SOU
 (its "Topics (type, messages)" line, parsed here; for the rosbag2 ``talker`` bags that is the
 20 messages of the storage files, which rosbags' own reader silently drops), or is refused with
 our ``LogReadError`` in one line naming the file. No other exception, and no silent empty result
-for a recording that has messages.
+for a recording that has messages. A bag directory without metadata.yaml is read from its
+storage files with a ``SafetyAuditWarning``, as many messages per topic as the metadata.yaml
+``ros2 bag reindex`` is expected to write (stored beside it) counts.
 
 A few recordings also go through the command line in subprocesses: exit 3 with one error line
 on stderr, or exit 0; never a traceback. None of them has Zarco topics, so the audit has nothing
@@ -23,8 +25,9 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+import yaml
 
-from safety_audit.errors import LogReadError
+from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.readers import MessageDecodeError, open_log
 
 REPO = Path(__file__).resolve().parents[2]
@@ -35,9 +38,6 @@ REFUSED = {
     "ros1/rosbag.js/empty-file.bag": "empty file",
     "ros2/rosbag2/wrong_rmw_test_mcap": "wrong_format",
     "ros2/rosbag2/wrong_rmw_test_sqlite3": "wrong_format",
-    "ros2/rosbag2/reindex_file_compression_NO_METADATA": "without metadata.yaml",
-    "ros2/rosbag2/reindex_message_compression_NO_METADATA": "without metadata.yaml",
-    "ros2/rosbag2/reindex_test_NO_METADATA": "without metadata.yaml",
     "ros2/rosbag2/reindex_file_compression_NO_METADATA.expected-metadata.yaml": "not a recording",
     "ros2/rosbag2/reindex_message_compression_NO_METADATA.expected-metadata.yaml": (
         "not a recording"
@@ -73,6 +73,19 @@ def _reported() -> dict[str, dict[str, int] | tuple[int, int]]:
                 counts[match.group(1)] = int(match.group(2))
         out[name] = counts
     return out
+
+
+def _reindexed(path: Path) -> dict[str, int] | None:
+    """Per-topic counts of the metadata.yaml reindex should write for a bag without one."""
+    target = path.with_name(f"{path.name}.expected-metadata.yaml")
+    if not path.is_dir() or (path / "metadata.yaml").exists() or not target.is_file():
+        return None
+    info = yaml.safe_load(target.read_text())["rosbag2_bagfile_information"]
+    return {
+        t["topic_metadata"]["name"]: t["message_count"]
+        for t in info["topics_with_message_count"]
+        if t["message_count"]
+    }
 
 
 def _recordings() -> list[Path]:
@@ -112,7 +125,13 @@ def test_recording_reads_or_is_refused_in_one_line(
         assert str(path) in text
         assert REFUSED[name] in text
         return
-    with open_log(path) as src:
+    reindexed = _reindexed(path)
+    if reindexed is None:
+        src = open_log(path)
+    else:
+        with pytest.warns(SafetyAuditWarning, match="metadata.yaml is missing"):
+            src = open_log(path)
+    with src:
         seen: Counter[str] = Counter()
         first: dict[str, object] = {}
         previous = -1
@@ -129,6 +148,9 @@ def test_recording_reads_or_is_refused_in_one_line(
             with contextlib.suppress(MessageDecodeError):
                 src.deserialize(message)  # type: ignore[arg-type]
     expected = reported[name]
+    if reindexed is not None:
+        assert dict(seen) == reindexed
+        expected = expected or reindexed  # SOURCES.md lists no counts for some of them
     if isinstance(expected, tuple):
         assert (len(seen), sum(seen.values())) == expected
     else:
