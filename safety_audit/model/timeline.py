@@ -18,6 +18,7 @@ import pandas as pd
 from safety_audit.detectors._records import Detection, FaultRecord
 from safety_audit.domains import Availability, Persistence
 from safety_audit.errors import SafetyAuditWarning
+from safety_audit.model.occurrence import scoring_profile
 from safety_audit.model.score import Level, leite2018_score, levels_of
 from safety_audit.profile import PrimitiveSpec, Profile
 
@@ -174,6 +175,7 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     Returns:
         The score timeline.
     """
+    profile = scoring_profile(detection, profile, end_ns)
     never = np.iinfo(np.int64).max
     points = [start_ns]
     for f in detection.faults:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, TypeVar
 import numpy as np
 
 from safety_audit.detectors._records import FaultRecord
+from safety_audit.model.occurrence import observed_occurrence, scoring_profile
 from safety_audit.model.score import Level, levels_of
 from safety_audit.model.timeline import worst_piece
 from safety_audit.readers._types import IntegrityKind
@@ -508,6 +509,31 @@ class Provenance:
 
 
 @dataclass(frozen=True, slots=True)
+class OccurrenceRow:
+    """A primitive's declared and observed occurrence (see :mod:`safety_audit.model.occurrence`).
+
+    Attributes:
+        skill: Skill.
+        primitive: Primitive.
+        declared: Declared level name.
+        observed: Observed level name, or None when the skill never ran.
+        episodes: Fault episodes raised on it.
+        skill_s: Its skill's running time. [s]
+        rate_per_h: Episodes per hour of skill time, or None. [1/h]
+        worse_than_declared: Observed above declared.
+    """
+
+    skill: str
+    primitive: str
+    declared: str
+    observed: str | None
+    episodes: int
+    skill_s: float
+    rate_per_h: float | None
+    worse_than_declared: bool
+
+
+@dataclass(frozen=True, slots=True)
 class ReportData:
     """Everything a report shows, as plain data.
 
@@ -523,6 +549,8 @@ class ReportData:
         anomalies: By (time, task order, sequence).
         advisory: By (time, task order, sequence).
         faults: By (raised, skill, primitive, id).
+        occurrence: Declared and observed occurrence per primitive, in skill then id order.
+        occurrence_scoring: Which of the two the scores use (``declared`` or ``observed``).
         unknown: UNKNOWN intervals by (start, skill, primitive, end, reason).
         policy: The replay's policies.
         provenance: Tool, recording and profile identity.
@@ -541,6 +569,8 @@ class ReportData:
     anomalies: tuple[AnomalyRow, ...]
     advisory: tuple[AdvisoryRow, ...]
     faults: tuple[FaultRow, ...]
+    occurrence: tuple[OccurrenceRow, ...]
+    occurrence_scoring: str
     unknown: tuple[UnknownRow, ...]
     policy: PolicyView
     provenance: Provenance
@@ -559,6 +589,7 @@ def build_report(result: AuditResult) -> ReportData:
     """
     start = result.recording.start_ns
     profile = result.profile
+    scoring = scoring_profile(result.detection, profile, result.signals.end_ns)
     task_rank = {task.name: i for i, task in enumerate(profile.tasks)}
     replays = result.replay.tasks
     unknown = _unknown_rows(result, start)
@@ -609,9 +640,23 @@ def build_report(result: AuditResult) -> ReportData:
                 for i, (t_ns, level, measure) in enumerate(tr.advisory)
             ),
         ),
+        occurrence=tuple(
+            OccurrenceRow(
+                o.skill,
+                o.primitive,
+                o.declared.name,
+                None if o.observed is None else o.observed.name,
+                o.episodes,
+                round(o.skill_hours * 3600.0, 3),
+                None if o.rate_per_h is None else round(o.rate_per_h, 3),
+                o.worse_than_declared,
+            )
+            for o in observed_occurrence(result.detection, profile, result.signals.end_ns)
+        ),
+        occurrence_scoring=profile.model.occurrence,
         faults=tuple(
             sorted(
-                (_fault(f, profile, start) for f in result.detection.faults),
+                (_fault(f, scoring, start) for f in result.detection.faults),
                 key=lambda r: (r.raised_t_s, r.skill, r.primitive, r.id),
             )
         ),

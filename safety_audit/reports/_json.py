@@ -185,6 +185,22 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
             }
             for f in data.faults
         ],
+        "occurrence": {
+            "scoring": data.occurrence_scoring,
+            "primitives": [
+                {
+                    "skill": o.skill,
+                    "primitive": o.primitive,
+                    "declared": o.declared,
+                    "observed": o.observed,
+                    "episodes": o.episodes,
+                    "skill_s": o.skill_s,
+                    "rate_per_h": o.rate_per_h,
+                    "worse_than_declared": o.worse_than_declared,
+                }
+                for o in data.occurrence
+            ],
+        },
         "unknown": [
             {
                 "skill": u.skill,
