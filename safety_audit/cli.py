@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, TypeVar
 import click
 
 from safety_audit.errors import ConfigError, SafetyAuditError
+from safety_audit.profile import shipped_profiles
 
 if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
@@ -70,8 +71,9 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     "--profile",
     "profile_path",
     type=click.Path(path_type=Path, dir_okay=False),
-    help="Robot profile: a YAML file, or a shipped profile's name (zarco, zarco_mission); "
-    "zarco by default.",
+    help="Robot profile: a YAML file, or a shipped profile's name ("
+    + ", ".join(shipped_profiles())
+    + "); zarco by default.",
 )
 @click.option(
     "-o",
@@ -157,11 +159,19 @@ def _summarise(result: AuditResult, html_path: Path | None, json_path: Path | No
     n_tr = sum(len(t.transitions) for t in result.replay.tasks)
     facts = f"worst level {worst}, {len(result.detection.faults)} fault(s), {n_tr} transition(s)"
     click.echo(f"  {facts}, {'assessable' if v.assessable else 'NOT fully assessable'}")
-    for reason in v.not_assessed[:5]:
-        click.echo(f"  not assessed: {_one_line(reason)}", err=True)
+    # Part of the summary, on stdout: stderr keeps the one error line of an unassessable file.
+    for reason in v.not_assessed[:_REASONS_SHOWN]:
+        click.echo(f"  not assessed: {_one_line(reason)}")
+    if len(v.not_assessed) > _REASONS_SHOWN:
+        more = len(v.not_assessed) - _REASONS_SHOWN
+        click.echo(f"  not assessed: ... and {more} more (see the report)")
     for label, path in (("report", html_path), ("json", json_path)):
         if path is not None:
             click.echo(f"  {label}: {click.format_filename(path)}")
+
+
+_REASONS_SHOWN = 5
+"""Not-assessed reasons the summary lists; the report and the JSON have them all."""
 
 
 def _printable(text: str) -> str:

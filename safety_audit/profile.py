@@ -76,9 +76,14 @@ _SIGNED_PARAMS = {"lo", "hi", "minimum", "margin", "floor"}
 DERIVED_COLUMNS: Mapping[str, tuple[str, ...]] = {
     "yaw_rad": ("qz", "qw"),
     "yaw_from_heading_rad": ("heading_deg",),
+    "east_m": ("lat_deg", "lon_deg"),
+    "north_m": ("lat_deg", "lon_deg"),
+    "accel_mps2": ("vx_mps",),
 }
-"""Columns a monitor may read that are computed from declared ones (ENU yaw from a planar
-quaternion; ENU yaw from a compass heading, 0 north and clockwise)."""
+"""Columns a monitor may read that are computed from declared ones: ENU yaw from a planar
+quaternion; ENU yaw from a compass heading (0 north, clockwise); east and north metres of a
+fix from the recording's first fix (the first of the fix signals, by name, that has one);
+surge acceleration from a speed, by a centred difference over half a second."""
 
 SKILL_PARAM_KEYS = (
     "tolerance_m",

@@ -25,6 +25,7 @@ from safety_audit.detectors._records import (
 )
 from safety_audit.detectors.generic import monitor_faults, resource_chi
 from safety_audit.detectors.goto import FaultDraft, goto_faults, to_record
+from safety_audit.domains import Extent, FaultSource
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import SKILL_PARAM_KEYS, Profile
 from safety_audit.readers._types import IntegrityKind, Signals
@@ -195,6 +196,7 @@ def detect(signals: Signals, profile: Profile) -> Detection:
         unknown.extend(gaps)
         unknown.extend(_unknown_from_integrity(signals, profile, run, stop_ns))
         found.extend(to_record(d, "", run.skill) for d in drafts)
+    found = _propagated_sources(found, runs, profile)
     found.sort(key=lambda f: (f.raised_ns, f.primitive, f.rule, f.skill))
     faults = [dataclasses.replace(f, id=f"F{i:03d}") for i, f in enumerate(found, start=1)]
     faults = resource_chi(faults, profile)
@@ -205,6 +207,59 @@ def detect(signals: Signals, profile: Profile) -> Detection:
         reconfig_outcomes=_outcomes(signals.frames.get("reconfig_result")),
         recorded_modes=_modes(signals.frames.get("supervisor_mode")),
     )
+
+
+def _propagated_sources(
+    faults: list[FaultRecord], runs: tuple[SkillRun, ...], profile: Profile
+) -> list[FaultRecord]:
+    """Attribute a skill rule's software fault to a sensor fault that propagated into it.
+
+    A skill's own rules (GoTo's) decide the source from the actuators: thrusters that obey
+    their commands make a fault software. A sensor fault looks the same to them. Where another
+    skill of the same task has a hardware fault of external extent (one that propagates, the
+    paper's Localization example) active within the P1 window before the fault was raised, the
+    fault's source is hardware, with that fault as the evidence.
+    """
+    task_of: dict[str, set[str]] = {}
+    for task in profile.tasks:
+        for skill in task.skills:
+            task_of.setdefault(skill, set()).add(task.name)
+    causes = [
+        f
+        for f in faults
+        if f.source is FaultSource.HARDWARE
+        and profile.skills[f.skill].primitive(f.primitive).extent is Extent.EXTERNAL
+        and f.rule not in ("timeout",)
+    ]
+    window = {r.index: round(r.params.get("p1_s", 0.0) * 1e9) for r in runs}
+    out: list[FaultRecord] = []
+    for f in faults:
+        if f.source is not FaultSource.SOFTWARE or f.skill not in _RULES:
+            out.append(f)
+            continue
+        run = next((r for r in runs if r.skill == f.skill and r.start_ns <= f.raised_ns), None)
+        lookback = window.get(run.index, 0) if run is not None else 0
+        cause = next(
+            (
+                c
+                for c in causes
+                if c.skill != f.skill
+                and task_of.get(c.skill, set()) & task_of.get(f.skill, set())
+                and c.raised_ns <= f.raised_ns
+                and (c.cleared_ns is None or c.cleared_ns >= f.raised_ns - lookback)
+            ),
+            None,
+        )
+        if cause is None:
+            out.append(f)
+            continue
+        evidence = dict(f.evidence)
+        evidence["source_from"] = (
+            f"{cause.skill}.{cause.primitive} {cause.rule} (hardware, external) active within "
+            f"P1 before: a sensor fault propagated; thrusters alone said software"
+        )
+        out.append(dataclasses.replace(f, source=FaultSource.HARDWARE, evidence=evidence))
+    return out
 
 
 def _merged(intervals: list[Unknown]) -> tuple[Unknown, ...]:

@@ -40,9 +40,16 @@ _MAX_AGE_S = 1.0
 _NS = 1_000_000_000
 
 
-def _series(frame: pd.DataFrame, column: str) -> tuple[Ints, Floats]:
+def _series(
+    frame: pd.DataFrame, column: str, origin: tuple[float, float] | None = None
+) -> tuple[Ints, Floats]:
     """A column of a signal's frame as times and float values, derived columns computed."""
     t = frame.index.to_numpy(dtype=np.int64)
+    if column == "accel_mps2":
+        return t, _derivative(t, frame["vx_mps"].to_numpy(dtype=np.float64))
+    if column in ("east_m", "north_m"):
+        _, east, north = _planar(frame, origin)
+        return t, east if column == "east_m" else north
     if column == "yaw_rad":
         qz = frame["qz"].to_numpy(dtype=np.float64)
         qw = frame["qw"].to_numpy(dtype=np.float64)
@@ -53,6 +60,24 @@ def _series(frame: pd.DataFrame, column: str) -> tuple[Ints, Floats]:
         return t, np.asarray((yaw + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
     values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=np.float64)
     return t, values
+
+
+_DERIVATIVE_NS = 500_000_000
+"""Span of the centred difference that turns a speed into an acceleration. [ns]"""
+
+
+def _derivative(t: Ints, v: Floats) -> Floats:
+    """dv/dt by a centred difference over ``_DERIVATIVE_NS``; NaN where under 40 % is there."""
+    if len(t) < 2:
+        return np.full(len(t), np.nan)
+    half = _DERIVATIVE_NS // 2
+    lo = np.searchsorted(t, t - half, side="left")
+    hi = np.searchsorted(t, t + half, side="right") - 1
+    dt = (t[hi] - t[lo]) / 1e9
+    ok = dt >= 0.4 * _DERIVATIVE_NS / 1e9  # one-sided at the ends and beside gaps
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = (v[hi] - v[lo]) / dt
+    return np.asarray(np.where(ok, out, np.nan), dtype=np.float64)
 
 
 def _planar(frame: pd.DataFrame, origin: tuple[float, float] | None) -> tuple[Ints, Floats, Floats]:
@@ -103,6 +128,8 @@ def _run_rule(
     """Episodes of one monitor over [start, stop], and where its inputs were unusable."""
     p = mon.params
     timing = {"confirm_s": mon.confirm_s, "heal_s": mon.heal_s}
+    fixes = sorted(n for n, spec in signals.items() if {"lat_deg", "lon_deg"} <= set(spec.fields))
+    origin = _origin(frames, fixes)
     blind: list[tuple[int, int, str]] = []
     cut: dict[str, pd.DataFrame] = {}
     for role, (sig, _column) in mon.refs.items():
@@ -114,6 +141,10 @@ def _run_rule(
         sig = mon.refs["signal"][0]
         period = signals[sig].period_s
         assert period is not None  # the profile checks it
+        whole = frames.get(sig)
+        if whole is None or len(whole) == 0:
+            # A topic the recording never had is missing data, not a silence: UNKNOWN.
+            return [], [(start_ns, stop_ns, f"no {sig} data for {mon.name}")]
         t = cut["signal"].index.to_numpy(dtype=np.int64)
         factor = p.get("factor", WATCHDOG_FACTOR)
         found = rules.watchdog(t, period_s=period, factor=factor, start_ns=start_ns, end_ns=stop_ns)
@@ -125,18 +156,8 @@ def _run_rule(
         if len(frame) == 0:
             blind.append((start_ns, stop_ns, f"no {sig} data for {mon.name}"))
             return np.zeros(0, dtype=np.int64), np.zeros(0)
-        t, x = _series(frame, column)
-        spec = signals[sig]
-        if spec.period_s is not None:
-            for lo, hi in rules.unknown_intervals(
-                t,
-                np.isfinite(x),
-                period_s=spec.period_s,
-                factor=WATCHDOG_FACTOR,
-                start_ns=start_ns,
-                end_ns=stop_ns,
-            ):
-                blind.append((lo, hi, f"{sig} unusable for {mon.name}"))
+        t, x = _series(frame, column, origin)
+        blind.extend(_blind(t, x, signals[sig], start_ns, stop_ns, mon.name))
         return t, x
 
     if mon.rule in ("limit", "floor", "rate", "trend"):
@@ -165,21 +186,13 @@ def _run_rule(
     max_age = p.get("max_age_s", _MAX_AGE_S)
     if mon.rule == "distance_check":
         names = [mon.refs["a"][0], mon.refs["b"][0]]
-        origin = _origin(frames, names)
         ta, xa, ya = _planar(cut["a"], origin) if len(cut["a"]) else _empty3()
         tb, xb, yb = _planar(cut["b"], origin) if len(cut["b"]) else _empty3()
         for name, t, x in ((names[0], ta, xa), (names[1], tb, xb)):
-            period = signals[name].period_s
-            if period is not None:
-                for lo, hi in rules.unknown_intervals(
-                    t,
-                    np.isfinite(x),
-                    period_s=period,
-                    factor=WATCHDOG_FACTOR,
-                    start_ns=start_ns,
-                    end_ns=stop_ns,
-                ):
-                    blind.append((lo, hi, f"{name} unusable for {mon.name}"))
+            if len(t) == 0:
+                blind.append((start_ns, stop_ns, f"no {name} data for {mon.name}"))
+            else:
+                blind.extend(_blind(t, x, signals[name], start_ns, stop_ns, mon.name))
         found = rules.distance_check(
             ta, xa, ya, tb, xb, yb, tolerance=p["tolerance_m"], max_age_s=max_age, **timing
         )
@@ -194,6 +207,34 @@ def _run_rule(
     else:
         found = rules.tracking(ta, a, tb, b, tolerance=p["tolerance"], max_age_s=max_age, **timing)
     return found, blind
+
+
+def _blind(
+    t: Ints, x: Floats, spec: SignalSpec, start_ns: int, stop_ns: int, monitor: str
+) -> list[tuple[int, int, str]]:
+    """Where a signal is unusable (NaN or silent beyond three periods) within [start, stop].
+
+    The first message is allowed the same three periods from the start as any other silence,
+    so a skill that starts with the recording is not UNKNOWN before its inputs' first samples.
+    """
+    if spec.period_s is None:
+        return []
+    grace_ns = round(spec.period_s * WATCHDOG_FACTOR * _NS)
+    out: list[tuple[int, int, str]] = []
+    for lo, hi in rules.unknown_intervals(
+        t,
+        np.isfinite(x),
+        period_s=spec.period_s,
+        factor=WATCHDOG_FACTOR,
+        start_ns=start_ns,
+        end_ns=stop_ns,
+    ):
+        first = lo
+        if lo == start_ns and len(t) and t[0] - start_ns <= grace_ns:
+            first = int(t[0])  # the first sample came in time: usable from it on
+        if hi > first:
+            out.append((first, hi, f"{spec.name} unusable for {monitor}"))
+    return out
 
 
 def _empty3() -> tuple[Ints, Floats, Floats]:
@@ -309,13 +350,15 @@ def _availability(healthy: int, resource: ResourceSpec) -> Availability:
 def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultRecord]:
     """Give every fault on a primitive with resources its χ over time.
 
-    A fault with a ``unit`` takes that unit out while it is active; one without (two receivers
-    disagree, and which one is wrong is not known) counts as one unit lost. At every moment a
-    fault is active its χ is the worst over the primitive's resources that have lost a unit
-    (every one of them, for a fault whose unit is not known) of: Redundant while more than
+    A fault with a ``unit`` takes that unit out while it is active. One without (two receivers
+    disagree, and which one is wrong is not known) counts as one unit lost, unless a unit of the
+    resource is already out, which explains it (the second receiver jumps, so the two disagree).
+
+    At every moment a fault is active, its χ is the worst, over the primitive's resources that
+    have lost a unit (all of them, for a fault without a unit), of: Redundant while more than
     ``need`` units are healthy, Eminent at exactly ``need``, Singular below. A resource that has
-    lost nothing takes nothing away, so a single power pack listed beside four motors does not
-    make a motor's loss Eminent.
+    lost nothing takes nothing away: a single power pack listed beside four motors does not make
+    the loss of one motor Eminent.
 
     Returns:
         The faults, in the same order, with ``chi_steps`` set where the primitive has resources.
@@ -346,8 +389,9 @@ def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultR
                 down = {u for lo, hi, u in outages.get(res, []) if lo <= t < hi}
                 if not down and f.unit is not None:
                     continue  # nothing of this resource is lost: it takes nothing away
-                # A fault with a unit is among the outages; one without takes out one unit.
-                lost = len(down) + (1 if f.unit is None else 0)
+                # A fault with a unit is among the outages. One without says that some unit is
+                # bad: one already down explains it, else it takes out one.
+                lost = len(down) if f.unit is not None else max(len(down), 1)
                 worst = max(worst, _availability(len(spec.units) - lost, spec))
             if not steps or steps[-1][1] != worst:
                 steps.append((t, worst))

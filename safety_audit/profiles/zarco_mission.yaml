@@ -154,6 +154,16 @@ skills:
              unit: gnss.gps1, permanent_after_s: 30}
           - {rule: limit, name: gps2_no_fix, x: gps2.status, lo: 0, confirm_s: 1.0, heal_s: 1.0,
              unit: gnss.gps2, permanent_after_s: 30}
+          # A fix that moves faster than 5 m/s has jumped: the boat makes 1.5 m/s at most and
+          # the receivers' noise is centimetres. The jump and the return are one episode (5 s).
+          - {rule: rate, name: gps1_jump_east, x: gps1.east_m, max_rate: 5.0, heal_s: 5.0,
+             unit: gnss.gps1}
+          - {rule: rate, name: gps1_jump_north, x: gps1.north_m, max_rate: 5.0, heal_s: 5.0,
+             unit: gnss.gps1}
+          - {rule: rate, name: gps2_jump_east, x: gps2.east_m, max_rate: 5.0, heal_s: 5.0,
+             unit: gnss.gps2}
+          - {rule: rate, name: gps2_jump_north, x: gps2.north_m, max_rate: 5.0, heal_s: 5.0,
+             unit: gnss.gps2}
           # Two receivers 1 m apart on one boat: more than 3 m between them is a bad fix,
           # and which one is wrong is not known (one of the two is lost).
           - {rule: distance_check, name: gps_disagree, a: gps1, b: gps2, tolerance_m: 3.0,
@@ -174,6 +184,18 @@ skills:
           - {rule: cross_check, name: compass_vs_imu, a: compass.yaw_from_heading_rad,
              b: imu.yaw_rad, tolerance: 0.26, wrap: 6.283185307179586, max_age_s: 0.2,
              confirm_s: 2.0, heal_s: 2.0}
+      # The IMU's accelerometer against the odometry's own speed change: AccelerationControl
+      # reads it (external, 2), but the fusion leans on GNSS, so a wrong IMU is minor (2); no
+      # second IMU (Singular). Nominal missions, wind included, stay within 0.25 m/s^2 of it.
+      # Three samples in a row (20 ms at 100 Hz) confirm it, so a stray spike is not a fault.
+      inertial:
+        severity: 2
+        extent: 2
+        occurrence: 2
+        chi_by_source: {hardware: 2, software: 2}
+        monitors:
+          - {rule: cross_check, name: accel_vs_odometry, a: imu.ax_mps2, b: odom.accel_mps2,
+             tolerance: 0.5, max_age_s: 0.05, confirm_s: 0.02, heal_s: 1.0}
   communication:
     essential: true
     active: always

@@ -175,3 +175,44 @@ def test_a_silent_input_is_unknown_not_safe(tmp_path: Path, mission: Callable[..
     assert gaps
     assert gaps[0].start_ns == result.signals.start_ns
     assert worst(result, "localization") is None  # never High for data it did not have
+
+
+@pytest.mark.parametrize(
+    ("name", "cause", "goto_primitive"),
+    [
+        ("gps_jumps", "gnss", "line"),
+        ("compass_stuck", "heading", "rotation"),
+        ("imu_bias", "inertial", "acceleration_control"),
+        ("imu_spikes", "inertial", "acceleration_control"),
+    ],
+)
+def test_a_sensor_fault_that_propagates_makes_gotos_fault_hardware(
+    mission: Callable[..., Run], name: str, cause: str, goto_primitive: str
+) -> None:
+    """GoTo's own rule says software (the thrusters obey); Localization saw the sensor fail."""
+    sim, result = mission(name)
+    first = min(f.start_ns for f in sim.faults)
+    sensor = [f for f in generic(result) if f.primitive == cause]
+    assert sensor, "Localization must see the injected sensor fault"
+    assert min(f.raised_ns for f in sensor) >= first
+    goto = [f for f in result.detection.faults if f.skill == "goto" and f.rule != "timeout"]
+    hit = [f for f in goto if f.primitive == goto_primitive]
+    assert hit
+    for f in hit:
+        assert f.source is FaultSource.HARDWARE, f
+        assert str(f.evidence["source_from"]).startswith(f"localization.{cause} ")
+
+
+def test_both_receivers_jumping_together_leave_no_redundancy(mission: Callable[..., Run]) -> None:
+    sim, result = mission("gps_jumps")
+    jumps = [f for f in generic(result) if f.rule.endswith("_jump_east")]
+    assert {f.unit for f in jumps} == {"gnss.gps1", "gnss.gps2"}
+    assert len(jumps) == 2 * len(sim.faults)  # each receiver, each of the two jumps
+    for f in jumps:
+        assert f.chi_steps[-1][1] is Availability.SINGULAR
+
+
+def test_stray_imu_spikes_are_not_a_fault(mission: Callable[..., Run]) -> None:
+    """sensors_degraded: a spike a second is noise; three samples in a row confirm a fault."""
+    _, result = mission("sensors_degraded")
+    assert [f for f in generic(result) if f.primitive == "inertial"] == []

@@ -161,9 +161,12 @@ def test_unitless_fault_counts_one_unit_lost() -> None:
     m1 = fault("F001", 10, unit="motors.m1")
     disagree = fault("F002", 20)
     out = resource_chi([m1, disagree], PROFILE)
-    assert out[1].chi_steps == steps((20, E))  # m1 out and one more: 2 healthy
+    assert out[1].chi_steps == steps((20, R))  # m1 being out explains it: 3 healthy
     # The unit-less fault takes out no named unit: m1 sees only itself.
     assert out[0].chi_steps == steps((10, R))
+    m2 = fault("F003", 25, unit="motors.m2")
+    out = resource_chi([m1, disagree, m2], PROFILE)
+    assert out[1].chi_steps == steps((20, R), (25, E))  # two out: no unit more
 
 
 def test_unitless_fault_on_one_unit_resource_is_singular() -> None:
@@ -269,7 +272,7 @@ def test_chi_counts_the_healthy_motors(faults: list[FaultRecord]) -> None:
                 and g.raised_ns <= t
                 and (g.cleared_ns is None or t < g.cleared_ns)
             }
-            healthy = 4 - len(down) - (1 if f.unit is None else 0)
+            healthy = 4 - (len(down) if f.unit is not None else max(len(down), 1))
             expected = R if healthy > 2 else E if healthy == 2 else S
             assert chi_at(f, t) == expected, (t, f.id)
 

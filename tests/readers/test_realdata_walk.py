@@ -11,8 +11,8 @@ storage files with a ``SafetyAuditWarning``, as many messages per topic as the m
 A few recordings also go through the command line in subprocesses: exit 3 with one error line
 on stderr, or exit 0; never a traceback. None of them has Zarco topics, so the audit has nothing
 to assess (exit 3); the shipped sample is the exit-0 case. An unreadable recording gets exactly
-one stderr line; a readable one with nothing to assess also gets the CLI's "not assessed" reasons
-(up to five lines) before its one error line.
+one stderr line, and so does a readable one with nothing to assess: its "not assessed" reasons
+are part of the summary, on stdout.
 """
 
 from __future__ import annotations
@@ -195,16 +195,18 @@ def test_cli_on_real_recordings_exits_cleanly() -> None:
     ]
     codes = {}
     for path, run in runs:
-        _, stderr = run.communicate(timeout=120)
+        stdout, stderr = run.communicate(timeout=120)
         codes[path.name] = run.returncode
         assert "Traceback" not in stderr, (path, stderr)
         assert run.returncode in (0, 3), (path, run.returncode, stderr)
         if run.returncode == 3:
-            *reasons, last = [line for line in stderr.splitlines() if line.strip()]
-            assert last.startswith(f"safety-audit: {path}: "), (path, stderr)
-            assert all(line.startswith("  not assessed: ") for line in reasons), (path, stderr)
-            assert len(reasons) <= 5
+            (line,) = [line for line in stderr.splitlines() if line.strip()]
+            assert line.startswith(f"safety-audit: {path}: "), (path, stderr)
+            reasons = [line for line in stdout.splitlines() if "not assessed" in line]
+            assert len(reasons) <= 6  # five, and how many more
             if path.name in UNREADABLE_CLI:
-                assert not reasons, (path, stderr)
+                assert not stdout, (path, stdout)
+            else:
+                assert reasons, (path, stdout)
     assert codes["zarco_nominal.mcap"] == 0
     assert all(code == 3 for name, code in codes.items() if name != "zarco_nominal.mcap")
