@@ -22,8 +22,8 @@ import numpy.typing as npt
 import pytest
 from simkit import Full
 
-from safety_audit.detectors import FaultRecord
 from safety_audit.sim import SimResult, scenario_names, truth_document
+from safety_audit.sim.compare import compare_outcome, coverage, false_alarms, missed_unknown
 
 NAMES = scenario_names()
 
@@ -122,73 +122,16 @@ def test_declared_effects_are_what_happened(name: str, full_run: Callable[[str],
             assert np.mean(np.convolve(a_h, np.ones(20) / 20, "same")[inside] > 0.5) > 0.8
 
 
-def _coverage(result: SimResult, faults: tuple[FaultRecord, ...]) -> dict[str, str]:
-    """``fault:primitive`` -> found, missed, or wrong_source:<what the detector said>."""
-    gotos = {g.index: g for g in result.gotos}
-    out: dict[str, str] = {}
-    for truth in result.expected.faults:
-        goto = gotos[truth.goto]
-        if truth.cause == "timeout":
-            hits = [
-                d
-                for d in faults
-                if d.primitive == truth.primitive
-                and d.rule == "timeout"
-                and abs(d.raised_ns - truth.raised_ns) < 20_000_000
-            ]
-        else:
-            lag_ns = round((goto.params["p1_s"] + goto.params["p2_s"]) * 1e9)
-            hi = (truth.cleared_ns if truth.cleared_ns is not None else goto.end_ns) + lag_ns
-            hits = [
-                d
-                for d in faults
-                if d.primitive == truth.primitive
-                and d.rule != "timeout"
-                and goto.start_ns <= d.raised_ns <= min(hi, goto.end_ns)
-                and (d.cleared_ns is None or d.cleared_ns >= truth.raised_ns)
-            ]
-        if not hits:
-            state = "missed"
-        elif any(d.source.value == truth.source for d in hits):
-            state = "found"
-        else:
-            state = "wrong_source:" + ",".join(sorted({d.source.value for d in hits}))
-        out[f"{truth.cause}:{truth.primitive}"] = state
-    return out
-
-
-def _false_alarms(result: SimResult, faults: tuple[FaultRecord, ...]) -> list[FaultRecord]:
-    gotos = {g.index: g for g in result.gotos}
-    alarms = []
-    for d in faults:
-        if d.rule == "timeout":
-            continue
-        explained = False
-        for truth in result.expected.faults:
-            goto = gotos[truth.goto]
-            lag_ns = round((goto.params["p1_s"] + goto.params["p2_s"]) * 1e9)
-            hi = (truth.cleared_ns if truth.cleared_ns is not None else goto.end_ns) + lag_ns
-            if truth.primitive == d.primitive and truth.raised_ns <= d.raised_ns <= hi:
-                explained = True
-        if not explained:
-            alarms.append(d)
-    return alarms
-
-
 @pytest.mark.parametrize("name", NAMES)
 def test_detectors_against_the_ground_truth(name: str, full_run: Callable[[str], Full]) -> None:
     full = full_run(name)
     detection = full.audit.detection
-    coverage = _coverage(full.result, detection.faults)
+    found = coverage(full.result, detection.faults)
     gaps = KNOWN_GAPS.get(name, {})
-    expected = {key: gaps.get(key, "found") for key in coverage}
-    assert coverage == expected, "a gap closed or opened: update KNOWN_GAPS and the notes"
-    assert not _false_alarms(full.result, detection.faults)
-    for primitive, _, lo, hi in full.result.expected.unknown:
-        assert any(
-            u.primitive == primitive and u.start_ns < hi and u.end_ns > lo
-            for u in detection.unknown
-        ), primitive
+    expected = {key: gaps.get(key, "found") for key in found}
+    assert found == expected, "a gap closed or opened: update KNOWN_GAPS and the notes"
+    assert not false_alarms(full.result, detection.faults)
+    assert not missed_unknown(full.result, detection.unknown)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -202,6 +145,8 @@ def test_audit_verdict_against_the_perfect_auditors(
     worst = verdict.worst_level.name if verdict.worst_level is not None else "UNKNOWN"
     got = (verdict.aborted, verdict.final_mode.value, worst)
     want = (truth["aborted"], truth["final_mode"], truth["worst_level"])
+    # The detection report (benchmarks/detection.py) judges the outcome through compare_outcome.
+    assert compare_outcome(full.result, full.audit).agrees is (name not in OUTCOME_DIFFERS)
     if name in OUTCOME_DIFFERS:
         assert got != want
         return

@@ -1,0 +1,414 @@
+"""What the detectors found in a simulated recording, compared with its ground truth.
+
+The simulator's ground truth (:attr:`SimResult.expected <safety_audit.sim.SimResult>`) is the
+perfect auditor's fault records on the GoTo primitives and the supervisor's replay of them with
+the shipped Zarco profile. This module matches an audit's fault records against it, fault by
+fault, and the audit's supervisor outcome against the truth's. ``tests/sim/test_truth.py`` and
+``benchmarks/detection.py`` both judge through these functions, so they cannot disagree.
+
+Matching, for one truth fault on primitive *p* of GoTo *g*:
+
+* a /timeout truth is matched by a detector ``timeout`` fault on *p* raised within 20 ms of it;
+* any other truth is matched by a detector fault on *p* (not ``timeout``) raised in *g* no later
+  than the truth's clearing (or *g*'s end) plus P1 + P2 of *g*, capped at *g*'s end, and not
+  cleared before the truth was raised.
+
+Those are the truth fault's *hits*. With hits, it is found when one of them has the truth's
+source (else ``wrong_source``) and one has its persistence (else ``wrong_persistence``);
+without, it is ``wrong_primitive`` when a detector fault on another GoTo primitive matches the
+same window, else ``missed``. The latency is the earliest hit's ``raised_ns`` minus the truth's.
+
+A detector fault on a GoTo primitive (not ``timeout``) is a false alarm when no truth fault on
+the same primitive explains it: raised at or after the truth and no later than its clearing (or
+its GoTo's end) plus P1 + P2. Faults of other skills are outside the truth and not judged.
+
+The truth's outcome is the shipped GoTo-only profile's: the supervisor outcome is compared only
+when the audit's profile has the GoTo skill alone (:attr:`OutcomeComparison.compared`).
+
+Example:
+    >>> from pathlib import Path
+    >>> from safety_audit.audit import audit
+    >>> from safety_audit.sim import run_scenario, write_recording
+    >>> from safety_audit.sim.compare import compare
+    >>> sim = write_recording(run_scenario("gps_jumps"), Path("j.mcap"))  # doctest: +SKIP
+    >>> comparison = compare(sim, audit(sim.path, progress=False))  # doctest: +SKIP
+    >>> [m.coverage for m in comparison.faults]  # doctest: +SKIP
+    ['wrong_source:software', 'wrong_source:software']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+from safety_audit.audit import AuditResult
+from safety_audit.detectors._records import FaultRecord, Unknown
+from safety_audit.model.score import Level
+from safety_audit.sim import GotoTruth, SimResult
+from safety_audit.sim._truth import TruthFault
+from safety_audit.supervisor.machine import Mode
+
+__all__ = [
+    "GOTO_SKILL",
+    "TIMEOUT_MATCH_NS",
+    "FaultMatch",
+    "OutcomeComparison",
+    "ScenarioComparison",
+    "Status",
+    "compare",
+    "compare_outcome",
+    "coverage",
+    "false_alarms",
+    "match_faults",
+    "missed_unknown",
+]
+
+GOTO_SKILL = "goto"
+"""The skill the ground truth covers."""
+
+TIMEOUT_MATCH_NS = 20_000_000
+"""How close a detector /timeout fault must be raised to the truth's. [ns]"""
+
+_HOUR_NS = 3_600_000_000_000
+
+Status = Literal["found", "missed", "wrong_primitive", "wrong_persistence", "wrong_source"]
+"""How one truth fault fared."""
+
+
+def _lag_ns(goto: GotoTruth) -> int:
+    return round((goto.params["p1_s"] + goto.params["p2_s"]) * 1e9)
+
+
+def _hi_ns(truth: TruthFault, goto: GotoTruth) -> int:
+    """The latest a detection explained by ``truth`` can be raised (before the GoTo cap)."""
+    return (truth.cleared_ns if truth.cleared_ns is not None else goto.end_ns) + _lag_ns(goto)
+
+
+def _in_window(d: FaultRecord, truth: TruthFault, goto: GotoTruth) -> bool:
+    return (
+        d.rule != "timeout"
+        and goto.start_ns <= d.raised_ns <= min(_hi_ns(truth, goto), goto.end_ns)
+        and (d.cleared_ns is None or d.cleared_ns >= truth.raised_ns)
+    )
+
+
+def _hits(truth: TruthFault, goto: GotoTruth, faults: Sequence[FaultRecord]) -> list[FaultRecord]:
+    if truth.cause == "timeout":
+        return [
+            d
+            for d in faults
+            if d.primitive == truth.primitive
+            and d.rule == "timeout"
+            and abs(d.raised_ns - truth.raised_ns) < TIMEOUT_MATCH_NS
+        ]
+    return [d for d in faults if d.primitive == truth.primitive and _in_window(d, truth, goto)]
+
+
+@dataclass(frozen=True, slots=True)
+class FaultMatch:
+    """One truth fault and the detector faults that match it.
+
+    Attributes:
+        truth: The perfect auditor's fault record.
+        hits: Detector faults on its primitive in its window (see the module's doc).
+        elsewhere: Without hits, detector faults on other GoTo primitives in the same window.
+    """
+
+    truth: TruthFault
+    hits: tuple[FaultRecord, ...]
+    elsewhere: tuple[FaultRecord, ...] = ()
+
+    @property
+    def key(self) -> str:
+        """``cause:primitive``, as ``KNOWN_GAPS`` of the tests names it."""
+        return f"{self.truth.cause}:{self.truth.primitive}"
+
+    @property
+    def source_ok(self) -> bool:
+        """Whether some hit has the truth's source."""
+        return any(d.source.value == self.truth.source for d in self.hits)
+
+    @property
+    def persistence_ok(self) -> bool:
+        """Whether some hit has the truth's persistence."""
+        return any(d.persistence.name.lower() == self.truth.persistence for d in self.hits)
+
+    @property
+    def coverage(self) -> str:
+        """``found``, ``missed`` or ``wrong_source:<the hits' sources>`` (persistence aside)."""
+        if not self.hits:
+            return "missed"
+        if self.source_ok:
+            return "found"
+        return "wrong_source:" + ",".join(sorted({d.source.value for d in self.hits}))
+
+    @property
+    def status(self) -> Status:
+        """Found, or the first criterion it fails: primitive, source, persistence."""
+        if not self.hits:
+            return "wrong_primitive" if self.elsewhere else "missed"
+        if not self.source_ok:
+            return "wrong_source"
+        if not self.persistence_ok:
+            return "wrong_persistence"
+        return "found"
+
+    @property
+    def latency_ns(self) -> int | None:
+        """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
+        if not self.hits:
+            return None
+        return min(d.raised_ns for d in self.hits) - self.truth.raised_ns
+
+
+def _goto_faults(faults: Sequence[FaultRecord]) -> list[FaultRecord]:
+    return [d for d in faults if d.skill == GOTO_SKILL]
+
+
+def match_faults(sim: SimResult, faults: Sequence[FaultRecord]) -> tuple[FaultMatch, ...]:
+    """Match every truth fault of ``sim`` with the detector faults, in the truth's order."""
+    gotos = {g.index: g for g in sim.gotos}
+    ours = _goto_faults(faults)
+    out = []
+    for truth in sim.expected.faults:
+        goto = gotos[truth.goto]
+        hits = _hits(truth, goto, ours)
+        elsewhere: list[FaultRecord] = []
+        if not hits and truth.cause != "timeout":
+            elsewhere = [
+                d for d in ours if d.primitive != truth.primitive and _in_window(d, truth, goto)
+            ]
+        out.append(FaultMatch(truth, tuple(hits), tuple(elsewhere)))
+    return tuple(out)
+
+
+def coverage(sim: SimResult, faults: Sequence[FaultRecord]) -> dict[str, str]:
+    """``cause:primitive`` -> :attr:`FaultMatch.coverage`.
+
+    A key that several truth faults share (a fault clipped to two GoTos, the /timeout of each
+    GoTo) holds the last one's: :func:`match_faults` has them all.
+    """
+    return {m.key: m.coverage for m in match_faults(sim, faults)}
+
+
+def false_alarms(sim: SimResult, faults: Sequence[FaultRecord]) -> tuple[FaultRecord, ...]:
+    """Detector faults on GoTo primitives (not /timeout) that no truth fault explains."""
+    gotos = {g.index: g for g in sim.gotos}
+    alarms = []
+    for d in _goto_faults(faults):
+        if d.rule == "timeout":
+            continue
+        explained = any(
+            truth.primitive == d.primitive
+            and truth.raised_ns <= d.raised_ns <= _hi_ns(truth, gotos[truth.goto])
+            for truth in sim.expected.faults
+        )
+        if not explained:
+            alarms.append(d)
+    return tuple(alarms)
+
+
+def missed_unknown(
+    sim: SimResult, unknown: Sequence[Unknown]
+) -> tuple[tuple[str, int, int, int], ...]:
+    """The truth's UNKNOWN intervals (primitive, goto, start, end) no detector UNKNOWN overlaps."""
+    return tuple(
+        (primitive, goto, lo, hi)
+        for primitive, goto, lo, hi in sim.expected.unknown
+        if not any(
+            u.skill == GOTO_SKILL and u.primitive == primitive and u.start_ns < hi and u.end_ns > lo
+            for u in unknown
+        )
+    )
+
+
+def _ms(t_ns: int, t0_ns: int) -> float:
+    return round((t_ns - t0_ns) / 1e9, 3)
+
+
+@dataclass(frozen=True, slots=True)
+class OutcomeComparison:
+    """The audit's supervisor outcome beside the truth's.
+
+    Attributes:
+        compared: Whether the two are comparable: the audit's profile has the GoTo skill alone
+            (the truth is the shipped GoTo-only profile's).
+        start_ns: The recording's first message, for the abort times. [ns]
+        aborted: Whether the audit's supervisor aborted.
+        abort_t_ns: When. [ns]
+        abort_reason: The guard and its numbers.
+        final_mode: The audit's final mode.
+        worst_level: The audit's worst level (None: UNKNOWN).
+        truth_aborted: Whether the truth's supervisor aborted.
+        truth_abort_t_ns: When. [ns]
+        truth_abort_guard: The guard that aborted.
+        truth_final_mode: The truth's final mode.
+        truth_worst_level: The truth's GoTo worst level (None: UNKNOWN).
+    """
+
+    compared: bool
+    start_ns: int
+    aborted: bool
+    abort_t_ns: int | None
+    abort_reason: str | None
+    final_mode: Mode
+    worst_level: Level | None
+    truth_aborted: bool
+    truth_abort_t_ns: int | None
+    truth_abort_guard: str | None
+    truth_final_mode: Mode
+    truth_worst_level: Level | None
+
+    @property
+    def verdict(self) -> tuple[bool, str, str]:
+        """(aborted, final mode, worst level name or ``UNKNOWN``) of the audit."""
+        worst = self.worst_level.name if self.worst_level is not None else "UNKNOWN"
+        return (self.aborted, self.final_mode.value, worst)
+
+    @property
+    def truth_verdict(self) -> tuple[bool, str, str]:
+        """(aborted, final mode, worst level name or ``UNKNOWN``) of the truth."""
+        level = self.truth_worst_level
+        return (
+            self.truth_aborted,
+            self.truth_final_mode.value,
+            level.name if level is not None else "UNKNOWN",
+        )
+
+    @property
+    def abort_matches(self) -> bool:
+        """Both aborted at the same millisecond by the same guard, or neither aborted."""
+        if not (self.aborted and self.truth_aborted):
+            return self.aborted == self.truth_aborted
+        if self.abort_t_ns is None or self.truth_abort_t_ns is None:
+            return False
+        return (
+            _ms(self.abort_t_ns, self.start_ns) == _ms(self.truth_abort_t_ns, self.start_ns)
+            and self.abort_reason is not None
+            and self.abort_reason.startswith(str(self.truth_abort_guard))
+        )
+
+    @property
+    def agrees(self) -> bool:
+        """Same verdict and the same abort (time and guard)."""
+        return self.verdict == self.truth_verdict and self.abort_matches
+
+
+def compare_outcome(sim: SimResult, result: AuditResult) -> OutcomeComparison:
+    """The audit's verdict against the truth's supervisor replay."""
+    verdict = result.verdict
+    task = sim.expected.replay.tasks[0]
+    first = next((tr for tr in task.transitions if tr.dst is Mode.ABORT), None)
+    return OutcomeComparison(
+        compared=set(result.profile.skills) == {GOTO_SKILL},
+        start_ns=sim.start_ns,
+        aborted=verdict.aborted,
+        abort_t_ns=verdict.abort_t_ns,
+        abort_reason=verdict.abort_reason,
+        final_mode=verdict.final_mode,
+        worst_level=verdict.worst_level,
+        truth_aborted=first is not None,
+        truth_abort_t_ns=first.t_ns if first is not None else None,
+        truth_abort_guard=first.guard.value if first is not None else None,
+        truth_final_mode=task.final_mode,
+        truth_worst_level=sim.expected.timeline.worst_level(GOTO_SKILL),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioComparison:
+    """One simulated scenario, audited, against its ground truth.
+
+    Attributes:
+        scenario: Scenario name.
+        seed: Noise seed.
+        profile: Name of the audit's profile.
+        start_ns: The recording's first message. [ns]
+        end_ns: Its last message. [ns]
+        injected: Ids of the injected fault occurrences.
+        faults: Every truth fault, matched.
+        false_alarms: Detector faults on GoTo primitives no truth fault explains.
+        missed_unknown: Truth UNKNOWN intervals (primitive, goto, start, end [ns]) the audit
+            did not report.
+        worst_levels: (skill, worst level; None for UNKNOWN) per skill of the profile.
+        other_skills: Detector faults of skills the truth does not cover (not judged).
+        outcome: The supervisor outcome against the truth's.
+    """
+
+    scenario: str
+    seed: int
+    profile: str
+    start_ns: int
+    end_ns: int
+    injected: tuple[str, ...]
+    faults: tuple[FaultMatch, ...]
+    false_alarms: tuple[FaultRecord, ...]
+    missed_unknown: tuple[tuple[str, int, int, int], ...]
+    worst_levels: tuple[tuple[str, Level | None], ...]
+    other_skills: tuple[FaultRecord, ...]
+    outcome: OutcomeComparison
+
+    @property
+    def hours(self) -> float:
+        """Length of the recording, in hours."""
+        return (self.end_ns - self.start_ns) / _HOUR_NS
+
+    def count(self, *statuses: Status) -> int:
+        """Truth faults with one of these statuses."""
+        return sum(m.status in statuses for m in self.faults)
+
+    @property
+    def detected(self) -> tuple[FaultMatch, ...]:
+        """Truth faults with hits on their own primitive."""
+        return tuple(m for m in self.faults if m.hits)
+
+    @property
+    def max_latency_ns(self) -> int | None:
+        """The largest detection latency over the detected truth faults, in ns."""
+        latencies = [m.latency_ns for m in self.faults if m.latency_ns is not None]
+        return max(latencies) if latencies else None
+
+    @property
+    def false_alarms_per_hour(self) -> float:
+        """False alarms per hour of recording."""
+        return len(self.false_alarms) / self.hours if self.hours > 0 else 0.0
+
+    @property
+    def agrees(self) -> bool:
+        """Every truth fault found, no false alarm, no missed UNKNOWN, and the same outcome."""
+        return (
+            self.count("found") == len(self.faults)
+            and not self.false_alarms
+            and not self.missed_unknown
+            and (self.outcome.agrees or not self.outcome.compared)
+        )
+
+
+def compare(sim: SimResult, result: AuditResult) -> ScenarioComparison:
+    """Compare an audit of a simulated recording with the recording's ground truth.
+
+    Args:
+        sim: What :func:`~safety_audit.sim.write_recording` returned.
+        result: :func:`safety_audit.audit.audit` of ``sim.path``.
+
+    Returns:
+        The comparison.
+    """
+    detection = result.detection
+    return ScenarioComparison(
+        scenario=sim.scenario.name,
+        seed=sim.seed,
+        profile=result.profile.name,
+        start_ns=sim.start_ns,
+        end_ns=sim.end_ns,
+        injected=tuple(f.id for f in sim.faults),
+        faults=match_faults(sim, detection.faults),
+        false_alarms=false_alarms(sim, detection.faults),
+        missed_unknown=missed_unknown(sim, detection.unknown),
+        worst_levels=tuple(
+            (name, result.scores.worst_level(name)) for name in result.profile.skill_order()
+        ),
+        other_skills=tuple(d for d in detection.faults if d.skill != GOTO_SKILL),
+        outcome=compare_outcome(sim, result),
+    )
