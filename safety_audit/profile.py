@@ -182,6 +182,8 @@ class PrimitiveSpec:
             primitive is UNKNOWN over that interval.
         resources: Resources whose healthy units decide χ over time.
         monitors: Generic safety rules that raise its faults.
+        feeds: Skills whose own rules read what this primitive provides (Localization feeds
+            GoTo): its hardware faults are the source of theirs while they overlap.
     """
 
     name: str
@@ -192,6 +194,7 @@ class PrimitiveSpec:
     inputs: tuple[str, ...] = ()
     resources: tuple[str, ...] = ()
     monitors: tuple[MonitorSpec, ...] = ()
+    feeds: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -424,6 +427,11 @@ def parse_profile(text: str, source: str = "<string>") -> Profile:
             for i, mon in enumerate(prim.monitors):
                 path = f"skills.{skill.name}.primitives.{prim.name}.monitors[{i}]"
                 _check_refs(mon, signals, f"{source}: {path}")
+            for i, fed in enumerate(prim.feeds):
+                if fed not in skills or fed == skill.name:
+                    path = f"skills.{skill.name}.primitives.{prim.name}.feeds[{i}]"
+                    msg = f"{source}: {path} must name another declared skill, got {fed!r}"
+                    raise ConfigError(msg)
     supervisor = _supervisor(top.get("supervisor"))
     _warn_thresholds(supervisor, tasks, source)
     return Profile(
@@ -670,7 +678,7 @@ def _skills(node: _Node, resources: Mapping[str, ResourceSpec]) -> dict[str, Ski
         for pname, pnode in keys["primitives"].free_mapping().items():
             pkeys = pnode.mapping(
                 required=("severity", "extent", "occurrence"),
-                optional=("chi_by_source", "inputs", "resources", "monitors"),
+                optional=("chi_by_source", "inputs", "resources", "monitors", "feeds"),
             )
             used: list[str] = []
             for rnode in pkeys["resources"].items() if "resources" in pkeys else []:
@@ -681,6 +689,9 @@ def _skills(node: _Node, resources: Mapping[str, ResourceSpec]) -> dict[str, Ski
                 _monitor(m, resources)
                 for m in (pkeys["monitors"].items() if "monitors" in pkeys else [])
             )
+            feeds = tuple(f.string() for f in pkeys["feeds"].items()) if "feeds" in pkeys else ()
+            if feeds and _domain(pkeys["extent"], Extent) is not Extent.EXTERNAL:
+                raise pkeys["feeds"].fail("absent on a primitive of isolated extent (1)")
             names = [m.name for m in monitors]
             if len(set(names)) != len(names):
                 raise pkeys["monitors"].fail("monitors with distinct names (set name:)")
@@ -704,6 +715,7 @@ def _skills(node: _Node, resources: Mapping[str, ResourceSpec]) -> dict[str, Ski
                     inputs=inputs,
                     resources=tuple(used),
                     monitors=monitors,
+                    feeds=feeds,
                 )
             )
         if not prims:

@@ -25,7 +25,7 @@ from safety_audit.detectors._records import (
 )
 from safety_audit.detectors.generic import monitor_faults, resource_chi
 from safety_audit.detectors.goto import FaultDraft, goto_faults, to_record
-from safety_audit.domains import Extent, FaultSource
+from safety_audit.domains import FaultSource
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import SKILL_PARAM_KEYS, Profile
 from safety_audit.readers._types import IntegrityKind, Signals
@@ -215,36 +215,32 @@ def _propagated_sources(
     """Attribute a skill rule's software fault to a sensor fault that propagated into it.
 
     A skill's own rules (GoTo's) decide the source from the actuators: thrusters that obey
-    their commands make a fault software. A sensor fault looks the same to them. Where another
-    skill of the same task has a hardware fault of external extent (one that propagates, the
-    paper's Localization example) active within the P1 window before the fault was raised, the
-    fault's source is hardware, with that fault as the evidence.
+    their commands make a fault software. A sensor fault looks the same to them. Where a
+    primitive that ``feeds`` the skill (Localization feeds GoTo, the paper's example of a fault
+    that propagates) has a hardware fault active within the P1 window before the fault was
+    raised, the fault's source is hardware, with that fault as the evidence.
     """
-    task_of: dict[str, set[str]] = {}
-    for task in profile.tasks:
-        for skill in task.skills:
-            task_of.setdefault(skill, set()).add(task.name)
     causes = [
         f
         for f in faults
         if f.source is FaultSource.HARDWARE
-        and profile.skills[f.skill].primitive(f.primitive).extent is Extent.EXTERNAL
-        and f.rule not in ("timeout",)
+        and profile.skills[f.skill].primitive(f.primitive).feeds
+        and f.rule != "timeout"
     ]
-    window = {r.index: round(r.params.get("p1_s", 0.0) * 1e9) for r in runs}
+    if not causes:
+        return faults
     out: list[FaultRecord] = []
     for f in faults:
         if f.source is not FaultSource.SOFTWARE or f.skill not in _RULES:
             out.append(f)
             continue
         run = next((r for r in runs if r.skill == f.skill and r.start_ns <= f.raised_ns), None)
-        lookback = window.get(run.index, 0) if run is not None else 0
+        lookback = round(run.params.get("p1_s", 0.0) * 1e9) if run is not None else 0
         cause = next(
             (
                 c
                 for c in causes
-                if c.skill != f.skill
-                and task_of.get(c.skill, set()) & task_of.get(f.skill, set())
+                if f.skill in profile.skills[c.skill].primitive(c.primitive).feeds
                 and c.raised_ns <= f.raised_ns
                 and (c.cleared_ns is None or c.cleared_ns >= f.raised_ns - lookback)
             ),
@@ -255,8 +251,8 @@ def _propagated_sources(
             continue
         evidence = dict(f.evidence)
         evidence["source_from"] = (
-            f"{cause.skill}.{cause.primitive} {cause.rule} (hardware, external) active within "
-            f"P1 before: a sensor fault propagated; thrusters alone said software"
+            f"{cause.skill}.{cause.primitive} {cause.rule} (hardware) active within P1 before: "
+            "a sensor fault that propagated; the thrusters alone said software"
         )
         out.append(dataclasses.replace(f, source=FaultSource.HARDWARE, evidence=evidence))
     return out

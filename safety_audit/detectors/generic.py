@@ -25,7 +25,7 @@ import pandas as pd
 
 from safety_audit.detectors import rules
 from safety_audit.detectors._records import FaultRecord, SkillRun, Unknown
-from safety_audit.domains import Availability, Persistence
+from safety_audit.domains import Availability, FaultSource, Persistence
 from safety_audit.profile import MonitorSpec, PrimitiveSpec, Profile, ResourceSpec, SignalSpec
 
 __all__ = ["WATCHDOG_FACTOR", "monitor_faults", "resource_chi"]
@@ -360,6 +360,9 @@ def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultR
     lost nothing takes nothing away: a single power pack listed beside four motors does not make
     the loss of one motor Eminent.
 
+    A software fault keeps its primitive's ``chi_by_source``: it takes no unit away (Rotation's
+    two algorithms are its redundancy, not the thrusters).
+
     Returns:
         The faults, in the same order, with ``chi_steps`` set where the primitive has resources.
     """
@@ -373,8 +376,8 @@ def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultR
     out: list[FaultRecord] = []
     for f in faults:
         prim = _primitive(profile, f)
-        if prim is None or not prim.resources:
-            out.append(f)
+        if prim is None or not prim.resources or f.source is FaultSource.SOFTWARE:
+            out.append(f)  # a software fault takes no unit of hardware away
             continue
         end = never if f.cleared_ns is None else f.cleared_ns
         times = {f.raised_ns}

@@ -250,6 +250,7 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         else:
             task_cols[task.name] = np.zeros(len(grid))
     _warn_shared(detection.faults)
+    _warn_shared_resources(detection.faults, profile)
     return ScoreTimeline(
         t_ns=grid,
         end_ns=end_ns,
@@ -260,6 +261,41 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         tasks=pd.DataFrame(task_cols, index=index),
         cutpoints=profile.model.cutpoints,
     )
+
+
+def _warn_shared_resources(faults: Sequence[FaultRecord], profile: Profile) -> None:
+    """Warn where a unit's fault overlaps a fault of another skill resting on the same resource.
+
+    One physical fault (a thruster) then counts once in each skill's R, and so more than once
+    in S (MODEL.md 6.2: counted per skill, as the paper's sum does).
+    """
+    never = np.iinfo(np.int64).max
+    pairs: list[str] = []
+    for f in faults:
+        if f.unit is None:
+            continue
+        res = f.unit.partition(".")[0]
+        f_end = never if f.cleared_ns is None else f.cleared_ns
+        for g in faults:
+            if g.skill == f.skill or g is f:
+                continue
+            spec = profile.skills.get(g.skill)
+            prim = (
+                next((p for p in spec.primitives if p.name == g.primitive), None) if spec else None
+            )
+            if prim is None or res not in prim.resources:
+                continue
+            g_end = never if g.cleared_ns is None else g.cleared_ns
+            if g.raised_ns < f_end and f.raised_ns < g_end:
+                one = f"{f.id} ({f.skill}.{f.primitive}, {f.unit})"
+                pairs.append(f"{one} with {g.id} ({g.skill}.{g.primitive})")
+    if pairs:
+        shown = "; ".join(pairs[:3]) + (f"; and {len(pairs) - 3} more" if len(pairs) > 3 else "")
+        msg = (
+            f"one fault of a shared resource counts in several skills' S: {shown} "
+            "(MODEL.md 6.2: once per skill)"
+        )
+        warnings.warn(msg, SafetyAuditWarning, stacklevel=2)
 
 
 def _warn_shared(faults: Sequence[FaultRecord]) -> None:

@@ -9,6 +9,7 @@ skills the generic rules watch, whatever the seed.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
@@ -29,6 +30,8 @@ GENERIC_SKILLS = ("localization", "communication", "energy")
 NS = 1_000_000_000
 
 Run = tuple[SimResult, AuditResult]
+WARNED: dict[tuple[str, int | None], list[str]] = {}
+"""The warnings each audit gave, by (scenario, seed)."""
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +44,11 @@ def mission(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Run]:
         if key not in cache:
             path = base / f"{name}_{seed}.mcap"
             sim = write_recording(run_scenario(name, seed=seed), path)
-            cache[key] = (sim, audit(path, MISSION, progress=False))
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                result = audit(path, MISSION, progress=False)
+            WARNED[key] = [str(w.message) for w in caught]
+            cache[key] = (sim, result)
         return cache[key]
 
     return get
@@ -153,6 +160,15 @@ def test_a_lost_thruster_is_seen_by_its_drive_tracking(mission: Callable[..., Ru
     assert (fault.rule, fault.unit) == ("right_departs", "drives.right")
     assert fault.chi_steps[0][1] is Availability.SINGULAR  # a differential drive needs both
     assert fault.raised_ns >= sim.faults[0].start_ns
+    # The thruster is behind GoTo too (the shared resource drives): one fault, two skills.
+    (shared,) = [w for w in WARNED[("thruster_loss", None)] if "shared resource" in w]
+    assert f"{fault.id} (energy.drives, drives.right) with " in shared
+    assert "(goto.line)" in shared
+
+
+def test_no_shared_resource_warning_without_a_unit_out(mission: Callable[..., Run]) -> None:
+    mission("gps_jumps")
+    assert not [w for w in WARNED[("gps_jumps", None)] if "shared resource" in w]
 
 
 def test_a_silent_input_is_unknown_not_safe(tmp_path: Path, mission: Callable[..., Run]) -> None:

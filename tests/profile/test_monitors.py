@@ -471,3 +471,28 @@ def test_occurrence_rates_invalid(rates: list[float]) -> None:
 def test_model_occurrence_invalid(occurrence: object) -> None:
     doc = build(top={"model": {"occurrence": occurrence}})
     rejects(doc, "model.occurrence", "one of declared, observed")
+
+
+# --- feeds: which skills a primitive's faults propagate into ---------------------------------
+
+
+def _two_skills(**prim: Any) -> Doc:
+    doc = build(prim=prim)
+    doc["skills"]["nav"] = {"primitives": {"line": {"severity": 6, "extent": 2, "occurrence": 1}}}
+    doc["tasks"] = [{"name": "t", "skills": ["s", "nav"]}]
+    return doc
+
+
+def test_feeds_names_the_skills_a_primitive_propagates_into() -> None:
+    profile = parse(_two_skills(feeds=["nav"]))
+    assert profile.skills["s"].primitive("p").feeds == ("nav",)
+    assert parse(build()).skills["s"].primitive("p").feeds == ()
+
+
+@pytest.mark.parametrize("fed", ["nope", "s"])
+def test_feeds_must_name_another_declared_skill(fed: str) -> None:
+    rejects(_two_skills(feeds=[fed]), "skills.s.primitives.p.feeds[0]", "another declared skill")
+
+
+def test_an_isolated_primitive_feeds_nothing() -> None:
+    rejects(_two_skills(feeds=["nav"], extent=1), "skills.s.primitives.p.feeds", "isolated")
