@@ -309,12 +309,15 @@ class DetectorParams:
         orientation_margin_deg: How much the orientation error must fall within P1. [deg]
         thrust_tolerance: |feedback - command| above which a thruster departs. [normalised]
         thrust_min_s: How long a departure must last to count as hardware evidence. [s]
+        heal_s: How long a P1 rule must stop holding before its fault clears; shorter lapses
+            within the phase join one fault (0, the paper: it clears at once). [s]
     """
 
     distance_margin_m: float = 0.05
     orientation_margin_deg: float = 1.0
     thrust_tolerance: float = 0.2
     thrust_min_s: float = 0.5
+    heal_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -911,9 +914,13 @@ def _detectors(node: _Node | None, skills: Mapping[str, SkillSpec]) -> dict[str,
         "orientation_margin_deg",
         "thrust_tolerance",
         "thrust_min_s",
+        "heal_s",
     )
     for name, sub in node.mapping(optional=tuple(skills)).items():
         keys = sub.mapping(optional=fields)
-        values = {k: v.number(positive=True) for k, v in keys.items()}
+        values = {
+            k: v.number(minimum=0) if k == "heal_s" else v.number(positive=True)
+            for k, v in keys.items()
+        }
         out[name] = DetectorParams(**values)
     return out

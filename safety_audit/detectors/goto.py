@@ -111,6 +111,22 @@ class _Source:
         return FaultSource.SOFTWARE, evidence
 
 
+def _healed(
+    runs: list[tuple[int, int]], t_ns: Ints, active: np.ndarray, heal_ns: int
+) -> list[tuple[int, int]]:
+    """Join [start, stop) index runs separated by less than ``heal_ns`` within an active phase."""
+    if heal_ns <= 0 or len(runs) < 2:
+        return runs
+    out = [runs[0]]
+    for a, b in runs[1:]:
+        pa, pb = out[-1]
+        if t_ns[a] - t_ns[pb] < heal_ns and bool(active[pb:a].all()):
+            out[-1] = (pa, b)
+        else:
+            out.append((a, b))
+    return out
+
+
 def _trend_faults(
     t_ns: Ints,
     error: Floats,
@@ -123,13 +139,19 @@ def _trend_faults(
     unit: str,
     phase_end_ns: Ints,
     source: _Source,
+    heal_ns: int = 0,
 ) -> list[FaultDraft]:
-    """Faults where ``error`` has not fallen by ``margin`` over the last P1 seconds."""
+    """Faults where ``error`` has not fallen by ``margin`` over the last P1 seconds.
+
+    A lapse shorter than ``heal_ns`` inside the phase does not clear the fault: the episodes
+    on either side of it are one fault (hysteresis, so a rule flickering at a sample's
+    resolution is not a string of faults).
+    """
     before = lagged(t_ns, error, p1_ns)
     full_window = (t_ns - p1_ns) >= phase_start_ns
     stuck = active & full_window & ~np.isnan(before) & (error > before - margin)
     drafts = []
-    for a, b in episodes(stuck):
+    for a, b in _healed(episodes(stuck), t_ns, active, heal_ns):
         raised = int(t_ns[a])
         cleared = int(t_ns[b]) if b < len(t_ns) and active[b] else int(phase_end_ns[b - 1])
         src, src_evidence = source.decide(raised - p1_ns, raised)
@@ -270,6 +292,7 @@ def _motion_faults(
         "m",
         line_end_ns,
         source,
+        round(params.heal_s * _NS),
     )
     orientation = np.where(rot1, bearing_error, final_error)
     for phase in (rot1, rot2):
@@ -286,6 +309,7 @@ def _motion_faults(
             "deg",
             end_ns,
             source,
+            round(params.heal_s * _NS),
         )
     return drafts
 

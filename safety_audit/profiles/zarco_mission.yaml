@@ -273,3 +273,6 @@ detectors:
     orientation_margin_deg: 1.0
     thrust_tolerance: 0.2
     thrust_min_s: 0.5
+    # A P1 rule that lapses for under a second has not recovered: one fault, not a string of
+    # them (a lost thruster makes Line flicker at the odometry's resolution).
+    heal_s: 1.0

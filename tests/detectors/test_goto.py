@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from safety_audit.detectors import detect, skill_runs
+from safety_audit.detectors.goto import _healed
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.profile import load_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
@@ -196,3 +197,19 @@ def test_bad_event_text_is_skipped_with_a_warning(text: str) -> None:
     with pytest.warns(UserWarning, match="not JSON objects"):
         runs = skill_runs(bad, PROFILE)
     assert len(runs) == 1
+
+
+def test_lapses_shorter_than_heal_join_one_fault_within_a_phase() -> None:
+    t = np.arange(10, dtype=np.int64) * 100_000_000  # 0.1 s steps
+    active = np.ones(10, dtype=bool)
+    runs = [(0, 2), (3, 5), (8, 9)]  # lapses of 0.1 s and 0.3 s
+    assert _healed(runs, t, active, 0) == runs  # the paper: a lapse clears at once
+    assert _healed(runs, t, active, 150_000_000) == [(0, 5), (8, 9)]
+    assert _healed(runs, t, active, 400_000_000) == [(0, 9)]
+    active[6] = False  # the phase ends between them: never joined across
+    assert _healed(runs, t, active, 400_000_000) == [(0, 5), (8, 9)]
+
+
+def test_heal_s_is_a_goto_detector_setting() -> None:
+    assert load_profile().detectors["goto"].heal_s == 0.0  # the paper's Zarco: no hysteresis
+    assert load_profile("zarco_mission").detectors["goto"].heal_s == 1.0
