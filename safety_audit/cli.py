@@ -152,6 +152,8 @@ def _summarise(result: AuditResult, html_path: Path | None, json_path: Path | No
     name = click.format_filename(result.recording.path)
     if v.aborted and v.abort_t_ns is not None:
         head = f"ABORT at {(v.abort_t_ns - start) / 1e9:.1f} s: {v.abort_reason}"
+    elif v.nothing_assessed:
+        head = f"nothing could be assessed (final mode {v.final_mode.value}, on no data)"
     else:
         head = f"no abort, final mode {v.final_mode.value}"
     worst = v.worst_level.name if v.worst_level is not None else "UNKNOWN"

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from mcap.writer import Writer as McapWriter
 
 from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
 from safety_audit.profile import default_profile_path
@@ -186,3 +187,25 @@ def test_quiet_audit_prints_no_progress(capsys: pytest.CaptureFixture[str]) -> N
     captured = capsys.readouterr()
     assert "reading" not in captured.err
     assert "no abort" in captured.out
+
+
+def test_a_recording_with_nothing_to_assess_says_so_not_normal(tmp_path: Path) -> None:
+    """A recording without the profile's topics: the summary and the report never read safe."""
+    recording = tmp_path / "other.mcap"
+    with recording.open("wb") as f:
+        writer = McapWriter(f)
+        writer.start()
+        schema = writer.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = writer.register_channel("/chatter", "cdr", schema)
+        for i in range(3):
+            writer.add_message(
+                channel, i * 10**8, b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00", i * 10**8
+            )
+        writer.finish()
+    html = tmp_path / "r.html"
+    proc = run_cli("audit", str(recording), "-o", str(html))
+    assert proc.returncode == EXIT_UNASSESSABLE, proc.stderr
+    assert "nothing could be assessed (final mode NORMAL, on no data)" in proc.stdout
+    assert "no abort" not in proc.stdout
+    assert "NORMAL, on no data" in html.read_text()
+    assert 'class="chip mode-NORMAL"' not in html.read_text()
