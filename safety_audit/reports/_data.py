@@ -22,6 +22,7 @@ from safety_audit.model.timeline import worst_piece
 from safety_audit.readers._types import IntegrityKind
 from safety_audit.reports._format import SCORE_PLACES_REAL, seconds_since
 from safety_audit.supervisor.machine import Guard, Mode, Thresholds
+from safety_audit.supervisor.onboard import ModeDisagreement, disagreements
 
 if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
@@ -509,6 +510,29 @@ class Provenance:
 
 
 @dataclass(frozen=True, slots=True)
+class OnboardRow:
+    """An interval where the robot's recorded mode differs from the recomputed one.
+
+    Attributes:
+        task: Task whose recomputed mode it is.
+        start_t_s: Start. [s]
+        end_t_s: End. [s]
+        recorded: The mode the robot recorded (untrusted text, escaped on output).
+        recomputed: The replay's mode.
+        s: The task's S at the start, or None where UNKNOWN.
+        max_r: The highest skill R of the task at the start, or None where UNKNOWN.
+    """
+
+    task: str
+    start_t_s: float
+    end_t_s: float
+    recorded: str
+    recomputed: str
+    s: float | None
+    max_r: float | None
+
+
+@dataclass(frozen=True, slots=True)
 class OccurrenceRow:
     """A primitive's declared and observed occurrence (see :mod:`safety_audit.model.occurrence`).
 
@@ -549,6 +573,8 @@ class ReportData:
         anomalies: By (time, task order, sequence).
         advisory: By (time, task order, sequence).
         faults: By (raised, skill, primitive, id).
+        onboard_recorded: Whether the recording carries the onboard supervisor's mode.
+        onboard: Where that mode differs from the recomputed one, by (start, task).
         occurrence: Declared and observed occurrence per primitive, in skill then id order.
         occurrence_scoring: Which of the two the scores use (``declared`` or ``observed``).
         unknown: UNKNOWN intervals by (start, skill, primitive, end, reason).
@@ -569,6 +595,8 @@ class ReportData:
     anomalies: tuple[AnomalyRow, ...]
     advisory: tuple[AdvisoryRow, ...]
     faults: tuple[FaultRow, ...]
+    onboard_recorded: bool
+    onboard: tuple[OnboardRow, ...]
     occurrence: tuple[OccurrenceRow, ...]
     occurrence_scoring: str
     unknown: tuple[UnknownRow, ...]
@@ -639,6 +667,22 @@ def build_report(result: AuditResult) -> ReportData:
                 for tr in replays
                 for i, (t_ns, level, measure) in enumerate(tr.advisory)
             ),
+        ),
+        onboard_recorded=bool(result.detection.recorded_modes),
+        onboard=tuple(
+            sorted(
+                (
+                    _onboard(result, d, start)
+                    for tr in replays
+                    for d in disagreements(
+                        result.detection.recorded_modes,
+                        tr,
+                        result.signals.start_ns,
+                        result.signals.end_ns,
+                    )
+                ),
+                key=lambda r: (r.start_t_s, task_rank[r.task]),
+            )
         ),
         occurrence=tuple(
             OccurrenceRow(
@@ -903,6 +947,26 @@ def _requests(tr: TaskReplay, start: int) -> tuple[list[RequestRow], list[Outcom
         for k, (t_ns, success, how) in enumerate(tr.outcomes)
     ]
     return requests, outcomes
+
+
+def _onboard(result: AuditResult, d: ModeDisagreement, start: int) -> OnboardRow:
+    scores = result.scores
+    at = int(np.searchsorted(scores.t_ns, d.start_ns, side="right")) - 1
+    task = scores.tasks[d.task].to_numpy(dtype=np.float64) if d.task in scores.tasks else None
+    spec = next(t for t in result.profile.tasks if t.name == d.task)
+    skills = scores.skills[list(spec.skills)].to_numpy(dtype=np.float64)
+    s_value = None if task is None or at < 0 or np.isnan(task[at]) else float(task[at])
+    row = skills[at] if at >= 0 else np.asarray([np.nan])
+    max_r = None if np.isnan(row).all() else float(np.nanmax(row))
+    return OnboardRow(
+        d.task,
+        seconds_since(d.start_ns, start),
+        seconds_since(d.end_ns, start),
+        d.recorded,
+        d.recomputed.value,
+        s_value,
+        max_r,
+    )
 
 
 def _fault(f: FaultRecord, profile: Profile, start: int) -> FaultRow:

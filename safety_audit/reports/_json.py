@@ -185,6 +185,21 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
             }
             for f in data.faults
         ],
+        "onboard": {
+            "recorded": data.onboard_recorded,
+            "disagreements": [
+                {
+                    "task": o.task,
+                    "start_t_s": o.start_t_s,
+                    "end_t_s": o.end_t_s,
+                    "recorded": o.recorded,
+                    "recomputed": o.recomputed,
+                    "S": o.s,
+                    "max_R": o.max_r,
+                }
+                for o in data.onboard
+            ],
+        },
         "occurrence": {
             "scoring": data.occurrence_scoring,
             "primitives": [
