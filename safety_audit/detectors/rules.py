@@ -115,6 +115,28 @@ def _gap_ns(max_gap_s: float | None) -> int | None:
     return None if max_gap_s is None else _ns(max_gap_s, "max_gap_s")
 
 
+def _debounced(
+    t: Ints,
+    bad: Bools,
+    valid: Bools,
+    severity: Floats,
+    *,
+    confirm_s: float,
+    heal_s: float,
+    max_gap_s: float | None,
+) -> list[Episode]:
+    """:func:`episodes` with a rule's durations in seconds, as every rule here calls it."""
+    return episodes(
+        t,
+        bad,
+        confirm_ns=_ns(confirm_s, "confirm_s"),
+        heal_ns=_ns(heal_s, "heal_s"),
+        valid=valid,
+        severity=severity,
+        max_gap_ns=_gap_ns(max_gap_s),
+    )
+
+
 def hold(t_src: Ints, x_src: Floats, t_dst: Ints, max_age_ns: int | None) -> Floats:
     """Align a signal onto other timestamps by zero-order hold.
 
@@ -292,14 +314,14 @@ def limit(
     below = np.full(len(t), -np.inf) if lo is None else lo - v
     above = np.full(len(t), -np.inf) if hi is None else v - hi
     excess = np.maximum(below, above)  # NaN only where x is NaN
-    return episodes(
+    return _debounced(
         t,
         excess > 0,
-        confirm_ns=_ns(confirm_s, "confirm_s"),
-        heal_ns=_ns(heal_s, "heal_s"),
-        valid=np.isfinite(v),
-        severity=excess,
-        max_gap_ns=_gap_ns(max_gap_s),
+        np.isfinite(v),
+        excess,
+        confirm_s=confirm_s,
+        heal_s=heal_s,
+        max_gap_s=max_gap_s,
     )
 
 
@@ -367,14 +389,8 @@ def trend(
     within = np.zeros(len(t), dtype=np.bool_) if floor is None else e <= floor
     valid = np.isfinite(e) & (within | np.isfinite(before))
     bad = ~within & (excess > 0)
-    return episodes(
-        t,
-        bad,
-        confirm_ns=_ns(confirm_s, "confirm_s"),
-        heal_ns=_ns(heal_s, "heal_s"),
-        valid=valid,
-        severity=excess,
-        max_gap_ns=_gap_ns(max_gap_s),
+    return _debounced(
+        t, bad, valid, excess, confirm_s=confirm_s, heal_s=heal_s, max_gap_s=max_gap_s
     )
 
 
@@ -418,14 +434,14 @@ def rate_of_change(
             step = np.where(dt_s > 0, dx / dt_s, np.nan)
         rate = np.concatenate([[np.nan], step])
     valid = np.isfinite(rate)
-    return episodes(
+    return _debounced(
         t,
         valid & (rate > max_rate),
-        confirm_ns=_ns(confirm_s, "confirm_s"),
-        heal_ns=_ns(heal_s, "heal_s"),
-        valid=valid,
-        severity=rate,
-        max_gap_ns=_gap_ns(max_gap_s),
+        valid,
+        rate,
+        confirm_s=confirm_s,
+        heal_s=heal_s,
+        max_gap_s=max_gap_s,
     )
 
 
@@ -615,14 +631,14 @@ def _exceeds(
 ) -> list[Episode]:
     """Episodes of ``quantity > tolerance``, NaN invalid, ``peak`` = its maximum."""
     valid = np.isfinite(quantity)
-    return episodes(
+    return _debounced(
         t,
         valid & (quantity > tolerance),
-        confirm_ns=_ns(confirm_s, "confirm_s"),
-        heal_ns=_ns(heal_s, "heal_s"),
-        valid=valid,
-        severity=quantity,
-        max_gap_ns=_gap_ns(max_gap_s),
+        valid,
+        quantity,
+        confirm_s=confirm_s,
+        heal_s=heal_s,
+        max_gap_s=max_gap_s,
     )
 
 
@@ -871,14 +887,14 @@ def model_residual(
                 raise ValueError("tolerances must be > 0")
             ratio = np.maximum(ratio, np.abs(res) / tol)  # a NaN residual poisons the sample
     valid = np.isfinite(ratio)
-    return episodes(
+    return _debounced(
         t,
         valid & (ratio > 1.0),
-        confirm_ns=_ns(confirm_s, "confirm_s"),
-        heal_ns=_ns(heal_s, "heal_s"),
-        valid=valid,
-        severity=ratio,
-        max_gap_ns=_gap_ns(max_gap_s),
+        valid,
+        ratio,
+        confirm_s=confirm_s,
+        heal_s=heal_s,
+        max_gap_s=max_gap_s,
     )
 
 
