@@ -512,10 +512,12 @@ def _read_ros1(
     except OSError:
         return {}
     with stream:
-        try:
-            bag = open_bag1(stream)
-        except Bag1Error:
-            return {}
+        bag = source.ros1_index
+        if bag is None:
+            try:
+                bag = open_bag1(stream)
+            except Bag1Error:
+                return {}
         by_topic: dict[str, list[int]] = {}
         definitions: dict[str, tuple[str, str]] = {}
         for conn in bag.connections:

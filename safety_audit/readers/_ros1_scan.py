@@ -12,6 +12,13 @@ rosbags asserts), and payload.
 What it does not reproduce exactly (a chunk it cannot decompress, a record that is not where the
 index says, a header of another shape, a payload that runs past its chunk) raises
 :class:`Bag1Error`, and the caller reads the bag through the library, which handles damage.
+
+:func:`open_bag1` and :func:`count_entries` also give what rosbags' reader computes when it
+opens a bag (connections, per-connection message counts, each chunk's time span) without
+holding its index: rosbags keeps one Python tuple per message (some 150 bytes each, 130 MB for
+an hour of a mission at 230 messages a second). They accept only what rosbags would read, and
+read it the same way; anything else raises :class:`Bag1Error`, and the caller opens the bag
+through rosbags as before.
 """
 
 from __future__ import annotations
@@ -27,7 +34,16 @@ import numpy as np
 import numpy.typing as npt
 from rosbags.typesys.msg import normalize_msgtype
 
-__all__ = ["Bag1", "Bag1Error", "Connection1", "Group1", "iter_groups", "open_bag1"]
+__all__ = [
+    "NO_MESSAGES_START",
+    "Bag1",
+    "Bag1Error",
+    "Connection1",
+    "Group1",
+    "count_entries",
+    "iter_groups",
+    "open_bag1",
+]
 
 Int64Array = npt.NDArray[np.int64]
 
@@ -43,6 +59,12 @@ _MAX_CHUNK_BYTES = 1 << 30
 _NS_PER_S = 1_000_000_000
 _ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 _U32 = np.dtype("<u4")
+_COMPRESSIONS = ("none", "bz2", "lz4")
+_INDEX_HEADER_BYTES = 47  # op, ver, conn and count: the only index record header rosbags reads
+_INDEX_FIELDS = {"op": 1, "ver": 4, "conn": 4, "count": 4}
+
+NO_MESSAGES_START = 2**63 - 1
+"""rosbags' start time of a chunk (and of a bag) without messages."""
 
 
 class Bag1Error(Exception):
@@ -58,26 +80,57 @@ class Connection1:
         topic: Topic name, normalised as rosbags normalises it.
         msgtype: Message type in ROS 2 spelling.
         definition: The message definition text.
+        md5sum: The type's MD5 sum, as recorded.
+        callerid: The publishing node, when recorded.
+        latching: The latching flag, when recorded (and not empty).
     """
 
     id: int
     topic: str
     msgtype: str
     definition: str
+    md5sum: str = ""
+    callerid: str | None = None
+    latching: int | None = None
 
 
 @dataclass(frozen=True, slots=True)
 class _ChunkInfo:
+    """A chunk info record.
+
+    Attributes:
+        pos: Where its chunk record starts.
+        connections: The connection ids it lists, in record order.
+        start_ns: Log time of its first message, ``NO_MESSAGES_START`` without messages. [ns]
+        stop_ns: One past the log time of its last message, 0 without messages (rosbags'
+            convention). [ns]
+    """
+
     pos: int
     connections: tuple[int, ...]
+    start_ns: int = NO_MESSAGES_START
+    stop_ns: int = 0
 
 
 @dataclass(slots=True)
 class Bag1:
-    """The index of a ROS 1 bag: its connections and its chunks, in file-index order."""
+    """The index of a ROS 1 bag: its connections and its chunks, in file-index order.
+
+    As rosbags reads it: a bag without chunks lists no connections.
+    """
 
     connections: list[Connection1] = field(default_factory=list)
     chunks: list[_ChunkInfo] = field(default_factory=list)
+
+    @property
+    def start_ns(self) -> int:
+        """Log time of the first message (``NO_MESSAGES_START`` without chunks), in ns."""
+        return min((c.start_ns for c in self.chunks), default=NO_MESSAGES_START)
+
+    @property
+    def stop_ns(self) -> int:
+        """One past the log time of the last message (0 without chunks), in ns."""
+        return max((c.stop_ns for c in self.chunks), default=0)
 
 
 @dataclass(slots=True)
@@ -148,12 +201,43 @@ class _File:
 
 def _normalize_topic(name: str) -> str:
     """The topic name as rosbags spells it: repeated and trailing slashes dropped."""
+    if not name:
+        raise Bag1Error("empty topic name")  # rosbags fails on it
     parts = [part for part in name.split("/") if part]
     return ("/" if name.startswith("/") else "") + "/".join(parts)
 
 
+def _time(fields: dict[str, bytes], name: str) -> int:
+    value = fields.get(name)
+    if value is None or len(value) != 8:
+        raise Bag1Error(f"header field {name!r} missing or malformed")
+    sec, nsec = struct.unpack("<II", value)
+    return int(sec) * _NS_PER_S + int(nsec)
+
+
+def _connection(fields: dict[str, bytes], data: bytes) -> Connection1:
+    """A connection record, read as rosbags reads it (strict UTF-8, an integer latching)."""
+    inner = _fields(data)
+    callerid = inner.get("callerid")
+    latching = inner.get("latching")
+    latched = None if latching is None else latching.decode()
+    return Connection1(
+        id=_number(fields, "conn", 4),
+        topic=_normalize_topic(fields["topic"].decode()),
+        msgtype=normalize_msgtype(inner["type"].decode()),
+        definition=inner["message_definition"].decode(),
+        md5sum=inner["md5sum"].decode(),
+        callerid=None if callerid is None else callerid.decode(),
+        latching=int(latched) if latched else None,
+    )
+
+
 def open_bag1(stream: BinaryIO) -> Bag1:
     """Read a bag's header, connection records and chunk infos.
+
+    Every field rosbags' reader reads must be there and read the same way (UTF-8 text, an
+    integer latching, a time span for a chunk with messages); numeric fields must have exactly
+    their size.
 
     Raises:
         Bag1Error: Anything unexpected; the library path reads (or reports) the bag.
@@ -171,17 +255,11 @@ def open_bag1(stream: BinaryIO) -> Bag1:
         if pos == 0:
             raise Bag1Error("bag without index")
         bag = Bag1()
+        if chunk_count == 0:
+            return bag  # rosbags reads no connection record then
         for _ in range(conn_count):
             fields, data_at, data_len = file.record(pos, _OP_CONNECTION)
-            inner = _fields(file.read(data_at, data_len))
-            bag.connections.append(
-                Connection1(
-                    id=_number(fields, "conn", 4),
-                    topic=_normalize_topic(fields["topic"].decode()),
-                    msgtype=normalize_msgtype(inner["type"].decode()),
-                    definition=inner["message_definition"].decode(),
-                )
-            )
+            bag.connections.append(_connection(fields, file.read(data_at, data_len)))
             pos = data_at + data_len
         for _ in range(chunk_count):
             fields, data_at, data_len = file.record(pos, _OP_CHUNK_INFO)
@@ -189,15 +267,81 @@ def open_bag1(stream: BinaryIO) -> Bag1:
             if _number(fields, "ver", 4) != 1 or data_len != 8 * count:
                 raise Bag1Error("malformed chunk info")
             pairs = np.frombuffer(file.read(data_at, data_len), dtype=_U32).reshape(-1, 2)
-            bag.chunks.append(
-                _ChunkInfo(_number(fields, "chunk_pos", 8), tuple(pairs[:, 0].tolist()))
-            )
+            chunk_pos = _number(fields, "chunk_pos", 8)
+            conns = tuple(pairs[:, 0].tolist())
+            if count:
+                start, stop = _time(fields, "start_time"), _time(fields, "end_time") + 1
+                bag.chunks.append(_ChunkInfo(chunk_pos, conns, start, stop))
+            else:
+                bag.chunks.append(_ChunkInfo(chunk_pos, conns))
             pos = data_at + data_len
     except Bag1Error:
         raise
     except (KeyError, UnicodeDecodeError, ValueError, struct.error, OSError) as err:
         raise Bag1Error(str(err)) from None
     return bag
+
+
+def count_entries(stream: BinaryIO, bag: Bag1) -> dict[int, int]:
+    """Count each connection's index entries, as rosbags counts its messages at opening.
+
+    Like rosbags, it reads each chunk info's chunk record header and then one index record per
+    distinct connection the chunk info lists. rosbags finds the connection id and entry count
+    of every index record at the offsets of the first one it reads, so each must have the
+    47-byte header of exactly ``op``, ``ver``, ``conn`` and ``count``, in the first one's order.
+
+    Raises:
+        Bag1Error: Anything rosbags would not read, or would read otherwise.
+    """
+    file = _File(stream)
+    counts: dict[int, int] = {}
+    layout: list[str] | None = None
+    try:
+        for info in bag.chunks:
+            fields, data_at, data_len = file.record(info.pos, _OP_CHUNK)
+            if fields["compression"].decode() not in _COMPRESSIONS:
+                raise Bag1Error("unknown chunk compression")
+            pos = data_at + data_len
+            for _ in range(len(set(info.connections))):
+                order, conn, count, entries_len = _index_record(file, pos)
+                if layout is None:
+                    layout = order
+                elif order != layout:
+                    raise Bag1Error("index record headers of different layouts")
+                counts[conn] = counts.get(conn, 0) + count
+                pos += 8 + _INDEX_HEADER_BYTES + entries_len
+    except Bag1Error:
+        raise
+    except (KeyError, UnicodeDecodeError, ValueError, struct.error, OSError) as err:
+        raise Bag1Error(str(err)) from None
+    return counts
+
+
+def _index_record(file: _File, pos: int) -> tuple[list[str], int, int, int]:
+    """(header field order, connection, entry count, entries' bytes) of an index record."""
+    head = file.read(pos, 4 + _INDEX_HEADER_BYTES + 4)
+    (header_len,) = struct.unpack_from("<I", head, 0)
+    if header_len != _INDEX_HEADER_BYTES:
+        raise Bag1Error("index record header of another size")
+    raw = head[4 : 4 + _INDEX_HEADER_BYTES]
+    order: list[str] = []
+    at = 0
+    while at < len(raw):
+        (size,) = struct.unpack_from("<I", raw, at)
+        name, sep, value = raw[at + 4 : at + 4 + size].partition(b"=")
+        key = name.decode()
+        if not sep or key in order or _INDEX_FIELDS.get(key) != len(value):
+            raise Bag1Error("index record header of another shape")
+        order.append(key)
+        at += 4 + size
+    fields = _fields(raw)
+    if _number(fields, "op", 1) != _OP_INDEX or _number(fields, "ver", 4) != 1:
+        raise Bag1Error("malformed index record")
+    count = _number(fields, "count", 4)
+    (entries_len,) = struct.unpack_from("<I", head, 4 + _INDEX_HEADER_BYTES)
+    if entries_len != 12 * count or pos + 8 + _INDEX_HEADER_BYTES + entries_len > file.size:
+        raise Bag1Error("malformed index record")
+    return order, _number(fields, "conn", 4), count, entries_len
 
 
 def _decompress(compression: str, data: bytes) -> bytes:

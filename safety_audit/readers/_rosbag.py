@@ -28,6 +28,12 @@ after each chunk) is checked here before rosbags reads it: every length must fit
 a damaged length field cannot make rosbags allocate gigabytes. A bag whose index is missing (the
 recorder was killed), cut off or damaged is read record by record from its start instead, as
 ``rosbag reindex`` would: the messages before the damage are kept and the loss is recorded.
+
+A sound ROS 1 bag is not opened through rosbags until messages are read through it: its
+connections, counts and time span come from :mod:`._ros1_scan`, which reads them as rosbags
+does (what rosbags would read otherwise, it refuses, and the bag is opened through rosbags at
+once, as before). rosbags' reader holds one Python tuple per message of the bag from its
+opening on; the fast path of ``extract_signals`` reads the bag without it.
 """
 
 from __future__ import annotations
@@ -75,6 +81,7 @@ from safety_audit.readers._decode import (
     store_by_distro,
 )
 from safety_audit.readers._mcap import McapSource
+from safety_audit.readers._ros1_scan import Bag1, count_entries, open_bag1
 from safety_audit.readers._source import (
     Format,
     LogSource,
@@ -150,6 +157,7 @@ class BagSource(LogSource):
         super().__init__(path, fmt)
         self._reader: Ros1Reader | Ros2Reader | None = None
         self._scan: _Ros1Scan | None = None
+        self._index: Bag1 | None = None
         self._connections: list[Connection] = []
         self._in_order = True
         if fmt == "ros1":
@@ -174,6 +182,15 @@ class BagSource(LogSource):
         storage = self._reader.storage if isinstance(self._reader, Ros2Reader) else None
         return tuple(storage.paths) if isinstance(storage, _StorageDirectory) else ()
 
+    @property
+    def ros1_index(self) -> Bag1 | None:
+        """The index of a sound ROS 1 bag, as :mod:`._ros1_scan` read it at opening.
+
+        None for any other bag, and for a ROS 1 bag opened through rosbags or read without its
+        index.
+        """
+        return self._index
+
     def _distro(self) -> str | None:
         return self._reader.ros_distro if isinstance(self._reader, Ros2Reader) else None
 
@@ -192,12 +209,16 @@ class BagSource(LogSource):
             reader.close()
             raise
         self._reader = reader
+        self._take_span(start, end)
+
+    def _take_span(self, start: int, end: int) -> None:
+        """Take rosbags' time span: ``end`` is one past the last message."""
         if (
             start != _NO_MESSAGES_START
             and end > start
             and any(c.msgcount for c in self._connections)
         ):
-            self._start_ns, self._end_ns = start, end - 1  # rosbags' end is one past the last
+            self._start_ns, self._end_ns = start, end - 1
 
     def _open_ros2(self) -> None:
         if self._path.is_dir():
@@ -228,8 +249,12 @@ class BagSource(LogSource):
         try:
             with self._path.open("rb") as file:
                 problem = _ros1_index_problem(_BagFile(file))
+                index = _ros1_index(file) if problem is None else None
         except PermissionError:
             raise read_error(self._path, "permission denied") from None
+        if index is not None:
+            self._open_indexed(*index)
+            return
         if problem is None:
             try:
                 self._open_rosbags(Ros1Reader(self._path))
@@ -239,6 +264,33 @@ class BagSource(LogSource):
             except Exception as err:  # rosbags raises assorted errors on damaged bags
                 problem = (IntegrityKind.UNREADABLE, _explain("ros1", err))
         self._recover(*problem)
+
+    def _open_indexed(self, bag: Bag1, counts: Mapping[int, int]) -> None:
+        """Take a sound ROS 1 bag's connections and span from its index, as rosbags would."""
+        self._index = bag
+        self._connections = [
+            Connection(
+                c.id,
+                c.topic,
+                c.msgtype,
+                MessageDefinition(MessageDefinitionFormat.MSG, c.definition),
+                c.md5sum,
+                counts.get(c.id, 0),
+                ConnectionExtRosbag1(c.callerid, c.latching),
+                None,
+            )
+            for c in bag.connections
+        ]
+        self._take_span(bag.start_ns, bag.stop_ns)
+
+    def _ros1_reader(self) -> Ros1Reader:
+        """The rosbags reader of a sound ROS 1 bag, opened on first use."""
+        if self._reader is None:
+            reader = Ros1Reader(self._path)
+            reader.open()
+            self._reader = reader
+        assert isinstance(self._reader, Ros1Reader)
+        return self._reader
 
     def _recover(self, kind: IntegrityKind, problem: str) -> None:
         """Read a ROS 1 bag whose index cannot be used by scanning its records in order."""
@@ -312,7 +364,14 @@ class BagSource(LogSource):
                     streams.append(storage.messages(conns, start_ns, stop_ns))
             return heapq.merge(*streams, key=_log_time)
         conns = [c for c in self._connections if topics is None or c.topic in topics]
-        if not conns or self._reader is None:
+        if not conns:
+            return iter(())
+        if self._index is not None:
+            if len(conns) > 1 and self._chunks_overlap():
+                return self._ros1_per_connection(conns, start_ns, stop_ns, stack)
+            reader = self._ros1_reader()
+            return reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+        if self._reader is None:
             return iter(())
         if isinstance(self._reader, Ros1Reader) and len(conns) > 1 and self._chunks_overlap():
             return self._ros1_per_connection(conns, start_ns, stop_ns, stack)
@@ -337,9 +396,13 @@ class BagSource(LogSource):
 
     def _chunks_overlap(self) -> bool:
         """Whether the ROS 1 bag's chunks overlap in time (bags merged after recording)."""
-        assert isinstance(self._reader, Ros1Reader)
-        infos = sorted(self._reader.chunk_infos, key=lambda c: c.start_time)
-        return any(b.start_time < a.end_time for a, b in itertools.pairwise(infos))
+        if self._index is not None:
+            spans = [(c.start_ns, c.stop_ns) for c in self._index.chunks]
+        else:
+            assert isinstance(self._reader, Ros1Reader)
+            spans = [(c.start_time, c.end_time) for c in self._reader.chunk_infos]
+        spans.sort(key=lambda span: span[0])
+        return any(b[0] < a[1] for a, b in itertools.pairwise(spans))
 
     def _ros1_per_connection(
         self,
@@ -401,6 +464,18 @@ class BagSource(LogSource):
             self._reader.close()
         if self._scan is not None:
             self._scan.close()
+
+
+def _ros1_index(file: BinaryIO) -> tuple[Bag1, dict[int, int]] | None:
+    """A sound ROS 1 bag's index and per-connection counts, read as rosbags reads them.
+
+    None when :mod:`._ros1_scan` does not read it exactly as rosbags would: rosbags opens it.
+    """
+    try:
+        bag = open_bag1(file)
+        return bag, count_entries(file, bag)
+    except Exception:  # Bag1Error, or anything else: never fail where rosbags might succeed
+        return None
 
 
 def _explain(fmt: Format, err: Exception) -> str:
