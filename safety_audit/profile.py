@@ -645,6 +645,10 @@ def _monitor(node: _Node, resources: Mapping[str, ResourceSpec]) -> MonitorSpec:
         for k in (*required, *optional)
         if k in keys
     }
+    if rule == "watchdog":
+        for key in ("confirm_s", "heal_s"):
+            if key in keys:  # a silence is confirmed after factor periods and heals at a message
+                raise keys[key].fail("absent on a watchdog (its factor sets when it raises)")
     if rule == "limit" and not params:
         raise node.fail("a limit with lo, hi or both")
     if rule == "limit" and "lo" in params and "hi" in params and params["lo"] >= params["hi"]:

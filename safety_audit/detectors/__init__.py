@@ -72,6 +72,8 @@ def skill_runs(signals: Signals, profile: Profile) -> tuple[SkillRun, ...]:
         kind, skill = event.get("event"), event.get("skill")
         if not isinstance(skill, str) or skill not in profile.skills:
             continue
+        if profile.skills[skill].active == "always":
+            continue  # it runs over the whole recording; its events start nothing
         if kind == "skill_start":
             if skill in open_runs:  # a start without an end: the earlier run ends here
                 runs.append(_close(open_runs.pop(skill), int(t_ns), None))
@@ -234,7 +236,11 @@ def _propagated_sources(
         if f.source is not FaultSource.SOFTWARE or f.skill not in _RULES:
             out.append(f)
             continue
-        run = next((r for r in runs if r.skill == f.skill and r.start_ns <= f.raised_ns), None)
+        run = max(
+            (r for r in runs if r.skill == f.skill and r.start_ns <= f.raised_ns),
+            key=lambda r: r.start_ns,
+            default=None,
+        )  # the run the fault was raised in
         lookback = round(run.params.get("p1_s", 0.0) * 1e9) if run is not None else 0
         cause = next(
             (

@@ -53,7 +53,8 @@ def _series(
     if column == "yaw_rad":
         qz = frame["qz"].to_numpy(dtype=np.float64)
         qw = frame["qw"].to_numpy(dtype=np.float64)
-        return t, np.asarray(2.0 * np.arctan2(qz, qw), dtype=np.float64)
+        yaw = 2.0 * np.arctan2(qz, qw)  # in (-2 pi, 2 pi]: wrapped below
+        return t, np.asarray((yaw + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
     if column == "yaw_from_heading_rad":
         heading = frame["heading_deg"].to_numpy(dtype=np.float64)
         yaw = np.radians(90.0 - heading)

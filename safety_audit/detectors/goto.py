@@ -58,6 +58,20 @@ class FaultDraft:
     evidence: dict[str, float | int | str]
 
 
+_POSE = ("x_m", "y_m", "qz", "qw")
+_ACCEL = ("ax_mps2", "ay_mps2")
+_THRUST = ("left", "right")
+
+
+def _lacks(
+    frame: pd.DataFrame | None, columns: tuple[str, ...], prefix: str = "odom."
+) -> list[str]:
+    """Columns GoTo's rules read that a frame present in the recording does not have."""
+    if frame is None:
+        return []  # absent altogether: the callers say so
+    return [prefix + c for c in columns if c not in frame.columns]
+
+
 def _yaw_deg(qz: Floats, qw: Floats) -> Floats:
     """Return the yaw in degrees (ENU) of a rotation about z from its quaternion."""
     return np.asarray(np.degrees(2.0 * np.arctan2(qz, qw)), dtype=np.float64)
@@ -75,7 +89,14 @@ class _Source:
     def __init__(self, frames: dict[str, pd.DataFrame], params: DetectorParams) -> None:
         self.params = params
         cmd, fb = frames.get("thrust_cmd"), frames.get("thrust_fb")
-        self.available = cmd is not None and fb is not None and len(cmd) > 1 and len(fb) > 1
+        self.available = (
+            cmd is not None
+            and fb is not None
+            and len(cmd) > 1
+            and len(fb) > 1
+            and not _lacks(cmd, _THRUST)
+            and not _lacks(fb, _THRUST)
+        )
         if cmd is None or fb is None or not self.available:
             self.t_ns: Ints = np.zeros(0, dtype=np.int64)
             self.dev: Floats = np.zeros(0)
@@ -194,8 +215,16 @@ def goto_faults(
     unknown: list[Unknown] = []
 
     odom = frames.get("odom")
-    goal = _goal(frames.get("goal"), run.start_ns, run_stop_ns)
-    if odom is not None and goal is not None:
+    goal_frame = frames.get("goal")
+    goal = None
+    gaps = _lacks(odom, _POSE) + _lacks(goal_frame, _POSE, prefix="goal.")
+    if not gaps:
+        goal = _goal(goal_frame, run.start_ns, run_stop_ns)
+    if gaps:
+        reason = "the profile maps no column " + ", ".join(gaps) + " that GoTo's rules read"
+        for prim in ("line", "rotation"):
+            unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
+    elif odom is not None and goal is not None:
         drafts += _motion_faults(
             _window(odom, run.start_ns, run_stop_ns + 1),
             goal,
@@ -212,7 +241,13 @@ def goto_faults(
             unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
 
     imu = frames.get("imu")
-    if imu is not None:
+    imu_gaps = _lacks(imu, _ACCEL, prefix="imu.")
+    if imu_gaps:
+        reason = "the profile maps no column " + ", ".join(imu_gaps) + " that GoTo's rules read"
+        unknown.append(
+            Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, reason)
+        )
+    elif imu is not None:
         drafts += _acceleration_faults(
             _window(imu, run.start_ns, run_stop_ns + 1), p["a_max_mps2"], p2_ns, run_stop_ns, source
         )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -213,3 +214,24 @@ def test_lapses_shorter_than_heal_join_one_fault_within_a_phase() -> None:
 def test_heal_s_is_a_goto_detector_setting() -> None:
     assert load_profile().detectors["goto"].heal_s == 0.0  # the paper's Zarco: no hysteresis
     assert load_profile("zarco_mission").detectors["goto"].heal_s == 1.0
+
+
+@pytest.mark.parametrize(
+    ("signal", "column", "primitives"),
+    [
+        ("odom", "qz", {"line", "rotation"}),
+        ("goal", "y_m", {"line", "rotation"}),
+        ("imu", "ay_mps2", {"acceleration_control"}),
+    ],
+)
+def test_a_column_the_rules_read_but_the_profile_does_not_map_is_unknown(
+    signal: str, column: str, primitives: set[str]
+) -> None:
+    """A profile that maps odom without its quaternion: UNKNOWN with the reason, no KeyError."""
+    signals = mission()
+    frames = dict(signals.frames)
+    frames[signal] = frames[signal].drop(columns=[column])
+    detection = detect(dataclasses.replace(signals, frames=frames), PROFILE)
+    gaps = {u.primitive for u in detection.unknown if f"{signal}.{column}" in u.reason}
+    assert gaps == primitives
+    assert not [f for f in detection.faults if f.primitive in primitives and f.rule != "timeout"]

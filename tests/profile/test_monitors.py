@@ -496,3 +496,9 @@ def test_feeds_must_name_another_declared_skill(fed: str) -> None:
 
 def test_an_isolated_primitive_feeds_nothing() -> None:
     rejects(_two_skills(feeds=["nav"], extent=1), "skills.s.primitives.p.feeds", "isolated")
+
+
+@pytest.mark.parametrize("key", ["confirm_s", "heal_s"])
+def test_a_watchdog_takes_its_timing_from_its_factor(key: str) -> None:
+    watchdog = {"rule": "watchdog", "signal": "odom", key: 1.0}
+    rejects(build(monitor=watchdog), f"{MON}.{key}", "absent on a watchdog")
