@@ -70,7 +70,7 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
 @click.option(
     "--profile",
     "profile_path",
-    type=click.Path(path_type=Path, dir_okay=False),
+    type=click.Path(path_type=Path),
     help="Robot profile: a YAML file, or a shipped profile's name ("
     + ", ".join(shipped_profiles())
     + "); zarco by default.",
@@ -186,7 +186,7 @@ def _printable(text: str) -> str:
 @click.option(
     "--profile",
     "profile_path",
-    type=click.Path(path_type=Path, dir_okay=False),
+    type=click.Path(path_type=Path),
     help="Also check the topics a robot profile needs, with its expected periods (a YAML file "
     "or a shipped profile's name).",
 )

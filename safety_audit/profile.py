@@ -374,7 +374,7 @@ def load_profile(path: Path | str | None = None) -> Profile:
             the key path).
     """
     name = None if path is not None else "zarco"
-    if path is not None and not Path(path).exists() and str(path) in shipped_profiles():
+    if path is not None and not Path(path).is_file() and str(path) in shipped_profiles():
         name = str(path)
     file = (
         Path(str(resources.files("safety_audit") / "profiles" / f"{name}.yaml"))
