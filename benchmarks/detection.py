@@ -10,9 +10,12 @@ is a Markdown report: one table row per scenario and seed, the differences of ea
 summary. The report holds no wall-clock time, so the same code and seeds give the same bytes;
 progress and timings go to stderr.
 
-The ground truth covers the GoTo skill under the shipped Zarco profile. With a profile of more
-skills (``zarco_mission``), the other skills' findings are listed without being judged, and the
-supervisor outcome is not compared (the truth's supervisor saw GoTo alone).
+The ground truth covers the GoTo skill under the shipped Zarco profile. With the profile of the
+skills that run all the time beside GoTo (``zarco_mission``), the truth is the profile-aware
+perfect auditor's (``safety_audit.sim.compare.truth_for``): the faults on Localization,
+Communication and Energy are judged in a second table, and the supervisor outcome is compared
+with that truth's replay. Skills the truth does not cover (another profile's) are listed without
+being judged, and then the outcome is not compared.
 """
 
 from __future__ import annotations
@@ -30,7 +33,13 @@ from safety_audit.detectors import FaultRecord
 from safety_audit.model.score import Level
 from safety_audit.profile import load_profile
 from safety_audit.sim import load_scenario, run_scenario, scenario_names, write_recording
-from safety_audit.sim.compare import GOTO_SKILL, FaultMatch, ScenarioComparison, compare
+from safety_audit.sim.compare import (
+    GOTO_SKILL,
+    FaultMatch,
+    ScenarioComparison,
+    SkillFaultMatch,
+    compare,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -102,6 +111,31 @@ def _match_difference(m: FaultMatch, t0_ns: int) -> str | None:
     return f"{head}: {what}, detected as {hits} (latency {latency:.2f} s)"
 
 
+def _skill_truth(m: SkillFaultMatch, t0_ns: int) -> str:
+    t = m.truth
+    return f"`{m.key}` ({_span(t.raised_ns, t.cleared_ns, t0_ns)}, {t.persistence}, {t.source})"
+
+
+def _skill_match_difference(m: SkillFaultMatch, t0_ns: int) -> str | None:
+    status = m.status
+    if status == "found":
+        return None
+    head = _skill_truth(m, t0_ns)
+    if status == "missed":
+        return f"{head}: missed"
+
+    def unit(d: FaultRecord) -> str:
+        return f" [{d.unit}]" if d.unit is not None else " [no unit]"
+
+    if status == "wrong_unit":
+        found = "; ".join(_record(d, t0_ns) + unit(d) for d in m.other_units)
+        return f"{head}: wrong unit, detected as {found}"
+    hits = "; ".join(_record(d, t0_ns) for d in m.hits)
+    latency = m.latency_ns / 1e9 if m.latency_ns is not None else 0.0
+    what = "wrong source" if status == "wrong_source" else "wrong persistence"
+    return f"{head}: {what}, detected as {hits} (latency {latency:.2f} s)"
+
+
 def _outcome_text(aborted: bool, at_ns: int | None, mode: str, level: str, t0_ns: int) -> str:
     if aborted and at_ns is not None:
         return f"ABORT at {_s(at_ns, t0_ns)} s, {level}"
@@ -136,6 +170,14 @@ def differences(c: ScenarioComparison) -> list[str]:
         f"UNKNOWN of {primitive} (goto {goto}, {_span(lo, hi, c.start_ns)}) not reported"
         for primitive, goto, lo, hi in c.missed_unknown
     )
+    out.extend(
+        d for m in c.skill_faults if (d := _skill_match_difference(m, c.start_ns)) is not None
+    )
+    out.extend(f"false alarm {_record(d, c.start_ns)}" for d in c.skill_false_alarms)
+    out.extend(
+        f"UNKNOWN of {skill}.{primitive} ({_span(lo, hi, c.start_ns)}) not reported"
+        for skill, primitive, lo, hi in c.missed_skill_unknown
+    )
     o = c.outcome
     if o.compared and not o.agrees:
         out.append(f"supervisor outcome: {outcome_cell(c).removeprefix('✗ ')}")
@@ -160,8 +202,30 @@ def _other(c: ScenarioComparison) -> str:
     )
 
 
+def skill_row(c: ScenarioComparison) -> str:
+    """One row of the table of the skills that run all the time."""
+    detected = [m for m in c.skill_faults if m.hits]
+    found = (
+        f"{c.skill_count('found')} ({len(detected)}/{sum(m.persistence_ok for m in detected)}/"
+        f"{sum(m.source_ok for m in detected)})"
+    )
+    latency = c.skill_max_latency_ns
+    cells = [
+        f"`{c.scenario}`",
+        str(c.seed),
+        str(len(c.skill_faults)),
+        found,
+        str(c.skill_count("missed")),
+        str(c.skill_count("wrong_unit")),
+        f"{latency / 1e9:.2f}" if latency is not None else "–",
+        str(len(c.skill_false_alarms)),
+        f"{c.skill_false_alarms_per_hour:.1f}",
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
 def row(c: ScenarioComparison, multi_skill: bool) -> str:
-    """One table row."""
+    """One table row (``multi_skill``: with the skills the truth does not judge)."""
     detected = c.detected
     found = (
         f"{c.count('found')} ({len(detected)}/{sum(m.persistence_ok for m in detected)}/"
@@ -221,6 +285,23 @@ def summary(comparisons: Sequence[ScenarioComparison]) -> str:
         f"{nominal_hours:.2f} h ({nominal_alarms / nominal_hours if nominal_hours else 0.0:.1f} "
         "per hour); "
     )
+    if any(c.judged for c in comparisons):
+        skill = [m for c in comparisons for m in c.skill_faults]
+
+        def k(status: str) -> int:
+            return sum(m.status == status for m in skill)
+
+        skill_alarms = sum(len(c.skill_false_alarms) for c in comparisons)
+        skill_latencies = [m.latency_ns for m in skill if m.latency_ns is not None]
+        text += (
+            f"on the skills that run all the time, {_n(len(skill), 'truth fault')}: "
+            f"{k('found')} found, {k('missed')} missed, {k('wrong_unit')} with the wrong unit, "
+            f"{k('wrong_source')} with the wrong source, {k('wrong_persistence')} with the "
+            "wrong persistence; "
+        )
+        if skill_latencies:
+            text += f"latency at most {max(skill_latencies) / 1e9:.2f} s; "
+        text += f"{_n(skill_alarms, 'false alarm')} ({skill_alarms / hours:.1f} per hour); "
     if compared:
         agree = sum(c.outcome.agrees for c in compared)
         text += f"supervisor outcome as the truth's in {agree} of {len(compared)} runs."
@@ -240,6 +321,25 @@ def render(
 ) -> str:
     """The whole report."""
     multi = set(skills) != {GOTO_SKILL}
+    judged = sorted({s for c in comparisons for s, _ in c.judged})
+    unjudged = multi and not all(c.outcome.compared for c in comparisons)
+    if judged:
+        truth = (
+            "The truth is the perfect auditor's fault records on the GoTo primitives (one per "
+            "primitive and GoTo a fault impairs, and the /timeout's) and on the primitives of "
+            f"the skills that run all the time ({', '.join(judged)}): the records each injected "
+            "fault makes, while it lasts, on the receiver, compass, IMU, link, pack or drive "
+            "their monitors watch, with the monitors' persistence and chi from the resources "
+            "(`safety_audit.sim._truth.perfect_audit_for`); and its supervisor replay with this "
+            "profile (`tests/sim/test_mission_truth.py` judges this profile with the same "
+            "functions)."
+        )
+    else:
+        truth = (
+            "The truth is the perfect auditor's fault records on the GoTo primitives (one per "
+            "primitive and GoTo a fault impairs, and the /timeout's), and its supervisor replay "
+            "with the shipped `zarco` profile."
+        )
     lines = [
         f"# Detection report: profile `{profile_name}`",
         "",
@@ -248,10 +348,7 @@ def render(
         "",
         "Every shipped simulator scenario is simulated with each seed, written as MCAP, audited "
         "with the profile (`safety_audit.audit.audit`) and compared with its ground truth by "
-        "`safety_audit.sim.compare`, the functions `tests/sim/test_truth.py` judges with. "
-        "The truth is the perfect auditor's fault records on the GoTo primitives (one per "
-        "primitive and GoTo a fault impairs, and the /timeout's), and its supervisor replay "
-        "with the shipped `zarco` profile.",
+        "`safety_audit.sim.compare`, the functions `tests/sim/test_truth.py` judges with. " + truth,
         "",
         "- **injected**: fault occurrences the scenario injects; **truth**: the perfect "
         "auditor's fault records.",
@@ -271,7 +368,7 @@ def render(
         + (" per skill" if multi else " of GoTo")
         + " over the recording (UNKNOWN: never fully assessed).",
     ]
-    if multi:
+    if unjudged:
         lines += [
             "- **outcome**: the audit's supervisor outcome, *not compared*: the profile has "
             f"skills beyond GoTo ({', '.join(s for s in skills if s != GOTO_SKILL)}), which the "
@@ -282,9 +379,24 @@ def render(
     else:
         lines.append(
             "- **outcome**: ✓ when the audit's supervisor ends in the truth's mode with the "
-            "truth's worst level, and aborts (or not) at the same millisecond by the same guard; "
-            "✗ gives both."
+            "truth's worst level"
+            + (" (the worst over every skill)" if multi else "")
+            + ", and aborts (or not) at the same millisecond by the same guard; ✗ gives both."
         )
+    if judged:
+        lines += [
+            "- **skills that run all the time** (second table): **truth**: the perfect "
+            "auditor's records on their primitives, one per unit a fault takes out (a "
+            "disagreement of two units has none); **found**: with the truth's unit, source and "
+            "persistence; in brackets, those detected with the truth's unit / with the right "
+            "persistence / with the right source. A detection matches a truth record when it "
+            "is on its primitive, raised no later than its clearing plus the primitive's "
+            "monitor lag (a watchdog's silence plus a period; else confirm_s, max_age_s and a "
+            "period), and not cleared before it was raised. **wrong unit**: detected on the "
+            "primitive only with another unit, or a unit where the truth has none (or none "
+            "where it has one); **false alarms**: detections on those primitives no truth "
+            "record of a compatible unit explains.",
+        ]
     seeds = sorted({c.seed for c in comparisons})
     differ = [(name, own) for name, own in own_seeds if own not in seeds]
     note = (
@@ -317,11 +429,31 @@ def render(
         "worst level",
         "outcome",
     ]
-    if multi:
+    if unjudged:
         header.append("other skills")
     lines.append("| " + " | ".join(header) + " |")
     lines.append("|" + "|".join("---" for _ in header) + "|")
-    lines.extend(row(c, multi) for c in comparisons)
+    lines.extend(row(c, unjudged) for c in comparisons)
+    if judged:
+        skill_header = [
+            "scenario",
+            "seed",
+            "truth",
+            "found",
+            "missed",
+            "wrong unit",
+            "max latency [s]",
+            "false alarms",
+            "FA/h",
+        ]
+        lines += [
+            "",
+            f"Skills that run all the time ({', '.join(judged)}):",
+            "",
+            "| " + " | ".join(skill_header) + " |",
+            "|" + "|".join("---" for _ in skill_header) + "|",
+        ]
+        lines.extend(skill_row(c) for c in comparisons)
     lines += ["", summary(comparisons), "", "## Differences", ""]
     for c in comparisons:
         diffs = differences(c)

@@ -3,8 +3,9 @@
 The simulator's ground truth (:attr:`SimResult.expected <safety_audit.sim.SimResult>`) is the
 perfect auditor's fault records on the GoTo primitives and the supervisor's replay of them with
 the shipped Zarco profile. This module matches an audit's fault records against it, fault by
-fault, and the audit's supervisor outcome against the truth's. ``tests/sim/test_truth.py`` and
-``benchmarks/detection.py`` both judge through these functions, so they cannot disagree.
+fault, and the audit's supervisor outcome against the truth's. ``tests/sim/test_truth.py``,
+``tests/sim/test_mission_truth.py`` and ``benchmarks/detection.py`` all judge through these
+functions, so they cannot disagree.
 
 Matching, for one truth fault on primitive *p* of GoTo *g*:
 
@@ -20,10 +21,27 @@ same window, else ``missed``. The latency is the earliest hit's ``raised_ns`` mi
 
 A detector fault on a GoTo primitive (not ``timeout``) is a false alarm when no truth fault on
 the same primitive explains it: raised at or after the truth and no later than its clearing (or
-its GoTo's end) plus P1 + P2. Faults of other skills are outside the truth and not judged.
+its GoTo's end) plus P1 + P2.
 
-The truth's outcome is the shipped GoTo-only profile's: the supervisor outcome is compared only
-when the audit's profile has the GoTo skill alone (:attr:`OutcomeComparison.compared`).
+With a profile of the skills that run all the time beside GoTo (``zarco_mission``), the truth is
+:func:`~safety_audit.sim._truth.perfect_audit_for`'s, scored and replayed with that profile
+(:func:`truth_for`), and the faults on the primitives it covers
+(:func:`~safety_audit.sim._truth.judged_primitives`: Localization's gnss, heading and inertial,
+Communication's link, Energy's battery and drives) are judged alike. For one truth fault on
+primitive *p* with unit *u* (or none), a detector fault on *p* is in its window when raised no
+later than the truth's clearing (or the recording's end) plus the primitive's monitor lag
+(:func:`monitor_lag_ns`), and not cleared before the truth was raised. The *hits* are those with
+the truth's unit (both none for a disagreement); without, the ones with another unit make it
+``wrong_unit``, else it is ``missed``; with hits, it is found when one of them has the truth's
+source (else ``wrong_source``) and one its persistence (else ``wrong_persistence``). A detector
+fault on such a primitive is a false alarm when no truth fault on it explains it: raised at or
+after the truth, no later than its clearing plus the lag, with the truth's unit (or where
+either has none). Faults of skills (or primitives) the truth does not cover are not judged.
+
+The supervisor outcome is compared when the truth covers every skill of the audit's profile:
+the profile has the GoTo skill alone (the truth is then ``SimResult.expected``, the shipped
+GoTo-only profile's), or every primitive beyond GoTo is judged
+(:attr:`OutcomeComparison.compared`).
 
 Example:
     >>> from pathlib import Path
@@ -34,19 +52,26 @@ Example:
     >>> comparison = compare(sim, audit(sim.path, progress=False))  # doctest: +SKIP
     >>> [m.coverage for m in comparison.faults]  # doctest: +SKIP
     ['wrong_source:software', 'wrong_source:software']
+    >>> from safety_audit.profile import load_profile
+    >>> mission = audit(sim.path, load_profile("zarco_mission"), progress=False)  # doctest: +SKIP
+    >>> [m.key for m in compare(sim, mission).skill_faults][:2]  # doctest: +SKIP
+    ['MULTIPATH.1:localization.gnss[gnss.gps1]', 'MULTIPATH.1:localization.gnss[gnss.gps2]']
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 from safety_audit.audit import AuditResult
 from safety_audit.detectors._records import FaultRecord, Unknown
+from safety_audit.detectors.generic import WATCHDOG_FACTOR
 from safety_audit.model.score import Level
+from safety_audit.profile import Profile
 from safety_audit.sim import GotoTruth, SimResult
-from safety_audit.sim._truth import TruthFault
+from safety_audit.sim._truth import Outcome, SkillFault, TruthFault, perfect_audit_for
 from safety_audit.supervisor.machine import Mode
 
 __all__ = [
@@ -55,13 +80,21 @@ __all__ = [
     "FaultMatch",
     "OutcomeComparison",
     "ScenarioComparison",
+    "SkillFaultMatch",
+    "SkillStatus",
     "Status",
     "compare",
     "compare_outcome",
     "coverage",
     "false_alarms",
     "match_faults",
+    "match_skill_faults",
+    "missed_skill_unknown",
     "missed_unknown",
+    "monitor_lag_ns",
+    "skill_coverage",
+    "skill_false_alarms",
+    "truth_for",
 ]
 
 GOTO_SKILL = "goto"
@@ -74,6 +107,9 @@ _HOUR_NS = 3_600_000_000_000
 
 Status = Literal["found", "missed", "wrong_primitive", "wrong_persistence", "wrong_source"]
 """How one truth fault fared."""
+
+SkillStatus = Literal["found", "missed", "wrong_unit", "wrong_persistence", "wrong_source"]
+"""How one truth fault on a skill that runs all the time fared."""
 
 
 def _lag_ns(goto: GotoTruth) -> int:
@@ -223,6 +259,183 @@ def missed_unknown(
     )
 
 
+# --- the skills that run all the time ---------------------------------------------------------
+
+
+def truth_for(sim: SimResult, profile: Profile) -> Outcome:
+    """The truth an audit with ``profile`` is judged against.
+
+    ``sim.expected`` (the shipped GoTo-only profile's) when the profile has the GoTo skill
+    alone; else :func:`~safety_audit.sim._truth.perfect_audit_for` with that profile.
+    """
+    if set(profile.skills) == {GOTO_SKILL}:
+        return sim.expected
+    return perfect_audit_for(sim, profile)
+
+
+def monitor_lag_ns(profile: Profile, skill: str, primitive: str) -> int:
+    """How long after a fault clears a primitive's monitors may still raise it, in ns.
+
+    The largest over its monitors of: for a watchdog, ``factor`` + 1 periods of its signal (the
+    last message came up to a period before the silence began); for the other rules,
+    ``confirm_s`` plus ``max_age_s`` plus the slowest input's period (the first bad sample,
+    the other input's hold, the confirmation).
+    """
+    prim = profile.skills[skill].primitive(primitive)
+    lag_s = 0.0
+    for mon in prim.monitors:
+        periods = [profile.signals[sig].period_s or 0.0 for sig, _ in mon.refs.values()]
+        period = max(periods, default=0.0)
+        if mon.rule == "watchdog":
+            lag_s = max(lag_s, (mon.params.get("factor", WATCHDOG_FACTOR) + 1.0) * period)
+        else:
+            lag_s = max(lag_s, mon.confirm_s + mon.params.get("max_age_s", 0.0) + period)
+    return round(lag_s * 1e9)
+
+
+def _skill_hi_ns(truth: SkillFault, end_ns: int, lag_ns: int) -> int:
+    return (truth.cleared_ns if truth.cleared_ns is not None else end_ns) + lag_ns
+
+
+def _on(d: FaultRecord, truth: SkillFault) -> bool:
+    return d.skill == truth.skill and d.primitive == truth.primitive
+
+
+@dataclass(frozen=True, slots=True)
+class SkillFaultMatch:
+    """One truth fault on a skill that runs all the time and the detector faults that match it.
+
+    Attributes:
+        truth: The perfect auditor's fault record.
+        hits: Detector faults on its primitive in its window with its unit (see the module's
+            doc).
+        other_units: Without hits, detector faults on its primitive in its window with another
+            unit (or with a unit where the truth has none, or none where it has one).
+        lag_ns: The primitive's monitor lag the window allows after the truth clears. [ns]
+    """
+
+    truth: SkillFault
+    hits: tuple[FaultRecord, ...]
+    other_units: tuple[FaultRecord, ...] = ()
+    lag_ns: int = 0
+
+    @property
+    def key(self) -> str:
+        """``cause:skill.primitive[unit]``, as ``KNOWN_GAPS_MISSION`` of the tests names it."""
+        t = self.truth
+        unit = f"[{t.unit}]" if t.unit is not None else ""
+        return f"{t.cause}:{t.skill}.{t.primitive}{unit}"
+
+    @property
+    def source_ok(self) -> bool:
+        """Whether some hit has the truth's source."""
+        return any(d.source.value == self.truth.source for d in self.hits)
+
+    @property
+    def persistence_ok(self) -> bool:
+        """Whether some hit has the truth's persistence."""
+        return any(d.persistence.name.lower() == self.truth.persistence for d in self.hits)
+
+    @property
+    def status(self) -> SkillStatus:
+        """Found, or the first criterion it fails: unit, source, persistence."""
+        if not self.hits:
+            return "wrong_unit" if self.other_units else "missed"
+        if not self.source_ok:
+            return "wrong_source"
+        if not self.persistence_ok:
+            return "wrong_persistence"
+        return "found"
+
+    @property
+    def coverage(self) -> str:
+        """The status, with what the detectors said instead after a colon.
+
+        ``found``, ``missed``, ``wrong_unit:<the units found, none for no unit>``,
+        ``wrong_source:<the hits' sources>`` or ``wrong_persistence:<the hits' persistences>``.
+        """
+        status = self.status
+        if status == "wrong_unit":
+            units = sorted({d.unit or "none" for d in self.other_units})
+            return "wrong_unit:" + ",".join(units)
+        if status == "wrong_source":
+            return "wrong_source:" + ",".join(sorted({d.source.value for d in self.hits}))
+        if status == "wrong_persistence":
+            found = sorted({d.persistence.name.lower() for d in self.hits})
+            return "wrong_persistence:" + ",".join(found)
+        return status
+
+    @property
+    def latency_ns(self) -> int | None:
+        """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
+        if not self.hits:
+            return None
+        return min(d.raised_ns for d in self.hits) - self.truth.raised_ns
+
+
+def match_skill_faults(
+    sim: SimResult, faults: Sequence[FaultRecord], profile: Profile
+) -> tuple[SkillFaultMatch, ...]:
+    """Match every truth fault of ``sim.expected.skill_faults`` with the detector faults."""
+    out = []
+    for truth in sim.expected.skill_faults:
+        lag = monitor_lag_ns(profile, truth.skill, truth.primitive)
+        hi = _skill_hi_ns(truth, sim.end_ns, lag)
+        window = [
+            d
+            for d in faults
+            if _on(d, truth)
+            and d.raised_ns <= hi
+            and (d.cleared_ns is None or d.cleared_ns >= truth.raised_ns)
+        ]
+        hits = tuple(d for d in window if d.unit == truth.unit)
+        others = () if hits else tuple(d for d in window if d.unit != truth.unit)
+        out.append(SkillFaultMatch(truth, hits, others, lag))
+    return tuple(out)
+
+
+def skill_coverage(
+    sim: SimResult, faults: Sequence[FaultRecord], profile: Profile
+) -> dict[str, str]:
+    """``cause:skill.primitive[unit]`` -> :attr:`SkillFaultMatch.coverage`."""
+    return {m.key: m.coverage for m in match_skill_faults(sim, faults, profile)}
+
+
+def skill_false_alarms(
+    sim: SimResult, faults: Sequence[FaultRecord], profile: Profile
+) -> tuple[FaultRecord, ...]:
+    """Detector faults on the primitives the truth judges beyond GoTo that none explains."""
+    judged = set(sim.expected.judged)
+    alarms = []
+    for d in faults:
+        if (d.skill, d.primitive) not in judged:
+            continue
+        lag = monitor_lag_ns(profile, d.skill, d.primitive)
+        explained = any(
+            _on(d, truth)
+            and (d.unit is None or truth.unit is None or d.unit == truth.unit)
+            and truth.raised_ns <= d.raised_ns <= _skill_hi_ns(truth, sim.end_ns, lag)
+            for truth in sim.expected.skill_faults
+        )
+        if not explained:
+            alarms.append(d)
+    return tuple(alarms)
+
+
+def missed_skill_unknown(
+    sim: SimResult, unknown: Sequence[Unknown]
+) -> tuple[tuple[str, str, int, int], ...]:
+    """The truth's UNKNOWN (skill, primitive, start, end) beyond GoTo no detector one overlaps."""
+    return tuple(
+        (skill, primitive, lo, hi)
+        for skill, primitive, lo, hi in sim.expected.skill_unknown
+        if not any(
+            u.skill == skill and u.primitive == primitive and u.start_ns < hi and u.end_ns > lo
+            for u in unknown
+        )
+    )
+
+
 def _ms(t_ns: int, t0_ns: int) -> float:
     return round((t_ns - t0_ns) / 1e9, 3)
 
@@ -232,8 +445,8 @@ class OutcomeComparison:
     """The audit's supervisor outcome beside the truth's.
 
     Attributes:
-        compared: Whether the two are comparable: the audit's profile has the GoTo skill alone
-            (the truth is the shipped GoTo-only profile's).
+        compared: Whether the two are comparable: the truth covers every skill of the
+            audit's profile (GoTo alone, or every primitive beyond it judged).
         start_ns: The recording's first message, for the abort times. [ns]
         aborted: Whether the audit's supervisor aborted.
         abort_t_ns: When. [ns]
@@ -244,7 +457,8 @@ class OutcomeComparison:
         truth_abort_t_ns: When. [ns]
         truth_abort_guard: The guard that aborted.
         truth_final_mode: The truth's final mode.
-        truth_worst_level: The truth's GoTo worst level (None: UNKNOWN).
+        truth_worst_level: The truth's worst level, over every skill as the audit's verdict
+            takes it (None: UNKNOWN).
     """
 
     compared: bool
@@ -295,13 +509,26 @@ class OutcomeComparison:
         return self.verdict == self.truth_verdict and self.abort_matches
 
 
+def _covers(truth: Outcome, profile: Profile) -> bool:
+    """Whether the truth judges every skill of the profile."""
+    if set(profile.skills) == {GOTO_SKILL}:
+        return True
+    judged = set(truth.judged)
+    return bool(judged) and all(
+        (name, prim.name) in judged
+        for name, spec in profile.skills.items()
+        if name != GOTO_SKILL
+        for prim in spec.primitives
+    )
+
+
 def compare_outcome(sim: SimResult, result: AuditResult) -> OutcomeComparison:
-    """The audit's verdict against the truth's supervisor replay."""
+    """The audit's verdict against the truth's supervisor replay (``sim.expected``'s)."""
     verdict = result.verdict
     task = sim.expected.replay.tasks[0]
     first = next((tr for tr in task.transitions if tr.dst is Mode.ABORT), None)
     return OutcomeComparison(
-        compared=set(result.profile.skills) == {GOTO_SKILL},
+        compared=_covers(sim.expected, result.profile),
         start_ns=sim.start_ns,
         aborted=verdict.aborted,
         abort_t_ns=verdict.abort_t_ns,
@@ -312,7 +539,7 @@ def compare_outcome(sim: SimResult, result: AuditResult) -> OutcomeComparison:
         truth_abort_t_ns=first.t_ns if first is not None else None,
         truth_abort_guard=first.guard.value if first is not None else None,
         truth_final_mode=task.final_mode,
-        truth_worst_level=sim.expected.timeline.worst_level(GOTO_SKILL),
+        truth_worst_level=sim.expected.worst_level(),
     )
 
 
@@ -332,8 +559,15 @@ class ScenarioComparison:
         missed_unknown: Truth UNKNOWN intervals (primitive, goto, start, end [ns]) the audit
             did not report.
         worst_levels: (skill, worst level; None for UNKNOWN) per skill of the profile.
-        other_skills: Detector faults of skills the truth does not cover (not judged).
+        other_skills: Detector faults of skills (or primitives) the truth does not cover (not
+            judged).
         outcome: The supervisor outcome against the truth's.
+        skill_faults: Every truth fault on the skills that run all the time, matched.
+        skill_false_alarms: Detector faults on the primitives the truth judges beyond GoTo that
+            no truth fault explains.
+        missed_skill_unknown: The truth's UNKNOWN intervals beyond GoTo (skill, primitive,
+            start, end [ns]) the audit did not report.
+        judged: (skill, primitive) beyond GoTo the truth judges.
     """
 
     scenario: str
@@ -348,6 +582,10 @@ class ScenarioComparison:
     worst_levels: tuple[tuple[str, Level | None], ...]
     other_skills: tuple[FaultRecord, ...]
     outcome: OutcomeComparison
+    skill_faults: tuple[SkillFaultMatch, ...] = ()
+    skill_false_alarms: tuple[FaultRecord, ...] = ()
+    missed_skill_unknown: tuple[tuple[str, str, int, int], ...] = ()
+    judged: tuple[tuple[str, str], ...] = ()
 
     @property
     def hours(self) -> float:
@@ -374,6 +612,21 @@ class ScenarioComparison:
         """False alarms per hour of recording."""
         return len(self.false_alarms) / self.hours if self.hours > 0 else 0.0
 
+    def skill_count(self, *statuses: SkillStatus) -> int:
+        """Truth faults on the skills that run all the time with one of these statuses."""
+        return sum(m.status in statuses for m in self.skill_faults)
+
+    @property
+    def skill_max_latency_ns(self) -> int | None:
+        """The largest detection latency over those truth faults with hits, in ns."""
+        latencies = [m.latency_ns for m in self.skill_faults if m.latency_ns is not None]
+        return max(latencies) if latencies else None
+
+    @property
+    def skill_false_alarms_per_hour(self) -> float:
+        """False alarms on the judged primitives beyond GoTo per hour of recording."""
+        return len(self.skill_false_alarms) / self.hours if self.hours > 0 else 0.0
+
     @property
     def agrees(self) -> bool:
         """Every truth fault found, no false alarm, no missed UNKNOWN, and the same outcome."""
@@ -381,21 +634,32 @@ class ScenarioComparison:
             self.count("found") == len(self.faults)
             and not self.false_alarms
             and not self.missed_unknown
+            and self.skill_count("found") == len(self.skill_faults)
+            and not self.skill_false_alarms
+            and not self.missed_skill_unknown
             and (self.outcome.agrees or not self.outcome.compared)
         )
 
 
-def compare(sim: SimResult, result: AuditResult) -> ScenarioComparison:
+def compare(
+    sim: SimResult, result: AuditResult, truth: Outcome | None = None
+) -> ScenarioComparison:
     """Compare an audit of a simulated recording with the recording's ground truth.
 
     Args:
         sim: What :func:`~safety_audit.sim.write_recording` returned.
         result: :func:`safety_audit.audit.audit` of ``sim.path``.
+        truth: The truth to judge against; :func:`truth_for` the audit's profile when None.
 
     Returns:
         The comparison.
     """
+    sim = dataclasses.replace(
+        sim, expected=truth if truth is not None else truth_for(sim, result.profile)
+    )
+    judged = set(sim.expected.judged)
     detection = result.detection
+    profile = result.profile
     return ScenarioComparison(
         scenario=sim.scenario.name,
         seed=sim.seed,
@@ -409,6 +673,14 @@ def compare(sim: SimResult, result: AuditResult) -> ScenarioComparison:
         worst_levels=tuple(
             (name, result.scores.worst_level(name)) for name in result.profile.skill_order()
         ),
-        other_skills=tuple(d for d in detection.faults if d.skill != GOTO_SKILL),
+        other_skills=tuple(
+            d
+            for d in detection.faults
+            if d.skill != GOTO_SKILL and (d.skill, d.primitive) not in judged
+        ),
         outcome=compare_outcome(sim, result),
+        skill_faults=match_skill_faults(sim, detection.faults, profile),
+        skill_false_alarms=skill_false_alarms(sim, detection.faults, profile),
+        missed_skill_unknown=missed_skill_unknown(sim, detection.unknown),
+        judged=sim.expected.judged,
     )

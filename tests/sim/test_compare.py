@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import pickle
+import warnings
 from pathlib import Path
 
 import pytest
@@ -16,20 +17,28 @@ import pytest
 from safety_audit.audit import AuditResult, audit
 from safety_audit.detectors import FaultRecord, Unknown
 from safety_audit.domains import FaultSource, Persistence
+from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.sim import SimResult, run_scenario, write_recording
-from safety_audit.sim._truth import TruthFault
+from safety_audit.sim._truth import JUDGED_PRIMITIVES, SkillFault, TruthFault
 from safety_audit.sim.compare import (
     compare,
     compare_outcome,
     coverage,
     false_alarms,
     match_faults,
+    match_skill_faults,
+    missed_skill_unknown,
     missed_unknown,
+    monitor_lag_ns,
+    skill_coverage,
+    skill_false_alarms,
+    truth_for,
 )
 from safety_audit.supervisor.machine import Mode
 
 S = 1_000_000_000
+MISSION = load_profile("zarco_mission")
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +86,47 @@ def record(
 ) -> FaultRecord:
     hi = _t(sim, hi_s) if hi_s is not None else None
     return FaultRecord(fid, skill, primitive, rule, persistence, source, _t(sim, lo_s), hi)
+
+
+def skill_truth(
+    sim: SimResult,
+    lo_s: float,
+    hi_s: float | None,
+    primitive: str = "gnss",
+    unit: str | None = "gnss.gps1",
+    persistence: str = "intermittent",
+    cause: str = "OUT",
+) -> SkillFault:
+    skill = next(sk for sk, p in JUDGED_PRIMITIVES if p == primitive)
+    hi = _t(sim, hi_s) if hi_s is not None else None
+    return SkillFault(skill, primitive, unit, _t(sim, lo_s), hi, persistence, "hardware", cause)
+
+
+def monitor(
+    sim: SimResult,
+    lo_s: float,
+    hi_s: float | None,
+    primitive: str = "gnss",
+    unit: str | None = "gnss.gps1",
+    rule: str = "gps1_silent",
+    persistence: Persistence = Persistence.INTERMITTENT,
+    source: FaultSource = FaultSource.HARDWARE,
+    fid: str = "F001",
+) -> FaultRecord:
+    skill = next(sk for sk, p in JUDGED_PRIMITIVES if p == primitive)
+    hi = _t(sim, hi_s) if hi_s is not None else None
+    return FaultRecord(
+        fid, skill, primitive, rule, persistence, source, _t(sim, lo_s), hi, unit=unit
+    )
+
+
+def with_skill_truth(
+    sim: SimResult, *faults: SkillFault, unknown: tuple[tuple[str, str, int, int], ...] = ()
+) -> SimResult:
+    expected = dataclasses.replace(
+        sim.expected, skill_faults=faults, skill_unknown=unknown, judged=JUDGED_PRIMITIVES
+    )
+    return dataclasses.replace(sim, expected=expected)
 
 
 def with_truth(sim: SimResult, *faults: TruthFault) -> SimResult:
@@ -239,3 +289,132 @@ def test_outcome(sim: SimResult, base: tuple[SimResult, AuditResult]) -> None:
     # With skills beyond GoTo the truth's outcome is not comparable.
     mission = dataclasses.replace(result, profile=load_profile("zarco_mission"))
     assert not compare_outcome(sim, mission).compared
+
+
+# --- the skills that run all the time (zarco_mission) -------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def mission(base: tuple[SimResult, AuditResult]) -> AuditResult:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SafetyAuditWarning)
+        return audit(base[0].path, MISSION, progress=False)
+
+
+def test_monitor_lag_from_the_profile() -> None:
+    # A watchdog: factor + 1 periods; else confirm_s + max_age_s + the slowest input's period.
+    assert monitor_lag_ns(MISSION, "communication", "link") == 4 * S  # (3 + 1) x 1 s
+    assert monitor_lag_ns(MISSION, "localization", "gnss") == 1_100_000_000  # no fix: 1 + 0.1
+    assert monitor_lag_ns(MISSION, "localization", "heading") == 2_250_000_000  # 2 + 0.2 + 0.05
+    assert monitor_lag_ns(MISSION, "energy", "drives") == 750_000_000  # 0.5 + 0.2 + 0.05
+
+
+def test_a_skill_fault_found_with_its_unit(sim: SimResult) -> None:
+    s = with_skill_truth(sim, skill_truth(sim, 10, 20))
+    d = monitor(sim, 10.3, 20.1)
+    (m,) = match_skill_faults(s, [d], MISSION)
+    assert (m.status, m.coverage, m.key) == ("found", "found", "OUT:localization.gnss[gnss.gps1]")
+    assert m.hits == (d,)
+    assert m.latency_ns == 300_000_000
+    assert skill_false_alarms(s, [d], MISSION) == ()
+    # GoTo's matching does not look at them.
+    assert match_faults(s, [d]) == ()
+    assert false_alarms(s, [d]) == ()
+
+
+def test_a_skill_fault_on_the_wrong_unit(sim: SimResult) -> None:
+    s = with_skill_truth(sim, skill_truth(sim, 10, 20))
+    other = monitor(sim, 10.3, 20.1, unit="gnss.gps2", rule="gps2_silent")
+    (m,) = match_skill_faults(s, [other], MISSION)
+    assert (m.status, m.coverage) == ("wrong_unit", "wrong_unit:gnss.gps2")
+    assert m.other_units == (other,)
+    assert m.latency_ns is None
+    assert skill_false_alarms(s, [other], MISSION) == (other,)  # gps2 was fine
+    # Two receivers disagreeing (no unit) fit the truth's unit: not a false alarm, not found.
+    disagree = monitor(sim, 10.5, 13, unit=None, rule="gps_disagree", fid="F002")
+    assert skill_coverage(s, [disagree], MISSION) == {
+        "OUT:localization.gnss[gnss.gps1]": "wrong_unit:none"
+    }
+    assert skill_false_alarms(s, [disagree], MISSION) == ()
+    # With one hit on the right unit, it is found.
+    assert match_skill_faults(s, [monitor(sim, 10.3, 20.1), disagree], MISSION)[0].status == (
+        "found"
+    )
+
+
+def test_a_disagreement_of_unknown_unit(sim: SimResult) -> None:
+    s = with_skill_truth(sim, skill_truth(sim, 10, None, primitive="heading", unit=None))
+    cross = monitor(sim, 12, None, primitive="heading", unit=None, rule="compass_vs_imu")
+    assert match_skill_faults(s, [cross], MISSION)[0].status == "found"
+    silent = monitor(
+        sim, 12, 14, primitive="heading", unit="heading.compass", rule="compass_silent"
+    )
+    (m,) = match_skill_faults(s, [silent], MISSION)
+    assert m.coverage == "wrong_unit:heading.compass"
+    assert skill_false_alarms(s, [silent], MISSION) == ()
+
+
+def test_a_skill_fault_with_the_wrong_persistence_or_source(sim: SimResult) -> None:
+    s = with_skill_truth(sim, skill_truth(sim, 10, None, persistence="permanent"))
+    d = monitor(sim, 10.3, None)
+    assert match_skill_faults(s, [d], MISSION)[0].coverage == "wrong_persistence:intermittent"
+    permanent = dataclasses.replace(d, persistence=Persistence.PERMANENT)
+    assert match_skill_faults(s, [permanent], MISSION)[0].status == "found"
+    software = dataclasses.replace(permanent, source=FaultSource.SOFTWARE)
+    assert match_skill_faults(s, [software], MISSION)[0].coverage == "wrong_source:software"
+
+
+def test_a_skill_fault_late_within_the_lag_and_too_late(sim: SimResult) -> None:
+    s = with_skill_truth(sim, skill_truth(sim, 10, 20, primitive="link", unit=None, cause="WIFI"))
+    late = monitor(sim, 23.9, 25, primitive="link", unit=None, rule="heartbeat_lost")
+    assert match_skill_faults(s, [late], MISSION)[0].status == "found"
+    assert skill_false_alarms(s, [late], MISSION) == ()
+    too_late = dataclasses.replace(late, raised_ns=_t(sim, 24.1))
+    assert match_skill_faults(s, [too_late], MISSION)[0].status == "missed"
+    assert skill_false_alarms(s, [too_late], MISSION) == (too_late,)
+    cleared_before = monitor(sim, 5, 9.9, primitive="link", unit=None, rule="heartbeat_lost")
+    assert match_skill_faults(s, [cleared_before], MISSION)[0].status == "missed"
+
+
+def test_skill_false_alarms_and_missed_unknown(sim: SimResult) -> None:
+    gap = ("localization", "inertial", _t(sim, 10), _t(sim, 20))
+    s = with_skill_truth(sim, unknown=(gap,))
+    drive = monitor(sim, 30, 33, primitive="drives", unit="drives.left", rule="left_departs")
+    assert skill_false_alarms(s, [drive], MISSION) == (drive,)
+    # A primitive the truth does not judge is not a false alarm.
+    unjudged = dataclasses.replace(s, expected=dataclasses.replace(s.expected, judged=()))
+    assert skill_false_alarms(unjudged, [drive], MISSION) == ()
+    assert missed_skill_unknown(s, []) == (gap,)
+    seen = Unknown("localization", "inertial", _t(sim, 19), _t(sim, 25), "imu silent")
+    assert missed_skill_unknown(s, [seen]) == ()
+    elsewhere = Unknown("localization", "heading", _t(sim, 12), _t(sim, 14), "imu silent")
+    assert missed_skill_unknown(s, [elsewhere]) == (gap,)
+
+
+def test_compare_with_the_mission_truth(
+    sim: SimResult, base: tuple[SimResult, AuditResult], mission: AuditResult
+) -> None:
+    assert truth_for(sim, base[1].profile) is sim.expected
+    truth = truth_for(sim, MISSION)
+    assert truth.judged == JUDGED_PRIMITIVES
+    assert truth.faults == sim.expected.faults
+    c = compare(sim, mission)
+    assert c.profile == "zarco_mission"
+    assert c.judged == JUDGED_PRIMITIVES
+    assert c.skill_faults == c.skill_false_alarms == c.other_skills == ()
+    assert c.outcome.compared
+    assert c.outcome.verdict == c.outcome.truth_verdict == (False, "NORMAL", "HIGH")
+    assert c.agrees
+    # A drive fault the truth does not have: a false alarm now, not an other skill's finding.
+    drive = monitor(sim, 30, 33, primitive="drives", unit="drives.left", rule="left_departs")
+    detection = dataclasses.replace(mission.detection, faults=(drive,))
+    c = compare(sim, dataclasses.replace(mission, detection=detection), truth)
+    assert c.skill_false_alarms == (drive,)
+    assert c.other_skills == ()
+    assert not c.agrees
+    assert pickle.loads(pickle.dumps(c)) == c
+    # Against the GoTo-only truth, the other skills stay unjudged and the outcome uncompared.
+    c = compare(sim, dataclasses.replace(mission, detection=detection), sim.expected)
+    assert c.other_skills == (drive,)
+    assert c.skill_false_alarms == ()
+    assert not c.outcome.compared
