@@ -182,8 +182,10 @@ class PrimitiveSpec:
             primitive is UNKNOWN over that interval.
         resources: Resources whose healthy units decide χ over time.
         monitors: Generic safety rules that raise its faults.
-        feeds: Skills whose own rules read what this primitive provides (Localization feeds
-            GoTo): its hardware faults are the source of theirs while they overlap.
+        feeds: Skills, or ``skill.primitive``, whose own rules read what this primitive
+            provides (Localization's position feeds ``goto.line``): its hardware faults are the
+            source of theirs while they overlap, and while it has no redundancy left (Singular)
+            the fed primitive is impaired too.
     """
 
     name: str
@@ -431,9 +433,16 @@ def parse_profile(text: str, source: str = "<string>") -> Profile:
                 path = f"skills.{skill.name}.primitives.{prim.name}.monitors[{i}]"
                 _check_refs(mon, signals, f"{source}: {path}")
             for i, fed in enumerate(prim.feeds):
-                if fed not in skills or fed == skill.name:
+                fed_skill, dot, fed_prim = fed.partition(".")
+                known = fed_skill in skills and fed_skill != skill.name
+                if known and dot:
+                    known = fed_prim in {p.name for p in skills[fed_skill].primitives}
+                if not known:
                     path = f"skills.{skill.name}.primitives.{prim.name}.feeds[{i}]"
-                    msg = f"{source}: {path} must name another declared skill, got {fed!r}"
+                    msg = (
+                        f"{source}: {path} must name another declared skill, or one of its "
+                        f"primitives as skill.primitive, got {fed!r}"
+                    )
                     raise ConfigError(msg)
     supervisor = _supervisor(top.get("supervisor"))
     _warn_thresholds(supervisor, tasks, source)

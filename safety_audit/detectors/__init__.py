@@ -25,7 +25,7 @@ from safety_audit.detectors._records import (
 )
 from safety_audit.detectors.generic import monitor_faults, resource_chi
 from safety_audit.detectors.goto import FaultDraft, goto_faults, to_record
-from safety_audit.domains import FaultSource
+from safety_audit.domains import Availability, FaultSource
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import SKILL_PARAM_KEYS, Profile
 from safety_audit.readers._types import IntegrityKind, Signals
@@ -199,9 +199,11 @@ def detect(signals: Signals, profile: Profile) -> Detection:
         unknown.extend(_unknown_from_integrity(signals, profile, run, stop_ns))
         found.extend(to_record(d, "", run.skill) for d in drafts)
     found = _propagated_sources(found, runs, profile)
+    found = resource_chi(found, profile)
+    found += _propagated_faults(found, runs, profile, signals.end_ns)
+    found = resource_chi(found, profile)
     found.sort(key=lambda f: (f.raised_ns, f.primitive, f.rule, f.skill))
     faults = [dataclasses.replace(f, id=f"F{i:03d}") for i, f in enumerate(found, start=1)]
-    faults = resource_chi(faults, profile)
     return Detection(
         faults=tuple(faults),
         unknown=_merged(unknown),
@@ -209,6 +211,121 @@ def detect(signals: Signals, profile: Profile) -> Detection:
         reconfig_outcomes=_outcomes(signals.frames.get("reconfig_result")),
         recorded_modes=_modes(signals.frames.get("supervisor_mode")),
     )
+
+
+def _fed(profile: Profile, cause: FaultRecord, skill: str, primitive: str) -> bool:
+    """Whether ``cause``'s primitive feeds ``skill.primitive`` (or the whole skill)."""
+    feeds = profile.skills[cause.skill].primitive(cause.primitive).feeds
+    return skill in feeds or f"{skill}.{primitive}" in feeds
+
+
+def _singular_spans(fault: FaultRecord, profile: Profile, end_ns: int) -> list[tuple[int, int]]:
+    """Where a fault leaves its primitive no redundancy at all (χ Singular)."""
+    prim = profile.skills[fault.skill].primitive(fault.primitive)
+    stop = fault.cleared_ns if fault.cleared_ns is not None else end_ns
+    if not fault.chi_steps:  # χ as the scorer takes it (MODEL.md's precedence)
+        chi = fault.chi
+        if chi is None:
+            chi = prim.chi_by_source.get(fault.source, Availability.SINGULAR)
+        return [(fault.raised_ns, stop)] if chi is Availability.SINGULAR else []
+    spans: list[tuple[int, int]] = []
+    for i, (t, chi) in enumerate(fault.chi_steps):
+        nxt = fault.chi_steps[i + 1][0] if i + 1 < len(fault.chi_steps) else stop
+        if chi is Availability.SINGULAR and nxt > t:
+            if spans and spans[-1][1] == t:
+                spans[-1] = (spans[-1][0], nxt)
+            else:
+                spans.append((t, nxt))
+    return spans
+
+
+def _propagated_faults(
+    faults: list[FaultRecord], runs: tuple[SkillRun, ...], profile: Profile, end_ns: int
+) -> list[FaultRecord]:
+    """Faults a feeding primitive with no redundancy left causes in the primitives it feeds.
+
+    Both GNSS receivers lost: the position GoTo's Line reads is dead reckoning, and Line is
+    impaired while a GoTo runs, whatever its own rule sees (the paper's example of a
+    Localization fault that propagates to navigation). Only ``skill.primitive`` entries of
+    ``feeds`` raise faults; a whole-skill entry attributes sources only.
+    """
+    out: list[FaultRecord] = []
+    for c in faults:
+        if c.source is not FaultSource.HARDWARE or c.rule == "timeout":
+            continue
+        targets = [
+            tuple(fed.split(".", 1))
+            for fed in profile.skills[c.skill].primitive(c.primitive).feeds
+            if "." in fed
+        ]
+        if not targets:
+            continue
+        for lo, hi in _singular_spans(c, profile, end_ns):
+            for skill, primitive in targets:
+                for run in runs:
+                    stop = run.end_ns if run.end_ns is not None else end_ns
+                    if run.skill != skill or run.start_ns >= hi or stop <= lo:
+                        continue
+                    raised, cleared = max(lo, run.start_ns), min(hi, stop)
+                    if cleared <= raised:
+                        continue
+                    out.append(
+                        FaultRecord(
+                            id="",
+                            skill=skill,
+                            primitive=primitive,
+                            rule="propagated",
+                            persistence=c.persistence,
+                            source=FaultSource.HARDWARE,
+                            raised_ns=raised,
+                            cleared_ns=None
+                            if cleared >= end_ns and c.cleared_ns is None
+                            else cleared,
+                            permanent_ns=(
+                                None if c.permanent_ns is None else max(raised, c.permanent_ns)
+                            ),
+                            evidence={
+                                "source_from": (
+                                    f"{c.skill}.{c.primitive} {c.rule} (hardware) left no "
+                                    f"redundancy (Singular): what {skill}.{primitive} reads is lost"
+                                ),
+                                "cause_raised_ns": c.raised_ns,
+                            },
+                        )
+                    )
+    return _union(out)
+
+
+def _union(faults: list[FaultRecord]) -> list[FaultRecord]:
+    """One propagated fault per fed primitive over overlapping spans, its causes all named."""
+    never = np.iinfo(np.int64).max
+    out: list[FaultRecord] = []
+    for f in sorted(faults, key=lambda f: (f.skill, f.primitive, f.raised_ns)):
+        last = out[-1] if out else None
+        last_end = never if last is None or last.cleared_ns is None else last.cleared_ns
+        if (
+            last
+            and (last.skill, last.primitive) == (f.skill, f.primitive)
+            and f.raised_ns <= last_end
+        ):
+            end = (
+                None
+                if f.cleared_ns is None or last.cleared_ns is None
+                else max(f.cleared_ns, last.cleared_ns)
+            )
+            causes = str(last.evidence["source_from"])
+            extra = str(f.evidence["source_from"])
+            evidence = {
+                **last.evidence,
+                "source_from": causes if extra in causes else f"{causes}; {extra}",
+            }
+            persistence = max(last.persistence, f.persistence)
+            out[-1] = dataclasses.replace(
+                last, cleared_ns=end, evidence=evidence, persistence=persistence
+            )
+        else:
+            out.append(f)
+    return out
 
 
 def _propagated_sources(
@@ -246,7 +363,7 @@ def _propagated_sources(
             (
                 c
                 for c in causes
-                if f.skill in profile.skills[c.skill].primitive(c.primitive).feeds
+                if _fed(profile, c, f.skill, f.primitive)
                 and c.raised_ns <= f.raised_ns
                 and (c.cleared_ns is None or c.cleared_ns >= f.raised_ns - lookback)
             ),

@@ -149,7 +149,7 @@ skills:
         occurrence: 2
         chi_by_source: {hardware: 2, software: 2}
         resources: [gnss]
-        feeds: [goto] # the odometry GoTo's rules read is fused from it
+        feeds: [goto.line] # the position GoTo's Line reads is fused from it
         monitors:
           - {rule: watchdog, name: gps1_silent, signal: gps1, unit: gnss.gps1, permanent_after_s: 30}
           - {rule: watchdog, name: gps2_silent, signal: gps2, unit: gnss.gps2, permanent_after_s: 30}
@@ -180,7 +180,7 @@ skills:
         occurrence: 3
         chi_by_source: {hardware: 2, software: 2}
         resources: [heading]
-        feeds: [goto] # the odometry GoTo's rules read is fused from it
+        feeds: [goto.rotation] # the yaw GoTo's Rotation reads is fused from it
         monitors:
           - {rule: watchdog, name: compass_silent, signal: compass, unit: heading.compass,
              permanent_after_s: 30}
@@ -198,7 +198,7 @@ skills:
         extent: 2
         occurrence: 2
         chi_by_source: {hardware: 2, software: 2}
-        feeds: [goto] # AccelerationControl reads this IMU
+        feeds: [goto.acceleration_control] # AccelerationControl reads this IMU
         monitors:
           - {rule: cross_check, name: accel_vs_odometry, a: imu.ax_mps2, b: odom.accel_mps2,
              tolerance: 0.5, max_age_s: 0.05, confirm_s: 0.02, heal_s: 1.0}

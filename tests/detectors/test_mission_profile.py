@@ -232,3 +232,20 @@ def test_stray_imu_spikes_are_not_a_fault(mission: Callable[..., Run]) -> None:
     """sensors_degraded: a spike a second is noise; three samples in a row confirm a fault."""
     _, result = mission("sensors_degraded")
     assert [f for f in generic(result) if f.primitive == "inertial"] == []
+
+
+def test_both_receivers_lost_impair_line_through_feeds(mission: Callable[..., Run]) -> None:
+    """Under the deck neither receiver has a fix: Line runs on dead reckoning, and its own
+    rule sees nothing wrong (the odometry says it is on track). Localization feeds goto.line."""
+    sim, result = mission("gps_no_fix_under_deck")
+    deck = injected(sim, "DECK")
+    (line,) = [f for f in result.detection.faults if f.rule == "propagated"]
+    assert (line.skill, line.primitive, line.source) == ("goto", "line", FaultSource.HARDWARE)
+    assert 0 <= line.raised_ns - deck.start_ns <= 1.2 * NS  # the no-fix confirmation
+    assert "gps1_no_fix" in str(line.evidence["source_from"])
+    assert "gps2_no_fix" in str(line.evidence["source_from"])
+
+
+def test_one_receiver_lost_impairs_nothing_it_feeds(mission: Callable[..., Run]) -> None:
+    _, result = mission("sensors_degraded")
+    assert [f for f in result.detection.faults if f.rule == "propagated"] == []

@@ -47,11 +47,10 @@ GOTO_GAPS_MISSION: dict[str, dict[str, str]] = {
     # As in test_truth.py's KNOWN_GAPS: the odometry, fused with the biased compass, says every
     # rotation is aligned; Localization's heading cross-check sees the compass, not the GoTo.
     "compass_bias": {"MAG:rotation": "missed"},
-    # As there: no rule checks where the dead-reckoned GoTo ended against the fixes after.
-    "gps_no_fix_under_deck": {"DECK:line": "missed"},
 }
 """GoTo's ``fault:primitive`` -> coverage under this profile. The other KNOWN_GAPS of
-test_truth.py (a sensor fault called software) are closed by the propagation from Localization."""
+test_truth.py are closed by the propagation from Localization: a sensor fault is not called
+software, and both receivers lost under the deck impair Line (``feeds: [goto.line]``)."""
 
 OUTCOME_DIFFERS_MISSION: dict[str, str] = {
     "thruster_intermittent": (
