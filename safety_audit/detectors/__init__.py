@@ -145,10 +145,17 @@ def _unknown_from_integrity(
 
 def _always_runs(signals: Signals, profile: Profile, first: int) -> list[SkillRun]:
     """One execution over the whole recording for every skill that is ``active: always``."""
+    always = [name for name, spec in sorted(profile.skills.items()) if spec.active == "always"]
     return [
-        SkillRun(name, "", first + i, signals.start_ns, None, dict(spec.params))
-        for i, (name, spec) in enumerate(sorted(profile.skills.items()))
-        if spec.active == "always"
+        SkillRun(
+            name,
+            ", ".join(t.name for t in profile.tasks if name in t.skills),
+            first + i,
+            signals.start_ns,
+            None,
+            dict(profile.skills[name].params),
+        )
+        for i, name in enumerate(always)
     ]
 
 
