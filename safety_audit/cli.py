@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -86,6 +87,19 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     "--json", "json_path", type=click.Path(path_type=Path, dir_okay=False), help="Write JSON here."
 )
 @click.option(
+    "--mcap-out",
+    "mcap_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write an MCAP overlay here (scores, modes, faults in the recording's log time), to "
+    "open beside the recording in Foxglove or PlotJuggler.",
+)
+@click.option(
+    "--export",
+    "export_dir",
+    type=click.Path(path_type=Path, file_okay=False),
+    help="Write the timelines as CSV into this directory (and as Parquet with pyarrow).",
+)
+@click.option(
     "--fail-on",
     callback=_fail_on,
     metavar="LEVEL|abort",
@@ -98,6 +112,8 @@ def audit(
     profile_path: Path | None,
     html_path: Path | None,
     json_path: Path | None,
+    mcap_path: Path | None,
+    export_dir: Path | None,
     fail_on: str | None,
     quiet: bool,
 ) -> None:
@@ -105,6 +121,9 @@ def audit(
     from safety_audit.audit import audit as run_audit  # noqa: PLC0415 - keeps --help light
     from safety_audit.profile import load_profile  # noqa: PLC0415
 
+    outputs = _Outputs(html_path, json_path, mcap_path, export_dir)
+    if mcap_path is not None and _same_file(mcap_path, recording):
+        raise _fail(f"--mcap-out {mcap_path} would overwrite the recording", EXIT_USAGE)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -112,13 +131,17 @@ def audit(
             result = run_audit(recording, profile, progress=False if quiet else None)
         for warning in caught:
             click.echo(f"safety-audit: warning: {_one_line(str(warning.message))}", err=True)
-        _write_outputs(result, html_path, json_path)
+        parquet = _write_outputs(result, outputs)
     except SafetyAuditError as err:
         raise _error(err) from None
     except OSError as err:
         where = err.filename or recording
         raise _fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
-    _summarise(result, html_path, json_path)
+    _summarise(result, outputs)
+    if not parquet:
+        from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415
+
+        click.echo(f"safety-audit: {PARQUET_HINT} (the CSV files are written)", err=True)
     if result.verdict.nothing_assessed:
         reason = result.verdict.not_assessed[0] if result.verdict.not_assessed else "no data"
         raise _fail(f"{recording}: could not be assessed: {reason}", EXIT_UNASSESSABLE)
@@ -126,13 +149,43 @@ def audit(
         raise click.exceptions.Exit(EXIT_FINDING)
 
 
-def _write_outputs(result: AuditResult, html_path: Path | None, json_path: Path | None) -> None:
-    from safety_audit.reports import build_report, render_html, write_json  # noqa: PLC0415
+@dataclass(frozen=True, slots=True)
+class _Outputs:
+    """Where the audit command writes: each None when not asked for."""
 
-    if json_path is not None:
-        write_json(result, json_path)
-    if html_path is not None:
-        render_html(build_report(result), html_path)
+    html: Path | None
+    json: Path | None
+    mcap: Path | None
+    export: Path | None
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name the same existing file."""
+    try:
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
+def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
+    """Write every output asked for; return False when the export lacked Parquet."""
+    from safety_audit.reports import (  # noqa: PLC0415
+        build_report,
+        export_tables,
+        render_html,
+        write_json,
+        write_overlay,
+    )
+
+    if outputs.json is not None:
+        write_json(result, outputs.json)
+    if outputs.html is not None:
+        render_html(build_report(result), outputs.html)
+    if outputs.mcap is not None:
+        write_overlay(result, outputs.mcap)
+    if outputs.export is not None:
+        return export_tables(result, outputs.export).parquet
+    return True
 
 
 def _reached(result: AuditResult, fail_on: str | None) -> bool:
@@ -146,7 +199,7 @@ def _reached(result: AuditResult, fail_on: str | None) -> bool:
     return LEVELS.index(verdict.worst_level.name) >= LEVELS.index(fail_on)
 
 
-def _summarise(result: AuditResult, html_path: Path | None, json_path: Path | None) -> None:
+def _summarise(result: AuditResult, outputs: _Outputs) -> None:
     v = result.verdict
     start = result.recording.start_ns
     name = click.format_filename(result.recording.path)
@@ -167,7 +220,13 @@ def _summarise(result: AuditResult, html_path: Path | None, json_path: Path | No
     if len(v.not_assessed) > _REASONS_SHOWN:
         more = len(v.not_assessed) - _REASONS_SHOWN
         click.echo(f"  not assessed: ... and {more} more (see the report)")
-    for label, path in (("report", html_path), ("json", json_path)):
+    labelled = (
+        ("report", outputs.html),
+        ("json", outputs.json),
+        ("mcap", outputs.mcap),
+        ("tables", outputs.export),
+    )
+    for label, path in labelled:
         if path is not None:
             click.echo(f"  {label}: {click.format_filename(path)}")
 

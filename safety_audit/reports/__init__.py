@@ -1,4 +1,7 @@
-"""Reports of an audit: plain report data first, then HTML and the versioned JSON result.
+"""Reports of an audit: plain report data first, then HTML, JSON, MCAP and CSV/Parquet.
+
+The outputs: the HTML report, the versioned JSON result, an MCAP overlay to open beside the
+recording, and the timelines as tables.
 
 Importing this package loads neither matplotlib nor Jinja2; the renderers import them when
 called (STYLE habit 3).
@@ -72,18 +75,24 @@ from safety_audit.reports._data import (
 from safety_audit.reports._data import (
     build_report as build_report,
 )
+from safety_audit.reports._export import PARQUET_HINT as PARQUET_HINT
+from safety_audit.reports._export import Exported as Exported
+from safety_audit.reports._export import export_tables as export_tables
 from safety_audit.reports._format import fmt as fmt
 from safety_audit.reports._html import render_html as render_html
 from safety_audit.reports._json import SCHEMA as SCHEMA
 from safety_audit.reports._json import SCHEMA_VERSION as SCHEMA_VERSION
 from safety_audit.reports._json import result_to_dict as result_to_dict
 from safety_audit.reports._json import write_json as write_json
+from safety_audit.reports._overlay import write_overlay as write_overlay
 
 __all__ = [
+    "PARQUET_HINT",
     "SCHEMA",
     "SCHEMA_VERSION",
     "AdvisoryRow",
     "AnomalyRow",
+    "Exported",
     "FaultRow",
     "IntegrityRow",
     "LevelBand",
@@ -104,11 +113,13 @@ __all__ = [
     "UnknownRow",
     "VerdictView",
     "build_report",
+    "export_tables",
     "fmt",
     "render_html",
     "result_to_dict",
     "schema_path",
     "write_json",
+    "write_overlay",
 ]
 
 
