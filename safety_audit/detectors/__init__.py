@@ -115,8 +115,12 @@ def _close(run: SkillRun, end_ns: int, result: str | None) -> SkillRun:
     return SkillRun(run.skill, run.task, run.index, run.start_ns, end_ns, run.params, result)
 
 
+_UNREAD_PARAMS = frozenset({"vn_mps"})
+"""Parameters the paper gives GoTo that no rule reads: a run without them is still assessed."""
+
+
 def _missing_params(run: SkillRun) -> list[str]:
-    return [key for key in SKILL_PARAM_KEYS if key not in run.params]
+    return [k for k in SKILL_PARAM_KEYS if k not in run.params and k not in _UNREAD_PARAMS]
 
 
 def _unknown_from_integrity(

@@ -235,3 +235,18 @@ def test_a_column_the_rules_read_but_the_profile_does_not_map_is_unknown(
     gaps = {u.primitive for u in detection.unknown if f"{signal}.{column}" in u.reason}
     assert gaps == primitives
     assert not [f for f in detection.faults if f.primitive in primitives and f.rule != "timeout"]
+
+
+def test_a_run_without_vn_is_still_assessed() -> None:
+    """The paper gives GoTo a nominal speed that no rule reads; its absence blinds nothing."""
+    signals = mission()
+    events = signals.frames["events"].copy()
+    events["text"] = [t.replace('"vn_mps": 1.0, ', "") for t in events["text"]]
+    no_default = dataclasses.replace(
+        PROFILE.skills["goto"], params={k: v for k, v in PARAMS.items() if k != "vn_mps"}
+    )
+    profile = dataclasses.replace(PROFILE, skills={**PROFILE.skills, "goto": no_default})
+    frames = {**signals.frames, "events": events}
+    detection = detect(dataclasses.replace(signals, frames=frames), profile)
+    assert detection.unknown == ()
+    assert "vn_mps" not in detection.runs[0].params
