@@ -16,6 +16,8 @@ without one from its storage files.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -174,6 +176,24 @@ def open_bag2(folder: Path) -> Bag2:
     return bag
 
 
+@contextlib.contextmanager
+def _no_gc() -> Iterator[None]:
+    """Hold the cyclic garbage collector while a batch of row tuples is made.
+
+    Each row is a fresh tuple, so a batch sets off collections whose cost grows with the
+    recording: measured on a 4-hour bag (3.3 M rows), extraction took 19.2 s with them and 11.8 s
+    without, 4.9 times the 1-hour bag's instead of 4. The tuples hold no cycles and die with the
+    batch, so nothing is left for the collector to find.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
 def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     """The rows of these topic ids, in the order of rosbags' own query (log time).
 
@@ -191,10 +211,11 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
         connection.execute(f"PRAGMA cache_size = -{_CACHE_KIB}")
         cursor = connection.execute(query, tuple(topic_ids))
         while True:
-            rows = list(itertools.islice(cursor, _BATCH_ROWS))
-            if not rows:
-                break
-            ids, stamps, payloads = zip(*rows, strict=True)
+            with _no_gc():
+                rows = list(itertools.islice(cursor, _BATCH_ROWS))
+                if not rows:
+                    break
+                ids, stamps, payloads = zip(*rows, strict=True)
             sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
             starts = np.zeros(len(sizes), dtype=np.int64)
             np.cumsum(sizes[:-1], out=starts[1:])
