@@ -285,12 +285,16 @@ class ModelParams:
         occurrence_rates_per_h: Upper bounds of Very low, Low and High for the observed level,
             in fault episodes per hour of the skill's running time; above the last is
             Relatively high. [1/h]
+        dedupe_shared_faults: Count a fault that feeds several skills once in S, in the first
+            counted skill of the task; by default once per skill, as the paper's sum does
+            (MODEL.md 6.2). Each skill's own R is the same either way.
     """
 
     cutpoints: tuple[float, float, float, float] = (5, 20, 42, 60)
     timeout_scope: TimeoutScope = "all"
     occurrence: Literal["declared", "observed"] = "declared"
     occurrence_rates_per_h: tuple[float, float, float] = (0.5, 2.0, 10.0)
+    dedupe_shared_faults: bool = False
     coefficients: Mapping[str, float] = field(
         default_factory=lambda: {
             "severity": 1.0,
@@ -879,6 +883,7 @@ def _model(node: _Node | None) -> ModelParams:
             "coefficients",
             "occurrence",
             "occurrence_rates_per_h",
+            "dedupe_shared_faults",
         )
     )
     base = ModelParams()
@@ -915,6 +920,11 @@ def _model(node: _Node | None) -> ModelParams:
             else base.occurrence,
         ),
         occurrence_rates_per_h=rates,
+        dedupe_shared_faults=(
+            keys["dedupe_shared_faults"].boolean()
+            if "dedupe_shared_faults" in keys
+            else base.dedupe_shared_faults
+        ),
     )
 
 

@@ -200,15 +200,16 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     skill_cols: dict[str, npt.NDArray[np.float64]] = {}
     argmax_cols: dict[str, npt.NDArray[np.object_]] = {}
     partial_cols: dict[str, npt.NDArray[np.bool_]] = {}
-    for skill_name in profile.skill_order():
+
+    def block_of(
+        skill_name: str, faults_of: Sequence[FaultRecord]
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+        """Primitive scores (rows in id order) and UNKNOWN masks of one skill over the grid."""
         skill = profile.skills[skill_name]
-        names = [p.name for p in skill.primitives]
-        block = np.zeros((len(names), len(grid)), dtype=np.float64)
-        unknown = np.zeros((len(names), len(grid)), dtype=np.bool_)
+        block = np.zeros((len(skill.primitives), len(grid)), dtype=np.float64)
+        unknown = np.zeros((len(skill.primitives), len(grid)), dtype=np.bool_)
         for row, prim in enumerate(skill.primitives):
-            faults = [
-                f for f in detection.faults if f.skill == skill_name and f.primitive == prim.name
-            ]
+            faults = [f for f in faults_of if f.skill == skill_name and f.primitive == prim.name]
             if faults:
                 pieces = [
                     piece
@@ -229,6 +230,11 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
                 start = np.asarray([u.start_ns for u in gaps], dtype=np.int64)
                 end = np.asarray([u.end_ns for u in gaps], dtype=np.int64)
                 unknown[row] = _active(grid, start, end).any(axis=0)
+        return block, unknown
+
+    for skill_name in profile.skill_order():
+        names = [p.name for p in profile.skills[skill_name].primitives]
+        block, unknown = block_of(skill_name, detection.faults)
         # A detected fault is known even where some input is missing; no fault is not.
         prim_values = np.where(unknown & (block == 0.0), np.nan, block)
         for row, name in enumerate(names):
@@ -245,11 +251,20 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     task_cols: dict[str, npt.NDArray[np.float64]] = {}
     for task in profile.tasks:
         counted = [s for s in task.skills if profile.skills[s].essential]
-        if counted:
-            task_cols[task.name] = skills[counted].fillna(0.0).sum(axis=1).to_numpy()
-        else:
+        if not counted:
             task_cols[task.name] = np.zeros(len(grid))
-    _warn_shared(detection.faults)
+        elif profile.model.dedupe_shared_faults:
+            # Each fault id counts once in S, in the first counted skill (task order) it feeds.
+            total = np.zeros(len(grid))
+            seen: set[str] = set()
+            for name in counted:
+                own = [f for f in detection.faults if f.skill == name and f.id not in seen]
+                seen.update(f.id for f in detection.faults if f.skill == name)
+                total += block_of(name, own)[0].max(axis=0)
+            task_cols[task.name] = total
+        else:
+            task_cols[task.name] = skills[counted].fillna(0.0).sum(axis=1).to_numpy()
+    _warn_shared(detection.faults, deduped=profile.model.dedupe_shared_faults)
     _warn_shared_resources(detection.faults, profile)
     return ScoreTimeline(
         t_ns=grid,
@@ -298,12 +313,13 @@ def _warn_shared_resources(faults: Sequence[FaultRecord], profile: Profile) -> N
         warnings.warn(msg, SafetyAuditWarning, stacklevel=2)
 
 
-def _warn_shared(faults: Sequence[FaultRecord]) -> None:
+def _warn_shared(faults: Sequence[FaultRecord], *, deduped: bool = False) -> None:
     """Warn when one fault id feeds more than one skill (erratum E11, double counting in S)."""
     skills_of: dict[str, set[str]] = {}
     for f in faults:
         skills_of.setdefault(f.id, set()).add(f.skill)
     shared = sorted(fid for fid, skills in skills_of.items() if len(skills) > 1)
     if shared:
-        msg = f"faults {', '.join(shared)} feed several skills and count once per skill in S"
+        how = "count once in S (dedupe_shared_faults)" if deduped else "count once per skill in S"
+        msg = f"faults {', '.join(shared)} feed several skills and {how}"
         warnings.warn(msg, SafetyAuditWarning, stacklevel=2)
