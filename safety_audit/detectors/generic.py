@@ -125,12 +125,14 @@ def _run_rule(
     signals: Mapping[str, SignalSpec],
     start_ns: int,
     stop_ns: int,
+    origin: tuple[float, float] | None,
 ) -> tuple[list[rules.Episode], list[tuple[int, int, str]]]:
-    """Episodes of one monitor over [start, stop], and where its inputs were unusable."""
+    """Episodes of one monitor over [start, stop], and where its inputs were unusable.
+
+    ``origin`` is the recording's first fix, which east and north metres are measured from.
+    """
     p = mon.params
     timing = {"confirm_s": mon.confirm_s, "heal_s": mon.heal_s}
-    fixes = sorted(n for n, spec in signals.items() if {"lat_deg", "lon_deg"} <= set(spec.fields))
-    origin = _origin(frames, fixes)
     blind: list[tuple[int, int, str]] = []
     cut: dict[str, pd.DataFrame] = {}
     for role, (sig, _column) in mon.refs.items():
@@ -265,11 +267,15 @@ def monitor_faults(
     """
     faults: list[FaultRecord] = []
     unknown: list[Unknown] = []
+    fixes = sorted(
+        n for n, spec in profile.signals.items() if {"lat_deg", "lon_deg"} <= set(spec.fields)
+    )
+    origin = _origin(frames, fixes)
     for prim in profile.skills[run.skill].primitives:
         covered: list[tuple[int, int]] = []
         blind_all: list[tuple[int, int, str]] = []
         for mon in prim.monitors:
-            found, blind = _run_rule(mon, frames, profile.signals, run.start_ns, stop_ns)
+            found, blind = _run_rule(mon, frames, profile.signals, run.start_ns, stop_ns, origin)
             blind_all.extend(blind)
             for n, ep in enumerate(found, start=1):
                 record = _record(run, prim, mon, ep, n, stop_ns, recording_end_ns)

@@ -63,9 +63,7 @@ _ACCEL = ("ax_mps2", "ay_mps2")
 _THRUST = ("left", "right")
 
 
-def _lacks(
-    frame: pd.DataFrame | None, columns: tuple[str, ...], prefix: str = "odom."
-) -> list[str]:
+def _lacks(frame: pd.DataFrame | None, columns: tuple[str, ...], prefix: str) -> list[str]:
     """Columns GoTo's rules read that a frame present in the recording does not have."""
     if frame is None:
         return []  # absent altogether: the callers say so
@@ -94,8 +92,8 @@ class _Source:
             and fb is not None
             and len(cmd) > 1
             and len(fb) > 1
-            and not _lacks(cmd, _THRUST)
-            and not _lacks(fb, _THRUST)
+            and not _lacks(cmd, _THRUST, "thrust_cmd.")
+            and not _lacks(fb, _THRUST, "thrust_fb.")
         )
         if cmd is None or fb is None or not self.available:
             self.t_ns: Ints = np.zeros(0, dtype=np.int64)
@@ -217,7 +215,7 @@ def goto_faults(
     odom = frames.get("odom")
     goal_frame = frames.get("goal")
     goal = None
-    gaps = _lacks(odom, _POSE) + _lacks(goal_frame, _POSE, prefix="goal.")
+    gaps = _lacks(odom, _POSE, "odom.") + _lacks(goal_frame, _POSE, "goal.")
     if not gaps:
         goal = _goal(goal_frame, run.start_ns, run_stop_ns)
     if gaps:
@@ -241,7 +239,7 @@ def goto_faults(
             unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
 
     imu = frames.get("imu")
-    imu_gaps = _lacks(imu, _ACCEL, prefix="imu.")
+    imu_gaps = _lacks(imu, _ACCEL, "imu.")
     if imu_gaps:
         reason = "the profile maps no column " + ", ".join(imu_gaps) + " that GoTo's rules read"
         unknown.append(

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from safety_audit.reports._data import ReportData, build_report
+from safety_audit.reports._data import FaultRow, ReportData, build_report
 
 if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
@@ -24,6 +24,26 @@ SCHEMA = "safety-audit/result"
 
 SCHEMA_VERSION = 1
 """Bumped whenever a key is removed or changes meaning; new keys do not bump it."""
+
+
+def fault_to_dict(f: FaultRow) -> dict[str, object]:
+    """One fault of the result as plain values, in the result's key order."""
+    return {
+        "id": f.id,
+        "skill": f.skill,
+        "primitive": f.primitive,
+        "rule": f.rule,
+        "persistence": f.persistence,
+        "source": f.source,
+        "chi": f.chi,
+        "score": f.score,
+        "level": f.level,
+        "raised_t_s": f.raised_t_s,
+        "cleared_t_s": f.cleared_t_s,
+        "permanent_t_s": f.permanent_t_s,
+        "unit": f.unit,
+        "evidence": dict(f.evidence),
+    }
 
 
 def result_to_dict(result: AuditResult) -> dict[str, object]:
@@ -166,25 +186,7 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
             }
             for t in data.tasks
         ],
-        "faults": [
-            {
-                "id": f.id,
-                "skill": f.skill,
-                "primitive": f.primitive,
-                "rule": f.rule,
-                "persistence": f.persistence,
-                "source": f.source,
-                "chi": f.chi,
-                "score": f.score,
-                "level": f.level,
-                "raised_t_s": f.raised_t_s,
-                "cleared_t_s": f.cleared_t_s,
-                "permanent_t_s": f.permanent_t_s,
-                "unit": f.unit,
-                "evidence": dict(f.evidence),
-            }
-            for f in data.faults
-        ],
+        "faults": [fault_to_dict(f) for f in data.faults],
         "onboard": {
             "recorded": data.onboard_recorded,
             "disagreements": [

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 from safety_audit.model.score import Level
 from safety_audit.reports._data import UNKNOWN, ReportData, build_report
 from safety_audit.reports._format import display
+from safety_audit.reports._json import fault_to_dict
 from safety_audit.supervisor.machine import Guard, Mode
 
 if TYPE_CHECKING:
@@ -283,26 +284,10 @@ def _collect(data: ReportData) -> _Overlay:
             )
     faults = out.channel(f"{PREFIX}/faults", "safety_audit.FaultEvent")
     for f in data.faults:
+        # The result's fault, its absent values left out and its evidence in the log line.
         body: dict[str, object] = {
-            "id": f.id,
-            "skill": f.skill,
-            "primitive": f.primitive,
-            "rule": f.rule,
-            "persistence": f.persistence,
-            "source": f.source,
+            k: v for k, v in fault_to_dict(f).items() if v is not None and k != "evidence"
         }
-        if f.score is not None:
-            body["score"] = f.score
-        body["level"] = f.level
-        if f.chi is not None:
-            body["chi"] = f.chi
-        body["raised_t_s"] = f.raised_t_s
-        if f.cleared_t_s is not None:
-            body["cleared_t_s"] = f.cleared_t_s
-        if f.permanent_t_s is not None:
-            body["permanent_t_s"] = f.permanent_t_s
-        if f.unit is not None:
-            body["unit"] = f.unit
         out.add(faults, f.raised_t_s, {"t_s": f.raised_t_s, "event": "raised", **body})
         score = "UNKNOWN" if f.score is None else display(f.score, places)
         evidence = ", ".join(f"{k} = {display(v)}" for k, v in f.evidence)

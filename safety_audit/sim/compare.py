@@ -245,6 +245,14 @@ def false_alarms(sim: SimResult, faults: Sequence[FaultRecord]) -> tuple[FaultRe
     return tuple(alarms)
 
 
+def _overlapped(unknown: Sequence[Unknown], skill: str, primitive: str, lo: int, hi: int) -> bool:
+    """Whether a detector UNKNOWN of ``skill.primitive`` overlaps [lo, hi)."""
+    return any(
+        u.skill == skill and u.primitive == primitive and u.start_ns < hi and u.end_ns > lo
+        for u in unknown
+    )
+
+
 def missed_unknown(
     sim: SimResult, unknown: Sequence[Unknown]
 ) -> tuple[tuple[str, int, int, int], ...]:
@@ -252,10 +260,7 @@ def missed_unknown(
     return tuple(
         (primitive, goto, lo, hi)
         for primitive, goto, lo, hi in sim.expected.unknown
-        if not any(
-            u.skill == GOTO_SKILL and u.primitive == primitive and u.start_ns < hi and u.end_ns > lo
-            for u in unknown
-        )
+        if not _overlapped(unknown, GOTO_SKILL, primitive, lo, hi)
     )
 
 
@@ -429,10 +434,7 @@ def missed_skill_unknown(
     return tuple(
         (skill, primitive, lo, hi)
         for skill, primitive, lo, hi in sim.expected.skill_unknown
-        if not any(
-            u.skill == skill and u.primitive == primitive and u.start_ns < hi and u.end_ns > lo
-            for u in unknown
-        )
+        if not _overlapped(unknown, skill, primitive, lo, hi)
     )
 
 
