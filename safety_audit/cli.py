@@ -10,7 +10,17 @@ from typing import TYPE_CHECKING, TypeVar
 
 import click
 
-from safety_audit.errors import ConfigError, SafetyAuditError
+from safety_audit._cli_common import (
+    EXIT_FINDING,
+    EXIT_OK,
+    EXIT_UNASSESSABLE,
+    EXIT_USAGE,
+    LEVELS,
+)
+from safety_audit._cli_common import error_exit as _error
+from safety_audit._cli_common import fail as _fail
+from safety_audit._cli_common import one_line as _one_line
+from safety_audit.errors import SafetyAuditError
 from safety_audit.profile import shipped_profiles
 
 if TYPE_CHECKING:
@@ -19,34 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = ["EXIT_FINDING", "EXIT_OK", "EXIT_UNASSESSABLE", "EXIT_USAGE", "main"]
 
-EXIT_OK = 0
-"""The audit ran and nothing reached ``--fail-on``."""
-EXIT_FINDING = 1
-"""A finding reached ``--fail-on`` (for example: the supervisor would have aborted)."""
-EXIT_USAGE = 2
-"""Usage or profile error (click's own convention)."""
-EXIT_UNASSESSABLE = 3
-"""The recording could not be assessed: unreadable, or nothing in it could be scored."""
-
-LEVELS = ("HIGH", "MEDIUM", "WEAK", "SERIOUS", "FATAL")
-DOCS = "docs/errors.md#"
-
 _F = TypeVar("_F", bound=Callable[..., object])
-
-
-def _fail(message: str, code: int) -> click.exceptions.Exit:
-    """Print one line to stderr and return the exit to raise."""
-    click.echo(f"safety-audit: {_one_line(message)}", err=True)
-    return click.exceptions.Exit(code)
-
-
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
-
-
-def _error(err: SafetyAuditError) -> click.exceptions.Exit:
-    code = EXIT_USAGE if isinstance(err, ConfigError) else EXIT_UNASSESSABLE
-    return _fail(f"{err} (see {DOCS}{err.slug})", code)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -418,6 +401,11 @@ def simulate(
     click.echo(f"wrote {click.format_filename(out)} ({name}, seed {result.seed}, {fmt})")
     if truth:
         click.echo(f"  truth: {click.format_filename(sim.truth_path(out))}")
+
+
+# Commands that live in modules of their own (one line each, so that work on one command does
+# not touch another's).
+# --- registered commands (keep this block at the end of the commands) ---
 
 
 def main(argv: Sequence[str] | None = None) -> int:
