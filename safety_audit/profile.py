@@ -372,8 +372,14 @@ def shipped_profiles() -> tuple[str, ...]:
     return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
 
 
-def load_profile(path: Path | str | None = None) -> Profile:
+def load_profile(
+    path: Path | str | None = None, overrides: Mapping[str, object] | None = None
+) -> Profile:
     """Read and validate a profile: a YAML file, a shipped profile's name, or None for Zarco.
+
+    Args:
+        path: The YAML file, a shipped profile's name, or None for the shipped Zarco profile.
+        overrides: Values to set before validation, by key path (see `apply_overrides`).
 
     Raises:
         ConfigError: The file is missing, not YAML, or not a valid profile (every message names
@@ -399,24 +405,33 @@ def load_profile(path: Path | str | None = None) -> Profile:
     except UnicodeDecodeError as err:
         msg = f"{file}: profile is not UTF-8 text"
         raise ConfigError(msg) from err
-    return parse_profile(text, source=source)
+    return parse_profile(text, source=source, overrides=overrides)
 
 
-def parse_profile(text: str, source: str = "<string>") -> Profile:
+def parse_profile(
+    text: str, source: str = "<string>", overrides: Mapping[str, object] | None = None
+) -> Profile:
     """Validate a profile's YAML text.
 
     Args:
         text: The YAML document.
         source: Where it came from, for messages and provenance.
+        overrides: Values to set before validation, by key path (see `apply_overrides`). The
+            profile's ``sha256`` then covers them too, and ``source`` lists them.
 
     Raises:
-        ConfigError: The text is not a valid profile.
+        ConfigError: The text is not a valid profile, or an override names no key.
     """
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as err:
         msg = f"{source}: not valid YAML: {err}"
         raise ConfigError(msg) from err
+    if overrides:
+        doc = apply_overrides(doc, overrides, source)
+        listed = ", ".join(f"{k}={_dump_value(v)}" for k, v in sorted(overrides.items()))
+        text = f"{text}\n# overrides: {listed}\n"
+        source = f"{source} with {listed}"
     root = _Node(doc, "", source)
     top = root.mapping(
         required=("name", "signals", "tasks", "skills"),
@@ -463,6 +478,104 @@ def parse_profile(text: str, source: str = "<string>") -> Profile:
         source=source,
         resources=resources,
     )
+
+
+def _dump_value(value: object) -> str:
+    return (
+        yaml.safe_dump(value, default_flow_style=True, width=10_000)
+        .strip()
+        .removesuffix("...")
+        .strip()
+    )
+
+
+def parse_override(assignment: str) -> tuple[str, object]:
+    """Split ``PATH=VALUE`` as the command line gives it; VALUE is read as YAML (``30`` is 30).
+
+    Raises:
+        ConfigError: There is no ``=``, the path is empty, or the value is not YAML.
+    """
+    path, eq, raw = assignment.partition("=")
+    path = path.strip()
+    if not eq or not path:
+        msg = f"--set {assignment!r}: expected PATH=VALUE, for example supervisor.xcrit=30"
+        raise ConfigError(msg)
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as err:
+        msg = f"--set {assignment!r}: the value is not YAML: {err}"
+        raise ConfigError(msg) from err
+    return path, value
+
+
+def resolve_override_path(doc: Mapping[str, object], path: str) -> tuple[str, ...]:
+    """The full key path an override names, with the short forms a user types.
+
+    ``supervisor.xcrit`` and ``skills.goto.params.p1_s`` are full paths. A path that starts with
+    a skill's name is short: ``goto.p1_s`` is that skill's parameter
+    (``skills.goto.params.p1_s``) and ``goto.line.occurrence`` its primitive's key
+    (``skills.goto.primitives.line.occurrence``).
+
+    Raises:
+        ConfigError: The path names no key of the profile, or names a section, not a value.
+    """
+    keys = tuple(path.split("."))
+    if any(not k for k in keys):
+        msg = f"override {path!r}: empty key in the path"
+        raise ConfigError(msg)
+    skills = doc.get("skills")
+    if keys[0] not in doc and isinstance(skills, Mapping) and keys[0] in skills:
+        skill = skills[keys[0]]
+        params = skill.get("params") if isinstance(skill, Mapping) else None
+        prims = skill.get("primitives") if isinstance(skill, Mapping) else None
+        if len(keys) == 2 and isinstance(params, Mapping) and keys[1] in params:
+            keys = ("skills", keys[0], "params", keys[1])
+        elif len(keys) >= 3 and isinstance(prims, Mapping) and keys[1] in prims:
+            keys = ("skills", keys[0], "primitives", *keys[1:])
+        else:
+            keys = ("skills", *keys)
+    node: object = doc
+    for i, key in enumerate(keys[:-1]):
+        if not isinstance(node, Mapping) or key not in node:
+            msg = f"override {path!r}: the profile has no key {'.'.join(keys[: i + 1])}"
+            raise ConfigError(msg)
+        node = node[key]
+    if not isinstance(node, Mapping):
+        msg = f"override {path!r}: {'.'.join(keys[:-1])} is not a mapping"
+        raise ConfigError(msg)
+    if isinstance(node.get(keys[-1]), Mapping | list):
+        msg = f"override {path!r}: {'.'.join(keys)} is a section; set one of its values"
+        raise ConfigError(msg)
+    return keys
+
+
+def apply_overrides(doc: object, overrides: Mapping[str, object], source: str = "") -> object:
+    """Return a copy of a profile document with values set by key path.
+
+    A key may be new (an optional setting the profile leaves at its default, such as
+    ``supervisor.threshold_mode``) if its parent exists; validation then judges it as it judges
+    the file. Paths are resolved by `resolve_override_path`.
+
+    Raises:
+        ConfigError: The document is not a mapping, or a path names no key.
+    """
+    import copy  # noqa: PLC0415 - only overrides copy the document
+
+    if not isinstance(doc, Mapping):
+        msg = f"{source}: a profile must be a mapping at the top level"
+        raise ConfigError(msg)
+    out = copy.deepcopy(dict(doc))
+    for path, value in overrides.items():
+        try:
+            keys = resolve_override_path(out, path)
+        except ConfigError as err:
+            msg = f"{source}: {err}" if source else str(err)
+            raise ConfigError(msg) from None
+        node = out
+        for key in keys[:-1]:
+            node = node[key]
+        node[keys[-1]] = value
+    return out
 
 
 def _check_refs(mon: MonitorSpec, signals: Mapping[str, SignalSpec], where: str) -> None:
