@@ -35,6 +35,7 @@ from safety_audit.profile import load_profile
 from safety_audit.sim import load_scenario, run_scenario, scenario_names, write_recording
 from safety_audit.sim.compare import (
     GOTO_SKILL,
+    RULE_SLACK_NS,
     FaultMatch,
     ScenarioComparison,
     SkillFaultMatch,
@@ -218,10 +219,19 @@ def skill_row(c: ScenarioComparison) -> str:
         str(c.skill_count("missed")),
         str(c.skill_count("wrong_unit")),
         f"{latency / 1e9:.2f}" if latency is not None else "–",
+        _delay(c.skill_max_delay_ns),
         str(len(c.skill_false_alarms)),
         f"{c.skill_false_alarms_per_hour:.1f}",
     ]
     return "| " + " | ".join(cells) + " |"
+
+
+def _delay(delay_ns: int | None) -> str:
+    """A delay past the rule's reference, flagged when beyond the allowed slack."""
+    if delay_ns is None:
+        return "–"
+    text = f"{delay_ns / 1e9:.2f}"
+    return f"**{text}**" if delay_ns > RULE_SLACK_NS else text
 
 
 def row(c: ScenarioComparison, multi_skill: bool) -> str:
@@ -235,6 +245,7 @@ def row(c: ScenarioComparison, multi_skill: bool) -> str:
     if c.count("wrong_primitive"):
         missed += f" (+{c.count('wrong_primitive')} wrong primitive)"
     latency = c.max_latency_ns
+    delay = c.max_delay_ns
     cells = [
         f"`{c.scenario}`",
         str(c.seed),
@@ -244,6 +255,7 @@ def row(c: ScenarioComparison, multi_skill: bool) -> str:
         missed,
         str(c.count("wrong_source")),
         f"{latency / 1e9:.2f}" if latency is not None else "–",
+        _delay(delay),
         str(len(c.false_alarms)),
         f"{c.false_alarms_per_hour:.1f}",
         _levels(c),
@@ -268,6 +280,8 @@ def summary(comparisons: Sequence[ScenarioComparison]) -> str:
     nominal_hours = sum(c.hours for c in nominal)
     names = ", ".join(sorted({f"`{c.scenario}`" for c in nominal}))
     latencies = [m.latency_ns for m in matches if m.latency_ns is not None]
+    delays = [m.delay_ns for m in matches if m.delay_ns is not None]
+    late = sum(d > RULE_SLACK_NS for d in delays)
     compared = [c for c in comparisons if c.outcome.compared]
     text = (
         f"**Summary.** {_n(len(comparisons), 'run')}, "
@@ -278,6 +292,11 @@ def summary(comparisons: Sequence[ScenarioComparison]) -> str:
     )
     if latencies:
         text += f"latency at most {max(latencies) / 1e9:.2f} s; "
+    if delays:
+        text += (
+            f"past the rule's own window at most {max(delays) / 1e9:.2f} s "
+            f"({late} later than {RULE_SLACK_NS / 1e9:.0f} s); "
+        )
     text += (
         f"{_n(alarms, 'false alarm')} in {hours:.2f} h of missions "
         f"({alarms / hours:.1f} per hour); "
@@ -293,6 +312,7 @@ def summary(comparisons: Sequence[ScenarioComparison]) -> str:
 
         skill_alarms = sum(len(c.skill_false_alarms) for c in comparisons)
         skill_latencies = [m.latency_ns for m in skill if m.latency_ns is not None]
+        skill_delays = [m.delay_ns for m in skill if m.delay_ns is not None]
         text += (
             f"on the skills that run all the time, {_n(len(skill), 'truth fault')}: "
             f"{k('found')} found, {k('missed')} missed, {k('wrong_unit')} with the wrong unit, "
@@ -301,6 +321,12 @@ def summary(comparisons: Sequence[ScenarioComparison]) -> str:
         )
         if skill_latencies:
             text += f"latency at most {max(skill_latencies) / 1e9:.2f} s; "
+        if skill_delays:
+            skill_late = sum(d > RULE_SLACK_NS for d in skill_delays)
+            text += (
+                f"past the monitor lag at most {max(skill_delays) / 1e9:.2f} s "
+                f"({skill_late} later than {RULE_SLACK_NS / 1e9:.0f} s); "
+            )
         text += f"{_n(skill_alarms, 'false alarm')} ({skill_alarms / hours:.1f} per hour); "
     if compared:
         agree = sum(c.outcome.agrees for c in compared)
@@ -362,6 +388,13 @@ def render(
         "primitive, never with the truth's source.",
         "- **max latency**: the largest delay from the truth's raise to the first matching "
         "detection.",
+        "- **past the rule**: the largest delay of the first matching detection past the "
+        "moment the primitive's own rule can first be expected to fire: for a fault of the "
+        "motion (a thruster, the software, the link's failsafe, the battery) when the paper's "
+        "rule first fires on the simulator's true motion (P1 of no progress, P2 above the "
+        "acceleration limit); for a sensor fault, which the true motion does not show, one "
+        "window after the primitive can first see it (its raise, or its next phase's start). "
+        "In bold when later than 1 s: the rule's window plus 1 s is the budget.",
         "- **false alarms**: detections on GoTo primitives (not /timeout) that no truth fault "
         "explains; **FA/h**: per hour of mission.",
         "- **worst level**: the audit's worst level"
@@ -424,6 +457,7 @@ def render(
         "missed",
         "wrong source",
         "max latency [s]",
+        "past the rule [s]",
         "false alarms",
         "FA/h",
         "worst level",
@@ -443,6 +477,7 @@ def render(
             "missed",
             "wrong unit",
             "max latency [s]",
+            "past the lag [s]",
             "false alarms",
             "FA/h",
         ]

@@ -63,7 +63,7 @@ MONITOR_RULES: Mapping[str, tuple[tuple[str, ...], tuple[str, ...], tuple[str, .
     "watchdog": (("signal",), (), ("factor",)),
     "cross_check": (("a", "b"), ("tolerance",), ("max_age_s", "wrap")),
     "distance_check": (("a", "b"), ("tolerance_m",), ("max_age_s",)),
-    "tracking": (("command", "feedback"), ("tolerance",), ("max_age_s",)),
+    "tracking": (("command", "feedback"), ("tolerance",), ("max_age_s", "min_command")),
 }
 """Per generic rule: its input roles, required and optional numeric parameters."""
 

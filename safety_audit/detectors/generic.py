@@ -208,7 +208,16 @@ def _run_rule(
             ta, a, tb, b, tolerance=p["tolerance"], max_age_s=max_age, wrap=p.get("wrap"), **timing
         )
     else:
-        found = rules.tracking(ta, a, tb, b, tolerance=p["tolerance"], max_age_s=max_age, **timing)
+        found = rules.tracking(
+            ta,
+            a,
+            tb,
+            b,
+            tolerance=p["tolerance"],
+            max_age_s=max_age,
+            min_command=p.get("min_command"),
+            **timing,
+        )
     return found, blind
 
 

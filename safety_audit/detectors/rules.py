@@ -586,12 +586,20 @@ def tracking(
     heal_s: float,
     max_age_s: float,
     max_gap_s: float | None = None,
+    min_command: float | None = None,
 ) -> list[Episode]:
     """Episodes of an actuator's feedback departing from its command.
 
     Evaluated at the feedback times against the command in force (the latest command at or
     before each feedback sample, no older than ``max_age_s``): :func:`cross_check` with the
     feedback as reference.
+
+    With ``min_command`` the departure is relative, ``|fb - cmd| / |cmd|``, and judged only
+    where ``|cmd| >= min_command``: a gain fault (a fouled propeller delivering 60 % of every
+    command) departs by the same fraction at every command, where the absolute departure
+    stays inside any useful tolerance at small commands and the fault would come and go with
+    the command. Samples with a smaller command are invalid: they neither raise nor heal, so an
+    episode lasts across the idle moments between manoeuvres.
 
     Args:
         t_cmd: Command times. [ns]
@@ -604,10 +612,23 @@ def tracking(
         max_age_s: Oldest usable command; commands published only on change need a large one.
             [s]
         max_gap_s: Longest gap inside one streak; None for no limit. [s]
+        min_command: Smallest ``|cmd|`` judged, for a relative departure; None for absolute.
 
     Returns:
-        Episodes; ``peak`` is the largest ``|fb - cmd|``.
+        Episodes; ``peak`` is the largest ``|fb - cmd|`` (its fraction of ``|cmd|`` with
+        ``min_command``).
     """
+    if min_command is not None:
+        if not min_command > 0.0:
+            msg = f"min_command must be > 0, got {min_command}"
+            raise ValueError(msg)
+        t = _times(t_fb, "t_fb")
+        vf = _values(fb, len(t), "fb")
+        vc = hold(t_cmd, cmd, t, _ns(max_age_s, "max_age_s"))
+        judged = np.abs(vc) >= min_command  # NaN compares False: no command, not judged
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(judged, np.abs(vf - vc) / np.abs(vc), np.nan)
+        return _exceeds(t, ratio, tolerance, confirm_s, heal_s, max_gap_s)
     return cross_check(
         t_fb,
         fb,

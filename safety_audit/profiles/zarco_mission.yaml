@@ -247,6 +247,15 @@ skills:
           - {rule: tracking, name: right_departs, command: thrust_cmd.right,
              feedback: thrust_fb.right, tolerance: 0.2, max_age_s: 0.2, confirm_s: 0.5,
              heal_s: 1.0, unit: drives.right}
+          # A weak drive (a fouled propeller) delivers the same fraction of every command, so
+          # its absolute departure stays inside 0.2 at small commands and the fault would come
+          # and go with the manoeuvre: judged relative to commands of at least 0.3, it stays.
+          - {rule: tracking, name: left_weak, command: thrust_cmd.left,
+             feedback: thrust_fb.left, tolerance: 0.2, min_command: 0.1, max_age_s: 0.2,
+             confirm_s: 1.0, heal_s: 1.0, unit: drives.left}
+          - {rule: tracking, name: right_weak, command: thrust_cmd.right,
+             feedback: thrust_fb.right, tolerance: 0.2, min_command: 0.1, max_age_s: 0.2,
+             confirm_s: 1.0, heal_s: 1.0, unit: drives.right}
 
 # ZZcrit above Zcrit, as MODEL.md's multi-skill cases: one skill at Fatal aborts on its own;
 # the sum aborts when several are badly degraded together.

@@ -61,9 +61,13 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
 
 from safety_audit.audit import AuditResult
 from safety_audit.detectors._records import FaultRecord, Unknown
@@ -112,6 +116,105 @@ SkillStatus = Literal["found", "missed", "wrong_unit", "wrong_persistence", "wro
 """How one truth fault on a skill that runs all the time fared."""
 
 
+RULE_SLACK_NS = 1_000_000_000
+"""How much later than the rule's own window a detection may come. [ns]"""
+
+ROTATION_PHASES = {"line": ("line",), "rotation": ("rot1", "rot2")}
+"""The GoTo phases each phase-bound primitive's rule runs in."""
+
+
+def _wrap(angle: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    return np.asarray((angle + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
+
+
+def rule_window_ns(goto: GotoTruth, primitive: str) -> int:
+    """The window of the paper's rule of a GoTo primitive: P1 for Line and Rotation, else P2."""
+    key = "p1_s" if primitive in ROTATION_PHASES else "p2_s"
+    return round(goto.params[key] * 1e9)
+
+
+def true_rule_fires_ns(
+    sim: SimResult, goto: GotoTruth, primitive: str, lo_ns: int, hi_ns: int
+) -> int | None:
+    """When the paper's rule of a GoTo primitive first fires on the true motion, or None.
+
+    The rule is judged as a perfect auditor would, on the simulator's true state: Line when the
+    distance to the goal has not decreased by 0.05 m over P1 (and is beyond the tolerance),
+    Rotation when the heading error has not decreased by 1 deg over P1 (beyond the tolerance),
+    both only in their own phases and from P1 into them; AccelerationControl when the
+    horizontal acceleration (a 20-step moving mean) stays above ``a_max`` for longer than P2.
+    Only firings whose window ends in ``[lo_ns, hi_ns + window]`` count.
+    """
+    track, t = sim.track, sim.track.t_ns
+    window_ns = rule_window_ns(goto, primitive)
+    if primitive in ROTATION_PHASES:
+        gx, gy = goto.goal_xy_m
+        if primitive == "line":
+            distance = np.hypot(gx - track.x_m, gy - track.y_m)
+        bearing = np.arctan2(gy - track.y_m, gx - track.x_m)
+        first: int | None = None
+        for phase in goto.phases:
+            if phase.phase not in ROTATION_PHASES[primitive]:
+                continue
+            now = np.flatnonzero(
+                (t >= max(phase.start_ns + window_ns, lo_ns))
+                & (t <= min(phase.end_ns, hi_ns + window_ns))
+            )
+            back = np.searchsorted(t, t[now] - window_ns)
+            if primitive == "line":
+                stuck = (distance[now] > distance[back] - 0.05) & (
+                    distance[now] > goto.params["tolerance_m"]
+                )
+            else:
+                target = bearing if phase.phase == "rot1" else math.radians(goto.goal_theta_deg)
+                error = np.abs(_wrap(target - track.yaw_rad))
+                stuck = (error[now] > error[back] - math.radians(1.0)) & (
+                    error[now] > math.radians(goto.params["tolerance_deg"])
+                )
+            hit = np.flatnonzero(stuck)
+            if len(hit):
+                at = int(t[now[hit[0]]])
+                first = at if first is None else min(first, at)
+        return first
+    a_h = np.hypot(track.du_mps2, track.centripetal_mps2)
+    smooth = np.convolve(a_h, np.ones(20) / 20)[: len(t)]
+    above = (t >= goto.start_ns) & (t <= goto.end_ns) & (smooth > goto.params["a_max_mps2"])
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], above.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if t[b - 1] - t[a] > window_ns and t[a] <= hi_ns + window_ns and t[b - 1] >= lo_ns:
+            return max(int(t[a]) + window_ns, lo_ns)
+    return None
+
+
+def rule_reference_ns(sim: SimResult, truth: TruthFault) -> int:
+    """The earliest a detector on the truth's primitive can be expected to raise it.
+
+    A /timeout at its own time. Otherwise when the primitive's rule first fires on the true
+    motion (:func:`true_rule_fires_ns`), for a fault of the motion itself (a thruster, the
+    software, the link's failsafe, the battery); when the true motion does not show it (a
+    sensor fault: only the sensed state is wrong), one window after the primitive can first see
+    it: the truth's raise, or the start of the primitive's next phase. A detection is late when
+    it comes more than :data:`RULE_SLACK_NS` after this.
+    """
+    goto = next(g for g in sim.gotos if g.index == truth.goto)
+    if truth.cause == "timeout":
+        return truth.raised_ns
+    hi = truth.cleared_ns if truth.cleared_ns is not None else goto.end_ns
+    fires = true_rule_fires_ns(sim, goto, truth.primitive, truth.raised_ns, hi)
+    if fires is not None:
+        return fires
+    onset = truth.raised_ns
+    phases = ROTATION_PHASES.get(truth.primitive)
+    if phases is not None:
+        starts = [
+            p.start_ns
+            for p in goto.phases
+            if p.phase in phases and p.end_ns > truth.raised_ns and p.start_ns <= hi
+        ]
+        onset = max(onset, min(starts, default=onset))
+    return onset + rule_window_ns(goto, truth.primitive)
+
+
 def _lag_ns(goto: GotoTruth) -> int:
     return round((goto.params["p1_s"] + goto.params["p2_s"]) * 1e9)
 
@@ -149,11 +252,14 @@ class FaultMatch:
         truth: The perfect auditor's fault record.
         hits: Detector faults on its primitive in its window (see the module's doc).
         elsewhere: Without hits, detector faults on other GoTo primitives in the same window.
+        reference_ns: When a detector can first be expected to raise it
+            (:func:`rule_reference_ns`); None when not computed. [ns]
     """
 
     truth: TruthFault
     hits: tuple[FaultRecord, ...]
     elsewhere: tuple[FaultRecord, ...] = ()
+    reference_ns: int | None = None
 
     @property
     def key(self) -> str:
@@ -197,6 +303,13 @@ class FaultMatch:
             return None
         return min(d.raised_ns for d in self.hits) - self.truth.raised_ns
 
+    @property
+    def delay_ns(self) -> int | None:
+        """The earliest hit's ``raised_ns`` past :attr:`reference_ns`; None without either."""
+        if not self.hits or self.reference_ns is None:
+            return None
+        return min(d.raised_ns for d in self.hits) - self.reference_ns
+
 
 def _goto_faults(faults: Sequence[FaultRecord]) -> list[FaultRecord]:
     return [d for d in faults if d.skill == GOTO_SKILL]
@@ -215,7 +328,7 @@ def match_faults(sim: SimResult, faults: Sequence[FaultRecord]) -> tuple[FaultMa
             elsewhere = [
                 d for d in ours if d.primitive != truth.primitive and _in_window(d, truth, goto)
             ]
-        out.append(FaultMatch(truth, tuple(hits), tuple(elsewhere)))
+        out.append(FaultMatch(truth, tuple(hits), tuple(elsewhere), rule_reference_ns(sim, truth)))
     return tuple(out)
 
 
@@ -376,6 +489,12 @@ class SkillFaultMatch:
         if not self.hits:
             return None
         return min(d.raised_ns for d in self.hits) - self.truth.raised_ns
+
+    @property
+    def delay_ns(self) -> int | None:
+        """The latency past the primitive's monitor lag (its rules' window); None without hits."""
+        latency = self.latency_ns
+        return None if latency is None else latency - self.lag_ns
 
 
 def match_skill_faults(
@@ -610,6 +729,12 @@ class ScenarioComparison:
         return max(latencies) if latencies else None
 
     @property
+    def max_delay_ns(self) -> int | None:
+        """The largest delay past the rule's own reference (:attr:`FaultMatch.delay_ns`)."""
+        delays = [m.delay_ns for m in self.faults if m.delay_ns is not None]
+        return max(delays) if delays else None
+
+    @property
     def false_alarms_per_hour(self) -> float:
         """False alarms per hour of recording."""
         return len(self.false_alarms) / self.hours if self.hours > 0 else 0.0
@@ -623,6 +748,12 @@ class ScenarioComparison:
         """The largest detection latency over those truth faults with hits, in ns."""
         latencies = [m.latency_ns for m in self.skill_faults if m.latency_ns is not None]
         return max(latencies) if latencies else None
+
+    @property
+    def skill_max_delay_ns(self) -> int | None:
+        """The largest delay past the monitor lag over those truth faults with hits, in ns."""
+        delays = [m.delay_ns for m in self.skill_faults if m.delay_ns is not None]
+        return max(delays) if delays else None
 
     @property
     def skill_false_alarms_per_hour(self) -> float:

@@ -151,13 +151,16 @@ def test_a_sagging_pack_raises_energy_and_turns_permanent(mission: Callable[...,
     assert fault.persistence is Persistence.PERMANENT
     assert fault.permanent_ns == fault.raised_ns + 30 * NS
     drives = {f.rule for f in generic(result) if f.primitive == "drives"}
-    assert drives == {"left_departs", "right_departs"}  # the under-voltage cut-outs
+    # The under-voltage cut-outs: the drives deliver nothing, absolutely and relatively.
+    assert drives == {"left_departs", "right_departs", "left_weak", "right_weak"}
 
 
 def test_a_lost_thruster_is_seen_by_its_drive_tracking(mission: Callable[..., Run]) -> None:
     sim, result = mission("thruster_loss")
-    (fault,) = [f for f in generic(result) if f.primitive == "drives"]
+    fault, weak = [f for f in generic(result) if f.primitive == "drives"]
     assert (fault.rule, fault.unit) == ("right_departs", "drives.right")
+    # Delivering nothing is also a departure of 100 % of the command.
+    assert (weak.rule, weak.unit) == ("right_weak", "drives.right")
     assert fault.chi_steps[0][1] is Availability.SINGULAR  # a differential drive needs both
     assert fault.raised_ns >= sim.faults[0].start_ns
     # The thruster is behind GoTo too (the shared resource drives): one fault, two skills.

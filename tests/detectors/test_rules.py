@@ -706,6 +706,54 @@ def test_tracking_thruster_feedback(seed: int) -> None:
     assert tracking(t_cmd[early], cmd[early], t_fb, np.where(cut, 0.0, fb), **kw) == []
 
 
+@pytest.mark.parametrize("seed", SEEDS)
+def test_tracking_relative_sees_a_weak_drive_at_every_command(seed: int) -> None:
+    # Commands sweep 0 to 0.8 and back; the drive delivers 60 % of each from 30 s on.
+    t = grid(60.0, period_ns=50 * MS)
+    cmd = 0.4 - 0.4 * np.cos(t / NS)
+    fb = cmd + noise(seed, len(t), 0.005)
+    kw = {"tolerance": 0.2, "confirm_s": 1.0, "heal_s": 1.0, "max_age_s": 0.2}
+    weak = np.where(t >= 30 * NS, 0.6 * cmd, fb)
+    assert tracking(t, cmd, t, fb, min_command=0.1, **kw) == []  # nominal: no fault
+    # Absolute: the 0.4 x command departure passes 0.2 only above commands of 0.5, so the
+    # fault comes and goes with the sweep.
+    assert len(tracking(t, cmd, t, weak, **kw)) > 1
+    # Relative: one episode, from 30 s (+ the confirmation) to the end, across the low
+    # commands, which are not judged.
+    [ep] = tracking(t, cmd, t, weak, min_command=0.1, **kw)
+    # 30.0-30.7 s is judged (0.34 down to 0.1) but shorter than the confirmation; the command
+    # is under 0.1 until 32.15 s, where the streak that confirms begins.
+    assert s(ep.onset_ns) == pytest.approx(32.15, abs=0.06)
+    assert ep.end_ns is None
+    assert ep.peak == pytest.approx(0.4, abs=0.01)
+
+
+def test_tracking_relative_edge_cases() -> None:
+    t = grid(10.0, period_ns=100 * MS)
+    cmd = np.full(len(t), 0.5)
+    kw = {"tolerance": 0.2, "confirm_s": 0.0, "heal_s": 0.0, "max_age_s": 0.2}
+    # One spiked sample with confirm 0 raises; with a confirmation it does not.
+    spike = cmd.copy()
+    spike[40] = 0.0
+    assert len(tracking(t, cmd, t, spike, min_command=0.1, **kw)) == 1
+    assert tracking(t, cmd, t, spike, min_command=0.1, **(kw | {"confirm_s": 0.5})) == []
+    # A fault at the first and at the last sample.
+    first = cmd.copy()
+    first[0] = 0.0
+    [ep] = tracking(t, cmd, t, first, min_command=0.1, **kw)
+    assert ep.onset_ns == t[0]
+    last = cmd.copy()
+    last[-1] = 0.0
+    [ep] = tracking(t, cmd, t, last, min_command=0.1, **kw)
+    assert (ep.start_ns, ep.end_ns) == (t[-1], None)
+    # No commands at all: nothing can be judged, so nothing is raised (the watchdog's job).
+    assert tracking(t[:0], cmd[:0], t, np.zeros(len(t)), min_command=0.1, **kw) == []
+    # Commands below min_command are never judged, whatever the feedback does.
+    assert tracking(t, cmd * 0.1, t, np.zeros(len(t)), min_command=0.1, **kw) == []
+    with pytest.raises(ValueError, match="min_command"):
+        tracking(t, cmd, t, cmd, min_command=0.0, **kw)
+
+
 # --- process model ------------------------------------------------------------------------
 
 TRUE = ThrustModel(k_u=0.8, d_u=0.5, k_r=1.2, d_r=0.9)

@@ -306,7 +306,7 @@ def test_monitor_lag_from_the_profile() -> None:
     assert monitor_lag_ns(MISSION, "communication", "link") == 4 * S  # (3 + 1) x 1 s
     assert monitor_lag_ns(MISSION, "localization", "gnss") == 1_100_000_000  # no fix: 1 + 0.1
     assert monitor_lag_ns(MISSION, "localization", "heading") == 2_250_000_000  # 2 + 0.2 + 0.05
-    assert monitor_lag_ns(MISSION, "energy", "drives") == 750_000_000  # 0.5 + 0.2 + 0.05
+    assert monitor_lag_ns(MISSION, "energy", "drives") == 1_250_000_000  # weak: 1 + 0.2 + 0.05
 
 
 def test_a_skill_fault_found_with_its_unit(sim: SimResult) -> None:

@@ -62,11 +62,6 @@ OUTCOME_DIFFERS_MISSION: dict[str, str] = {
         "the stuck drive impairs AccelerationControl from its onset in the truth (S = 60 + 48 >= "
         "ZZcrit at 36.3 s); the audit raises it after its P2 window and aborts at 41.3 s"
     ),
-    "thruster_weak": (
-        "the 60 % drive departs from its command by more than the tracking tolerance only while "
-        "commanded above 0.5: the truth has the drive out all mission (S = 48 >= Zmin, FAULT to "
-        "the end), the audit over its two hard-driven stretches only, NORMAL after"
-    ),
 }
 """Scenarios whose audit ends otherwise than the truth, and why."""
 

@@ -14,16 +14,22 @@ Three things are checked for every shipped scenario:
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 
 import numpy as np
-import numpy.typing as npt
 import pytest
 from simkit import Full
 
 from safety_audit.sim import SimResult, scenario_names, truth_document
-from safety_audit.sim.compare import compare_outcome, coverage, false_alarms, missed_unknown
+from safety_audit.sim.compare import (
+    RULE_SLACK_NS,
+    compare_outcome,
+    coverage,
+    false_alarms,
+    match_faults,
+    missed_unknown,
+    true_rule_fires_ns,
+)
 
 NAMES = scenario_names()
 
@@ -46,6 +52,13 @@ KNOWN_GAPS: dict[str, dict[str, str]] = {
 }
 """Per scenario, ``fault:primitive`` -> what the detectors do instead of finding it."""
 
+KNOWN_LATE: dict[str, set[str]] = {
+    # The frozen compass holds the fused yaw still, but the fusion leans on the gyro between
+    # compass updates, so the heading error creeps down and P1 waits for the compass to thaw.
+    "compass_stuck": {"FROZEN:rotation"},
+}
+"""Per scenario, truth faults found later than the rule's own window plus 1 s."""
+
 OUTCOME_DIFFERS = {"compass_bias", "gps_no_fix_under_deck", "imu_bias", "imu_spikes"}
 """Scenarios whose gaps change the verdict (a missed fault, or chi from the wrong source)."""
 
@@ -53,46 +66,14 @@ MOTION_TARGETS = ("thruster.", "software.", "link", "battery")
 """Faults whose effect is on the motion itself: the paper's rules hold on the true state."""
 
 
-def _wrap(angle: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    return np.asarray((angle + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
-
-
 def true_symptoms(result: SimResult, lo_ns: int, hi_ns: int) -> set[str]:
     """Primitives whose rule holds on the true motion in a window ending in [lo, hi + P]."""
-    track, t = result.track, result.track.t_ns
-    out: set[str] = set()
-    for goto in result.gotos:
-        p1_ns = round(goto.params["p1_s"] * 1e9)
-        p2_ns = round(goto.params["p2_s"] * 1e9)
-        gx, gy = goto.goal_xy_m
-        distance = np.hypot(gx - track.x_m, gy - track.y_m)
-        bearing = np.arctan2(gy - track.y_m, gx - track.x_m)
-        for phase in goto.phases:
-            window = (t >= phase.start_ns + p1_ns) & (t <= phase.end_ns)
-            now = np.flatnonzero(window & (t >= lo_ns) & (t <= hi_ns + p1_ns))[::2]
-            back = np.searchsorted(t, t[now] - p1_ns)
-            if phase.phase == "line":
-                stuck = (distance[now] > distance[back] - 0.05) & (
-                    distance[now] > goto.params["tolerance_m"]
-                )
-                if stuck.any():
-                    out.add("line")
-                continue
-            target = bearing if phase.phase == "rot1" else math.radians(goto.goal_theta_deg)
-            error = np.abs(_wrap(target - track.yaw_rad))
-            stuck = (error[now] > error[back] - math.radians(1.0)) & (
-                error[now] > math.radians(goto.params["tolerance_deg"])
-            )
-            if stuck.any():
-                out.add("rotation")
-        a_h = np.hypot(track.du_mps2, track.centripetal_mps2)
-        smooth = np.convolve(a_h, np.ones(20) / 20)[: len(t)]
-        above = (t >= goto.start_ns) & (t <= goto.end_ns) & (smooth > goto.params["a_max_mps2"])
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], above.astype(np.int8), [0]])))
-        for a, b in zip(edges[::2], edges[1::2], strict=True):
-            if t[b - 1] - t[a] > p2_ns and t[a] <= hi_ns + p2_ns and t[b - 1] >= lo_ns:
-                out.add("acceleration_control")
-    return out
+    return {
+        primitive
+        for goto in result.gotos
+        for primitive in ("line", "rotation", "acceleration_control")
+        if true_rule_fires_ns(result, goto, primitive, lo_ns, hi_ns) is not None
+    }
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -130,6 +111,12 @@ def test_detectors_against_the_ground_truth(name: str, full_run: Callable[[str],
     gaps = KNOWN_GAPS.get(name, {})
     expected = {key: gaps.get(key, "found") for key in found}
     assert found == expected, "a gap closed or opened: update KNOWN_GAPS and the notes"
+    matches = match_faults(full.result, detection.faults)
+    late = {m.key for m in matches if m.delay_ns is not None and m.delay_ns > RULE_SLACK_NS}
+    assert late == KNOWN_LATE.get(name, set()), "update KNOWN_LATE and the notes"
+    for m in matches:
+        assert m.reference_ns is not None
+        assert m.reference_ns >= m.truth.raised_ns
     assert not false_alarms(full.result, detection.faults)
     assert not missed_unknown(full.result, detection.unknown)
 
