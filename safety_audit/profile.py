@@ -151,7 +151,9 @@ class MonitorSpec:
             ``(signal, column)``; ``signal`` to ``(signal, "")`` for a watchdog or a whole fix.
         params: The rule's numeric parameters, units in the names.
         source: The fault source a raised episode is attributed to.
-        unit: ``resource.unit`` a raised episode takes out of its resource, if any.
+        unit: ``resource.unit`` a raised episode takes out of its resource, if any; a bare
+            ``resource`` takes all its units out (a disagreement that corrupts what the units
+            make together, whichever unit is wrong).
         confirm_s: How long the condition must hold before the fault is raised. [s]
         heal_s: How long it must be gone before the fault clears. [s]
         permanent_after_s: An episode lasting this long becomes permanent. [s]
@@ -782,8 +784,12 @@ def _monitor(node: _Node, resources: Mapping[str, ResourceSpec]) -> MonitorSpec:
     unit = keys["unit"].string() if "unit" in keys else None
     if unit is not None:
         res, dot, name = unit.partition(".")
-        if not dot or res not in resources or name not in resources[res].units:
-            raise keys["unit"].fail("resource.unit naming a unit of a declared resource")
+        # A bare resource: the whole resource (this monitor cannot tell its units apart).
+        whole = not dot and res in resources
+        if not whole and (not dot or res not in resources or name not in resources[res].units):
+            raise keys["unit"].fail(
+                "resource.unit naming a unit of a declared resource, or a declared resource"
+            )
     return MonitorSpec(
         rule=rule,
         name=keys["name"].string() if "name" in keys else rule,

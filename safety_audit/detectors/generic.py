@@ -366,7 +366,9 @@ def _availability(healthy: int, resource: ResourceSpec) -> Availability:
 def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultRecord]:
     """Give every fault on a primitive with resources its χ over time.
 
-    A fault with a ``unit`` takes that unit out while it is active. One without (two receivers
+    A fault with a ``unit`` takes that unit out while it is active; one whose unit is a bare
+    resource name takes all its units out (the compass and the IMU's yaw disagree, and the
+    fused yaw, made from both, is wrong whichever of them is). One without (two receivers
     disagree, and which one is wrong is not known) counts as one unit lost, unless a unit of the
     resource is already out, which explains it (the second receiver jumps, so the two disagree).
 
@@ -386,9 +388,11 @@ def resource_chi(faults: Sequence[FaultRecord], profile: Profile) -> list[FaultR
     never = np.iinfo(np.int64).max
     for f in faults:
         if f.unit is not None:
-            res, _, unit = f.unit.partition(".")
+            res, dot, unit = f.unit.partition(".")
             end = never if f.cleared_ns is None else f.cleared_ns
-            outages.setdefault(res, []).append((f.raised_ns, end, unit))
+            # A bare resource name: every unit of it is out (what they make together is lost).
+            units = (unit,) if dot else profile.resources[res].units
+            outages.setdefault(res, []).extend((f.raised_ns, end, u) for u in units)
     out: list[FaultRecord] = []
     for f in faults:
         prim = _primitive(profile, f)

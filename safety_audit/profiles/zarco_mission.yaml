@@ -186,9 +186,12 @@ skills:
              permanent_after_s: 30}
           - {rule: watchdog, name: imu_silent, signal: imu, unit: heading.imu,
              permanent_after_s: 30}
+          # The fusion blends the compass with the gyro's yaw: when the two disagree it cannot
+          # tell which is wrong, so the yaw it gives is wrong either way. The episode takes the
+          # whole heading resource out (Singular), and Rotation, which reads that yaw, with it.
           - {rule: cross_check, name: compass_vs_imu, a: compass.yaw_from_heading_rad,
              b: imu.yaw_rad, tolerance: 0.26, wrap: 6.283185307179586, max_age_s: 0.2,
-             confirm_s: 2.0, heal_s: 2.0}
+             confirm_s: 2.0, heal_s: 2.0, unit: heading, permanent_after_s: 30}
       # The IMU's accelerometer against the odometry's own speed change: AccelerationControl
       # reads it (external, 2), but the fusion leans on GNSS, so a wrong IMU is minor (2); no
       # second IMU (Singular). Nominal missions, wind included, stay within 0.25 m/s^2 of it.

@@ -412,10 +412,19 @@ def _effects(fault: FaultSpec) -> list[_Effect]:
 
 
 def _unit(profile: Profile, effect: _Effect) -> str | None:
-    """``resource.unit`` of the effect's unit among its primitive's resources, if declared."""
-    if effect.unit is None:
-        return None
+    """``resource.unit`` of the effect's unit among its primitive's resources, if declared.
+
+    An effect without a unit (a disagreement) takes the whole resource when the primitive's
+    monitor of its rule says so (a bare resource name as its unit), else none.
+    """
     prim = profile.skills[effect.skill].primitive(effect.primitive)
+    if effect.unit is None:
+        whole = {
+            m.unit
+            for m in prim.monitors
+            if m.rule == effect.rule and m.unit is not None and "." not in m.unit
+        }
+        return next(iter(whole)) if len(whole) == 1 else None
     for name in prim.resources:
         if effect.unit in profile.resources[name].units:
             return f"{name}.{effect.unit}"

@@ -629,6 +629,24 @@ class OutcomeComparison:
         """Same verdict and the same abort (time and guard)."""
         return self.verdict == self.truth_verdict and self.abort_matches
 
+    @property
+    def abort_late_ns(self) -> int | None:
+        """How much later than the truth's the audit aborted, with the same verdict and guard.
+
+        None unless both aborted by the same guard with the same verdict: the one difference a
+        detector that needs its rule's window can make to an outcome the truth reaches at the
+        fault's onset.
+        """
+        if not (self.aborted and self.truth_aborted) or self.verdict != self.truth_verdict:
+            return None
+        if self.abort_t_ns is None or self.truth_abort_t_ns is None:
+            return None
+        if self.abort_reason is None or not self.abort_reason.startswith(
+            str(self.truth_abort_guard)
+        ):
+            return None
+        return self.abort_t_ns - self.truth_abort_t_ns
+
 
 def _covers(truth: Outcome, profile: Profile) -> bool:
     """Whether the truth judges every skill of the profile."""

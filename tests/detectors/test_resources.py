@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from safety_audit.detectors._records import Detection, FaultRecord
 from safety_audit.detectors.generic import resource_chi
 from safety_audit.domains import Availability, FaultSource, Persistence
+from safety_audit.errors import ConfigError
 from safety_audit.model.score import leite2018_score
 from safety_audit.model.timeline import ScoreTimeline, score
 from safety_audit.profile import parse_profile
@@ -174,6 +175,32 @@ def test_unitless_fault_on_one_unit_resource_is_singular() -> None:
     doc["skills"]["drive"]["primitives"]["move"]["resources"] = ["power"]
     out = resource_chi([fault("F001", 10)], parse_profile(yaml.safe_dump(doc)))
     assert out[0].chi_steps == steps((10, S))
+
+
+def test_whole_resource_unit_takes_every_unit_out() -> None:
+    """A bare resource name: what the units make together is lost, whichever is wrong."""
+    whole = fault("F001", 10, 20, unit="motors")
+    m1 = fault("F002", 5, unit="motors.m1")
+    out = resource_chi([m1, whole], PROFILE)
+    assert out[1].chi_steps == steps((10, S))
+    # It is an outage of all four for the other faults too, until it clears.
+    assert out[0].chi_steps == steps((5, R), (10, S), (20, R))
+
+
+def test_whole_resource_unit_is_validated() -> None:
+    def with_unit(unit: str) -> dict[str, Any]:
+        doc: dict[str, Any] = yaml.safe_load(yaml.safe_dump(ROBOT))
+        doc["skills"]["drive"]["primitives"]["move"]["monitors"] = [
+            {"rule": "limit", "name": "slow", "x": "odom.vx_mps", "lo": 0.1, "unit": unit}
+        ]
+        return doc
+
+    parsed = parse_profile(yaml.safe_dump(with_unit("motors")))
+    (mon,) = parsed.skills["drive"].primitive("move").monitors
+    assert mon.unit == "motors"
+    for bad in ("wheels", "motors.m9", "motors."):
+        with pytest.raises(ConfigError, match="unit"):
+            parse_profile(yaml.safe_dump(with_unit(bad)))
 
 
 def test_clearing_restores_the_others() -> None:

@@ -39,18 +39,17 @@ KNOWN_GAPS_MISSION: dict[str, dict[str, str]] = {}
 """Per scenario, ``fault:skill.primitive[unit]`` -> what the detectors do instead of finding it.
 
 Empty: at the scenarios' own seeds the generic monitors find every truth fault with its unit,
-source and persistence. (The persistence is the monitors' own: a compass biased all mission or
-a lost thruster stays intermittent in both, their monitors declaring no ``permanent_after_s``.)
+source and persistence. (The persistence is the monitors' own: a lost thruster stays
+intermittent in both, its monitors declaring no ``permanent_after_s``; a compass biased all
+mission turns permanent after the heading cross-check's 30 s in both.)
 """
 
-GOTO_GAPS_MISSION: dict[str, dict[str, str]] = {
-    # As in test_truth.py's KNOWN_GAPS: the odometry, fused with the biased compass, says every
-    # rotation is aligned; Localization's heading cross-check sees the compass, not the GoTo.
-    "compass_bias": {"MAG:rotation": "missed"},
-}
-"""GoTo's ``fault:primitive`` -> coverage under this profile. The other KNOWN_GAPS of
-test_truth.py are closed by the propagation from Localization: a sensor fault is not called
-software, and both receivers lost under the deck impair Line (``feeds: [goto.line]``)."""
+GOTO_GAPS_MISSION: dict[str, dict[str, str]] = {}
+"""GoTo's ``fault:primitive`` -> coverage under this profile. Empty: the KNOWN_GAPS of
+test_truth.py are closed by the propagation from Localization. A sensor fault is not called
+software; both receivers lost under the deck impair Line (``feeds: [goto.line]``); the compass
+disagreeing with the IMU's yaw takes the whole fused heading out, which impairs Rotation
+(``feeds: [goto.rotation]``), so a biased compass is seen though the odometry says aligned."""
 
 OUTCOME_DIFFERS_MISSION: dict[str, str] = {
     "thruster_intermittent": (
@@ -61,6 +60,11 @@ OUTCOME_DIFFERS_MISSION: dict[str, str] = {
     "thruster_stuck": (
         "the stuck drive impairs AccelerationControl from its onset in the truth (S = 60 + 48 >= "
         "ZZcrit at 36.3 s); the audit raises it after its P2 window and aborts at 41.3 s"
+    ),
+    "compass_bias": (
+        "the biased compass takes the heading out from the start in the truth, permanent at "
+        "30 s (96, Fatal, ABORT_SINGLE at 32.0 s); the cross-check confirms it after 2 s, so the "
+        "audit aborts at 34.0 s"
     ),
 }
 """Scenarios whose audit ends otherwise than the truth, and why."""
@@ -152,6 +156,12 @@ def test_outcome_against_the_mission_truth(name: str, mission: Callable[[str], M
     outcome = mission(name).comparison.outcome
     assert outcome.compared
     assert outcome.agrees is (name not in OUTCOME_DIFFERS_MISSION), outcome
+    if name in OUTCOME_DIFFERS_MISSION:
+        # Each difference is the same abort, by the same guard, later by no more than the
+        # slowest rule's window (P1) plus the 1 s a detection may take beyond it.
+        late = outcome.abort_late_ns
+        assert late is not None, outcome
+        assert 0 < late <= round(MISSION.skills["goto"].params["p1_s"] * NS) + NS
 
 
 def test_the_truth_holds_sensors_to_the_profiles_tolerance(
