@@ -102,6 +102,8 @@ def _match_difference(m: FaultMatch, t0_ns: int) -> str | None:
         return None
     head = _truth(m, t0_ns)
     if status == "missed":
+        if m.true_rule_ns is None and m.truth.cause != "timeout":
+            return f"{head}: missed; the paper's rule does not fire on the true motion either"
         return f"{head}: missed"
     if status == "wrong_primitive":
         found = "; ".join(_record(d, t0_ns) for d in m.elsewhere)
@@ -123,6 +125,8 @@ def _skill_match_difference(m: SkillFaultMatch, t0_ns: int) -> str | None:
         return None
     head = _skill_truth(m, t0_ns)
     if status == "missed":
+        if m.true_rule_ns is None and m.truth.cause != "timeout":
+            return f"{head}: missed; the paper's rule does not fire on the true motion either"
         return f"{head}: missed"
 
     def unit(d: FaultRecord) -> str:
@@ -160,6 +164,9 @@ def outcome_cell(c: ScenarioComparison) -> str:
         _level(o.truth_worst_level),
         c.start_ns,
     )
+    late = o.abort_late_ns
+    if late is not None and late > 0:
+        return f"✗ {got}; truth {want} (the same abort, {late / 1e9:.1f} s later)"
     return f"✗ {got}; truth {want}"
 
 
@@ -414,7 +421,9 @@ def render(
             "- **outcome**: ✓ when the audit's supervisor ends in the truth's mode with the "
             "truth's worst level"
             + (" (the worst over every skill)" if multi else "")
-            + ", and aborts (or not) at the same millisecond by the same guard; ✗ gives both."
+            + ", and aborts (or not) at the same millisecond by the same guard; ✗ gives both "
+            "(and how much later the audit aborted, where it is the same abort: the truth "
+            "raises a fault at its onset, a rule after its window)."
         )
     if judged:
         lines += [

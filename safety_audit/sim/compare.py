@@ -186,6 +186,20 @@ def true_rule_fires_ns(
     return None
 
 
+def true_rule_ns(sim: SimResult, truth: TruthFault) -> int | None:
+    """When the truth's primitive's rule first fires on the true motion over the truth's span.
+
+    None for a /timeout, and where the paper's rule never fires on the true motion: a sensor
+    fault (only the sensed state is wrong), or a motion fault too weak at this seed to stop the
+    progress the rule measures.
+    """
+    if truth.cause == "timeout":
+        return None
+    goto = next(g for g in sim.gotos if g.index == truth.goto)
+    hi = truth.cleared_ns if truth.cleared_ns is not None else goto.end_ns
+    return true_rule_fires_ns(sim, goto, truth.primitive, truth.raised_ns, hi)
+
+
 def rule_reference_ns(sim: SimResult, truth: TruthFault) -> int:
     """The earliest a detector on the truth's primitive can be expected to raise it.
 
@@ -200,7 +214,7 @@ def rule_reference_ns(sim: SimResult, truth: TruthFault) -> int:
     if truth.cause == "timeout":
         return truth.raised_ns
     hi = truth.cleared_ns if truth.cleared_ns is not None else goto.end_ns
-    fires = true_rule_fires_ns(sim, goto, truth.primitive, truth.raised_ns, hi)
+    fires = true_rule_ns(sim, truth)
     if fires is not None:
         return fires
     onset = truth.raised_ns
@@ -254,12 +268,15 @@ class FaultMatch:
         elsewhere: Without hits, detector faults on other GoTo primitives in the same window.
         reference_ns: When a detector can first be expected to raise it
             (:func:`rule_reference_ns`); None when not computed. [ns]
+        true_rule_ns: When the primitive's rule fires on the true motion (:func:`true_rule_ns`);
+            None when it does not (or for a /timeout). [ns]
     """
 
     truth: TruthFault
     hits: tuple[FaultRecord, ...]
     elsewhere: tuple[FaultRecord, ...] = ()
     reference_ns: int | None = None
+    true_rule_ns: int | None = None
 
     @property
     def key(self) -> str:
