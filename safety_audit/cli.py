@@ -406,6 +406,9 @@ def simulate(
 # Commands that live in modules of their own (one line each, so that work on one command does
 # not touch another's).
 # --- registered commands (keep this block at the end of the commands) ---
+from safety_audit._cli_profile import profile  # noqa: E402
+
+cli.add_command(profile)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -6,19 +6,20 @@ settings. A user audits another robot by writing another profile, not code.
 
 Unknown keys are rejected rather than ignored (coverage.py only warns): for a safety tool a typo
 must not silently disable a check. Every error names the key path, for example
-``skills.goto.primitives.line.severity must be one of 0, 2, 6, got 3``.
+``skills.goto.primitives.line.severity must be one of 0, 2, 6, got 3``, and one reading finds
+them all (`validate_profile_text` returns them as `ProfileIssue` records).
 """
 
 from __future__ import annotations
 
 import hashlib
 import warnings
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from itertools import pairwise
 from pathlib import Path
-from typing import Literal, TypeVar, cast
+from typing import Literal, ParamSpec, TypeVar, cast
 
 import yaml
 
@@ -39,6 +40,7 @@ __all__ = [
     "MonitorSpec",
     "PrimitiveSpec",
     "Profile",
+    "ProfileIssue",
     "ResourceSpec",
     "SignalSpec",
     "SkillSpec",
@@ -47,7 +49,9 @@ __all__ = [
     "default_profile_path",
     "load_profile",
     "parse_profile",
+    "read_profile_text",
     "shipped_profiles",
+    "validate_profile_text",
 ]
 
 ReconfigPolicy = Literal["auto", "logged", "assume_success", "assume_failure", "score_drop"]
@@ -212,6 +216,8 @@ class SkillSpec:
         params: Default skill parameters for recordings whose events lack them.
         active: ``events``: the skill runs from each skill_start to its skill_end event;
             ``always``: it runs over the whole recording (localisation, the link, energy).
+        pinned: Parameters set by an override (``goto.p1_s=6``): a what-if, so they win over
+            the recording's skill_start values, which otherwise win over ``params``.
     """
 
     name: str
@@ -219,6 +225,7 @@ class SkillSpec:
     primitives: tuple[PrimitiveSpec, ...]
     params: Mapping[str, float]
     active: Literal["events", "always"] = "events"
+    pinned: frozenset[str] = frozenset()
 
     def primitive(self, name: str) -> PrimitiveSpec:
         """Return the primitive called ``name``.
@@ -374,6 +381,61 @@ def shipped_profiles() -> tuple[str, ...]:
     return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
 
 
+@dataclass(frozen=True, slots=True)
+class ProfileIssue:
+    """One problem of a profile, found by `validate_profile_text`.
+
+    Attributes:
+        path: Key path of the value at fault (``skills.goto.primitives.line.severity``,
+            ``tasks[0].skills[1]``); empty for the document as a whole.
+        message: What is wrong and what was expected, naming the path (``skills.goto.primitives
+            .line.severity must be one of 0, 2, 6, got 3``).
+        severity: ``error`` (the profile is rejected) or ``warning`` (legal, probably not
+            meant).
+    """
+
+    path: str
+    message: str
+    severity: Literal["error", "warning"] = "error"
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def read_profile_text(path: Path | str | None = None) -> tuple[str, str]:
+    """Read a profile's YAML text without validating it.
+
+    Args:
+        path: A YAML file, a shipped profile's name, or None for the shipped Zarco profile.
+
+    Returns:
+        The text, and its source as messages and provenance name it (a shipped profile by its
+        package path, so that reports are the same bytes on every machine).
+
+    Raises:
+        OSError: The file cannot be read.
+        UnicodeDecodeError: The file is not UTF-8 text.
+    """
+    file, source = _profile_file(path)
+    return file.read_text(encoding="utf-8"), source
+
+
+def _profile_file(path: Path | str | None) -> tuple[Path, str]:
+    """The file a profile argument names, and its source as messages and provenance say it."""
+    name = None if path is not None else "zarco"
+    if path is not None and not Path(path).is_file() and str(path) in shipped_profiles():
+        name = str(path)
+    file = (
+        Path(str(resources.files("safety_audit") / "profiles" / f"{name}.yaml"))
+        if name
+        else Path(str(path))
+    )
+    # A shipped profile is named by its package path, not by where it was installed, so that
+    # reports of the same recording are the same bytes on every machine.
+    source = str(file) if name is None else f"safety_audit/profiles/{name}.yaml (shipped)"
+    return file, source
+
+
 def load_profile(
     path: Path | str | None = None, overrides: Mapping[str, object] | None = None
 ) -> Profile:
@@ -387,17 +449,7 @@ def load_profile(
         ConfigError: The file is missing, not YAML, or not a valid profile (every message names
             the key path).
     """
-    name = None if path is not None else "zarco"
-    if path is not None and not Path(path).is_file() and str(path) in shipped_profiles():
-        name = str(path)
-    file = (
-        Path(str(resources.files("safety_audit") / "profiles" / f"{name}.yaml"))
-        if name
-        else Path(str(path))
-    )
-    # A shipped profile is named by its package path, not by where it was installed, so that
-    # reports of the same recording are the same bytes on every machine.
-    source = str(file) if name is None else f"safety_audit/profiles/{name}.yaml (shipped)"
+    file, source = _profile_file(path)
     try:
         text = file.read_text(encoding="utf-8")
     except OSError as err:
@@ -422,64 +474,122 @@ def parse_profile(
             profile's ``sha256`` then covers them too, and ``source`` lists them.
 
     Raises:
-        ConfigError: The text is not a valid profile, or an override names no key.
+        ConfigError: The text is not a valid profile, or an override names no key. The message
+            lists every error found, each with its key path.
     """
+    profile, issues, source = _parse(text, source, overrides)
+    errors = [i for i in issues if i.severity == "error"]
+    if errors or profile is None:
+        raise ConfigError(_message(source, errors))
+    for issue in issues:
+        warnings.warn(f"{source}: {issue.message}", SafetyAuditWarning, stacklevel=2)
+    return profile
+
+
+def validate_profile_text(
+    text: str, source: str = "<string>", overrides: Mapping[str, object] | None = None
+) -> tuple[ProfileIssue, ...]:
+    """Every problem of a profile's YAML text at once: its errors, then its warnings.
+
+    It checks exactly what `parse_profile` checks, but does not stop at the first error: the
+    sections, keys and list items around a bad value are still checked. An error that only
+    follows from another (a task naming a skill that is declared but invalid) is not repeated.
+
+    Args:
+        text: The YAML document.
+        source: Where it came from (not part of the messages).
+        overrides: Values to set first, by key path, as `parse_profile` takes them.
+
+    Returns:
+        The issues in document order, errors first; empty for a valid profile without warnings.
+
+    Raises:
+        ConfigError: An override names no key of the profile.
+    """
+    _, issues, _ = _parse(text, source, overrides)
+    return (
+        *(i for i in issues if i.severity == "error"),
+        *(i for i in issues if i.severity == "warning"),
+    )
+
+
+def _message(source: str, errors: Sequence[ProfileIssue]) -> str:
+    if len(errors) == 1:
+        return f"{source}: {errors[0].message}"
+    listed = "; ".join(e.message for e in errors)
+    return f"{source}: {len(errors)} errors: {listed}"
+
+
+def _parse(
+    text: str, source: str, overrides: Mapping[str, object] | None
+) -> tuple[Profile | None, list[ProfileIssue], str]:
+    """The profile (None when there is an error), every issue, and the source with overrides."""
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        msg = f"{source}: not valid YAML: {err}"
-        raise ConfigError(msg) from err
+        return None, [ProfileIssue("", f"not valid YAML: {err}")], source
     if overrides:
         doc = apply_overrides(doc, overrides, source)
         listed = ", ".join(f"{k}={_dump_value(v)}" for k, v in sorted(overrides.items()))
         text = f"{text}\n# overrides: {listed}\n"
         source = f"{source} with {listed}"
-    root = _Node(doc, "", source)
-    top = root.mapping(
+    sink: list[ProfileIssue] = []
+    root = _Node(doc, "", source, sink)
+    top = _collect(
+        sink,
+        root.mapping,
         required=("name", "signals", "tasks", "skills"),
         optional=("description", "supervisor", "model", "detectors", "resources"),
+        abort_on_missing=False,
     )
-    resources = _resources(top["resources"]) if "resources" in top else {}
-    skills = _skills(top["skills"], resources)
-    signals = _signals(top["signals"])
-    tasks = _tasks(top["tasks"], skills)
-    for skill in skills.values():
-        for prim in skill.primitives:
-            for i, sig in enumerate(prim.inputs):
-                if sig not in signals:
-                    path = f"skills.{skill.name}.primitives.{prim.name}.inputs[{i}]"
-                    msg = f"{source}: {path} names signal {sig!r}, which signals does not declare"
-                    raise ConfigError(msg)
-            for i, mon in enumerate(prim.monitors):
-                path = f"skills.{skill.name}.primitives.{prim.name}.monitors[{i}]"
-                _check_refs(mon, signals, f"{source}: {path}")
-            for i, fed in enumerate(prim.feeds):
-                fed_skill, dot, fed_prim = fed.partition(".")
-                known = fed_skill in skills and fed_skill != skill.name
-                if known and dot:
-                    known = fed_prim in {p.name for p in skills[fed_skill].primitives}
-                if not known:
-                    path = f"skills.{skill.name}.primitives.{prim.name}.feeds[{i}]"
-                    msg = (
-                        f"{source}: {path} must name another declared skill, or one of its "
-                        f"primitives as skill.primitive, got {fed!r}"
-                    )
-                    raise ConfigError(msg)
-    supervisor = _supervisor(top.get("supervisor"))
-    _warn_thresholds(supervisor, tasks, source)
-    return Profile(
-        name=top["name"].string(),
-        description=top["description"].string() if "description" in top else "",
-        signals=signals,
-        tasks=tasks,
-        skills=skills,
-        supervisor=supervisor,
-        model=_model(top.get("model")),
-        detectors=_detectors(top.get("detectors"), skills),
+    if top is None:
+        return None, sink, source
+    resources = _collect(sink, _resources, top["resources"]) if "resources" in top else {}
+    declared_resources = _declared(top.get("resources"))
+    skills = (
+        _collect(sink, _skills, top["skills"], resources or {}, declared_resources)
+        if "skills" in top
+        else None
+    )
+    signals = _collect(sink, _signals, top["signals"]) if "signals" in top else None
+    declared_skills = _declared(top.get("skills"))
+    tasks = _collect(sink, _tasks, top["tasks"], declared_skills) if "tasks" in top else None
+    if skills is not None:
+        _cross_check(skills, signals, _declared(top.get("signals")), top.get("skills"), sink)
+    supervisor = _collect(sink, _supervisor, top.get("supervisor"))
+    model = _collect(sink, _model, top.get("model"))
+    detectors = _collect(sink, _detectors, top.get("detectors"), declared_skills)
+    name = _collect(sink, top["name"].string) if "name" in top else None
+    description = _collect(sink, top["description"].string) if "description" in top else ""
+    if supervisor is not None and tasks is not None:
+        sink.extend(_threshold_notes(supervisor, tasks))
+    if any(i.severity == "error" for i in sink):
+        return None, sink, source
+    if overrides and skills is not None and isinstance(doc, Mapping):
+        # A skill parameter set by an override is a what-if: it wins over the recording's
+        # skill_start values, which otherwise win over the profile's params.
+        for path in overrides:
+            try:
+                keys = resolve_override_path(doc, path)
+            except ConfigError:  # a list value set whole (applied already): not a parameter
+                continue
+            if len(keys) == 4 and keys[0] == "skills" and keys[2] == "params":
+                spec = skills[keys[1]]
+                skills[keys[1]] = replace(spec, pinned=spec.pinned | {keys[3]})
+    profile = Profile(
+        name=_known(name),
+        description=_known(description),
+        signals=_known(signals),
+        tasks=_known(tasks),
+        skills=_known(skills),
+        supervisor=_known(supervisor),
+        model=_known(model),
+        detectors=_known(detectors),
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
         source=source,
-        resources=resources,
+        resources=resources or {},
     )
+    return profile, sink, source
 
 
 def _dump_value(value: object) -> str:
@@ -580,12 +690,386 @@ def apply_overrides(doc: object, overrides: Mapping[str, object], source: str = 
     return out
 
 
-def _check_refs(mon: MonitorSpec, signals: Mapping[str, SignalSpec], where: str) -> None:
+# --- the sections ------------------------------------------------------------------------------
+#
+# Each section function raises `_InvalidError` where it cannot go on (the section is not a mapping),
+# and otherwise records a bad value in the sink and goes on with the next key or item, so that
+# one run finds every error. A spec whose own values are bad is left out of the result; the
+# names a document declares are kept apart (`_declared`), so that a reference to a declared but
+# invalid item is not reported a second time.
+
+
+def _signals(node: _Node) -> dict[str, SignalSpec]:
+    out: dict[str, SignalSpec] = {}
+    for name, sub in node.free_mapping().items():
+        spec = _collect(node.sink, _signal, name, sub)
+        if spec is not None:
+            out[name] = spec
+    return out
+
+
+def _signal(name: str, sub: _Node) -> SignalSpec | None:
+    mark = len(sub.sink)
+    keys = sub.mapping(
+        required=("topic", "type", "fields"),
+        optional=("period_s", "required", "stamp"),
+    )
+    topic = _collect(sub.sink, keys["topic"].string)
+    msgtype = _collect(sub.sink, keys["type"].string)
+    fields = _collect(sub.sink, _fields, keys["fields"])
+    period_s = (
+        _collect(sub.sink, keys["period_s"].number, positive=True) if "period_s" in keys else None
+    )
+    required = _collect(sub.sink, keys["required"].boolean) if "required" in keys else True
+    stamp = _collect(sub.sink, keys["stamp"].choice, "log", "header") if "stamp" in keys else "log"
+    if len(sub.sink) > mark or topic is None or msgtype is None or fields is None:
+        return None
+    return SignalSpec(
+        name=name,
+        topic=topic,
+        msgtype=msgtype,
+        fields=fields,
+        period_s=period_s,
+        required=bool(required),
+        stamp=cast(Literal["log", "header"], stamp),
+    )
+
+
+def _fields(node: _Node) -> dict[str, str]:
+    mark = len(node.sink)
+    fields: dict[str, str] = {}
+    for col, path in node.free_mapping().items():
+        value = _collect(node.sink, path.string)
+        if value is not None:
+            fields[col] = value
+    if not node.value:
+        raise node.fail("a mapping of at least one column to a field path")
+    if len(node.sink) > mark:
+        raise _InvalidError([])
+    return fields
+
+
+_D = TypeVar("_D", Severity, Extent, Occurrence, Availability)
+
+
+def _domain(node: _Node, enum: type[_D]) -> _D:
+    try:
+        return coerce(enum, node.value, node.path)
+    except ScoringError as err:
+        raise _InvalidError([ProfileIssue(node.path, str(err))]) from None
+
+
+def _resources(node: _Node) -> dict[str, ResourceSpec]:
+    out: dict[str, ResourceSpec] = {}
+    for name, sub in node.free_mapping().items():
+        spec = _collect(node.sink, _resource, name, sub)
+        if spec is not None:
+            out[name] = spec
+    return out
+
+
+def _resource(name: str, sub: _Node) -> ResourceSpec:
+    keys = sub.mapping(required=("units",), optional=("need",))
+    units = tuple(u.string() for u in keys["units"].items())
+    if not units or len(set(units)) != len(units):
+        raise keys["units"].fail("a list of distinct unit names")
+    need = keys["need"].integer(minimum=1) if "need" in keys else 1
+    if need > len(units):
+        raise keys["need"].fail(f"at most the number of units ({len(units)})")
+    return ResourceSpec(name=name, units=units, need=need)
+
+
+_MONITOR_COMMON = ("rule", "name", "source", "unit", "confirm_s", "heal_s", "permanent_after_s")
+"""Keys every monitor may have, whatever its rule."""
+
+
+def _monitor(
+    node: _Node, resources: Mapping[str, ResourceSpec], declared_resources: Sequence[str]
+) -> MonitorSpec | None:
+    if not isinstance(node.value, Mapping) or "rule" not in node.value:
+        raise node.fail("a mapping with a rule")
+    rule = node.child("rule").choice(*MONITOR_RULES)
+    roles, required, optional = MONITOR_RULES[rule]
+    mark = len(node.sink)
+    keys = node.mapping(required=(*roles, *required), optional=(*_MONITOR_COMMON, *optional))
+    refs: dict[str, tuple[str, str]] = {}
+    for role in roles:
+        ref = _collect(node.sink, _ref, keys[role], signal_only=role in _SIGNAL_ROLES.get(rule, ()))
+        if ref is not None:
+            refs[role] = ref
+    params: dict[str, float] = {}
+    for k in (*required, *optional):
+        if k in keys:
+            value = _collect(node.sink, keys[k].number, positive=k not in _SIGNED_PARAMS)
+            if value is not None:
+                params[k] = value
+    if rule == "watchdog":
+        for key in ("confirm_s", "heal_s"):
+            if key in keys:  # a silence is confirmed after factor periods and heals at a message
+                node.sink.extend(
+                    keys[key].fail("absent on a watchdog (its factor sets when it raises)").issues
+                )
+    if rule == "limit" and not any(k in keys for k in ("lo", "hi")):
+        node.sink.extend(node.fail("a limit with lo, hi or both").issues)
+    if rule == "limit" and "lo" in params and "hi" in params and params["lo"] >= params["hi"]:
+        node.sink.extend(keys["hi"].fail(f"a number > lo ({params['lo']:g})").issues)
+    unit = (
+        _collect(node.sink, _unit, keys["unit"], resources, declared_resources)
+        if "unit" in keys
+        else None
+    )
+    name = _collect(node.sink, keys["name"].string) if "name" in keys else rule
+    source = (
+        _collect(node.sink, keys["source"].choice, *(s.value for s in FaultSource))
+        if "source" in keys
+        else "hardware"
+    )
+    confirm_s = _collect(node.sink, keys["confirm_s"].number, 0) if "confirm_s" in keys else 0.0
+    heal_s = _collect(node.sink, keys["heal_s"].number, 0) if "heal_s" in keys else 0.0
+    after_s = (
+        _collect(node.sink, keys["permanent_after_s"].number, positive=True)
+        if "permanent_after_s" in keys
+        else None
+    )
+    if len(node.sink) > mark:
+        return None
+    return MonitorSpec(
+        rule=rule,
+        name=_known(name),
+        refs=refs,
+        params=params,
+        source=FaultSource(_known(source)),
+        unit=unit,
+        confirm_s=_known(confirm_s),
+        heal_s=_known(heal_s),
+        permanent_after_s=after_s,
+    )
+
+
+def _ref(node: _Node, *, signal_only: bool) -> tuple[str, str]:
+    text = node.string()
+    if signal_only:
+        if "." in text:
+            raise node.fail("a signal name")
+        return (text, "")
+    sig, dot, column = text.partition(".")
+    if not dot or not sig or not column:
+        raise node.fail("signal.column")
+    return (sig, column)
+
+
+def _unit(
+    node: _Node, resources: Mapping[str, ResourceSpec], declared_resources: Sequence[str]
+) -> str:
+    unit = node.string()
+    res, dot, name = unit.partition(".")
+    if res in declared_resources and res not in resources:
+        return unit  # the resource is invalid, and reported where it is declared
+    if not dot and res in resources:
+        return unit  # the whole resource: its units cannot be told apart by this monitor
+    if not dot or res not in resources or name not in resources[res].units:
+        raise node.fail(
+            "resource.unit naming a unit of a declared resource, or a declared resource"
+        )
+    return unit
+
+
+def _skills(
+    node: _Node, resources: Mapping[str, ResourceSpec], declared_resources: Sequence[str]
+) -> dict[str, SkillSpec]:
+    out: dict[str, SkillSpec] = {}
+    for name, sub in node.free_mapping().items():
+        spec = _collect(node.sink, _skill, name, sub, resources, declared_resources)
+        if spec is not None:
+            out[name] = spec
+    if not node.value:
+        raise node.fail("a mapping of at least one skill")
+    return out
+
+
+def _skill(
+    name: str, sub: _Node, resources: Mapping[str, ResourceSpec], declared_resources: Sequence[str]
+) -> SkillSpec:
+    keys = sub.mapping(required=("primitives",), optional=("essential", "params", "active"))
+    prims: list[PrimitiveSpec] = []
+    for pname, pnode in keys["primitives"].free_mapping().items():
+        prim = _collect(sub.sink, _primitive, pname, pnode, resources, declared_resources)
+        if prim is not None:
+            prims.append(prim)
+    if not keys["primitives"].value:
+        sub.sink.extend(keys["primitives"].fail("a mapping of at least one primitive").issues)
+    params: dict[str, float] = {}
+    if "params" in keys:
+        pmap = _collect(sub.sink, keys["params"].mapping, optional=SKILL_PARAM_KEYS) or {}
+        for k, v in pmap.items():
+            value = _collect(sub.sink, v.number, positive=True)
+            if value is not None:
+                params[k] = value
+    essential = _collect(sub.sink, keys["essential"].boolean) if "essential" in keys else True
+    active = (
+        _collect(sub.sink, keys["active"].choice, "events", "always")
+        if "active" in keys
+        else "events"
+    )
+    return SkillSpec(
+        name=name,
+        essential=bool(essential),
+        primitives=tuple(sorted(prims, key=lambda p: p.name)),
+        params=params,
+        active=cast(Literal["events", "always"], active or "events"),
+    )
+
+
+def _primitive(
+    name: str, node: _Node, resources: Mapping[str, ResourceSpec], declared_resources: Sequence[str]
+) -> PrimitiveSpec | None:
+    sink = node.sink
+    mark = len(sink)
+    pkeys = node.mapping(
+        required=("severity", "extent", "occurrence"),
+        optional=("chi_by_source", "inputs", "resources", "monitors", "feeds"),
+    )
+    severity = _collect(sink, _domain, pkeys["severity"], Severity)
+    extent = _collect(sink, _domain, pkeys["extent"], Extent)
+    occurrence = _collect(sink, _domain, pkeys["occurrence"], Occurrence)
+    used: list[str] = []
+    for rnode in (_collect(sink, pkeys["resources"].items) or []) if "resources" in pkeys else []:
+        res = _collect(sink, rnode.string)
+        if res is not None and res not in declared_resources:
+            sink.extend(rnode.fail("a resource declared under resources").issues)
+        elif res is not None:
+            used.append(res)
+    monitors: list[MonitorSpec] = []
+    names: list[str] = []
+    for mnode in (_collect(sink, pkeys["monitors"].items) or []) if "monitors" in pkeys else []:
+        mon = _collect(sink, _monitor, mnode, resources, declared_resources)
+        if mon is not None:
+            monitors.append(mon)
+        if isinstance(mnode.value, Mapping):
+            given = mnode.value.get("name", mnode.value.get("rule"))
+            names.append(given if isinstance(given, str) else repr(given))
+    if len(set(names)) != len(names):
+        sink.extend(pkeys["monitors"].fail("monitors with distinct names (set name:)").issues)
+    feeds: tuple[str, ...] = ()
+    if "feeds" in pkeys:
+        items = _collect(sink, pkeys["feeds"].items) or []
+        feeds = tuple(f for f in (_collect(sink, i.string) for i in items) if f is not None)
+        if extent is not None and extent is not Extent.EXTERNAL:
+            sink.extend(pkeys["feeds"].fail("absent on a primitive of isolated extent (1)").issues)
+    chi: dict[FaultSource, Availability] = {}
+    if "chi_by_source" in pkeys:
+        cmap = _collect(sink, pkeys["chi_by_source"].free_mapping) or {}
+        for src, cnode in cmap.items():
+            if src not in {s.value for s in FaultSource}:
+                sink.append(
+                    ProfileIssue(
+                        cnode.path,
+                        f"unknown key {cnode.path} (allowed here: hardware, software, unknown)",
+                    )
+                )
+                continue
+            value = _collect(sink, _domain, cnode, Availability)
+            if value is not None:
+                chi[FaultSource(src)] = value
+    inputs: tuple[str, ...] = ()
+    if "inputs" in pkeys:
+        items = _collect(sink, pkeys["inputs"].items) or []
+        inputs = tuple(i for i in (_collect(sink, n.string) for n in items) if i is not None)
+    if len(sink) > mark or severity is None or extent is None or occurrence is None:
+        return None
+    return PrimitiveSpec(
+        name=name,
+        severity=severity,
+        extent=extent,
+        occurrence=occurrence,
+        chi_by_source=chi,
+        inputs=inputs,
+        resources=tuple(used),
+        monitors=tuple(monitors),
+        feeds=feeds,
+    )
+
+
+def _tasks(node: _Node, declared_skills: Sequence[str]) -> tuple[TaskSpec, ...]:
+    out: list[TaskSpec] = []
+    items = node.items()
+    for item in items:
+        task = _collect(node.sink, _task, item, declared_skills)
+        if task is not None:
+            out.append(task)
+    if not items:
+        raise node.fail("a list of at least one task")
+    return tuple(out)
+
+
+def _task(item: _Node, declared_skills: Sequence[str]) -> TaskSpec | None:
+    mark = len(item.sink)
+    keys = item.mapping(required=("name", "skills"))
+    name = _collect(item.sink, keys["name"].string)
+    names: list[str] = []
+    for sk in _collect(item.sink, keys["skills"].items) or []:
+        skill = _collect(item.sink, sk.string)
+        if skill is not None and skill not in declared_skills:
+            item.sink.append(
+                ProfileIssue(sk.path, f"{sk.path} names skill {skill!r}, not declared")
+            )
+        elif skill is not None:
+            names.append(skill)
+    if len(item.sink) > mark or name is None:
+        return None
+    return TaskSpec(name=name, skills=tuple(names))
+
+
+def _cross_check(
+    skills: Mapping[str, SkillSpec],
+    signals: Mapping[str, SignalSpec] | None,
+    declared_signals: Sequence[str],
+    skills_node: _Node | None,
+    sink: list[ProfileIssue],
+) -> None:
+    """What a primitive names elsewhere: signals (inputs, monitors) and skills (feeds)."""
+    declared = _declared_primitives(skills_node)
+    for skill in skills.values():
+        for prim in skill.primitives:
+            where = f"skills.{skill.name}.primitives.{prim.name}"
+            for i, sig in enumerate(prim.inputs):
+                if sig not in declared_signals and signals is not None:
+                    path = f"{where}.inputs[{i}]"
+                    msg = f"{path} names signal {sig!r}, which signals does not declare"
+                    sink.append(ProfileIssue(path, msg))
+            for i, mon in enumerate(prim.monitors):
+                if signals is not None:
+                    sink.extend(
+                        _check_refs(mon, signals, declared_signals, f"{where}.monitors[{i}]")
+                    )
+            for i, fed in enumerate(prim.feeds):
+                fed_skill, dot, fed_prim = fed.partition(".")
+                known = fed_skill in declared and fed_skill != skill.name
+                if known and dot:
+                    known = fed_prim in declared[fed_skill]
+                if not known:
+                    path = f"{where}.feeds[{i}]"
+                    msg = (
+                        f"{path} must name another declared skill, or one of its "
+                        f"primitives as skill.primitive, got {fed!r}"
+                    )
+                    sink.append(ProfileIssue(path, msg))
+
+
+def _check_refs(
+    mon: MonitorSpec, signals: Mapping[str, SignalSpec], declared: Sequence[str], where: str
+) -> list[ProfileIssue]:
     """Every input of a monitor names a declared signal and one of its (derived) columns."""
+    out: list[ProfileIssue] = []
     for role, (sig, column) in mon.refs.items():
+        path = f"{where}.{role}"
+        if sig not in declared:
+            out.append(
+                ProfileIssue(path, f"{path} names signal {sig!r}, which signals does not declare")
+            )
+            continue
         if sig not in signals:
-            msg = f"{where}.{role} names signal {sig!r}, which signals does not declare"
-            raise ConfigError(msg)
+            continue  # declared, but invalid: reported where it is declared
         fields = signals[sig].fields
         if column and column not in fields:
             needs = DERIVED_COLUMNS.get(column)
@@ -596,62 +1080,353 @@ def _check_refs(mon: MonitorSpec, signals: Mapping[str, SignalSpec], where: str)
                         *(d for d, n in DERIVED_COLUMNS.items() if all(f in fields for f in n)),
                     ]
                 )
-                msg = f"{where}.{role}: signal {sig} has no column {column!r} (it has {known})"
-                raise ConfigError(msg)
+                msg = f"{path}: signal {sig} has no column {column!r} (it has {known})"
+                out.append(ProfileIssue(path, msg))
         if mon.rule == "watchdog" and signals[sig].period_s is None:
-            msg = f"{where}.{role}: a watchdog needs signals.{sig}.period_s"
-            raise ConfigError(msg)
+            out.append(ProfileIssue(path, f"{path}: a watchdog needs signals.{sig}.period_s"))
         if not column and mon.rule == "distance_check":
             planar = {"lat_deg", "lon_deg"} <= set(fields) or {"x_m", "y_m"} <= set(fields)
             if not planar:
-                msg = f"{where}.{role}: signal {sig} has neither lat_deg/lon_deg nor x_m/y_m"
-                raise ConfigError(msg)
+                msg = f"{path}: signal {sig} has neither lat_deg/lon_deg nor x_m/y_m"
+                out.append(ProfileIssue(path, msg))
+    return out
+
+
+_SUPERVISOR_KEYS = (
+    "zcrit",
+    "zzcrit",
+    "zmin",
+    "xcrit",
+    "ycrit",
+    "w",
+    "abort_on_exhausted",
+    "threshold_mode",
+    "percent_reference",
+    "reconfig_policy",
+    "settle_s",
+    "unknown_policy",
+)
+
+_RECONFIG_POLICIES = ("auto", "logged", "assume_success", "assume_failure", "score_drop")
+
+
+def _supervisor(node: _Node | None) -> SupervisorParams | None:
+    if node is None:
+        return SupervisorParams()
+    sink = node.sink
+    mark = len(sink)
+    keys = node.mapping(optional=_SUPERVISOR_KEYS)
+    base = SupervisorParams()
+
+    def num(key: str, default: float) -> float | None:
+        return _collect(sink, keys[key].number, 0) if key in keys else default
+
+    def pick(key: str, default: str, *options: str) -> str | None:
+        return _collect(sink, keys[key].choice, *options) if key in keys else default
+
+    ref = keys.get("percent_reference")
+    zcrit, zzcrit, zmin = (
+        num("zcrit", base.zcrit),
+        num("zzcrit", base.zzcrit),
+        num("zmin", base.zmin),
+    )
+    xcrit, ycrit = num("xcrit", base.xcrit), num("ycrit", base.ycrit)
+    w = _collect(sink, keys["w"].integer) if "w" in keys else base.w
+    abort = (
+        _collect(sink, keys["abort_on_exhausted"].boolean)
+        if "abort_on_exhausted" in keys
+        else base.abort_on_exhausted
+    )
+    mode = pick("threshold_mode", base.threshold_mode, "absolute", "percent")
+    reference = (
+        _collect(sink, ref.number, positive=True)
+        if ref is not None and ref.value is not None
+        else None
+    )
+    policy = pick("reconfig_policy", base.reconfig_policy, *_RECONFIG_POLICIES)
+    settle_s = (
+        _collect(sink, keys["settle_s"].number, positive=True)
+        if "settle_s" in keys
+        else base.settle_s
+    )
+    unknown = pick("unknown_policy", base.unknown_policy, "hold", "worst")
+    if len(sink) > mark:
+        return None
+    params = SupervisorParams(
+        zcrit=_known(zcrit),
+        zzcrit=_known(zzcrit),
+        zmin=_known(zmin),
+        xcrit=_known(xcrit),
+        ycrit=_known(ycrit),
+        w=_known(w),
+        abort_on_exhausted=bool(abort),
+        threshold_mode=cast(ThresholdMode, mode),
+        percent_reference=reference,
+        reconfig_policy=cast(ReconfigPolicy, policy),
+        settle_s=_known(settle_s),
+        unknown_policy=cast(UnknownPolicy, unknown),
+    )
+    errors: list[ProfileIssue] = []
+    if params.ycrit > params.xcrit:
+        msg = f"supervisor.ycrit ({params.ycrit:g}) must be <= xcrit ({params.xcrit:g}): hysteresis"
+        errors.append(ProfileIssue("supervisor.ycrit", msg))
+    if params.xcrit >= params.zzcrit:
+        msg = f"supervisor.xcrit ({params.xcrit:g}) must be < zzcrit ({params.zzcrit:g})"
+        errors.append(ProfileIssue("supervisor.xcrit", msg))
+    if params.zmin >= params.zzcrit:
+        msg = f"supervisor.zmin ({params.zmin:g}) must be < zzcrit ({params.zzcrit:g})"
+        errors.append(ProfileIssue("supervisor.zmin", msg))
+    if errors:
+        raise _InvalidError(errors)
+    return params
+
+
+def _threshold_notes(params: SupervisorParams, tasks: tuple[TaskSpec, ...]) -> list[ProfileIssue]:
+    """Thresholds that are legal but probably not meant (MODEL.md 4.7), as warnings."""
+    notes: list[ProfileIssue] = []
+    if params.zmin < params.xcrit:
+        msg = (
+            f"supervisor.zmin ({params.zmin:g}) < xcrit ({params.xcrit:g}): every Fault Mode "
+            "entry reconfigures"
+        )
+        notes.append(ProfileIssue("supervisor.zmin", msg, "warning"))
+    if params.ycrit > params.zmin:
+        msg = (
+            f"supervisor.ycrit ({params.ycrit:g}) > zmin ({params.zmin:g}): the supervisor "
+            "returns to Normal above the reconfiguration threshold"
+        )
+        notes.append(ProfileIssue("supervisor.ycrit", msg, "warning"))
+    if any(len(t.skills) == 1 for t in tasks) and params.zzcrit != params.zcrit:
+        msg = (
+            f"supervisor.zzcrit ({params.zzcrit:g}) != zcrit ({params.zcrit:g}) with a "
+            "single-skill task: R and S are the same there, so the paper sets ZZcrit = Zcrit"
+        )
+        notes.append(ProfileIssue("supervisor.zzcrit", msg, "warning"))
+    return notes
+
+
+_MODEL_KEYS = (
+    "cutpoints",
+    "timeout_scope",
+    "coefficients",
+    "occurrence",
+    "occurrence_rates_per_h",
+    "dedupe_shared_faults",
+)
+
+
+def _model(node: _Node | None) -> ModelParams | None:
+    if node is None:
+        return ModelParams()
+    sink = node.sink
+    mark = len(sink)
+    keys = node.mapping(optional=_MODEL_KEYS)
+    base = ModelParams()
+    cutpoints = base.cutpoints
+    if "cutpoints" in keys:
+        got = _collect(sink, _increasing, keys["cutpoints"], 4, "four strictly increasing numbers")
+        if got is not None:
+            cutpoints = (got[0], got[1], got[2], got[3])
+    coefficients = dict(base.coefficients)
+    if "coefficients" in keys:
+        cmap = _collect(sink, keys["coefficients"].mapping, optional=tuple(base.coefficients))
+        for k, v in (cmap or {}).items():
+            value = _collect(sink, v.number, positive=True)
+            if value is not None:
+                coefficients[k] = value
+    rates = base.occurrence_rates_per_h
+    if "occurrence_rates_per_h" in keys:
+        got = _collect(
+            sink,
+            _increasing,
+            keys["occurrence_rates_per_h"],
+            3,
+            "three strictly increasing rates",
+            positive=True,
+        )
+        if got is not None:
+            rates = (got[0], got[1], got[2])
+    timeout_scope = (
+        _collect(sink, keys["timeout_scope"].choice, "all", "active_only")
+        if "timeout_scope" in keys
+        else base.timeout_scope
+    )
+    occurrence = (
+        _collect(sink, keys["occurrence"].choice, "declared", "observed")
+        if "occurrence" in keys
+        else base.occurrence
+    )
+    dedupe = (
+        _collect(sink, keys["dedupe_shared_faults"].boolean)
+        if "dedupe_shared_faults" in keys
+        else base.dedupe_shared_faults
+    )
+    if len(sink) > mark:
+        return None
+    return ModelParams(
+        cutpoints=cutpoints,
+        timeout_scope=cast(TimeoutScope, timeout_scope),
+        coefficients=coefficients,
+        occurrence=cast(Literal["declared", "observed"], occurrence),
+        occurrence_rates_per_h=rates,
+        dedupe_shared_faults=bool(dedupe),
+    )
+
+
+def _increasing(
+    node: _Node, count: int, expected: str, *, positive: bool = False
+) -> tuple[float, ...]:
+    items = node.items()
+    values = [i.number(positive=True) if positive else i.number(minimum=0) for i in items]
+    if len(values) != count or any(b <= a for a, b in pairwise(values)):
+        raise node.fail(expected)
+    return tuple(values)
+
+
+_DETECTOR_KEYS = (
+    "distance_margin_m",
+    "orientation_margin_deg",
+    "thrust_tolerance",
+    "thrust_min_s",
+    "heal_s",
+)
+
+
+def _detectors(
+    node: _Node | None, declared_skills: Sequence[str]
+) -> dict[str, DetectorParams] | None:
+    out = {name: DetectorParams() for name in declared_skills}
+    if node is None:
+        return out
+    sink = node.sink
+    mark = len(sink)
+    for name, sub in node.mapping(optional=tuple(declared_skills)).items():
+        keys = _collect(sink, sub.mapping, optional=_DETECTOR_KEYS) or {}
+        values: dict[str, float] = {}
+        for k, v in keys.items():
+            value = (
+                _collect(sink, v.number, 0)
+                if k == "heal_s"
+                else _collect(sink, v.number, positive=True)
+            )
+            if value is not None:
+                values[k] = value
+        out[name] = DetectorParams(**values)
+    if len(sink) > mark:
+        return None
+    return out
 
 
 # --- validation helpers -----------------------------------------------------------------------
 
 
+class _InvalidError(ConfigError):
+    """A value the parser cannot use, with the issues that say why (already in no sink)."""
+
+    def __init__(self, issues: Sequence[ProfileIssue]) -> None:
+        self.issues = list(issues)
+        super().__init__("; ".join(i.message for i in issues) or "invalid profile")
+
+
+_T = TypeVar("_T")
+_P = ParamSpec("_P")
+
+
+def _collect(
+    sink: list[ProfileIssue], fn: Callable[_P, _T], *args: _P.args, **kwargs: _P.kwargs
+) -> _T | None:
+    """Call ``fn``; where it finds the value invalid, record why and return None."""
+    try:
+        return fn(*args, **kwargs)
+    except _InvalidError as err:
+        sink.extend(err.issues)
+        return None
+
+
+def _known(value: _T | None) -> _T:
+    """A value parsed where no error was recorded, so never None."""
+    if value is None:
+        raise _InvalidError([ProfileIssue("", "internal error: a value was not parsed")])
+    return value
+
+
+def _declared(node: _Node | None) -> tuple[str, ...]:
+    """The names a mapping section declares, in order, whether or not their values are valid."""
+    if node is None or not isinstance(node.value, Mapping):
+        return ()
+    return tuple(k for k in node.value if isinstance(k, str))
+
+
+def _declared_primitives(skills: _Node | None) -> dict[str, set[str]]:
+    out: dict[str, set[str]] = {}
+    if skills is None or not isinstance(skills.value, Mapping):
+        return out
+    for name, skill in skills.value.items():
+        prims = skill.get("primitives") if isinstance(skill, Mapping) else None
+        if isinstance(name, str):
+            out[name] = (
+                {p for p in prims if isinstance(p, str)} if isinstance(prims, Mapping) else set()
+            )
+    return out
+
+
 class _Node:
     """A YAML value with its key path, so every error can say where it is."""
 
-    __slots__ = ("path", "source", "value")
+    __slots__ = ("path", "sink", "source", "value")
 
-    def __init__(self, value: object, path: str, source: str) -> None:
+    def __init__(self, value: object, path: str, source: str, sink: list[ProfileIssue]) -> None:
         self.value = value
         self.path = path
         self.source = source
+        self.sink = sink
 
-    def fail(self, expected: str) -> ConfigError:
+    def fail(self, expected: str) -> _InvalidError:
         where = self.path or "the profile"
-        return ConfigError(f"{self.source}: {where} must be {expected}, got {self.value!r}")
+        return _InvalidError(
+            [ProfileIssue(self.path, f"{where} must be {expected}, got {self.value!r}")]
+        )
 
     def child(self, key: str | int) -> _Node:
         sub = f"{self.path}[{key}]" if isinstance(key, int) else _join(self.path, key)
         if isinstance(self.value, Mapping):
-            return _Node(self.value[key], sub, self.source)
+            return _Node(self.value[key], sub, self.source, self.sink)
         if isinstance(self.value, list) and isinstance(key, int):
-            return _Node(self.value[key], sub, self.source)
+            return _Node(self.value[key], sub, self.source, self.sink)
         raise self.fail("a mapping")
 
     def mapping(
-        self, required: tuple[str, ...] = (), optional: tuple[str, ...] = ()
+        self,
+        required: tuple[str, ...] = (),
+        optional: tuple[str, ...] = (),
+        *,
+        abort_on_missing: bool = True,
     ) -> dict[str, _Node]:
+        """The known keys' values; unknown keys are recorded, a missing key stops here."""
         if not isinstance(self.value, Mapping):
             raise self.fail("a mapping")
         known = set(required) | set(optional)
+        issues: list[ProfileIssue] = []
         for key in self.value:
             if not isinstance(key, str):
-                raise _Node(key, self.path, self.source).fail("a mapping with string keys")
-            if key not in known:
+                issues.extend(
+                    _Node(key, self.path, self.source, self.sink)
+                    .fail("a mapping with string keys")
+                    .issues
+                )
+            elif key not in known:
                 where = _join(self.path, key)
                 allowed = ", ".join(sorted(known))
-                msg = f"{self.source}: unknown key {where} (allowed here: {allowed})"
-                raise ConfigError(msg)
-        for key in required:
-            if key not in self.value:
-                msg = f"{self.source}: missing key {_join(self.path, key)}"
-                raise ConfigError(msg)
-        return {key: self.child(key) for key in self.value}
+                issues.append(ProfileIssue(where, f"unknown key {where} (allowed here: {allowed})"))
+        missing = [
+            ProfileIssue(_join(self.path, key), f"missing key {_join(self.path, key)}")
+            for key in required
+            if key not in self.value
+        ]
+        if missing and abort_on_missing:
+            raise _InvalidError([*issues, *missing])
+        self.sink.extend([*issues, *missing])
+        return {key: self.child(key) for key in self.value if isinstance(key, str) and key in known}
 
     def free_mapping(self) -> dict[str, _Node]:
         if not isinstance(self.value, Mapping) or not all(isinstance(k, str) for k in self.value):
@@ -698,371 +1473,3 @@ class _Node:
 
 def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
-
-
-def _signals(node: _Node) -> dict[str, SignalSpec]:
-    out: dict[str, SignalSpec] = {}
-    for name, sub in node.free_mapping().items():
-        keys = sub.mapping(
-            required=("topic", "type", "fields"),
-            optional=("period_s", "required", "stamp"),
-        )
-        fields = {col: path.string() for col, path in keys["fields"].free_mapping().items()}
-        if not fields:
-            raise keys["fields"].fail("a mapping of at least one column to a field path")
-        out[name] = SignalSpec(
-            name=name,
-            topic=keys["topic"].string(),
-            msgtype=keys["type"].string(),
-            fields=fields,
-            period_s=keys["period_s"].number(positive=True) if "period_s" in keys else None,
-            required=keys["required"].boolean() if "required" in keys else True,
-            stamp=cast(
-                Literal["log", "header"],
-                keys["stamp"].choice("log", "header") if "stamp" in keys else "log",
-            ),
-        )
-    return out
-
-
-_D = TypeVar("_D", Severity, Extent, Occurrence, Availability)
-
-
-def _domain(node: _Node, enum: type[_D]) -> _D:
-    try:
-        return coerce(enum, node.value, node.path)
-    except ScoringError as err:
-        raise ConfigError(f"{node.source}: {err}") from None
-
-
-def _resources(node: _Node) -> dict[str, ResourceSpec]:
-    out: dict[str, ResourceSpec] = {}
-    for name, sub in node.free_mapping().items():
-        keys = sub.mapping(required=("units",), optional=("need",))
-        units = tuple(u.string() for u in keys["units"].items())
-        if not units or len(set(units)) != len(units):
-            raise keys["units"].fail("a list of distinct unit names")
-        need = keys["need"].integer(minimum=1) if "need" in keys else 1
-        if need > len(units):
-            raise keys["need"].fail(f"at most the number of units ({len(units)})")
-        out[name] = ResourceSpec(name=name, units=units, need=need)
-    return out
-
-
-def _monitor(node: _Node, resources: Mapping[str, ResourceSpec]) -> MonitorSpec:
-    if not isinstance(node.value, Mapping) or "rule" not in node.value:
-        raise node.fail("a mapping with a rule")
-    rule = node.child("rule").choice(*MONITOR_RULES)
-    roles, required, optional = MONITOR_RULES[rule]
-    common = ("rule", "name", "source", "unit", "confirm_s", "heal_s", "permanent_after_s")
-    keys = node.mapping(required=(*roles, *required), optional=(*common, *optional))
-    refs: dict[str, tuple[str, str]] = {}
-    for role in roles:
-        text = keys[role].string()
-        if role in _SIGNAL_ROLES.get(rule, ()):
-            if "." in text:
-                raise keys[role].fail("a signal name")
-            refs[role] = (text, "")
-        else:
-            sig, dot, column = text.partition(".")
-            if not dot or not sig or not column:
-                raise keys[role].fail("signal.column")
-            refs[role] = (sig, column)
-    params = {
-        k: keys[k].number() if k in _SIGNED_PARAMS else keys[k].number(positive=True)
-        for k in (*required, *optional)
-        if k in keys
-    }
-    if rule == "watchdog":
-        for key in ("confirm_s", "heal_s"):
-            if key in keys:  # a silence is confirmed after factor periods and heals at a message
-                raise keys[key].fail("absent on a watchdog (its factor sets when it raises)")
-    if rule == "limit" and not params:
-        raise node.fail("a limit with lo, hi or both")
-    if rule == "limit" and "lo" in params and "hi" in params and params["lo"] >= params["hi"]:
-        raise keys["hi"].fail(f"a number > lo ({params['lo']:g})")
-    unit = keys["unit"].string() if "unit" in keys else None
-    if unit is not None:
-        res, dot, name = unit.partition(".")
-        # A bare resource: the whole resource (this monitor cannot tell its units apart).
-        whole = not dot and res in resources
-        if not whole and (not dot or res not in resources or name not in resources[res].units):
-            raise keys["unit"].fail(
-                "resource.unit naming a unit of a declared resource, or a declared resource"
-            )
-    return MonitorSpec(
-        rule=rule,
-        name=keys["name"].string() if "name" in keys else rule,
-        refs=refs,
-        params=params,
-        source=FaultSource(
-            keys["source"].choice(*(s.value for s in FaultSource))
-            if "source" in keys
-            else "hardware"
-        ),
-        unit=unit,
-        confirm_s=keys["confirm_s"].number(minimum=0) if "confirm_s" in keys else 0.0,
-        heal_s=keys["heal_s"].number(minimum=0) if "heal_s" in keys else 0.0,
-        permanent_after_s=(
-            keys["permanent_after_s"].number(positive=True) if "permanent_after_s" in keys else None
-        ),
-    )
-
-
-def _skills(node: _Node, resources: Mapping[str, ResourceSpec]) -> dict[str, SkillSpec]:
-    out: dict[str, SkillSpec] = {}
-    for name, sub in node.free_mapping().items():
-        keys = sub.mapping(required=("primitives",), optional=("essential", "params", "active"))
-        prims: list[PrimitiveSpec] = []
-        for pname, pnode in keys["primitives"].free_mapping().items():
-            pkeys = pnode.mapping(
-                required=("severity", "extent", "occurrence"),
-                optional=("chi_by_source", "inputs", "resources", "monitors", "feeds"),
-            )
-            used: list[str] = []
-            for rnode in pkeys["resources"].items() if "resources" in pkeys else []:
-                if rnode.string() not in resources:
-                    raise rnode.fail("a resource declared under resources")
-                used.append(rnode.string())
-            monitors = tuple(
-                _monitor(m, resources)
-                for m in (pkeys["monitors"].items() if "monitors" in pkeys else [])
-            )
-            feeds = tuple(f.string() for f in pkeys["feeds"].items()) if "feeds" in pkeys else ()
-            if feeds and _domain(pkeys["extent"], Extent) is not Extent.EXTERNAL:
-                raise pkeys["feeds"].fail("absent on a primitive of isolated extent (1)")
-            names = [m.name for m in monitors]
-            if len(set(names)) != len(names):
-                raise pkeys["monitors"].fail("monitors with distinct names (set name:)")
-            chi: dict[FaultSource, Availability] = {}
-            if "chi_by_source" in pkeys:
-                for src, cnode in pkeys["chi_by_source"].free_mapping().items():
-                    if src not in {s.value for s in FaultSource}:
-                        raise ConfigError(
-                            f"{node.source}: unknown key {cnode.path} "
-                            "(allowed here: hardware, software, unknown)"
-                        )
-                    chi[FaultSource(src)] = _domain(cnode, Availability)
-            inputs = tuple(i.string() for i in pkeys["inputs"].items()) if "inputs" in pkeys else ()
-            prims.append(
-                PrimitiveSpec(
-                    name=pname,
-                    severity=_domain(pkeys["severity"], Severity),
-                    extent=_domain(pkeys["extent"], Extent),
-                    occurrence=_domain(pkeys["occurrence"], Occurrence),
-                    chi_by_source=chi,
-                    inputs=inputs,
-                    resources=tuple(used),
-                    monitors=monitors,
-                    feeds=feeds,
-                )
-            )
-        if not prims:
-            raise keys["primitives"].fail("a mapping of at least one primitive")
-        params: dict[str, float] = {}
-        if "params" in keys:
-            pmap = keys["params"].mapping(optional=SKILL_PARAM_KEYS)
-            params = {k: v.number(positive=True) for k, v in pmap.items()}
-        out[name] = SkillSpec(
-            name=name,
-            essential=keys["essential"].boolean() if "essential" in keys else True,
-            primitives=tuple(sorted(prims, key=lambda p: p.name)),
-            params=params,
-            active=cast(
-                Literal["events", "always"],
-                keys["active"].choice("events", "always") if "active" in keys else "events",
-            ),
-        )
-    if not out:
-        raise node.fail("a mapping of at least one skill")
-    return out
-
-
-def _tasks(node: _Node, skills: Mapping[str, SkillSpec]) -> tuple[TaskSpec, ...]:
-    out: list[TaskSpec] = []
-    for item in node.items():
-        keys = item.mapping(required=("name", "skills"))
-        names: list[str] = []
-        for sk in keys["skills"].items():
-            skill = sk.string()
-            if skill not in skills:
-                raise ConfigError(f"{node.source}: {sk.path} names skill {skill!r}, not declared")
-            names.append(skill)
-        out.append(TaskSpec(name=keys["name"].string(), skills=tuple(names)))
-    if not out:
-        raise node.fail("a list of at least one task")
-    return tuple(out)
-
-
-_SUPERVISOR_KEYS = (
-    "zcrit",
-    "zzcrit",
-    "zmin",
-    "xcrit",
-    "ycrit",
-    "w",
-    "abort_on_exhausted",
-    "threshold_mode",
-    "percent_reference",
-    "reconfig_policy",
-    "settle_s",
-    "unknown_policy",
-)
-
-
-def _supervisor(node: _Node | None) -> SupervisorParams:
-    if node is None:
-        return SupervisorParams()
-    keys = node.mapping(optional=_SUPERVISOR_KEYS)
-    base = SupervisorParams()
-
-    def num(key: str, default: float) -> float:
-        return keys[key].number(minimum=0) if key in keys else default
-
-    ref = keys.get("percent_reference")
-    params = SupervisorParams(
-        zcrit=num("zcrit", base.zcrit),
-        zzcrit=num("zzcrit", base.zzcrit),
-        zmin=num("zmin", base.zmin),
-        xcrit=num("xcrit", base.xcrit),
-        ycrit=num("ycrit", base.ycrit),
-        w=keys["w"].integer() if "w" in keys else base.w,
-        abort_on_exhausted=(
-            keys["abort_on_exhausted"].boolean()
-            if "abort_on_exhausted" in keys
-            else base.abort_on_exhausted
-        ),
-        threshold_mode=cast(
-            ThresholdMode,
-            keys["threshold_mode"].choice("absolute", "percent")
-            if "threshold_mode" in keys
-            else base.threshold_mode,
-        ),
-        percent_reference=(
-            ref.number(positive=True) if ref is not None and ref.value is not None else None
-        ),
-        reconfig_policy=cast(
-            ReconfigPolicy,
-            keys["reconfig_policy"].choice(
-                "auto", "logged", "assume_success", "assume_failure", "score_drop"
-            )
-            if "reconfig_policy" in keys
-            else base.reconfig_policy,
-        ),
-        settle_s=keys["settle_s"].number(positive=True) if "settle_s" in keys else base.settle_s,
-        unknown_policy=cast(
-            UnknownPolicy,
-            keys["unknown_policy"].choice("hold", "worst")
-            if "unknown_policy" in keys
-            else base.unknown_policy,
-        ),
-    )
-    where = f"{node.source}: supervisor"
-    if params.ycrit > params.xcrit:
-        msg = f"{where}.ycrit ({params.ycrit:g}) must be <= xcrit ({params.xcrit:g}): hysteresis"
-        raise ConfigError(msg)
-    if params.xcrit >= params.zzcrit:
-        msg = f"{where}.xcrit ({params.xcrit:g}) must be < zzcrit ({params.zzcrit:g})"
-        raise ConfigError(msg)
-    if params.zmin >= params.zzcrit:
-        msg = f"{where}.zmin ({params.zmin:g}) must be < zzcrit ({params.zzcrit:g})"
-        raise ConfigError(msg)
-    return params
-
-
-def _warn_thresholds(params: SupervisorParams, tasks: tuple[TaskSpec, ...], source: str) -> None:
-    """Warn about thresholds that are legal but probably not meant (MODEL.md 4.7)."""
-    notes = []
-    if params.zmin < params.xcrit:
-        notes.append(
-            f"supervisor.zmin ({params.zmin:g}) < xcrit ({params.xcrit:g}): every Fault Mode "
-            "entry reconfigures"
-        )
-    if params.ycrit > params.zmin:
-        notes.append(
-            f"supervisor.ycrit ({params.ycrit:g}) > zmin ({params.zmin:g}): the supervisor "
-            "returns to Normal above the reconfiguration threshold"
-        )
-    if any(len(t.skills) == 1 for t in tasks) and params.zzcrit != params.zcrit:
-        notes.append(
-            f"supervisor.zzcrit ({params.zzcrit:g}) != zcrit ({params.zcrit:g}) with a "
-            "single-skill task: R and S are the same there, so the paper sets ZZcrit = Zcrit"
-        )
-    for note in notes:
-        warnings.warn(f"{source}: {note}", SafetyAuditWarning, stacklevel=3)
-
-
-def _model(node: _Node | None) -> ModelParams:
-    if node is None:
-        return ModelParams()
-    keys = node.mapping(
-        optional=(
-            "cutpoints",
-            "timeout_scope",
-            "coefficients",
-            "occurrence",
-            "occurrence_rates_per_h",
-            "dedupe_shared_faults",
-        )
-    )
-    base = ModelParams()
-    cutpoints = base.cutpoints
-    if "cutpoints" in keys:
-        items = keys["cutpoints"].items()
-        values = [i.number(minimum=0) for i in items]
-        if len(values) != 4 or any(b <= a for a, b in pairwise(values)):
-            raise keys["cutpoints"].fail("four strictly increasing numbers")
-        cutpoints = (values[0], values[1], values[2], values[3])
-    coefficients = dict(base.coefficients)
-    if "coefficients" in keys:
-        cmap = keys["coefficients"].mapping(optional=tuple(base.coefficients))
-        coefficients.update({k: v.number(positive=True) for k, v in cmap.items()})
-    rates = base.occurrence_rates_per_h
-    if "occurrence_rates_per_h" in keys:
-        values = [i.number(positive=True) for i in keys["occurrence_rates_per_h"].items()]
-        if len(values) != 3 or any(b <= a for a, b in pairwise(values)):
-            raise keys["occurrence_rates_per_h"].fail("three strictly increasing rates")
-        rates = (values[0], values[1], values[2])
-    return ModelParams(
-        cutpoints=cutpoints,
-        timeout_scope=cast(
-            TimeoutScope,
-            keys["timeout_scope"].choice("all", "active_only")
-            if "timeout_scope" in keys
-            else base.timeout_scope,
-        ),
-        coefficients=coefficients,
-        occurrence=cast(
-            Literal["declared", "observed"],
-            keys["occurrence"].choice("declared", "observed")
-            if "occurrence" in keys
-            else base.occurrence,
-        ),
-        occurrence_rates_per_h=rates,
-        dedupe_shared_faults=(
-            keys["dedupe_shared_faults"].boolean()
-            if "dedupe_shared_faults" in keys
-            else base.dedupe_shared_faults
-        ),
-    )
-
-
-def _detectors(node: _Node | None, skills: Mapping[str, SkillSpec]) -> dict[str, DetectorParams]:
-    out = {name: DetectorParams() for name in skills}
-    if node is None:
-        return out
-    fields = (
-        "distance_margin_m",
-        "orientation_margin_deg",
-        "thrust_tolerance",
-        "thrust_min_s",
-        "heal_s",
-    )
-    for name, sub in node.mapping(optional=tuple(skills)).items():
-        keys = sub.mapping(optional=fields)
-        values = {
-            k: v.number(minimum=0) if k == "heal_s" else v.number(positive=True)
-            for k, v in keys.items()
-        }
-        out[name] = DetectorParams(**values)
-    return out

@@ -1,0 +1,141 @@
+"""``safety-audit profile``: check a robot profile, and explain what its numbers can do."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import click
+
+from safety_audit._cli_common import (
+    EXIT_OK,
+    EXIT_UNASSESSABLE,
+    EXIT_USAGE,
+    error_exit,
+    fail,
+)
+from safety_audit.errors import SafetyAuditError
+from safety_audit.profile import shipped_profiles
+
+__all__ = ["profile"]
+
+_PATH_HELP = "a YAML file, or a shipped profile's name (" + ", ".join(shipped_profiles()) + ")"
+
+
+def _read(path: str) -> tuple[str, str]:
+    """The profile's text and source; an unreadable file is one line and exit 3."""
+    from safety_audit.profile import read_profile_text  # noqa: PLC0415
+
+    try:
+        return read_profile_text(path)
+    except OSError as err:
+        shipped = ", ".join(shipped_profiles())
+        where = err.filename or path
+        msg = f"{where}: cannot read profile: {err.strerror or err} (shipped profiles: {shipped})"
+        raise fail(msg, EXIT_UNASSESSABLE) from None
+    except UnicodeDecodeError:
+        raise fail(f"{path}: profile is not UTF-8 text", EXIT_UNASSESSABLE) from None
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def profile() -> None:
+    """Check a robot profile, and explain what its scores and thresholds can do."""
+
+
+_VALIDATE_HELP = f"""Check the profile PATH and report every problem at once.
+
+PATH is {_PATH_HELP}. Each problem names its key path and what was expected. Exit 0 when the
+profile is valid (warnings are printed, but pass), 2 when it has errors, 3 when it cannot be
+read.
+"""
+
+_EXPLAIN_HELP = f"""Explain the profile PATH: its Table 3 (the paper's), and what its thresholds do.
+
+PATH is {_PATH_HELP}. For every skill and primitive: the factors, the formula filled in, the
+scores it can reach per fault source and their levels; for every task, the sums S it can reach
+and each supervisor threshold against them; then the findings (a threshold in a gap of
+reachable values or that can never fire, a primitive that can never reach Fatal, one fault
+counted in several skills...). Exit 2 when the profile is invalid, 3 when it cannot be read.
+"""
+
+
+@profile.command(
+    help=_VALIDATE_HELP, short_help="Check a profile and report every problem at once."
+)
+@click.argument("path", metavar="PATH")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["text", "json"]),
+    default="text",
+    show_default=True,
+    help="text: one line per problem; json: the problems as a JSON object.",
+)
+def validate(path: str, fmt: str) -> None:
+    """Check a profile and report every problem at once."""
+    from safety_audit.profile import validate_profile_text  # noqa: PLC0415
+
+    text, source = _read(path)
+    try:
+        issues = validate_profile_text(text, source=source)
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
+    errors = sum(1 for i in issues if i.severity == "error")
+    warned = len(issues) - errors
+    if fmt == "json":
+        doc = {
+            "source": source,
+            "valid": errors == 0,
+            "errors": errors,
+            "warnings": warned,
+            "issues": [
+                {"severity": i.severity, "path": i.path, "message": i.message} for i in issues
+            ],
+        }
+        click.echo(json.dumps(doc, indent=2, ensure_ascii=False))
+    else:
+        for issue in issues:
+            click.echo(f"{source}: {issue.severity}: {' '.join(issue.message.split())}")
+        if errors:
+            summary = f"{errors} error(s)" + (f", {warned} warning(s)" if warned else "")
+        else:
+            summary = "valid" + (f", {warned} warning(s)" if warned else "")
+        click.echo(f"{source}: {summary}")
+    raise click.exceptions.Exit(EXIT_USAGE if errors else EXIT_OK)
+
+
+@profile.command(
+    help=_EXPLAIN_HELP, short_help="Explain what a profile's scores and thresholds can do."
+)
+@click.argument("path", metavar="PATH")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["text", "json"]),
+    default="text",
+    show_default=True,
+    help="text: tables for a terminal; json: the same as a JSON object.",
+)
+def explain(path: str, fmt: str) -> None:
+    """Explain what a profile's scores and thresholds can do."""
+    from safety_audit.explain import (  # noqa: PLC0415 - keeps --help light
+        explain_profile,
+        explanation_to_dict,
+        format_explanation,
+    )
+    from safety_audit.profile import parse_profile  # noqa: PLC0415
+
+    text, source = _read(path)
+    try:
+        # The profile's own threshold warnings are among the findings, with percent-mode
+        # thresholds resolved, so they are not printed twice.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            parsed = parse_profile(text, source=source)
+        explanation = explain_profile(parsed)
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
+    if fmt == "json":
+        click.echo(json.dumps(explanation_to_dict(explanation), indent=2, ensure_ascii=False))
+    else:
+        click.echo(format_explanation(explanation), nl=False)
