@@ -160,6 +160,36 @@ def _task_audit(path: Path) -> int:
     return sum(len(frame) for frame in result.signals.frames.values())
 
 
+def _task_audit_html(path: Path) -> int:
+    from safety_audit.audit import audit
+    from safety_audit.reports import build_report, render_html, write_json
+
+    result = audit(path)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_json(result, Path(tmp) / "result.json")
+        render_html(build_report(result), Path(tmp) / "report.html")
+    return sum(len(frame) for frame in result.signals.frames.values())
+
+
+ODOM_KEYS = (
+    "pose.pose.position.x",
+    "pose.pose.position.y",
+    "pose.pose.orientation.z",
+    "pose.pose.orientation.w",
+    "twist.twist.linear.x",
+    "twist.twist.angular.z",
+)
+"""The odometry columns the Zarco profile maps, for the one-topic rosbags-dataframe anchor."""
+
+
+def _task_rosbags_df(path: Path) -> int:
+    from rosbags.dataframe import get_dataframe
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        return len(get_dataframe(reader, "/zarco/odom", list(ODOM_KEYS)))
+
+
 TASKS = {
     "mcap_bare": _task_mcap_bare,
     "mcap_ros2": _task_mcap_ros2,
@@ -167,6 +197,8 @@ TASKS = {
     "extract": _task_extract,
     "library": _task_library,
     "audit": _task_audit,
+    "audit_html": _task_audit_html,
+    "rosbags_df": _task_rosbags_df,
 }
 
 
@@ -226,6 +258,15 @@ def run_child(task: str, path: Path) -> tuple[float, float, int]:
     return float(result["seconds"]), usage.ru_maxrss / 1024.0, int(result["count"])
 
 
+def _has(module: str) -> bool:
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
 def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
     jobs: list[Job] = []
     for h in hours:
@@ -235,8 +276,14 @@ def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
             Job("rosbags AnyReader + deserialise (ROS 2 sqlite3)", "rosbags", "ros2", h),
             Job("rosbags AnyReader + deserialise (ROS 1)", "rosbags", "ros1", h),
         ]
+        if _has("rosbags.dataframe"):
+            jobs += [
+                Job("rosbags-dataframe, /zarco/odom only (ROS 2 sqlite3)", "rosbags_df", "ros2", h),
+                Job("rosbags-dataframe, /zarco/odom only (ROS 1)", "rosbags_df", "ros1", h),
+            ]
         jobs += [Job(f"extract_signals ({fmt})", "extract", fmt, h) for fmt in FORMATS]
         jobs += [Job(f"audit to JSON ({fmt})", "audit", fmt, h) for fmt in FORMATS]
+        jobs += [Job(f"audit to JSON and HTML ({fmt})", "audit_html", fmt, h) for fmt in FORMATS]
         if baseline and h == min(hours):
             jobs += [
                 Job(f"extract_signals, library path ({fmt})", "library", fmt, h) for fmt in FORMATS
@@ -248,6 +295,8 @@ ANCHOR = {"mcap": ("mcap_bare", "mcap"), "ros2": ("rosbags", "ros2"), "ros1": ("
 LIMIT = {"mcap": 0.25, "ros2": 0.5, "ros1": 0.5}
 SCALE_LIMIT = 4.4
 RSS_PER_HOUR_MB = 250.0
+DECODE_SPEEDUP = 16.0
+HTML_LIMIT_S = 3.0
 
 
 def _git_head() -> str:
@@ -296,7 +345,7 @@ def report(
 ) -> str:
     lines: list[str] = []
     out = lines.append
-    out("# Signal extraction benchmark")
+    out("# Benchmark: reading, auditing and reporting hours-long missions")
     out("")
     out(
         f"`python benchmarks/run.py` on {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, commit "
@@ -319,7 +368,7 @@ def report(
     out("|---|---|---:|---:|---:|---:|")
     for job, timing in timings.items():
         ratio = ""
-        if job.task in ("extract", "audit", "library"):
+        if job.task in ("extract", "audit", "audit_html", "library"):
             anchor = timings.get(Job(*_anchor_job(job)))
             if anchor is not None:
                 ratio = f"{timing.median / anchor.median:.3f}"
@@ -365,6 +414,39 @@ def targets(timings: dict[Job, Timing], hours: list[int]) -> list[tuple[str, str
                         f"{fmt} {h} h: extract_signals <= {LIMIT[fmt]} x anchor",
                         f"{ratio:.3f} x ({ours.median:.2f} s / {anchor.median:.2f} s)",
                         ratio <= LIMIT[fmt],
+                    )
+                )
+        for h in hours:
+            ours = timings.get(Job(f"audit to JSON ({fmt})", "audit", fmt, h))
+            anchor = timings.get(Job(*_anchor_job(Job("", "extract", fmt, h))))
+            if ours and anchor:
+                ratio = ours.median / anchor.median
+                rows.append(
+                    (
+                        f"{fmt} {h} h: whole audit to JSON <= {LIMIT[fmt]} x anchor",
+                        f"{ratio:.3f} x ({ours.median:.2f} s / {anchor.median:.2f} s)",
+                        ratio <= LIMIT[fmt],
+                    )
+                )
+            decode = timings.get(Job("mcap-ros2 decode all", "mcap_ros2", "mcap", h))
+            if fmt == "mcap" and ours and decode:
+                speedup = decode.median / ours.median
+                rows.append(
+                    (
+                        f"mcap {h} h: whole audit >= {DECODE_SPEEDUP:.0f} x faster than "
+                        "mcap-ros2 decoding",
+                        f"{speedup:.1f} x ({decode.median:.2f} s / {ours.median:.2f} s)",
+                        speedup >= DECODE_SPEEDUP,
+                    )
+                )
+            html = timings.get(Job(f"audit to JSON and HTML ({fmt})", "audit_html", fmt, h))
+            if h == 1 and ours and html:
+                extra = html.median - ours.median
+                rows.append(
+                    (
+                        f"{fmt} 1 h: the HTML report adds <= {HTML_LIMIT_S:.0f} s",
+                        f"{extra:.2f} s ({html.median:.2f} s - {ours.median:.2f} s)",
+                        extra <= HTML_LIMIT_S,
                     )
                 )
         if 1 in hours and 4 in hours:
