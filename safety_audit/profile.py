@@ -295,8 +295,10 @@ class ModelParams:
             in fault episodes per hour of the skill's running time; above the last is
             Relatively high. [1/h]
         dedupe_shared_faults: Count a fault that feeds several skills once in S, in the first
-            counted skill of the task; by default once per skill, as the paper's sum does
-            (MODEL.md 6.2). Each skill's own R is the same either way.
+            counted skill of the task, in the timeline and the supervisor alike; by default
+            once per skill, as the paper's sum does (MODEL.md 6.2). One fault's records are
+            those of one id, and those a shared unit or a feed links while they overlap.
+            Each skill's own R is the same either way.
     """
 
     cutpoints: tuple[float, float, float, float] = (5, 20, 42, 60)

@@ -254,18 +254,33 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         if not counted:
             task_cols[task.name] = np.zeros(len(grid))
         elif profile.model.dedupe_shared_faults:
-            # Each fault id counts once in S, in the first counted skill (task order) it feeds.
+            # Each physical fault counts once in S, in the first counted skill (task order) that
+            # sees it: the records of one fault are its id's, and those linked by
+            # shared_fault_groups (a shared unit, or a feed).
+            # A record is left out only while a record of its fault is active in an earlier
+            # skill: before GoTo's rule sees a stalled thruster, Energy's record is the only
+            # one of it, and counts.
+            group = shared_fault_groups(detection.faults, profile)
             total = np.zeros(len(grid))
-            seen: set[str] = set()
+            covered: dict[str, npt.NDArray[np.bool_]] = {}
             for name in counted:
-                own = [f for f in detection.faults if f.skill == name and f.id not in seen]
-                seen.update(f.id for f in detection.faults if f.skill == name)
-                total += block_of(name, own)[0].max(axis=0)
+                mine = [f for f in detection.faults if f.skill == name]
+                r = np.zeros(len(grid))
+                for f in mine:
+                    value = block_of(name, [f])[0].max(axis=0)
+                    mask = covered.get(group[f.id])
+                    r = np.maximum(r, value if mask is None else np.where(mask, 0.0, value))
+                for f in mine:
+                    end = never if f.cleared_ns is None else f.cleared_ns
+                    span = _active(grid, np.asarray([f.raised_ns]), np.asarray([end]))[0]
+                    key = group[f.id]
+                    covered[key] = covered[key] | span if key in covered else span
+                total += r
             task_cols[task.name] = total
         else:
             task_cols[task.name] = skills[counted].fillna(0.0).sum(axis=1).to_numpy()
     _warn_shared(detection.faults, deduped=profile.model.dedupe_shared_faults)
-    _warn_shared_resources(detection.faults, profile)
+    _warn_shared_resources(detection.faults, profile, deduped=profile.model.dedupe_shared_faults)
     return ScoreTimeline(
         t_ns=grid,
         end_ns=end_ns,
@@ -278,7 +293,64 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     )
 
 
-def _warn_shared_resources(faults: Sequence[FaultRecord], profile: Profile) -> None:
+def _linked(f: FaultRecord, g: FaultRecord, profile: Profile) -> bool:
+    """Whether two faults of different skills are one physical fault seen twice.
+
+    They overlap in time and either ``f`` has a unit of a resource ``g``'s primitive rests on
+    (a thruster behind Energy's drives and GoTo's Line), or ``f``'s primitive feeds ``g``'s
+    skill or primitive (the GNSS receivers behind GoTo's Line).
+    """
+    never = np.iinfo(np.int64).max
+    f_end = never if f.cleared_ns is None else f.cleared_ns
+    g_end = never if g.cleared_ns is None else g.cleared_ns
+    if f.skill == g.skill or not (g.raised_ns < f_end and f.raised_ns < g_end):
+        return False
+    f_prim = _spec(profile, f)
+    g_prim = _spec(profile, g)
+    if f.unit is not None and g_prim is not None and f.unit.partition(".")[0] in g_prim.resources:
+        return True
+    if f_prim is not None:
+        for fed in f_prim.feeds:
+            skill, _, primitive = fed.partition(".")
+            if skill == g.skill and primitive in ("", g.primitive):
+                return True
+    return False
+
+
+def _spec(profile: Profile, f: FaultRecord) -> PrimitiveSpec | None:
+    skill = profile.skills.get(f.skill)
+    if skill is None:
+        return None
+    return next((p for p in skill.primitives if p.name == f.primitive), None)
+
+
+def shared_fault_groups(faults: Sequence[FaultRecord], profile: Profile) -> dict[str, str]:
+    """Fault id -> the id of the physical fault it is a record of (its group's smallest id).
+
+    Records with one id are one fault; so are records of different skills linked by a shared
+    unit or a feed while they overlap (see :func:`_linked`), transitively. What
+    ``model.dedupe_shared_faults`` counts once in S (MODEL.md 6.2).
+    """
+    parent = {f.id: f.id for f in faults}
+
+    def root(x: str) -> str:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for i, f in enumerate(faults):
+        for g in faults[i + 1 :]:
+            if _linked(f, g, profile) or _linked(g, f, profile):
+                a, b = root(f.id), root(g.id)
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+    return {fid: root(fid) for fid in parent}
+
+
+def _warn_shared_resources(
+    faults: Sequence[FaultRecord], profile: Profile, *, deduped: bool = False
+) -> None:
     """Warn where a unit's fault overlaps a fault of another skill resting on the same resource.
 
     One physical fault (a thruster) then counts once in each skill's R, and so more than once
@@ -306,10 +378,12 @@ def _warn_shared_resources(faults: Sequence[FaultRecord], profile: Profile) -> N
                 pairs.append(f"{one} with {g.id} ({g.skill}.{g.primitive})")
     if pairs:
         shown = "; ".join(pairs[:3]) + (f"; and {len(pairs) - 3} more" if len(pairs) > 3 else "")
-        msg = (
-            f"one fault of a shared resource counts in several skills' S: {shown} "
-            "(MODEL.md 6.2: once per skill)"
+        how = (
+            "counts once in S (dedupe_shared_faults)"
+            if deduped
+            else "counts in several skills' S (MODEL.md 6.2: once per skill)"
         )
+        msg = f"one fault of a shared resource {how}: {shown}"
         warnings.warn(msg, SafetyAuditWarning, stacklevel=2)
 
 

@@ -87,10 +87,14 @@ class Update:
     Attributes:
         t_ns: Event time. [ns]
         scores: Skill name to its new R; skills not named keep their R.
+        shared: How much of the sum of the counted skills' R is one physical fault counted
+            again in another skill, which S leaves out (``model.dedupe_shared_faults``,
+            MODEL.md 6.2); 0 counts every skill's R, as the paper's sum does.
     """
 
     t_ns: int
     scores: Mapping[str, float]
+    shared: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -219,13 +223,14 @@ class Supervisor:
         self.abort_t_ns: int | None = None
         self.events_after_abort = 0
         self._t_ns = -(2**63)
+        self.shared = 0.0
 
     # --- derived values -------------------------------------------------------------------
 
     @property
     def s(self) -> float:
         """The cumulative score S over the counted skills."""
-        return float(sum(r for name, r in self.r.items() if name in self.counted))
+        return float(sum(r for name, r in self.r.items() if name in self.counted)) - self.shared
 
     def worst(self) -> tuple[str, float]:
         """Return the skill with the highest R (ties by id) and that R; ('', 0) when none."""
@@ -270,6 +275,9 @@ class Supervisor:
             if value != self.r[name]:
                 self.r[name] = float(value)
                 changed = True
+        if event.shared != self.shared:
+            self.shared = float(event.shared)
+            changed = True
         if not changed:
             return  # an update that leaves every R unchanged is a no-op (GT-09)
         t = event.t_ns

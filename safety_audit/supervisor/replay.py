@@ -174,7 +174,7 @@ def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None 
     unknown_spans = _intervals(unknown, scores.end_ns)
     logged = detection.reconfig_outcomes if detection is not None else ()
     tasks = tuple(
-        _replay_task(task, r_frame, profile, policy, logged, unknown_spans)
+        _replay_task(task, r_frame, scores, profile, policy, logged, unknown_spans)
         for task in profile.tasks
     )
     return Replay(policy=policy, unknown_policy=profile.supervisor.unknown_policy, tasks=tasks)
@@ -183,6 +183,7 @@ def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None 
 def _replay_task(
     task: TaskSpec,
     r_frame: pd.DataFrame,
+    scores: ScoreTimeline,
     profile: Profile,
     policy: str,
     logged: tuple[ReconfigOutcome, ...],
@@ -199,14 +200,22 @@ def _replay_task(
     times = frame.index.to_numpy(dtype=np.int64)
     values = frame.to_numpy(dtype=np.float64)
     names = list(frame.columns)
+    shared = np.zeros(len(times))
+    if profile.model.dedupe_shared_faults and counted:
+        # The timeline's S counts each physical fault once; the sum of its skills' R (UNKNOWN
+        # as none) minus that S is what one fault adds again in another skill. Known faults
+        # are never UNKNOWN, so the difference holds for the R the replay resolves too.
+        summed = scores.skills[counted].fillna(0.0).sum(axis=1)
+        shared = (summed - scores.tasks[task.name]).reindex(frame.index).to_numpy()
 
     # Events in time order; ties keep input order: updates, then logged outcomes, then the
     # outcomes this replay decides (they are scheduled as the requests appear).
     seq = count()
     queue: list[tuple[int, int, int, Event, str]] = []
     for i, t in enumerate(times):
-        scores = dict(zip(names, values[i].tolist(), strict=True))
-        heapq.heappush(queue, (int(t), 0, next(seq), Update(int(t), scores), "update"))
+        row = dict(zip(names, values[i].tolist(), strict=True))
+        update = Update(int(t), row, float(shared[i]))
+        heapq.heappush(queue, (int(t), 0, next(seq), update, "update"))
     if policy == "logged":
         for outcome in logged:
             result = ReconfigResult(outcome.t_ns, outcome.success)
