@@ -173,7 +173,15 @@ def outcome_cell(c: ScenarioComparison) -> str:
 def differences(c: ScenarioComparison) -> list[str]:
     """What the audit got otherwise than the truth, one line each."""
     out = [d for m in c.faults if (d := _match_difference(m, c.start_ns)) is not None]
-    out.extend(f"false alarm {_record(d, c.start_ns)}" for d in c.false_alarms)
+    out.extend(
+        f"false alarm {_record(d, c.start_ns)}"
+        + (
+            "; the paper's rule raises it on the true motion too (the environment held it back)"
+            if d in c.environmental
+            else ""
+        )
+        for d in c.false_alarms
+    )
     out.extend(
         f"UNKNOWN of {primitive} (goto {goto}, {_span(lo, hi, c.start_ns)}) not reported"
         for primitive, goto, lo, hi in c.missed_unknown
@@ -304,8 +312,10 @@ def summary(comparisons: Sequence[ScenarioComparison]) -> str:
             f"past the rule's own window at most {max(delays) / 1e9:.2f} s "
             f"({late} later than {RULE_SLACK_NS / 1e9:.0f} s); "
         )
+    environmental = sum(len(c.environmental) for c in comparisons)
     text += (
-        f"{_n(alarms, 'false alarm')} in {hours:.2f} h of missions "
+        f"{_n(alarms, 'false alarm')} ({environmental} of them raised by the paper's rule on the "
+        f"true motion too) in {hours:.2f} h of missions "
         f"({alarms / hours:.1f} per hour); "
         f"over the nominal missions ({names or 'none'}) {nominal_alarms} in "
         f"{nominal_hours:.2f} h ({nominal_alarms / nominal_hours if nominal_hours else 0.0:.1f} "

@@ -375,6 +375,21 @@ def false_alarms(sim: SimResult, faults: Sequence[FaultRecord]) -> tuple[FaultRe
     return tuple(alarms)
 
 
+def on_true_motion(sim: SimResult, d: FaultRecord) -> bool:
+    """Whether the paper's rule also raises a GoTo detection on the true motion.
+
+    Its rule fires on the simulator's true state in a window that ends while the detection is
+    active (from one window before its raise): the motion really was impaired, by the
+    environment (a gust holding a Rotation back) if no injected fault explains it.
+    """
+    goto = next((g for g in sim.gotos if g.start_ns <= d.raised_ns <= g.end_ns), None)
+    if goto is None or d.rule == "timeout":
+        return False
+    window = rule_window_ns(goto, d.primitive)
+    hi = d.cleared_ns if d.cleared_ns is not None else goto.end_ns
+    return true_rule_fires_ns(sim, goto, d.primitive, d.raised_ns - window, hi) is not None
+
+
 def _overlapped(unknown: Sequence[Unknown], skill: str, primitive: str, lo: int, hi: int) -> bool:
     """Whether a detector UNKNOWN of ``skill.primitive`` overlaps [lo, hi)."""
     return any(
@@ -724,6 +739,8 @@ class ScenarioComparison:
         missed_skill_unknown: The truth's UNKNOWN intervals beyond GoTo (skill, primitive,
             start, end [ns]) the audit did not report.
         judged: (skill, primitive) beyond GoTo the truth judges.
+        true_motion_alarms: ``raised_ns`` of the false alarms the paper's rule also raises on
+            the true motion (:func:`on_true_motion`).
     """
 
     scenario: str
@@ -742,6 +759,7 @@ class ScenarioComparison:
     skill_false_alarms: tuple[FaultRecord, ...] = ()
     missed_skill_unknown: tuple[tuple[str, str, int, int], ...] = ()
     judged: tuple[tuple[str, str], ...] = ()
+    true_motion_alarms: frozenset[int] = frozenset()
 
     @property
     def hours(self) -> float:
@@ -768,6 +786,11 @@ class ScenarioComparison:
         """The largest delay past the rule's own reference (:attr:`FaultMatch.delay_ns`)."""
         delays = [m.delay_ns for m in self.faults if m.delay_ns is not None]
         return max(delays) if delays else None
+
+    @property
+    def environmental(self) -> tuple[FaultRecord, ...]:
+        """False alarms the paper's rule also raises on the true motion (:func:`on_true_motion`)."""
+        return tuple(d for d in self.false_alarms if d.raised_ns in self.true_motion_alarms)
 
     @property
     def false_alarms_per_hour(self) -> float:
@@ -828,6 +851,7 @@ def compare(
     judged = set(sim.expected.judged)
     detection = result.detection
     profile = result.profile
+    alarms = false_alarms(sim, detection.faults)
     return ScenarioComparison(
         scenario=sim.scenario.name,
         seed=sim.seed,
@@ -836,7 +860,7 @@ def compare(
         end_ns=sim.end_ns,
         injected=tuple(f.id for f in sim.faults),
         faults=match_faults(sim, detection.faults),
-        false_alarms=false_alarms(sim, detection.faults),
+        false_alarms=alarms,
         missed_unknown=missed_unknown(sim, detection.unknown),
         worst_levels=tuple(
             (name, result.scores.worst_level(name)) for name in result.profile.skill_order()
@@ -851,4 +875,5 @@ def compare(
         skill_false_alarms=skill_false_alarms(sim, detection.faults, profile),
         missed_skill_unknown=missed_skill_unknown(sim, detection.unknown),
         judged=sim.expected.judged,
+        true_motion_alarms=frozenset(d.raised_ns for d in alarms if on_true_motion(sim, d)),
     )

@@ -31,6 +31,7 @@ from safety_audit.sim.compare import (
     missed_skill_unknown,
     missed_unknown,
     monitor_lag_ns,
+    on_true_motion,
     skill_coverage,
     skill_false_alarms,
     truth_for,
@@ -418,3 +419,18 @@ def test_compare_with_the_mission_truth(
     assert c.other_skills == (drive,)
     assert c.skill_false_alarms == ()
     assert not c.outcome.compared
+
+
+def test_a_false_alarm_the_true_motion_explains(tmp_path: Path, sim: SimResult) -> None:
+    # bridge_windy at seed 0: a gust holds the third GoTo's first Rotation back (19 s); the
+    # paper's rule fires on the odometry at 82.7 s, and on the true motion too.
+    windy = run_scenario("bridge_windy", seed=0)
+    windy = write_recording(windy, tmp_path / "windy.mcap")
+    result = audit(windy.path, progress=False)
+    comparison = compare(windy, result)
+    assert [d.primitive for d in comparison.false_alarms] == ["rotation"]
+    assert comparison.environmental == comparison.false_alarms
+    # In the nominal mission's steady Line phase the true motion makes progress: not explained.
+    steady = record(sim, 15.0, 18.0)
+    assert not on_true_motion(sim, steady)
+    assert not on_true_motion(sim, record(sim, 15.0, 18.0, rule="timeout"))
