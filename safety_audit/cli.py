@@ -409,6 +409,9 @@ def simulate(
 from safety_audit._cli_profile import profile  # noqa: E402
 
 cli.add_command(profile)
+from safety_audit._cli_tune import tune  # noqa: E402
+
+cli.add_command(tune)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

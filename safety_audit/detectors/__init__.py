@@ -82,6 +82,8 @@ def skill_runs(signals: Signals, profile: Profile) -> tuple[SkillRun, ...]:
             if isinstance(given, dict):
                 for key in SKILL_PARAM_KEYS:
                     value = given.get(key)
+                    if key in profile.skills[skill].pinned:
+                        continue  # set by an override: a what-if over the recorded value
                     if isinstance(value, int | float) and not isinstance(value, bool) and value > 0:
                         params[key] = float(value)
             open_runs[skill] = SkillRun(

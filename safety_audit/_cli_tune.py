@@ -1,0 +1,127 @@
+"""``safety-audit tune``: thresholds and occurrence levels from a labelled corpus."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import click
+
+from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line
+from safety_audit.errors import SafetyAuditError
+from safety_audit.profile import shipped_profiles
+
+__all__ = ["tune"]
+
+
+@click.command()
+@click.argument("corpus", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "--truth",
+    "truths",
+    multiple=True,
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Labels: a simulator truth (<recording>.truth.json), a label CSV (recording, target, "
+    "start_s, end_s[, persistence, source, note]) or a folder of truth files. Repeatable.",
+)
+@click.option(
+    "--profile",
+    "profile_path",
+    type=click.Path(path_type=Path),
+    help="The profile to tune: a YAML file, or a shipped profile's name ("
+    + ", ".join(shipped_profiles())
+    + "); zarco by default.",
+)
+@click.option(
+    "--set",
+    "assignments",
+    multiple=True,
+    metavar="PATH=VALUE",
+    help="Start from this profile value (supervisor.xcrit=30, goto.p1_s=6). Repeatable.",
+)
+@click.option(
+    "--sweep",
+    "sweeps",
+    multiple=True,
+    metavar="PATH=V1,V2,...",
+    help="Sweep this profile value over these values (supervisor.xcrit=16,20,24). Repeatable; "
+    "given, only these are swept, instead of the default grid of P1, P2, a_max, heal_s, "
+    "Xcrit, Ycrit, Zmin and W.",
+)
+@click.option(
+    "--objective",
+    default=None,
+    metavar="METRIC,...",
+    help="Metrics to minimise, in order [default: wrong_aborts,missed_aborts,missed_faults,"
+    "false_alarms_per_h,delay_s].",
+)
+@click.option(
+    "-o",
+    "--output",
+    "out_dir",
+    required=True,
+    type=click.Path(path_type=Path, file_okay=False),
+    help="Write tune.html, tuning.json and recommended.yaml into this directory.",
+)
+def tune(
+    corpus: tuple[Path, ...],
+    truths: tuple[Path, ...],
+    profile_path: Path | None,
+    assignments: tuple[str, ...],
+    sweeps: tuple[str, ...],
+    objective: str | None,
+    out_dir: Path,
+) -> None:
+    """Tune detector windows and supervisor thresholds on a CORPUS of labelled recordings."""
+    from safety_audit.profile import parse_override  # noqa: PLC0415 - keeps --help light
+    from safety_audit.tuning import (  # noqa: PLC0415
+        DEFAULT_OBJECTIVE,
+        parse_objective,
+    )
+    from safety_audit.tuning import tune as run_tune  # noqa: PLC0415
+    from safety_audit.tuning.report import write_tuning_outputs  # noqa: PLC0415
+
+    try:
+        overrides = dict(parse_override(a) for a in assignments)
+        goal = parse_objective(objective) if objective is not None else DEFAULT_OBJECTIVE
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = run_tune(
+                list(corpus),
+                list(truths),
+                profile_path,
+                overrides=overrides,
+                sweeps=sweeps,
+                objective=goal,
+            )
+            paths = write_tuning_outputs(result, out_dir)
+        for warning in caught:
+            click.echo(f"safety-audit: warning: {one_line(str(warning.message))}", err=True)
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
+    except OSError as err:
+        raise fail(f"{err.filename or out_dir}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+    for skipped in result.corpus.skipped:
+        click.echo(f"safety-audit: skipped {skipped.path}: {one_line(skipped.reason)}", err=True)
+    m = result.recommended_point.metrics
+    labelled = len(result.corpus.labelled)
+    click.echo(
+        f"tuned {result.profile.name} on {labelled} labelled recording(s) of "
+        f"{len(result.corpus.missions)} read; {result.variants} variant(s), "
+        f"{result.detection_runs} detector run(s)"
+    )
+    changed = result.changed
+    if changed:
+        for p in changed:
+            click.echo(f"  {p.key}: {p.base:g} -> {result.recommended[p.key]:g}")
+    else:
+        click.echo("  no swept value changes: the profile's values are best on this corpus")
+    if m is not None:
+        click.echo(
+            f"  with it: {m.wrong_aborts} wrong abort(s), {m.missed_aborts} missed abort(s), "
+            f"{m.missed_faults} of {m.labels} fault(s) missed, "
+            f"{m.false_alarms_per_h:.2f} false alarm(s)/h"
+        )
+    for label, path in (("report", "report"), ("json", "json"), ("overlay", "overlay")):
+        click.echo(f"  {label}: {click.format_filename(paths[path])}")
