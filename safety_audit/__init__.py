@@ -42,6 +42,7 @@ from safety_audit.readers import extract_signals as extract_signals
 from safety_audit.readers import open_log as open_log
 from safety_audit.reports import build_report as build_report
 from safety_audit.reports import render_html as render_html
+from safety_audit.reports import render_pdf as render_pdf
 from safety_audit.reports import write_json as write_json
 from safety_audit.supervisor import replay as replay
 
@@ -63,6 +64,7 @@ __all__ = [
     "load_profile",
     "open_log",
     "render_html",
+    "render_pdf",
     "replay",
     "score",
     "write_json",

@@ -67,6 +67,12 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     help="Write the HTML report here.",
 )
 @click.option(
+    "--pdf",
+    "pdf_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write the report as a paginated PDF here (the HTML report's sections and figures).",
+)
+@click.option(
     "--json", "json_path", type=click.Path(path_type=Path, dir_okay=False), help="Write JSON here."
 )
 @click.option(
@@ -94,6 +100,7 @@ def audit(
     recording: Path,
     profile_path: Path | None,
     html_path: Path | None,
+    pdf_path: Path | None,
     json_path: Path | None,
     mcap_path: Path | None,
     export_dir: Path | None,
@@ -104,7 +111,7 @@ def audit(
     from safety_audit.audit import audit as run_audit  # noqa: PLC0415 - keeps --help light
     from safety_audit.profile import load_profile  # noqa: PLC0415
 
-    outputs = _Outputs(html_path, json_path, mcap_path, export_dir)
+    outputs = _Outputs(html_path, json_path, mcap_path, export_dir, pdf_path)
     if mcap_path is not None and _same_file(mcap_path, recording):
         raise _fail(f"--mcap-out {mcap_path} would overwrite the recording", EXIT_USAGE)
     try:
@@ -140,6 +147,7 @@ class _Outputs:
     json: Path | None
     mcap: Path | None
     export: Path | None
+    pdf: Path | None = None
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -156,14 +164,19 @@ def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
         build_report,
         export_tables,
         render_html,
+        render_pdf,
         write_json,
         write_overlay,
     )
 
     if outputs.json is not None:
         write_json(result, outputs.json)
-    if outputs.html is not None:
-        render_html(build_report(result), outputs.html)
+    if outputs.html is not None or outputs.pdf is not None:
+        data = build_report(result)
+        if outputs.html is not None:
+            render_html(data, outputs.html)
+        if outputs.pdf is not None:
+            render_pdf(data, outputs.pdf)
     if outputs.mcap is not None:
         write_overlay(result, outputs.mcap)
     if outputs.export is not None:
@@ -205,6 +218,7 @@ def _summarise(result: AuditResult, outputs: _Outputs) -> None:
         click.echo(f"  not assessed: ... and {more} more (see the report)")
     labelled = (
         ("report", outputs.html),
+        ("pdf", outputs.pdf),
         ("json", outputs.json),
         ("mcap", outputs.mcap),
         ("tables", outputs.export),
@@ -406,12 +420,12 @@ def simulate(
 # Commands that live in modules of their own (one line each, so that work on one command does
 # not touch another's).
 # --- registered commands (keep this block at the end of the commands) ---
-from safety_audit._cli_profile import profile  # noqa: E402
-
-cli.add_command(profile)
 from safety_audit._cli_tune import tune  # noqa: E402
 
 cli.add_command(tune)
+from safety_audit._cli_profile import profile  # noqa: E402
+
+cli.add_command(profile)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

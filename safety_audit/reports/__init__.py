@@ -1,7 +1,7 @@
-"""Reports of an audit: plain report data first, then HTML, JSON, MCAP and CSV/Parquet.
+"""Reports of an audit: plain report data first, then HTML, PDF, JSON, MCAP and CSV/Parquet.
 
-The outputs: the HTML report, the versioned JSON result, an MCAP overlay to open beside the
-recording, and the timelines as tables.
+The outputs: the HTML report, the same report as a paginated PDF, the versioned JSON result,
+an MCAP overlay to open beside the recording, and the timelines as tables.
 
 Importing this package loads neither matplotlib nor Jinja2; the renderers import them when
 called (STYLE habit 3).
@@ -16,6 +16,12 @@ from safety_audit.reports._data import (
     AnomalyRow as AnomalyRow,
 )
 from safety_audit.reports._data import (
+    Decomposition as Decomposition,
+)
+from safety_audit.reports._data import (
+    FactorRow as FactorRow,
+)
+from safety_audit.reports._data import (
     FaultRow as FaultRow,
 )
 from safety_audit.reports._data import (
@@ -23,6 +29,9 @@ from safety_audit.reports._data import (
 )
 from safety_audit.reports._data import (
     LevelBand as LevelBand,
+)
+from safety_audit.reports._data import (
+    MapMarker as MapMarker,
 )
 from safety_audit.reports._data import (
     MissionSummary as MissionSummary,
@@ -64,6 +73,12 @@ from safety_audit.reports._data import (
     TopicRow as TopicRow,
 )
 from safety_audit.reports._data import (
+    TrackView as TrackView,
+)
+from safety_audit.reports._data import (
+    TrajectoryView as TrajectoryView,
+)
+from safety_audit.reports._data import (
     TransitionRow as TransitionRow,
 )
 from safety_audit.reports._data import (
@@ -79,12 +94,16 @@ from safety_audit.reports._export import PARQUET_HINT as PARQUET_HINT
 from safety_audit.reports._export import Exported as Exported
 from safety_audit.reports._export import export_tables as export_tables
 from safety_audit.reports._format import fmt as fmt
+from safety_audit.reports._gallery import GalleryEntry as GalleryEntry
+from safety_audit.reports._gallery import gallery_entry as gallery_entry
+from safety_audit.reports._gallery import render_index as render_index
 from safety_audit.reports._html import render_html as render_html
 from safety_audit.reports._json import SCHEMA as SCHEMA
 from safety_audit.reports._json import SCHEMA_VERSION as SCHEMA_VERSION
 from safety_audit.reports._json import result_to_dict as result_to_dict
 from safety_audit.reports._json import write_json as write_json
 from safety_audit.reports._overlay import write_overlay as write_overlay
+from safety_audit.reports._pdf import render_pdf as render_pdf
 
 __all__ = [
     "PARQUET_HINT",
@@ -92,10 +111,14 @@ __all__ = [
     "SCHEMA_VERSION",
     "AdvisoryRow",
     "AnomalyRow",
+    "Decomposition",
     "Exported",
+    "FactorRow",
     "FaultRow",
+    "GalleryEntry",
     "IntegrityRow",
     "LevelBand",
+    "MapMarker",
     "MissionSummary",
     "ModeInterval",
     "OutcomeRow",
@@ -109,13 +132,18 @@ __all__ = [
     "ThresholdsView",
     "TimelineStep",
     "TopicRow",
+    "TrackView",
+    "TrajectoryView",
     "TransitionRow",
     "UnknownRow",
     "VerdictView",
     "build_report",
     "export_tables",
     "fmt",
+    "gallery_entry",
     "render_html",
+    "render_index",
+    "render_pdf",
     "result_to_dict",
     "schema_path",
     "write_json",

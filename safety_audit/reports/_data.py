@@ -8,6 +8,7 @@ inputs give the same data in the same order.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -20,7 +21,9 @@ from safety_audit.model.occurrence import observed_occurrence, scoring_profile
 from safety_audit.model.score import Level, levels_of
 from safety_audit.model.timeline import worst_piece
 from safety_audit.readers._types import IntegrityKind
+from safety_audit.reports._decompose import Decomposition, decompose
 from safety_audit.reports._format import SCORE_PLACES_REAL, seconds_since
+from safety_audit.reports._trajectory import MapMarker, TrackView, TrajectoryView, trajectory
 from safety_audit.supervisor.machine import Guard, Mode, Thresholds
 from safety_audit.supervisor.onboard import ModeDisagreement, disagreements
 
@@ -33,9 +36,12 @@ if TYPE_CHECKING:
 __all__ = [
     "AdvisoryRow",
     "AnomalyRow",
+    "Decomposition",
+    "FactorRow",
     "FaultRow",
     "IntegrityRow",
     "LevelBand",
+    "MapMarker",
     "MissionSummary",
     "ModeInterval",
     "OutcomeRow",
@@ -49,6 +55,8 @@ __all__ = [
     "ThresholdsView",
     "TimelineStep",
     "TopicRow",
+    "TrackView",
+    "TrajectoryView",
     "TransitionRow",
     "UnknownRow",
     "VerdictView",
@@ -157,6 +165,9 @@ class MissionSummary:
         duration_s: end - start. [s]
         runs: Skill executions by (start, skill, index).
         topics: Topics by name.
+        distance_m: Distance travelled along ``distance_source``'s track, or None without a
+            position track. [m]
+        distance_source: The signal it was measured on ('' when None).
     """
 
     start_ns: int
@@ -164,6 +175,8 @@ class MissionSummary:
     duration_s: float
     runs: tuple[RunRow, ...]
     topics: tuple[TopicRow, ...]
+    distance_m: float | None = None
+    distance_source: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,6 +233,9 @@ class SkillView:
         worst_level: Worst level name, or ``UNKNOWN`` (never assessed, or only High with gaps).
         steps: The step function of R, consecutive equal steps merged.
         unknown: Its UNKNOWN intervals by (start, primitive, end).
+        primitives: Its primitives, in id order.
+        worst: R at the first moment it reached its maximum, split into its factors; None when
+            R never rose above 0.
     """
 
     name: str
@@ -229,6 +245,8 @@ class SkillView:
     worst_level: str
     steps: tuple[TimelineStep, ...]
     unknown: tuple[UnknownRow, ...]
+    primitives: tuple[str, ...] = ()
+    worst: Decomposition | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -492,6 +510,7 @@ class Provenance:
         supervisor: The profile's supervisor parameters as (name, value), in MODEL.md 4.7 order.
         cutpoints: Level cut points.
         coefficients: Scoring coefficients by name.
+        model: The profile's other scoring options as (name, value).
     """
 
     tool_version: str
@@ -507,6 +526,35 @@ class Provenance:
     supervisor: tuple[tuple[str, Scalar | None], ...]
     cutpoints: tuple[float, float, float, float]
     coefficients: tuple[tuple[str, float], ...]
+    model: tuple[tuple[str, Scalar | tuple[float, ...]], ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class FactorRow:
+    """A primitive's static factors, as the profile declares them and as the scores used them.
+
+    Attributes:
+        skill: Skill.
+        primitive: Primitive.
+        severity: Severity (0, 2 or 6).
+        extent: Extent (1 or 2).
+        occurrence: Declared occurrence (1 to 4).
+        occurrence_used: Occurrence the scores used (the observed one under
+            ``model.occurrence: observed``).
+        chi_by_source: χ of a fault of each source, by source name.
+        inputs: Signals whose absence makes it UNKNOWN.
+        monitors: Its generic monitors, as ``name (kind)``.
+    """
+
+    skill: str
+    primitive: str
+    severity: int
+    extent: int
+    occurrence: int
+    occurrence_used: int
+    chi_by_source: tuple[tuple[str, int], ...]
+    inputs: tuple[str, ...]
+    monitors: tuple[str, ...]
 
 
 @dataclass(frozen=True, slots=True)
@@ -582,6 +630,8 @@ class ReportData:
         provenance: Tool, recording and profile identity.
         bands: The five level bands, High first.
         score_places: Decimal places for scores (0 while every coefficient is 1).
+        trajectory: The map: odometry and GNSS tracks, mode changes and fault onsets.
+        factors: Every primitive's factors, in skill then id order.
     """
 
     verdict: VerdictView
@@ -604,6 +654,8 @@ class ReportData:
     provenance: Provenance
     bands: tuple[LevelBand, ...]
     score_places: int
+    trajectory: TrajectoryView
+    factors: tuple[FactorRow, ...]
 
 
 def build_report(result: AuditResult) -> ReportData:
@@ -622,34 +674,59 @@ def build_report(result: AuditResult) -> ReportData:
     replays = result.replay.tasks
     unknown = _unknown_rows(result, start)
     paired = [_requests(tr, start) for tr in replays]
+    transitions = _sorted_by_time(
+        task_rank,
+        (
+            TransitionRow(
+                task=tr.task,
+                seq=i,
+                t_s=seconds_since(t.t_ns, start),
+                src=t.src.value,
+                dst=t.dst.value,
+                guard=t.guard.value,
+                s=float(t.s),
+                max_r=float(t.max_r),
+                skill=t.skill,
+                fails=t.fails,
+            )
+            for tr in replays
+            for i, t in enumerate(tr.transitions)
+        ),
+    )
+    faults = tuple(
+        sorted(
+            (_fault(f, scoring, start) for f in result.detection.faults),
+            key=lambda r: (r.raised_t_s, r.skill, r.primitive, r.id),
+        )
+    )
+    # A mode marker where a task's mode settled at a time (the last of same-time transitions).
+    settled: dict[tuple[float, str], str] = {}
+    for t in transitions:
+        settled[(t.t_s, t.task)] = t.dst
+    topics = {name: spec.topic for name, spec in profile.signals.items()}
+    frames = {
+        name: result.signals.frames[name]
+        for name in profile.signals
+        if name in result.signals.frames
+    }
+    track_map, distance, distance_source = trajectory(
+        frames,
+        topics,
+        start,
+        [(t_s, mode) for (t_s, _), mode in settled.items()],
+        [(f.raised_t_s, f.id, f.level) for f in faults],
+    )
+    mission = _mission(result, start)
     return ReportData(
         verdict=_verdict(result, start),
         integrity=_integrity(result, start),
-        mission=_mission(result, start),
+        mission=dataclasses.replace(mission, distance_m=distance, distance_source=distance_source),
         skills=tuple(
-            _skill(result, name, start, [u for u in unknown if u.skill == name])
+            _skill(result, scoring, name, start, [u for u in unknown if u.skill == name])
             for name in profile.skill_order()
         ),
         tasks=tuple(_task(result, tr, start) for tr in replays),
-        transitions=_sorted_by_time(
-            task_rank,
-            (
-                TransitionRow(
-                    task=tr.task,
-                    seq=i,
-                    t_s=seconds_since(t.t_ns, start),
-                    src=t.src.value,
-                    dst=t.dst.value,
-                    guard=t.guard.value,
-                    s=float(t.s),
-                    max_r=float(t.max_r),
-                    skill=t.skill,
-                    fails=t.fails,
-                )
-                for tr in replays
-                for i, t in enumerate(tr.transitions)
-            ),
-        ),
+        transitions=transitions,
         requests=_sorted_by_time(task_rank, (row for rows, _ in paired for row in rows)),
         outcomes=_sorted_by_time(task_rank, (row for _, rows in paired for row in rows)),
         anomalies=_sorted_by_time(
@@ -698,12 +775,7 @@ def build_report(result: AuditResult) -> ReportData:
             for o in observed_occurrence(result.detection, profile, result.signals.end_ns)
         ),
         occurrence_scoring=profile.model.occurrence,
-        faults=tuple(
-            sorted(
-                (_fault(f, scoring, start) for f in result.detection.faults),
-                key=lambda r: (r.raised_t_s, r.skill, r.primitive, r.id),
-            )
-        ),
+        faults=faults,
         unknown=unknown,
         policy=PolicyView(
             reconfig=result.replay.policy,
@@ -717,7 +789,32 @@ def build_report(result: AuditResult) -> ReportData:
         provenance=_provenance(result),
         bands=level_bands(profile.model.cutpoints),
         score_places=0 if _unit_coefficients(profile) else SCORE_PLACES_REAL,
+        trajectory=track_map,
+        factors=_factors(profile, scoring),
     )
+
+
+def _factors(profile: Profile, scoring: Profile) -> tuple[FactorRow, ...]:
+    rows: list[FactorRow] = []
+    for name in profile.skill_order():
+        used = {p.name: p for p in scoring.skills[name].primitives}
+        for prim in profile.skills[name].primitives:
+            rows.append(
+                FactorRow(
+                    skill=name,
+                    primitive=prim.name,
+                    severity=int(prim.severity),
+                    extent=int(prim.extent),
+                    occurrence=int(prim.occurrence),
+                    occurrence_used=int(used[prim.name].occurrence),
+                    chi_by_source=tuple(
+                        sorted((src.value, int(chi)) for src, chi in prim.chi_by_source.items())
+                    ),
+                    inputs=prim.inputs,
+                    monitors=tuple(f"{m.name} ({m.rule})" for m in prim.monitors),
+                )
+            )
+    return tuple(rows)
 
 
 _Row = TypeVar("_Row", TransitionRow, RequestRow, OutcomeRow, AnomalyRow, AdvisoryRow)
@@ -802,7 +899,9 @@ def _level_name(code: int) -> str:
     return UNKNOWN if code < 0 else Level(code).name
 
 
-def _skill(result: AuditResult, name: str, start: int, unknown: list[UnknownRow]) -> SkillView:
+def _skill(
+    result: AuditResult, scoring: Profile, name: str, start: int, unknown: list[UnknownRow]
+) -> SkillView:
     scores: ScoreTimeline = result.scores
     values = scores.skills[name].to_numpy(dtype=np.float64)
     codes = levels_of(values, scores.cutpoints)
@@ -845,7 +944,35 @@ def _skill(result: AuditResult, name: str, start: int, unknown: list[UnknownRow]
         worst_level=UNKNOWN if worst is None else worst.name,
         steps=steps,
         unknown=tuple(unknown),
+        primitives=tuple(p.name for p in spec.primitives),
+        worst=_worst_moment(result, scoring, name, start, values, argmax),
     )
+
+
+def _worst_moment(
+    result: AuditResult,
+    scoring: Profile,
+    name: str,
+    start: int,
+    values: np.ndarray,
+    argmax: list[object],
+) -> Decomposition | None:
+    """R's factors at the first grid row where R is highest (rows that hold for no time skipped)."""
+    scores = result.scores
+    rows = [i for i in range(len(values)) if scores.t_ns[i] < scores.end_ns or i == 0]
+    known = [i for i in rows if not math.isnan(float(values[i])) and float(values[i]) > 0.0]
+    if not known:
+        return None
+    top = max(float(values[i]) for i in known)
+    at = next(i for i in known if float(values[i]) == top)
+    primitive = str(argmax[at])
+    prim = next((p for p in scoring.skills[name].primitives if p.name == primitive), None)
+    if prim is None:
+        return None
+    t_ns = int(scores.t_ns[at])
+    faults = [f for f in result.detection.faults if f.skill == name and f.primitive == primitive]
+    coefficients = None if _unit_coefficients(scoring) else dict(scoring.model.coefficients)
+    return decompose(faults, prim, t_ns, seconds_since(t_ns, start), top, coefficients)
 
 
 def _thresholds(result: AuditResult, counted: int) -> ThresholdsView:
@@ -1080,6 +1207,7 @@ def _provenance(result: AuditResult) -> Provenance:
         ("unknown_policy", sup.unknown_policy),
     )
     cut = result.profile.model.cutpoints
+    model = result.profile.model
     return Provenance(
         tool_version=result.tool_version,
         recording_path=str(rec.path),
@@ -1095,5 +1223,11 @@ def _provenance(result: AuditResult) -> Provenance:
         cutpoints=(float(cut[0]), float(cut[1]), float(cut[2]), float(cut[3])),
         coefficients=tuple(
             sorted((k, float(v)) for k, v in result.profile.model.coefficients.items())
+        ),
+        model=(
+            ("occurrence", model.occurrence),
+            ("occurrence_rates_per_h", tuple(float(r) for r in model.occurrence_rates_per_h)),
+            ("timeout_scope", model.timeout_scope),
+            ("dedupe_shared_faults", model.dedupe_shared_faults),
         ),
     )

@@ -10,7 +10,17 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["MISSING", "SCORE_PLACES_REAL", "TIME_PLACES", "display", "fmt", "seconds_since"]
+from safety_audit.domains import Availability, Extent, Occurrence, Persistence, Severity
+
+__all__ = [
+    "MISSING",
+    "SCORE_PLACES_REAL",
+    "TIME_PLACES",
+    "display",
+    "factor_label",
+    "fmt",
+    "seconds_since",
+]
 
 TIME_PLACES = 3
 """Decimal places of every time shown in the report (1 ms). [s]"""
@@ -55,12 +65,40 @@ def fmt(value: float | None, places: int = TIME_PLACES) -> str:
     return text
 
 
-def display(value: float | int | str | None, places: int = TIME_PLACES) -> str:
+def display(value: float | int | str | tuple[float, ...] | None, places: int = TIME_PLACES) -> str:
     """Format an evidence or parameter value: floats through :func:`fmt`, the rest as text."""
     if value is None:
         return MISSING
+    if isinstance(value, tuple):
+        return "[" + ", ".join(display(v, places) for v in value) + "]"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
         return fmt(value, places)
     return str(value)
+
+
+_FACTORS: dict[str, type[Severity | Extent | Availability | Persistence | Occurrence]] = {
+    "severity": Severity,
+    "extent": Extent,
+    "availability": Availability,
+    "persistence": Persistence,
+    "occurrence": Occurrence,
+}
+
+
+def factor_label(kind: str, value: int) -> str:
+    """Name a factor's value as the paper does (``catastrophic``, ``singular``, ``very low``).
+
+    Args:
+        kind: ``severity``, ``extent``, ``availability``, ``persistence`` or ``occurrence``.
+        value: The factor's value.
+
+    Returns:
+        The lower-case name, or the number itself when it is no value of that factor.
+    """
+    domain = _FACTORS.get(kind)
+    try:
+        return str(value) if domain is None else domain(value).name.lower().replace("_", " ")
+    except ValueError:
+        return str(value)

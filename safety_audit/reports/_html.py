@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from safety_audit.errors import ReportError
-from safety_audit.reports._format import display, fmt
+from safety_audit.reports._format import display, factor_label, fmt
 from safety_audit.reports._json import report_to_dict
 
 if TYPE_CHECKING:
@@ -65,7 +65,7 @@ def render_html_text(data: ReportData, *, generated_at: datetime | None = None) 
     # Deferred so that importing safety_audit.reports loads neither Jinja2 nor matplotlib.
     from jinja2 import Environment, PackageLoader, StrictUndefined  # noqa: PLC0415
 
-    from safety_audit.reports._figures import skill_figure  # noqa: PLC0415
+    from safety_audit.reports._figures import figure_specs, to_svg  # noqa: PLC0415
 
     env = Environment(
         loader=PackageLoader("safety_audit.reports"),
@@ -78,10 +78,12 @@ def render_html_text(data: ReportData, *, generated_at: datetime | None = None) 
     env.filters["fmt"] = fmt
     env.filters["score"] = partial(fmt, places=data.score_places)
     env.filters["value"] = display
+    env.filters["factor"] = factor_label
     css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
+    # Keyed "skill-<name>" and "map"; each id prefix is unique in the page.
     figures = {
-        skill.name: skill_figure(data, skill, f"fig{index}-")
-        for index, skill in enumerate(data.skills)
+        key: to_svg(spec, f"fig{index}-")
+        for index, (key, spec) in enumerate(figure_specs(data).items())
     }
     stamp = resolve_generated_at(data, generated_at).strftime("%Y-%m-%dT%H:%M:%SZ")
     result = report_to_dict(data)

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from safety_audit.reports._data import FaultRow, ReportData, build_report
+from safety_audit.reports._data import Decomposition, FaultRow, ReportData, build_report
 
 if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
@@ -43,6 +43,28 @@ def fault_to_dict(f: FaultRow) -> dict[str, object]:
         "permanent_t_s": f.permanent_t_s,
         "unit": f.unit,
         "evidence": dict(f.evidence),
+    }
+
+
+def _worst_to_dict(d: Decomposition | None) -> dict[str, object] | None:
+    """A skill's worst moment with R's factors (MODEL.md 4.2), or None when R stayed 0."""
+    if d is None:
+        return None
+    return {
+        "t_s": d.t_s,
+        "score": d.score,
+        "primitive": d.primitive,
+        "fault": d.fault_id,
+        "rule": d.rule,
+        "source": d.source,
+        "severity": d.severity,
+        "extent": d.extent,
+        "availability": d.availability,
+        "persistence": d.persistence,
+        "occurrence": d.occurrence,
+        "upsilon": d.upsilon,
+        "chi": d.chi_term,
+        "psi": d.psi,
     }
 
 
@@ -97,6 +119,26 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
             "supervisor": dict(prov.supervisor),
             "cutpoints": list(prov.cutpoints),
             "coefficients": dict(prov.coefficients),
+            "model": {k: list(v) if isinstance(v, tuple) else v for k, v in prov.model},
+            "primitives": [
+                {
+                    "skill": f.skill,
+                    "primitive": f.primitive,
+                    "severity": f.severity,
+                    "extent": f.extent,
+                    "occurrence": f.occurrence,
+                    "occurrence_used": f.occurrence_used,
+                    "chi_by_source": dict(f.chi_by_source),
+                    "inputs": list(f.inputs),
+                    "monitors": list(f.monitors),
+                }
+                for f in data.factors
+            ],
+        },
+        "mission": {
+            "duration_s": data.mission.duration_s,
+            "distance_m": data.mission.distance_m,
+            "distance_source": data.mission.distance_source or None,
         },
         "policy": {
             "reconfig": data.policy.reconfig,
@@ -147,6 +189,8 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
                 "tasks": list(s.tasks),
                 "max_score": s.max_score,
                 "worst_level": s.worst_level,
+                "primitives": list(s.primitives),
+                "worst": _worst_to_dict(s.worst),
                 "timeline": [
                     {
                         "t_s": step.t_s,
