@@ -17,6 +17,7 @@ from typing import Any
 
 from safety_audit.errors import ReportError
 from safety_audit.reports._format import fmt
+from safety_audit.reports._templates import environment
 
 __all__ = ["GalleryEntry", "gallery_entry", "render_index"]
 
@@ -125,16 +126,7 @@ def render_index(
         title: Page title and heading.
         tool_version: The version that wrote the reports, shown in the footer.
     """
-    # Deferred so that importing safety_audit.reports loads no Jinja2.
-    from jinja2 import Environment, PackageLoader, StrictUndefined  # noqa: PLC0415
-
-    env = Environment(
-        loader=PackageLoader("safety_audit.reports"),
-        autoescape=True,
-        undefined=StrictUndefined,
-        keep_trailing_newline=True,
-    )
-    env.filters["fmt"] = fmt
+    env = environment()
     css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
     counts = {
         status: sum(1 for e in entries if e.status == status)

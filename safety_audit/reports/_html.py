@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 from safety_audit.errors import ReportError
 from safety_audit.reports._format import display, factor_label, fmt
 from safety_audit.reports._json import report_to_dict
+from safety_audit.reports._templates import environment
 
 if TYPE_CHECKING:
     from safety_audit.reports._data import ReportData
@@ -62,20 +63,10 @@ def resolve_generated_at(data: ReportData, generated_at: datetime | None = None)
 
 def render_html_text(data: ReportData, *, generated_at: datetime | None = None) -> str:
     """Render the report to HTML text (see :func:`render_html`)."""
-    # Deferred so that importing safety_audit.reports loads neither Jinja2 nor matplotlib.
-    from jinja2 import Environment, PackageLoader, StrictUndefined  # noqa: PLC0415
-
+    # Deferred so that importing safety_audit.reports loads no matplotlib.
     from safety_audit.reports._figures import figure_specs, to_svg  # noqa: PLC0415
 
-    env = Environment(
-        loader=PackageLoader("safety_audit.reports"),
-        autoescape=True,
-        undefined=StrictUndefined,
-        keep_trailing_newline=True,
-    )
-    # Key order as built (schema first); ensure_ascii stays on, so the script is pure ASCII.
-    env.policies["json.dumps_kwargs"] = {"sort_keys": False, "allow_nan": False}
-    env.filters["fmt"] = fmt
+    env = environment()
     env.filters["score"] = partial(fmt, places=data.score_places)
     env.filters["value"] = display
     env.filters["factor"] = factor_label

@@ -619,16 +619,9 @@ def sweep_figure(sweep: SweepView) -> str:
 
 def render_tuning_html(report: TuningReport) -> str:
     """Render the tuning report as one self-contained HTML page."""
-    from jinja2 import Environment, PackageLoader, StrictUndefined  # noqa: PLC0415
+    from safety_audit.reports._templates import environment  # noqa: PLC0415
 
-    env = Environment(
-        loader=PackageLoader("safety_audit.reports"),
-        autoescape=True,
-        undefined=StrictUndefined,
-        keep_trailing_newline=True,
-    )
-    env.policies["json.dumps_kwargs"] = {"sort_keys": False, "allow_nan": False}
-    env.filters["fmt"] = fmt
+    env = environment()
     figures = {s.key: sweep_figure(s) for s in (*report.detector_sweeps, *report.supervisor_sweeps)}
     document = json.loads(json.dumps(tuning_document(report), allow_nan=False))
     return env.get_template(TEMPLATE).render(
