@@ -17,7 +17,16 @@ from safety_audit.readers._types import IntegrityKind, Signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay, replay
 
-__all__ = ["AuditResult", "RecordingInfo", "Verdict", "audit", "judge", "tool_version"]
+__all__ = [
+    "AuditResult",
+    "RecordingInfo",
+    "Verdict",
+    "assess",
+    "audit",
+    "fingerprint",
+    "judge",
+    "tool_version",
+]
 
 _LOSSY = (IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED, IntegrityKind.DECODE_ERROR)
 
@@ -90,6 +99,19 @@ def tool_version() -> str:
         return "0+unknown"
 
 
+def fingerprint(path: Path | str) -> tuple[str, int]:
+    """Return the SHA-256 and size of a recording, as its provenance records them.
+
+    Args:
+        path: An MCAP file, a ROS 1 bag, or a bag directory (its files hashed in name order,
+            each preceded by its relative path).
+
+    Returns:
+        (hex SHA-256, total size [B]).
+    """
+    return _fingerprint(Path(path))
+
+
 def _fingerprint(path: Path) -> tuple[str, int]:
     digest = hashlib.sha256()
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
@@ -121,17 +143,43 @@ def audit(
     file = Path(path)
     signals = extract_signals(file, profile, progress=progress)
     detection = detect(signals, profile)
+    sha, size = _fingerprint(file)
+    return assess(file, sha, size, signals, detection, profile)
+
+
+def assess(
+    path: Path,
+    sha256: str,
+    size_bytes: int,
+    signals: Signals,
+    detection: Detection,
+    profile: Profile,
+) -> AuditResult:
+    """Run the stages after detection: score, replay and judge.
+
+    `audit` is read, detect, then this. A caller that already holds the signals and the
+    detection of a recording (a counterfactual replay that changes only supervisor values)
+    starts here; the result is the one `audit` gives for the same inputs.
+
+    Args:
+        path: The recording, as given by the user.
+        sha256: Its SHA-256 (see `fingerprint`).
+        size_bytes: Its size on disk. [B]
+        signals: Its extracted signals, whole: they become the result's, and the report
+            reads their frames too (the distance travelled).
+        detection: The detectors' output for these signals under ``profile``.
+        profile: The robot profile.
+    """
     timeline = score(detection, profile, signals.start_ns, signals.end_ns)
     supervised = replay(timeline, profile, detection)
-    sha, size = _fingerprint(file)
     return AuditResult(
         recording=RecordingInfo(
-            path=file,
-            sha256=sha,
+            path=path,
+            sha256=sha256,
             format=signals.format,
             start_ns=signals.start_ns,
             end_ns=signals.end_ns,
-            size_bytes=size,
+            size_bytes=size_bytes,
         ),
         profile=profile,
         signals=signals,

@@ -423,6 +423,12 @@ def simulate(
 from safety_audit._cli_tune import tune  # noqa: E402
 
 cli.add_command(tune)
+from safety_audit._cli_replay import replay  # noqa: E402
+
+cli.add_command(replay)
+from safety_audit._cli_batch import batch  # noqa: E402
+
+cli.add_command(batch)
 from safety_audit._cli_profile import profile  # noqa: E402
 
 cli.add_command(profile)

@@ -1,0 +1,819 @@
+"""Counterfactual replay: the same recording under changed profile values, against the baseline.
+
+``safety-audit replay RECORDING --set supervisor.xcrit=30`` answers "what would the supervisor
+have done with other thresholds (or other detector windows)?" without a new mission. The
+recording is read once and the detectors run once per distinct detection setting:
+
+- Reading depends only on the profile's ``signals``; detection on the signals, tasks, skills
+  (but not their primitives' severity, extent and occurrence, nor ``essential``), resources,
+  detector settings and ``model.timeout_scope``. A change to anything else (the supervisor's
+  thresholds and policies, the scoring options and factors) reuses the baseline's detection.
+- :class:`Recording` keeps the signals and detections it made in memory, and the detections
+  on disk (see :func:`default_cache_dir`) keyed by the recording's SHA-256, those profile parts
+  and the tool's version and detector code, so a later run that changes only supervisor values
+  neither rereads the recording nor reruns detection. The cache is safe to delete.
+
+:func:`compare` then lists, per task, where the two mode timelines differ, when each first
+entered Fault Mode and aborted, and how the robot's own recorded decisions compare with each.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import os
+import pickle
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import yaml
+
+from safety_audit.audit import AuditResult, assess, fingerprint, tool_version
+from safety_audit.detectors import detect
+from safety_audit.detectors._records import Detection
+from safety_audit.errors import ConfigError
+from safety_audit.profile import (
+    Profile,
+    default_profile_path,
+    load_profile,
+    resolve_override_path,
+    shipped_profiles,
+)
+from safety_audit.readers import extract_signals
+from safety_audit.readers._types import Signals
+from safety_audit.supervisor.machine import Mode
+from safety_audit.supervisor.onboard import disagreements
+from safety_audit.supervisor.replay import TaskReplay
+
+if TYPE_CHECKING:
+    from safety_audit.reports._data import VerdictView
+
+__all__ = [
+    "CACHE_ENV",
+    "Change",
+    "Counterfactual",
+    "ModeDifference",
+    "Recording",
+    "RunSide",
+    "TaskComparison",
+    "compare",
+    "counterfactual",
+    "default_cache_dir",
+    "detection_key",
+    "reading_key",
+    "render_replay_html",
+    "replay_text",
+    "replay_to_dict",
+]
+
+CACHE_ENV = "XDG_CACHE_HOME"
+"""The cache lives in ``$XDG_CACHE_HOME/safety-audit`` (``~/.cache/safety-audit`` unset)."""
+
+REPLAY_SCHEMA = "safety-audit/replay"
+"""The value of the replay JSON's ``schema`` key."""
+
+REPLAY_SCHEMA_VERSION = 1
+"""Bumped whenever a key of the replay JSON is removed or changes meaning."""
+
+REPLAY_TEMPLATE = "replay.html.j2"
+"""The replay page's template, in ``safety_audit/reports/templates``."""
+
+_CACHE_LAYOUT = "detections-v1"
+"""Subfolder of the cache; a new layout gets a new name, so old entries are never misread."""
+
+_SCORING_ONLY = frozenset(
+    {"cutpoints", "coefficients", "occurrence", "occurrence_rates_per_h", "dedupe_shared_faults"}
+)
+"""``model`` options that only scoring reads; every other one (and any added later) is taken
+to matter to detection, so that a new option can cost a cache miss but never a stale hit."""
+
+_SCORING_FACTORS = frozenset({"severity", "extent", "occurrence"})
+"""A primitive's static factors, which only scoring reads (its χ table and monitors count)."""
+
+_SCORING_SKILL = frozenset({"essential"})
+"""A skill's settings that only the task's sum S reads."""
+
+_DETECTION_CODE = ("readers", "detectors")
+"""Packages whose source is part of the cache key, with ``profile.py`` and ``domains.py``:
+an edited detector (in a source checkout whose version does not change) misses the cache."""
+
+
+# --- cache keys -----------------------------------------------------------------------------
+
+
+def _digest(*parts: object) -> str:
+    digest = hashlib.sha256()
+    for part in parts:
+        # repr of the frozen profile dataclasses is exact (floats round-trip) and ordered as
+        # the profile declares its keys: equal reprs are equal settings.
+        digest.update(repr(part).encode("utf-8"))
+        digest.update(b"\0")
+    return digest.hexdigest()
+
+
+@cache
+def _code_digest() -> str:
+    root = Path(__file__).resolve().parent
+    files = [root / "profile.py", root / "domains.py"]
+    for package in _DETECTION_CODE:
+        files += sorted((root / package).glob("*.py"))
+    digest = hashlib.sha256(tool_version().encode())
+    for file in files:
+        digest.update(file.name.encode())
+        digest.update(file.read_bytes())
+    return digest.hexdigest()
+
+
+def reading_key(profile: Profile) -> str:
+    """Return the key of what reading a recording depends on: the profile's ``signals``."""
+    return _digest("signals", sorted(profile.signals.items()))
+
+
+def detection_key(profile: Profile) -> str:
+    """Return the key of what detection depends on (the docstring of this module lists it)."""
+    skills = [
+        (
+            name,
+            _fields(skill, _SCORING_SKILL | {"primitives"}),
+            [_fields(p, _SCORING_FACTORS) for p in skill.primitives],
+        )
+        for name, skill in sorted(profile.skills.items())
+    ]
+    return _digest(
+        reading_key(profile),
+        profile.tasks,
+        skills,
+        sorted(profile.resources.items()),
+        sorted(profile.detectors.items()),
+        _fields(profile.model, _SCORING_ONLY),
+    )
+
+
+def _fields(value: object, leave_out: frozenset[str]) -> list[tuple[str, object]]:
+    """A dataclass's fields but those named: every field not named counts, new ones too."""
+    assert dataclasses.is_dataclass(value)
+    return [
+        (f.name, getattr(value, f.name))
+        for f in dataclasses.fields(value)
+        if f.name not in leave_out
+    ]
+
+
+def default_cache_dir() -> Path | None:
+    """Return the cache folder: ``$XDG_CACHE_HOME/safety-audit``, else ``~/.cache/safety-audit``.
+
+    None when neither is set nor resolvable (no home directory): no disk cache then.
+    """
+    base = os.environ.get(CACHE_ENV, "").strip()
+    if base and Path(base).is_absolute():  # the XDG spec ignores a relative path
+        return Path(base) / "safety-audit"
+    try:
+        return Path.home() / ".cache" / "safety-audit"
+    except RuntimeError:  # no home directory to resolve
+        return None
+
+
+@dataclass(frozen=True, slots=True)
+class _Entry:
+    """What the disk cache keeps of one detection: the signals it ran on, and its output.
+
+    The signals come too (tens of MB per hour of recording) because the report reads more
+    of them than the detection does (the distance travelled, from the odometry); loading them
+    is still many times faster than extracting them again.
+    """
+
+    key: str
+    signals: Signals
+    detection: Detection
+
+
+class _DiskCache:
+    """Detections on disk, one pickle per key, written atomically.
+
+    Entries are only read from a folder, and files, that the current user owns (the folder is
+    created private): a pickle is code, and the cache must not run another user's. An entry
+    that cannot be read is treated as absent and rewritten.
+    """
+
+    def __init__(self, root: Path) -> None:
+        self.folder = root / _CACHE_LAYOUT
+
+    def _path(self, key: str) -> Path:
+        return self.folder / f"{key}.pickle"
+
+    @staticmethod
+    def _owned(path: Path) -> bool:
+        getuid = getattr(os, "getuid", None)
+        return getuid is None or path.stat().st_uid == getuid()
+
+    def load(self, key: str) -> _Entry | None:
+        path = self._path(key)
+        try:
+            if not (self._owned(self.folder) and self._owned(path)):
+                return None
+            with path.open("rb") as fh:
+                entry = pickle.load(fh)  # our own private cache, ownership checked above
+        except Exception:  # absent, unreadable or stale: recompute
+            return None
+        return entry if isinstance(entry, _Entry) and entry.key == key else None
+
+    def store(self, entry: _Entry) -> None:
+        """Write an entry; a cache that cannot be written is no cache, not an error."""
+        tmp: Path | None = None
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+            fd, name = tempfile.mkstemp(dir=self.folder, prefix=".tmp-", suffix=".pickle")
+            tmp = Path(name)
+            with os.fdopen(fd, "wb") as fh:
+                pickle.dump(entry, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            tmp.replace(self._path(entry.key))  # atomic: a reader sees all of it or nothing
+        except OSError:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+
+
+# --- one recording under several profiles ---------------------------------------------------
+
+
+class Recording:
+    """One recording audited under several profiles, read and detected as little as possible.
+
+    Attributes:
+        path: The recording, as given.
+        reads: How many times the recording was read (extracted) by this object.
+        detections: How many times the detectors ran.
+        disk_hits: Detections taken from the disk cache.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        cache_dir: Path | None = None,
+        use_disk_cache: bool = True,
+        progress: bool | None = False,
+    ) -> None:
+        """Prepare to audit ``path``.
+
+        Args:
+            path: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
+            cache_dir: The disk cache's folder; :func:`default_cache_dir` when None.
+            use_disk_cache: False keeps the caches in memory only.
+            progress: Progress bar while reading (None: only on a terminal).
+        """
+        self.path = Path(path)
+        root = cache_dir if cache_dir is not None else default_cache_dir()
+        self._disk = _DiskCache(root) if use_disk_cache and root is not None else None
+        self._progress = progress
+        self._fingerprint: tuple[str, int] | None = None
+        self._signals: dict[str, Signals] = {}
+        self._detections: dict[str, tuple[Signals, Detection]] = {}
+        self.reads = 0
+        self.detections = 0
+        self.disk_hits = 0
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the recording (computed once)."""
+        return self._identity()[0]
+
+    def _identity(self) -> tuple[str, int]:
+        if self._fingerprint is None:
+            self._fingerprint = fingerprint(self.path)
+        return self._fingerprint
+
+    def _read(self, profile: Profile) -> Signals:
+        key = reading_key(profile)
+        if key not in self._signals:
+            self.reads += 1
+            self._signals[key] = extract_signals(self.path, profile, progress=self._progress)
+        return self._signals[key]
+
+    def detected(self, profile: Profile) -> tuple[Signals, Detection]:
+        """Return the signals and the detection under ``profile``, from a cache where it can.
+
+        Raises:
+            LogReadError: The recording cannot be read.
+        """
+        sha, _ = self._identity()
+        # The path too: a reader's integrity details may name the file they were read from.
+        key = _digest(sha, str(self.path), detection_key(profile), _code_digest())
+        if key in self._detections:
+            return self._detections[key]
+        entry = self._disk.load(key) if self._disk is not None else None
+        if entry is not None:
+            self.disk_hits += 1
+            found = (dataclasses.replace(entry.signals, path=self.path), entry.detection)
+        else:
+            signals = self._read(profile)
+            self.detections += 1
+            found = (signals, detect(signals, profile))
+            if self._disk is not None:
+                self._disk.store(_Entry(key, signals, found[1]))
+        self._detections[key] = found
+        return found
+
+    def audit(self, profile: Profile) -> AuditResult:
+        """Audit the recording under ``profile``: the same result as :func:`audit` gives.
+
+        Raises:
+            LogReadError: The recording cannot be read.
+        """
+        signals, detection = self.detected(profile)
+        sha, size = self._identity()
+        return assess(self.path, sha, size, signals, detection, profile)
+
+
+# --- the comparison -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Change:
+    """One changed profile value.
+
+    Attributes:
+        path: The key path as given (``supervisor.xcrit``, ``goto.p1_s``).
+        key: The full key path it names (``skills.goto.params.p1_s``).
+        baseline: The baseline profile's value as YAML text, or None where the profile leaves
+            it at its default.
+        variant: The value set, as YAML text.
+    """
+
+    path: str
+    key: str
+    baseline: str | None
+    variant: str
+
+
+@dataclass(frozen=True, slots=True)
+class ModeDifference:
+    """An interval where the variant's mode is not the baseline's.
+
+    Attributes:
+        task: Task.
+        start_ns: Start, log time. [ns]
+        end_ns: End. [ns]
+        baseline: The baseline's mode there.
+        variant: The variant's mode there.
+    """
+
+    task: str
+    start_ns: int
+    end_ns: int
+    baseline: Mode
+    variant: Mode
+
+
+@dataclass(frozen=True, slots=True)
+class RunSide:
+    """One task's replay under one profile, condensed.
+
+    Attributes:
+        first_fault_ns: First entry into Fault Mode, or None. [ns]
+        abort_ns: The abort, or None. [ns]
+        abort_reason: Its guard and numbers, or None.
+        final_mode: Mode at the end.
+        transitions: Number of mode changes.
+        fault_time_ns: Time spent outside Normal Mode before any abort. [ns]
+        onboard_disagreements: Intervals where the robot's recorded mode differs from this
+            replay's (see :mod:`safety_audit.supervisor.onboard`); None when it recorded none.
+        modes: The mode as (start, end, mode) intervals over the recording.
+    """
+
+    first_fault_ns: int | None
+    abort_ns: int | None
+    abort_reason: str | None
+    final_mode: Mode
+    transitions: int
+    fault_time_ns: int
+    onboard_disagreements: int | None
+    modes: tuple[tuple[int, int, Mode], ...]
+
+
+@dataclass(frozen=True, slots=True)
+class TaskComparison:
+    """One task under both profiles.
+
+    Attributes:
+        task: Task name.
+        baseline: The baseline's replay.
+        variant: The variant's replay.
+        differences: Where the two mode timelines differ, in time order.
+    """
+
+    task: str
+    baseline: RunSide
+    variant: RunSide
+    differences: tuple[ModeDifference, ...]
+
+    @property
+    def first_fault_shift_ns(self) -> int | None:
+        """Return the variant's first Fault Mode entry minus the baseline's; < 0 is earlier [ns]."""
+        a, b = self.baseline.first_fault_ns, self.variant.first_fault_ns
+        return None if a is None or b is None else b - a
+
+    @property
+    def differs_ns(self) -> int:
+        """Return the total time the two mode timelines differ [ns]."""
+        return sum(d.end_ns - d.start_ns for d in self.differences)
+
+
+@dataclass(frozen=True, slots=True)
+class Counterfactual:
+    """A recording audited under a baseline profile and under changed values.
+
+    Attributes:
+        baseline: The audit under the baseline profile.
+        variant: The audit under the changed profile.
+        changes: The values changed, in the order given.
+        tasks: The comparison per task, in the profile's task order.
+        detection_rerun: Whether the change reached detection (else the baseline's was used).
+        reads: How many times the recording was read for this comparison.
+        detections: How many times the detectors ran (0 where both came from the disk cache).
+    """
+
+    baseline: AuditResult
+    variant: AuditResult
+    changes: tuple[Change, ...]
+    tasks: tuple[TaskComparison, ...]
+    detection_rerun: bool
+    reads: int
+    detections: int
+
+
+def _profile_doc(profile_path: Path | str | None) -> object:
+    """The baseline profile's YAML document, located as :func:`load_profile` locates it."""
+    if profile_path is None:
+        file = default_profile_path()
+    elif not Path(profile_path).is_file() and str(profile_path) in shipped_profiles():
+        file = default_profile_path().with_name(f"{profile_path}.yaml")
+    else:
+        file = Path(profile_path)
+    try:
+        return yaml.safe_load(file.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None  # load_profile has already said what is wrong with it
+
+
+def _dump(value: object) -> str:
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    return text.removesuffix("...").strip()
+
+
+def _changes(profile_path: Path | str | None, overrides: Mapping[str, object]) -> list[Change]:
+    doc = _profile_doc(profile_path)
+    out: list[Change] = []
+    for path, value in overrides.items():
+        key: tuple[str, ...] = tuple(path.split("."))
+        baseline: str | None = None
+        if isinstance(doc, Mapping):
+            key = resolve_override_path(doc, path)
+            node: object = doc
+            for part in key:
+                node = node.get(part) if isinstance(node, Mapping) else None
+            baseline = None if node is None else _dump(node)
+        out.append(Change(path, ".".join(key), baseline, _dump(value)))
+    return out
+
+
+def _side(result: AuditResult, task: TaskReplay) -> RunSide:
+    start, end = result.signals.start_ns, result.signals.end_ns
+    modes = tuple(task.modes(start, end))
+    first = next((t.t_ns for t in task.transitions if t.dst is Mode.FAULT), None)
+    outside = sum(b - a for a, b, m in modes if m not in {Mode.NORMAL, Mode.ABORT})
+    recorded = result.detection.recorded_modes
+    return RunSide(
+        first_fault_ns=first,
+        abort_ns=task.abort_t_ns,
+        abort_reason=task.abort_reason,
+        final_mode=task.final_mode,
+        transitions=len(task.transitions),
+        fault_time_ns=outside,
+        onboard_disagreements=len(disagreements(recorded, task, start, end)) if recorded else None,
+        modes=modes,
+    )
+
+
+def _differences(
+    task: str,
+    ours: Sequence[tuple[int, int, Mode]],
+    theirs: Sequence[tuple[int, int, Mode]],
+    end_ns: int,
+) -> tuple[ModeDifference, ...]:
+    cuts = sorted({a for a, _, _ in ours} | {a for a, _, _ in theirs})
+    out: list[ModeDifference] = []
+    i = j = 0
+    for k, a in enumerate(cuts):
+        b = cuts[k + 1] if k + 1 < len(cuts) else end_ns
+        while i + 1 < len(ours) and ours[i + 1][0] <= a:
+            i += 1
+        while j + 1 < len(theirs) and theirs[j + 1][0] <= a:
+            j += 1
+        base, var = ours[i][2], theirs[j][2]
+        if base is var or b <= a:
+            continue
+        last = out[-1] if out else None
+        if last and last.end_ns == a and (last.baseline, last.variant) == (base, var):
+            out[-1] = dataclasses.replace(last, end_ns=b)
+        else:
+            out.append(ModeDifference(task, a, b, base, var))
+    return tuple(out)
+
+
+def compare(baseline: AuditResult, variant: AuditResult) -> tuple[TaskComparison, ...]:
+    """Compare two audits of one recording task by task (tasks both profiles declare).
+
+    Args:
+        baseline: The audit under the baseline profile.
+        variant: The audit of the same recording under the changed profile.
+    """
+    theirs = {t.task: t for t in variant.replay.tasks}
+    end = baseline.signals.end_ns
+    out: list[TaskComparison] = []
+    for task in baseline.replay.tasks:
+        if task.task not in theirs:
+            continue
+        a, b = _side(baseline, task), _side(variant, theirs[task.task])
+        out.append(TaskComparison(task.task, a, b, _differences(task.task, a.modes, b.modes, end)))
+    return tuple(out)
+
+
+def counterfactual(
+    path: Path | str,
+    overrides: Mapping[str, object],
+    profile_path: Path | str | None = None,
+    *,
+    recording: Recording | None = None,
+    use_disk_cache: bool = True,
+    progress: bool | None = False,
+) -> Counterfactual:
+    """Audit a recording under a profile and under the same profile with changed values.
+
+    Args:
+        path: The recording.
+        overrides: Key path to value, as ``--set`` gives them (see
+            :func:`safety_audit.profile.apply_overrides`).
+        profile_path: The baseline profile: a YAML file, a shipped name, or None for Zarco.
+        recording: A :class:`Recording` of ``path`` to reuse (its caches carry over).
+        use_disk_cache: Whether to use the on-disk detection cache.
+        progress: Progress bar while reading.
+
+    Raises:
+        ConfigError: The profile or an override is invalid.
+        LogReadError: The recording cannot be read.
+    """
+    if not overrides:
+        msg = "replay needs at least one --set PATH=VALUE to compare with the baseline"
+        raise ConfigError(msg)
+    base_profile = load_profile(profile_path)
+    var_profile = load_profile(profile_path, overrides)
+    changes = _changes(profile_path, overrides)
+    rec = recording or Recording(path, use_disk_cache=use_disk_cache, progress=progress)
+    reads, runs = rec.reads, rec.detections
+    baseline = rec.audit(base_profile)
+    variant = rec.audit(var_profile)
+    return Counterfactual(
+        baseline=baseline,
+        variant=variant,
+        changes=tuple(changes),
+        tasks=compare(baseline, variant),
+        detection_rerun=detection_key(base_profile) != detection_key(var_profile),
+        reads=rec.reads - reads,
+        detections=rec.detections - runs,
+    )
+
+
+# --- outputs --------------------------------------------------------------------------------
+
+
+def _s(t_ns: int | None, start_ns: int) -> float | None:
+    return None if t_ns is None else round((t_ns - start_ns) / 1e9, 9)
+
+
+def _side_dict(side: RunSide, start: int) -> dict[str, object]:
+    return {
+        "first_fault_t_s": _s(side.first_fault_ns, start),
+        "abort_t_s": _s(side.abort_ns, start),
+        "abort_reason": side.abort_reason,
+        "final_mode": side.final_mode.value,
+        "transitions": side.transitions,
+        "outside_normal_s": round(side.fault_time_ns / 1e9, 9),
+        "onboard_disagreements": side.onboard_disagreements,
+        "modes": [
+            {"start_t_s": _s(a, start), "end_t_s": _s(b, start), "mode": m.value}
+            for a, b, m in side.modes
+        ],
+    }
+
+
+def _verdicts(result: Counterfactual) -> tuple[VerdictView, VerdictView]:
+    from safety_audit.reports import build_report  # noqa: PLC0415 - reports load on use
+
+    return build_report(result.baseline).verdict, build_report(result.variant).verdict
+
+
+def _verdict_dict(v: VerdictView) -> dict[str, object]:
+    return {
+        "final_mode": v.final_mode,
+        "aborted": v.aborted,
+        "abort_task": v.abort_task,
+        "abort_t_s": v.abort_t_s,
+        "abort_reason": v.abort_reason,
+        "worst_level": v.worst_level,
+        "assessable": v.assessable,
+        "not_assessed": list(v.not_assessed),
+    }
+
+
+def replay_to_dict(result: Counterfactual) -> dict[str, object]:
+    """Return the replay's JSON document (``safety-audit/replay``) as plain values.
+
+    Times ``*_t_s`` are seconds since the recording's first message, as in the audit's result.
+    """
+    base, var = result.baseline, result.variant
+    start = base.signals.start_ns
+    v_base, v_var = _verdicts(result)
+    return {
+        "schema": REPLAY_SCHEMA,
+        "schema_version": REPLAY_SCHEMA_VERSION,
+        "recording": {
+            "path": str(base.recording.path),
+            "sha256": base.recording.sha256,
+            "format": base.recording.format,
+            "start_ns": base.recording.start_ns,
+            "end_ns": base.recording.end_ns,
+        },
+        "tool_version": base.tool_version,
+        "changes": [
+            {"path": c.path, "key": c.key, "baseline": c.baseline, "variant": c.variant}
+            for c in result.changes
+        ],
+        "baseline": {
+            "profile": {"name": base.profile.name, "sha256": base.profile.sha256},
+            "faults": len(base.detection.faults),
+            "verdict": _verdict_dict(v_base),
+        },
+        "variant": {
+            "profile": {"name": var.profile.name, "sha256": var.profile.sha256},
+            "faults": len(var.detection.faults),
+            "verdict": _verdict_dict(v_var),
+        },
+        "detection_rerun": result.detection_rerun,
+        "tasks": [
+            {
+                "task": t.task,
+                "first_fault_shift_s": (
+                    None
+                    if t.first_fault_shift_ns is None
+                    else round(t.first_fault_shift_ns / 1e9, 9)
+                ),
+                "differs_s": round(t.differs_ns / 1e9, 9),
+                "differences": [
+                    {
+                        "start_t_s": _s(d.start_ns, start),
+                        "end_t_s": _s(d.end_ns, start),
+                        "baseline": d.baseline.value,
+                        "variant": d.variant.value,
+                    }
+                    for d in t.differences
+                ],
+                "baseline": _side_dict(t.baseline, start),
+                "variant": _side_dict(t.variant, start),
+            }
+            for t in result.tasks
+        ],
+    }
+
+
+def _at(t_ns: int | None, start: int) -> str:
+    return "never" if t_ns is None else f"{(t_ns - start) / 1e9:.3f} s"
+
+
+def _shift(t: TaskComparison) -> str:
+    shift = t.first_fault_shift_ns
+    if shift is None:
+        return ""
+    if shift == 0:
+        return " (unchanged)"
+    return f" ({abs(shift) / 1e9:.3f} s {'earlier' if shift < 0 else 'later'})"
+
+
+def _printable(text: str) -> str:
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode() for ch in text)
+
+
+def replay_text(result: Counterfactual, *, limit: int = 20) -> list[str]:
+    """Return the replay's summary for a terminal, one line each.
+
+    Args:
+        result: The comparison.
+        limit: Mode differences listed per task; the JSON and HTML have them all.
+    """
+    base = result.baseline
+    start = base.signals.start_ns
+    listed = ", ".join(
+        f"{c.path}={c.variant} (was {c.baseline if c.baseline is not None else 'default'})"
+        for c in result.changes
+    )
+    lines = [f"{_printable(str(base.recording.path))}: replay with {_printable(listed)}"]
+    for label, res in (("baseline", base), ("variant", result.variant)):
+        v = res.verdict
+        if v.aborted and v.abort_t_ns is not None:
+            head = f"ABORT at {(v.abort_t_ns - start) / 1e9:.1f} s: {v.abort_reason}"
+        else:
+            head = f"no abort, final mode {v.final_mode.value}"
+        lines.append(f"  {label + ':':9} {head}; {len(res.detection.faults)} fault(s)")
+    how = "rerun (the change reaches detection)" if result.detection_rerun else "reused"
+    lines.append(f"  detection: {how}")
+    for t in result.tasks:
+        a, b = t.baseline, t.variant
+        lines.append(
+            f"  task {_printable(t.task)}: first Fault Mode entry {_at(a.first_fault_ns, start)}"
+            f" -> {_at(b.first_fault_ns, start)}{_shift(t)}"
+        )
+        if a.abort_ns != b.abort_ns:
+            lines.append(f"    abort {_at(a.abort_ns, start)} -> {_at(b.abort_ns, start)}")
+        if a.onboard_disagreements is not None:
+            lines.append(
+                f"    onboard supervisor: {a.onboard_disagreements} -> "
+                f"{b.onboard_disagreements} disagreement(s) with the recomputed mode"
+            )
+        if not t.differences:
+            lines.append("    mode timeline: identical")
+            continue
+        lines.append(
+            f"    mode timeline differs for {t.differs_ns / 1e9:.3f} s in "
+            f"{len(t.differences)} interval(s):"
+        )
+        for d in t.differences[:limit]:
+            lines.append(
+                f"      {(d.start_ns - start) / 1e9:9.3f} - {(d.end_ns - start) / 1e9:9.3f} s  "
+                f"{d.baseline.value} -> {d.variant.value}"
+            )
+        if len(t.differences) > limit:
+            lines.append(f"      ... and {len(t.differences) - limit} more (see the JSON)")
+    return lines
+
+
+@dataclass(frozen=True, slots=True)
+class _Bar:
+    """One mode interval drawn on the page: position and width in percent of the recording."""
+
+    x: float
+    width: float
+    mode: str
+    title: str
+
+
+def _bars(modes: Sequence[tuple[int, int, Mode]], start: int, end: int) -> list[_Bar]:
+    span = max(end - start, 1)
+    return [
+        _Bar(
+            round(100.0 * (a - start) / span, 4),
+            round(100.0 * (b - a) / span, 4),
+            m.value,
+            f"{m.value} {(a - start) / 1e9:.3f}-{(b - start) / 1e9:.3f} s",
+        )
+        for a, b, m in modes
+        if b > a
+    ]
+
+
+def render_replay_html(result: Counterfactual, path: Path | str) -> None:
+    """Write the replay as one self-contained HTML page (``replay.html.j2``).
+
+    Every text from the recording or the command line is escaped by the template; the page
+    loads nothing, and the same inputs give the same bytes.
+    """
+    from importlib import resources  # noqa: PLC0415
+
+    from jinja2 import Environment, PackageLoader, StrictUndefined  # noqa: PLC0415
+
+    from safety_audit.reports import fmt  # noqa: PLC0415
+
+    env = Environment(
+        loader=PackageLoader("safety_audit.reports"),
+        autoescape=True,
+        undefined=StrictUndefined,
+        keep_trailing_newline=True,
+    )
+    env.policies["json.dumps_kwargs"] = {"sort_keys": False, "allow_nan": False}
+    env.filters["fmt"] = fmt
+    css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
+    base = result.baseline
+    start, end = base.signals.start_ns, base.signals.end_ns
+    doc = replay_to_dict(result)
+    bars = {
+        t.task: (_bars(t.baseline.modes, start, end), _bars(t.variant.modes, start, end))
+        for t in result.tasks
+    }
+    text = env.get_template(REPLAY_TEMPLATE).render(
+        doc=doc, bars=bars, css=css, duration_s=(end - start) / 1e9
+    )
+    Path(path).write_bytes(text.encode("ascii", "xmlcharrefreplace"))
