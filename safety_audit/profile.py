@@ -657,7 +657,12 @@ def resolve_override_path(doc: Mapping[str, object], path: str) -> tuple[str, ..
     if not isinstance(node, Mapping):
         msg = f"override {path!r}: {'.'.join(keys[:-1])} is not a mapping"
         raise ConfigError(msg)
-    if isinstance(node.get(keys[-1]), Mapping | list):
+    current = node.get(keys[-1])
+    # A list of values (model.cutpoints) is one value; a mapping or a list of them (tasks,
+    # monitors) is a section.
+    if isinstance(current, Mapping) or (
+        isinstance(current, list) and any(isinstance(v, Mapping | list) for v in current)
+    ):
         msg = f"override {path!r}: {'.'.join(keys)} is a section; set one of its values"
         raise ConfigError(msg)
     return keys

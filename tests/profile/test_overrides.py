@@ -57,3 +57,12 @@ def test_command_line_assignment_is_yaml() -> None:
     assert parse_override("goto.p1_s=7.5") == ("goto.p1_s", 7.5)
     with pytest.raises(ConfigError, match="PATH=VALUE"):
         parse_override("supervisor.xcrit")
+
+
+def test_a_list_of_values_is_set_whole() -> None:
+    changed = load_profile(None, {"model.cutpoints": [4, 20, 42, 60]})
+    assert changed.model.cutpoints == (4, 20, 42, 60)
+    _, value = parse_override("model.cutpoints=[4, 20, 42, 60]")
+    assert load_profile(None, {"model.cutpoints": value}) == changed
+    with pytest.raises(ConfigError, match="is a section"):
+        load_profile(None, {"tasks": 1})
