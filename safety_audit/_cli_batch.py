@@ -14,9 +14,9 @@ from safety_audit._cli_common import (
     error_exit,
     fail,
     one_line,
+    profile_option,
 )
 from safety_audit.errors import SafetyAuditError
-from safety_audit.profile import shipped_profiles
 
 __all__ = ["batch"]
 
@@ -37,14 +37,7 @@ __all__ = ["batch"]
     type=click.IntRange(min=1),
     help="Local worker processes [default: the CPUs available].",
 )
-@click.option(
-    "--profile",
-    "profile_path",
-    type=click.Path(path_type=Path),
-    help="Robot profile for every mission: a YAML file, or a shipped profile's name ("
-    + ", ".join(shipped_profiles())
-    + "); zarco by default.",
-)
+@profile_option("Robot profile for every mission")
 @click.option(
     "--resume",
     is_flag=True,

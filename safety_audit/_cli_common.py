@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
 import click
 
 from safety_audit.errors import ConfigError, SafetyAuditError
+from safety_audit.profile import shipped_profiles
+
+_F = TypeVar("_F", bound=Callable[..., object])
 
 __all__ = [
     "DOCS",
@@ -16,6 +23,7 @@ __all__ = [
     "error_exit",
     "fail",
     "one_line",
+    "profile_option",
 ]
 
 EXIT_OK = 0
@@ -46,3 +54,14 @@ def error_exit(err: SafetyAuditError) -> click.exceptions.Exit:
     """The one line and exit code of a library error: 2 for a profile or usage error, else 3."""
     code = EXIT_USAGE if isinstance(err, ConfigError) else EXIT_UNASSESSABLE
     return fail(f"{err} (see {DOCS}{err.slug})", code)
+
+
+def profile_option(what: str) -> Callable[[_F], _F]:
+    """The ``--profile`` option every command takes, into ``profile_path``: ``what`` it is for."""
+    shipped = ", ".join(shipped_profiles())
+    return click.option(
+        "--profile",
+        "profile_path",
+        type=click.Path(path_type=Path),
+        help=f"{what}: a YAML file, or a shipped profile's name ({shipped}); zarco by default.",
+    )

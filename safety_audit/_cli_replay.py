@@ -7,23 +7,15 @@ from pathlib import Path
 
 import click
 
-from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line
+from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line, profile_option
 from safety_audit.errors import SafetyAuditError
-from safety_audit.profile import shipped_profiles
 
 __all__ = ["replay"]
 
 
 @click.command()
 @click.argument("recording", type=click.Path(path_type=Path))
-@click.option(
-    "--profile",
-    "profile_path",
-    type=click.Path(path_type=Path),
-    help="The baseline robot profile: a YAML file, or a shipped profile's name ("
-    + ", ".join(shipped_profiles())
-    + "); zarco by default.",
-)
+@profile_option("The baseline robot profile")
 @click.option(
     "--set",
     "assignments",

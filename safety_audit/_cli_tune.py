@@ -7,9 +7,8 @@ from pathlib import Path
 
 import click
 
-from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line
+from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line, profile_option
 from safety_audit.errors import SafetyAuditError
-from safety_audit.profile import shipped_profiles
 
 __all__ = ["tune"]
 
@@ -25,14 +24,7 @@ __all__ = ["tune"]
     help="Labels: a simulator truth (<recording>.truth.json), a label CSV (recording, target, "
     "start_s, end_s[, persistence, source, note]) or a folder of truth files. Repeatable.",
 )
-@click.option(
-    "--profile",
-    "profile_path",
-    type=click.Path(path_type=Path),
-    help="The profile to tune: a YAML file, or a shipped profile's name ("
-    + ", ".join(shipped_profiles())
-    + "); zarco by default.",
-)
+@profile_option("The profile to tune")
 @click.option(
     "--set",
     "assignments",

@@ -25,6 +25,7 @@ profile's and the tool's version) gives the same summary as a fresh one.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import importlib
 import json
@@ -505,6 +506,9 @@ def _run_dask(
     except (OSError, TimeoutError, ValueError) as err:
         msg = f"cannot connect to the Dask scheduler at {address}: {one_line(str(err))}"
         raise SafetyAuditError(msg) from None
+    # Workers run in directories of their own, maybe on other machines: a relative path is
+    # made absolute here, so it names the same file there (and is recorded so).
+    missions = [dataclasses.replace(m, path=os.path.abspath(m.path)) for m in missions]
     with client:
         futures = {client.submit(audit_mission, m, profile, pure=False): m for m in missions}
         for future in distributed.as_completed(list(futures), loop=client.loop):

@@ -16,12 +16,12 @@ from safety_audit._cli_common import (
     EXIT_UNASSESSABLE,
     EXIT_USAGE,
     LEVELS,
+    profile_option,
 )
 from safety_audit._cli_common import error_exit as _error
 from safety_audit._cli_common import fail as _fail
 from safety_audit._cli_common import one_line as _one_line
 from safety_audit.errors import SafetyAuditError
-from safety_audit.profile import shipped_profiles
 
 if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
@@ -51,14 +51,7 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
 
 @cli.command()
 @click.argument("recording", type=click.Path(path_type=Path))
-@click.option(
-    "--profile",
-    "profile_path",
-    type=click.Path(path_type=Path),
-    help="Robot profile: a YAML file, or a shipped profile's name ("
-    + ", ".join(shipped_profiles())
-    + "); zarco by default.",
-)
+@profile_option("Robot profile")
 @click.option(
     "-o",
     "--output",

@@ -693,7 +693,7 @@ def _resource_findings(profile: Profile) -> list[Finding]:
                 "shared_resource",
                 f"resources.{name}",
                 f"resources.{name} is used by {listed}: one lost unit raises the χ of faults "
-                f"in {', '.join(skills)}{where} (MODEL.md 6.2, E11)",
+                f"in {', '.join(skills)}{where} (erratum E11 in docs/model.md; see model.dedupe_shared_faults)",
             )
         )
     return out

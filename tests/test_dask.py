@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -22,7 +23,7 @@ def files(folder: Path) -> dict[str, bytes]:
 
 
 def test_dask_on_a_local_cluster_writes_what_the_local_pool_writes(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     corpus = tmp_path / "corpus"
     corpus.mkdir()
@@ -40,6 +41,13 @@ def test_dask_on_a_local_cluster_writes_what_the_local_pool_writes(
         code = main(
             ["batch", str(corpus), "-o", str(out), "--scheduler", cluster.scheduler_address]
         )
+        # A relative path is sent absolute: workers do not run in this directory.
+        monkeypatch.chdir(tmp_path)
+        rel = tmp_path / "relative"
+        args = ["batch", "corpus/zarco_thruster_fault.mcap", "-o", str(rel)]
+        assert main([*args, "--scheduler", cluster.scheduler_address]) == 0
+        recorded = json.loads((rel / "zarco_thruster_fault.json").read_text())["recording"]
+        assert recorded["path"] == str(corpus / "zarco_thruster_fault.mcap")
     assert code == EXIT_UNASSESSABLE  # the cut file, reported, not fatal
     assert files(out) == files(tmp_path / "local")
     assert "[3/3]" in capsys.readouterr().err

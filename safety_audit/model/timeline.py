@@ -381,7 +381,7 @@ def _warn_shared_resources(
         how = (
             "counts once in S (dedupe_shared_faults)"
             if deduped
-            else "counts in several skills' S (MODEL.md 6.2: once per skill)"
+            else "counts in several skills' S (once per skill, as the paper's sum; see model.dedupe_shared_faults)"
         )
         msg = f"one fault of a shared resource {how}: {shown}"
         warnings.warn(msg, SafetyAuditWarning, stacklevel=2)

@@ -758,7 +758,7 @@ def _transitions(flow: _Flow, data: ReportData) -> None:
     flow.heading("Advisory measures", 3)
     flow.para(
         "The paper's decision primitive for the worst skill's level (section 3.3), where it "
-        "changed. Advisory only: it never drives the supervisor (MODEL.md erratum E10)."
+        "changed. Advisory only: it never drives the supervisor (erratum E10 in docs/model.md)."
     )
     if data.advisory:
         flow.table(
@@ -1045,7 +1045,7 @@ def _provenance(flow: _Flow, data: ReportData, stamp: str) -> None:
                 "Model",
                 'A. Leite, A. Pinto, A. Matos, "A Safety Monitoring Model for a Faulty Mobile '
                 'Robot", Robotics 7(3), 32, 2018, doi:10.3390/robotics7030032, with the errata '
-                "and decisions of MODEL.md.",
+                "and decisions of docs/model.md.",
             ),
             ("Generated", stamp),
         ]
