@@ -297,6 +297,7 @@ SCALE_LIMIT = 4.4
 RSS_PER_HOUR_MB = 250.0
 DECODE_SPEEDUP = 16.0
 HTML_LIMIT_S = 3.0
+BATCH_SPEEDUP = 1.8
 
 
 def _git_head() -> str:
@@ -342,6 +343,7 @@ def report(
     runs: int,
     loads: tuple[str, str],
     counts: dict[int, int],
+    batch: dict[int, list[float]] | None = None,
 ) -> str:
     lines: list[str] = []
     out = lines.append
@@ -381,11 +383,32 @@ def report(
     out("Anchors: MCAP rows are compared with the mcap bare iteration of the same file, ROS 2 and ")
     out("ROS 1 rows with rosbags AnyReader + deserialise of the same bag.")
     out("")
+    rows = targets(timings, hours)
+    if batch:
+        out(
+            "Batch: `safety_audit.batch.run_batch` over the 20 simulated missions of "
+            "`benchmarks/batch.py`, each run in a fresh interpreter, pool start-up included."
+        )
+        out("")
+        out("| workers | median (s) | runs (s) |")
+        out("|---:|---:|---|")
+        for jobs, seconds in sorted(batch.items()):
+            runs_s = ", ".join(f"{x:.2f}" for x in seconds)
+            out(f"| {jobs} | {statistics.median(seconds):.2f} | {runs_s} |")
+        out("")
+        one, two = statistics.median(batch[1]), statistics.median(batch[2])
+        rows.append(
+            (
+                f"batch of 20 missions: 2 workers >= {BATCH_SPEEDUP} x faster than 1",
+                f"{one / two:.2f} x ({one:.2f} s / {two:.2f} s)",
+                one / two >= BATCH_SPEEDUP,
+            )
+        )
     out("## Targets")
     out("")
     out("| target | measured | holds |")
     out("|---|---|---|")
-    for target, measured, holds in targets(timings, hours):
+    for target, measured, holds in rows:
         out(f"| {target} | {measured} | {'yes' if holds else '**no**'} |")
     out("")
     return "\n".join(lines)
@@ -487,6 +510,9 @@ def main() -> None:
         "--no-baseline", action="store_true", help="skip the library-path extraction (slow)"
     )
     parser.add_argument("--no-write", action="store_true", help="do not write results.md")
+    parser.add_argument(
+        "--no-batch", action="store_true", help="skip the batch of 20 missions (batch.py)"
+    )
     parser.add_argument("--task", nargs=2, metavar=("TASK", "PATH"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.task:
@@ -513,8 +539,18 @@ def main() -> None:
                 f"{seconds:7.2f} s  {rss:6.0f} MB",
                 flush=True,
             )
+    batch_times: dict[int, list[float]] = {}
+    if not args.no_batch:
+        import batch  # benchmarks/batch.py, beside this script
+
+        corpus = batch.ensure_corpus()
+        for run in range(args.runs):
+            for jobs in (1, 2):
+                seconds, _ = batch.run_child(jobs, corpus)
+                batch_times.setdefault(jobs, []).append(seconds)
+                print(f"run {run + 1}/{args.runs}  batch of 20, {jobs} worker(s) {seconds:7.2f} s")
     loads = (loads[0], " ".join(f"{x:.2f}" for x in os.getloadavg()))
-    text = report(timings, hours, args.runs, loads, counts)
+    text = report(timings, hours, args.runs, loads, counts, batch_times)
     print()
     print(text)
     if not args.no_write:
