@@ -693,7 +693,8 @@ def _resource_findings(profile: Profile) -> list[Finding]:
                 "shared_resource",
                 f"resources.{name}",
                 f"resources.{name} is used by {listed}: one lost unit raises the χ of faults "
-                f"in {', '.join(skills)}{where} (erratum E11 in docs/model.md; see model.dedupe_shared_faults)",
+                f"in {', '.join(skills)}{where} (erratum E11 in docs/model.md; see "
+                "model.dedupe_shared_faults)",
             )
         )
     return out

@@ -381,7 +381,8 @@ def _warn_shared_resources(
         how = (
             "counts once in S (dedupe_shared_faults)"
             if deduped
-            else "counts in several skills' S (once per skill, as the paper's sum; see model.dedupe_shared_faults)"
+            else "counts in several skills' S (once per skill, as the paper's sum; see "
+            "model.dedupe_shared_faults)"
         )
         msg = f"one fault of a shared resource {how}: {shown}"
         warnings.warn(msg, SafetyAuditWarning, stacklevel=2)
