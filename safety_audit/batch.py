@@ -442,10 +442,22 @@ class BatchResult:
 # --- running --------------------------------------------------------------------------------
 
 
+_PRELOAD = [
+    "safety_audit.audit",
+    "safety_audit.reports._html",
+    "safety_audit.reports._figures",
+    "safety_audit.reports._json",
+]
+"""What the fork server imports once, so that every worker forked from it starts warm."""
+
+
 def _context() -> multiprocessing.context.BaseContext:
     # forkserver where there is one: no fork of a parent with threads, faster than spawn.
-    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-    return multiprocessing.get_context(method)
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(_PRELOAD)
+    return context
 
 
 def _run_local(
