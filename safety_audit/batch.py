@@ -29,7 +29,6 @@ import dataclasses
 import hashlib
 import importlib
 import json
-import math
 import multiprocessing
 import os
 import threading
@@ -50,6 +49,7 @@ from safety_audit.audit import fingerprint, tool_version
 from safety_audit.errors import SafetyAuditError
 from safety_audit.model.occurrence import level_of_rate
 from safety_audit.profile import Profile
+from safety_audit.reports._export import csv_cell
 
 __all__ = [
     "FLEET_TEMPLATE",
@@ -743,20 +743,6 @@ def _tables(rows: Sequence[MissionRow], pooled: Sequence[_Pooled]) -> list[_Tabl
     return [missions, prims, occurrence]
 
 
-def _csv_cell(value: Cell) -> str:
-    from safety_audit.reports import _export  # noqa: PLC0415
-
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return "" if math.isnan(value) else repr(value)
-    if isinstance(value, int):
-        return str(value)
-    return _export.safe_cell(value)
-
-
 def _write_tables(tables: Sequence[_Table], out: Path) -> tuple[list[Path], bool]:
     files: list[Path] = []
     for table in tables:
@@ -764,7 +750,7 @@ def _write_tables(tables: Sequence[_Table], out: Path) -> tuple[list[Path], bool
         with path.open("w", encoding="utf-8", newline="") as fh:
             writer = csv.writer(fh, lineterminator="\n")
             writer.writerow([c for c, _ in table.columns])
-            writer.writerows([_csv_cell(v) for v in row] for row in table.rows)
+            writer.writerows([csv_cell(v) for v in row] for row in table.rows)
         files.append(path)
     try:
         pa = importlib.import_module("pyarrow")
@@ -843,17 +829,9 @@ def _render_fleet(
 ) -> None:
     from importlib import resources  # noqa: PLC0415
 
-    from jinja2 import Environment, PackageLoader, StrictUndefined  # noqa: PLC0415
+    from safety_audit.reports._templates import environment  # noqa: PLC0415
 
-    from safety_audit.reports import fmt  # noqa: PLC0415
-
-    env = Environment(
-        loader=PackageLoader("safety_audit.reports"),
-        autoescape=True,
-        undefined=StrictUndefined,
-        keep_trailing_newline=True,
-    )
-    env.filters["fmt"] = fmt
+    env = environment()
     env.filters["href"] = lambda name: quote(str(name))
     css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
     levels = dict.fromkeys(_LEVELS, 0)

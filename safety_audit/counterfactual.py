@@ -793,18 +793,9 @@ def render_replay_html(result: Counterfactual, path: Path | str) -> None:
     """
     from importlib import resources  # noqa: PLC0415
 
-    from jinja2 import Environment, PackageLoader, StrictUndefined  # noqa: PLC0415
+    from safety_audit.reports._templates import environment  # noqa: PLC0415
 
-    from safety_audit.reports import fmt  # noqa: PLC0415
-
-    env = Environment(
-        loader=PackageLoader("safety_audit.reports"),
-        autoescape=True,
-        undefined=StrictUndefined,
-        keep_trailing_newline=True,
-    )
-    env.policies["json.dumps_kwargs"] = {"sort_keys": False, "allow_nan": False}
-    env.filters["fmt"] = fmt
+    env = environment()
     css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
     base = result.baseline
     start, end = base.signals.start_ns, base.signals.end_ns

@@ -85,7 +85,8 @@ def safe_cell(text: str) -> str:
     return "'" + text if text.startswith(_FORMULA_START) else text
 
 
-def _csv_cell(value: Cell) -> str:
+def csv_cell(value: Cell) -> str:
+    """One CSV cell: empty for None or NaN, true/false, a float's repr, text spreadsheet-safe."""
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -101,7 +102,7 @@ def _write_csv(table: _Table, path: Path) -> None:
     with path.open("w", encoding="utf-8", newline="") as fh:
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow([safe_cell(c) for c in table.columns])
-        writer.writerows([_csv_cell(v) for v in row] for row in table.rows)
+        writer.writerows([csv_cell(v) for v in row] for row in table.rows)
 
 
 def _pyarrow() -> tuple[Any, Any] | None:
