@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
 
-from safety_audit.batch import BatchResult, discover, run_batch
+from safety_audit.batch import BatchResult, _workers_env, discover, run_batch
 from safety_audit.cli import EXIT_OK, EXIT_UNASSESSABLE, main
 from safety_audit.profile import load_profile
 
@@ -259,3 +260,15 @@ def test_parquet_copies_hold_the_csv_rows(batch: BatchResult) -> None:
         rows = read_csv(batch.directory / f"{name}.csv")
         assert table.num_rows == len(rows)
         assert table.column_names == list(rows[0])
+
+
+def test_workers_start_with_one_blas_thread_unless_the_user_says(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    with _workers_env():
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+        assert os.environ["OMP_NUM_THREADS"] == "3"  # the user's own setting stands
+    assert "OPENBLAS_NUM_THREADS" not in os.environ
+    assert os.environ["OMP_NUM_THREADS"] == "3"
