@@ -8,7 +8,7 @@ from typing import TypeVar
 
 import click
 
-from safety_audit.errors import ConfigError, SafetyAuditError
+from safety_audit.errors import ConfigError, SafetyAuditError, one_line
 from safety_audit.profile import shipped_profiles
 
 _F = TypeVar("_F", bound=Callable[..., object])
@@ -43,11 +43,6 @@ def fail(message: str, code: int) -> click.exceptions.Exit:
     """Print one line to stderr and return the exit to raise."""
     click.echo(f"safety-audit: {one_line(message)}", err=True)
     return click.exceptions.Exit(code)
-
-
-def one_line(text: str) -> str:
-    """Collapse every run of whitespace (newlines too) to one space."""
-    return " ".join(text.split())
 
 
 def error_exit(err: SafetyAuditError) -> click.exceptions.Exit:

@@ -45,9 +45,8 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
-from safety_audit._cli_common import one_line
 from safety_audit.audit import fingerprint, tool_version
-from safety_audit.errors import SafetyAuditError
+from safety_audit.errors import SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
 from safety_audit.profile import Profile
 from safety_audit.reports._export import csv_cell

@@ -15,7 +15,13 @@ __all__ = [
     "SafetyAuditWarning",
     "ScoringError",
     "TimelineError",
+    "one_line",
 ]
+
+
+def one_line(text: str) -> str:
+    """Collapse every run of whitespace (newlines too) to one space: an error as one line."""
+    return " ".join(text.split())
 
 
 class SafetyAuditError(Exception):
