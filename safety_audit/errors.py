@@ -9,6 +9,7 @@ from __future__ import annotations
 __all__ = [
     "ConfigError",
     "LogReadError",
+    "OutputError",
     "ReplayError",
     "ReportError",
     "SafetyAuditError",
@@ -64,6 +65,20 @@ class ReportError(SafetyAuditError):
     """A report could not be built or written."""
 
     slug = "errors-report"
+
+
+class OutputError(SafetyAuditError):
+    """An output could not be written (or would overwrite an input); the message names it.
+
+    The CLI exits 4 for a write failure and 2 when ``usage`` is set (an output that names an
+    input is a usage error): neither is "the recording could not be assessed".
+    """
+
+    slug = "errors-output"
+
+    def __init__(self, message: str, *, usage: bool = False) -> None:
+        super().__init__(message)
+        self.usage = usage
 
 
 class SafetyAuditWarning(UserWarning):
