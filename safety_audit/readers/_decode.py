@@ -9,9 +9,11 @@ ROS 2 headers in one MCAP) each get their own typestore.
 from __future__ import annotations
 
 import bz2
+import contextlib
+import contextvars
 import io
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Literal
 
 import lz4.frame  # type: ignore[import-untyped]
@@ -31,6 +33,7 @@ if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
 
 __all__ = [
+    "DEFAULT_MAX_MEMORY_BYTES",
     "MAX_CHUNK_BYTES",
     "CorruptChunkError",
     "Decoder",
@@ -39,7 +42,10 @@ __all__ = [
     "TypeRegistry",
     "decode_json",
     "decompress_bounded",
+    "decompression_limit",
     "failing_decoder",
+    "max_memory",
+    "memory_budget",
     "ros2_msgtype",
     "store_by_distro",
 ]
@@ -53,6 +59,40 @@ MAX_CHUNK_BYTES = 1 << 31
 """Largest decompressed chunk accepted (2 GiB); a larger declared size is taken as damage."""
 
 _PIECE_BYTES = 1 << 20
+
+DEFAULT_MAX_MEMORY_BYTES = 1 << 30
+"""The default ``--max-memory`` budget (1 GiB): a 4-hour mission's signals take about 100 MB."""
+
+_UNIT_SHARE = 8
+"""One decompressed unit (a chunk, a message, a file in memory) may take 1/8 of the budget."""
+
+_budget: contextvars.ContextVar[int] = contextvars.ContextVar(
+    "safety_audit_max_memory", default=DEFAULT_MAX_MEMORY_BYTES
+)
+
+
+def max_memory() -> int:
+    """Return the memory budget in force for reading recordings, in bytes."""
+    return _budget.get()
+
+
+def decompression_limit() -> int:
+    """Return the most bytes one decompressed unit may take under the budget in force."""
+    return max(1, _budget.get() // _UNIT_SHARE)
+
+
+@contextlib.contextmanager
+def memory_budget(max_bytes: int | None) -> Iterator[None]:
+    """Read recordings under ``max_bytes`` of decompression budget (None: the default).
+
+    Args:
+        max_bytes: The budget. [bytes]
+    """
+    token = _budget.set(DEFAULT_MAX_MEMORY_BYTES if max_bytes is None else max_bytes)
+    try:
+        yield
+    finally:
+        _budget.reset(token)
 
 
 class CorruptChunkError(Exception):
