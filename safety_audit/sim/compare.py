@@ -90,15 +90,20 @@ __all__ = [
     "compare",
     "compare_outcome",
     "coverage",
+    "earliest_raise_ns",
+    "explains",
     "false_alarms",
     "match_faults",
     "match_skill_faults",
     "missed_skill_unknown",
     "missed_unknown",
     "monitor_lag_ns",
+    "persistence_matches",
     "skill_coverage",
     "skill_false_alarms",
+    "source_matches",
     "truth_for",
+    "window_hits",
 ]
 
 GOTO_SKILL = "goto"
@@ -238,11 +243,81 @@ def _hi_ns(truth: TruthFault, goto: GotoTruth) -> int:
     return (truth.cleared_ns if truth.cleared_ns is not None else goto.end_ns) + _lag_ns(goto)
 
 
-def _in_window(d: FaultRecord, truth: TruthFault, goto: GotoTruth) -> bool:
+# --- the one matcher: every judge of detections against a truth (this module's GoTo and
+# all-the-time skills, and safety_audit.tuning's labels of any skill) goes through these.
+
+
+def window_hits(
+    faults: Sequence[FaultRecord],
+    *,
+    skill: str,
+    primitive: str | None,
+    lo_ns: int | None,
+    hi_ns: int,
+    onset_ns: int,
+) -> list[FaultRecord]:
+    """The detector faults that match one truth window, in their order.
+
+    Args:
+        faults: Detector fault records.
+        skill: The truth's skill.
+        primitive: The truth's primitive; None for any primitive of the skill.
+        lo_ns: The earliest raise that counts; None for no lower bound. [ns]
+        hi_ns: The latest raise that counts. [ns]
+        onset_ns: When the truth began: a fault cleared before it does not match. [ns]
+    """
+    return [
+        d
+        for d in faults
+        if d.skill == skill
+        and (primitive is None or d.primitive == primitive)
+        and (lo_ns is None or lo_ns <= d.raised_ns)
+        and d.raised_ns <= hi_ns
+        and (d.cleared_ns is None or d.cleared_ns >= onset_ns)
+    ]
+
+
+def explains(
+    d: FaultRecord, *, skill: str, primitive: str | None, onset_ns: int, hi_ns: int
+) -> bool:
+    """Whether a truth on ``skill.primitive`` from ``onset_ns`` explains detector fault ``d``.
+
+    It does when ``d`` is on the truth's primitive (any, for None) and was raised at or after
+    the truth's onset and no later than ``hi_ns`` (its clearing plus the detection lag). [ns]
+    """
     return (
-        d.rule != "timeout"
-        and goto.start_ns <= d.raised_ns <= min(_hi_ns(truth, goto), goto.end_ns)
-        and (d.cleared_ns is None or d.cleared_ns >= truth.raised_ns)
+        d.skill == skill
+        and (primitive is None or d.primitive == primitive)
+        and onset_ns <= d.raised_ns <= hi_ns
+    )
+
+
+def source_matches(hits: Sequence[FaultRecord], source: str) -> bool:
+    """Whether some hit has the truth's ``source`` (a :class:`Source` value)."""
+    return any(d.source.value == source for d in hits)
+
+
+def persistence_matches(hits: Sequence[FaultRecord], persistence: str) -> bool:
+    """Whether some hit has the truth's ``persistence`` (``intermittent`` or ``permanent``)."""
+    return any(d.persistence.name.lower() == persistence for d in hits)
+
+
+def earliest_raise_ns(hits: Sequence[FaultRecord]) -> int | None:
+    """Return the earliest hit's ``raised_ns`` in ns; None without hits."""
+    return min((d.raised_ns for d in hits), default=None)
+
+
+def _goto_window(
+    faults: Sequence[FaultRecord], truth: TruthFault, goto: GotoTruth, primitive: str | None
+) -> list[FaultRecord]:
+    """Non-timeout faults on ``primitive`` (any, for None) in ``truth``'s window in ``goto``."""
+    return window_hits(
+        [d for d in faults if d.rule != "timeout"],
+        skill=GOTO_SKILL,
+        primitive=primitive,
+        lo_ns=goto.start_ns,
+        hi_ns=min(_hi_ns(truth, goto), goto.end_ns),
+        onset_ns=truth.raised_ns,
     )
 
 
@@ -255,7 +330,7 @@ def _hits(truth: TruthFault, goto: GotoTruth, faults: Sequence[FaultRecord]) -> 
             and d.rule == "timeout"
             and abs(d.raised_ns - truth.raised_ns) < TIMEOUT_MATCH_NS
         ]
-    return [d for d in faults if d.primitive == truth.primitive and _in_window(d, truth, goto)]
+    return _goto_window(faults, truth, goto, truth.primitive)
 
 
 @dataclass(frozen=True, slots=True)
@@ -286,12 +361,12 @@ class FaultMatch:
     @property
     def source_ok(self) -> bool:
         """Whether some hit has the truth's source."""
-        return any(d.source.value == self.truth.source for d in self.hits)
+        return source_matches(self.hits, self.truth.source)
 
     @property
     def persistence_ok(self) -> bool:
         """Whether some hit has the truth's persistence."""
-        return any(d.persistence.name.lower() == self.truth.persistence for d in self.hits)
+        return persistence_matches(self.hits, self.truth.persistence)
 
     @property
     def coverage(self) -> str:
@@ -316,16 +391,16 @@ class FaultMatch:
     @property
     def latency_ns(self) -> int | None:
         """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
-        if not self.hits:
-            return None
-        return min(d.raised_ns for d in self.hits) - self.truth.raised_ns
+        first = earliest_raise_ns(self.hits)
+        return None if first is None else first - self.truth.raised_ns
 
     @property
     def delay_ns(self) -> int | None:
         """The earliest hit's ``raised_ns`` past :attr:`reference_ns`; None without either."""
-        if not self.hits or self.reference_ns is None:
+        first = earliest_raise_ns(self.hits)
+        if first is None or self.reference_ns is None:
             return None
-        return min(d.raised_ns for d in self.hits) - self.reference_ns
+        return first - self.reference_ns
 
 
 def _goto_faults(faults: Sequence[FaultRecord]) -> list[FaultRecord]:
@@ -343,7 +418,7 @@ def match_faults(sim: SimResult, faults: Sequence[FaultRecord]) -> tuple[FaultMa
         elsewhere: list[FaultRecord] = []
         if not hits and truth.cause != "timeout":
             elsewhere = [
-                d for d in ours if d.primitive != truth.primitive and _in_window(d, truth, goto)
+                d for d in _goto_window(ours, truth, goto, None) if d.primitive != truth.primitive
             ]
         out.append(FaultMatch(truth, tuple(hits), tuple(elsewhere), rule_reference_ns(sim, truth)))
     return tuple(out)
@@ -366,8 +441,13 @@ def false_alarms(sim: SimResult, faults: Sequence[FaultRecord]) -> tuple[FaultRe
         if d.rule == "timeout":
             continue
         explained = any(
-            truth.primitive == d.primitive
-            and truth.raised_ns <= d.raised_ns <= _hi_ns(truth, gotos[truth.goto])
+            explains(
+                d,
+                skill=GOTO_SKILL,
+                primitive=truth.primitive,
+                onset_ns=truth.raised_ns,
+                hi_ns=_hi_ns(truth, gotos[truth.goto]),
+            )
             for truth in sim.expected.faults
         )
         if not explained:
@@ -447,10 +527,6 @@ def _skill_hi_ns(truth: SkillFault, end_ns: int, lag_ns: int) -> int:
     return (truth.cleared_ns if truth.cleared_ns is not None else end_ns) + lag_ns
 
 
-def _on(d: FaultRecord, truth: SkillFault) -> bool:
-    return d.skill == truth.skill and d.primitive == truth.primitive
-
-
 @dataclass(frozen=True, slots=True)
 class SkillFaultMatch:
     """One truth fault on a skill that runs all the time and the detector faults that match it.
@@ -479,12 +555,12 @@ class SkillFaultMatch:
     @property
     def source_ok(self) -> bool:
         """Whether some hit has the truth's source."""
-        return any(d.source.value == self.truth.source for d in self.hits)
+        return source_matches(self.hits, self.truth.source)
 
     @property
     def persistence_ok(self) -> bool:
         """Whether some hit has the truth's persistence."""
-        return any(d.persistence.name.lower() == self.truth.persistence for d in self.hits)
+        return persistence_matches(self.hits, self.truth.persistence)
 
     @property
     def status(self) -> SkillStatus:
@@ -518,9 +594,8 @@ class SkillFaultMatch:
     @property
     def latency_ns(self) -> int | None:
         """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
-        if not self.hits:
-            return None
-        return min(d.raised_ns for d in self.hits) - self.truth.raised_ns
+        first = earliest_raise_ns(self.hits)
+        return None if first is None else first - self.truth.raised_ns
 
     @property
     def delay_ns(self) -> int | None:
@@ -537,13 +612,14 @@ def match_skill_faults(
     for truth in sim.expected.skill_faults:
         lag = monitor_lag_ns(profile, truth.skill, truth.primitive)
         hi = _skill_hi_ns(truth, sim.end_ns, lag)
-        window = [
-            d
-            for d in faults
-            if _on(d, truth)
-            and d.raised_ns <= hi
-            and (d.cleared_ns is None or d.cleared_ns >= truth.raised_ns)
-        ]
+        window = window_hits(
+            faults,
+            skill=truth.skill,
+            primitive=truth.primitive,
+            lo_ns=None,
+            hi_ns=hi,
+            onset_ns=truth.raised_ns,
+        )
         hits = tuple(d for d in window if d.unit == truth.unit)
         others = () if hits else tuple(d for d in window if d.unit != truth.unit)
         out.append(SkillFaultMatch(truth, hits, others, lag))
@@ -568,9 +644,14 @@ def skill_false_alarms(
             continue
         lag = monitor_lag_ns(profile, d.skill, d.primitive)
         explained = any(
-            _on(d, truth)
-            and (d.unit is None or truth.unit is None or d.unit == truth.unit)
-            and truth.raised_ns <= d.raised_ns <= _skill_hi_ns(truth, sim.end_ns, lag)
+            (d.unit is None or truth.unit is None or d.unit == truth.unit)
+            and explains(
+                d,
+                skill=truth.skill,
+                primitive=truth.primitive,
+                onset_ns=truth.raised_ns,
+                hi_ns=_skill_hi_ns(truth, sim.end_ns, lag),
+            )
             for truth in sim.expected.skill_faults
         )
         if not explained:

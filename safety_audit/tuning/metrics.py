@@ -1,6 +1,7 @@
 """How one profile variant fares on a labelled mission, and over the corpus.
 
-Matching follows :mod:`safety_audit.sim.compare`, generalised to labels of any skill:
+Matching is :mod:`safety_audit.sim.compare`'s own (:func:`~safety_audit.sim.compare.window_hits`
+and :func:`~safety_audit.sim.compare.explains`), applied to labels of any skill:
 
 * a label on *skill.primitive* (or on *skill*, any primitive) that begins at *t0* during a run
   of its skill is **found** by a detector fault on it (not ``timeout``) raised no earlier than
@@ -30,7 +31,14 @@ from dataclasses import dataclass
 from safety_audit.audit import Verdict
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun
 from safety_audit.profile import Profile
-from safety_audit.sim.compare import monitor_lag_ns
+from safety_audit.sim.compare import (
+    earliest_raise_ns,
+    explains,
+    monitor_lag_ns,
+    persistence_matches,
+    source_matches,
+    window_hits,
+)
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay
 from safety_audit.tuning.corpus import Label, Mission
@@ -233,12 +241,14 @@ def _label_windows(
     return out
 
 
-def _on(d: FaultRecord, label: Label) -> bool:
-    return d.skill == label.skill and (label.primitive is None or d.primitive == label.primitive)
-
-
 def _explains(w: _Window, d: FaultRecord) -> bool:
-    return _on(d, w.label) and w.start_ns <= d.raised_ns <= w.explain_hi_ns
+    return explains(
+        d,
+        skill=w.label.skill,
+        primitive=w.label.primitive,
+        onset_ns=w.start_ns,
+        hi_ns=w.explain_hi_ns,
+    )
 
 
 def score_mission(
@@ -261,31 +271,26 @@ def score_mission(
     for w in windows:
         if w.label.promotion:
             continue
-        hits = [
-            d
-            for d in faults
-            if _on(d, w.label)
-            and w.lo_ns <= d.raised_ns <= w.hi_ns
-            and (d.cleared_ns is None or d.cleared_ns >= w.start_ns)
-        ]
-        if not hits:
+        hits = window_hits(
+            faults,
+            skill=w.label.skill,
+            primitive=w.label.primitive,
+            lo_ns=w.lo_ns,
+            hi_ns=w.hi_ns,
+            onset_ns=w.start_ns,
+        )
+        first = earliest_raise_ns(hits)
+        if first is None:
             continue
         found += 1
-        delays.append(max(min(d.raised_ns for d in hits) - w.start_ns, 0) / _NS)
-        if w.label.source is not None and all(d.source.value != w.label.source for d in hits):
+        delays.append(max(first - w.start_ns, 0) / _NS)
+        if w.label.source is not None and not source_matches(hits, w.label.source):
             wrong_source += 1
-        if w.label.persistence is not None and all(
-            d.persistence.name.lower() != w.label.persistence for d in hits
-        ):
+        if w.label.persistence is not None and not persistence_matches(hits, w.label.persistence):
             wrong_persistence += 1
     judged = set(truth.judged_skills)
     false_alarms = sum(
-        1
-        for d in faults
-        if d.skill in judged
-        and not any(
-            _on(d, w.label) and w.start_ns <= d.raised_ns <= w.explain_hi_ns for w in windows
-        )
+        1 for d in faults if d.skill in judged and not any(_explains(w, d) for w in windows)
     )
     entries: list[int] = []
     out_of_normal: list[tuple[int, int]] = []
