@@ -125,8 +125,7 @@ def _skill_match_difference(m: SkillFaultMatch, t0_ns: int) -> str | None:
         return None
     head = _skill_truth(m, t0_ns)
     if status == "missed":
-        if m.true_rule_ns is None and m.truth.cause != "timeout":
-            return f"{head}: missed; the paper's rule does not fire on the true motion either"
+        # A skill match does not compute the rule on the true motion (only GoTo's does).
         return f"{head}: missed"
 
     def unit(d: FaultRecord) -> str:

@@ -64,7 +64,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -333,8 +333,41 @@ def _hits(truth: TruthFault, goto: GotoTruth, faults: Sequence[FaultRecord]) -> 
     return _goto_window(faults, truth, goto, truth.primitive)
 
 
+class _Truth(Protocol):
+    @property
+    def raised_ns(self) -> int: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def persistence(self) -> str: ...
+
+
+class _HitChecks:
+    """What a truth fault's hits say of it, for both kinds of match below."""
+
+    __slots__ = ()
+    truth: _Truth
+    hits: tuple[FaultRecord, ...]
+
+    @property
+    def source_ok(self) -> bool:
+        """Whether some hit has the truth's source."""
+        return source_matches(self.hits, self.truth.source)
+
+    @property
+    def persistence_ok(self) -> bool:
+        """Whether some hit has the truth's persistence."""
+        return persistence_matches(self.hits, self.truth.persistence)
+
+    @property
+    def latency_ns(self) -> int | None:
+        """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
+        first = earliest_raise_ns(self.hits)
+        return None if first is None else first - self.truth.raised_ns
+
+
 @dataclass(frozen=True, slots=True)
-class FaultMatch:
+class FaultMatch(_HitChecks):
     """One truth fault and the detector faults that match it.
 
     Attributes:
@@ -359,16 +392,6 @@ class FaultMatch:
         return f"{self.truth.cause}:{self.truth.primitive}"
 
     @property
-    def source_ok(self) -> bool:
-        """Whether some hit has the truth's source."""
-        return source_matches(self.hits, self.truth.source)
-
-    @property
-    def persistence_ok(self) -> bool:
-        """Whether some hit has the truth's persistence."""
-        return persistence_matches(self.hits, self.truth.persistence)
-
-    @property
     def coverage(self) -> str:
         """``found``, ``missed`` or ``wrong_source:<the hits' sources>`` (persistence aside)."""
         if not self.hits:
@@ -387,12 +410,6 @@ class FaultMatch:
         if not self.persistence_ok:
             return "wrong_persistence"
         return "found"
-
-    @property
-    def latency_ns(self) -> int | None:
-        """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
-        first = earliest_raise_ns(self.hits)
-        return None if first is None else first - self.truth.raised_ns
 
     @property
     def delay_ns(self) -> int | None:
@@ -528,7 +545,7 @@ def _skill_hi_ns(truth: SkillFault, end_ns: int, lag_ns: int) -> int:
 
 
 @dataclass(frozen=True, slots=True)
-class SkillFaultMatch:
+class SkillFaultMatch(_HitChecks):
     """One truth fault on a skill that runs all the time and the detector faults that match it.
 
     Attributes:
@@ -551,16 +568,6 @@ class SkillFaultMatch:
         t = self.truth
         unit = f"[{t.unit}]" if t.unit is not None else ""
         return f"{t.cause}:{t.skill}.{t.primitive}{unit}"
-
-    @property
-    def source_ok(self) -> bool:
-        """Whether some hit has the truth's source."""
-        return source_matches(self.hits, self.truth.source)
-
-    @property
-    def persistence_ok(self) -> bool:
-        """Whether some hit has the truth's persistence."""
-        return persistence_matches(self.hits, self.truth.persistence)
 
     @property
     def status(self) -> SkillStatus:
@@ -590,12 +597,6 @@ class SkillFaultMatch:
             found = sorted({d.persistence.name.lower() for d in self.hits})
             return "wrong_persistence:" + ",".join(found)
         return status
-
-    @property
-    def latency_ns(self) -> int | None:
-        """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
-        first = earliest_raise_ns(self.hits)
-        return None if first is None else first - self.truth.raised_ns
 
     @property
     def delay_ns(self) -> int | None:
