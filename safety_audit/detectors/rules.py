@@ -24,18 +24,14 @@ import numpy as np
 from safety_audit.detectors._signal_ops import Bools, Floats, Ints
 
 __all__ = [
-    "DERIVATIVE_WINDOW_S",
     "Episode",
-    "ThrustModel",
     "cross_check",
     "distance_check",
     "episodes",
-    "fit_thrust_model",
     "floor",
     "hold",
     "latlon_to_local",
     "limit",
-    "model_residual",
     "rate_of_change",
     "tracking",
     "trend",
@@ -44,9 +40,6 @@ __all__ = [
 ]
 
 _NS = 1_000_000_000
-
-DERIVATIVE_WINDOW_S = 0.5
-"""Default width of the centred window of the thrust model's derivatives and means. [s]"""
 
 _WGS84_A = 6_378_137.0
 """WGS84 semi-major axis. [m]"""
@@ -692,231 +685,6 @@ def latlon_to_local(
     east = np.radians(dlon) * prime_vertical * math.cos(phi0)
     north = np.radians(dlat) * meridional
     return np.asarray(east, dtype=np.float64), np.asarray(north, dtype=np.float64)
-
-
-# --- process model -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class ThrustModel:
-    """First-order model of a differential-thrust boat.
-
-    ``dvx/dt = k_u·(left + right) - d_u·vx`` and ``dwz/dt = k_r·(right - left) - d_r·wz``.
-    Thrust is in whatever unit the model was fitted with (commands, normally). Derivatives are
-    centred differences over ``window_s`` and the right-hand sides are averaged over the same
-    window, so the model is compared with the data in its integral form:
-    ``v(t+h) - v(t-h) = ∫ (k·u - d·v) dt`` over ``[t-h, t+h]``, ``h = window_s/2``.
-
-    Attributes:
-        k_u: Surge gain. [m/s² per thrust unit]
-        d_u: Surge damping. [1/s]
-        k_r: Yaw gain. [rad/s² per thrust unit]
-        d_r: Yaw damping. [1/s]
-        window_s: Derivative window. [s]
-    """
-
-    k_u: float
-    d_u: float
-    k_r: float
-    d_r: float
-    window_s: float = DERIVATIVE_WINDOW_S
-
-    def residual(
-        self, t_ns: Ints, left: Floats, right: Floats, vx: Floats, wz: Floats
-    ) -> tuple[Floats, Floats]:
-        """Measured minus modelled accelerations at each sample.
-
-        All inputs share ``t_ns``; align inputs recorded at other rates with :func:`hold`. The
-        residuals are NaN within half a window of either end of the data and where the window
-        holds a NaN input. Across a gap in the data the window's values are interpolated, so
-        mark gaps UNKNOWN (:func:`unknown_intervals`).
-
-        Args:
-            t_ns: Sample times. [ns]
-            left: Left thrust.
-            right: Right thrust.
-            vx: Surge velocity. [m/s]
-            wz: Yaw rate. [rad/s]
-
-        Returns:
-            Surge residual [m/s²] and yaw residual [rad/s²].
-        """
-        terms = _model_terms(t_ns, left, right, vx, wz, self.window_s)
-        dv, total, v, dw, diff, w = terms
-        surge = dv - (self.k_u * total - self.d_u * v)
-        yaw = dw - (self.k_r * diff - self.d_r * w)
-        return np.asarray(surge, dtype=np.float64), np.asarray(yaw, dtype=np.float64)
-
-
-def _model_terms(
-    t_ns: Ints,
-    left: Floats,
-    right: Floats,
-    vx: Floats,
-    wz: Floats,
-    window_s: float,
-) -> tuple[Floats, Floats, Floats, Floats, Floats, Floats]:
-    """Windowed derivatives and means: dvx/dt, mean(l+r), mean(vx), dwz/dt, mean(r-l), mean(wz)."""
-    t = _times(t_ns)
-    n = len(t)
-    h_ns = _ns(window_s / 2.0, "window_s")
-    if h_ns == 0:
-        raise ValueError("window_s must be > 0")
-    lf, rt = _values(left, n, "left"), _values(right, n, "right")
-    v, w = _values(vx, n, "vx"), _values(wz, n, "wz")
-    if n < 2:
-        nan = np.full(n, np.nan)
-        return nan, nan, nan, nan, nan, nan
-    lo_t, hi_t = t - h_ns, t + h_ns
-    inside = (lo_t >= t[0]) & (hi_t <= t[-1])
-    lo_t, hi_t = np.clip(lo_t, t[0], t[-1]), np.clip(hi_t, t[0], t[-1])
-    # Samples the window touches: the last at or before its start to the first at or after its end.
-    first = np.clip(np.searchsorted(t, lo_t, side="right") - 1, 0, n - 1)
-    last = np.searchsorted(t, hi_t, side="left")
-    span_s = 2.0 * h_ns / _NS
-    ts = (t - t[0]).astype(np.float64) / _NS
-    a_s, b_s = (lo_t - t[0]).astype(np.float64) / _NS, (hi_t - t[0]).astype(np.float64) / _NS
-
-    def usable(*ys: Floats) -> Bools:
-        ok = inside.copy()
-        for y in ys:
-            nan_count = np.concatenate([[0], np.cumsum(~np.isfinite(y))])
-            ok &= nan_count[last + 1] == nan_count[first]
-        return np.asarray(ok, dtype=np.bool_)
-
-    def derivative(y: Floats) -> Floats:
-        clean = np.where(np.isfinite(y), y, 0.0)
-        return np.asarray((np.interp(b_s, ts, clean) - np.interp(a_s, ts, clean)) / span_s)
-
-    def mean(y: Floats) -> Floats:
-        return (_integral(ts, y, b_s) - _integral(ts, y, a_s)) / span_s
-
-    surge_ok, yaw_ok = usable(lf, rt, v), usable(lf, rt, w)
-    return (
-        np.where(surge_ok, derivative(v), np.nan),
-        np.where(surge_ok, mean(lf + rt), np.nan),
-        np.where(surge_ok, mean(v), np.nan),
-        np.where(yaw_ok, derivative(w), np.nan),
-        np.where(yaw_ok, mean(rt - lf), np.nan),
-        np.where(yaw_ok, mean(w), np.nan),
-    )
-
-
-def _integral(ts: Floats, y: Floats, at: Floats) -> Floats:
-    """∫ from ts[0] to ``at`` of the linear interpolation of ``y`` (NaN taken as 0)."""
-    clean = np.where(np.isfinite(y), y, 0.0)
-    dt = np.diff(ts)
-    cum = np.concatenate([[0.0], np.cumsum((clean[1:] + clean[:-1]) / 2.0 * dt)])
-    k = np.clip(np.searchsorted(ts, at, side="right") - 1, 0, len(ts) - 2)
-    s = at - ts[k]
-    width = dt[k]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        slope = np.where(width > 0, (clean[k + 1] - clean[k]) / width, 0.0)
-    return np.asarray(cum[k] + clean[k] * s + slope * s * s / 2.0, dtype=np.float64)
-
-
-def fit_thrust_model(
-    t_ns: Ints,
-    left: Floats,
-    right: Floats,
-    vx: Floats,
-    wz: Floats,
-    *,
-    window_s: float = DERIVATIVE_WINDOW_S,
-) -> ThrustModel:
-    """Fit a :class:`ThrustModel` by least squares on nominal data.
-
-    The surge and yaw equations are fitted separately (``np.linalg.lstsq``) over the samples
-    where the windowed terms are finite. Inputs share ``t_ns`` (see :meth:`ThrustModel.residual`);
-    the data must excite the model: varying total and differential thrust.
-
-    Args:
-        t_ns: Sample times. [ns]
-        left: Left thrust.
-        right: Right thrust.
-        vx: Surge velocity. [m/s]
-        wz: Yaw rate. [rad/s]
-        window_s: Derivative window. [s]
-
-    Returns:
-        The fitted model.
-
-    Raises:
-        ValueError: Too few usable samples, or data that does not determine the parameters.
-    """
-    dv, total, v, dw, diff, w = _model_terms(t_ns, left, right, vx, wz, window_s)
-    k_u, d_u = _lstsq(dv, total, v, "surge")
-    k_r, d_r = _lstsq(dw, diff, w, "yaw")
-    return ThrustModel(k_u=k_u, d_u=d_u, k_r=k_r, d_r=d_r, window_s=window_s)
-
-
-def _lstsq(rate: Floats, drive: Floats, speed: Floats, axis: str) -> tuple[float, float]:
-    rows = np.isfinite(rate) & np.isfinite(drive) & np.isfinite(speed)
-    if rows.sum() < 3:
-        raise ValueError(f"{axis}: fewer than 3 usable samples to fit the thrust model")
-    design = np.column_stack([drive[rows], -speed[rows]])
-    coef, _, rank, _ = np.linalg.lstsq(design, rate[rows], rcond=None)
-    if rank < 2:
-        raise ValueError(f"{axis}: the data does not determine the gain and the damping")
-    return float(coef[0]), float(coef[1])
-
-
-def model_residual(
-    t_ns: Ints,
-    left: Floats,
-    right: Floats,
-    vx: Floats,
-    wz: Floats,
-    *,
-    model: ThrustModel,
-    surge_tolerance: float | None = None,
-    yaw_tolerance: float | None = None,
-    confirm_s: float,
-    heal_s: float,
-    max_gap_s: float | None = None,
-) -> list[Episode]:
-    """Episodes of the boat not moving as its thrust says (a process-model residual).
-
-    A sample is bad when ``|surge residual| > surge_tolerance`` or ``|yaw residual| >
-    yaw_tolerance`` (an axis without a tolerance is not checked), invalid where a checked
-    residual is NaN (see :meth:`ThrustModel.residual`).
-
-    Args:
-        t_ns: Sample times, shared by all inputs. [ns]
-        left: Left thrust.
-        right: Right thrust.
-        vx: Surge velocity. [m/s]
-        wz: Yaw rate. [rad/s]
-        model: Model fitted on nominal data.
-        surge_tolerance: Largest allowed surge residual. [m/s²]
-        yaw_tolerance: Largest allowed yaw residual. [rad/s²]
-        confirm_s: Debounce. [s]
-        heal_s: Hysteresis. [s]
-        max_gap_s: Longest gap inside one streak; None for no limit. [s]
-
-    Returns:
-        Episodes; ``peak`` is the worst ``|residual| / tolerance`` over the checked axes (> 1). [-]
-    """
-    if surge_tolerance is None and yaw_tolerance is None:
-        raise ValueError("model_residual needs surge_tolerance, yaw_tolerance or both")
-    t = _times(t_ns)
-    surge, yaw = model.residual(t, left, right, vx, wz)
-    ratio = np.zeros(len(t))
-    for res, tol in ((surge, surge_tolerance), (yaw, yaw_tolerance)):
-        if tol is not None:
-            if not tol > 0:
-                raise ValueError("tolerances must be > 0")
-            ratio = np.maximum(ratio, np.abs(res) / tol)  # a NaN residual poisons the sample
-    valid = np.isfinite(ratio)
-    return _debounced(
-        t,
-        valid & (ratio > 1.0),
-        valid,
-        ratio,
-        confirm_s=confirm_s,
-        heal_s=heal_s,
-        max_gap_s=max_gap_s,
-    )
 
 
 # --- missing data --------------------------------------------------------------------------

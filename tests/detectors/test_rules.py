@@ -13,16 +13,13 @@ from hypothesis import strategies as st
 
 from safety_audit.detectors.rules import (
     Episode,
-    ThrustModel,
     cross_check,
     distance_check,
     episodes,
-    fit_thrust_model,
     floor,
     hold,
     latlon_to_local,
     limit,
-    model_residual,
     rate_of_change,
     tracking,
     trend,
@@ -752,88 +749,3 @@ def test_tracking_relative_edge_cases() -> None:
     assert tracking(t, cmd * 0.1, t, np.zeros(len(t)), min_command=0.1, **kw) == []
     with pytest.raises(ValueError, match="min_command"):
         tracking(t, cmd, t, cmd, min_command=0.0, **kw)
-
-
-# --- process model ------------------------------------------------------------------------
-
-TRUE = ThrustModel(k_u=0.8, d_u=0.5, k_r=1.2, d_r=0.9)
-
-
-def boat(
-    seed: int, right_gain: tuple[float, float, float] | None = None, duration_s: float = 100.0
-) -> tuple[np.ndarray, ...]:
-    """Simulate the first-order boat at 50 Hz under smooth commands; noisy vx and wz.
-
-    ``right_gain`` = (start_s, stop_s, gain): the right thruster delivers ``gain`` times its
-    command over that interval.
-    """
-    dt = 0.02
-    ts = np.arange(0.0, duration_s, dt)
-    left = 0.5 + 0.25 * np.sin(0.3 * ts) + 0.15 * np.sin(1.1 * ts + 1.0)
-    right = 0.6 + 0.2 * np.sin(0.23 * ts + 2.0) + 0.1 * np.sin(0.9 * ts)
-    delivered = right.copy()
-    if right_gain is not None:
-        a, b, g = right_gain
-        delivered[(ts >= a) & (ts < b)] *= g
-    v, w = np.zeros(len(ts)), np.zeros(len(ts))
-    ev, ew = math.exp(-TRUE.d_u * dt), math.exp(-TRUE.d_r * dt)
-    # Exact discretisation with thrust held over each step (a linear recurrence: a test-only loop).
-    for i in range(1, len(ts)):
-        total, diff = left[i - 1] + delivered[i - 1], delivered[i - 1] - left[i - 1]
-        v[i] = v[i - 1] * ev + TRUE.k_u * total / TRUE.d_u * (1.0 - ev)
-        w[i] = w[i - 1] * ew + TRUE.k_r * diff / TRUE.d_r * (1.0 - ew)
-    t = np.round(ts * NS).astype(np.int64)
-    return t, left, right, v + noise(seed, len(ts), 0.002), w + noise(seed + 1, len(ts), 0.002)
-
-
-def test_fit_thrust_model_recovers_known_parameters() -> None:
-    fitted = fit_thrust_model(*boat(0))
-    for name in ("k_u", "d_u", "k_r", "d_r"):
-        assert getattr(fitted, name) == pytest.approx(getattr(TRUE, name), rel=0.03), name
-
-
-@pytest.mark.parametrize("seed", SEEDS[1:])
-def test_model_residual_nominal_and_half_thrust(seed: int) -> None:
-    model = fit_thrust_model(*boat(0))
-    kw = {"model": model, "surge_tolerance": 0.06, "yaw_tolerance": 0.08}
-    assert model_residual(*boat(seed), confirm_s=0.5, heal_s=0.5, **kw) == []
-    t, left, right, vx, wz = boat(seed, right_gain=(40.0, 70.0, 0.5))
-    [ep] = model_residual(t, left, right, vx, wz, confirm_s=0.5, heal_s=0.5, **kw)
-    # The residual is centred over ±0.25 s, so it can lead the fault by that much.
-    assert 39.7 <= s(ep.onset_ns) <= 40.1
-    assert 0.5 <= s(ep.start_ns) - s(ep.onset_ns) <= 0.55
-    assert 70.0 <= s(ep.end_ns) <= 71.0
-    assert ep.peak > 3.0  # yaw: k_r · 0.5 · right ≈ 0.5 rad/s² against 0.08
-    surge, yaw = model.residual(t, left, right, vx, wz)
-    during = (t >= 41 * NS) & (t < 69 * NS)
-    np.testing.assert_array_less(surge[during], -0.1)  # less push than commanded
-    np.testing.assert_array_less(yaw[during], -0.15)  # turns left of the model
-
-
-def test_model_residual_missing_inputs() -> None:
-    t, left, right, vx, wz = boat(1, right_gain=(40.0, 70.0, 0.5))
-    vx, wz = vx.copy(), wz.copy()
-    fault = (t >= 40 * NS) & (t < 70 * NS)
-    vx[fault], wz[fault] = np.nan, np.nan  # the fault happens while the velocities are missing
-    kw = {"model": TRUE, "surge_tolerance": 0.06, "yaw_tolerance": 0.08}
-    assert model_residual(t, left, right, vx, wz, confirm_s=0.5, heal_s=0.5, **kw) == []
-    surge, _ = TRUE.residual(t, left, right, vx, wz)
-    assert np.isnan(surge[fault]).all()
-    assert np.isnan(surge[:12]).all()  # no half window of history at the start
-    assert np.isfinite(surge[13 : int(np.argmax(fault)) - 13]).all()
-    empty = np.zeros(0)
-    assert (
-        model_residual(
-            empty.astype(np.int64), empty, empty, empty, empty, confirm_s=0, heal_s=0, **kw
-        )
-        == []
-    )
-    one = np.zeros(1)
-    assert (
-        model_residual(one.astype(np.int64), one, one, one, one, confirm_s=0, heal_s=0, **kw) == []
-    )
-    with pytest.raises(ValueError, match="fewer than 3"):
-        fit_thrust_model(t[:10], left[:10], right[:10], vx[:10], wz[:10])
-    zeros = np.zeros(len(t))
-    with pytest.raises(ValueError, match="determine"):
-        fit_thrust_model(t, zeros, zeros, zeros, zeros)
