@@ -24,15 +24,21 @@ profile's and the tool's version) gives the same summary as a fresh one.
 
 from __future__ import annotations
 
+import contextlib
 import csv
-import dataclasses
 import hashlib
 import importlib
+import io
 import json
 import multiprocessing
 import os
+import select
+import signal
+import stat
+import sys
 import threading
 import time
+import unicodedata
 import warnings
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -46,8 +52,9 @@ from typing import Any
 from urllib.parse import quote
 
 from safety_audit.audit import fingerprint, tool_version
-from safety_audit.errors import SafetyAuditError, one_line
+from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
+from safety_audit.outputs import write_bytes, write_text
 from safety_audit.profile import Profile
 from safety_audit.reports._export import csv_cell
 
@@ -86,8 +93,10 @@ class Mission:
     """One recording of a batch.
 
     Attributes:
-        path: The recording, as given or as found under a given directory.
-        name: Stem of its outputs in the batch's folder (``<name>.json``, ``<name>.html``).
+        path: The recording, resolved: an absolute path with every symlink and ``..`` followed
+            (``os.path.realpath``), so that one file is one mission however it was named.
+        name: Stem of its outputs in the batch's folder (``<name>.json``, ``<name>.html``),
+            unique in the batch (see :func:`discover`).
     """
 
     path: str
@@ -98,24 +107,128 @@ def _is_bag_dir(folder: Path) -> bool:
     return (folder / "metadata.yaml").is_file() or any(folder.glob("*.db3"))
 
 
-def _search(folder: Path) -> list[Path]:
+def _search(folder: Path, seen: set[tuple[int, int]]) -> list[Path]:
+    """Recordings under ``folder``; ``seen`` holds the folders visited (a symlink loop ends)."""
     found: list[Path] = []
     try:
+        st = folder.stat()
         entries = sorted(folder.iterdir(), key=lambda p: p.name)
     except OSError:
         return found
+    if (st.st_dev, st.st_ino) in seen:
+        return found
+    seen.add((st.st_dev, st.st_ino))
     for entry in entries:
         if entry.is_dir():
-            found.extend([entry] if _is_bag_dir(entry) else _search(entry))
+            found.extend([entry] if _is_bag_dir(entry) else _search(entry, seen))
         elif entry.suffix in RECORDING_SUFFIXES:
             found.append(entry)
     return found
 
 
+_NAME_BYTES = 160
+"""Longest stem kept whole [bytes]: with a 64-digit digest, ``.json`` and the writer's temporary
+suffix, an output's name stays under the 255 bytes a file system allows."""
+
+_DIGITS = (0, 8, 16, 64)
+"""Hex digits of the resolved path's SHA-256 a name may carry, shortest first."""
+
+
 def _stem(path: str) -> str:
-    p = Path(path)
-    name = p.name if p.name else "recording"
-    return name[: -len(p.suffix)] if p.suffix in RECORDING_SUFFIXES else name
+    name = os.path.basename(path) or "recording"
+    for suffix in RECORDING_SUFFIXES:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+def _fold(name: str) -> str:
+    """The key under which two names are one file on a case-insensitive, normalising system."""
+    return unicodedata.normalize("NFKC", unicodedata.normalize("NFKC", name).casefold())
+
+
+def _entry(path: str) -> str:
+    """The directory entry ``path`` names: its folder resolved, its last component kept."""
+    head, tail = os.path.split(path)
+    if tail in ("", ".", ".."):
+        return os.path.realpath(path)
+    return os.path.join(os.path.realpath(head or os.curdir), tail)
+
+
+def _identity(path: str) -> tuple[int, int] | None:
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _found(paths: Iterable[Path | str]) -> dict[str, str]:
+    """Every recording the paths give, resolved, once each: {resolved path: directory entry}."""
+    seen: set[tuple[int, int]] = set()
+    entries: dict[str, str] = {}
+    for given in paths:
+        p = Path(given)
+        candidates = _search(p, seen) if p.is_dir() and not _is_bag_dir(p) else [p]
+        for candidate in candidates:
+            text = os.fspath(candidate)
+            entries.setdefault(os.path.realpath(text), _entry(text))
+    # The same file under two resolved names (hard links, a bind mount) is one mission too.
+    unique: dict[str, str] = {}
+    inodes: set[tuple[int, int]] = set()
+    for real in sorted(entries):
+        inode = _identity(real)
+        if inode is not None:
+            if inode in inodes:
+                continue
+            inodes.add(inode)
+        unique[real] = entries[real]
+    return unique
+
+
+def _names(reals: Sequence[str]) -> list[str]:
+    """An output name per resolved path, unique (also case- and normalisation-insensitively).
+
+    A mission keeps its stem when no other takes it; the rest carry hex digits of their resolved
+    path's SHA-256 (``<stem>-<8 digits>``, more where 8 still clash). A plain name that equals
+    another mission's digest name gives way and takes a digest itself, until no two names clash.
+    """
+    stems: list[str] = []
+    levels: list[int] = []
+    for real in reals:
+        stem = _stem(real)
+        whole = len(os.fsencode(stem)) <= _NAME_BYTES
+        while len(os.fsencode(stem)) > _NAME_BYTES:
+            stem = stem[:-1]
+        stems.append(stem)
+        levels.append(0 if whole and not stem.startswith(".") else 1)
+    counts: dict[str, int] = {}
+    for stem in stems:
+        counts[_fold(stem)] = counts.get(_fold(stem), 0) + 1
+    for i, stem in enumerate(stems):
+        if counts[_fold(stem)] > 1 or _fold(stem) in _RESERVED:
+            levels[i] = max(levels[i], 1)
+    digests = [hashlib.sha256(os.fsencode(real)).hexdigest() for real in reals]
+    while True:
+        names = [
+            stem if not _DIGITS[level] else f"{stem}-{digest[: _DIGITS[level]]}"
+            for stem, level, digest in zip(stems, levels, digests, strict=True)
+        ]
+        groups: dict[str, list[int]] = {}
+        for i, name in enumerate(names):
+            groups.setdefault(_fold(name), []).append(i)
+        clashes = [group for group in groups.values() if len(group) > 1]
+        if not clashes:
+            return names
+        for group in clashes:
+            plain = [i for i in group if levels[i] == 0]
+            longer = plain or [i for i in group if levels[i] < len(_DIGITS) - 1]
+            if not longer:  # the same resolved path twice: discover never gives one
+                shown = ", ".join(reals[i] for i in group)
+                msg = f"{shown}: these recordings would write the same output {names[group[0]]}"
+                raise SafetyAuditError(msg)
+            for i in longer:
+                levels[i] += 1
 
 
 def discover(paths: Iterable[Path | str]) -> list[Mission]:
@@ -124,30 +237,32 @@ def discover(paths: Iterable[Path | str]) -> list[Mission]:
     A file is a mission, whatever it holds (one that is not a recording fails as a mission). A
     directory with ``metadata.yaml`` or rosbag2 ``.db3`` storage is a ROS 2 bag; any other
     directory is searched, depth first in name order, for ``*.mcap`` and ``*.bag`` files and bag
-    directories. A path that does not exist is a mission too, which fails with its error. Two
-    missions with the same stem both get the first 8 hex digits of their path's SHA-256.
+    directories (each folder once, so a symlink loop ends). A path that does not exist is a
+    mission too, which fails with its error.
+
+    Every path is resolved (``os.path.realpath``) and each file is one mission, however it was
+    named: given twice, through a symlink or ``..``, found in a searched folder and given
+    directly, or a hard link of another. A mission's output name is its stem (the file name
+    without ``.mcap``/``.bag``) where that is unique in the batch, compared without case and
+    Unicode normalisation; otherwise, and for a summary's own names (``index``, ``fleet``...),
+    a hidden file's name or one over 160 bytes, it is ``<stem>-<hex>``, the first 8 hex digits
+    (16, or all 64, if still not unique) of the resolved path's SHA-256. A stem that equals
+    another mission's ``<stem>-<hex>`` name takes digits of its own, so no two missions ever
+    share an output.
 
     Args:
         paths: Files and directories.
+
+    Raises:
+        SafetyAuditError: Two recordings would still write the same output (never expected:
+            it needs a SHA-256 collision).
     """
-    found: list[str] = []
-    for given in paths:
-        p = Path(given)
-        if p.is_dir() and not _is_bag_dir(p):
-            found.extend(str(f) for f in _search(p))
-        else:
-            found.append(str(p))  # as Path spells it, as a single audit records it
-    unique = sorted(dict.fromkeys(found))
-    stems: dict[str, int] = {}
-    for path in unique:
-        stems[_stem(path)] = stems.get(_stem(path), 0) + 1
-    missions: list[Mission] = []
-    for path in unique:
-        stem = _stem(path)
-        if stems[stem] > 1 or stem in _RESERVED or stem.startswith("."):
-            stem = f"{stem}-{hashlib.sha256(path.encode()).hexdigest()[:8]}"
-        missions.append(Mission(path, stem))
-    return missions
+    return _missions(_found(paths))
+
+
+def _missions(found: Mapping[str, str]) -> list[Mission]:
+    reals = list(found)
+    return [Mission(real, name) for real, name in zip(reals, _names(reals), strict=True)]
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,6 +289,15 @@ class MissionOutput:
     seconds: float = 0.0
 
 
+def _recording_kind(path: str) -> bool | None:
+    """Whether ``path`` is a regular file or a directory; None where it cannot be stat-ed."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    return stat.S_ISREG(mode) or stat.S_ISDIR(mode)
+
+
 def _failed(mission: Mission, error: str) -> MissionOutput:
     return MissionOutput(mission, "error", one_line(error))
 
@@ -193,6 +317,9 @@ def audit_mission(mission: Mission, profile: Profile) -> MissionOutput:
     from safety_audit.reports._json import dumps, report_to_dict  # noqa: PLC0415
 
     started = time.perf_counter()
+    if _recording_kind(mission.path) is False:
+        # A FIFO or a device would block the worker, or never end: not a recording.
+        return _failed(mission, f"{mission.path}: not a recording: not a regular file")
     with _MISSION_LOCK, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -485,6 +612,80 @@ def _context() -> multiprocessing.context.BaseContext:
     return context
 
 
+_PR_SET_PDEATHSIG = 1
+"""Linux ``prctl`` option: the signal a process gets when its parent dies."""
+
+_POLL_S = 0.5
+"""How often a worker without a pidfd checks that the batch still runs. [s]"""
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to send SIGTERM to this process when its parent dies (no-op elsewhere)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes  # noqa: PLC0415 - Linux only
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass  # the lifeline thread still watches
+
+
+def _lifeline(batch_pid: int) -> None:
+    """End this worker as soon as the batch process ``batch_pid`` is gone (runs in a thread)."""
+    pidfd_open = getattr(os, "pidfd_open", None)
+    fd = None
+    if pidfd_open is not None:
+        try:
+            fd = pidfd_open(batch_pid)
+        except ProcessLookupError:
+            os._exit(1)  # already gone
+        except OSError:
+            fd = None  # no pidfd in this kernel: poll below
+    if fd is not None:
+        select.select([fd], [], [])  # readable once the process has exited
+        os._exit(1)
+    parent = os.getppid()
+    while True:
+        time.sleep(_POLL_S)
+        try:
+            os.kill(batch_pid, 0)
+        except ProcessLookupError:
+            os._exit(1)
+        except OSError:
+            pass  # alive, another user's: cannot be ours, but keep going
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_start(batch_pid: int) -> None:
+    """Each worker's initializer: the worker dies with the batch, however the batch ends.
+
+    A killed batch (SIGKILL, or SIGTERM without a handler) runs no cleanup, and its idle
+    workers would wait for work forever: every worker holds the write end of the pool's call
+    queue, and the fork server and the resource tracker wait for every worker's copy of their
+    pipes. So each worker ends itself: Linux sends it SIGTERM when its parent (the fork server,
+    or the batch under ``spawn``) dies, and a thread waits on the batch process itself (a pidfd,
+    or a poll every 0.5 s where there is none) and exits the worker when it ends. Once the
+    workers are gone, the fork server and the resource tracker see their pipes close and exit.
+    """
+    _die_with_parent()
+    thread = threading.Thread(
+        target=_lifeline, args=(batch_pid,), name="safety-audit-lifeline", daemon=True
+    )
+    thread.start()
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """End a pool now: cancel what is queued and terminate its workers (an interrupted batch)."""
+    processes = dict(getattr(pool, "_processes", None) or {})  # no public list of them
+    for process in processes.values():
+        with contextlib.suppress(OSError, ValueError, AttributeError):  # already gone
+            process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _run_local(
     missions: Sequence[Mission],
     profile: Profile,
@@ -494,36 +695,61 @@ def _run_local(
     """Run missions in a local process pool, at most ``2 * jobs`` submitted at a time.
 
     A worker that dies (killed, out of memory) breaks the pool: the missions it had in hand
-    are reported as errors and the rest go on in a new pool.
+    are reported as errors and the rest go on in a new pool. Workers die with the batch (see
+    :func:`_worker_start`); an exception here (an output that cannot be written, Ctrl-C)
+    terminates them before it propagates.
     """
     pending = deque(missions)
     while pending:
-        with _workers_env(), ProcessPoolExecutor(max_workers=jobs, mp_context=_context()) as pool:
-            running: dict[Future[MissionOutput], Mission] = {}
-            broken = False
-            answered = 0
-            while (pending and not broken) or running:
-                while pending and not broken and len(running) < 2 * jobs:
-                    try:
-                        future = pool.submit(audit_mission, pending[0], profile)
-                    except BrokenProcessPool:
-                        broken = True  # it goes to the next pool
-                        break
-                    running[future] = pending.popleft()
-                if not running:
-                    break
-                finished, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in sorted(finished, key=lambda f: running[f].path):
-                    mission = running.pop(future)
-                    answered += 1
-                    try:
-                        done(future.result())
-                    except BrokenProcessPool:
-                        broken = True
-                        done(_failed(mission, f"{mission.path}: the worker process died"))
+        with _workers_env():
+            pool = ProcessPoolExecutor(
+                max_workers=jobs,
+                mp_context=_context(),
+                initializer=_worker_start,
+                initargs=(os.getpid(),),
+            )
+            try:
+                broken, answered = _drain(pool, pending, profile, jobs, done)
+            except BaseException:
+                _stop(pool)
+                raise
+            pool.shutdown(wait=True)
         if broken and not answered and pending:  # a pool that cannot even start
             mission = pending.popleft()
             done(_failed(mission, f"{mission.path}: no worker process could be started"))
+
+
+def _drain(
+    pool: ProcessPoolExecutor,
+    pending: deque[Mission],
+    profile: Profile,
+    jobs: int,
+    done: Callable[[MissionOutput], None],
+) -> tuple[bool, int]:
+    """Run pending missions on ``pool`` until they are done or it breaks: (broken, answered)."""
+    running: dict[Future[MissionOutput], Mission] = {}
+    broken = False
+    answered = 0
+    while (pending and not broken) or running:
+        while pending and not broken and len(running) < 2 * jobs:
+            try:
+                future = pool.submit(audit_mission, pending[0], profile)
+            except BrokenProcessPool:
+                broken = True  # it goes to the next pool
+                break
+            running[future] = pending.popleft()
+        if not running:
+            break
+        finished, _ = wait(running, return_when=FIRST_COMPLETED)
+        for future in sorted(finished, key=lambda f: running[f].path):
+            mission = running.pop(future)
+            answered += 1
+            try:
+                done(future.result())
+            except BrokenProcessPool:
+                broken = True
+                done(_failed(mission, f"{mission.path}: the worker process died"))
+    return broken, answered
 
 
 def _run_dask(
@@ -543,9 +769,8 @@ def _run_dask(
     except (OSError, TimeoutError, ValueError) as err:
         msg = f"cannot connect to the Dask scheduler at {address}: {one_line(str(err))}"
         raise SafetyAuditError(msg) from None
-    # Workers run in directories of their own, maybe on other machines: a relative path is
-    # made absolute here, so it names the same file there (and is recorded so).
-    missions = [dataclasses.replace(m, path=os.path.abspath(m.path)) for m in missions]
+    # Workers run in directories of their own, maybe on other machines: every mission's path
+    # is already resolved and absolute (see discover), so it names the same file there.
     with client:
         futures = {client.submit(audit_mission, m, profile, pure=False): m for m in missions}
         for future in distributed.as_completed(list(futures), loop=client.loop):
@@ -557,30 +782,75 @@ def _run_dask(
             future.release()
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
+def _regular(path: Path) -> bool:
+    """Whether ``path`` is a regular file itself (not a symlink to one, not a FIFO)."""
+    try:
+        return stat.S_ISREG(path.lstat().st_mode)
+    except OSError:
+        return False
+
+
+def _read_own(path: Path) -> bytes:
+    """The bytes of an output the batch wrote, never read through a symlink planted there."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(fd, "rb") as fh:
+        return fh.read()
 
 
 def _up_to_date(mission: Mission, out: Path, profile: Profile) -> Mapping[str, Any] | None:
-    """The mission's existing JSON result, if it and the report match recording and profile."""
+    """The mission's existing JSON result, if it and the report match recording and profile.
+
+    The JSON must name this mission's own resolved path: an output with the mission's name
+    written for another recording (one that had the name in an earlier batch, or another copy
+    of the same bytes) is never taken for it.
+    """
     json_path, html_path = out / f"{mission.name}.json", out / f"{mission.name}.html"
-    if not (json_path.is_file() and html_path.is_file()):
+    if not (_regular(json_path) and _regular(html_path)):
+        return None
+    if not _recording_kind(mission.path):  # a FIFO would block the fingerprint
         return None
     try:
-        doc = json.loads(json_path.read_text(encoding="utf-8"))
+        doc = json.loads(_read_own(json_path).decode("utf-8"))
+        if doc["recording"]["path"] != mission.path:
+            return None
         sha, _ = fingerprint(mission.path)
         if (
             doc["recording"]["sha256"] == sha
             and doc["profile"]["sha256"] == profile.sha256
             and doc["tool_version"] == tool_version()
-            and doc["recording"]["path"] == mission.path
         ):
             return doc  # type: ignore[no-any-return]
     except (OSError, ValueError, KeyError, TypeError):
         pass
     return None
+
+
+def _summary_names() -> tuple[str, ...]:
+    tables = ("fleet", "fleet_primitives", "fleet_occurrence")
+    return (*(f"{t}.csv" for t in tables), *(f"{t}.parquet" for t in tables), "index.html")
+
+
+def _refuse_inputs(out: Path, found: Mapping[str, str], missions: Sequence[Mission]) -> None:
+    """Refuse a batch whose outputs would replace one of its recordings (or write into a bag).
+
+    Raises:
+        OutputError: With ``usage`` set: the output that names an input, and the input.
+    """
+    inputs = {**{real: real for real in found}, **{entry: real for real, entry in found.items()}}
+    folder = os.path.realpath(out)
+    here: str | None = folder
+    while here is not None:
+        if here in inputs:
+            msg = f"-o {out} would overwrite the input {inputs[here]}"
+            raise OutputError(msg, usage=True)
+        parent = os.path.dirname(here)
+        here = parent if parent != here else None
+    names = [*_summary_names(), *(f"{m.name}{ext}" for m in missions for ext in (".json", ".html"))]
+    for name in names:
+        target = os.path.join(folder, name)
+        if target in inputs:
+            msg = f"-o {out}: its {name} would overwrite the input {inputs[target]}"
+            raise OutputError(msg, usage=True)
 
 
 def run_batch(
@@ -616,8 +886,14 @@ def run_batch(
         OSError: The output folder cannot be written.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    missions = discover(paths)
+    found = _found(paths)
+    missions = _missions(found)
+    _refuse_inputs(out, found, missions)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f"{out}: could not create the output folder: {err.strerror or err}"
+        raise OutputError(msg) from err
     rows: dict[str, MissionRow] = {}
     resumed: list[str] = []
     todo: list[Mission] = []
@@ -636,8 +912,8 @@ def run_batch(
     def done(output: MissionOutput) -> None:
         mission = output.mission
         if output.json_text is not None and output.html is not None:
-            _write_atomic(out / f"{mission.name}.html", output.html)
-            _write_atomic(out / f"{mission.name}.json", output.json_text.encode("utf-8"))
+            write_bytes(out / f"{mission.name}.html", output.html)
+            write_bytes(out / f"{mission.name}.json", output.json_text.encode("utf-8"))
             rows[mission.name] = _row_from_doc(mission, json.loads(output.json_text))
         else:
             rows[mission.name] = MissionRow(mission.name, mission.path, "error", output.error)
@@ -772,10 +1048,11 @@ def _write_tables(tables: Sequence[_Table], out: Path) -> tuple[list[Path], bool
     files: list[Path] = []
     for table in tables:
         path = out / f"{table.name}.csv"
-        with path.open("w", encoding="utf-8", newline="") as fh:
-            writer = csv.writer(fh, lineterminator="\n")
-            writer.writerow([c for c, _ in table.columns])
-            writer.writerows([csv_cell(v) for v in row] for row in table.rows)
+        text = io.StringIO(newline="")
+        writer = csv.writer(text, lineterminator="\n")
+        writer.writerow([c for c, _ in table.columns])
+        writer.writerows([csv_cell(v) for v in row] for row in table.rows)
+        write_text(path, text.getvalue())
         files.append(path)
     try:
         pa = importlib.import_module("pyarrow")
@@ -790,7 +1067,9 @@ def _write_tables(tables: Sequence[_Table], out: Path) -> tuple[list[Path], bool
             for i, (_, k) in enumerate(table.columns)
         ]
         path = out / f"{table.name}.parquet"
-        pq.write_table(pa.Table.from_arrays(arrays, schema=schema), str(path))
+        sink = pa.BufferOutputStream()
+        pq.write_table(pa.Table.from_arrays(arrays, schema=schema), sink)
+        write_bytes(path, sink.getvalue().to_pybytes())
         files.append(path)
     return files, True
 
@@ -880,4 +1159,4 @@ def _render_fleet(
         tool_version=tool_version(),
         css=css,
     )
-    _write_atomic(path, text.encode("ascii", "xmlcharrefreplace"))
+    write_bytes(path, text.encode("ascii", "xmlcharrefreplace"))
