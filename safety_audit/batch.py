@@ -54,7 +54,7 @@ from urllib.parse import quote
 from safety_audit.audit import fingerprint, tool_version
 from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
-from safety_audit.outputs import write_bytes, write_text
+from safety_audit.outputs import write_bytes
 from safety_audit.profile import Profile
 from safety_audit.reports._export import csv_cell
 
@@ -620,14 +620,19 @@ _POLL_S = 0.5
 
 
 def _die_with_parent() -> None:
-    """Ask Linux to send SIGTERM to this process when its parent dies (no-op elsewhere)."""
+    """Ask Linux to send SIGKILL to this process when its parent dies (no-op elsewhere).
+
+    SIGKILL, not SIGTERM: a main module that turns SIGTERM into an exception (imported again
+    in every worker) would have the pool's worker loop catch it and wait for more work. A
+    worker has nothing to clean up: the batch process writes every output.
+    """
     if not sys.platform.startswith("linux"):
         return
     import ctypes  # noqa: PLC0415 - Linux only
 
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
     except (OSError, AttributeError):
         pass  # the lifeline thread still watches
 
@@ -665,7 +670,7 @@ def _worker_start(batch_pid: int) -> None:
     A killed batch (SIGKILL, or SIGTERM without a handler) runs no cleanup, and its idle
     workers would wait for work forever: every worker holds the write end of the pool's call
     queue, and the fork server and the resource tracker wait for every worker's copy of their
-    pipes. So each worker ends itself: Linux sends it SIGTERM when its parent (the fork server,
+    pipes. So each worker ends itself: Linux sends it SIGKILL when its parent (the fork server,
     or the batch under ``spawn``) dies, and a thread waits on the batch process itself (a pidfd,
     or a poll every 0.5 s where there is none) and exits the worker when it ends. Once the
     workers are gone, the fork server and the resource tracker see their pipes close and exit.
@@ -682,7 +687,7 @@ def _stop(pool: ProcessPoolExecutor) -> None:
     processes = dict(getattr(pool, "_processes", None) or {})  # no public list of them
     for process in processes.values():
         with contextlib.suppress(OSError, ValueError, AttributeError):  # already gone
-            process.terminate()
+            process.kill()  # SIGTERM can be caught (see _die_with_parent)
     pool.shutdown(wait=False, cancel_futures=True)
 
 
@@ -913,7 +918,10 @@ def run_batch(
         mission = output.mission
         if output.json_text is not None and output.html is not None:
             write_bytes(out / f"{mission.name}.html", output.html)
-            write_bytes(out / f"{mission.name}.json", output.json_text.encode("utf-8"))
+            # A file name that is not UTF-8 (a lone surrogate in the path) is escaped as JSON
+            # escapes it, not the end of the batch.
+            data = output.json_text.encode("utf-8", "backslashreplace")
+            write_bytes(out / f"{mission.name}.json", data)
             rows[mission.name] = _row_from_doc(mission, json.loads(output.json_text))
         else:
             rows[mission.name] = MissionRow(mission.name, mission.path, "error", output.error)
@@ -1052,7 +1060,7 @@ def _write_tables(tables: Sequence[_Table], out: Path) -> tuple[list[Path], bool
         writer = csv.writer(text, lineterminator="\n")
         writer.writerow([c for c, _ in table.columns])
         writer.writerows([csv_cell(v) for v in row] for row in table.rows)
-        write_text(path, text.getvalue())
+        write_bytes(path, text.getvalue().encode("utf-8", "backslashreplace"))
         files.append(path)
     try:
         pa = importlib.import_module("pyarrow")
@@ -1136,7 +1144,7 @@ def _render_fleet(
     from safety_audit.reports._templates import environment  # noqa: PLC0415
 
     env = environment()
-    env.filters["href"] = lambda name: quote(str(name))
+    env.filters["href"] = lambda name: quote(os.fsencode(str(name)))  # a name's own bytes
     css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
     levels = dict.fromkeys(_LEVELS, 0)
     for r in rows:
