@@ -7,6 +7,7 @@ outputs from the ``audit`` command run on its own.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import os
 import shutil
@@ -80,10 +81,13 @@ def test_discovery_finds_recordings_and_bag_directories_in_path_order(corpus: Pa
     names = {Path(m.path).name: m.name for m in missions}
     assert names["zarco_gps_jumps_ros2"] == "zarco_gps_jumps_ros2"
     assert names["zarco_nominal.mcap"] == "zarco_nominal"
-    # The same stem twice gets a digest of the path each; so do the summary's own names.
+    # The same stem twice gets a digest of the resolved path each; so do the summary's names.
     twice = discover([corpus / "day1" / "zarco_nominal.mcap", SAMPLES / "zarco_nominal.mcap"])
     assert len({m.name for m in twice}) == 2
-    assert all(m.name.startswith("zarco_nominal-") for m in twice)
+    for m in twice:
+        assert m.path == os.path.realpath(m.path)
+        digest = hashlib.sha256(os.fsencode(m.path)).hexdigest()[:8]
+        assert m.name == f"zarco_nominal-{digest}"
     (index,) = discover([Path("elsewhere/index.mcap")])
     assert index.name.startswith("index-")
 
