@@ -32,6 +32,7 @@ import io
 import json
 import multiprocessing
 import os
+import re
 import select
 import signal
 import stat
@@ -134,12 +135,17 @@ _DIGITS = (0, 8, 16, 64)
 """Hex digits of the resolved path's SHA-256 a name may carry, shortest first."""
 
 
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f]")
+"""Control characters (a newline, an escape sequence), which no output name carries."""
+
+
 def _stem(path: str) -> str:
     name = os.path.basename(path) or "recording"
     for suffix in RECORDING_SUFFIXES:
         if name.endswith(suffix) and len(name) > len(suffix):
-            return name[: -len(suffix)]
-    return name
+            name = name[: -len(suffix)]
+            break
+    return _CONTROL.sub("_", name)
 
 
 def _fold(name: str) -> str:
@@ -147,12 +153,19 @@ def _fold(name: str) -> str:
     return unicodedata.normalize("NFKC", unicodedata.normalize("NFKC", name).casefold())
 
 
+def _real(path: str) -> str:
+    try:
+        return os.path.realpath(path)
+    except ValueError:  # an embedded NUL: no such file, which its audit reports
+        return os.path.abspath(path)
+
+
 def _entry(path: str) -> str:
     """The directory entry ``path`` names: its folder resolved, its last component kept."""
     head, tail = os.path.split(path)
     if tail in ("", ".", ".."):
-        return os.path.realpath(path)
-    return os.path.join(os.path.realpath(head or os.curdir), tail)
+        return _real(path)
+    return os.path.join(_real(head or os.curdir), tail)
 
 
 def _identity(path: str) -> tuple[int, int] | None:
@@ -172,11 +185,15 @@ def _found(paths: Iterable[Path | str]) -> dict[str, str]:
         candidates = _search(p, seen) if p.is_dir() and not _is_bag_dir(p) else [p]
         for candidate in candidates:
             text = os.fspath(candidate)
-            entries.setdefault(os.path.realpath(text), _entry(text))
-    # The same file under two resolved names (hard links, a bind mount) is one mission too.
+            entries.setdefault(_real(text), _entry(text))
+    # The same file under two resolved names (hard links, a bind mount) is one mission too,
+    # and so is a file of a ROS 2 bag given with the bag's directory.
     unique: dict[str, str] = {}
     inodes: set[tuple[int, int]] = set()
     for real in sorted(entries):
+        folder = os.path.dirname(real)
+        if folder in entries and folder != real and _is_bag_dir(Path(folder)):
+            continue
         inode = _identity(real)
         if inode is not None:
             if inode in inodes:
@@ -244,7 +261,8 @@ def discover(paths: Iterable[Path | str]) -> list[Mission]:
     named: given twice, through a symlink or ``..``, found in a searched folder and given
     directly, or a hard link of another. A mission's output name is its stem (the file name
     without ``.mcap``/``.bag``) where that is unique in the batch, compared without case and
-    Unicode normalisation; otherwise, and for a summary's own names (``index``, ``fleet``...),
+    Unicode normalisation (control characters in it replaced by ``_``); otherwise, and for a
+    summary's own names (``index``, ``fleet``...),
     a hidden file's name or one over 160 bytes, it is ``<stem>-<hex>``, the first 8 hex digits
     (16, or all 64, if still not unique) of the resolved path's SHA-256. A stem that equals
     another mission's ``<stem>-<hex>`` name takes digits of its own, so no two missions ever
@@ -651,6 +669,12 @@ def _lifeline(batch_pid: int) -> None:
     if fd is not None:
         select.select([fd], [], [])  # readable once the process has exited
         os._exit(1)
+    if os.name == "nt":  # spawn: the batch is the parent, its sentinel a process handle
+        parent_process = multiprocessing.parent_process()
+        if parent_process is not None:
+            parent_process.join()
+            os._exit(1)
+        return  # os.kill(pid, 0) would terminate the batch there
     parent = os.getppid()
     while True:
         time.sleep(_POLL_S)
@@ -1052,6 +1076,13 @@ def _tables(rows: Sequence[MissionRow], pooled: Sequence[_Pooled]) -> list[_Tabl
     return [missions, prims, occurrence]
 
 
+def _utf8(value: Cell) -> Cell:
+    """Text that UTF-8 can hold: a lone surrogate (a non-UTF-8 file name) backslash-escaped."""
+    if isinstance(value, str):
+        return value.encode("utf-8", "backslashreplace").decode("utf-8")
+    return value
+
+
 def _write_tables(tables: Sequence[_Table], out: Path) -> tuple[list[Path], bool]:
     files: list[Path] = []
     for table in tables:
@@ -1071,7 +1102,7 @@ def _write_tables(tables: Sequence[_Table], out: Path) -> tuple[list[Path], bool
     for table in tables:
         schema = pa.schema([pa.field(c, types[k]) for c, k in table.columns])
         arrays = [
-            pa.array([row[i] for row in table.rows], type=types[k])
+            pa.array([_utf8(row[i]) for row in table.rows], type=types[k])
             for i, (_, k) in enumerate(table.columns)
         ]
         path = out / f"{table.name}.parquet"

@@ -68,6 +68,9 @@ STEMS = (
     "-",
     "\udcff",  # a file name that is not UTF-8
     "=cmd",
+    "a\nb",  # a newline: an output name never carries it
+    "a_b",  # what the newline's name would become
+    "\x1b[31mred",
 )
 FOLDERS = ("d1", "d2", "D1", "deep/er/d1", "sp ace", "ü")
 
@@ -134,15 +137,14 @@ def check_injective(missions: Sequence[Mission], files: Sequence[Path]) -> None:
     """One mission per distinct file, names unique (without case or normalisation), valid."""
     inodes = {(p.stat().st_dev, p.stat().st_ino): p for p in files}
     assert len(missions) == len(inodes)
-    assert {os.path.realpath(p) for p in inodes.values()} <= {m.path for m in missions} | {
-        os.path.realpath(p) for p in files
-    }
+    assert all(m.path == os.path.realpath(m.path) for m in missions)
     assert {(os.stat(m.path).st_dev, os.stat(m.path).st_ino) for m in missions} == set(inodes)
     folded = [_fold(m.name) for m in missions]
     assert len(set(folded)) == len(folded), [m.name for m in missions]
     for m in missions:
         assert m.name
         assert "/" not in m.name
+        assert m.name.isprintable() or "\udcff" in m.name
         assert len(os.fsencode(m.name)) <= LONGEST_NAME
         assert _fold(m.name) not in {"index", "fleet", "fleet_primitives", "fleet_occurrence"}
 
@@ -234,6 +236,12 @@ def test_the_same_recording_however_named_is_one_mission(tmp_path: Path) -> None
     ]
     (mission,) = discover(given)
     assert mission == Mission(os.path.realpath(tmp_path / "d2" / "a.mcap"), "a")
+    # A ROS 2 bag's directory and a file of it: one recording.
+    bag = tmp_path / "bag"
+    shutil.copytree(SAMPLES / "zarco_gps_jumps_ros2", bag)
+    inside = sorted(bag.iterdir())
+    (found,) = discover([*inside, bag, *inside])
+    assert found == Mission(os.path.realpath(bag), "bag")
 
 
 def test_a_symlink_loop_in_a_searched_folder_ends(tmp_path: Path) -> None:
