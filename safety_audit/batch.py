@@ -14,6 +14,11 @@ Dask cluster with ``--scheduler``) and writes into DIR:
 - ``index.html``: the fleet page (missions that would have aborted, worst levels, faults per
   primitive per hour, observed occurrence across the fleet, trends by recording start time).
 
+Each recording is one mission however it was named (paths are resolved), and no two missions
+share an output name (see :func:`discover`). Every file is written atomically through
+:mod:`safety_audit.outputs`, never through a planted symlink, never over an input; the workers
+die with the batch process, however it ends.
+
 A recording that cannot be read is a row with its error, never the end of the batch. Each
 mission runs where its worker is, and only its result comes back: the outputs are written by
 the process that runs the batch, so a Dask cluster needs the recordings at the same paths but
@@ -55,7 +60,7 @@ from urllib.parse import quote
 from safety_audit.audit import fingerprint, tool_version
 from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
-from safety_audit.outputs import write_bytes
+from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.profile import Profile
 from safety_audit.reports._export import csv_cell
 
@@ -865,15 +870,10 @@ def _refuse_inputs(out: Path, found: Mapping[str, str], missions: Sequence[Missi
     Raises:
         OutputError: With ``usage`` set: the output that names an input, and the input.
     """
+    check_not_input([("-o", out)], [Path(real) for real in found])  # the folder itself
+    # Each output against every input, in one pass (check_not_input compares every pair).
     inputs = {**{real: real for real in found}, **{entry: real for real, entry in found.items()}}
-    folder = os.path.realpath(out)
-    here: str | None = folder
-    while here is not None:
-        if here in inputs:
-            msg = f"-o {out} would overwrite the input {inputs[here]}"
-            raise OutputError(msg, usage=True)
-        parent = os.path.dirname(here)
-        here = parent if parent != here else None
+    folder = _real(os.fspath(out))
     names = [*_summary_names(), *(f"{m.name}{ext}" for m in missions for ext in (".json", ".html"))]
     for name in names:
         target = os.path.join(folder, name)
