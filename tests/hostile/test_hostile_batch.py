@@ -297,7 +297,8 @@ def test_a_name_equal_to_the_aborting_missions_digest_name_cannot_hide_the_abort
     code = main(["batch", *map(str, given), "-o", str(out), "-j", "1", "--resume"])
     captured = capsys.readouterr()
     assert "3 mission(s): 1 would have aborted" in captured.out
-    assert "1 up to date" in captured.out  # d3's own outputs, which are its own
+    # Nothing up to date: the impostor's JSON has d2's name (d3 now has a name of its own).
+    assert "0 up to date" in captured.out
     assert code == 0  # no --fail-on here: the summary line and fleet.csv carry the abort
     with (out / "fleet.csv").open(encoding="utf-8", newline="") as fh:
         rows = list(csv.DictReader(fh))
