@@ -7,13 +7,7 @@ import warnings
 
 import click
 
-from safety_audit._cli_common import (
-    EXIT_OK,
-    EXIT_UNASSESSABLE,
-    EXIT_USAGE,
-    error_exit,
-    fail,
-)
+from safety_audit._cli_common import EXIT_OK, EXIT_USAGE, error_exit
 from safety_audit.errors import SafetyAuditError
 from safety_audit.profile import shipped_profiles
 
@@ -23,18 +17,13 @@ _PATH_HELP = "a YAML file, or a shipped profile's name (" + ", ".join(shipped_pr
 
 
 def _read(path: str) -> tuple[str, str]:
-    """The profile's text and source; an unreadable file is one line and exit 3."""
+    """The profile's text and source; an unreadable file is one line and exit 2, as in audit."""
     from safety_audit.profile import read_profile_text  # noqa: PLC0415
 
     try:
         return read_profile_text(path)
-    except OSError as err:
-        shipped = ", ".join(shipped_profiles())
-        where = err.filename or path
-        msg = f"{where}: cannot read profile: {err.strerror or err} (shipped profiles: {shipped})"
-        raise fail(msg, EXIT_UNASSESSABLE) from None
-    except UnicodeDecodeError:
-        raise fail(f"{path}: profile is not UTF-8 text", EXIT_UNASSESSABLE) from None
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -45,8 +34,8 @@ def profile() -> None:
 _VALIDATE_HELP = f"""Check the profile PATH and report every problem at once.
 
 PATH is {_PATH_HELP}. Each problem names its key path and what was expected. Exit 0 when the
-profile is valid (warnings are printed, but pass), 2 when it has errors, 3 when it cannot be
-read.
+profile is valid (warnings are printed, but pass), 2 when it has errors or cannot be read (as
+every command that reads a profile does).
 """
 
 _EXPLAIN_HELP = f"""Explain the profile PATH: its Table 3 (the paper's), and what its thresholds do.
@@ -55,7 +44,7 @@ PATH is {_PATH_HELP}. For every skill and primitive: the factors, the formula fi
 scores it can reach per fault source and their levels; for every task, the sums S it can reach
 and each supervisor threshold against them; then the findings (a threshold in a gap of
 reachable values or that can never fire, a primitive that can never reach Fatal, one fault
-counted in several skills...). Exit 2 when the profile is invalid, 3 when it cannot be read.
+counted in several skills...). Exit 2 when the profile is invalid or cannot be read.
 """
 
 

@@ -13,6 +13,7 @@ them all (`validate_profile_text` returns them as `ProfileIssue` records).
 from __future__ import annotations
 
 import hashlib
+import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -32,6 +33,15 @@ from safety_audit.domains import (
     coerce,
 )
 from safety_audit.errors import ConfigError, SafetyAuditWarning, ScoringError
+from safety_audit.yamlio import (
+    YamlError,
+    clip,
+    load_yaml,
+    read_integer,
+    read_number,
+    read_text,
+    shorten,
+)
 
 __all__ = [
     "MONITOR_RULES",
@@ -49,6 +59,7 @@ __all__ = [
     "default_profile_path",
     "load_profile",
     "parse_profile",
+    "read_overrides",
     "read_profile_text",
     "shipped_profiles",
     "validate_profile_text",
@@ -415,11 +426,22 @@ def read_profile_text(path: Path | str | None = None) -> tuple[str, str]:
         package path, so that reports are the same bytes on every machine).
 
     Raises:
-        OSError: The file cannot be read.
-        UnicodeDecodeError: The file is not UTF-8 text.
+        ConfigError: The file cannot be read, is larger than `yamlio.MAX_FILE_BYTES`, or is not
+            UTF-8 text (the same errors, and so the same exit code, as `load_profile`'s).
     """
     file, source = _profile_file(path)
-    return file.read_text(encoding="utf-8"), source
+    return _read_profile_file(file), source
+
+
+def _read_profile_file(file: Path) -> str:
+    try:
+        return read_text(file, "profile")
+    except YamlError as err:
+        if not file.is_file():
+            shipped = ", ".join(shipped_profiles())
+            msg = f"{err} (shipped profiles: {shipped})"
+            raise ConfigError(msg) from None
+        raise
 
 
 def _profile_file(path: Path | str | None) -> tuple[Path, str]:
@@ -452,15 +474,7 @@ def load_profile(
             the key path).
     """
     file, source = _profile_file(path)
-    try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as err:
-        shipped = ", ".join(shipped_profiles())
-        msg = f"{file}: cannot read profile: {err.strerror or err} (shipped profiles: {shipped})"
-        raise ConfigError(msg) from err
-    except UnicodeDecodeError as err:
-        msg = f"{file}: profile is not UTF-8 text"
-        raise ConfigError(msg) from err
+    text = _read_profile_file(file)
     return parse_profile(text, source=source, overrides=overrides)
 
 
@@ -527,14 +541,16 @@ def _parse(
 ) -> tuple[Profile | None, list[ProfileIssue], str]:
     """The profile (None when there is an error), every issue, and the source with overrides."""
     try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        return None, [ProfileIssue("", f"not valid YAML: {err}")], source
+        doc = load_yaml(text)
+    except YamlError as err:
+        return None, [ProfileIssue("", err.problem)], source
     if overrides:
         doc = apply_overrides(doc, overrides, source)
-        listed = ", ".join(f"{k}={_dump_value(v)}" for k, v in sorted(overrides.items()))
+        ordered = sorted(overrides.items())
+        listed = ", ".join(f"{k}={_dump_value(v)}" for k, v in ordered)
         text = f"{text}\n# overrides: {listed}\n"
-        source = f"{source} with {listed}"
+        shown = ", ".join(f"{clip(k, 80)}={_dump_value(v, 80)}" for k, v in ordered)
+        source = f"{source} with {shown}"
     sink: list[ProfileIssue] = []
     root = _Node(doc, "", source, sink)
     top = _collect(
@@ -594,32 +610,86 @@ def _parse(
     return profile, sink, source
 
 
-def _dump_value(value: object) -> str:
-    return (
-        yaml.safe_dump(value, default_flow_style=True, width=10_000)
-        .strip()
-        .removesuffix("...")
-        .strip()
-    )
+def _dump_value(value: object, limit: int | None = None) -> str:
+    """An override's value as YAML text; cut to ``limit`` characters where one is given."""
+    if limit is not None and not isinstance(value, str | int | float | bool | None):
+        return shorten(value, limit)  # a large list is not dumped whole to be cut
+    try:
+        text = (
+            yaml.safe_dump(value, default_flow_style=True, width=10_000)
+            .strip()
+            .removesuffix("...")
+            .strip()
+        )
+    except (yaml.YAMLError, ValueError):  # not a YAML value, or an integer too long to print
+        text = shorten(value)
+    return text if limit is None or len(text) <= limit else text[: limit - 3] + "..."
 
 
 def parse_override(assignment: str) -> tuple[str, object]:
     """Split ``PATH=VALUE`` as the command line gives it; VALUE is read as YAML (``30`` is 30).
 
+    The value is read as a profile is (`safety_audit.yamlio`), with the same limits; a
+    non-finite number (``.nan``, ``.inf``, ``1e400``) is refused here with its key path.
+
     Raises:
-        ConfigError: There is no ``=``, the path is empty, or the value is not YAML.
+        ConfigError: There is no ``=``, the path is empty, the value is not YAML, or it is a
+            number that is not finite.
     """
     path, eq, raw = assignment.partition("=")
     path = path.strip()
     if not eq or not path:
-        msg = f"--set {assignment!r}: expected PATH=VALUE, for example supervisor.xcrit=30"
+        msg = f"--set {shorten(assignment)}: expected PATH=VALUE, for example supervisor.xcrit=30"
         raise ConfigError(msg)
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError as err:
-        msg = f"--set {assignment!r}: the value is not YAML: {err}"
-        raise ConfigError(msg) from err
+        value = load_yaml(raw) if raw.strip() else ""
+    except YamlError as err:
+        msg = f"--set {shorten(path)}: the value is not YAML: {err.problem}"
+        raise ConfigError(msg) from None
+    _check_finite(value, path, "--set ")
     return path, value
+
+
+def read_overrides(path: Path | str) -> dict[str, object]:
+    """Read an overrides file: a YAML mapping of key paths to values (what ``tune`` writes).
+
+    The file is read as a profile is (`safety_audit.yamlio`): bounded in size, UTF-8, no key
+    twice, no alias bomb; a non-finite number is refused with its key path.
+
+    Args:
+        path: The file (``recommended.yaml``).
+
+    Returns:
+        Key path to value, as `load_profile`'s ``overrides`` takes them; empty for an empty
+        file.
+
+    Raises:
+        ConfigError: The file cannot be read, is not YAML, is not a mapping of key paths to
+            values, or holds a number that is not finite.
+    """
+    text = read_text(path, "overrides file")
+    doc = load_yaml(text, str(path))
+    if doc is None:
+        return {}
+    if not isinstance(doc, Mapping) or not all(isinstance(k, str) and k for k in doc):
+        msg = f"{path}: an overrides file must be a YAML mapping of key paths to values"
+        raise ConfigError(msg)
+    out = {str(k): v for k, v in doc.items()}
+    for key, value in out.items():
+        _check_finite(value, key, f"{path}: ")
+    return out
+
+
+def _check_finite(value: object, path: str, prefix: str) -> None:
+    """Refuse a non-finite number in an override's value, however deep in a list."""
+    stack: list[tuple[object, str]] = [(value, path)]
+    while stack:
+        item, where = stack.pop()
+        if isinstance(item, float) and not math.isfinite(item):
+            msg = f"{prefix}{clip(where)} must be a finite number, got {shorten(item)}"
+            raise ConfigError(msg)
+        if isinstance(item, list):
+            stack.extend((v, f"{where}[{i}]") for i, v in enumerate(item))
 
 
 def resolve_override_path(doc: Mapping[str, object], path: str) -> tuple[str, ...]:
@@ -635,7 +705,7 @@ def resolve_override_path(doc: Mapping[str, object], path: str) -> tuple[str, ..
     """
     keys = tuple(path.split("."))
     if any(not k for k in keys):
-        msg = f"override {path!r}: empty key in the path"
+        msg = f"override {shorten(path)}: empty key in the path"
         raise ConfigError(msg)
     skills = doc.get("skills")
     if keys[0] not in doc and isinstance(skills, Mapping) and keys[0] in skills:
@@ -651,11 +721,12 @@ def resolve_override_path(doc: Mapping[str, object], path: str) -> tuple[str, ..
     node: object = doc
     for i, key in enumerate(keys[:-1]):
         if not isinstance(node, Mapping) or key not in node:
-            msg = f"override {path!r}: the profile has no key {'.'.join(keys[: i + 1])}"
+            known = clip(".".join(keys[: i + 1]))
+            msg = f"override {shorten(path)}: the profile has no key {known}"
             raise ConfigError(msg)
         node = node[key]
     if not isinstance(node, Mapping):
-        msg = f"override {path!r}: {'.'.join(keys[:-1])} is not a mapping"
+        msg = f"override {shorten(path)}: {clip('.'.join(keys[:-1]))} is not a mapping"
         raise ConfigError(msg)
     current = node.get(keys[-1])
     # A list of values (model.cutpoints) is one value; a mapping or a list of them (tasks,
@@ -663,7 +734,7 @@ def resolve_override_path(doc: Mapping[str, object], path: str) -> tuple[str, ..
     if isinstance(current, Mapping) or (
         isinstance(current, list) and any(isinstance(v, Mapping | list) for v in current)
     ):
-        msg = f"override {path!r}: {'.'.join(keys)} is a section; set one of its values"
+        msg = f"override {shorten(path)}: {'.'.join(keys)} is a section; set one of its values"
         raise ConfigError(msg)
     return keys
 
@@ -760,6 +831,11 @@ _D = TypeVar("_D", Severity, Extent, Occurrence, Availability)
 
 
 def _domain(node: _Node, enum: type[_D]) -> _D:
+    value = node.value
+    if not isinstance(value, enum) and (
+        isinstance(value, bool) or not isinstance(value, int) or abs(value) > 1000
+    ):
+        raise node.fail("one of " + ", ".join(str(int(m)) for m in enum))
     try:
         return coerce(enum, node.value, node.path)
     except ScoringError as err:
@@ -1018,7 +1094,7 @@ def _task(item: _Node, declared_skills: Sequence[str]) -> TaskSpec | None:
         skill = _collect(item.sink, sk.string)
         if skill is not None and skill not in declared_skills:
             item.sink.append(
-                ProfileIssue(sk.path, f"{sk.path} names skill {skill!r}, not declared")
+                ProfileIssue(sk.path, f"{sk.path} names skill {shorten(skill)}, not declared")
             )
         elif skill is not None:
             names.append(skill)
@@ -1042,7 +1118,7 @@ def _cross_check(
             for i, sig in enumerate(prim.inputs):
                 if sig not in declared_signals and signals is not None:
                     path = f"{where}.inputs[{i}]"
-                    msg = f"{path} names signal {sig!r}, which signals does not declare"
+                    msg = f"{path} names signal {shorten(sig)}, which signals does not declare"
                     sink.append(ProfileIssue(path, msg))
             for i, mon in enumerate(prim.monitors):
                 if signals is not None:
@@ -1058,7 +1134,7 @@ def _cross_check(
                     path = f"{where}.feeds[{i}]"
                     msg = (
                         f"{path} must name another declared skill, or one of its "
-                        f"primitives as skill.primitive, got {fed!r}"
+                        f"primitives as skill.primitive, got {shorten(fed)}"
                     )
                     sink.append(ProfileIssue(path, msg))
 
@@ -1072,7 +1148,9 @@ def _check_refs(
         path = f"{where}.{role}"
         if sig not in declared:
             out.append(
-                ProfileIssue(path, f"{path} names signal {sig!r}, which signals does not declare")
+                ProfileIssue(
+                    path, f"{path} names signal {shorten(sig)}, which signals does not declare"
+                )
             )
             continue
         if sig not in signals:
@@ -1087,7 +1165,7 @@ def _check_refs(
                         *(d for d, n in DERIVED_COLUMNS.items() if all(f in fields for f in n)),
                     ]
                 )
-                msg = f"{path}: signal {sig} has no column {column!r} (it has {known})"
+                msg = f"{path}: signal {sig} has no column {shorten(column)} (it has {known})"
                 out.append(ProfileIssue(path, msg))
         if mon.rule == "watchdog" and signals[sig].period_s is None:
             out.append(ProfileIssue(path, f"{path}: a watchdog needs signals.{sig}.period_s"))
@@ -1391,7 +1469,7 @@ class _Node:
     def fail(self, expected: str) -> _InvalidError:
         where = self.path or "the profile"
         return _InvalidError(
-            [ProfileIssue(self.path, f"{where} must be {expected}, got {self.value!r}")]
+            [ProfileIssue(self.path, f"{where} must be {expected}, got {shorten(self.value)}")]
         )
 
     def child(self, key: str | int) -> _Node:
@@ -1451,21 +1529,21 @@ class _Node:
         return self.value
 
     def number(self, minimum: float | None = None, *, positive: bool = False) -> float:
-        if isinstance(self.value, bool) or not isinstance(self.value, int | float):
-            raise self.fail("a number")
-        number = float(self.value)
-        if positive and not number > 0:
-            raise self.fail("a number > 0")
-        if minimum is not None and number < minimum:
-            raise self.fail(f"a number >= {minimum:g}")
-        return number
+        """A finite number (`yamlio.read_number`: NaN and infinities are refused)."""
+        try:
+            return read_number(self.value, self._where(), minimum=minimum, positive=positive)
+        except ConfigError as err:
+            raise _InvalidError([ProfileIssue(self.path, str(err))]) from None
 
     def integer(self, minimum: int = 0) -> int:
-        if isinstance(self.value, bool) or not isinstance(self.value, int):
-            raise self.fail("an integer")
-        if self.value < minimum:
-            raise self.fail(f"an integer >= {minimum}")
-        return self.value
+        """An integer of at most `yamlio.MAX_INT_DIGITS` digits."""
+        try:
+            return read_integer(self.value, self._where(), minimum=minimum)
+        except ConfigError as err:
+            raise _InvalidError([ProfileIssue(self.path, str(err))]) from None
+
+    def _where(self) -> str:
+        return self.path or "the profile"
 
     def boolean(self) -> bool:
         if not isinstance(self.value, bool):
@@ -1479,4 +1557,6 @@ class _Node:
 
 
 def _join(path: str, key: str) -> str:
+    """A key path one key deeper; a key too long to show is cut (messages only)."""
+    key = clip(key, 80)
     return f"{path}.{key}" if path else key

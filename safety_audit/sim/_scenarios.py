@@ -1,9 +1,11 @@
 """Scenarios: the mission, the environment, the sensors and the injected faults, from YAML.
 
-A scenario file is read with ``yaml.safe_load`` and validated strictly: an unknown key, a missing
-key or a value out of range is a :class:`~safety_audit.errors.ConfigError` that names the key
-path (``faults[2].duration_s must be a number > 0, got -1``). The format is documented in
-``docs/simulator.md``; the shipped scenarios live in ``safety_audit/sim/scenarios/``.
+A scenario file is read with `safety_audit.yamlio` (the product's one YAML reader, with its
+limits on size, aliases, nesting, duplicate keys and numbers) and validated strictly: an unknown
+key, a missing key or a value out of range is a :class:`~safety_audit.errors.ConfigError` that
+names the key path (``faults[2].duration_s must be a number > 0, got -1``). The format is
+documented in ``docs/simulator.md``; the shipped scenarios live in
+``safety_audit/sim/scenarios/``.
 """
 
 from __future__ import annotations
@@ -18,11 +20,10 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, TypeVar
 
-import yaml
-
 from safety_audit.errors import ConfigError
 from safety_audit.sim._goto import Goal, GoToParams
 from safety_audit.sim._yaml import Node
+from safety_audit.yamlio import load_yaml, read_text, shorten
 
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
@@ -479,13 +480,10 @@ def load_scenario(scenario: str | Path) -> Scenario:
     if not path.is_file():
         if isinstance(scenario, str) and path.suffix not in (".yaml", ".yml"):
             choices = ", ".join(sorted(files))
-            msg = f"unknown scenario {scenario!r}: give a scenario file or one of {choices}"
+            msg = f"unknown scenario {shorten(scenario)}: give a scenario file or one of {choices}"
             raise ConfigError(msg)
         raise ConfigError(f"{path}: no such scenario file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read scenario: {err}") from err
+    text = read_text(path, "scenario")
     return parse_scenario(text, source=str(path))
 
 
@@ -500,10 +498,7 @@ def parse_scenario(text: str, source: str = "<string>", name: str | None = None)
     Raises:
         ConfigError: The text is not a valid scenario.
     """
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{source}: not valid YAML: {err}") from err
+    doc = load_yaml(text, source)
     top = Node(doc, "", source).fields(
         required=("name", "description", "mission"),
         optional=("summary", "seed", "onboard", "environment", "sensors", "faults"),

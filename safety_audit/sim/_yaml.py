@@ -1,11 +1,15 @@
-"""Strict reading of a scenario file: every key known, every value checked, errors by key path."""
+"""Strict reading of a scenario file: every key known, every value checked, errors by key path.
+
+Numbers are read by the product's one number reader (`safety_audit.yamlio.read_number`), as
+profiles are: NaN and infinities are refused with the key path.
+"""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 from safety_audit.errors import ConfigError
+from safety_audit.yamlio import clip, read_integer, read_number, shorten
 
 __all__ = ["Node"]
 
@@ -14,7 +18,7 @@ class Node:
     """A YAML value with its key path, so that every error can say where it is.
 
     Args:
-        value: The value as ``yaml.safe_load`` gave it.
+        value: The value as `safety_audit.yamlio.load_yaml` gave it.
         path: Its key path (``faults[2].duration_s``); empty for the document.
         source: The file or package resource it came from.
     """
@@ -32,7 +36,7 @@ class Node:
 
     def fail(self, expected: str) -> ConfigError:
         """Return a :class:`ConfigError` saying what this value must be."""
-        return self.error(f"must be {expected}, got {self.value!r}")
+        return self.error(f"must be {expected}, got {shorten(self.value)}")
 
     def fields(
         self, required: tuple[str, ...] = (), optional: tuple[str, ...] = ()
@@ -44,7 +48,7 @@ class Node:
         for key in self.value:
             if key not in known:
                 allowed = ", ".join(sorted(known)) or "none"
-                where = self._sub(str(key))
+                where = self._sub(str(key) if isinstance(key, str) else shorten(key))
                 msg = f"{self.source}: unknown key {where} (allowed here: {allowed})"
                 raise ConfigError(msg)
         for key in required:
@@ -72,26 +76,20 @@ class Node:
         positive: bool = False,
     ) -> float:
         """Return a finite number within the given bounds (inclusive)."""
-        if isinstance(self.value, bool) or not isinstance(self.value, int | float):
-            raise self.fail("a number")
-        number = float(self.value)
-        if not math.isfinite(number):
-            raise self.fail("a finite number")
-        if positive and not number > 0.0:
-            raise self.fail("a number > 0")
-        if minimum is not None and number < minimum:
-            raise self.fail(f"a number >= {minimum:g}")
-        if maximum is not None and number > maximum:
-            raise self.fail(f"a number <= {maximum:g}")
-        return number
+        where = self.path or "the scenario"
+        try:
+            return read_number(
+                self.value, where, minimum=minimum, maximum=maximum, positive=positive
+            )
+        except ConfigError as err:
+            raise ConfigError(f"{self.source}: {err}") from None
 
     def integer(self, *, minimum: int = 0) -> int:
-        """Return an integer >= ``minimum``."""
-        if isinstance(self.value, bool) or not isinstance(self.value, int):
-            raise self.fail("an integer")
-        if self.value < minimum:
-            raise self.fail(f"an integer >= {minimum}")
-        return self.value
+        """Return an integer >= ``minimum`` of at most `yamlio.MAX_INT_DIGITS` digits."""
+        try:
+            return read_integer(self.value, self.path or "the scenario", minimum=minimum)
+        except ConfigError as err:
+            raise ConfigError(f"{self.source}: {err}") from None
 
     def boolean(self) -> bool:
         """Return true or false."""
@@ -110,4 +108,5 @@ class Node:
         return self.value is None
 
     def _sub(self, key: str) -> str:
+        key = clip(key, 80)  # a key too long to show is cut (messages only)
         return f"{self.path}.{key}" if self.path else key

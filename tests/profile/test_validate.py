@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from safety_audit.cli import EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
+from safety_audit.cli import EXIT_OK, EXIT_USAGE, main
 from safety_audit.errors import ConfigError
 from safety_audit.profile import (
     default_profile_path,
@@ -155,11 +155,11 @@ def test_not_yaml_is_one_error(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert out[-1] == f"{path}: 1 error(s)"
 
 
-def test_an_unreadable_file_is_one_line_and_exit_3(
+def test_an_unreadable_file_is_one_line_and_exit_2_as_in_audit(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     missing = tmp_path / "nowhere.yaml"
-    assert main(["profile", "validate", str(missing)]) == EXIT_UNASSESSABLE
+    assert main(["profile", "validate", str(missing)]) == EXIT_USAGE
     captured = capsys.readouterr()
     assert captured.out == ""
     lines = captured.err.splitlines()
