@@ -49,6 +49,7 @@ from safety_audit.readers._types import Signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.onboard import disagreements
 from safety_audit.supervisor.replay import TaskReplay
+from safety_audit.yamlio import load_yaml, read_text
 
 if TYPE_CHECKING:
     from safety_audit.reports._data import VerdictView
@@ -456,8 +457,8 @@ def _profile_doc(profile_path: Path | str | None) -> object:
     else:
         file = Path(profile_path)
     try:
-        return yaml.safe_load(file.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return load_yaml(read_text(file, "profile"))
+    except ConfigError:
         return None  # load_profile has already said what is wrong with it
 
 

@@ -646,6 +646,9 @@ def parse_override(assignment: str) -> tuple[str, object]:
     except YamlError as err:
         msg = f"--set {shorten(path)}: the value is not YAML: {err.problem}"
         raise ConfigError(msg) from None
+    if isinstance(value, float) and not math.isfinite(value):  # as the user typed it
+        msg = f"--set {clip(path)} must be a finite number, got {clip(raw.strip())}"
+        raise ConfigError(msg)
     _check_finite(value, path, "--set ")
     return path, value
 

@@ -48,7 +48,7 @@ __all__ = [
     "shorten",
 ]
 
-MAX_FILE_BYTES = 4 * 1024 * 1024
+MAX_FILE_BYTES = 1024 * 1024
 """The largest YAML file read. [bytes]"""
 MAX_NODES = 100_000
 """The most nodes a document may have once its aliases are expanded."""

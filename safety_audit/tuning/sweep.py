@@ -20,8 +20,6 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Literal
 
-import yaml
-
 from safety_audit.audit import judge
 from safety_audit.detectors import detect
 from safety_audit.detectors._records import Detection
@@ -32,6 +30,7 @@ from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import replay
 from safety_audit.tuning.corpus import Corpus
 from safety_audit.tuning.metrics import Metrics, aggregate, score_mission
+from safety_audit.yamlio import YamlError, clip, load_yaml, read_number, shorten
 
 __all__ = [
     "DEFAULT_GRID",
@@ -266,27 +265,33 @@ def parse_sweep(text: str, profile: Profile) -> Parameter:
     """
     key, eq, raw = text.partition("=")
     key = key.strip()
+    shown = shorten(text)
     if not eq or not key:
-        msg = f"--sweep {text!r}: expected KEY=V1,V2,..., for example supervisor.xcrit=16,20,24"
+        msg = f"--sweep {shown}: expected KEY=V1,V2,..., for example supervisor.xcrit=16,20,24"
         raise ConfigError(msg)
     values: list[Value] = []
     for item in raw.split(","):
+        # Each value is read as a profile's are (safety_audit.yamlio): a finite number.
         try:
-            value = yaml.safe_load(item) if item.strip() else None
-        except yaml.YAMLError:
+            value = load_yaml(item) if item.strip() else None
+        except YamlError:
             value = None
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            msg = f"--sweep {text!r}: {item.strip()!r} is not a number"
-            raise ConfigError(msg)
-        values.append(value)
+        try:
+            typed = value is None or (isinstance(value, float) and not math.isfinite(value))
+            number = read_number(item.strip() if typed else value, clip(key))
+        except ConfigError as err:
+            finite = "finite" in str(err)
+            msg = (
+                f"--sweep {shown}: {err}"
+                if finite
+                else f"--sweep {shown}: {shorten(item.strip())} is not a number"
+            )
+            raise ConfigError(msg) from None
+        values.append(value if isinstance(value, int) else number)
     stage = stage_of(profile, key)
     current = value_of(profile, key)
     if current is None:
-        msg = f"--sweep {text!r}: profile {profile.name} has no value at {key}"
+        msg = f"--sweep {shown}: profile {profile.name} has no value at {clip(key)}"
         raise ConfigError(msg)
     name = next((n for k, n, _, _ in DEFAULT_GRID if k == key), key)
     return _parameter(key, name, stage, current, values)
