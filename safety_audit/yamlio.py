@@ -23,12 +23,19 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Hashable, Iterator
+from collections.abc import Callable, Hashable, Iterator
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn, Protocol
 
 import yaml
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
+from yaml.events import Event
 from yaml.nodes import CollectionNode, MappingNode, Node, ScalarNode, SequenceNode
+from yaml.parser import Parser
+from yaml.reader import Reader
+from yaml.resolver import Resolver
+from yaml.scanner import Scanner
 
 from safety_audit.errors import ConfigError, SafetyAuditError
 
@@ -146,10 +153,17 @@ class YamlError(ConfigError):
         super().__init__(f"{source}: {problem}" if source else problem)
 
 
+class _Mark(Protocol):
+    """Where in a document: PyYAML's and libyaml's marks alike."""
+
+    line: int
+    column: int
+
+
 class _Refused(yaml.YAMLError):
     """Raised inside the loader; `load_yaml` turns it into a `YamlError`."""
 
-    def __init__(self, problem: str, mark: yaml.Mark | None = None) -> None:
+    def __init__(self, problem: str, mark: _Mark | None = None) -> None:
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
         super().__init__(problem + where)
 
@@ -157,13 +171,25 @@ class _Refused(yaml.YAMLError):
 _INT_PREFIX = re.compile(r"^[-+]?(0b|0x|0o|0)?")
 
 
-class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader with the limits of this module."""
+class _Limits(Composer, SafeConstructor, Resolver):
+    """PyYAML's safe composer and constructor with the limits of this module.
 
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
+    The parser under them is libyaml's where PyYAML has it (four times faster than PyYAML's
+    own, which matters for a document of `MAX_NODES` nodes), else PyYAML's.
+    """
+
+    def _start(self) -> None:
+        Composer.__init__(self)
+        SafeConstructor.__init__(self)
+        Resolver.__init__(self)
         self._depth = 0
         self._nodes = 0
+        self._root: Node | None = None
+
+    if TYPE_CHECKING:  # the parser under the limits gives these
+
+        def peek_event(self) -> Event: ...
+        def dispose(self) -> None: ...
 
     # --- nesting: bounded before the composer recurses ------------------------------------
 
@@ -172,7 +198,7 @@ class _Loader(yaml.SafeLoader):
         try:
             self._nodes += 1  # every node written, before any alias is expanded
             if self._depth > MAX_DEPTH or self._nodes > MAX_NODES:
-                mark = self.peek_event().start_mark  # type: ignore[no-untyped-call]
+                mark = self.peek_event().start_mark
                 problem = (
                     f"nested deeper than {MAX_DEPTH} levels"
                     if self._depth > MAX_DEPTH
@@ -183,19 +209,19 @@ class _Loader(yaml.SafeLoader):
         finally:
             self._depth -= 1
 
-    def fetch_flow_collection_start(self, token_class: type[yaml.Token]) -> None:
-        # The scanner reads ahead; a long run of [ or { must stop here, not in the composer.
-        if self.flow_level >= MAX_DEPTH:
-            raise _Refused(f"nested deeper than {MAX_DEPTH} levels", self.get_mark())
-        super().fetch_flow_collection_start(token_class)
-
     # --- aliases: the expanded size, before anything is constructed ------------------------
 
     def get_single_node(self) -> Node | None:
         node = super().get_single_node()
         if node is not None:
             _expanded_size(node)
+        self._root = node
         return node
+
+    def _at(self, node: Node) -> str:
+        """``key.path: `` of a node, for a message; empty when it is the document itself."""
+        path = _path_to(self._root, node) if self._root is not None else ""
+        return f"{path}: " if path else ""
 
     # --- mappings: no key twice -------------------------------------------------------------
 
@@ -217,7 +243,8 @@ class _Loader(yaml.SafeLoader):
                         if was.line != now.line
                         else f"line {now.line + 1}, columns {was.column + 1} and {now.column + 1}"
                     )
-                    raise _Refused(f"duplicate key {shorten(key)} at {where}")
+                    problem = f"{self._at(node)}duplicate key {shorten(key)} at {where}"
+                    raise _Refused(problem)
         return super().construct_mapping(node, deep=deep)
 
     # --- integers: bounded digits ------------------------------------------------------------
@@ -226,20 +253,78 @@ class _Loader(yaml.SafeLoader):
         raw = str(node.value).replace("_", "")
         digits = len(_INT_PREFIX.sub("", raw).replace(":", ""))
         if digits > MAX_INT_DIGITS:
-            raise _Refused(
-                f"an integer of {digits} digits (at most {MAX_INT_DIGITS}): {shorten(raw, 40)}",
-                node.start_mark,
+            problem = (
+                f"an integer of {digits} digits (at most {MAX_INT_DIGITS}): {shorten(raw, 40)}"
             )
+            raise _Refused(self._at(node) + problem, node.start_mark)
         return super().construct_yaml_int(node)
 
 
-_Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_yaml_int)
+_Limits.add_constructor("tag:yaml.org,2002:int", _Limits.construct_yaml_int)  # type: ignore[type-var]
 # YAML 1.2 reads 1e3 as a number; YAML 1.1 (PyYAML) as the string "1e3".
-_Loader.add_implicit_resolver(
+_Limits.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
     list("-+0123456789"),
 )
+
+
+class _PureLoader(Reader, Scanner, Parser, _Limits):
+    """The limits over PyYAML's own reader, scanner and parser."""
+
+    def __init__(self, stream: str) -> None:
+        Reader.__init__(self, stream)
+        Scanner.__init__(self)
+        Parser.__init__(self)
+        self._start()
+
+    def fetch_flow_collection_start(self, token_class: type[yaml.Token]) -> None:
+        # The scanner reads ahead; a long run of [ or { must stop here, not in the composer.
+        if self.flow_level >= MAX_DEPTH:
+            raise _Refused(f"nested deeper than {MAX_DEPTH} levels", self.get_mark())
+        super().fetch_flow_collection_start(token_class)
+
+
+_Loader: Callable[[str], _Limits] = _PureLoader
+try:
+    from yaml._yaml import CParser
+
+    class _FastLoader(_Limits, CParser):
+        """The limits over libyaml's parser (the composer above it is this module's)."""
+
+        def __init__(self, stream: str) -> None:
+            CParser.__init__(self, stream)
+            self._start()
+
+    _Loader = _FastLoader
+except ImportError:  # PyYAML without libyaml
+    pass
+
+
+def _path_to(root: Node, target: Node) -> str:
+    """The key path of ``target`` in the document (``supervisor.zcrit``, ``tasks[0]``).
+
+    A mapping's key is shown as the path of the mapping (a key has no path of its own). Each
+    node is visited once; `_expanded_size` has bounded the document already.
+    """
+    stack: list[tuple[Node, str]] = [(root, "")]
+    seen: set[int] = set()
+    while stack:
+        node, path = stack.pop()
+        if node is target:
+            return path
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, MappingNode):
+            for key, value in node.value:
+                if key is target:
+                    return path
+                name = clip(str(key.value), 80) if isinstance(key, ScalarNode) else "?"
+                stack.append((value, f"{path}.{name}" if path else name))
+        elif isinstance(node, SequenceNode):
+            stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node.value))
+    return ""
 
 
 def _expanded_size(root: Node) -> None:
