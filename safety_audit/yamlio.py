@@ -399,6 +399,9 @@ def load_yaml(text: str, source: str = "", *, error: type[SafetyAuditError] = Co
     except _Refused as err:
         _raise(error, source, str(err))
     except yaml.YAMLError as err:
+        if "maximum nesting depth" in str(err):  # libyaml's own bound (1000), read ahead
+            mark = getattr(err, "problem_mark", None)
+            _raise(error, source, str(_Refused(f"nested deeper than {MAX_DEPTH} levels", mark)))
         _raise(error, source, f"not valid YAML: {_describe(err)}")
     except (RecursionError, MemoryError, ValueError, OverflowError) as err:
         # Defence in depth: the limits above should have stopped the document already.

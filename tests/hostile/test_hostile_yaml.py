@@ -26,6 +26,7 @@ from typing import Any
 import pytest
 import yaml
 
+from safety_audit import yamlio
 from safety_audit.cli import main
 from safety_audit.errors import ConfigError
 from safety_audit.profile import (
@@ -122,9 +123,9 @@ def hostile_documents() -> Iterator[tuple[str, bytes, str]]:
     for opening, closing in (("[", "]"), ("{", "}")):
         for levels in (MAX_DEPTH + 1, 20_000, 400_000):
             body = deep(opening, closing, levels)
-            yield f"nest-{opening}-{levels}", with_description(body).encode(), "nest"
-    yield "nest-block", (ZARCO + "x:\n" + block_nest(2000)).encode(), "nest"
-    yield "nest-dash", (ZARCO + "x:\n  " + "- " * 20_000 + "v\n").encode(), "nest"
+            yield f"nest-{opening}-{levels}", with_description(body).encode(), "nested deeper"
+    yield "nest-block", (ZARCO + "x:\n" + block_nest(300)).encode(), "nested deeper"
+    yield "nest-dash", (ZARCO + "x:\n  " + "- " * 20_000 + "v\n").encode(), "nested deeper"
     for digits in (31, 5000, 100_000):
         yield f"int-{digits}", with_description("9" * digits).encode(), "digits"
     yield "int-hex", with_description("0x" + "f" * 5000).encode(), "digits"
@@ -205,6 +206,35 @@ def test_validate_reports_a_hostile_profile_as_one_issue(name: str, needle: str)
     assert all(len(i.message) <= LONGEST_LINE for i in issues)
 
 
+PURE_CASES = [
+    (n, w)
+    for n, d, w in DOCUMENTS
+    if n not in {"nodes", "long-value", "long-error"} and len(d) <= MAX_FILE_BYTES
+    if not n.startswith("utf")
+]
+
+
+@pytest.mark.parametrize(("name", "needle"), PURE_CASES)
+def test_pyyaml_own_parser_has_the_same_limits(
+    monkeypatch: pytest.MonkeyPatch, name: str, needle: str
+) -> None:
+    """Without libyaml the product falls back on PyYAML's parser: the same limits hold."""
+    monkeypatch.setattr(yamlio, "_Loader", yamlio._PureLoader)
+    text = next(d for n, d, _ in DOCUMENTS if n == name).decode("utf-8")
+    caught: list[ConfigError] = []
+
+    def load() -> None:
+        with pytest.raises(ConfigError) as err:
+            load_yaml(text, "p.yaml")
+        caught.append(err.value)
+
+    assert timed(load) < SECONDS
+    message = str(caught[0])
+    if needle != "description":  # refused by validation, not by the reader
+        assert needle in message, message[:2000]
+    assert len(message) <= LONGEST_LINE
+
+
 def test_a_value_in_a_message_is_cut_to_200_characters() -> None:
     huge = "x" * 100_000
     with pytest.raises(ConfigError) as caught:
@@ -238,7 +268,13 @@ def test_the_bounds_are_close_to_the_limits() -> None:
     """Just under each limit is accepted: the limits refuse bombs, not big honest files."""
     assert len(load_yaml("[" * MAX_DEPTH + "]" * MAX_DEPTH)) == 1
     assert load_yaml("x: " + "9" * 30)["x"] == int("9" * 30)
-    assert len(load_yaml("[" + "1, " * (MAX_NODES - 2) + "]")) == MAX_NODES - 2
+    # A list of 1000 ones, and a list of 98 aliases of it (each expands to 1001 nodes): with the
+    # mapping and its two keys, 99,103 nodes; one alias more (100,104) is too many.
+    row = "&r [" + ", ".join(["1"] * 1000) + "]"
+    fits = f"a: {row}\nb: [" + ", ".join(["*r"] * 98) + "]"
+    assert len(load_yaml(fits)["b"]) == 98
+    with pytest.raises(ConfigError, match="expand"):
+        load_yaml(f"a: {row}\nb: [" + ", ".join(["*r"] * 99) + "]")
 
 
 @pytest.mark.parametrize(("name", "needle"), [(n, w) for n, _, w in DOCUMENTS[:12]])
@@ -394,6 +430,7 @@ def spelled_path(path: PathKey) -> str:
     return out
 
 
+DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 HUGE = "9" * 5000
 VALUES = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf, "huge": HUGE}
 
@@ -404,7 +441,7 @@ def test_nan_inf_and_huge_integers_in_every_numeric_field(kind: str, value: str)
     path = LEAVES[kind]
     doc = copy.deepcopy(FULL)
     get(doc, path[:-1])[path[-1]] = "HUGE-HERE" if value == "huge" else VALUES[value]
-    text = yaml.safe_dump(doc, width=10_000).replace("HUGE-HERE", HUGE)
+    text = yaml.dump(doc, Dumper=DUMPER, width=10_000).replace("HUGE-HERE", HUGE)
     with pytest.raises(ConfigError) as caught:
         parse_profile(text)
     message = str(caught.value)
@@ -573,23 +610,31 @@ def test_a_non_utf8_scenario_exits_2(tmp_path: Path, capsys: pytest.CaptureFixtu
 MEASURE = """
 import resource, sys, time
 from safety_audit.cli import main
-start = time.perf_counter()
-code = main(sys.argv[1:])
-seconds = time.perf_counter() - start
-print(code, seconds, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+for path in sys.argv[2:]:
+    start = time.perf_counter()
+    code = main(["audit", sys.argv[1], "--profile", path])
+    seconds = time.perf_counter() - start
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
+    print(code, seconds, rss_mb, flush=True)
 """
+BOMBS = ["laughs-9", "laughs-12", "laughs-merge", "nest-[-400000", "int-100000", "size-10MB"]
 
 
-@pytest.mark.parametrize(
-    "name", ["laughs-9", "laughs-12", "laughs-merge", "nest-[-400000", "size-10MB"]
-)
-def test_a_bomb_ends_in_seconds_and_megabytes(hostile_dir: Path, name: str) -> None:
-    """Before this reader, laughs-9 took over 120 s and 3.2 GB (the issue)."""
-    path = hostile_dir / f"{name}.yaml"
-    args = [sys.executable, "-c", MEASURE, "audit", str(SAMPLE), "--profile", str(path)]
-    done = subprocess.run(args, capture_output=True, text=True, timeout=60, check=False)
-    code, seconds, rss_mb = done.stdout.split()
-    assert int(code) == 2, done.stderr
-    assert float(seconds) < 10
-    assert int(rss_mb) < 300
-    one_line_of(done.stderr)
+def test_the_bombs_end_in_seconds_and_megabytes(hostile_dir: Path) -> None:
+    """Before this reader, laughs-9 took over 120 s and 3.2 GB (the issue).
+
+    One process reads every bomb in turn; its peak RSS after each bounds what that bomb took
+    (the first line is the process with the CLI imported, about 85 MB).
+    """
+    paths = [str(hostile_dir / f"{name}.yaml") for name in BOMBS]
+    args = [sys.executable, "-c", MEASURE, str(SAMPLE), *paths]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=120, check=False)
+    rows = [line.split() for line in done.stdout.splitlines()]
+    assert len(rows) == len(BOMBS), done.stderr[-2000:]
+    for name, (code, seconds, rss_mb) in zip(BOMBS, rows, strict=True):
+        assert int(code) == 2, name
+        assert float(seconds) < 10, name
+        assert int(rss_mb) < 300, name
+    lines = done.stderr.splitlines()
+    assert len(lines) == len(BOMBS)
+    assert all(len(line) <= LONGEST_LINE and "Traceback" not in line for line in lines)
