@@ -51,7 +51,6 @@ __all__ = [
     "read_integer",
     "read_number",
     "read_text",
-    "read_yaml_file",
     "shorten",
 ]
 
@@ -455,16 +454,6 @@ def read_text(path: Path | str, what: str = "file") -> str:
     except UnicodeDecodeError as err:
         problem = f"{what} is not UTF-8 text (byte {err.start} is {data[err.start]:#04x})"
         raise YamlError(str(path), problem) from None
-
-
-def read_yaml_file(path: Path | str, what: str = "file") -> tuple[str, Any]:
-    """Read a user's YAML file with every limit of this module: its text and its value.
-
-    Raises:
-        YamlError: See `read_text` and `load_yaml`.
-    """
-    text = read_text(path, what)
-    return text, load_yaml(text, str(path))
 
 
 def read_number(
