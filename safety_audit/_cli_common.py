@@ -1,15 +1,20 @@
-"""What every ``safety-audit`` command shares: the exit codes and the one-line error."""
+"""What every ``safety-audit`` command shares: the exit codes, the one-line error, the gate."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import click
 
-from safety_audit.errors import ConfigError, SafetyAuditError, one_line
+from safety_audit.errors import ConfigError, OutputError, SafetyAuditError, one_line
 from safety_audit.profile import shipped_profiles
+
+if TYPE_CHECKING:
+    from safety_audit.audit import Verdict
+    from safety_audit.profile import Profile
 
 _F = TypeVar("_F", bound=Callable[..., object])
 
@@ -19,11 +24,25 @@ __all__ = [
     "EXIT_OK",
     "EXIT_UNASSESSABLE",
     "EXIT_USAGE",
+    "EXIT_WRITE",
+    "FAIL_ON_TOKENS",
     "LEVELS",
+    "check_outputs",
+    "echo_warnings",
     "error_exit",
     "fail",
+    "fail_on_option",
+    "fail_on_text",
+    "gate_reached",
+    "load_overridden_profile",
+    "name",
     "one_line",
+    "overrides_options",
+    "parse_fail_on",
+    "printable",
     "profile_option",
+    "read_overrides",
+    "say",
 ]
 
 EXIT_OK = 0
@@ -31,24 +50,92 @@ EXIT_OK = 0
 EXIT_FINDING = 1
 """A finding reached ``--fail-on`` (for example: the supervisor would have aborted)."""
 EXIT_USAGE = 2
-"""Usage or profile error (click's own convention)."""
+"""Usage or profile error (click's own convention), or an output that would overwrite an input."""
 EXIT_UNASSESSABLE = 3
 """The recording could not be assessed: unreadable, or nothing in it could be scored."""
+EXIT_WRITE = 4
+"""An output could not be written (a full disk, a read-only folder); the line names it."""
 
 LEVELS = ("HIGH", "MEDIUM", "WEAK", "SERIOUS", "FATAL")
+FAIL_ON_TOKENS = ("abort", *(level.lower() for level in LEVELS), "unknown")
+"""What ``--fail-on`` takes, comma-separated."""
 DOCS = "docs/errors.md#"
+
+_NAMED = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def printable(text: str) -> str:
+    """Text safe for a terminal: every control or invisible formatting character escaped.
+
+    C0 and C1 controls, ESC, DEL, bidirectional overrides and isolates (U+202E, U+2066, ...),
+    line separators and undecodable bytes of a file name (surrogates) become Python-style
+    escapes (``\\x1b``, ``\\n``, ``\\u202e``), so that a file, topic or log string cannot move
+    the cursor, recolour the terminal or reorder what it shows.
+    """
+    if text.isprintable():
+        return text
+    out: list[str] = []
+    for ch in text:
+        if ch.isprintable():
+            out.append(ch)
+        elif ch in _NAMED:
+            out.append(_NAMED[ch])
+        else:
+            code = ord(ch)
+            out.append(
+                f"\\x{code:02x}"
+                if code < 0x100
+                else f"\\u{code:04x}"
+                if code < 0x10000
+                else f"\\U{code:08x}"
+            )
+    return "".join(out)
+
+
+def name(path: Path | str) -> str:
+    """A file name as a terminal line shows it (``click.format_filename``, then escaped)."""
+    return printable(click.format_filename(path))
+
+
+def say(message: str, *, err: bool = False) -> None:
+    """Echo one line of the summary (stdout, or stderr with ``err``), control characters escaped.
+
+    The message is one line already (a file name in it has its newlines escaped by `name`);
+    any other control character is escaped here.
+    """
+    click.echo(printable(message), err=err)
 
 
 def fail(message: str, code: int) -> click.exceptions.Exit:
-    """Print one line to stderr and return the exit to raise."""
-    click.echo(f"safety-audit: {one_line(message)}", err=True)
+    """Print one line to stderr and return the exit to raise (control characters escaped)."""
+    click.echo(f"safety-audit: {printable(one_line(message))}", err=True)
     return click.exceptions.Exit(code)
 
 
 def error_exit(err: SafetyAuditError) -> click.exceptions.Exit:
-    """The one line and exit code of a library error: 2 for a profile or usage error, else 3."""
-    code = EXIT_USAGE if isinstance(err, ConfigError) else EXIT_UNASSESSABLE
+    """The one line and exit code of a library error.
+
+    2 for a profile or usage error (and an output that would overwrite an input), 4 for an
+    output that could not be written, else 3.
+    """
+    if isinstance(err, OutputError):
+        code = EXIT_USAGE if err.usage else EXIT_WRITE
+    elif isinstance(err, ConfigError):
+        code = EXIT_USAGE
+    else:
+        code = EXIT_UNASSESSABLE
     return fail(f"{err} (see {DOCS}{err.slug})", code)
+
+
+def echo_warnings(caught: Iterable[warnings.WarningMessage], *, seen: set[str] | None = None) -> None:
+    """Print each caught warning as one escaped line on stderr (each text once with ``seen``)."""
+    for warning in caught:
+        text = one_line(str(warning.message))
+        if seen is not None:
+            if text in seen:
+                continue
+            seen.add(text)
+        click.echo(f"safety-audit: warning: {printable(text)}", err=True)
 
 
 def profile_option(what: str) -> Callable[[_F], _F]:
@@ -60,3 +147,179 @@ def profile_option(what: str) -> Callable[[_F], _F]:
         type=click.Path(path_type=Path),
         help=f"{what}: a YAML file, or a shipped profile's name ({shipped}); zarco by default.",
     )
+
+
+# --- --fail-on -----------------------------------------------------------------------------------
+
+
+def parse_fail_on(value: str) -> frozenset[str]:
+    """The tokens of a ``--fail-on`` value: ``abort``, a level, ``unknown``, comma-separated.
+
+    Raises:
+        ConfigError: A token is none of these (the message names it), or none is given.
+    """
+    tokens = [t.strip().lower() for t in value.split(",")]
+    for token in tokens:
+        if token not in FAIL_ON_TOKENS:
+            shown = printable(repr(token)) if token else "an empty item"
+            msg = f"--fail-on: {shown} is not one of {', '.join(FAIL_ON_TOKENS)}"
+            raise ConfigError(msg)
+    return frozenset(tokens)
+
+
+def _fail_on_callback(
+    _ctx: click.Context, _param: click.Parameter, value: str | None
+) -> frozenset[str] | None:
+    if value is None:
+        return None
+    try:
+        return parse_fail_on(value)
+    except ConfigError as err:
+        raise click.BadParameter(str(err).removeprefix("--fail-on: ")) from None
+
+
+def fail_on_option(subject: str) -> Callable[[_F], _F]:
+    """The ``--fail-on`` option, into ``fail_on`` (a frozenset of tokens, or None)."""
+    return click.option(
+        "--fail-on",
+        "fail_on",
+        callback=_fail_on_callback,
+        metavar="WHAT[,WHAT...]",
+        help=f"Exit 1 when {subject} reaches any of these: abort (the supervisor would have "
+        "aborted), a level high|medium|weak|serious|fatal (the worst level is that or worse; "
+        "UNKNOWN reaches every level), unknown (not fully assessable: an UNKNOWN interval, data "
+        "lost from the file, or nothing assessed). The CI gate: abort,unknown.",
+    )
+
+
+def gate_reached(verdict: Verdict, tokens: Iterable[str]) -> frozenset[str]:
+    """The ``--fail-on`` tokens a verdict reaches (empty: the gate passes).
+
+    ``abort``: the supervisor would have aborted. A level: the worst level is that level or
+    worse, or is UNKNOWN (missing data is not safety). ``unknown``: the recording was not fully
+    assessable (an UNKNOWN interval, a lossy file or missing topic, no skill run found, nothing
+    assessed) or its worst level is UNKNOWN.
+    """
+    reached: set[str] = set()
+    worst = verdict.worst_level
+    for token in tokens:
+        if token == "abort":
+            hit = verdict.aborted
+        elif token == "unknown":
+            hit = worst is None or not verdict.assessable or verdict.nothing_assessed
+        else:
+            level = LEVELS.index(token.upper())
+            hit = worst is None or LEVELS.index(worst.name) >= level
+        if hit:
+            reached.add(token)
+    return frozenset(reached)
+
+
+def fail_on_text(tokens: Iterable[str]) -> str:
+    """A token set as the user typed it, in the documented order."""
+    chosen = set(tokens)
+    return ",".join(t for t in FAIL_ON_TOKENS if t in chosen)
+
+
+# --- --set and --overrides ----------------------------------------------------------------------
+
+
+def overrides_options(*, with_set: bool = True) -> Callable[[_F], _F]:
+    """``--set PATH=VALUE`` (into ``assignments``) and ``--overrides FILE`` (``overrides_path``)."""
+
+    def decorate(func: _F) -> _F:
+        func = click.option(
+            "--overrides",
+            "overrides_path",
+            type=click.Path(path_type=Path, dir_okay=False),
+            help="A YAML mapping of profile key paths to values to set (the recommended.yaml "
+            "that tune writes); --set values win over it.",
+        )(func)
+        if with_set:
+            func = click.option(
+                "--set",
+                "assignments",
+                multiple=True,
+                metavar="PATH=VALUE",
+                help="A profile value to set, by key path (supervisor.xcrit=30, goto.p1_s=8, "
+                "goto.line.occurrence=3); repeat for several. VALUE is YAML.",
+            )(func)
+        return func
+
+    return decorate
+
+
+def read_overrides(
+    assignments: Sequence[str], overrides_path: Path | None
+) -> dict[str, object]:
+    """The overrides ``--overrides FILE`` and ``--set`` give, ``--set`` last (it wins).
+
+    Raises:
+        ConfigError: The file cannot be read, is not YAML or not a mapping of key paths, or a
+            ``--set`` is not ``PATH=VALUE``.
+    """
+    import yaml  # noqa: PLC0415
+
+    from safety_audit.profile import parse_override  # noqa: PLC0415
+
+    out: dict[str, object] = {}
+    if overrides_path is not None:
+        where = click.format_filename(overrides_path)
+        try:
+            text = overrides_path.read_text(encoding="utf-8")
+        except OSError as err:
+            msg = f"--overrides {where}: cannot read: {err.strerror or err}"
+            raise ConfigError(msg) from None
+        except UnicodeDecodeError:
+            msg = f"--overrides {where}: not UTF-8 text"
+            raise ConfigError(msg) from None
+        try:
+            doc = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            msg = f"--overrides {where}: not valid YAML: {one_line(str(err))[:200]}"
+            raise ConfigError(msg) from None
+        except RecursionError:
+            msg = f"--overrides {where}: nested too deeply"
+            raise ConfigError(msg) from None
+        if doc is None:
+            doc = {}
+        if not isinstance(doc, dict) or not all(isinstance(k, str) for k in doc):
+            msg = f"--overrides {where}: expected a mapping of key paths to values"
+            raise ConfigError(msg)
+        out.update(doc)
+    for assignment in assignments:
+        key, value = parse_override(assignment)
+        out[key] = value
+    return out
+
+
+def load_overridden_profile(
+    profile_path: Path | None, overrides: Mapping[str, object]
+) -> tuple[Profile, list[warnings.WarningMessage]]:
+    """Load and validate the profile with the overrides set, and the warnings that gave.
+
+    Raises:
+        ConfigError: The profile, or the profile with an override, is invalid.
+    """
+    from safety_audit.profile import load_profile  # noqa: PLC0415
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        profile = load_profile(profile_path, overrides=dict(overrides) or None)
+    return profile, list(caught)
+
+
+# --- outputs -------------------------------------------------------------------------------------
+
+
+def check_outputs(
+    outputs: Iterable[tuple[str, Path | None]], inputs: Iterable[Path | None]
+) -> None:
+    """Refuse an output that names an input (`safety_audit.outputs.check_not_input`).
+
+    Raises:
+        OutputError: ``usage`` set: an output would overwrite an input.
+    """
+    from safety_audit.outputs import check_not_input  # noqa: PLC0415
+
+    check_not_input(list(outputs), [p for p in inputs if p is not None])

@@ -15,8 +15,19 @@ from safety_audit._cli_common import (
     EXIT_OK,
     EXIT_UNASSESSABLE,
     EXIT_USAGE,
-    LEVELS,
+    EXIT_WRITE,
+    check_outputs,
+    echo_warnings,
+    fail_on_option,
+    fail_on_text,
+    gate_reached,
+    load_overridden_profile,
+    name,
+    overrides_options,
+    printable,
     profile_option,
+    read_overrides,
+    say,
 )
 from safety_audit._cli_common import error_exit as _error
 from safety_audit._cli_common import fail as _fail
@@ -27,7 +38,14 @@ if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
     from safety_audit.readers import RecordingInfo
 
-__all__ = ["EXIT_FINDING", "EXIT_OK", "EXIT_UNASSESSABLE", "EXIT_USAGE", "main"]
+__all__ = [
+    "EXIT_FINDING",
+    "EXIT_OK",
+    "EXIT_UNASSESSABLE",
+    "EXIT_USAGE",
+    "EXIT_WRITE",
+    "main",
+]
 
 _F = TypeVar("_F", bound=Callable[..., object])
 
@@ -38,20 +56,10 @@ def cli() -> None:
     """Audit mobile-robot recordings with the Leite-Pinto-Matos (2018) safety model."""
 
 
-def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) -> str | None:
-    if value is None:
-        return None
-    upper = value.upper()
-    if upper != "ABORT" and upper not in LEVELS:
-        choices = ", ".join(level.lower() for level in LEVELS)
-        msg = f"must be one of {choices} or abort, got {value!r}"
-        raise click.BadParameter(msg)
-    return upper
-
-
 @cli.command()
 @click.argument("recording", type=click.Path(path_type=Path))
 @profile_option("Robot profile")
+@overrides_options()
 @click.option(
     "-o",
     "--output",
@@ -66,7 +74,10 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     help="Write the report as a paginated PDF here (the HTML report's sections and figures).",
 )
 @click.option(
-    "--json", "json_path", type=click.Path(path_type=Path, dir_okay=False), help="Write JSON here."
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path, dir_okay=False, allow_dash=True),
+    help="Write JSON here; - prints it on stdout (and the summary on stderr).",
 )
 @click.option(
     "--mcap-out",
@@ -81,55 +92,84 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     type=click.Path(path_type=Path, file_okay=False),
     help="Write the timelines as CSV into this directory (and as Parquet with pyarrow).",
 )
-@click.option(
-    "--fail-on",
-    callback=_fail_on,
-    metavar="LEVEL|abort",
-    help="Exit 1 when the worst level reaches LEVEL (UNKNOWN counts as reaching it), or when "
-    "the supervisor would have aborted (abort).",
-)
+@fail_on_option("the audit")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
     profile_path: Path | None,
+    assignments: tuple[str, ...],
+    overrides_path: Path | None,
     html_path: Path | None,
     pdf_path: Path | None,
     json_path: Path | None,
     mcap_path: Path | None,
     export_dir: Path | None,
-    fail_on: str | None,
+    fail_on: frozenset[str] | None,
     quiet: bool,
 ) -> None:
     """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
     from safety_audit.audit import audit as run_audit  # noqa: PLC0415 - keeps --help light
-    from safety_audit.profile import load_profile  # noqa: PLC0415
 
-    outputs = _Outputs(html_path, json_path, mcap_path, export_dir, pdf_path)
-    if mcap_path is not None and _same_file(mcap_path, recording):
-        raise _fail(f"--mcap-out {mcap_path} would overwrite the recording", EXIT_USAGE)
+    to_stdout = json_path is not None and str(json_path) == "-"
+    outputs = _Outputs(
+        html_path, None if to_stdout else json_path, mcap_path, export_dir, pdf_path, to_stdout
+    )
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        check_outputs(outputs.named(), (recording, _profile_file(profile_path), overrides_path))
+        overrides = read_overrides(assignments, overrides_path)
+        profile, caught = load_overridden_profile(profile_path, overrides)
+        echo_warnings(caught)
+        with warnings.catch_warnings(record=True) as caught_audit:
             warnings.simplefilter("always")
-            profile = load_profile(profile_path)
             result = run_audit(recording, profile, progress=False if quiet else None)
-        for warning in caught:
-            click.echo(f"safety-audit: warning: {_one_line(str(warning.message))}", err=True)
-        parquet = _write_outputs(result, outputs)
+        echo_warnings(caught_audit)
     except SafetyAuditError as err:
         raise _error(err) from None
     except OSError as err:
         where = err.filename or recording
         raise _fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
-    _summarise(result, outputs)
+    try:
+        parquet = _write_outputs(result, outputs)
+    except SafetyAuditError as err:
+        raise _error(err) from None
+    except OSError as err:  # a folder that could not be made: the output's fault, not the input's
+        where = err.filename or "an output"
+        raise _fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
+    _summarise(result, outputs, err=to_stdout)
     if not parquet:
         from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415
 
         click.echo(f"safety-audit: {PARQUET_HINT} (the CSV files are written)", err=True)
-    if result.verdict.nothing_assessed:
-        reason = result.verdict.not_assessed[0] if result.verdict.not_assessed else "no data"
+    raise click.exceptions.Exit(_gate(result, fail_on, recording))
+
+
+def _profile_file(profile_path: Path | None) -> Path | None:
+    """The profile as an input file to protect (None for a shipped profile's name)."""
+    return profile_path if profile_path is not None and profile_path.is_file() else None
+
+
+def _gate(result: AuditResult, fail_on: frozenset[str] | None, recording: Path) -> int:
+    """The exit code: 1 when the gate is reached, else 3 when nothing was assessed, else 0."""
+    verdict = result.verdict
+    reached = gate_reached(verdict, fail_on or ())
+    if reached:
+        click.echo(
+            f"safety-audit: --fail-on {fail_on_text(fail_on or ())}: reached "
+            f"{fail_on_text(reached)}",
+            err=True,
+        )
+        if verdict.nothing_assessed:
+            reason = verdict.not_assessed[0] if verdict.not_assessed else "no data"
+            _fail(f"{recording}: could not be assessed: {reason}", EXIT_FINDING)
+        return EXIT_FINDING
+    if verdict.nothing_assessed:
+        reason = verdict.not_assessed[0] if verdict.not_assessed else "no data"
         raise _fail(f"{recording}: could not be assessed: {reason}", EXIT_UNASSESSABLE)
-    if _reached(result, fail_on):
-        raise click.exceptions.Exit(EXIT_FINDING)
+    return EXIT_OK
+
+
+_EXPORT_TABLES = ("skills", "primitives", "tasks", "modes", "faults", "unknown")
+"""The tables ``--export`` writes (``<name>.csv``, ``<name>.parquet``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,14 +181,24 @@ class _Outputs:
     mcap: Path | None
     export: Path | None
     pdf: Path | None = None
+    json_stdout: bool = False
 
-
-def _same_file(a: Path, b: Path) -> bool:
-    """Whether two paths name the same existing file."""
-    try:
-        return a.exists() and b.exists() and a.samefile(b)
-    except OSError:
-        return False
+    def named(self) -> list[tuple[str, Path | None]]:
+        """Each output file with its option, for `check_outputs` (the export's tables too)."""
+        pairs: list[tuple[str, Path | None]] = [
+            ("-o/--output", self.html),
+            ("--pdf", self.pdf),
+            ("--json", self.json),
+            ("--mcap-out", self.mcap),
+            ("--export", self.export),
+        ]
+        if self.export is not None:
+            pairs += [
+                ("--export", self.export / f"{table}.{ext}")
+                for table in _EXPORT_TABLES
+                for ext in ("csv", "parquet")
+            ]
+        return pairs
 
 
 def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
@@ -162,6 +212,10 @@ def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
         write_overlay,
     )
 
+    if outputs.json_stdout:
+        from safety_audit.reports._json import dumps, result_to_dict  # noqa: PLC0415
+
+        click.echo(dumps(result_to_dict(result)), nl=False)
     if outputs.json is not None:
         write_json(result, outputs.json)
     if outputs.html is not None or outputs.pdf is not None:
@@ -177,21 +231,10 @@ def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
     return True
 
 
-def _reached(result: AuditResult, fail_on: str | None) -> bool:
-    if fail_on is None:
-        return False
-    verdict = result.verdict
-    if fail_on == "ABORT":
-        return verdict.aborted
-    if verdict.worst_level is None:
-        return True  # missing data is not safety
-    return LEVELS.index(verdict.worst_level.name) >= LEVELS.index(fail_on)
-
-
-def _summarise(result: AuditResult, outputs: _Outputs) -> None:
+def _summarise(result: AuditResult, outputs: _Outputs, *, err: bool = False) -> None:
+    """The human summary: on stdout, or on stderr with ``err`` (the JSON took stdout)."""
     v = result.verdict
     start = result.recording.start_ns
-    name = click.format_filename(result.recording.path)
     if v.aborted and v.abort_t_ns is not None:
         head = f"ABORT at {(v.abort_t_ns - start) / 1e9:.1f} s: {v.abort_reason}"
     elif v.nothing_assessed:
@@ -199,16 +242,16 @@ def _summarise(result: AuditResult, outputs: _Outputs) -> None:
     else:
         head = f"no abort, final mode {v.final_mode.value}"
     worst = v.worst_level.name if v.worst_level is not None else "UNKNOWN"
-    click.echo(f"{name}: {head}")
+    say(f"{name(result.recording.path)}: {head}", err=err)
     n_tr = sum(len(t.transitions) for t in result.replay.tasks)
     facts = f"worst level {worst}, {len(result.detection.faults)} fault(s), {n_tr} transition(s)"
-    click.echo(f"  {facts}, {'assessable' if v.assessable else 'NOT fully assessable'}")
+    say(f"  {facts}, {'assessable' if v.assessable else 'NOT fully assessable'}", err=err)
     # Part of the summary, on stdout: stderr keeps the one error line of an unassessable file.
     for reason in v.not_assessed[:_REASONS_SHOWN]:
-        click.echo(f"  not assessed: {_one_line(reason)}")
+        say(f"  not assessed: {_one_line(reason)}", err=err)
     if len(v.not_assessed) > _REASONS_SHOWN:
         more = len(v.not_assessed) - _REASONS_SHOWN
-        click.echo(f"  not assessed: ... and {more} more (see the report)")
+        say(f"  not assessed: ... and {more} more (see the report)", err=err)
     labelled = (
         ("report", outputs.html),
         ("pdf", outputs.pdf),
@@ -218,16 +261,16 @@ def _summarise(result: AuditResult, outputs: _Outputs) -> None:
     )
     for label, path in labelled:
         if path is not None:
-            click.echo(f"  {label}: {click.format_filename(path)}")
+            say(f"  {label}: {name(path)}", err=err)
+    if outputs.json_stdout:
+        say("  json: stdout", err=err)
 
 
 _REASONS_SHOWN = 5
 """Not-assessed reasons the summary lists; the report and the JSON have them all."""
 
 
-def _printable(text: str) -> str:
-    """Text from a recording, safe for a terminal: control characters become escapes."""
-    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode() for ch in text)
+_printable = printable
 
 
 @cli.command()
@@ -259,8 +302,7 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
             warnings.simplefilter("always")
             profile = load_profile(profile_path) if profile_path is not None else None
             summary = describe(recording, profile)
-        for warning in caught:
-            click.echo(f"safety-audit: warning: {_one_line(str(warning.message))}", err=True)
+        echo_warnings(caught)
     except SafetyAuditError as err:
         raise _error(err) from None
     except OSError as err:
@@ -312,7 +354,7 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
 def _echo_info(summary: RecordingInfo) -> None:
     start = summary.start_ns
     size_mib = summary.size_bytes / 2**20
-    click.echo(f"recording: {_printable(click.format_filename(summary.path))}")
+    click.echo(f"recording: {name(summary.path)}")
     click.echo(f"format:    {summary.format}")
     click.echo(f"size:      {size_mib:.2f} MiB ({summary.size_bytes} B)")
     click.echo(f"duration:  {summary.duration_s:.3f} s")
@@ -396,18 +438,23 @@ def simulate(
         if scenario is None or out is None:
             missing = "a SCENARIO" if scenario is None else "-o/--output"
             raise _fail(f"simulate needs {missing} (or --list to see the scenarios)", EXIT_USAGE)
+        scenario_file = Path(scenario)
+        inputs = [scenario_file] if scenario_file.is_file() else []
+        check_outputs(
+            [("-o/--output", out), ("--truth", sim.truth_path(out) if truth else None)], inputs
+        )
         chosen = next(f for f in sim.FORMATS if f == fmt)
         result = sim.simulate(scenario, out, seed=seed, fmt=chosen, compress=compress)
         if truth:
             sim.write_truth(result, sim.truth_path(out))
     except SafetyAuditError as err:
         raise _error(err) from None
-    except OSError as err:
+    except OSError as err:  # the scenario file is read first; the writes raise OutputError
         raise _fail(f"{err.filename or out}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
-    name = result.scenario.name
-    click.echo(f"wrote {click.format_filename(out)} ({name}, seed {result.seed}, {fmt})")
+    title = result.scenario.name
+    say(f"wrote {name(out)} ({title}, seed {result.seed}, {fmt})")
     if truth:
-        click.echo(f"  truth: {click.format_filename(sim.truth_path(out))}")
+        say(f"  truth: {name(sim.truth_path(out))}")
 
 
 # Commands that live in modules of their own (one line each, so that work on one command does
