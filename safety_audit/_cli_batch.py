@@ -2,21 +2,38 @@
 
 from __future__ import annotations
 
-import warnings
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from safety_audit._cli_common import (
+    EXIT_FINDING,
     EXIT_OK,
     EXIT_UNASSESSABLE,
     EXIT_USAGE,
+    EXIT_WRITE,
+    check_outputs,
+    echo_warnings,
     error_exit,
     fail,
+    fail_on_option,
+    fail_on_text,
+    load_overridden_profile,
+    name,
     one_line,
+    overrides_options,
+    printable,
     profile_option,
+    reached_by,
+    read_overrides,
+    say,
 )
 from safety_audit.errors import SafetyAuditError
+
+if TYPE_CHECKING:
+    from safety_audit.batch import Mission, MissionRow
 
 __all__ = ["batch"]
 
@@ -50,12 +67,17 @@ __all__ = ["batch"]
     help="Run on a Dask distributed cluster (tcp://host:8786) instead of local processes; "
     "its workers need safety-audit and the recordings at the same paths.",
 )
+@overrides_options()
+@fail_on_option("any mission (one that could not be read reaches unknown)")
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
 def batch(
     paths: tuple[Path, ...],
     out_dir: Path,
     jobs: int | None,
     profile_path: Path | None,
+    assignments: tuple[str, ...],
+    overrides_path: Path | None,
+    fail_on: frozenset[str] | None,
     resume: bool,
     scheduler: str | None,
     quiet: bool,
@@ -64,28 +86,29 @@ def batch(
 
     Writes <mission>.json and <mission>.html per mission into the output folder, with
     fleet.csv, fleet_primitives.csv, fleet_occurrence.csv (and Parquet copies with pyarrow) and
-    index.html. A recording that cannot be read is listed with its error; the exit code is 3
-    when any mission could not be assessed, else 0.
+    index.html. A recording that cannot be read is listed with its error. The exit code is 1
+    when any mission reaches --fail-on, else 3 when any mission could not be assessed, else 0.
     """
     from safety_audit.batch import discover, run_batch  # noqa: PLC0415 - keeps --help light
-    from safety_audit.profile import load_profile  # noqa: PLC0415
 
     if scheduler is not None and jobs is not None:
         raise fail("--jobs sets local processes; with --scheduler the cluster decides", EXIT_USAGE)
-    if not discover(paths):
+    missions = discover(paths)
+    if not missions:
         shown = ", ".join(str(p) for p in paths[:3]) + (" ..." if len(paths) > 3 else "")
         raise fail(f"no recording (*.mcap, *.bag, bag directory) found in {shown}", EXIT_USAGE)
 
     def progress(line: str) -> None:
         if not quiet:
-            click.echo(f"safety-audit: {one_line(line)}", err=True)
+            click.echo(f"safety-audit: {printable(one_line(line))}", err=True)
 
     try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            profile = load_profile(profile_path)
-        for warning in caught:
-            click.echo(f"safety-audit: warning: {one_line(str(warning.message))}", err=True)
+        profile_file = profile_path if profile_path is not None and profile_path.is_file() else None
+        inputs = (*(Path(m.path) for m in missions), profile_file, overrides_path)
+        check_outputs(_batch_outputs(out_dir, missions), inputs)
+        overrides = read_overrides(assignments, overrides_path)
+        profile, caught = load_overridden_profile(profile_path, overrides)
+        echo_warnings(caught)
         result = run_batch(
             paths,
             out_dir,
@@ -97,21 +120,58 @@ def batch(
         )
     except SafetyAuditError as err:
         raise error_exit(err) from None
-    except OSError as err:
-        raise fail(f"{err.filename or out_dir}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+    except OSError as err:  # the output folder could not be made or written
+        where = err.filename or out_dir
+        raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
     rows = result.rows
     aborted = sum(1 for r in rows if r.aborted)
-    click.echo(
+    say(
         f"{len(rows)} mission(s): {aborted} would have aborted, {len(result.failed)} not "
         f"assessed, {len(result.resumed)} up to date"
     )
     for row in result.failed:
-        click.echo(f"  {row.status}: {row.error}")
-    click.echo(f"  summary: {click.format_filename(out_dir / 'index.html')}")
+        say(f"  {row.status}: {one_line(row.error or '')}")
+    say(f"  summary: {name(out_dir / 'index.html')}")
     if not result.parquet:
         from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415
 
         click.echo(f"safety-audit: {PARQUET_HINT} (the CSV files are written)", err=True)
+    reaching = [r for r in rows if _row_reached(r, fail_on or ())]
+    if reaching:
+        shown = ", ".join(printable(r.mission) for r in reaching[:5])
+        more = f" and {len(reaching) - 5} more" if len(reaching) > 5 else ""
+        click.echo(
+            f"safety-audit: --fail-on {fail_on_text(fail_on or ())}: reached by "
+            f"{len(reaching)} mission(s): {shown}{more}",
+            err=True,
+        )
+        raise click.exceptions.Exit(EXIT_FINDING)
     if result.failed:
         raise click.exceptions.Exit(EXIT_UNASSESSABLE)
     raise click.exceptions.Exit(EXIT_OK)
+
+
+_FLEET_TABLES = ("fleet", "fleet_primitives", "fleet_occurrence")
+_FLEET_FILES = ("index.html", *(f"{t}.{e}" for t in _FLEET_TABLES for e in ("csv", "parquet")))
+"""The summary files a batch writes into its folder."""
+
+
+def _batch_outputs(out_dir: Path, missions: Sequence[Mission]) -> list[tuple[str, Path | None]]:
+    """The output folder and every file a batch writes there, for `check_outputs`."""
+    pairs: list[tuple[str, Path | None]] = [("-o/--output", out_dir)]
+    pairs += [("-o/--output", out_dir / f) for f in _FLEET_FILES]
+    for mission in missions:
+        pairs += [("-o/--output", out_dir / f"{mission.name}.{ext}") for ext in ("json", "html")]
+    return pairs
+
+
+def _row_reached(row: MissionRow, tokens: frozenset[str] | tuple[()]) -> frozenset[str]:
+    """The --fail-on tokens one mission reaches; one that was not read reaches unknown."""
+    if not tokens:
+        return frozenset()
+    return reached_by(
+        tokens,
+        aborted=row.aborted is True,
+        worst=row.worst_level,
+        complete=row.status == "ok" and row.assessable is True,
+    )

@@ -41,6 +41,7 @@ __all__ = [
     "parse_fail_on",
     "printable",
     "profile_option",
+    "reached_by",
     "read_overrides",
     "say",
 ]
@@ -65,11 +66,11 @@ _NAMED = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
 
 
 def printable(text: str) -> str:
-    """Text safe for a terminal: every control or invisible formatting character escaped.
+    r"""Text safe for a terminal: every control or invisible formatting character escaped.
 
     C0 and C1 controls, ESC, DEL, bidirectional overrides and isolates (U+202E, U+2066, ...),
     line separators and undecodable bytes of a file name (surrogates) become Python-style
-    escapes (``\\x1b``, ``\\n``, ``\\u202e``), so that a file, topic or log string cannot move
+    escapes (``\x1b``, ``\n``, ``\u202e``), so that a file, topic or log string cannot move
     the cursor, recolour the terminal or reorder what it shows.
     """
     if text.isprintable():
@@ -127,7 +128,9 @@ def error_exit(err: SafetyAuditError) -> click.exceptions.Exit:
     return fail(f"{err} (see {DOCS}{err.slug})", code)
 
 
-def echo_warnings(caught: Iterable[warnings.WarningMessage], *, seen: set[str] | None = None) -> None:
+def echo_warnings(
+    caught: Iterable[warnings.WarningMessage], *, seen: set[str] | None = None
+) -> None:
     """Print each caught warning as one escaped line on stderr (each text once with ``seen``)."""
     for warning in caught:
         text = one_line(str(warning.message))
@@ -200,16 +203,35 @@ def gate_reached(verdict: Verdict, tokens: Iterable[str]) -> frozenset[str]:
     assessable (an UNKNOWN interval, a lossy file or missing topic, no skill run found, nothing
     assessed) or its worst level is UNKNOWN.
     """
-    reached: set[str] = set()
     worst = verdict.worst_level
+    return reached_by(
+        tokens,
+        aborted=verdict.aborted,
+        worst=None if worst is None else worst.name,
+        complete=verdict.assessable and not verdict.nothing_assessed,
+    )
+
+
+def reached_by(
+    tokens: Iterable[str], *, aborted: bool, worst: str | None, complete: bool
+) -> frozenset[str]:
+    """The ``--fail-on`` tokens reached by an outcome (see `gate_reached`).
+
+    Args:
+        tokens: ``abort``, level names (any case) and ``unknown``.
+        aborted: The supervisor would have aborted.
+        worst: The worst level's name; None (or ``UNKNOWN``) when it is not known.
+        complete: Everything was assessed (False for a mission that could not be read).
+    """
+    known = worst if worst in LEVELS else None
+    reached: set[str] = set()
     for token in tokens:
         if token == "abort":
-            hit = verdict.aborted
+            hit = aborted
         elif token == "unknown":
-            hit = worst is None or not verdict.assessable or verdict.nothing_assessed
+            hit = known is None or not complete
         else:
-            level = LEVELS.index(token.upper())
-            hit = worst is None or LEVELS.index(worst.name) >= level
+            hit = known is None or LEVELS.index(known) >= LEVELS.index(token.upper())
         if hit:
             reached.add(token)
     return frozenset(reached)
@@ -249,9 +271,7 @@ def overrides_options(*, with_set: bool = True) -> Callable[[_F], _F]:
     return decorate
 
 
-def read_overrides(
-    assignments: Sequence[str], overrides_path: Path | None
-) -> dict[str, object]:
+def read_overrides(assignments: Sequence[str], overrides_path: Path | None) -> dict[str, object]:
     """The overrides ``--overrides FILE`` and ``--set`` give, ``--set`` last (it wins).
 
     Raises:

@@ -7,7 +7,19 @@ from pathlib import Path
 
 import click
 
-from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line, profile_option
+from safety_audit._cli_common import (
+    EXIT_UNASSESSABLE,
+    EXIT_WRITE,
+    check_outputs,
+    echo_warnings,
+    error_exit,
+    fail,
+    name,
+    overrides_options,
+    profile_option,
+    read_overrides,
+    say,
+)
 from safety_audit.errors import SafetyAuditError
 
 __all__ = ["replay"]
@@ -24,11 +36,12 @@ __all__ = ["replay"]
     help="A profile value to change, by key path (supervisor.xcrit=30, goto.p1_s=8, "
     "goto.line.occurrence=3); repeat for several. VALUE is YAML.",
 )
+@overrides_options(with_set=False)
 @click.option(
     "--json",
     "json_path",
-    type=click.Path(path_type=Path, dir_okay=False),
-    help="Write the comparison as JSON here.",
+    type=click.Path(path_type=Path, dir_okay=False, allow_dash=True),
+    help="Write the comparison as JSON here; - prints it on stdout (and the summary on stderr).",
 )
 @click.option(
     "-o",
@@ -47,6 +60,7 @@ def replay(
     recording: Path,
     profile_path: Path | None,
     assignments: tuple[str, ...],
+    overrides_path: Path | None,
     json_path: Path | None,
     html_path: Path | None,
     no_cache: bool,
@@ -55,7 +69,8 @@ def replay(
     """Replay RECORDING with changed profile values and show where the supervisor's modes differ.
 
     The detectors rerun only when a changed value reaches them; a change of supervisor values
-    reuses the baseline's detection, from the on-disk cache on later runs.
+    reuses the baseline's detection, from the on-disk cache on later runs. --overrides FILE
+    (the recommended.yaml that tune writes) changes its values too; --set wins over it.
     """
     from safety_audit.counterfactual import (  # noqa: PLC0415 - keeps --help light
         counterfactual,
@@ -63,13 +78,19 @@ def replay(
         replay_text,
         replay_to_dict,
     )
-    from safety_audit.profile import parse_override  # noqa: PLC0415
+    from safety_audit.outputs import write_text  # noqa: PLC0415
     from safety_audit.reports._json import dumps  # noqa: PLC0415
 
+    to_stdout = json_path is not None and str(json_path) == "-"
     try:
+        profile_file = profile_path if profile_path is not None and profile_path.is_file() else None
+        check_outputs(
+            [("--json", None if to_stdout else json_path), ("-o/--output", html_path)],
+            (recording, profile_file, overrides_path),
+        )
+        overrides = read_overrides(assignments, overrides_path)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            overrides = dict(parse_override(a) for a in assignments)
             result = counterfactual(
                 recording,
                 overrides,
@@ -77,26 +98,30 @@ def replay(
                 use_disk_cache=not no_cache,
                 progress=False if quiet else None,
             )
-        seen: set[str] = set()
-        for warning in caught:
-            text = one_line(str(warning.message))
-            if text not in seen:  # the baseline and the variant load the same profile
-                seen.add(text)
-                click.echo(f"safety-audit: warning: {text}", err=True)
-        if json_path is not None:
-            json_path.write_text(dumps(replay_to_dict(result)), encoding="utf-8")
-        if html_path is not None:
-            render_replay_html(result, html_path)
+        # The baseline and the variant load the same profile: each warning once.
+        echo_warnings(caught, seen=set())
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:
         where = err.filename or recording
         raise fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+    try:
+        if to_stdout:
+            click.echo(dumps(replay_to_dict(result)), nl=False)
+        elif json_path is not None:
+            write_text(json_path, dumps(replay_to_dict(result)))
+        if html_path is not None:
+            render_replay_html(result, html_path)
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
+    except OSError as err:
+        where = err.filename or html_path
+        raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
     for line in replay_text(result):
-        click.echo(line)
-    for label, path in (("json", json_path), ("page", html_path)):
+        say(line, err=to_stdout)
+    for label, path in (("json", None if to_stdout else json_path), ("page", html_path)):
         if path is not None:
-            click.echo(f"  {label}: {click.format_filename(path)}")
+            say(f"  {label}: {name(path)}", err=to_stdout)
     if result.baseline.verdict.nothing_assessed:
         reasons = result.baseline.verdict.not_assessed
         reason = reasons[0] if reasons else "no data"

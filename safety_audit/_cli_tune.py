@@ -7,10 +7,24 @@ from pathlib import Path
 
 import click
 
-from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line, profile_option
+from safety_audit._cli_common import (
+    EXIT_UNASSESSABLE,
+    EXIT_WRITE,
+    check_outputs,
+    echo_warnings,
+    error_exit,
+    fail,
+    name,
+    one_line,
+    profile_option,
+    say,
+)
 from safety_audit.errors import SafetyAuditError
 
 __all__ = ["tune"]
+
+_TUNE_FILES = ("tune.html", "tuning.json", "recommended.yaml")
+"""What tune writes into its folder."""
 
 
 @click.command()
@@ -75,6 +89,11 @@ def tune(
     from safety_audit.tuning.report import write_tuning_outputs  # noqa: PLC0415
 
     try:
+        profile_file = profile_path if profile_path is not None and profile_path.is_file() else None
+        check_outputs(
+            [("-o/--output", out_dir)] + [("-o/--output", out_dir / f) for f in _TUNE_FILES],
+            (*corpus, *truths, profile_file),
+        )
         overrides = dict(parse_override(a) for a in assignments)
         goal = parse_objective(objective) if objective is not None else DEFAULT_OBJECTIVE
         with warnings.catch_warnings(record=True) as caught:
@@ -87,18 +106,23 @@ def tune(
                 sweeps=sweeps,
                 objective=goal,
             )
-            paths = write_tuning_outputs(result, out_dir)
-        for warning in caught:
-            click.echo(f"safety-audit: warning: {one_line(str(warning.message))}", err=True)
+        echo_warnings(caught)
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:
         raise fail(f"{err.filename or out_dir}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+    try:
+        paths = write_tuning_outputs(result, out_dir)
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
+    except OSError as err:  # the folder could not be made
+        where = err.filename or out_dir
+        raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
     for skipped in result.corpus.skipped:
-        click.echo(f"safety-audit: skipped {skipped.path}: {one_line(skipped.reason)}", err=True)
+        say(f"safety-audit: skipped {name(skipped.path)}: {one_line(skipped.reason)}", err=True)
     m = result.recommended_point.metrics
     labelled = len(result.corpus.labelled)
-    click.echo(
+    say(
         f"tuned {result.profile.name} on {labelled} labelled recording(s) of "
         f"{len(result.corpus.missions)} read; {result.variants} variant(s), "
         f"{result.detection_runs} detector run(s)"
@@ -106,7 +130,7 @@ def tune(
     changed = result.changed
     if changed:
         for p in changed:
-            click.echo(f"  {p.key}: {p.base:g} -> {result.recommended[p.key]:g}")
+            say(f"  {p.key}: {p.base:g} -> {result.recommended[p.key]:g}")
     else:
         click.echo("  no swept value changes: the profile's values are best on this corpus")
     if m is not None:
@@ -116,4 +140,4 @@ def tune(
             f"{m.false_alarms_per_h:.2f} false alarm(s)/h"
         )
     for label, path in (("report", "report"), ("json", "json"), ("overlay", "overlay")):
-        click.echo(f"  {label}: {click.format_filename(paths[path])}")
+        say(f"  {label}: {name(paths[path])}")

@@ -431,9 +431,9 @@ def simulate(
     try:
         if list_:
             entries = sim.list_scenarios()
-            width = max(len(name) for name, _ in entries)
-            for name, description in entries:
-                click.echo(f"{name.ljust(width)}  {description}")
+            width = max(len(entry) for entry, _ in entries)
+            for entry, description in entries:
+                say(f"{entry.ljust(width)}  {description}")
             return
         if scenario is None or out is None:
             missing = "a SCENARIO" if scenario is None else "-o/--output"
