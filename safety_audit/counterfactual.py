@@ -807,4 +807,6 @@ def render_replay_html(result: Counterfactual, path: Path | str) -> None:
     text = env.get_template(REPLAY_TEMPLATE).render(
         doc=doc, bars=bars, css=css, duration_s=(end - start) / 1e9
     )
-    Path(path).write_bytes(text.encode("ascii", "xmlcharrefreplace"))
+    from safety_audit.outputs import write_bytes  # noqa: PLC0415 - atomic, never truncated
+
+    write_bytes(path, text.encode("ascii", "xmlcharrefreplace"))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import importlib
+import io
 import json
 import math
 from collections.abc import Sequence
@@ -99,10 +100,13 @@ def csv_cell(value: Cell) -> str:
 
 
 def _write_csv(table: _Table, path: Path) -> None:
-    with path.open("w", encoding="utf-8", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow([safe_cell(c) for c in table.columns])
-        writer.writerows([csv_cell(v) for v in row] for row in table.rows)
+    from safety_audit.outputs import write_text  # noqa: PLC0415 - atomic, never truncated
+
+    fh = io.StringIO(newline="")
+    writer = csv.writer(fh, lineterminator="\n")
+    writer.writerow([safe_cell(c) for c in table.columns])
+    writer.writerows([csv_cell(v) for v in row] for row in table.rows)
+    write_text(path, fh.getvalue())
 
 
 def _pyarrow() -> tuple[Any, Any] | None:
@@ -121,7 +125,11 @@ def _write_parquet(table: _Table, path: Path, pa: Any, pq: Any) -> None:
         for i, kind in enumerate(table.kinds)
     ]
     fields = [pa.field(c, types[k]) for c, k in zip(table.columns, table.kinds, strict=True)]
-    pq.write_table(pa.Table.from_arrays(arrays, schema=pa.schema(fields)), str(path))
+    from safety_audit.outputs import write_bytes  # noqa: PLC0415 - atomic, never truncated
+
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_arrays(arrays, schema=pa.schema(fields)), sink)
+    write_bytes(path, sink.getvalue().to_pybytes())
 
 
 def _levels(

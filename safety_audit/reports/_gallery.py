@@ -135,4 +135,6 @@ def render_index(
     text = env.get_template(INDEX_TEMPLATE).render(
         entries=entries, css=css, title=title, tool_version=tool_version, counts=counts
     )
-    Path(path).write_bytes(text.encode("ascii", "xmlcharrefreplace"))
+    from safety_audit.outputs import write_bytes  # noqa: PLC0415 - atomic, never truncated
+
+    write_bytes(path, text.encode("ascii", "xmlcharrefreplace"))

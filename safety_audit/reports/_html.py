@@ -102,4 +102,6 @@ def render_html(
     """
     text = render_html_text(data, generated_at=generated_at)
     # ASCII with character references, as coverage.py writes its pages: no encoding surprises.
-    Path(path).write_bytes(text.encode("ascii", "xmlcharrefreplace"))
+    from safety_audit.outputs import write_bytes  # noqa: PLC0415 - atomic, never truncated
+
+    write_bytes(path, text.encode("ascii", "xmlcharrefreplace"))

@@ -87,7 +87,9 @@ def write_json(result: AuditResult, path: Path | str) -> None:
         result: The audit result.
         path: Output file; overwritten.
     """
-    Path(path).write_text(dumps(result_to_dict(result)), encoding="utf-8")
+    from safety_audit.outputs import write_text  # noqa: PLC0415 - atomic, never truncated
+
+    write_text(path, dumps(result_to_dict(result)))
 
 
 def dumps(result: dict[str, object]) -> str:

@@ -366,7 +366,9 @@ def write_overlay(result: AuditResult, path: Path) -> None:
 
     data = build_report(result)
     overlay = _collect(data)
-    with Path(path).open("wb") as stream:
+    from safety_audit.outputs import atomic_output  # noqa: PLC0415 - never truncated
+
+    with atomic_output(path) as stream:
         writer = Writer(stream, compression=CompressionType.ZSTD, index_types=IndexType.ALL)
         writer.start(profile="", library=f"safety-audit/{data.provenance.tool_version}")
         writer.add_metadata("safety_audit", _metadata(data))

@@ -1092,7 +1092,9 @@ def render_pdf(data: ReportData, path: Path | str, *, generated_at: datetime | N
     }
     with style():
         specs = figure_specs(data)
-        with PdfPages(Path(path), metadata=metadata) as pdf:
+        from safety_audit.outputs import atomic_output  # noqa: PLC0415 - never truncated
+
+        with atomic_output(path) as out, PdfPages(out, metadata=metadata) as pdf:
             flow = _Flow(pdf, footer)
             _verdict(flow, data)
             _integrity(flow, data)

@@ -34,9 +34,11 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
-from collections.abc import Callable, Mapping
+import os
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -465,14 +467,20 @@ def write_recording(
         traj, sim.measurements, sim.onboard_modes, ros_version=1 if fmt == "ros1" else 2
     )
     out.parent.mkdir(parents=True, exist_ok=True)
-    if fmt == "mcap":
-        metadata = {"scenario": spec.name, "seed": str(sim.seed), "generator": "safety_audit.sim"}
-        write_mcap(out, messages, metadata, topics)
-    elif fmt == "ros2":
-        write_ros2(out, messages, topics, compress=compress)
-    else:
-        out.unlink(missing_ok=True)
-        write_ros1(out, messages, topics, compress=compress)
+    # Written in a private folder beside the output and renamed into place only when whole: a
+    # full disk or a crash leaves no half-written recording (a bag directory is renamed whole).
+    with _staged(out) as staged:
+        if fmt == "mcap":
+            metadata = {
+                "scenario": spec.name,
+                "seed": str(sim.seed),
+                "generator": "safety_audit.sim",
+            }
+            write_mcap(staged, messages, metadata, topics)
+        elif fmt == "ros2":
+            write_ros2(staged, messages, topics, compress=compress)
+        else:
+            write_ros1(staged, messages, topics, compress=compress)
 
     counts = dict.fromkeys(topics, 0)
     for msg in messages:
@@ -499,6 +507,39 @@ def write_recording(
         message_counts=MappingProxyType(counts),
         track=_track(traj),
     )
+
+
+@contextlib.contextmanager
+def _staged(out: Path) -> Iterator[Path]:
+    """A path in a new private folder beside ``out``, renamed onto ``out`` when the block ends.
+
+    The files written there are fsync-ed first. On any failure the folder is removed and
+    nothing is left at ``out``.
+
+    Raises:
+        OutputError: The recording could not be written; the message names it.
+    """
+    import shutil  # noqa: PLC0415
+    import tempfile  # noqa: PLC0415
+
+    from safety_audit.errors import OutputError  # noqa: PLC0415
+
+    try:
+        folder = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    except OSError as err:
+        raise OutputError(f"{out}: could not write: {err.strerror or err}") from err
+    try:
+        staged = folder / out.name
+        yield staged
+        for file in [staged, *staged.rglob("*")] if staged.is_dir() else [staged]:
+            if file.is_file():
+                with file.open("rb") as fh:
+                    os.fsync(fh.fileno())
+        os.replace(staged, out)
+    except OSError as err:
+        raise OutputError(f"{out}: could not write: {err.strerror or err}") from err
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def simulate(
@@ -746,4 +787,6 @@ def _changes(
 def write_truth(result: SimResult, path: Path, recording: str | None = None) -> None:
     """Write :func:`truth_document` as indented JSON (overwritten)."""
     text = json.dumps(truth_document(result, recording), indent=2, allow_nan=False) + "\n"
-    Path(path).write_text(text, encoding="utf-8")
+    from safety_audit.outputs import write_text  # noqa: PLC0415 - atomic, never truncated
+
+    write_text(path, text)

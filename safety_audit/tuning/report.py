@@ -643,8 +643,10 @@ def write_tuning_outputs(result: TuningResult, out_dir: Path) -> dict[str, Path]
         "overlay": out_dir / "recommended.yaml",
     }
     html = render_tuning_html(report)
-    paths["report"].write_bytes(html.encode("ascii", "xmlcharrefreplace"))
+    from safety_audit.outputs import write_bytes, write_text  # noqa: PLC0415 - atomic writes
+
+    write_bytes(paths["report"], html.encode("ascii", "xmlcharrefreplace"))
     text = json.dumps(tuning_document(report), indent=2, allow_nan=False) + "\n"
-    paths["json"].write_text(text, encoding="utf-8")
-    paths["overlay"].write_text(report.overlay_yaml, encoding="utf-8")
+    write_text(paths["json"], text)
+    write_text(paths["overlay"], report.overlay_yaml)
     return paths
