@@ -30,6 +30,7 @@ __all__ = [
     "check_outputs",
     "echo_warnings",
     "error_exit",
+    "exit_code",
     "fail",
     "fail_on_option",
     "fail_on_text",
@@ -235,6 +236,17 @@ def reached_by(
         if hit:
             reached.add(token)
     return frozenset(reached)
+
+
+def exit_code(verdict: Verdict, tokens: Iterable[str]) -> int:
+    """The exit code of an audit's verdict under ``--fail-on``.
+
+    1 when a token is reached (even when nothing was assessed: the gate was asked about
+    exactly that), else 3 when nothing could be assessed, else 0.
+    """
+    if gate_reached(verdict, tokens):
+        return EXIT_FINDING
+    return EXIT_UNASSESSABLE if verdict.nothing_assessed else EXIT_OK
 
 
 def fail_on_text(tokens: Iterable[str]) -> str:

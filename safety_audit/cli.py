@@ -18,6 +18,7 @@ from safety_audit._cli_common import (
     EXIT_WRITE,
     check_outputs,
     echo_warnings,
+    exit_code,
     fail_on_option,
     fail_on_text,
     gate_reached,
@@ -149,23 +150,17 @@ def _profile_file(profile_path: Path | None) -> Path | None:
 
 
 def _gate(result: AuditResult, fail_on: frozenset[str] | None, recording: Path) -> int:
-    """The exit code: 1 when the gate is reached, else 3 when nothing was assessed, else 0."""
+    """Say what the gate reached, or why nothing was assessed, and return the exit code."""
     verdict = result.verdict
-    reached = gate_reached(verdict, fail_on or ())
-    if reached:
-        click.echo(
-            f"safety-audit: --fail-on {fail_on_text(fail_on or ())}: reached "
-            f"{fail_on_text(reached)}",
-            err=True,
-        )
-        if verdict.nothing_assessed:
-            reason = verdict.not_assessed[0] if verdict.not_assessed else "no data"
-            _fail(f"{recording}: could not be assessed: {reason}", EXIT_FINDING)
-        return EXIT_FINDING
+    tokens = fail_on or frozenset()
+    code = exit_code(verdict, tokens)
+    if code == EXIT_FINDING:
+        reached = fail_on_text(gate_reached(verdict, tokens))
+        click.echo(f"safety-audit: --fail-on {fail_on_text(tokens)}: reached {reached}", err=True)
     if verdict.nothing_assessed:
         reason = verdict.not_assessed[0] if verdict.not_assessed else "no data"
-        raise _fail(f"{recording}: could not be assessed: {reason}", EXIT_UNASSESSABLE)
-    return EXIT_OK
+        _fail(f"{recording}: could not be assessed: {reason}", code)
+    return code
 
 
 _EXPORT_TABLES = ("skills", "primitives", "tasks", "modes", "faults", "unknown")
