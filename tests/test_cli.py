@@ -209,3 +209,235 @@ def test_a_recording_with_nothing_to_assess_says_so_not_normal(tmp_path: Path) -
     assert "no abort" not in proc.stdout
     assert "NORMAL, on no data" in html.read_text()
     assert 'class="chip mode-NORMAL"' not in html.read_text()
+
+
+# --- --set and --overrides (the tuning loop closes on the command line) --------------------------
+
+RAISED = ["--set", "supervisor.zcrit=100", "--set", "supervisor.zzcrit=100"]
+
+
+def test_set_raises_the_thresholds_and_the_audit_does_not_abort(tmp_path: Path) -> None:
+    html = tmp_path / "r.html"
+    code, result = audit_json(
+        THRUSTER, tmp_path, "-q", *RAISED, "-o", str(html), "--fail-on", "abort"
+    )
+    assert code == EXIT_OK
+    assert result["verdict"]["aborted"] is False  # type: ignore[index]
+    profile = result["profile"]
+    assert isinstance(profile, dict)
+    assert profile["supervisor"]["zcrit"] == 100
+    assert profile["supervisor"]["zzcrit"] == 100
+    # Provenance: what was overridden is in the result and in the report.
+    assert "supervisor.zcrit=100, supervisor.zzcrit=100" in profile["source"]
+    assert "supervisor.zcrit=100, supervisor.zzcrit=100" in html.read_text()
+    _, plain = audit_json(THRUSTER, tmp_path, "-q")
+    assert plain["profile"]["sha256"] != profile["sha256"]  # type: ignore[index]
+
+
+def test_overrides_file_as_tune_writes_it(tmp_path: Path) -> None:
+    overlay = tmp_path / "recommended.yaml"
+    overlay.write_text(
+        "# safety-audit tuning overlay: profile values by key path. Load it as overrides:\n"
+        "# base profile: zarco\nsupervisor.zcrit: 100\nsupervisor.zzcrit: 100\n"
+    )
+    code, result = audit_json(THRUSTER, tmp_path, "-q", "--overrides", str(overlay))
+    assert code == EXIT_OK
+    assert result["verdict"]["aborted"] is False  # type: ignore[index]
+    # --set wins over the file.
+    code, result = audit_json(
+        THRUSTER, tmp_path, "-q", "--overrides", str(overlay), "--set", "supervisor.zzcrit=60"
+    )
+    assert result["profile"]["supervisor"]["zzcrit"] == 60  # type: ignore[index]
+    assert result["profile"]["supervisor"]["zcrit"] == 100  # type: ignore[index]
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--set", "supervisor.nope=3"], "supervisor.nope"),
+        (["--set", "supervisor.zcrit"], "expected PATH=VALUE"),
+        (["--set", "supervisor.zcrit=banana"], "supervisor.zcrit"),
+        (["--overrides", "OVERLAY:- a list\n"], "expected a mapping"),
+        (["--overrides", "OVERLAY:supervisor.zcrit: [unclosed\n"], "not valid YAML"),
+        (["--overrides", "OVERLAY:supervisor.nope: 1\n"], "supervisor.nope"),
+        (["--overrides", "MISSING"], "cannot read"),
+    ],
+)
+def test_bad_overrides_exit_2_with_one_line(tmp_path: Path, args: list[str], needle: str) -> None:
+    resolved = []
+    for arg in args:
+        if arg.startswith("OVERLAY:"):
+            overlay = tmp_path / "o.yaml"
+            overlay.write_text(arg.removeprefix("OVERLAY:"))
+            arg = str(overlay)
+        elif arg == "MISSING":
+            arg = str(tmp_path / "missing.yaml")
+        resolved.append(arg)
+    for command in (["audit"], ["replay"], ["batch", "-o", str(tmp_path / "out")]):
+        proc = run_cli(*command, str(NOMINAL), "-q", *resolved)
+        assert proc.returncode == EXIT_USAGE, (command, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1, proc.stderr
+        assert needle in lines[0]
+        assert "Traceback" not in proc.stderr
+
+
+def test_batch_takes_set(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    code = main(["batch", str(THRUSTER), "-o", str(out), "-j", "1", "-q", *RAISED])
+    assert code == EXIT_OK
+    result = json.loads((out / "zarco_thruster_fault.json").read_text())
+    assert result["verdict"]["aborted"] is False
+    assert "supervisor.zcrit=100" in result["profile"]["source"]
+    assert (
+        main(["batch", str(THRUSTER), "-o", str(out), "-j", "1", "-q", "--fail-on", "abort"]) == 1
+    )
+
+
+def test_replay_takes_an_overrides_file(tmp_path: Path) -> None:
+    overlay = tmp_path / "recommended.yaml"
+    overlay.write_text("supervisor.zcrit: 100\nsupervisor.zzcrit: 100\n")
+    proc = run_cli(
+        "replay", str(THRUSTER), "-q", "--no-cache", "--overrides", str(overlay), "--json", "-"
+    )
+    assert proc.returncode == EXIT_OK, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert "supervisor.zcrit" in json.dumps(doc)
+    assert proc.stderr.strip()  # the summary moved to stderr
+
+
+# --- --json - -------------------------------------------------------------------------------------
+
+
+def test_json_dash_prints_json_on_stdout_and_the_summary_on_stderr(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "safety_audit", "audit", str(THRUSTER), "-q", "--json", "-"],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == EXIT_OK, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["schema"] == "safety-audit/result"
+    assert result["verdict"]["aborted"] is True
+    assert "ABORT at" in proc.stderr
+    assert not (tmp_path / "-").exists()
+
+
+# --- outputs never overwrite an input ------------------------------------------------------------
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    dst.write_bytes(src.read_bytes())
+    return dst
+
+
+@pytest.mark.parametrize("option", ["--json", "-o", "--pdf", "--mcap-out"])
+def test_an_output_over_the_recording_is_refused(tmp_path: Path, option: str) -> None:
+    recording = _copy(NOMINAL, tmp_path / "mission.mcap")
+    before = recording.read_bytes()
+    for target in (str(recording), str(tmp_path / "." / "mission.mcap")):
+        proc = run_cli("audit", str(recording), "-q", option, target)
+        assert proc.returncode == EXIT_USAGE, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1
+        assert "would overwrite the input" in lines[0]
+        assert recording.read_bytes() == before
+
+
+def test_outputs_over_the_profile_or_into_a_bag_are_refused(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    assert main(["simulate", "nominal", "-o", str(bag), "--format", "ros2", "--no-truth"]) == 0
+    profile = _copy(default_profile_path(), tmp_path / "p.yaml")
+    overlay = tmp_path / "o.yaml"
+    overlay.write_text("{}\n")
+    cases = [
+        ["audit", str(bag), "--export", str(bag)],
+        ["audit", str(bag), "--json", str(bag / "metadata.yaml")],
+        ["audit", str(NOMINAL), "--profile", str(profile), "--json", str(profile)],
+        ["audit", str(NOMINAL), "--overrides", str(overlay), "-o", str(overlay)],
+        ["replay", str(NOMINAL), "--set", "supervisor.xcrit=30", "--json", str(NOMINAL)],
+        ["batch", str(bag), "-o", str(bag)],
+        ["tune", str(bag), "--truth", str(overlay), "-o", str(tmp_path / "t" / ".." / "bag")],
+        ["simulate", str(overlay), "-o", str(overlay)],
+    ]
+    for args in cases:
+        proc = run_cli(*args)
+        assert proc.returncode == EXIT_USAGE, (args, proc.stderr)
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert "would overwrite the input" in proc.stderr, proc.stderr
+
+
+# --- a write that fails: exit 4, nothing truncated, no temp file left ----------------------------
+
+
+@pytest.mark.parametrize("where", ["fsync", "replace"])
+@pytest.mark.parametrize("option", ["--json", "-o", "--pdf", "--mcap-out", "--export"])
+def test_a_full_disk_leaves_no_truncated_output_and_exits_4(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    option: str,
+    where: str,
+) -> None:
+    import errno  # noqa: PLC0415
+    import os  # noqa: PLC0415
+
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    target = out_dir / ("tables" if option == "--export" else "result.out")
+    if option != "--export":
+        target.write_bytes(b"the previous output")
+
+    def full(*_args: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, where, full)
+    code = main(["audit", str(NOMINAL), "-q", option, str(target)])
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert code == 4, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "No space left on device" in lines[0]
+    assert str(target) in lines[0] or str(target.name) in lines[0]
+    assert "errors-output" in lines[0]
+    left = sorted(p.name for p in out_dir.rglob("*"))
+    if option == "--export":
+        assert left in ([], ["tables"])  # the folder, perhaps, but no table
+    else:
+        assert left == ["result.out"]
+        assert target.read_bytes() == b"the previous output"
+    assert not [p for p in out_dir.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_a_failed_simulator_write_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import errno  # noqa: PLC0415
+    import os  # noqa: PLC0415
+
+    def full(*_args: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    for fmt in ("mcap", "ros2", "ros1"):
+        out = tmp_path / fmt
+        out.mkdir()
+        monkeypatch.setattr(os, "fsync", full)
+        code = main(["simulate", "nominal", "-o", str(out / "rec"), "--format", fmt])
+        monkeypatch.undo()
+        err = capsys.readouterr().err
+        assert code == 4, err
+        assert len(err.strip().splitlines()) == 1
+        assert list(out.iterdir()) == []
+
+
+def test_a_missing_folder_is_a_write_error_not_the_recordings(tmp_path: Path) -> None:
+    folder = tmp_path / "here"
+    folder.mkdir()
+    proc = run_cli("audit", str(NOMINAL), "-q", "--json", str(folder / "no" / "r.json"))
+    assert proc.returncode == 4, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "r.json" in proc.stderr

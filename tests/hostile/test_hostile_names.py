@@ -1,0 +1,153 @@
+"""Hostile names: control characters in file names, topics and log strings never reach the
+terminal raw.
+
+A generator builds names from every class of dangerous character (C0 controls and newline, ESC
+sequences, DEL, C1 controls, bidirectional overrides and isolates, line separators, undecodable
+bytes); every line the CLI prints for them (summaries, errors, warnings, batch progress) must
+hold none of them, and the escape must show what was there.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import unicodedata
+from pathlib import Path
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from safety_audit._cli_common import name, printable
+
+ROOT = Path(__file__).resolve().parents[2]
+NOMINAL = ROOT / "sample_logs" / "zarco_nominal.mcap"
+
+DANGEROUS = (
+    [chr(c) for c in range(0x20)]
+    + ["\x7f"]
+    + [chr(c) for c in range(0x80, 0xA0)]
+    + ["\u061c", "\u200e", "\u200f", "\u2028", "\u2029"]
+    + [chr(c) for c in range(0x202A, 0x202F)]
+    + [chr(c) for c in range(0x2066, 0x206A)]
+    + ["\ufeff", "\udcff"]
+)
+"""Every character that could move the cursor, recolour, or reorder a terminal line."""
+
+hostile_text = st.lists(
+    st.one_of(st.sampled_from(DANGEROUS), st.text(max_size=3), st.just("\x1b[31m")),
+    max_size=12,
+).map("".join)
+
+
+def raw_controls(text: str) -> list[str]:
+    """The dangerous characters still in ``text``."""
+    return [
+        ch
+        for ch in text
+        if ch in DANGEROUS or unicodedata.category(ch) in {"Cc", "Cf", "Zl", "Zp", "Cs"}
+    ]
+
+
+@given(hostile_text)
+def test_printable_leaves_no_control_character(text: str) -> None:
+    shown = printable(text)
+    assert raw_controls(shown) == []
+    assert shown == printable(shown)  # escaping is idempotent on its output
+    if "\x1b" in text:
+        assert "\\x1b" in shown
+    if "\u202e" in text:
+        assert "\\u202e" in shown
+    if "\n" in text:
+        assert "\\n" in shown
+
+
+@given(st.text(alphabet=st.characters(categories=["L", "N", "P", "S"]), max_size=30))
+def test_printable_keeps_ordinary_text(text: str) -> None:
+    assert printable(text) == text
+
+
+def test_a_file_name_is_escaped() -> None:
+    assert name("a\x1b[31mb\nc\u202ed.mcap") == "a\\x1b[31mb\\nc\\u202ed.mcap"
+
+
+def _hostile_names() -> list[str]:
+    return [
+        "evil\x1b[31m\nred.mcap",
+        "rtl\u202egpj.mcap",
+        "bell\x07\x9b2J.mcap",
+        "sep\u2028line\x7f.mcap",
+    ]
+
+
+def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "safety_audit", *args],
+        capture_output=True,
+        text=True,
+        encoding="utf-8",
+        errors="surrogateescape",
+        check=False,
+        timeout=120,
+        cwd=cwd,
+        env={**os.environ, "PYTHONIOENCODING": "utf-8"},
+    )
+
+
+def _clean(out: str) -> None:
+    for line in out.splitlines():
+        assert raw_controls(line) == [], repr(line)
+
+
+@pytest.mark.parametrize("bad", _hostile_names())
+def test_audit_summary_and_outputs_escape_the_name(tmp_path: Path, bad: str) -> None:
+    recording = tmp_path / bad
+    recording.write_bytes(NOMINAL.read_bytes())
+    proc = _run("audit", bad, "-q", "--json", f"{bad}.json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    _clean(proc.stdout)
+    _clean(proc.stderr)
+    assert printable(bad) in proc.stdout
+    assert "\x1b" not in proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("bad", _hostile_names())
+def test_errors_escape_the_name(tmp_path: Path, bad: str) -> None:
+    (tmp_path / bad).write_bytes(b"not a recording at all" * 10)
+    for args in (
+        ["audit", bad],
+        ["info", bad],
+        ["audit", "missing" + bad],
+        ["audit", str(NOMINAL), "--json", str(NOMINAL) + bad[:0], "--profile", bad],
+    ):
+        proc = _run(*args, cwd=tmp_path)
+        assert proc.returncode in {2, 3}, (args, proc.stderr)
+        _clean(proc.stdout)
+        _clean(proc.stderr)
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert "Traceback" not in proc.stderr
+
+
+def test_batch_progress_and_summary_escape_the_names(tmp_path: Path) -> None:
+    fleet = tmp_path / "fleet"
+    fleet.mkdir()
+    for bad in _hostile_names():
+        (fleet / bad).write_bytes(NOMINAL.read_bytes())
+    (fleet / "broken\x1b]0;title\x07.mcap").write_bytes(b"junk")
+    proc = _run("batch", "fleet", "-o", "out", "-j", "1", cwd=tmp_path)
+    assert proc.returncode == 3, proc.stderr
+    _clean(proc.stdout)
+    _clean(proc.stderr)
+    assert "\\x1b[31m" in proc.stderr  # the progress line shows the name, escaped
+    assert "\\x1b]0;title\\x07" in proc.stdout + proc.stderr
+
+
+def test_an_undecodable_file_name_is_escaped(tmp_path: Path) -> None:
+    raw = os.fsencode(tmp_path) + b"/bad\xff\x1b.mcap"
+    with open(raw, "wb") as fh:
+        fh.write(NOMINAL.read_bytes())
+    proc = _run("audit", os.fsdecode(raw), "-q", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    _clean(proc.stdout)
+    assert "\\x1b" in proc.stdout
