@@ -265,14 +265,15 @@ def test_overrides_file_as_tune_writes_it(tmp_path: Path) -> None:
 )
 def test_bad_overrides_exit_2_with_one_line(tmp_path: Path, args: list[str], needle: str) -> None:
     resolved = []
-    for arg in args:
-        if arg.startswith("OVERLAY:"):
+    for given_arg in args:
+        if given_arg.startswith("OVERLAY:"):
             overlay = tmp_path / "o.yaml"
-            overlay.write_text(arg.removeprefix("OVERLAY:"))
-            arg = str(overlay)
-        elif arg == "MISSING":
-            arg = str(tmp_path / "missing.yaml")
-        resolved.append(arg)
+            overlay.write_text(given_arg.removeprefix("OVERLAY:"))
+            resolved.append(str(overlay))
+        elif given_arg == "MISSING":
+            resolved.append(str(tmp_path / "missing.yaml"))
+        else:
+            resolved.append(given_arg)
     for command in (["audit"], ["replay"], ["batch", "-o", str(tmp_path / "out")]):
         proc = run_cli(*command, str(NOMINAL), "-q", *resolved)
         assert proc.returncode == EXIT_USAGE, (command, proc.stderr)
