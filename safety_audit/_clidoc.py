@@ -27,9 +27,9 @@ _HEAD = """\
 
 Every command of `{prog}`, with the help it prints (`{prog} COMMAND --help`).
 Exit codes are 0 (audited, nothing reached `--fail-on`), 1 (a finding reached `--fail-on`),
-2 (usage or profile error) and 3 (the recording could not be assessed); [ci.md](ci.md) explains
-them, and [errors.md](errors.md) every error message. `python -m safety_audit` is the same
-program.
+2 (usage or profile error), 3 (the recording could not be assessed) and 4 (an output could not
+be written); [ci.md](ci.md) explains them, and [errors.md](errors.md) every error message.
+`python -m safety_audit` is the same program.
 """
 
 
