@@ -188,7 +188,7 @@ def fail_on_option(subject: str) -> Callable[[_F], _F]:
         "--fail-on",
         "fail_on",
         callback=_fail_on_callback,
-        metavar="WHAT[,WHAT...]",
+        metavar="LEVEL|abort|unknown,...",
         help=f"Exit 1 when {subject} reaches any of these: abort (the supervisor would have "
         "aborted), a level high|medium|weak|serious|fatal (the worst level is that or worse; "
         "UNKNOWN reaches every level), unknown (not fully assessable: an UNKNOWN interval, data "
