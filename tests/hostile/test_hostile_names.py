@@ -151,3 +151,31 @@ def test_an_undecodable_file_name_is_escaped(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     _clean(proc.stdout)
     assert "\\x1b" in proc.stdout
+
+
+def test_topic_names_in_the_summary_are_escaped(tmp_path: Path) -> None:
+    """A topic name (here from a profile) reaches the summary's not-assessed lines escaped."""
+    from safety_audit.profile import default_profile_path  # noqa: PLC0415
+
+    text = default_profile_path().read_text(encoding="utf-8")
+    evil = text.replace("topic: /zarco/imu/data", 'topic: "/zarco/imu\\e[31m\\u202edata"', 1)
+    assert evil != text
+    profile = tmp_path / "evil.yaml"
+    profile.write_text(evil, encoding="utf-8")
+    proc = _run("audit", str(NOMINAL), "-q", "--profile", str(profile), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    _clean(proc.stdout)
+    _clean(proc.stderr)
+    assert "/zarco/imu\\x1b[31m\\u202edata" in proc.stdout
+
+
+def test_click_usage_errors_are_escaped(tmp_path: Path) -> None:
+    for args in (
+        ["audit", str(NOMINAL), "--bogus\x1b[2J"],
+        ["audit", str(NOMINAL), "--fail-on", "abort,\x1b[31mred"],
+        ["simulate", "--format", "\u202emcap", "nominal", "-o", "x.mcap"],
+    ):
+        proc = _run(*args, cwd=tmp_path)
+        assert proc.returncode == 2, (args, proc.stderr)
+        _clean(proc.stderr)
+        assert "\\x1b" in proc.stderr or "\\u202e" in proc.stderr
