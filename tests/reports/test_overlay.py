@@ -257,7 +257,7 @@ def test_cli_mcap_out_refuses_to_overwrite_the_recording(
     assert main(["audit", str(copy), "--mcap-out", str(copy)]) == EXIT_USAGE
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert "overwrite the recording" in err[0]
+    assert "would overwrite the input" in err[0]
     assert copy.read_bytes() == before
 
 
