@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
@@ -354,4 +355,14 @@ def check_outputs(
     """
     from safety_audit.outputs import check_not_input  # noqa: PLC0415
 
-    check_not_input(list(outputs), [p for p in inputs if p is not None])
+    pairs = list(outputs)
+    check_not_input(pairs, [p for p in inputs if p is not None])
+    seen: dict[Path, str] = {}
+    for option, path in pairs:
+        if path is None:
+            continue
+        key = Path(os.path.abspath(path))
+        if key in seen and seen[key] != option:
+            msg = f"{seen[key]} and {option} name the same file {path}"
+            raise OutputError(msg, usage=True)
+        seen.setdefault(key, option)

@@ -92,7 +92,9 @@ def tune(
         profile_file = profile_path if profile_path is not None and profile_path.is_file() else None
         check_outputs(
             [("-o/--output", out_dir)] + [("-o/--output", out_dir / f) for f in _TUNE_FILES],
-            (*corpus, *truths, profile_file),
+            # A folder that is searched is no input of its own: the tuning may go inside it.
+            [p for p in (*corpus, *truths) if p.is_file() or (p / "metadata.yaml").is_file()]
+            + ([profile_file] if profile_file is not None else []),
         )
         overrides = dict(parse_override(a) for a in assignments)
         goal = parse_objective(objective) if objective is not None else DEFAULT_OBJECTIVE

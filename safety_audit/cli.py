@@ -477,7 +477,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except click.exceptions.Exit as exit_:
         return int(exit_.exit_code)
     except click.ClickException as err:
-        err.message = printable(err.message)  # an option or value may carry control characters
+        vars(err)["message"] = printable(err.message)  # an option or value may hold controls
         err.show()
         return err.exit_code
     except click.exceptions.Abort:

@@ -442,3 +442,22 @@ def test_a_missing_folder_is_a_write_error_not_the_recordings(tmp_path: Path) ->
     assert proc.returncode == 4, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "r.json" in proc.stderr
+
+
+def test_two_outputs_on_one_file_are_refused(tmp_path: Path) -> None:
+    same = tmp_path / "r.out"
+    proc = run_cli("audit", str(NOMINAL), "-q", "--json", str(same), "-o", str(same))
+    assert proc.returncode == EXIT_USAGE, proc.stderr
+    assert "name the same file" in proc.stderr
+    assert not same.exists()
+
+
+def test_tune_may_write_inside_a_corpus_folder(tmp_path: Path) -> None:
+    """A searched folder is no input: only the files (and bags) in it are."""
+    from safety_audit._cli_common import check_outputs  # noqa: PLC0415
+
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    check_outputs([("-o", corpus / "tuning")], [])
+    proc = run_cli("tune", str(corpus), "--truth", str(corpus), "-o", str(corpus / "tuning"))
+    assert "would overwrite" not in proc.stderr
