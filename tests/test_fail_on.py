@@ -179,14 +179,16 @@ def test_batch_fails_on_any_mission_reaching_it(tmp_path: Path) -> None:
     fleet = tmp_path / "fleet"
     fleet.mkdir()
     shutil.copy(NOMINAL, fleet / "nominal.mcap")
-    out = tmp_path / "out"
-    assert main(["batch", str(fleet), "-o", str(out), "-j", "1", "-q", "--fail-on", "abort"]) == 0
-    assert main(["batch", str(fleet), "-o", str(out), "-j", "1", "-q", "--fail-on", "high"]) == 1
     shutil.copy(TRUNCATED, fleet / "truncated.mcap")
-    args = ["batch", str(fleet), "-o", str(out), "-j", "1", "-q", "--resume"]
-    assert main([*args, "--fail-on", "abort"]) == EXIT_OK
-    assert main([*args, "--fail-on", "abort,unknown"]) == EXIT_FINDING
-    assert main([*args, "--fail-on", "bogus"]) == EXIT_USAGE
+    out = tmp_path / "out"
+    args = ["batch", str(fleet), "-o", str(out), "-j", "1", "-q"]
+    assert main([*args, "--fail-on", "abort"]) == EXIT_OK  # neither aborts ...
+    resumed = [*args, "--resume"]  # the verdicts again, from the outputs just written
+    assert main([*resumed, "--fail-on", "abort,unknown"]) == EXIT_FINDING  # ... one is cut
+    assert main([*resumed, "--fail-on", "unknown"]) == EXIT_FINDING
+    assert main([*resumed, "--fail-on", "high"]) == EXIT_FINDING
+    assert main([*resumed, "--fail-on", "fatal"]) == EXIT_OK
+    assert main([*resumed, "--fail-on", "bogus"]) == EXIT_USAGE
 
 
 def test_batch_counts_an_unreadable_mission_as_unknown(tmp_path: Path) -> None:

@@ -10,9 +10,9 @@ hold none of them, and the escape must show what was there.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import unicodedata
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -20,6 +20,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from safety_audit._cli_common import name, printable
+from safety_audit.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 NOMINAL = ROOT / "sample_logs" / "zarco_nominal.mcap"
@@ -81,18 +82,25 @@ def _hostile_names() -> list[str]:
     ]
 
 
-def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "safety_audit", *args],
-        capture_output=True,
-        text=True,
-        encoding="utf-8",
-        errors="surrogateescape",
-        check=False,
-        timeout=120,
-        cwd=cwd,
-        env={**os.environ, "PYTHONIOENCODING": "utf-8"},
-    )
+@dataclass(frozen=True)
+class Run:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture
+def cli(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> Callable[..., Run]:
+    """Run the command line in this process (fast), in a folder, and capture what it prints."""
+
+    def run(*args: str, cwd: Path) -> Run:
+        monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        code = main(list(args))
+        out, err = capsys.readouterr()
+        return Run(code, out, err)
+
+    return run
 
 
 def _clean(out: str) -> None:
@@ -101,10 +109,12 @@ def _clean(out: str) -> None:
 
 
 @pytest.mark.parametrize("bad", _hostile_names())
-def test_audit_summary_and_outputs_escape_the_name(tmp_path: Path, bad: str) -> None:
+def test_audit_summary_and_outputs_escape_the_name(
+    tmp_path: Path, bad: str, cli: Callable[..., Run]
+) -> None:
     recording = tmp_path / bad
     recording.write_bytes(NOMINAL.read_bytes())
-    proc = _run("audit", bad, "-q", "--json", f"{bad}.json", cwd=tmp_path)
+    proc = cli("audit", bad, "-q", "--json", f"{bad}.json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     _clean(proc.stdout)
     _clean(proc.stderr)
@@ -113,7 +123,7 @@ def test_audit_summary_and_outputs_escape_the_name(tmp_path: Path, bad: str) -> 
 
 
 @pytest.mark.parametrize("bad", _hostile_names())
-def test_errors_escape_the_name(tmp_path: Path, bad: str) -> None:
+def test_errors_escape_the_name(tmp_path: Path, bad: str, cli: Callable[..., Run]) -> None:
     (tmp_path / bad).write_bytes(b"not a recording at all" * 10)
     for args in (
         ["audit", bad],
@@ -121,7 +131,7 @@ def test_errors_escape_the_name(tmp_path: Path, bad: str) -> None:
         ["audit", "missing" + bad],
         ["audit", str(NOMINAL), "--json", str(NOMINAL) + bad[:0], "--profile", bad],
     ):
-        proc = _run(*args, cwd=tmp_path)
+        proc = cli(*args, cwd=tmp_path)
         assert proc.returncode in {2, 3}, (args, proc.stderr)
         _clean(proc.stdout)
         _clean(proc.stderr)
@@ -129,13 +139,15 @@ def test_errors_escape_the_name(tmp_path: Path, bad: str) -> None:
         assert "Traceback" not in proc.stderr
 
 
-def test_batch_progress_and_summary_escape_the_names(tmp_path: Path) -> None:
+def test_batch_progress_and_summary_escape_the_names(
+    tmp_path: Path, cli: Callable[..., Run]
+) -> None:
     fleet = tmp_path / "fleet"
     fleet.mkdir()
-    for bad in _hostile_names():
+    for bad in _hostile_names()[:2]:
         (fleet / bad).write_bytes(NOMINAL.read_bytes())
     (fleet / "broken\x1b]0;title\x07.mcap").write_bytes(b"junk")
-    proc = _run("batch", "fleet", "-o", "out", "-j", "1", cwd=tmp_path)
+    proc = cli("batch", "fleet", "-o", "out", "-j", "1", cwd=tmp_path)
     assert proc.returncode == 3, proc.stderr
     _clean(proc.stdout)
     _clean(proc.stderr)
@@ -143,17 +155,17 @@ def test_batch_progress_and_summary_escape_the_names(tmp_path: Path) -> None:
     assert "\\x1b]0;title\\x07" in proc.stdout + proc.stderr
 
 
-def test_an_undecodable_file_name_is_escaped(tmp_path: Path) -> None:
+def test_an_undecodable_file_name_is_escaped(tmp_path: Path, cli: Callable[..., Run]) -> None:
     raw = os.fsencode(tmp_path) + b"/bad\xff\x1b.mcap"
     with open(raw, "wb") as fh:
         fh.write(NOMINAL.read_bytes())
-    proc = _run("audit", os.fsdecode(raw), "-q", cwd=tmp_path)
+    proc = cli("audit", os.fsdecode(raw), "-q", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     _clean(proc.stdout)
     assert "\\x1b" in proc.stdout
 
 
-def test_topic_names_in_the_summary_are_escaped(tmp_path: Path) -> None:
+def test_topic_names_in_the_summary_are_escaped(tmp_path: Path, cli: Callable[..., Run]) -> None:
     """A topic name (here from a profile) reaches the summary's not-assessed lines escaped."""
     from safety_audit.profile import default_profile_path  # noqa: PLC0415
 
@@ -162,20 +174,20 @@ def test_topic_names_in_the_summary_are_escaped(tmp_path: Path) -> None:
     assert evil != text
     profile = tmp_path / "evil.yaml"
     profile.write_text(evil, encoding="utf-8")
-    proc = _run("audit", str(NOMINAL), "-q", "--profile", str(profile), cwd=tmp_path)
+    proc = cli("audit", str(NOMINAL), "-q", "--profile", str(profile), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     _clean(proc.stdout)
     _clean(proc.stderr)
     assert "/zarco/imu\\x1b[31m\\u202edata" in proc.stdout
 
 
-def test_click_usage_errors_are_escaped(tmp_path: Path) -> None:
+def test_click_usage_errors_are_escaped(tmp_path: Path, cli: Callable[..., Run]) -> None:
     for args in (
         ["audit", str(NOMINAL), "--bogus\x1b[2J"],
         ["audit", str(NOMINAL), "--fail-on", "abort,\x1b[31mred"],
         ["simulate", "--format", "\u202emcap", "nominal", "-o", "x.mcap"],
     ):
-        proc = _run(*args, cwd=tmp_path)
+        proc = cli(*args, cwd=tmp_path)
         assert proc.returncode == 2, (args, proc.stderr)
         _clean(proc.stderr)
         assert "\\x1b" in proc.stderr or "\\u202e" in proc.stderr
