@@ -13,6 +13,7 @@ from safety_audit._cli_common import (
     EXIT_USAGE,
     error_exit,
     fail,
+    say,
 )
 from safety_audit.errors import SafetyAuditError
 from safety_audit.profile import shipped_profiles
@@ -95,12 +96,12 @@ def validate(path: str, fmt: str) -> None:
         click.echo(json.dumps(doc, indent=2, ensure_ascii=False))
     else:
         for issue in issues:
-            click.echo(f"{source}: {issue.severity}: {' '.join(issue.message.split())}")
+            say(f"{source}: {issue.severity}: {' '.join(issue.message.split())}")
         if errors:
             summary = f"{errors} error(s)" + (f", {warned} warning(s)" if warned else "")
         else:
             summary = "valid" + (f", {warned} warning(s)" if warned else "")
-        click.echo(f"{source}: {summary}")
+        say(f"{source}: {summary}")
     raise click.exceptions.Exit(EXIT_USAGE if errors else EXIT_OK)
 
 

@@ -191,3 +191,14 @@ def test_click_usage_errors_are_escaped(tmp_path: Path, cli: Callable[..., Run])
         assert proc.returncode == 2, (args, proc.stderr)
         _clean(proc.stderr)
         assert "\\x1b" in proc.stderr or "\\u202e" in proc.stderr
+
+
+def test_profile_validate_escapes_the_file_name(tmp_path: Path, cli: Callable[..., Run]) -> None:
+    from safety_audit.profile import default_profile_path  # noqa: PLC0415
+
+    bad = "p\x1b[31m\u202e.yaml"
+    (tmp_path / bad).write_text(default_profile_path().read_text(encoding="utf-8"))
+    proc = cli("profile", "validate", bad, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    _clean(proc.stdout)
+    assert "p\\x1b[31m\\u202e.yaml: valid" in proc.stdout
