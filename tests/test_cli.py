@@ -461,3 +461,23 @@ def test_tune_may_write_inside_a_corpus_folder(tmp_path: Path) -> None:
     check_outputs([("-o", corpus / "tuning")], [])
     proc = run_cli("tune", str(corpus), "--truth", str(corpus), "-o", str(corpus / "tuning"))
     assert "would overwrite" not in proc.stderr
+
+
+def test_a_failed_replay_write_exits_4_and_leaves_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import errno  # noqa: PLC0415
+    import os  # noqa: PLC0415
+
+    def full(*_args: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    for option, file in (("--json", "r.json"), ("-o", "r.html")):
+        monkeypatch.setattr(os, "replace", full)
+        args = ["replay", str(NOMINAL), "-q", "--no-cache", "--set", "supervisor.xcrit=30"]
+        code = main([*args, option, str(tmp_path / file)])
+        monkeypatch.undo()
+        err = capsys.readouterr().err
+        assert code == 4, err
+        assert file in err
+        assert list(tmp_path.iterdir()) == []
