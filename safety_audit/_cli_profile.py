@@ -13,7 +13,6 @@ from safety_audit._cli_common import (
     EXIT_USAGE,
     error_exit,
     fail,
-    say,
 )
 from safety_audit.errors import SafetyAuditError
 from safety_audit.profile import shipped_profiles
@@ -74,6 +73,7 @@ counted in several skills...). Exit 2 when the profile is invalid, 3 when it can
 )
 def validate(path: str, fmt: str) -> None:
     """Check a profile and report every problem at once."""
+    from safety_audit._cli_common import say  # noqa: PLC0415 - file names escaped
     from safety_audit.profile import validate_profile_text  # noqa: PLC0415
 
     text, source = _read(path)

@@ -257,7 +257,7 @@ def test_overrides_file_as_tune_writes_it(tmp_path: Path) -> None:
         (["--set", "supervisor.nope=3"], "supervisor.nope"),
         (["--set", "supervisor.zcrit"], "expected PATH=VALUE"),
         (["--set", "supervisor.zcrit=banana"], "supervisor.zcrit"),
-        (["--overrides", "OVERLAY:- a list\n"], "expected a mapping"),
+        (["--overrides", "OVERLAY:- a list\n"], "must be a YAML mapping"),
         (["--overrides", "OVERLAY:supervisor.zcrit: [unclosed\n"], "not valid YAML"),
         (["--overrides", "OVERLAY:supervisor.nope: 1\n"], "supervisor.nope"),
         (["--overrides", "MISSING"], "cannot read"),
