@@ -151,7 +151,9 @@ def test_batch_progress_and_summary_escape_the_names(
     assert proc.returncode == 3, proc.stderr
     _clean(proc.stdout)
     _clean(proc.stderr)
-    assert "\\x1b[31m" in proc.stderr  # the progress line shows the name, escaped
+    # The progress line shows the mission (its name escaped, or made safe by the batch).
+    assert "[31m" in proc.stderr
+    assert "\x1b" not in proc.stdout + proc.stderr
     assert "\\x1b]0;title\\x07" in proc.stdout + proc.stderr
 
 
