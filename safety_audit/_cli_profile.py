@@ -62,6 +62,7 @@ counted in several skills...). Exit 2 when the profile is invalid or cannot be r
 )
 def validate(path: str, fmt: str) -> None:
     """Check a profile and report every problem at once."""
+    from safety_audit._cli_common import say  # noqa: PLC0415 - file names escaped
     from safety_audit.profile import validate_profile_text  # noqa: PLC0415
 
     text, source = _read(path)
@@ -84,12 +85,12 @@ def validate(path: str, fmt: str) -> None:
         click.echo(json.dumps(doc, indent=2, ensure_ascii=False))
     else:
         for issue in issues:
-            click.echo(f"{source}: {issue.severity}: {' '.join(issue.message.split())}")
+            say(f"{source}: {issue.severity}: {' '.join(issue.message.split())}")
         if errors:
             summary = f"{errors} error(s)" + (f", {warned} warning(s)" if warned else "")
         else:
             summary = "valid" + (f", {warned} warning(s)" if warned else "")
-        click.echo(f"{source}: {summary}")
+        say(f"{source}: {summary}")
     raise click.exceptions.Exit(EXIT_USAGE if errors else EXIT_OK)
 
 
