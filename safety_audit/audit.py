@@ -10,7 +10,7 @@ from pathlib import Path
 from safety_audit.detectors import detect
 from safety_audit.detectors._records import Detection
 from safety_audit.model.score import Level
-from safety_audit.model.timeline import ScoreTimeline, score
+from safety_audit.model.timeline import ScoreTimeline, assessed_skills, ran_skills, score
 from safety_audit.profile import Profile, load_profile
 from safety_audit.readers import extract_signals
 from safety_audit.readers._types import IntegrityKind, Signals
@@ -61,10 +61,15 @@ class Verdict:
         aborted: Whether the supervisor would have aborted the mission.
         abort_t_ns: When, log time. [ns]
         abort_reason: The guard and its numbers.
-        worst_level: Worst skill level over the recording; None for UNKNOWN.
+        worst_level: Worst level over the skills that ran; None for UNKNOWN: no skill ran,
+            none was assessed while it ran, or the only level known is High while some skill
+            was UNKNOWN at some time. Never High on missing data.
         assessable: False when some primitive was UNKNOWN or the file was lossy.
         not_assessed: Why not, one line each (most important first).
         nothing_assessed: True when no skill could be assessed at any time: exit code 3.
+            ``final_mode`` and ``aborted`` then describe a replay on no data, not the mission.
+        not_run: Skills of the profile that never ran (no execution, no fault), in profile
+            order: "not run", with no score and no level.
     """
 
     final_mode: Mode
@@ -75,6 +80,7 @@ class Verdict:
     assessable: bool
     not_assessed: tuple[str, ...]
     nothing_assessed: bool
+    not_run: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -217,20 +223,23 @@ def judge(
     )
     if not detection.runs:
         reasons.append("no skill execution found in the mission events")
+    ran = ran_skills(detection, signals.end_ns)
+    assessed = assessed_skills(timeline, detection)
+    not_run = tuple(name for name in profile.skill_order() if name not in ran)
     worst: Level | None = None
-    any_known = False
     unknown_skill = False
     for name in profile.skill_order():
-        level = timeline.worst_level(name)
-        column = timeline.skills[name]
-        if column.notna().any():
-            any_known = True
+        if name not in ran:
+            continue  # not run: no score, no level; its 0 is only the arithmetic of S
+        level = timeline.worst_level(name) if name in assessed else None
         if level is None:
             unknown_skill = True
         elif worst is None or level > worst:
             worst = level
     if unknown_skill and (worst is None or worst is Level.HIGH):
         worst = None
+    if not assessed:
+        worst = None  # a level on no data would read as safety
     return Verdict(
         final_mode=lead.final_mode,
         aborted=supervised.aborted,
@@ -239,5 +248,6 @@ def judge(
         worst_level=worst,
         assessable=not reasons,
         not_assessed=tuple(reasons),
-        nothing_assessed=not any_known or (not detection.runs and bool(reasons)),
+        nothing_assessed=not assessed or (not detection.runs and bool(reasons)),
+        not_run=not_run,
     )

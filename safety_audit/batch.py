@@ -261,11 +261,13 @@ class MissionRow:
         start_ns: First message, log time, or None. [ns]
         start_utc: The same as ISO 8601 UTC text, or None.
         duration_s: Recording duration, or None. [s]
-        aborted: Whether the supervisor would have aborted, or None.
+        aborted: Whether the supervisor would have aborted, or None (an error, or nothing
+            assessed and no abort: "no abort" on no data would read as safety).
         abort_t_s: When, since the recording start, or None. [s]
         abort_reason: The abort's guard and numbers, or None.
-        final_mode: The final mode, or None.
-        worst_level: Worst skill level (``UNKNOWN`` for missing data), or None.
+        final_mode: The final mode, or None (an error, or nothing assessed and no abort).
+        worst_level: Worst skill level (``UNKNOWN`` for missing data, always when nothing was
+            assessed: never HIGH), or None on error.
         assessable: Whether everything was assessed, or None.
         not_assessed: Why not: the first reason, and how many more; None where assessable.
         faults: Fault records, or None.
@@ -385,9 +387,17 @@ def _row_from_doc(mission: Mission, doc: Mapping[str, Any]) -> MissionRow:
     if reasons:
         why = one_line(reasons[0]) + (f" (and {len(reasons) - 1} more)" if len(reasons) > 1 else "")
     status, error = "ok", None
+    aborted: bool | None = bool(verdict["aborted"])
+    final_mode: str | None = verdict["final_mode"]
+    worst: str | None = verdict["worst_level"]
     if verdict["nothing_assessed"]:
         reason = reasons[0] if reasons else "no data"
         status, error = "unassessable", one_line(f"{mission.path}: could not be assessed: {reason}")
+        # Missing data is not safety: no level, and no "no abort" or final mode from a replay
+        # on no data (a policy-driven abort, unknown_policy worst, is still shown).
+        worst = "UNKNOWN"
+        if not aborted:
+            aborted, final_mode = None, None
     return MissionRow(
         mission=mission.name,
         path=mission.path,
@@ -398,11 +408,11 @@ def _row_from_doc(mission: Mission, doc: Mapping[str, Any]) -> MissionRow:
         start_ns=int(rec["start_ns"]),
         start_utc=_utc(int(rec["start_ns"])),
         duration_s=float(rec["duration_s"]),
-        aborted=bool(verdict["aborted"]),
+        aborted=aborted,
         abort_t_s=verdict["abort_t_s"],
         abort_reason=verdict["abort_reason"],
-        final_mode=verdict["final_mode"],
-        worst_level=verdict["worst_level"],
+        final_mode=final_mode,
+        worst_level=worst,
         assessable=bool(verdict["assessable"]),
         not_assessed=why,
         faults=len(doc["faults"]),
@@ -821,7 +831,8 @@ class _Point:
 def _trend(rows: Sequence[MissionRow]) -> tuple[list[MissionRow], list[_Point], float]:
     """Missions by start time, and their episodes per hour on a 0-1000 x 0-200 plot."""
     timed = sorted(
-        (r for r in rows if r.start_ns is not None and r.duration_s),
+        # A mission with nothing assessed has no rate: 0 episodes/h would read as a clean one.
+        (r for r in rows if r.start_ns is not None and r.duration_s and r.status == "ok"),
         key=lambda r: (r.start_ns or 0, r.mission),
     )
     rates = [

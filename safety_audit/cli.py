@@ -203,6 +203,8 @@ def _summarise(result: AuditResult, outputs: _Outputs) -> None:
     n_tr = sum(len(t.transitions) for t in result.replay.tasks)
     facts = f"worst level {worst}, {len(result.detection.faults)} fault(s), {n_tr} transition(s)"
     click.echo(f"  {facts}, {'assessable' if v.assessable else 'NOT fully assessable'}")
+    if v.not_run:
+        click.echo(f"  not run: {', '.join(v.not_run)} (no score, no level)")
     # Part of the summary, on stdout: stderr keeps the one error line of an unassessable file.
     for reason in v.not_assessed[:_REASONS_SHOWN]:
         click.echo(f"  not assessed: {_one_line(reason)}")

@@ -40,6 +40,8 @@ from safety_audit.model.score import (
     reachable_scores as reachable_scores,
 )
 from safety_audit.model.timeline import ScoreTimeline as ScoreTimeline
+from safety_audit.model.timeline import assessed_skills as assessed_skills
+from safety_audit.model.timeline import ran_skills as ran_skills
 from safety_audit.model.timeline import score as score
 
 __all__ = [
@@ -52,10 +54,12 @@ __all__ = [
     "Persistence",
     "ScoreTimeline",
     "Severity",
+    "assessed_skills",
     "leite2018_psi",
     "leite2018_score",
     "level_of",
     "levels_of",
+    "ran_skills",
     "reachable_scores",
     "score",
 ]

@@ -22,7 +22,15 @@ from safety_audit.model.occurrence import scoring_profile
 from safety_audit.model.score import Level, leite2018_score, levels_of
 from safety_audit.profile import PrimitiveSpec, Profile
 
-__all__ = ["ScoreTimeline", "fault_chi", "fault_score", "score", "worst_piece"]
+__all__ = [
+    "ScoreTimeline",
+    "assessed_skills",
+    "fault_chi",
+    "fault_score",
+    "ran_skills",
+    "score",
+    "worst_piece",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +82,51 @@ class ScoreTimeline:
         if worst is Level.HIGH and any_unknown:
             return None
         return worst
+
+
+def ran_skills(detection: Detection, end_ns: int) -> frozenset[str]:
+    """Skills that ran: an execution that lasted some time, or a fault record of their own.
+
+    A skill with neither is "not run": the 0 the timeline gives it is the arithmetic of S
+    (MODEL.md 4.6), never a score, a level or High.
+
+    Args:
+        detection: The detectors' runs and faults.
+        end_ns: Recording end, where a run with no skill_end stops. [ns]
+    """
+    ran = {f.skill for f in detection.faults}
+    for run in detection.runs:
+        stop = run.end_ns if run.end_ns is not None else end_ns
+        if stop > run.start_ns:
+            ran.add(run.skill)
+    return frozenset(ran)
+
+
+def assessed_skills(timeline: ScoreTimeline, detection: Detection) -> frozenset[str]:
+    """Skills whose R was known at some time while they ran (or that have a fault record).
+
+    A skill that ran but was UNKNOWN through all of its runs was not assessed, even though the
+    timeline holds 0 for it outside them.
+
+    Args:
+        timeline: The score timeline.
+        detection: The runs and faults it was scored from.
+    """
+    out = {f.skill for f in detection.faults if f.skill in timeline.skills.columns}
+    if len(timeline.t_ns) == 0:
+        return frozenset(out)
+    holds_until = np.append(timeline.t_ns[1:], np.int64(timeline.end_ns))
+    for run in detection.runs:
+        if run.skill in out or run.skill not in timeline.skills.columns:
+            continue
+        stop = run.end_ns if run.end_ns is not None else timeline.end_ns
+        if stop <= run.start_ns:
+            continue
+        rows = (timeline.t_ns < stop) & (holds_until > run.start_ns)
+        values = timeline.skills[run.skill].to_numpy(dtype=np.float64)[rows]
+        if bool((~np.isnan(values)).any()):
+            out.add(run.skill)
+    return frozenset(out)
 
 
 def fault_chi(fault: FaultRecord, primitive: PrimitiveSpec) -> Availability:

@@ -19,7 +19,7 @@ import numpy as np
 from safety_audit.detectors._records import FaultRecord
 from safety_audit.model.occurrence import observed_occurrence, scoring_profile
 from safety_audit.model.score import Level, levels_of
-from safety_audit.model.timeline import worst_piece
+from safety_audit.model.timeline import assessed_skills, ran_skills, worst_piece
 from safety_audit.readers._types import IntegrityKind
 from safety_audit.reports._decompose import Decomposition, decompose
 from safety_audit.reports._format import SCORE_PLACES_REAL, seconds_since
@@ -66,6 +66,9 @@ __all__ = [
 UNKNOWN = "UNKNOWN"
 """The level name of a score that could not be assessed."""
 
+NOT_RUN = "NOT_RUN"
+"""The level name of a skill that never ran: no score, no level, never High (MODEL.md 4.6)."""
+
 Scalar = float | int | str
 
 
@@ -81,10 +84,13 @@ class VerdictView:
         abort_task: The task that aborted first, or None.
         abort_t_s: When, since the recording start, or None. [s]
         abort_reason: The abort guard and its numbers, or None.
-        worst_level: Worst skill level name, or ``UNKNOWN``.
+        worst_level: Worst level name over the skills that ran, or ``UNKNOWN`` (nothing
+            assessed, or only High with gaps): never High on missing data.
         assessable: False when some primitive was UNKNOWN or the file was lossy.
         not_assessed: Why not, one line each, most important first.
-        nothing_assessed: No skill could be assessed at any time.
+        nothing_assessed: No skill could be assessed at any time (``final_mode`` and
+            ``aborted`` then describe a replay on no data).
+        not_run: Skills that never ran, in profile order.
     """
 
     status: str
@@ -97,6 +103,7 @@ class VerdictView:
     assessable: bool
     not_assessed: tuple[str, ...]
     nothing_assessed: bool
+    not_run: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,9 +193,9 @@ class TimelineStep:
     Attributes:
         t_s: Start of the step. [s]
         end_t_s: End of the step (the next step's start, or the recording end). [s]
-        score: R, or None where UNKNOWN.
-        level: Level name, or ``UNKNOWN``.
-        unknown: R is UNKNOWN (some primitive UNKNOWN and no known fault).
+        score: R, or None where UNKNOWN or the skill never ran.
+        level: Level name, ``UNKNOWN``, or ``NOT_RUN`` for a skill that never ran.
+        unknown: R is UNKNOWN (some primitive UNKNOWN and no known fault), or not run.
         partial_unknown: Some primitive is UNKNOWN (R may be a lower bound).
         primitive: The primitive giving R ('' when R is 0 or UNKNOWN).
     """
@@ -229,13 +236,15 @@ class SkillView:
         name: Skill name.
         essential: Whether it counts in its tasks' S.
         tasks: The tasks it belongs to, in profile order.
-        max_score: Highest known R, or None when never assessed.
-        worst_level: Worst level name, or ``UNKNOWN`` (never assessed, or only High with gaps).
+        max_score: Highest known R, or None when never assessed or never run.
+        worst_level: Worst level name, ``UNKNOWN`` (never assessed while it ran, or only High
+            with gaps), or ``NOT_RUN`` (it never ran).
         steps: The step function of R, consecutive equal steps merged.
         unknown: Its UNKNOWN intervals by (start, primitive, end).
         primitives: Its primitives, in id order.
         worst: R at the first moment it reached its maximum, split into its factors; None when
             R never rose above 0.
+        ran: False when the skill never ran (no execution, no fault): "not run".
     """
 
     name: str
@@ -247,6 +256,7 @@ class SkillView:
     unknown: tuple[UnknownRow, ...]
     primitives: tuple[str, ...] = ()
     worst: Decomposition | None = None
+    ran: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -292,8 +302,11 @@ class TaskView:
         abort_reason: First abort's guard and numbers, or None.
         thresholds: Its absolute thresholds.
         modes: Mode intervals covering the recording.
-        s_steps: (t [s], S) where the model's S changes (UNKNOWN counted as 0).
+        s_steps: (t [s], S) where the model's S changes (UNKNOWN counted as 0); empty when no
+            skill of the task was assessed (an S of 0 on no data is no score).
         unknown_intervals: (start, end) [s] where the replay entered some R by unknown_policy.
+        assessed: False when no skill of the task was assessed while it ran (none ran, or
+            all were UNKNOWN): its modes are a replay on no data.
     """
 
     name: str
@@ -306,6 +319,7 @@ class TaskView:
     modes: tuple[ModeInterval, ...]
     s_steps: tuple[tuple[float, float], ...]
     unknown_intervals: tuple[tuple[float, float], ...]
+    assessed: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -403,7 +417,8 @@ class AdvisoryRow:
         task: Task name.
         seq: Position in the task's advisory sequence.
         t_s: When. [s]
-        level: Worst skill's level name.
+        level: Worst skill's level name; ``NOT_RUN`` when no skill of the task ran, ``UNKNOWN``
+            when none was assessed or the level is High while some score was UNKNOWN.
         measure: The decision primitive.
     """
 
@@ -672,6 +687,8 @@ def build_report(result: AuditResult) -> ReportData:
     scoring = scoring_profile(result.detection, profile, result.signals.end_ns)
     task_rank = {task.name: i for i, task in enumerate(profile.tasks)}
     replays = result.replay.tasks
+    ran = ran_skills(result.detection, result.signals.end_ns)
+    assessed = assessed_skills(result.scores, result.detection)
     unknown = _unknown_rows(result, start)
     paired = [_requests(tr, start) for tr in replays]
     transitions = _sorted_by_time(
@@ -722,10 +739,17 @@ def build_report(result: AuditResult) -> ReportData:
         integrity=_integrity(result, start),
         mission=dataclasses.replace(mission, distance_m=distance, distance_source=distance_source),
         skills=tuple(
-            _skill(result, scoring, name, start, [u for u in unknown if u.skill == name])
+            _skill(
+                result,
+                scoring,
+                name,
+                start,
+                [u for u in unknown if u.skill == name],
+                ran=name in ran,
+            )
             for name in profile.skill_order()
         ),
-        tasks=tuple(_task(result, tr, start) for tr in replays),
+        tasks=tuple(_task(result, tr, start, assessed) for tr in replays),
         transitions=transitions,
         requests=_sorted_by_time(task_rank, (row for rows, _ in paired for row in rows)),
         outcomes=_sorted_by_time(task_rank, (row for _, rows in paired for row in rows)),
@@ -740,7 +764,7 @@ def build_report(result: AuditResult) -> ReportData:
         advisory=_sorted_by_time(
             task_rank,
             (
-                AdvisoryRow(tr.task, i, seconds_since(t_ns, start), level.name, measure)
+                _advisory(result, tr, i, t_ns, level, measure, ran, assessed)
                 for tr in replays
                 for i, (t_ns, level, measure) in enumerate(tr.advisory)
             ),
@@ -849,6 +873,7 @@ def _verdict(result: AuditResult, start: int) -> VerdictView:
         assessable=verdict.assessable,
         not_assessed=tuple(verdict.not_assessed),
         nothing_assessed=verdict.nothing_assessed,
+        not_run=tuple(verdict.not_run),
     )
 
 
@@ -899,9 +924,35 @@ def _level_name(code: int) -> str:
     return UNKNOWN if code < 0 else Level(code).name
 
 
+def _not_run(result: AuditResult, name: str, start: int) -> SkillView:
+    """A skill that never ran: one step over the recording with no score and no level."""
+    spec = result.profile.skills[name]
+    end = seconds_since(result.scores.end_ns, start)
+    return SkillView(
+        name=name,
+        essential=spec.essential,
+        tasks=tuple(t.name for t in result.profile.tasks if name in t.skills),
+        max_score=None,
+        worst_level=NOT_RUN,
+        steps=(TimelineStep(0.0, max(end, 0.0), None, NOT_RUN, True, False, ""),),
+        unknown=(),
+        primitives=tuple(p.name for p in spec.primitives),
+        worst=None,
+        ran=False,
+    )
+
+
 def _skill(
-    result: AuditResult, scoring: Profile, name: str, start: int, unknown: list[UnknownRow]
+    result: AuditResult,
+    scoring: Profile,
+    name: str,
+    start: int,
+    unknown: list[UnknownRow],
+    *,
+    ran: bool = True,
 ) -> SkillView:
+    if not ran:
+        return _not_run(result, name, start)
     scores: ScoreTimeline = result.scores
     values = scores.skills[name].to_numpy(dtype=np.float64)
     codes = levels_of(values, scores.cutpoints)
@@ -934,7 +985,7 @@ def _skill(
         for k, (t, score, code, part, prim) in enumerate(raw)
     )
     known = [step.score for step in steps if step.score is not None]
-    worst = scores.worst_level(name)
+    worst = scores.worst_level(name) if name in assessed_skills(scores, result.detection) else None
     spec = result.profile.skills[name]
     return SkillView(
         name=name,
@@ -987,13 +1038,16 @@ def _thresholds(result: AuditResult, counted: int) -> ThresholdsView:
     )
 
 
-def _task(result: AuditResult, tr: TaskReplay, start: int) -> TaskView:
+def _task(
+    result: AuditResult, tr: TaskReplay, start: int, assessed: frozenset[str]
+) -> TaskView:
     profile = result.profile
     spec = next(t for t in profile.tasks if t.name == tr.task)
     counted = tuple(s for s in spec.skills if profile.skills[s].essential)
     modes = tr.modes(start, result.recording.end_ns)
+    task_assessed = any(s in assessed for s in spec.skills)
     s_steps: list[tuple[float, float]] = []
-    if tr.task in result.scores.tasks.columns:
+    if task_assessed and tr.task in result.scores.tasks.columns:
         column = result.scores.tasks[tr.task].to_numpy(dtype=np.float64)
         for t_ns, value in zip(result.scores.t_ns, column, strict=True):
             if not s_steps or s_steps[-1][1] != float(value):
@@ -1014,7 +1068,31 @@ def _task(result: AuditResult, tr: TaskReplay, start: int) -> TaskView:
         unknown_intervals=tuple(
             (seconds_since(a, start), seconds_since(b, start)) for a, b in tr.unknown_intervals
         ),
+        assessed=task_assessed,
     )
+
+
+def _advisory(
+    result: AuditResult,
+    tr: TaskReplay,
+    seq: int,
+    t_ns: int,
+    level: Level,
+    measure: str,
+    ran: frozenset[str],
+    assessed: frozenset[str],
+) -> AdvisoryRow:
+    """One advisory row; High on no data is shown as what it is (not run, or UNKNOWN)."""
+    start = result.recording.start_ns
+    skills = next(t.skills for t in result.profile.tasks if t.name == tr.task)
+    name = level.name
+    if not any(s in ran for s in skills):
+        name, measure = NOT_RUN, "none (no skill of the task ran)"
+    elif not any(s in assessed for s in skills):
+        name, measure = UNKNOWN, "none (nothing assessed)"
+    elif level is Level.HIGH and any(a <= t_ns < b for a, b in tr.unknown_intervals):
+        name, measure = UNKNOWN, "none (some score UNKNOWN)"
+    return AdvisoryRow(tr.task, seq, seconds_since(t_ns, start), name, measure)
 
 
 _ANSWERING = {Guard.RECONFIG_SUCCESS, Guard.RECONFIG_FAIL, Guard.EXHAUSTED}

@@ -5,7 +5,9 @@ result. The step tables (``skills``, ``primitives``, ``tasks``) have one row whe
 values changes; a row holds from ``t_s`` until ``end_t_s`` (the next row's ``t_s``, or the
 recording end). Their value columns are ``<name>.<quantity>``: ``goto.R``, ``goto.level``,
 ``goto.line.R``, ``inspection.S``. An UNKNOWN score is an empty cell (null in Parquet) with
-level ``UNKNOWN``.
+level ``UNKNOWN``; a skill that never ran has empty scores with level ``NOT_RUN`` (never 0 or
+HIGH), and a task none of whose skills was assessed has an empty S. ``verdict`` is one row: the
+verdict as the JSON result has it (``worst_level`` ``UNKNOWN`` when nothing was assessed).
 
 Text from the recording is written as data. In the CSV files a text cell that a spreadsheet
 would read as a formula (starting with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return)
@@ -28,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from safety_audit.model.score import Level, levels_of
-from safety_audit.reports._data import UNKNOWN, ReportData, build_report
+from safety_audit.reports._data import NOT_RUN, UNKNOWN, ReportData, build_report
 from safety_audit.reports._format import seconds_since
 
 if TYPE_CHECKING:
@@ -36,7 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = ["PARQUET_HINT", "TABLES", "Exported", "export_tables", "safe_cell"]
 
-TABLES = ("skills", "primitives", "tasks", "modes", "faults", "unknown")
+TABLES = ("verdict", "skills", "primitives", "tasks", "modes", "faults", "unknown")
 """The tables written, in order; each as ``<name>.csv`` (and ``<name>.parquet``)."""
 
 PARQUET_HINT = "Parquet needs pyarrow: pip install 'safety-audit[parquet]'"
@@ -161,15 +163,20 @@ def _score(value: float) -> float | None:
     return None if math.isnan(value) else value
 
 
-def _skills(result: AuditResult) -> _Table:
+def _skills(result: AuditResult, data: ReportData) -> _Table:
     scores = result.scores
+    ran = {s.name for s in data.skills if s.ran}
     columns: list[str] = []
     kinds: list[str] = []
     cells: list[list[Cell]] = []
+    rows = len(scores.t_ns)
     for name in result.profile.skill_order():
         values = scores.skills[name].to_numpy(dtype=np.float64)
         columns += [f"{name}.R", f"{name}.level", f"{name}.primitive", f"{name}.partial_unknown"]
         kinds += ["float", "str", "str", "bool"]
+        if name not in ran:  # not run: no score, no level, never 0 or HIGH
+            cells += [[None] * rows, [NOT_RUN] * rows, [""] * rows, [False] * rows]
+            continue
         cells.append([_score(float(v)) for v in values])
         cells.append(_levels(values, scores.cutpoints))
         cells.append([str(p) for p in scores.argmax[name].tolist()])
@@ -177,34 +184,82 @@ def _skills(result: AuditResult) -> _Table:
     return _steps(result, columns, kinds, cells, "skills")
 
 
-def _primitives(result: AuditResult) -> _Table:
+def _primitives(result: AuditResult, data: ReportData) -> _Table:
     scores = result.scores
+    ran = {s.name for s in data.skills if s.ran}
     columns: list[str] = []
     kinds: list[str] = []
     cells: list[list[Cell]] = []
+    rows = len(scores.t_ns)
     for name in scores.primitives.columns:
         values = scores.primitives[name].to_numpy(dtype=np.float64)
         columns += [f"{name}.R", f"{name}.level"]
         kinds += ["float", "str"]
+        if name.partition(".")[0] not in ran:
+            cells += [[None] * rows, [NOT_RUN] * rows]
+            continue
         cells.append([_score(float(v)) for v in values])
         cells.append(_levels(values, scores.cutpoints))
     return _steps(result, columns, kinds, cells, "primitives")
 
 
-def _tasks(result: AuditResult) -> _Table:
+def _tasks(result: AuditResult, data: ReportData) -> _Table:
     scores = result.scores
+    assessed = {t.name for t in data.tasks if t.assessed}
+    rows = len(scores.t_ns)
     columns = [f"{name}.S" for name in scores.tasks.columns]
     cells: list[list[Cell]] = [
         [float(v) for v in scores.tasks[name].to_numpy(dtype=np.float64)]
+        if name in assessed
+        else [None] * rows  # an S of 0 on no data is no score
         for name in scores.tasks.columns
     ]
     return _steps(result, columns, ["float"] * len(columns), cells, "tasks")
 
 
+def _verdict(data: ReportData) -> _Table:
+    v = data.verdict
+    columns = (
+        ("status", "str"),
+        ("worst_level", "str"),
+        ("nothing_assessed", "bool"),
+        ("assessable", "bool"),
+        ("aborted", "bool"),
+        ("final_mode", "str"),
+        ("abort_task", "str"),
+        ("abort_t_s", "float"),
+        ("abort_reason", "str"),
+        ("not_run", "str"),
+        ("not_assessed", "str"),
+    )
+    row: tuple[Cell, ...] = (
+        v.status,
+        v.worst_level,
+        v.nothing_assessed,
+        v.assessable,
+        v.aborted,
+        v.final_mode,
+        v.abort_task,
+        v.abort_t_s,
+        v.abort_reason,
+        " ".join(v.not_run),
+        "; ".join(v.not_assessed),
+    )
+    return _Table("verdict", tuple(c for c, _ in columns), tuple(k for _, k in columns), (row,))
+
+
 def _modes(data: ReportData) -> _Table:
-    rows = tuple((t.name, m.start_t_s, m.end_t_s, m.mode) for t in data.tasks for m in t.modes)
+    """The modes; ``assessed`` is false where the task's replay ran on no assessed score."""
+    rows = tuple(
+        (t.name, m.start_t_s, m.end_t_s, m.mode, t.assessed and not data.verdict.nothing_assessed)
+        for t in data.tasks
+        for m in t.modes
+    )
     return _Table(
-        "modes", ("task", "start_t_s", "end_t_s", "mode"), ("str", "float", "float", "str"), rows
+        "modes",
+        ("task", "start_t_s", "end_t_s", "mode", "assessed"),
+        ("str", "float", "float", "str", "bool"),
+        rows,
     )
 
 
@@ -261,7 +316,8 @@ def _unknown(data: ReportData) -> _Table:
 def export_tables(result: AuditResult, directory: Path | str) -> Exported:
     """Write the audit's timelines as CSV, and as Parquet where pyarrow is installed.
 
-    Writes ``skills``, ``primitives``, ``tasks``, ``modes``, ``faults`` and ``unknown``, each
+    Writes ``verdict``, ``skills``, ``primitives``, ``tasks``, ``modes``, ``faults`` and
+    ``unknown``, each
     as ``<name>.csv`` and ``<name>.parquet``, overwriting them.
 
     Args:
@@ -276,9 +332,10 @@ def export_tables(result: AuditResult, directory: Path | str) -> Exported:
     out.mkdir(parents=True, exist_ok=True)
     data = build_report(result)
     tables = (
-        _skills(result),
-        _primitives(result),
-        _tasks(result),
+        _verdict(data),
+        _skills(result, data),
+        _primitives(result, data),
+        _tasks(result, data),
         _modes(data),
         _faults(data),
         _unknown(data),

@@ -217,6 +217,20 @@ def _draw_skill(fig: Figure, data: ReportData, skill: SkillView, tasks: Sequence
     ax.set_xlim(0.0, duration)
     _draw_bands(ax, data, top)
     _draw_unknown(ax, skill)
+    if not skill.ran:
+        ax.text(
+            0.5,
+            0.5,
+            "not run: no score, no level",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=13,
+            fontweight="bold",
+            color="#333333",
+            bbox={"facecolor": "white", "edgecolor": "#777777", "linestyle": "--"},
+            zorder=6,
+        )
     _draw_thresholds(ax, skill, tasks, top)
     _draw_score(ax, skill)
     _draw_s(ax, skill, cumulative)

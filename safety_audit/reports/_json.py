@@ -3,7 +3,10 @@
 The JSON is derived from :class:`~safety_audit.reports._data.ReportData`, the same data the
 HTML report shows, so the two cannot disagree. Its shape is ``result.schema.json`` beside this
 module (JSON Schema draft 2020-12). Every ``*_t_s`` is seconds since the recording's first
-message (log time); an UNKNOWN score is ``null`` with level ``"UNKNOWN"``.
+message (log time); an UNKNOWN score is ``null`` with level ``"UNKNOWN"``, and a skill that
+never ran has ``"ran": false``, scores ``null`` and level ``"NOT_RUN"``: missing data is never
+a score of 0 or a level High. When nothing was assessed the verdict's ``worst_level`` is
+``"UNKNOWN"`` and ``nothing_assessed`` is true.
 """
 
 from __future__ import annotations
@@ -159,6 +162,7 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
             "assessable": verdict.assessable,
             "not_assessed": list(verdict.not_assessed),
             "nothing_assessed": verdict.nothing_assessed,
+            "not_run": list(verdict.not_run),
         },
         "integrity": [
             {
@@ -185,6 +189,7 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
         "skills": [
             {
                 "name": s.name,
+                "ran": s.ran,
                 "essential": s.essential,
                 "tasks": list(s.tasks),
                 "max_score": s.max_score,
@@ -209,6 +214,7 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
                 "name": t.name,
                 "skills": list(t.skills),
                 "counted": list(t.counted),
+                "assessed": t.assessed,
                 "final_mode": t.final_mode,
                 "abort_t_s": t.abort_t_s,
                 "abort_reason": t.abort_reason,

@@ -6,8 +6,11 @@ Schemas (``jsonschema`` schema encoding), so the viewers decode them without a p
 
 - ``/safety_audit/skills/<skill>/score``: one message per step of the skill's R (where R, its
   level or the primitive giving it changes). R is absent where the skill is UNKNOWN, and
-  ``unknown`` is true there; ``level_code`` is 0-4 (HIGH-FATAL), -1 for UNKNOWN.
-- ``/safety_audit/tasks/<task>/S``: the task's cumulative score S where it changes.
+  ``unknown`` is true there; ``level_code`` is 0-4 (HIGH-FATAL), -1 for UNKNOWN. A skill that
+  never ran has one message with no R, level ``NOT_RUN`` (code -2) and ``ran`` false: never 0
+  or HIGH.
+- ``/safety_audit/tasks/<task>/S``: the task's cumulative score S where it changes; no message
+  for a task none of whose skills was assessed.
 - ``/safety_audit/supervisor/<task>/mode``: one message per transition of the replay.
 - ``/safety_audit/faults``: one message when each fault is raised and one when it clears.
 - ``/safety_audit/unknown``: one message where each UNKNOWN interval starts and one where it
@@ -29,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from safety_audit.model.score import Level
-from safety_audit.reports._data import UNKNOWN, ReportData, build_report
+from safety_audit.reports._data import NOT_RUN, UNKNOWN, ReportData, build_report
 from safety_audit.reports._format import display
 from safety_audit.reports._json import fault_to_dict
 from safety_audit.supervisor.machine import Guard, Mode
@@ -49,7 +52,7 @@ PREFIX = "/safety_audit"
 """Every overlay topic starts with this."""
 
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
-_LEVELS = [level.name for level in Level] + [UNKNOWN]
+_LEVELS = [level.name for level in Level] + [UNKNOWN, NOT_RUN]
 _T_S = {
     "type": "number",
     "description": "Seconds since the recording's first message (log time).",
@@ -84,9 +87,9 @@ SCHEMAS: dict[str, bytes] = {
             "level": {"type": "string", "enum": _LEVELS},
             "level_code": {
                 "type": "integer",
-                "minimum": -1,
+                "minimum": -2,
                 "maximum": 4,
-                "description": "0 HIGH ... 4 FATAL; -1 UNKNOWN.",
+                "description": "0 HIGH ... 4 FATAL; -1 UNKNOWN; -2 NOT_RUN (the skill never ran).",
             },
             "primitive": {
                 "type": "string",
@@ -99,6 +102,10 @@ SCHEMAS: dict[str, bytes] = {
             "partial_unknown": {
                 "type": "boolean",
                 "description": "Some primitive is UNKNOWN, so R may be a lower bound.",
+            },
+            "ran": {
+                "type": "boolean",
+                "description": "False for a skill that never ran: no R, level NOT_RUN.",
             },
         },
         {"R"},
@@ -224,6 +231,8 @@ class _Overlay:
 
 
 def _level_code(level: str) -> int:
+    if level == NOT_RUN:
+        return -2
     return -1 if level == UNKNOWN else int(Level[level])
 
 
@@ -248,8 +257,18 @@ def _collect(data: ReportData) -> _Overlay:
                 "primitive": step.primitive,
                 "unknown": step.unknown,
                 "partial_unknown": step.partial_unknown,
+                "ran": skill.ran,
             }
             out.add(channel, step.t_s, message)
+        if not skill.ran:
+            say(0.0, _WARNING, f"skill {skill.name}: not run (no score, no level)")
+    if data.verdict.nothing_assessed:
+        say(
+            0.0,
+            _WARNING,
+            "nothing assessed: cannot tell (worst level UNKNOWN); this audit says nothing about "
+            "the mission's safety",
+        )
     for task in data.tasks:
         channel = out.channel(f"{PREFIX}/tasks/{task.name}/S", "safety_audit.TaskScore")
         for t_s, value in task.s_steps:
@@ -341,6 +360,8 @@ def _metadata(data: ReportData) -> dict[str, str]:
         "abort_reason": verdict.abort_reason,
         "worst_level": verdict.worst_level,
         "assessable": verdict.assessable,
+        "nothing_assessed": verdict.nothing_assessed,
+        "not_run": " ".join(verdict.not_run),
     }
     return {k: _text(v) for k, v in values.items()}
 

@@ -24,6 +24,7 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from safety_audit.reports._data import NOT_RUN, UNKNOWN
 from safety_audit.reports._format import display, factor_label, fmt
 
 if TYPE_CHECKING:
@@ -58,6 +59,7 @@ _BANNERS = {
     "abort": ("#fdecec", "#b3141b", "#b3141b"),
     "ok": ("#e8f5eb", "#1f7a33", "#1f7a33"),
     "unassessable": ("#fff4d6", "#c08a00", "#8a5a00"),
+    "nothing": ("#ececec", "#555555", "#333333"),
 }
 """Verdict banner: background, bar and headline colours, as the HTML stylesheet has them."""
 
@@ -93,6 +95,8 @@ class Col:
 def _level(level: str) -> Cell:
     from safety_audit.reports._figures import BAND_COLOURS, BAND_TEXT  # noqa: PLC0415
 
+    if level == NOT_RUN:
+        return Cell("not run", "#ffffff", "#555555", True)
     return Cell(level, BAND_COLOURS.get(level, "#e6e6e6"), BAND_TEXT.get(level, "#333333"), True)
 
 
@@ -417,8 +421,15 @@ class _Flow:
 
 def _verdict(flow: _Flow, data: ReportData) -> None:
     v, p = data.verdict, data.provenance
-    facts = [
-        ("Worst level", v.worst_level),
+    worst = v.worst_level
+    if v.nothing_assessed:
+        worst += " (nothing assessed: cannot tell)"
+    elif worst == UNKNOWN:
+        worst += " (missing data is not safety)"
+    facts = [("Worst level", worst)]
+    if v.not_run:
+        facts.append(("Not run", ", ".join(v.not_run)))
+    facts += [
         ("Final mode", f"{v.final_mode}, on no data" if v.nothing_assessed else v.final_mode),
         (
             "Recording",
@@ -435,12 +446,16 @@ def _verdict(flow: _Flow, data: ReportData) -> None:
             "assessed over the whole recording."
         ]
         flow.banner("No abort", sub, facts, "ok")
-    else:
+    elif v.nothing_assessed:
         first = (
             "No skill could be assessed at any time: this report says nothing about the "
-            "mission's safety."
-            if v.nothing_assessed
-            else "No abort was found in the parts that could be assessed, but missing data is "
+            "mission's safety. No score, no level and no mode below is a finding of safety:"
+        )
+        sub = [first, *(f"\N{BULLET} {reason}" for reason in v.not_assessed)]
+        flow.banner("CANNOT TELL: NOTHING ASSESSED", sub, facts, "nothing")
+    else:
+        first = (
+            "No abort was found in the parts that could be assessed, but missing data is "
             "not safety:"
         )
         sub = [first, *(f"\N{BULLET} {reason}" for reason in v.not_assessed)]
@@ -667,10 +682,12 @@ def _timelines(flow: _Flow, data: ReportData, specs: dict[str, FigureSpec]) -> N
             if s.essential
             else "not essential: does not count in S, can still abort alone"
         )
-        flow.para(
-            f"Worst level {s.worst_level}    Max R {score(s.max_score)}    {essential}    "
-            f"Task(s): {', '.join(s.tasks) or '(none)'}"
+        summary = (
+            f"Worst level {s.worst_level}    Max R {score(s.max_score)}"
+            if s.ran
+            else "Not run: this skill never ran in the recording; no score, no level"
         )
+        flow.para(f"{summary}    {essential}    Task(s): {', '.join(s.tasks) or '(none)'}")
         flow.figure(specs[f"skill-{s.name}"])
         flow.para(
             f"R of skill {s.name} against mission time [s]; hatched: R UNKNOWN (inputs missing "
@@ -712,7 +729,8 @@ def _transitions(flow: _Flow, data: ReportData) -> None:
     score = partial(fmt, places=data.score_places)
     flow.heading("Supervisor transitions")
     for t in data.tasks:
-        final = f"{t.final_mode}, on no data" if data.verdict.nothing_assessed else t.final_mode
+        no_data = data.verdict.nothing_assessed or not t.assessed
+        final = f"{t.final_mode}, on no data" if no_data else t.final_mode
         aborted = (
             f", aborted at {fmt(t.abort_t_s)} s: {t.abort_reason}"
             if t.abort_t_s is not None
@@ -754,7 +772,13 @@ def _transitions(flow: _Flow, data: ReportData) -> None:
             ],
         )
     else:
-        flow.para("No transition: the supervisor stayed in NORMAL throughout.", colour=_MUTED)
+        flow.para(
+            "No transition, but the replay had no assessed score: this says nothing about the "
+            "mission."
+            if data.verdict.nothing_assessed
+            else "No transition: the supervisor stayed in NORMAL throughout.",
+            colour=_MUTED,
+        )
     flow.heading("Advisory measures", 3)
     flow.para(
         "The paper's decision primitive for the worst skill's level (section 3.3), where it "
@@ -820,7 +844,13 @@ def _faults(flow: _Flow, data: ReportData) -> None:
     score = partial(fmt, places=data.score_places)
     flow.heading("Faults")
     if not data.faults:
-        flow.para("No fault was detected.", colour=_MUTED)
+        flow.para(
+            "No fault was detected, but nothing could be assessed: the absence of a fault "
+            "means nothing here."
+            if data.verdict.nothing_assessed
+            else "No fault was detected.",
+            colour=_MUTED,
+        )
         return
     flow.para(
         "Score = Severity \N{MULTIPLICATION SIGN} Extent \N{MULTIPLICATION SIGN} "

@@ -115,7 +115,7 @@ def test_modes_faults_and_unknown_match_the_json(
     doc: dict[str, Any] = result_to_dict(thruster)
     modes = read(tmp_path / "t", "modes")
     expected = [
-        (t["name"], m["start_t_s"], m["end_t_s"], m["mode"])
+        (t["name"], m["start_t_s"], m["end_t_s"], m["mode"], t["assessed"])
         for t in doc["tasks"]
         for m in t["modes"]
     ]
