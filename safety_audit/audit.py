@@ -63,7 +63,7 @@ class Verdict:
         abort_reason: The guard and its numbers.
         worst_level: Worst level over the skills that ran; None for UNKNOWN: no skill ran,
             none was assessed while it ran, or the only level known is High while some skill
-            was UNKNOWN at some time. Never High on missing data.
+            was UNKNOWN at some time or the file lost data. Never High on missing data.
         assessable: False when some primitive was UNKNOWN or the file was lossy.
         not_assessed: Why not, one line each (most important first).
         nothing_assessed: True when no skill could be assessed at any time: exit code 3.
@@ -236,8 +236,9 @@ def judge(
             unknown_skill = True
         elif worst is None or level > worst:
             worst = level
-    if unknown_skill and (worst is None or worst is Level.HIGH):
-        worst = None
+    lossy = any(issue.kind in _LOSSY for issue in signals.integrity)
+    if (unknown_skill or lossy) and (worst is None or worst is Level.HIGH):
+        worst = None  # High where assessed, but part unassessed or lost: not High
     if not assessed:
         worst = None  # a level on no data would read as safety
     return Verdict(

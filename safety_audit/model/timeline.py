@@ -103,10 +103,11 @@ def ran_skills(detection: Detection, end_ns: int) -> frozenset[str]:
 
 
 def assessed_skills(timeline: ScoreTimeline, detection: Detection) -> frozenset[str]:
-    """Skills whose R was known at some time while they ran (or that have a fault record).
+    """Skills with some primitive score known while they ran (or with a fault record).
 
-    A skill that ran but was UNKNOWN through all of its runs was not assessed, even though the
-    timeline holds 0 for it outside them.
+    A skill that ran but whose primitives were all UNKNOWN through all of its runs was not
+    assessed, even though the timeline holds 0 for it outside them. One whose R is UNKNOWN
+    because one primitive lacks its inputs, while the others are known, was assessed in part.
 
     Args:
         timeline: The score timeline.
@@ -123,7 +124,8 @@ def assessed_skills(timeline: ScoreTimeline, detection: Detection) -> frozenset[
         if stop <= run.start_ns:
             continue
         rows = (timeline.t_ns < stop) & (holds_until > run.start_ns)
-        values = timeline.skills[run.skill].to_numpy(dtype=np.float64)[rows]
+        columns = [c for c in timeline.primitives.columns if c.partition(".")[0] == run.skill]
+        values = timeline.primitives[columns].to_numpy(dtype=np.float64)[rows]
         if bool((~np.isnan(values)).any()):
             out.add(run.skill)
     return frozenset(out)

@@ -66,6 +66,9 @@ __all__ = [
 UNKNOWN = "UNKNOWN"
 """The level name of a score that could not be assessed."""
 
+_LOSSY = (IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED, IntegrityKind.DECODE_ERROR)
+"""Integrity findings that lose data: a level of High over what was read is not High."""
+
 NOT_RUN = "NOT_RUN"
 """The level name of a skill that never ran: no score, no level, never High (MODEL.md 4.6)."""
 
@@ -986,6 +989,9 @@ def _skill(
     )
     known = [step.score for step in steps if step.score is not None]
     worst = scores.worst_level(name) if name in assessed_skills(scores, result.detection) else None
+    lossy = any(i.kind in _LOSSY for i in result.signals.integrity)
+    if worst is Level.HIGH and lossy:
+        worst = None  # High where read, but the file lost data: not High
     spec = result.profile.skills[name]
     return SkillView(
         name=name,
@@ -1038,9 +1044,7 @@ def _thresholds(result: AuditResult, counted: int) -> ThresholdsView:
     )
 
 
-def _task(
-    result: AuditResult, tr: TaskReplay, start: int, assessed: frozenset[str]
-) -> TaskView:
+def _task(result: AuditResult, tr: TaskReplay, start: int, assessed: frozenset[str]) -> TaskView:
     profile = result.profile
     spec = next(t for t in profile.tasks if t.name == tr.task)
     counted = tuple(s for s in spec.skills if profile.skills[s].essential)

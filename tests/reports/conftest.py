@@ -202,12 +202,13 @@ class Cases:
     at: Callable[[float], int]
     make_result: Callable[..., AuditResult]
     thruster_faults: Callable[..., list[FaultRecord]]
+    multi_skill_profile: Callable[[], Profile]
 
 
 @pytest.fixture(scope="session")
 def cases() -> Cases:
     """The case builders of this module."""
-    return Cases(START_NS, HOSTILE, at, make_result, thruster_faults)
+    return Cases(START_NS, HOSTILE, at, make_result, thruster_faults, multi_skill_profile)
 
 
 # --- a checker for the subset of JSON Schema (draft 2020-12) that result.schema.json uses ---
@@ -226,6 +227,8 @@ _KEYWORDS = {
     "maxItems",
     "minimum",
     "pattern",
+    "if",
+    "then",
 }
 
 
@@ -283,6 +286,11 @@ def schema_errors(
             errors.append(f"{where}: {instance!r} not in {options}")
     if "const" in schema and not _same(instance, schema["const"]):
         errors.append(f"{where}: {instance!r} != {schema['const']!r}")
+    condition = schema.get("if")
+    if isinstance(condition, dict) and not schema_errors(instance, condition, root, where):
+        then = schema.get("then")
+        if isinstance(then, dict):
+            errors += schema_errors(instance, then, root, where)
     if isinstance(instance, dict):
         props = schema.get("properties", {})
         assert isinstance(props, dict)

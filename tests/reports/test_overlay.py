@@ -97,6 +97,7 @@ def test_schemas_reject_what_they_should(thruster: AuditResult) -> None:
         "primitive": "rotation",
         "unknown": False,
         "partial_unknown": False,
+        "ran": True,
     }
     jsonschema.validate(good, schema)
     for broken in ({**good, "R": "16"}, {**good, "level": "SEVERE"}, {**good, "extra": 1}):
@@ -104,6 +105,10 @@ def test_schemas_reject_what_they_should(thruster: AuditResult) -> None:
             jsonschema.validate(broken, schema)
     unknown = {k: v for k, v in good.items() if k != "R"} | {"level": "UNKNOWN", "unknown": True}
     jsonschema.validate(unknown, schema)
+    not_run = unknown | {"level": "NOT_RUN", "level_code": -2, "ran": False}
+    jsonschema.validate(not_run, schema)
+    with pytest.raises(jsonschema.ValidationError):  # a not-run skill has no R, not an R of 0
+        jsonschema.validate({**not_run, "level": "NOT RUN"}, schema)
 
 
 def test_header_channels_chunks_and_metadata(thruster: AuditResult, tmp_path: Path) -> None:
