@@ -89,6 +89,8 @@ def gallery_entry(
         reason = str(verdict["abort_reason"] or "")
     elif not verdict["assessable"] or verdict.get("nothing_assessed"):
         status, headline = "unassessable", "NOT FULLY ASSESSABLE"
+        if verdict.get("nothing_assessed"):
+            headline = "CANNOT TELL: NOTHING ASSESSED"
         reason = str(verdict["not_assessed"][0]) if verdict["not_assessed"] else ""
     else:
         status, headline, reason = "ok", "No abort", ""
@@ -101,7 +103,10 @@ def gallery_entry(
         status=status,
         headline=headline,
         reason=reason,
-        worst_level=str(verdict["worst_level"]),
+        # A result written before issue 14 said HIGH on no data: missing data is not safety.
+        worst_level="UNKNOWN"
+        if verdict.get("nothing_assessed")
+        else str(verdict["worst_level"] or "UNKNOWN"),
         duration_s=float(doc["recording"].get("duration_s", 0.0)),
         faults=len(doc["faults"]),
         transitions=len(doc["transitions"]),
