@@ -280,3 +280,28 @@ def test_fleet_csv_and_index_say_not_assessed(audited: list[Audited], tmp_path: 
     by_level = dict(zip(heads, (int(c) for c in counts), strict=True))
     assert by_level["HIGH"] == 0
     assert by_level["UNKNOWN"] == len(missions)
+
+
+def test_a_result_written_before_the_fix_is_read_as_unknown(
+    audited: list[Audited], tmp_path: Path
+) -> None:
+    """A JSON result of an older version (HIGH on no data) is not taken at its word."""
+    from safety_audit.batch import Mission, _row_from_doc  # noqa: PLC0415
+    from safety_audit.reports._gallery import gallery_entry  # noqa: PLC0415
+
+    for a in audited:
+        doc = a.doc
+        doc["verdict"]["worst_level"] = "HIGH"
+        doc["verdict"].pop("not_run")
+        row = _row_from_doc(Mission(str(a.recording), a.name), doc)
+        assert (row.status, row.worst_level, row.aborted, row.final_mode) == (
+            "unassessable",
+            "UNKNOWN",
+            None,
+            None,
+        ), a.name
+        old = tmp_path / f"{a.name}.json"
+        old.write_text(json.dumps(doc), encoding="utf-8")
+        entry = gallery_entry(a.name, "old", old, {"html": None, "pdf": None, "json": None})
+        assert entry.worst_level == "UNKNOWN", a.name
+        assert entry.headline == "CANNOT TELL: NOTHING ASSESSED", a.name

@@ -101,3 +101,18 @@ def test_a_known_fault_is_never_hidden_by_missing_runs(cases: Any) -> None:
     result = cases.make_result(faults=cases.thruster_faults(), runs=())
     assert result.verdict.worst_level is Level.FATAL
     assert result.verdict.not_run == ()
+
+
+def test_the_report_labels_skills_that_did_not_run(cases: Any) -> None:
+    from safety_audit.reports._html import render_html_text  # noqa: PLC0415
+
+    profile = cases.multi_skill_profile()
+    result = cases.make_result(profile=profile, runs=(_run(cases, "goto", "inspection", 2, 55),))
+    html = render_html_text(build_report(result))
+    header = html[html.index('id="verdict"') : html.index("</header>")]
+    assert "survey: not run" in header
+    assert "dock: not run" in header
+    assert html.count("This skill never ran in the recording") == 2
+    assert html.count('chip lvl-HIGH">HIGH') >= 1  # goto ran, was assessed and had no fault
+    docking = html[html.index("Task <b>docking</b>") :]
+    assert docking.startswith('Task <b>docking</b>: final mode <span class="chip mode-unassessed">')
