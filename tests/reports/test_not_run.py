@@ -116,3 +116,11 @@ def test_the_report_labels_skills_that_did_not_run(cases: Any) -> None:
     assert html.count('chip lvl-HIGH">HIGH') >= 1  # goto ran, was assessed and had no fault
     docking = html[html.index("Task <b>docking</b>") :]
     assert docking.startswith('Task <b>docking</b>: final mode <span class="chip mode-unassessed">')
+
+
+def test_an_advisory_of_high_while_a_score_is_unknown_is_unknown(cases: Any) -> None:
+    gap = Unknown("goto", "acceleration_control", cases.at(0.0), cases.at(20.0), "no imu")
+    result = cases.make_result(unknown=[gap])
+    first = build_report(result).advisory[0]
+    assert first.t_s == 0.0
+    assert first.level == "UNKNOWN"  # the replay held 0 there: not a finding of High
