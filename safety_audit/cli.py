@@ -241,6 +241,8 @@ def _summarise(result: AuditResult, outputs: _Outputs, *, err: bool = False) -> 
     n_tr = sum(len(t.transitions) for t in result.replay.tasks)
     facts = f"worst level {worst}, {len(result.detection.faults)} fault(s), {n_tr} transition(s)"
     say(f"  {facts}, {'assessable' if v.assessable else 'NOT fully assessable'}", err=err)
+    if v.not_run:
+        say(f"  not run: {', '.join(v.not_run)} (no score, no level)", err=err)
     # Part of the summary, on stdout: stderr keeps the one error line of an unassessable file.
     for reason in v.not_assessed[:_REASONS_SHOWN]:
         say(f"  not assessed: {_one_line(reason)}", err=err)
