@@ -965,7 +965,11 @@ def run_batch(
                 what = f"error: {output.error}"
             else:
                 v = rows[mission.name]
-                what = f"ABORT at {v.abort_t_s:.1f} s" if v.aborted else "no abort"
+                if v.aborted:
+                    what = f"ABORT at {v.abort_t_s:.1f} s"
+                else:
+                    # "no abort" on no data would read as safety.
+                    what = "no abort" if output.status == "ok" else "cannot tell"
                 what += f", worst {v.worst_level}"
                 what += "" if output.status == "ok" else f" ({output.status})"
             progress(f"[{counter[0]}/{total}] {mission.name}: {what} ({output.seconds:.1f} s)")
