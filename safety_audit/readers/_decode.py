@@ -42,8 +42,10 @@ __all__ = [
     "TypeRegistry",
     "decode_json",
     "decompress_bounded",
+    "decompress_unit",
     "decompression_limit",
     "failing_decoder",
+    "limit_error",
     "max_memory",
     "memory_budget",
     "ros2_msgtype",
@@ -99,11 +101,27 @@ class CorruptChunkError(Exception):
     """A chunk's data cannot be decompressed to the size its record declares."""
 
 
+def limit_error(size: int, *, declared: bool) -> CorruptChunkError:
+    """The error for a unit of ``size`` bytes over the decompression limit in force.
+
+    Args:
+        size: The size declared, or the size reached so far. [bytes]
+        declared: Whether ``size`` is the size the file declares (else: what decompressed).
+    """
+    limit = decompression_limit()
+    what = f"declares {size}" if declared else f"decompresses to more than {limit}"
+    return CorruptChunkError(
+        f"{what} bytes, over the {limit}-byte limit of one decompressed unit under the "
+        f"{max_memory()}-byte memory budget (--max-memory)"
+    )
+
+
 def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = False) -> bytes:
     """Decompress one chunk of a recording without ever holding more than ``size`` bytes.
 
     The declared size comes from the file and may be damaged, so nothing is allocated from it:
-    output grows piece by piece and decompression stops as soon as it exceeds ``size``.
+    output grows piece by piece and decompression stops as soon as it exceeds ``size``. A
+    declared size over :func:`decompression_limit` is refused before anything is decompressed.
 
     Args:
         method: ``""`` or ``"none"`` (stored), ``"zstd"``, ``"lz4"`` (frame format) or ``"bz2"``.
@@ -116,19 +134,14 @@ def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = F
         The decompressed bytes (exactly ``size`` of them unless ``partial``).
 
     Raises:
-        CorruptChunkError: Unknown method, a declared size over ``MAX_CHUNK_BYTES``, a corrupt
-            stream, or output of another size than declared.
+        CorruptChunkError: Unknown method, a declared size over the decompression limit, a
+            corrupt stream, or output of another size than declared.
     """
     if size < 0 or size > MAX_CHUNK_BYTES:
         raise CorruptChunkError(f"declares {size} decompressed bytes, beyond any real chunk")
-    if method in ("", "none"):
-        out = data
-    elif method == "zstd":
-        out = _unzstd(data, size, partial=partial)
-    elif method in ("lz4", "bz2"):
-        out = _unstream(method, data, size, partial=partial)
-    else:
-        raise CorruptChunkError(f"unsupported compression {method!r}")
+    if size > decompression_limit():
+        raise limit_error(size, declared=True)
+    out = _decompress(method, data, size, partial=partial)
     if len(out) > size or (not partial and len(out) != size):
         raise CorruptChunkError(
             f"decompresses to {'more than ' if len(out) > size else ''}{len(out)} bytes, "
@@ -137,8 +150,42 @@ def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = F
     return out
 
 
+def decompress_unit(method: str, data: bytes) -> bytes:
+    """Decompress one unit whose size is not declared (a compressed message), within the limit.
+
+    Args:
+        method: As for :func:`decompress_bounded`.
+        data: The compressed bytes.
+
+    Returns:
+        The decompressed bytes.
+
+    Raises:
+        CorruptChunkError: Unknown method, a corrupt or cut stream, or more output than
+            :func:`decompression_limit` allows.
+    """
+    limit = decompression_limit()
+    out = _decompress(method, data, limit, partial=False)
+    if len(out) > limit:
+        raise limit_error(len(out), declared=False)
+    return out
+
+
+def _decompress(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
+    """At most ``size + 1`` bytes of ``data`` decompressed (one more tells it is too long)."""
+    if method in ("", "none"):
+        return data
+    if method == "zstd":
+        return _unzstd(data, size, partial=partial)
+    if method in ("lz4", "bz2"):
+        return _unstream(method, data, size, partial=partial)
+    raise CorruptChunkError(f"unsupported compression {method!r}")
+
+
 def _unzstd(data: bytes, size: int, *, partial: bool) -> bytes:
-    pieces: list[bytes] = []
+    # Pieces go into a BytesIO, whose getvalue() hands over its buffer without a copy: the
+    # peak is the output once, not twice.
+    out = io.BytesIO()
     total = 0
     reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
     try:
@@ -146,34 +193,45 @@ def _unzstd(data: bytes, size: int, *, partial: bool) -> bytes:
             piece = reader.read(min(_PIECE_BYTES, size + 1 - total))
             if not piece:
                 break
-            pieces.append(piece)
+            out.write(piece)
             total += len(piece)
     except zstandard.ZstdError as err:
         if not partial:
             raise CorruptChunkError(f"zstd: {one_line(err)}") from None
-    return b"".join(pieces)
+    return out.getvalue()
 
 
 def _unstream(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
-    decompressor = lz4.frame.LZ4FrameDecompressor() if method == "lz4" else bz2.BZ2Decompressor()
-    pieces: list[bytes] = []
+    """lz4 (frame) or bz2; bz2 streams concatenated one after the other are all read."""
+    out = io.BytesIO()
     total = 0
     feed = data
     try:
-        while total <= size and not decompressor.eof:
-            piece = decompressor.decompress(feed, max_length=min(_PIECE_BYTES, size + 1 - total))
-            feed = b""
-            pieces.append(piece)
-            total += len(piece)
-            if decompressor.needs_input:
-                break  # the stream ends before its end-of-frame mark
+        while True:
+            decompressor = (
+                lz4.frame.LZ4FrameDecompressor() if method == "lz4" else bz2.BZ2Decompressor()
+            )
+            while total <= size and not decompressor.eof:
+                piece = decompressor.decompress(
+                    feed, max_length=min(_PIECE_BYTES, size + 1 - total)
+                )
+                feed = b""
+                out.write(piece)
+                total += len(piece)
+                if decompressor.needs_input and not decompressor.eof:
+                    break  # the stream ends before its end-of-frame mark
+            if total > size or not decompressor.eof:
+                break
+            feed = decompressor.unused_data
+            if not feed:
+                break
     except (OSError, EOFError, RuntimeError, ValueError) as err:
         if not partial:
             raise CorruptChunkError(f"{method}: {one_line(err)}") from None
     else:
         if not partial and not decompressor.eof and total <= size:
             raise CorruptChunkError(f"{method}: the compressed stream ends early")
-    return b"".join(pieces)
+    return out.getvalue()
 
 
 def ros2_msgtype(name: str) -> str:

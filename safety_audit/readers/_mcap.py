@@ -40,7 +40,9 @@ from safety_audit.readers._decode import (
     cdr_decoder,
     decode_json,
     decompress_bounded,
+    decompression_limit,
     failing_decoder,
+    limit_error,
     ros1_decoder,
     ros2_msgtype,
 )
@@ -56,9 +58,14 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publis
 _FOOTER_BODY = 20  # summary start, summary offset start, summary CRC
 _FOOTER_RECORD = _RECORD_HEAD.size + _FOOTER_BODY
 _CRC_BLOCK = 1 << 20
+_CHUNK_SLACK = 1 << 16  # a chunk record's fields and a compressed stream's overhead [bytes]
 _OP_MESSAGE = int(Opcode.MESSAGE)  # plain ints: compared once per record in the hot loop
 _OP_CHANNEL = int(Opcode.CHANNEL)
 _OP_SCHEMA = int(Opcode.SCHEMA)
+_EMPTY_RUN = 1024
+"""Consecutive empty records past which the data is taken as damage (zeroed or forged)."""
+_ZEROED = "a record of reserved opcode 0x00: the data is zeroed or damaged"
+_EMPTY = f"more than {_EMPTY_RUN} empty records in a row: the data is damaged"
 
 _R = TypeVar("_R")
 
@@ -349,6 +356,8 @@ class McapSource(LogSource):
         Raises:
             _BadRecordError: The chunk or its contents are malformed.
         """
+        if length > decompression_limit() + _CHUNK_SLACK:
+            raise _BadRecordError(str(limit_error(length, declared=True)))
         partial = body + length > self._size
         chunk = _chunk_fields(self._read(body, min(length, self._size - body)), partial=partial)
         try:
@@ -385,6 +394,7 @@ class McapSource(LogSource):
         last_ns: int | None = None  # None until a message is read: damage before it is dated
         read = 0  # by the first message, once known
         pos = self._data_start
+        empty = 0
         self._undated = []
         while True:
             if pos >= self._size:
@@ -402,6 +412,12 @@ class McapSource(LogSource):
                     yield message
                 if note:
                     self._note_damage(pos, str(err), last_ns, read)
+                break
+            empty = empty + 1 if length == 0 else 0
+            if opcode == 0 or empty > _EMPTY_RUN:
+                # Zeroed data (a crash can leave the tail of a file so): the rest is not read.
+                if note:
+                    self._note_damage(pos, _ZEROED if opcode == 0 else _EMPTY, last_ns, read)
                 break
             if opcode in (Opcode.DATA_END, Opcode.FOOTER):
                 if note and opcode == Opcode.DATA_END:
@@ -654,12 +670,18 @@ def _records_in(data: bytes, *, partial: bool) -> Iterator[tuple[int, bytes]]:
     """
     pos = 0
     end = len(data)
+    empty = 0
     while pos < end:
         if pos + _RECORD_HEAD.size > end:
             if partial:
                 return
             raise _BadRecordError("a record head runs past the end of the chunk")
         opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        if opcode == 0:
+            raise _BadRecordError(_ZEROED)
+        empty = empty + 1 if length == 0 else 0
+        if empty > _EMPTY_RUN:
+            raise _BadRecordError(_EMPTY)
         body = pos + _RECORD_HEAD.size
         if length > end - body:
             if partial:
@@ -684,6 +706,7 @@ def _inner_records(data: bytes, *, partial: bool) -> list[object]:
     message_head = _MESSAGE_HEAD.unpack_from
     pos = 0
     end = len(data)
+    empty = 0
     while pos < end:
         body = pos + _RECORD_HEAD.size
         if body > end:
@@ -696,6 +719,16 @@ def _inner_records(data: bytes, *, partial: bool) -> list[object]:
             if partial:
                 break
             raise _BadRecordError(f"a record of {length} bytes runs past the end of the chunk")
+        if length == 0:
+            # Empty records (an opcode-0 run is what zeroed data looks like) are refused in
+            # O(1) per run, not walked 9 bytes at a time through a chunk of zeros.
+            if opcode == 0:
+                raise _BadRecordError(_ZEROED)
+            empty += 1
+            if empty > _EMPTY_RUN:
+                raise _BadRecordError(_EMPTY)
+            continue
+        empty = 0
         if opcode == _OP_MESSAGE:
             if length < _MESSAGE_HEAD.size:
                 raise _BadRecordError(f"a message record of {length} bytes is too short")
@@ -705,6 +738,8 @@ def _inner_records(data: bytes, *, partial: bool) -> list[object]:
             out.append(_parse(Channel, data[body:pos]))
         elif opcode == _OP_SCHEMA:
             out.append(_parse(Schema, data[body:pos]))
+        elif opcode == 0:
+            raise _BadRecordError(_ZEROED)
     return out
 
 

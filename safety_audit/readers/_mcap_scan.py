@@ -29,7 +29,7 @@ import numpy.typing as npt
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Schema
 
-from safety_audit.readers._decode import decompress_bounded
+from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
 
 __all__ = ["ChannelRows", "ChunkGroup", "ScanError", "scan_chunks"]
 
@@ -44,7 +44,8 @@ _OP_MESSAGE_INDEX = 0x07
 _RECORD_HEAD = 9  # opcode and uint64 length
 _MESSAGE_FIXED = 22  # channel id, sequence, log time, publish time
 _GROUP_BYTES = 8 << 20
-_MAX_CHUNK_BYTES = 1 << 30
+_EMPTY_RUN = 1024
+"""Consecutive empty records past which a chunk is taken as damage (zeroed or forged data)."""
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 _U64_LE = np.dtype("<u8")
 _U16_LE = np.dtype("<u2")
@@ -103,8 +104,8 @@ def _parse_chunk(raw: bytes, index: ChunkIndex) -> tuple[bytes, int]:
         if pos + records_len != _RECORD_HEAD + length:
             raise ScanError("chunk records do not fill the chunk")
         (uncompressed,) = struct.unpack_from("<Q", raw, _RECORD_HEAD + 16)
-        if uncompressed > _MAX_CHUNK_BYTES:
-            raise ScanError("chunk declares an implausible size")
+        if uncompressed > decompression_limit():
+            raise ScanError("chunk declares a size over the decompression limit")
         records = raw[pos : pos + records_len]
         if compression not in ("", "none", "zstd", "lz4"):
             raise ScanError(f"chunk compression {compression!r}")
@@ -112,6 +113,8 @@ def _parse_chunk(raw: bytes, index: ChunkIndex) -> tuple[bytes, int]:
         data = decompress_bounded(compression, records, uncompressed)
     except ScanError:
         raise
+    except CorruptChunkError as err:
+        raise ScanError(f"chunk at {index.chunk_start_offset}: {err}") from None
     except Exception as err:  # struct, slicing and text errors of a damaged record
         raise ScanError(f"chunk at {index.chunk_start_offset}: {err}") from None
     if crc != 0 and zlib.crc32(data) != crc:
@@ -141,6 +144,7 @@ def _walk(data: bytes, start: int, stop: int) -> None:
             exactly at ``stop``, or a schema or channel record the library could not parse.
     """
     pos = start
+    empty = 0
     while pos < stop:
         if pos + _RECORD_HEAD > len(data):
             raise ScanError("record header past the chunk")
@@ -149,6 +153,11 @@ def _walk(data: bytes, start: int, stop: int) -> None:
         body = pos + _RECORD_HEAD
         if opcode == _OP_MESSAGE:
             raise ScanError("a message record missing from the message index")
+        if opcode == 0:
+            raise ScanError("a record of reserved opcode 0x00 (zeroed data)")
+        empty = empty + 1 if length == 0 else 0
+        if empty > _EMPTY_RUN:
+            raise ScanError("a run of empty records")
         if body + length > stop:
             raise ScanError("record runs past the next message")
         if opcode in (_OP_SCHEMA, _OP_CHANNEL):
@@ -242,10 +251,13 @@ def scan_chunks(
         ScanError: Some chunk cannot be scanned safely (raised before its group is yielded).
     """
     chosen: list[ChunkIndex] = []
+    limit = decompression_limit()
     for index in chunk_indexes:
         if not index.message_index_offsets:
             raise ScanError("a chunk without message indexes")
         if wanted.intersection(index.message_index_offsets):
+            if index.uncompressed_size > limit:
+                raise ScanError("a chunk declares a size over the decompression limit")
             chosen.append(index)
     chosen.sort(key=lambda c: c.chunk_start_offset)
     planned: list[ChunkIndex] = []

@@ -23,16 +23,16 @@ through rosbags as before.
 
 from __future__ import annotations
 
-import bz2
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import BinaryIO
 
-import lz4.frame  # type: ignore[import-untyped]
 import numpy as np
 import numpy.typing as npt
 from rosbags.typesys.msg import normalize_msgtype
+
+from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
 
 __all__ = [
     "NO_MESSAGES_START",
@@ -55,7 +55,7 @@ _OP_CHUNK = 0x05
 _OP_CHUNK_INFO = 0x06
 _OP_CONNECTION = 0x07
 _GROUP_BYTES = 8 << 20
-_MAX_CHUNK_BYTES = 1 << 30
+_CHUNK_SLACK = 1 << 16  # a compressed stream's overhead over its data [bytes]
 _NS_PER_S = 1_000_000_000
 _ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 _U32 = np.dtype("<u4")
@@ -344,18 +344,14 @@ def _index_record(file: _File, pos: int) -> tuple[list[str], int, int, int]:
     return order, _number(fields, "conn", 4), count, entries_len
 
 
-def _decompress(compression: str, data: bytes) -> bytes:
-    if compression == "none":
-        return data
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    """A chunk's data, decompressed through the bounded decompressor to exactly ``size``."""
+    if compression not in _COMPRESSIONS:
+        raise Bag1Error(f"chunk compression {compression!r}")
     try:
-        if compression == "bz2":
-            return bz2.decompress(data)
-        if compression == "lz4":
-            out: bytes = lz4.frame.decompress(data)
-            return out
-    except Exception as err:  # decompressors raise assorted errors on damaged data
+        return decompress_bounded(compression, data, size)
+    except CorruptChunkError as err:
         raise Bag1Error(f"chunk: {err}") from None
-    raise Bag1Error(f"chunk compression {compression!r}")
 
 
 def _gather(u8: npt.NDArray[np.uint8], positions: Int64Array, width: int) -> npt.NDArray[np.uint8]:
@@ -468,8 +464,8 @@ def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | N
     if not entries:
         return None
     size = _number(fields, "size", 4)
-    if size > _MAX_CHUNK_BYTES:
-        raise Bag1Error("chunk declares an implausible size")
+    if size > decompression_limit() or data_len > decompression_limit() + _CHUNK_SLACK:
+        raise Bag1Error("chunk declares a size over the decompression limit")
     return _Planned(data_at, data_len, fields["compression"].decode(), size, entries)
 
 
@@ -509,9 +505,7 @@ def _read_group(file: _File, chunks: list[_Planned], size: int) -> Group1:
     parts: dict[int, list[tuple[Int64Array, Int64Array, Int64Array]]] = {}
     base = 0
     for chunk in chunks:
-        data = _decompress(chunk.compression, file.read(chunk.data_at, chunk.data_len))
-        if len(data) != chunk.size:
-            raise Bag1Error("chunk decompresses to another size than it declares")
+        data = _decompress(chunk.compression, file.read(chunk.data_at, chunk.data_len), chunk.size)
         for conn, (start, length, log_ns) in _locate(data, chunk.entries).items():
             parts.setdefault(conn, []).append((start + base, length, log_ns))
         buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)

@@ -38,8 +38,8 @@ opening on; the fast path of ``extract_signals`` reads the bag without it.
 
 from __future__ import annotations
 
+import functools
 import heapq
-import io
 import itertools
 import os
 import re
@@ -59,7 +59,10 @@ from rosbags.interfaces import (
     MessageDefinition,
     MessageDefinitionFormat,
 )
-from rosbags.rosbag1 import Reader as Ros1Reader
+from rosbags.rosbag1 import Reader as _RosbagsRos1Reader
+from rosbags.rosbag1.reader import Chunk as _Ros1Chunk
+from rosbags.rosbag1.reader import Header as _Ros1Header
+from rosbags.rosbag1.reader import RecordType as _Ros1RecordType
 from rosbags.rosbag2 import Reader as Ros2Reader
 from rosbags.rosbag2 import ReaderError as Ros2ReaderError
 from rosbags.rosbag2.metadata import ReaderMetadata
@@ -69,14 +72,16 @@ from rosbags.typesys.msg import normalize_msgtype
 
 from safety_audit.errors import LogReadError
 from safety_audit.readers._decode import (
-    MAX_CHUNK_BYTES,
     CorruptChunkError,
     Decoder,
     DefinitionFormat,
     TypeRegistry,
     cdr_decoder,
     decompress_bounded,
+    decompress_unit,
+    decompression_limit,
     failing_decoder,
+    limit_error,
     ros1_decoder,
     store_by_distro,
 )
@@ -112,6 +117,7 @@ _TIME = struct.Struct("<II")  # sec, nsec
 _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 _LZ4_CONTENT_SIZE_FLAG = 0x08
 _NS_PER_S = 1_000_000_000
+_CHUNK_SLACK = 1 << 16  # a compressed stream's overhead over its data [bytes]
 
 _DEFINITION_FORMATS: dict[MessageDefinitionFormat, DefinitionFormat] = {
     MessageDefinitionFormat.MSG: "msg",
@@ -132,6 +138,34 @@ class _Storage(Protocol):
         stop: int | None = None,
     ) -> Iterator[tuple[Connection, int, bytes]]:
         """Yield (connection, log time, payload) in log-time order."""
+
+
+class Ros1Reader(_RosbagsRos1Reader):
+    """rosbags' ROS 1 reader, decompressing each chunk through the bounded decompressor.
+
+    rosbags decompresses a whole chunk with ``bz2.decompress`` or ``lz4.frame.decompress``,
+    with no bound: a chunk of a few hundred kilobytes that expands to gigabytes would take the
+    machine down. Here every chunk decompresses to exactly the size its record declares, never
+    past :func:`~safety_audit.readers._decode.decompression_limit`, or fails with
+    :class:`~safety_audit.readers._decode.CorruptChunkError`.
+    """
+
+    def read_chunk(self) -> _Ros1Chunk:
+        """Read a chunk record header; its decompressor is bounded by the size it declares."""
+        assert self.bio is not None
+        start = self.bio.tell()
+        chunk: _Ros1Chunk = super().read_chunk()
+        end = self.bio.tell()
+        self.bio.seek(start)
+        header = _Ros1Header.read(self.bio, _Ros1RecordType.CHUNK)
+        self.bio.seek(end)
+        method = header.get_string("compression")
+        size = header.get_uint32("size")
+        return chunk._replace(decompressor=functools.partial(_ros1_chunk, method, size))
+
+
+def _ros1_chunk(method: str, size: int, data: bytes) -> bytes:
+    return decompress_bounded(method, data, size)
 
 
 def _log_time(item: tuple[Connection, int, bytes]) -> int:
@@ -338,13 +372,18 @@ class BagSource(LogSource):
             return None
         storage = self._reader.storage
         storages = getattr(storage, "storages", None)
-        metadata = getattr(storage, "metadata", None)
-        if (
-            not isinstance(storages, list)
-            or getattr(metadata, "compression_mode", None) == "message"
-        ):
-            return None  # a lone storage file, or per-message compression: rosbags' own path
+        if not isinstance(storages, list):
+            return None  # a lone storage file: rosbags' own path
         return cast("list[_Storage]", storages)
+
+    def _per_message(self) -> bool:
+        """Whether the bag's metadata declares per-message compression.
+
+        Such messages are decompressed here, bounded; rosbags' own path would decompress each
+        with no limit.
+        """
+        metadata = getattr(getattr(self._reader, "storage", None), "metadata", None)
+        return getattr(metadata, "compression_mode", None) == "message"
 
     def _raw_messages(
         self,
@@ -358,10 +397,13 @@ class BagSource(LogSource):
         storages = self._storages()
         if storages is not None:
             streams = []
+            compressed = self._per_message()
             for storage in storages:
                 conns = [c for c in storage.connections if topics is None or c.topic in topics]
                 if conns:
-                    streams.append(storage.messages(conns, start_ns, stop_ns))
+                    found = storage.messages(conns, start_ns, stop_ns)
+                    own = {c.id: c for c in conns}
+                    streams.append(_relabel(found, own, compressed=compressed))
             return heapq.merge(*streams, key=_log_time)
         conns = [c for c in self._connections if topics is None or c.topic in topics]
         if not conns:
@@ -687,6 +729,11 @@ def _check_chunk(bag: _BagFile, pos: int, limit: int) -> int:
     size = _field_int(record.fields, "size", 4)
     if compression not in _ROS1_COMPRESSIONS:
         raise _BagRecordError(f"the chunk at byte {pos} has unknown compression {compression!r}")
+    if size > decompression_limit():
+        raise _BagRecordError(f"the chunk at byte {pos} {limit_error(size, declared=True)}")
+    if record.data_length > decompression_limit() + _CHUNK_SLACK:
+        what = limit_error(record.data_length, declared=True)
+        raise _BagRecordError(f"the chunk at byte {pos} (its compressed data) {what}")
     if compression == "none" and size != record.data_length:
         raise _BagRecordError(
             f"the uncompressed chunk at byte {pos} declares {size} bytes but holds "
@@ -809,6 +856,10 @@ class _Ros1Scan:
         try:
             compression = _field_text(record.fields, "compression")
             declared = _field_int(record.fields, "size", 4)
+            if record.data_length > decompression_limit() + _CHUNK_SLACK:
+                raise CorruptChunkError(
+                    f"its compressed data {limit_error(record.data_length, declared=True)}"
+                )
             raw = self._bag.read(record.data_at, min(record.data_length, size - record.data_at))
             data = decompress_bounded(compression, raw, declared, partial=cut)
         except (_BagRecordError, CorruptChunkError) as err:
@@ -943,17 +994,11 @@ def _unzstd_file(source: Path, target: Path) -> None:
 
 
 def _unzstd_message(data: bytes) -> bytes:
-    """Decompress one per-message-compressed payload, never past ``MAX_CHUNK_BYTES``."""
-    out = bytearray()
-    with zstandard.ZstdDecompressor().stream_reader(
-        io.BytesIO(data), read_across_frames=True
-    ) as reader:
-        while piece := reader.read(1 << 20):
-            out += piece
-            if len(out) > MAX_CHUNK_BYTES:
-                msg = f"a compressed message decompresses to more than {MAX_CHUNK_BYTES} bytes"
-                raise Ros2ReaderError(msg)
-    return bytes(out)
+    """Decompress one per-message-compressed payload, never past the decompression limit."""
+    try:
+        return decompress_unit("zstd", data)
+    except CorruptChunkError as err:
+        raise Ros2ReaderError(f"a compressed message: {err}") from None
 
 
 def _compressed_messages(storage: Sqlite3Reader | McapReader) -> bool:
