@@ -14,10 +14,15 @@ import contextvars
 import io
 import json
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, Protocol, cast
 
 import lz4.frame  # type: ignore[import-untyped]
 import zstandard
+
+try:  # the standard library's zstd (Python 3.14), or its backport (a dependency of rosbags)
+    from compression import zstd as _zstd  # type: ignore[import-not-found,unused-ignore]
+except ImportError:  # pragma: no cover - depends on the Python version
+    from backports import zstd as _zstd  # type: ignore[no-redef,unused-ignore]
 from rosbags.typesys import (
     Stores,
     TypesysError,
@@ -165,7 +170,12 @@ def decompress_unit(method: str, data: bytes) -> bytes:
             :func:`decompression_limit` allows.
     """
     limit = decompression_limit()
-    out = _decompress(method, data, limit, partial=False)
+    # zstd through a decompressor that knows where a frame ends: with no declared size to
+    # compare with, a frame cut short must still be told from a whole one.
+    if method == "zstd":
+        out = _unstream(method, data, limit, partial=False)
+    else:
+        out = _decompress(method, data, limit, partial=False)
     if len(out) > limit:
         raise limit_error(len(out), declared=False)
     return out
@@ -201,16 +211,34 @@ def _unzstd(data: bytes, size: int, *, partial: bool) -> bytes:
     return out.getvalue()
 
 
+def _decompressor(method: str) -> _Stream:
+    if method == "lz4":
+        return cast("_Stream", lz4.frame.LZ4FrameDecompressor())
+    if method == "zstd":
+        return cast("_Stream", _zstd.ZstdDecompressor())
+    return bz2.BZ2Decompressor()
+
+
+class _Stream(Protocol):
+    """A one-stream decompressor (bz2's, lz4's, zstd's) with a bounded ``decompress``."""
+
+    @property
+    def eof(self) -> bool: ...
+    @property
+    def needs_input(self) -> bool: ...
+    @property
+    def unused_data(self) -> bytes: ...
+    def decompress(self, data: bytes, max_length: int = -1) -> bytes: ...
+
+
 def _unstream(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
-    """lz4 (frame) or bz2; bz2 streams concatenated one after the other are all read."""
+    """lz4 (frame), bz2 or zstd; streams (frames) one after the other are all read."""
     out = io.BytesIO()
     total = 0
     feed = data
     try:
         while True:
-            decompressor = (
-                lz4.frame.LZ4FrameDecompressor() if method == "lz4" else bz2.BZ2Decompressor()
-            )
+            decompressor = _decompressor(method)
             while total <= size and not decompressor.eof:
                 piece = decompressor.decompress(
                     feed, max_length=min(_PIECE_BYTES, size + 1 - total)
@@ -225,7 +253,7 @@ def _unstream(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
             feed = decompressor.unused_data
             if not feed:
                 break
-    except (OSError, EOFError, RuntimeError, ValueError) as err:
+    except (OSError, EOFError, RuntimeError, ValueError, _zstd.ZstdError) as err:
         if not partial:
             raise CorruptChunkError(f"{method}: {one_line(err)}") from None
     else:
