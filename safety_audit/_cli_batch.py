@@ -16,6 +16,7 @@ from safety_audit._cli_common import (
     one_line,
     profile_option,
 )
+from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 __all__ = ["batch"]
@@ -50,6 +51,7 @@ __all__ = ["batch"]
     help="Run on a Dask distributed cluster (tcp://host:8786) instead of local processes; "
     "its workers need safety-audit and the recordings at the same paths.",
 )
+@max_memory_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
 def batch(
     paths: tuple[Path, ...],
@@ -69,6 +71,7 @@ def batch(
     """
     from safety_audit.batch import discover, run_batch  # noqa: PLC0415 - keeps --help light
     from safety_audit.profile import load_profile  # noqa: PLC0415
+    from safety_audit.readers import max_memory  # noqa: PLC0415
 
     if scheduler is not None and jobs is not None:
         raise fail("--jobs sets local processes; with --scheduler the cluster decides", EXIT_USAGE)
@@ -94,6 +97,7 @@ def batch(
             resume=resume,
             scheduler=scheduler,
             progress=progress,
+            max_memory_bytes=max_memory(),  # --max-memory: workers are other processes
         )
     except SafetyAuditError as err:
         raise error_exit(err) from None

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from safety_audit._cli_common import EXIT_UNASSESSABLE, error_exit, fail, one_line, profile_option
+from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 __all__ = ["replay"]
@@ -42,6 +43,7 @@ __all__ = ["replay"]
     is_flag=True,
     help="Neither read nor write the on-disk detection cache ($XDG_CACHE_HOME/safety-audit).",
 )
+@max_memory_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def replay(
     recording: Path,

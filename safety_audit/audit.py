@@ -127,7 +127,11 @@ def _fingerprint(path: Path) -> tuple[str, int]:
 
 
 def audit(
-    path: Path | str, profile: Profile | None = None, *, progress: bool | None = None
+    path: Path | str,
+    profile: Profile | None = None,
+    *,
+    progress: bool | None = None,
+    max_memory_bytes: int | None = None,
 ) -> AuditResult:
     """Audit one recording.
 
@@ -135,13 +139,17 @@ def audit(
         path: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
         profile: The robot profile; the shipped Zarco profile when None.
         progress: Progress bar on stderr while reading; None shows it only on a terminal.
+        max_memory_bytes: Memory budget for reading the recording (``--max-memory``): one
+            decompressed chunk or message may take an eighth of it, a larger one is skipped as
+            damage. None: the budget in force, 1 GiB by default. [bytes]
 
     Raises:
         LogReadError: The recording cannot be read at all.
+        ConfigError: ``max_memory_bytes`` is below 16 MiB.
     """
     profile = profile if profile is not None else load_profile()
     file = Path(path)
-    signals = extract_signals(file, profile, progress=progress)
+    signals = extract_signals(file, profile, progress=progress, max_memory_bytes=max_memory_bytes)
     detection = detect(signals, profile)
     sha, size = _fingerprint(file)
     return assess(file, sha, size, signals, detection, profile)

@@ -49,6 +49,7 @@ from safety_audit.audit import fingerprint, tool_version
 from safety_audit.errors import SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
 from safety_audit.profile import Profile
+from safety_audit.readers._decode import check_budget, max_memory
 from safety_audit.reports._export import csv_cell
 
 __all__ = [
@@ -178,7 +179,7 @@ def _failed(mission: Mission, error: str) -> MissionOutput:
     return MissionOutput(mission, "error", one_line(error))
 
 
-def audit_mission(mission: Mission, profile: Profile) -> MissionOutput:
+def audit_mission(mission: Mission, profile: Profile, budget: int | None = None) -> MissionOutput:
     """Audit one mission and render its JSON result and HTML report (a batch's unit of work).
 
     Never raises for a bad recording: its error comes back as the output's one line.
@@ -186,6 +187,7 @@ def audit_mission(mission: Mission, profile: Profile) -> MissionOutput:
     Args:
         mission: The mission.
         profile: The robot profile.
+        budget: Memory budget for reading (None: the default). [bytes]
     """
     from safety_audit.audit import audit  # noqa: PLC0415 - workers import on first use
     from safety_audit.reports import build_report  # noqa: PLC0415
@@ -196,7 +198,7 @@ def audit_mission(mission: Mission, profile: Profile) -> MissionOutput:
     with _MISSION_LOCK, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            result = audit(mission.path, profile, progress=False)
+            result = audit(mission.path, profile, progress=False, max_memory_bytes=budget)
             data = build_report(result)
             json_text = dumps(report_to_dict(data))
             html = render_html_text(data).encode("ascii", "xmlcharrefreplace")
@@ -490,6 +492,7 @@ def _run_local(
     profile: Profile,
     jobs: int,
     done: Callable[[MissionOutput], None],
+    budget: int | None = None,
 ) -> None:
     """Run missions in a local process pool, at most ``2 * jobs`` submitted at a time.
 
@@ -505,7 +508,7 @@ def _run_local(
             while (pending and not broken) or running:
                 while pending and not broken and len(running) < 2 * jobs:
                     try:
-                        future = pool.submit(audit_mission, pending[0], profile)
+                        future = pool.submit(audit_mission, pending[0], profile, budget)
                     except BrokenProcessPool:
                         broken = True  # it goes to the next pool
                         break
@@ -531,6 +534,7 @@ def _run_dask(
     profile: Profile,
     address: str,
     done: Callable[[MissionOutput], None],
+    budget: int | None = None,
 ) -> None:
     """Run missions on a Dask distributed cluster (the client connects to ``address``)."""
     try:
@@ -547,7 +551,9 @@ def _run_dask(
     # made absolute here, so it names the same file there (and is recorded so).
     missions = [dataclasses.replace(m, path=os.path.abspath(m.path)) for m in missions]
     with client:
-        futures = {client.submit(audit_mission, m, profile, pure=False): m for m in missions}
+        futures = {
+            client.submit(audit_mission, m, profile, budget, pure=False): m for m in missions
+        }
         for future in distributed.as_completed(list(futures), loop=client.loop):
             mission = futures[future]
             try:
@@ -592,6 +598,7 @@ def run_batch(
     resume: bool = False,
     scheduler: str | None = None,
     progress: Callable[[str], None] | None = None,
+    max_memory_bytes: int | None = None,
 ) -> BatchResult:
     """Audit many recordings in parallel and write each mission's outputs and the summary.
 
@@ -610,11 +617,14 @@ def run_batch(
             the same recording SHA-256, profile SHA-256 and tool version.
         scheduler: Address of a Dask distributed scheduler to run on instead.
         progress: Called with one line per mission as it finishes (for stderr).
+        max_memory_bytes: Each worker's memory budget for reading (``--max-memory``); None:
+            the budget in force here, 1 GiB by default. [bytes]
 
     Raises:
         SafetyAuditError: The Dask scheduler cannot be reached.
         OSError: The output folder cannot be written.
     """
+    budget = max_memory() if max_memory_bytes is None else check_budget(max_memory_bytes)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     missions = discover(paths)
@@ -660,9 +670,9 @@ def run_batch(
     todo.sort(key=lambda m: (-_size(m.path), m.path))
     if todo:
         if scheduler is not None:
-            _run_dask(todo, profile, scheduler, done)
+            _run_dask(todo, profile, scheduler, done, budget)
         else:
-            _run_local(todo, profile, max(1, min(jobs or _cpus(), len(todo))), done)
+            _run_local(todo, profile, max(1, min(jobs or _cpus(), len(todo))), done, budget)
     ordered = tuple(rows[m.name] for m in missions)
     files, parquet = _write_summary(ordered, out, profile)
     return BatchResult(out, ordered, tuple(resumed), files, parquet)

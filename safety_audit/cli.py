@@ -21,6 +21,7 @@ from safety_audit._cli_common import (
 from safety_audit._cli_common import error_exit as _error
 from safety_audit._cli_common import fail as _fail
 from safety_audit._cli_common import one_line as _one_line
+from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -88,6 +89,7 @@ def _fail_on(_ctx: click.Context, _param: click.Parameter, value: str | None) ->
     help="Exit 1 when the worst level reaches LEVEL (UNKNOWN counts as reaching it), or when "
     "the supervisor would have aborted (abort).",
 )
+@max_memory_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
@@ -247,6 +249,7 @@ def _printable(text: str) -> str:
     show_default=True,
     help="Output format.",
 )
+@max_memory_option()
 def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
     """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity."""
     import json  # noqa: PLC0415

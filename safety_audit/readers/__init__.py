@@ -2,9 +2,16 @@
 
 ``open_log`` detects the format from the content and returns a ``LogSource``;
 ``extract_signals`` turns a recording and a profile into ``Signals`` (frames plus integrity
-findings).
+findings). Every decompression is bounded by a memory budget (``memory_budget``,
+``--max-memory``; 1 GiB by default): one chunk or message may take an eighth of it.
 """
 
+from safety_audit.readers._decode import (
+    DEFAULT_MAX_MEMORY_BYTES,
+    max_memory,
+    memory_budget,
+    parse_size,
+)
 from safety_audit.readers._extract import extract_signals
 from safety_audit.readers._info import RecordingInfo, TopicInfo, describe
 from safety_audit.readers._open import open_log
@@ -12,6 +19,7 @@ from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
 
 __all__ = [
+    "DEFAULT_MAX_MEMORY_BYTES",
     "IntegrityIssue",
     "IntegrityKind",
     "LogSource",
@@ -22,5 +30,8 @@ __all__ = [
     "TopicInfo",
     "describe",
     "extract_signals",
+    "max_memory",
+    "memory_budget",
     "open_log",
+    "parse_size",
 ]

@@ -13,6 +13,7 @@ import contextlib
 import contextvars
 import io
 import json
+import re
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Literal, Protocol, cast
 
@@ -32,6 +33,7 @@ from rosbags.typesys import (
 )
 from rosbags.typesys.store import Typestore
 
+from safety_audit.errors import ConfigError
 from safety_audit.readers._source import MessageDecodeError, one_line
 
 if TYPE_CHECKING:
@@ -40,11 +42,13 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_MAX_MEMORY_BYTES",
     "MAX_CHUNK_BYTES",
+    "MIN_MAX_MEMORY_BYTES",
     "CorruptChunkError",
     "Decoder",
     "DefinitionFormat",
     "JsonMessage",
     "TypeRegistry",
+    "check_budget",
     "decode_json",
     "decompress_bounded",
     "decompress_unit",
@@ -53,6 +57,7 @@ __all__ = [
     "limit_error",
     "max_memory",
     "memory_budget",
+    "parse_size",
     "ros2_msgtype",
     "store_by_distro",
 ]
@@ -88,14 +93,69 @@ def decompression_limit() -> int:
     return max(1, _budget.get() // _UNIT_SHARE)
 
 
+MIN_MAX_MEMORY_BYTES = 16 << 20
+"""The smallest budget accepted (16 MiB): below it not even a real chunk would fit."""
+
+_SIZE = re.compile(r"(\d+(?:\.\d+)?)\s*([kmgt]?)(?:i?b)?", re.IGNORECASE)
+_SIZE_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+def parse_size(text: str) -> int:
+    """Read a memory size: bytes, or a number with K, M, G or T (binary: ``512M``, ``2G``).
+
+    Args:
+        text: The size, as given to ``--max-memory``.
+
+    Returns:
+        The size. [bytes]
+
+    Raises:
+        ConfigError: Not a size, or a size below ``MIN_MAX_MEMORY_BYTES``.
+    """
+    match = _SIZE.fullmatch(text.strip())
+    if match is None:
+        msg = f"--max-memory: {text[:40]!r} is not a size (bytes, or a number with K, M, G or T)"
+        raise ConfigError(msg)
+    size = int(float(match.group(1)) * _SIZE_UNITS[match.group(2).lower()])
+    check_budget(size)
+    return size
+
+
+def check_budget(max_bytes: object) -> int:
+    """Return ``max_bytes`` if it is a usable memory budget.
+
+    Raises:
+        ConfigError: Not an integer, or below ``MIN_MAX_MEMORY_BYTES``.
+    """
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, int):
+        msg = f"max_memory_bytes must be an integer number of bytes, got {max_bytes!r}"
+        raise ConfigError(msg)
+    if max_bytes < MIN_MAX_MEMORY_BYTES:
+        msg = (
+            f"--max-memory: {max_bytes} bytes is below the least a recording needs "
+            f"({MIN_MAX_MEMORY_BYTES >> 20} MiB)"
+        )
+        raise ConfigError(msg)
+    return max_bytes
+
+
 @contextlib.contextmanager
 def memory_budget(max_bytes: int | None) -> Iterator[None]:
-    """Read recordings under ``max_bytes`` of decompression budget (None: the default).
+    """Read recordings under ``max_bytes`` of memory budget (None: keep the one in force).
+
+    The budget in force is ``DEFAULT_MAX_MEMORY_BYTES`` unless an enclosing ``memory_budget``
+    set another (the command line's ``--max-memory`` does so for the whole command).
 
     Args:
         max_bytes: The budget. [bytes]
+
+    Raises:
+        ConfigError: ``max_bytes`` is not an integer of at least ``MIN_MAX_MEMORY_BYTES``.
     """
-    token = _budget.set(DEFAULT_MAX_MEMORY_BYTES if max_bytes is None else max_bytes)
+    if max_bytes is None:
+        yield
+        return
+    token = _budget.set(check_budget(max_bytes))
     try:
         yield
     finally:

@@ -34,7 +34,7 @@ import pandas as pd
 
 from safety_audit.errors import ConfigError
 from safety_audit.profile import Profile, SignalSpec
-from safety_audit.readers._decode import ros2_msgtype
+from safety_audit.readers._decode import memory_budget, ros2_msgtype
 from safety_audit.readers._fast import Request, TopicRows, read_fast
 from safety_audit.readers._fields import (
     FieldError,
@@ -216,6 +216,7 @@ def extract_signals(
     gap_factor: float = 5.0,
     progress: bool | None = None,
     fast: bool = True,
+    max_memory_bytes: int | None = None,
 ) -> Signals:
     """Extract the profile's signals from a recording.
 
@@ -229,6 +230,9 @@ def extract_signals(
             half a second and is erased at the end.
         fast: Use the fast path where it applies (the default). False reads everything
             through the message libraries; the result is the same, only slower.
+        max_memory_bytes: Memory budget for reading; one decompressed chunk or message may take
+            an eighth of it, and a larger one is skipped as damage (an integrity finding).
+            None: the budget in force (``memory_budget``; 1 GiB by default). [bytes]
 
     Returns:
         One frame per signal found, and every integrity finding, sorted by (start_ns, kind,
@@ -236,17 +240,19 @@ def extract_signals(
 
     Raises:
         LogReadError: The recording cannot be opened.
-        ConfigError: A field path in the profile is malformed.
+        ConfigError: A field path in the profile is malformed, or ``max_memory_bytes`` is
+            below 16 MiB (or not an integer).
         ValueError: ``gap_factor`` is not a positive number.
     """
     if not (math.isfinite(gap_factor) and gap_factor > 0):
         msg = f"gap_factor must be a positive number, got {gap_factor!r}"
         raise ValueError(msg)
     plans = _compile(profile)
-    if isinstance(path_or_source, LogSource):
-        return _extract(path_or_source, plans, gap_factor, progress, fast)
-    with open_log(path_or_source) as source:
-        return _extract(source, plans, gap_factor, progress, fast)
+    with memory_budget(max_memory_bytes):
+        if isinstance(path_or_source, LogSource):
+            return _extract(path_or_source, plans, gap_factor, progress, fast)
+        with open_log(path_or_source) as source:
+            return _extract(source, plans, gap_factor, progress, fast)
 
 
 def _requests(states: Mapping[str, _Topic]) -> dict[str, Request]:
