@@ -48,7 +48,8 @@ from rosbags.typesys import Stores, get_typestore
 from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.readers import IntegrityKind, extract_signals, open_log
-from safety_audit.readers._decode import decompression_limit, memory_budget
+from safety_audit.readers._decode import CorruptChunkError, decompression_limit, memory_budget
+from safety_audit.readers._rosbag import Ros1Reader
 
 NS = 1_000_000_000
 T0 = 1_700_000_000 * NS
@@ -179,7 +180,9 @@ def _rec(op: int, body: bytes) -> bytes:
 def _mcap_schema() -> bytes:
     text, _ = HUMBLE.generate_msgdef(IMU, ros_version=2)
     raw = text.encode()
-    return _rec(0x03, struct.pack("<H", 1) + _s(IMU) + _s("ros2msg") + struct.pack("<I", len(raw)) + raw)
+    return _rec(
+        0x03, struct.pack("<H", 1) + _s(IMU) + _s("ros2msg") + struct.pack("<I", len(raw)) + raw
+    )
 
 
 def _mcap_channel() -> bytes:
@@ -197,9 +200,7 @@ def _mcap_messages(start: int, n: int) -> tuple[bytes, list[tuple[int, int]]]:
     return bytes(out), entries
 
 
-def _mcap_chunk(
-    start: int, end: int, size: int, compression: str, data: bytes
-) -> bytes:
+def _mcap_chunk(start: int, end: int, size: int, compression: str, data: bytes) -> bytes:
     body = struct.pack("<QQQI", start, end, size, 0) + _s(compression)
     return _rec(0x06, body + struct.pack("<Q", len(data)) + data)
 
@@ -323,6 +324,13 @@ def _r1_messages(start: int, n: int, offset: int) -> tuple[bytes, list[tuple[int
     return bytes(out), entries
 
 
+def _r1_end(data: bytes | bytearray, at: int) -> int:
+    """Where the ROS 1 record at ``at`` ends."""
+    (header_len,) = struct.unpack_from("<I", data, at)
+    (data_len,) = struct.unpack_from("<I", data, at + 4 + header_len)
+    return at + 8 + header_len + data_len
+
+
 def ros1_bag(chunks: list[tuple[str, bytes, int, list[tuple[int, int]]]], *, index: bool) -> bytes:
     """A ROS 1 bag of IMU messages in ``chunks``: (compression, data, declared size, entries)."""
     body = bytearray()
@@ -360,7 +368,7 @@ def ros1_bag(chunks: list[tuple[str, bytes, int, list[tuple[int, int]]]], *, ind
         ("chunk_count", struct.pack("<I", len(chunks))),
     ]
     header = b"".join(_field(n, v) for n, v in header_fields)
-    pad = head_len - 12 - len(header)
+    pad = head_len - 8 - len(header)
     bag_header = struct.pack("<I", len(header)) + header + struct.pack("<I", pad) + b" " * pad
     return ROS1_MAGIC + bag_header + bytes(body)
 
@@ -435,9 +443,7 @@ def write_bomb(where: Path, codec: str, container: str, shape: str, limit: int) 
         path = where / f"{name}.bag"
         path.write_bytes(ros1_bomb(codec, shape, index=container == "ros1", limit=limit))
     else:
-        path = ros2_message_bomb(
-            where / name, codec, shape, metadata=container == "ros2-msg"
-        )
+        path = ros2_message_bomb(where / name, codec, shape, metadata=container == "ros2-msg")
     return path
 
 
@@ -498,7 +504,9 @@ def test_a_bomb_chunk_names_its_offset_and_the_budget(tmp_path: Path) -> None:
     path.write_bytes(data)
     _, issues = _raw(path)
     (detail,) = [d for k, d in issues if k is IntegrityKind.UNREADABLE]
-    at = data.index(struct.pack("<QQQ", T0 + GOOD * 10_000_000, T0 + (2 * GOOD - 1) * 10_000_000, _huge("zstd")))
+    at = data.index(
+        struct.pack("<QQQ", T0 + GOOD * 10_000_000, T0 + (2 * GOOD - 1) * 10_000_000, _huge("zstd"))
+    )
     assert f"byte {at - 9}" in detail
     assert "--max-memory" in detail
 
@@ -535,7 +543,9 @@ def test_zeroed_tail_of_a_file_stops_reading_there(tmp_path: Path) -> None:
     good, entries = _mcap_messages(T0, GOOD)
     data = mcap_file([("zstd", compress("zstd", good), len(good), entries)], summary=False)
     path = tmp_path / "t.mcap"
-    path.write_bytes(data[: data.index(struct.pack("<B", 0x0F) + struct.pack("<Q", 4))] + bytes(2 * MiB))
+    path.write_bytes(
+        data[: data.index(struct.pack("<B", 0x0F) + struct.pack("<Q", 4))] + bytes(2 * MiB)
+    )
     read, issues = _raw(path)
     assert read == GOOD
     assert any("opcode 0x00" in d for _, d in issues), issues
@@ -570,7 +580,9 @@ def test_chunk_index_declaring_absurd_sizes(tmp_path: Path, patch: dict[str, int
     assert peak < 32 * MiB
 
 
-@pytest.mark.parametrize("op", [0x09, 0x0C, 0x03, 0x04], ids=["attachment", "metadata", "schema", "channel"])
+@pytest.mark.parametrize(
+    "op", [0x09, 0x0C, 0x03, 0x04], ids=["attachment", "metadata", "schema", "channel"]
+)
 def test_record_declaring_a_huge_length(tmp_path: Path, op: int) -> None:
     """An attachment, metadata, schema or channel record declaring 2**62 bytes: damage, no read."""
     good, entries = _mcap_messages(T0, GOOD)
@@ -595,16 +607,13 @@ def test_ros1_index_record_with_a_huge_data_len(tmp_path: Path, which: str) -> N
     conn = _r1_connection()
     good, entries = _r1_messages(T0, GOOD, len(conn))
     data = bytearray(ros1_bag([("none", conn + good, len(conn) + len(good), entries)], index=True))
-    if which == "index":
-        at = data.index(b"\x04\x00\x00\x00op=\x04") - 0
-        header_len = struct.unpack_from("<I", data, at - 4)[0]
-        struct.pack_into("<I", data, at + header_len, 0xFFFFFFF0)
-    else:
-        at = data.rindex(b"op=\x07")
-        start = data.rindex(b"op=\x07", 0, at) if False else at
-        header_start = data.rfind(struct.pack("<I", 7) + b"op=\x07", 0, start + 1)
-        header_len = struct.unpack_from("<I", data, header_start - 4)[0]
-        struct.pack_into("<I", data, header_start + header_len, 0xFFFFFFF0)
+    chunk_at = len(ROS1_MAGIC) + 4096
+    if which == "index":  # the index record right after the chunk record
+        at = _r1_end(data, chunk_at)
+    else:  # the connection record that starts the index section
+        at = struct.unpack_from("<Q", data, data.index(b"index_pos=") + 10)[0]
+    (header_len,) = struct.unpack_from("<I", data, at)
+    struct.pack_into("<I", data, at + 4 + header_len, 0xFFFFFFF0)
     path = tmp_path / "i.bag"
     path.write_bytes(bytes(data))
     tracemalloc.start()
@@ -620,17 +629,14 @@ def test_ros1_index_record_with_a_huge_data_len(tmp_path: Path, which: str) -> N
 
 def test_ros1_rosbags_fallback_is_bounded(tmp_path: Path) -> None:
     """A sound index over a lying chunk: rosbags' own reader decompresses through our bound."""
-    from safety_audit.readers._rosbag import Ros1Reader
-
     path = tmp_path / "l.bag"
     path.write_bytes(ros1_bomb("bz2", "lying", index=True, limit=0))
     with memory_budget(BUDGET), Ros1Reader(path) as reader:
         tracemalloc.start()
         try:
-            got = []
-            with pytest.raises(Exception, match="more than 1000|not the 1000"):
-                for conn, t, _ in reader.messages():
-                    got.append(t)
+            got: list[int] = []
+            with pytest.raises(CorruptChunkError, match=r"more than 1000|not the 1000"):
+                got.extend(t for _, t, _ in reader.messages())
             _, peak = tracemalloc.get_traced_memory()
         finally:
             tracemalloc.stop()
@@ -690,15 +696,19 @@ def test_max_memory_option_shrinks_the_unit(tmp_path: Path) -> None:
     """``--max-memory 64M`` makes a 32 MiB chunk a bomb; a bad size is a usage error."""
     good, entries = _mcap_messages(T0, GOOD)
     data = compressed_zeros("zstd", 32 * MiB)
-    chunks = [("zstd", compress("zstd", good), len(good), entries), ("zstd", data, 32 * MiB, [(T0 + GOOD * 10_000_000, 0)])]
+    chunks = [
+        ("zstd", compress("zstd", good), len(good), entries),
+        ("zstd", data, 32 * MiB, [(T0 + GOOD * 10_000_000, 0)]),
+    ]
     path = tmp_path / "m.mcap"
     path.write_bytes(mcap_file(chunks))
     code, _, _, _ = run_audit(path, tmp_path / "r.json", "--max-memory", "64M")
-    assert code in (0, 1)
+    assert code in (0, 1, 3)  # 3: an IMU alone assesses nothing
     assert "limit" in (tmp_path / "r.json").read_text()
     code, err, _, _ = run_audit(path, tmp_path / "r2.json", "--max-memory", "lots")
     assert code == 2, err
-    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+    assert "'--max-memory': 'lots' is not a size" in err
 
 
 def _main(where: Path) -> None:
@@ -716,7 +726,11 @@ def _main(where: Path) -> None:
         tmp_left = len(list((out.parent / "tmp").iterdir()))
         trace = "Traceback" in err
         rows.append((path.name, size, code, seconds, mb, lines, trace, tmp_left))
-        print(f"| {path.name} | {size / 1e6:.2f} | {code} | {seconds:.2f} | {mb:.0f} | {lines} | {trace} | {tmp_left} |", flush=True)
+        print(
+            f"| {path.name} | {size / 1e6:.2f} | {code} | {seconds:.2f} | {mb:.0f} | {lines} "
+            f"| {trace} | {tmp_left} |",
+            flush=True,
+        )
     print("max seconds", max(r[3] for r in rows), "max MB", max(r[4] for r in rows))
 
 
