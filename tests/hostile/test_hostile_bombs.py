@@ -656,15 +656,16 @@ _CLI_CASES = [
 ]
 
 
-def run_audit(path: Path, out: Path, *args: str) -> tuple[int, str, float, float]:
-    """(exit code, stderr, seconds, peak RSS in MB) of ``safety-audit audit path``."""
+def run_audit(path: Path, out: Path, *args: str) -> tuple[int, str, float, float, float]:
+    """(exit code, stderr, seconds, peak RSS in MB, CPU seconds) of ``safety-audit audit``."""
     script = (
         "import resource, subprocess, sys, time\n"
         "t = time.monotonic()\n"
         "p = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
         "dt = time.monotonic() - t\n"
-        "rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024\n"
-        "print(p.returncode, round(dt, 2), round(rss, 1))\n"
+        "use = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+        "cpu = use.ru_utime + use.ru_stime\n"
+        "print(p.returncode, round(dt, 2), round(use.ru_maxrss / 1024, 1), round(cpu, 2))\n"
         "sys.stderr.write(p.stderr)\n"
     )
     cli = [sys.executable, "-m", "safety_audit", "audit", str(path), "--json", str(out), *args]
@@ -673,8 +674,8 @@ def run_audit(path: Path, out: Path, *args: str) -> tuple[int, str, float, float
     done = subprocess.run(
         [sys.executable, "-c", script, *cli], capture_output=True, text=True, env=env, check=True
     )
-    code, seconds, mb = done.stdout.split()
-    return int(code), done.stderr, float(seconds), float(mb)
+    code, seconds, mb, cpu = done.stdout.split()
+    return int(code), done.stderr, float(seconds), float(mb), float(cpu)
 
 
 @pytest.mark.parametrize(("codec", "container", "shape"), _CLI_CASES)
@@ -683,11 +684,11 @@ def test_audit_of_a_bomb_end_to_end(tmp_path: Path, codec: str, container: str, 
     bombs = tmp_path / "bombs"
     bombs.mkdir()
     path = write_bomb(bombs, codec, container, shape, decompression_limit())
-    code, err, seconds, mb = run_audit(path, tmp_path / "r.json")
+    code, err, _, mb, cpu = run_audit(path, tmp_path / "r.json")
     assert "Traceback" not in err
     assert code in (0, 1, 3), err
     assert len(err.strip().splitlines()) <= 1 or code == 0, err
-    assert seconds < 10
+    assert cpu < 10  # CPU, not wall-clock, seconds: a loaded CI machine must not fail it
     assert mb < 300
     assert not any((tmp_path / "tmp").iterdir())
 
@@ -702,10 +703,10 @@ def test_max_memory_option_shrinks_the_unit(tmp_path: Path) -> None:
     ]
     path = tmp_path / "m.mcap"
     path.write_bytes(mcap_file(chunks))
-    code, _, _, _ = run_audit(path, tmp_path / "r.json", "--max-memory", "64M")
+    code, *_ = run_audit(path, tmp_path / "r.json", "--max-memory", "64M")
     assert code in (0, 1, 3)  # 3: an IMU alone assesses nothing
     assert "limit" in (tmp_path / "r.json").read_text()
-    code, err, _, _ = run_audit(path, tmp_path / "r2.json", "--max-memory", "lots")
+    code, err, *_ = run_audit(path, tmp_path / "r2.json", "--max-memory", "lots")
     assert code == 2, err
     assert "Traceback" not in err
     assert "'--max-memory': 'lots' is not a size" in err
@@ -721,13 +722,14 @@ def _main(where: Path) -> None:
         size = sum(p.stat().st_size for p in [path, *path.rglob("*")] if p.is_file())
         out = where / "out" / f"{path.name}.json"
         out.parent.mkdir(exist_ok=True)
-        code, err, seconds, mb = run_audit(path, out)
+        code, err, seconds, mb, cpu = run_audit(path, out)
         lines = len(err.strip().splitlines())
         tmp_left = len(list((out.parent / "tmp").iterdir()))
         trace = "Traceback" in err
-        rows.append((path.name, size, code, seconds, mb, lines, trace, tmp_left))
+        rows.append((path.name, size, code, seconds, mb, lines, trace, tmp_left, cpu))
         print(
-            f"| {path.name} | {size / 1e6:.2f} | {code} | {seconds:.2f} | {mb:.0f} | {lines} "
+            f"| {path.name} | {size / 1e6:.2f} | {code} | {seconds:.2f} | {cpu:.2f} | {mb:.0f} "
+            f"| {lines} "
             f"| {trace} | {tmp_left} |",
             flush=True,
         )
