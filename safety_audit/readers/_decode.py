@@ -233,12 +233,24 @@ def decompress_unit(method: str, data: bytes) -> bytes:
     # zstd through a decompressor that knows where a frame ends: with no declared size to
     # compare with, a frame cut short must still be told from a whole one.
     if method == "zstd":
+        declared = _zstd_content_size(data)
+        if declared is not None and declared > limit:
+            raise limit_error(declared, declared=True)  # refused before decompressing
         out = _unstream(method, data, limit, partial=False)
     else:
         out = _decompress(method, data, limit, partial=False)
     if len(out) > limit:
         raise limit_error(len(out), declared=False)
     return out
+
+
+def _zstd_content_size(data: bytes) -> int | None:
+    """The content size the first zstd frame of ``data`` states (None: none, or no frame)."""
+    try:
+        size = int(zstandard.get_frame_parameters(data).content_size)
+    except zstandard.ZstdError:
+        return None
+    return None if size == zstandard.CONTENTSIZE_UNKNOWN else size
 
 
 def _decompress(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
