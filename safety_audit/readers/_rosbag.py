@@ -40,12 +40,13 @@ from __future__ import annotations
 
 import functools
 import heapq
+import io
 import itertools
 import os
 import re
 import shutil
 import struct
-from collections.abc import Collection, Generator, Iterable, Iterator, Mapping
+from collections.abc import Callable, Collection, Generator, Iterable, Iterator, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 from tempfile import TemporaryDirectory
@@ -148,7 +149,57 @@ class Ros1Reader(_RosbagsRos1Reader):
     machine down. Here every chunk decompresses to exactly the size its record declares, never
     past :func:`~safety_audit.readers._decode.decompression_limit`, or fails with
     :class:`~safety_audit.readers._decode.CorruptChunkError`.
+
+    Such a chunk is skipped, not the end of reading: its messages are left out, the reading goes
+    on with the next chunk, and ``on_bad`` hears of it.
+
+    Args:
+        path: The bag.
+        on_bad: Called with a skipped chunk's file offset, the cause, and the log time reading
+            had reached (ns).
     """
+
+    def __init__(
+        self, path: str | RPath, on_bad: Callable[[int, str, int], None] | None = None
+    ) -> None:
+        super().__init__(path)
+        self._on_bad = on_bad
+        self._bad: set[int] = set()
+        self._failed: int | None = None
+
+    def messages(
+        self,
+        connections: Collection[Connection] = (),
+        start: int | None = None,
+        stop: int | None = None,
+    ) -> Generator[tuple[Connection, int, bytes], None, None]:
+        """Yield rosbags' messages, skipping the chunks that cannot be decompressed."""
+        last: int | None = None
+        at_last = 0  # messages yielded at the log time ``last``
+        while True:
+            skip = at_last
+            try:
+                for conn, t, data in super().messages(
+                    connections, start if last is None else last, stop
+                ):
+                    if t == last and skip:
+                        skip -= 1  # yielded before the chunk failed
+                        continue
+                    at_last = at_last + 1 if t == last else 1
+                    last = t
+                    yield conn, t, data
+            except CorruptChunkError as err:
+                pos, self._failed = self._failed, None
+                if pos is None or pos in self._bad:
+                    raise
+                self._bad.add(pos)
+                self.current_chunk = (-1, io.BytesIO())  # rosbags closed the one it held
+                for index in self.indexes.values():
+                    index[:] = [entry for entry in index if entry.chunk_pos != pos]
+                if self._on_bad is not None:
+                    self._on_bad(pos, str(err), last if last is not None else (start or 0))
+                continue
+            return
 
     def read_chunk(self) -> _Ros1Chunk:
         """Read a chunk record header; its decompressor is bounded by the size it declares."""
@@ -161,11 +212,14 @@ class Ros1Reader(_RosbagsRos1Reader):
         self.bio.seek(end)
         method = header.get_string("compression")
         size = header.get_uint32("size")
-        return chunk._replace(decompressor=functools.partial(_ros1_chunk, method, size))
+        return chunk._replace(decompressor=functools.partial(self._chunk, start, method, size))
 
-
-def _ros1_chunk(method: str, size: int, data: bytes) -> bytes:
-    return decompress_bounded(method, data, size)
+    def _chunk(self, pos: int, method: str, size: int, data: bytes) -> bytes:
+        try:
+            return decompress_bounded(method, data, size)
+        except CorruptChunkError:
+            self._failed = pos
+            raise
 
 
 def _log_time(item: tuple[Connection, int, bytes]) -> int:
@@ -191,6 +245,7 @@ class BagSource(LogSource):
         super().__init__(path, fmt)
         self._reader: Ros1Reader | Ros2Reader | None = None
         self._scan: _Ros1Scan | None = None
+        self._bad_chunks: set[int] = set()
         self._index: Bag1 | None = None
         self._connections: list[Connection] = []
         self._in_order = True
@@ -291,7 +346,7 @@ class BagSource(LogSource):
             return
         if problem is None:
             try:
-                self._open_rosbags(Ros1Reader(self._path))
+                self._open_rosbags(Ros1Reader(self._path, self._bad_chunk))
                 return
             except LogReadError:
                 raise
@@ -317,10 +372,18 @@ class BagSource(LogSource):
         ]
         self._take_span(bag.start_ns, bag.stop_ns)
 
+    def _bad_chunk(self, pos: int, why: str, at_ns: int) -> None:
+        """Note a ROS 1 chunk that rosbags' reader skipped (once, however many readers)."""
+        if pos in self._bad_chunks:
+            return
+        self._bad_chunks.add(pos)
+        detail = f"a chunk at byte {pos} cannot be read ({why}); its messages are skipped"
+        self._note(IntegrityIssue(IntegrityKind.UNREADABLE, "", at_ns, at_ns, detail))
+
     def _ros1_reader(self) -> Ros1Reader:
         """The rosbags reader of a sound ROS 1 bag, opened on first use."""
         if self._reader is None:
-            reader = Ros1Reader(self._path)
+            reader = Ros1Reader(self._path, self._bad_chunk)
             reader.open()
             self._reader = reader
         assert isinstance(self._reader, Ros1Reader)
@@ -461,7 +524,7 @@ class BagSource(LogSource):
         """
         streams = []
         for conn in conns:
-            reader = stack.enter_context(Ros1Reader(self._path))
+            reader = stack.enter_context(Ros1Reader(self._path, self._bad_chunk))
             own = [c for c in reader.connections if c.id == conn.id]
             streams.append(reader.messages(connections=own, start=start_ns, stop=stop_ns))
         return heapq.merge(*streams, key=_log_time)

@@ -48,7 +48,7 @@ from rosbags.typesys import Stores, get_typestore
 from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.readers import IntegrityKind, extract_signals, open_log
-from safety_audit.readers._decode import CorruptChunkError, decompression_limit, memory_budget
+from safety_audit.readers._decode import decompression_limit, memory_budget
 from safety_audit.readers._rosbag import Ros1Reader
 
 NS = 1_000_000_000
@@ -631,17 +631,59 @@ def test_ros1_rosbags_fallback_is_bounded(tmp_path: Path) -> None:
     """A sound index over a lying chunk: rosbags' own reader decompresses through our bound."""
     path = tmp_path / "l.bag"
     path.write_bytes(ros1_bomb("bz2", "lying", index=True, limit=0))
-    with memory_budget(BUDGET), Ros1Reader(path) as reader:
+    bad: list[tuple[int, str, int]] = []
+    with memory_budget(BUDGET), Ros1Reader(path, lambda *a: bad.append(a)) as reader:
         tracemalloc.start()
         try:
-            got: list[int] = []
-            with pytest.raises(CorruptChunkError, match=r"more than 1000|not the 1000"):
-                got.extend(t for _, t, _ in reader.messages())
+            got = [t for _, t, _ in reader.messages()]
             _, peak = tracemalloc.get_traced_memory()
         finally:
             tracemalloc.stop()
     assert len(got) == GOOD
+    ((pos, why, _),) = bad
+    assert pos > len(ROS1_MAGIC) + 4096  # the second chunk, not the good first one
+    assert "not the 1000" in why or "more than 1000" in why
     assert peak < 32 * MiB
+
+
+@pytest.mark.parametrize("codec", CODECS)
+@pytest.mark.parametrize("container", ["mcap", "mcap-seq", "ros1", "ros1-noindex"])
+def test_good_chunks_after_a_bomb_are_still_read(
+    tmp_path: Path, codec: str, container: str
+) -> None:
+    """A bomb between two good chunks costs its own messages only."""
+    step = 10_000_000
+    if container.startswith("mcap"):
+        first, first_entries = _mcap_messages(T0, GOOD)
+        middle, middle_entries = _mcap_messages(T0 + GOOD * step, GOOD)
+        last, last_entries = _mcap_messages(T0 + 2 * GOOD * step, GOOD)
+        data, size = bomb_payload(codec, "lying", middle, 0)
+        chunks = [
+            ("zstd", compress("zstd", first), len(first), first_entries),
+            (codec, data, size, middle_entries),
+            ("zstd", compress("zstd", last), len(last), last_entries),
+        ]
+        path = tmp_path / "b.mcap"
+        path.write_bytes(mcap_file(chunks, summary=container == "mcap"))
+    else:
+        conn = _r1_connection()
+        first, first_entries = _r1_messages(T0, GOOD, len(conn))
+        middle, middle_entries = _r1_messages(T0 + GOOD * step, GOOD, 0)
+        last, last_entries = _r1_messages(T0 + 2 * GOOD * step, GOOD, 0)
+        data, size = bomb_payload(codec, "lying", middle, 0)
+        chunks = [
+            ("bz2", bz2.compress(conn + first), len(conn) + len(first), first_entries),
+            (codec, data, size, middle_entries),
+            ("lz4", compress("lz4", last), len(last), last_entries),
+        ]
+        path = tmp_path / "b.bag"
+        path.write_bytes(ros1_bag(chunks, index=container == "ros1"))
+    with memory_budget(BUDGET):
+        for read_with in (_issues, _raw):
+            read, issues = read_with(path)
+            assert read == 2 * GOOD, (read_with.__name__, issues)
+            bad = [d for k, d in issues if k is IntegrityKind.UNREADABLE and "chunk" in d]
+            assert bad, issues
 
 
 # --- end to end, with the default budget, as a user would run it ----------------------------------
