@@ -45,6 +45,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
+from safety_audit.batch import run_batch
 from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.readers import IntegrityKind, extract_signals, open_log
@@ -752,6 +753,20 @@ def test_max_memory_option_shrinks_the_unit(tmp_path: Path) -> None:
     assert code == 2, err
     assert "Traceback" not in err
     assert "'--max-memory': 'lots' is not a size" in err
+
+
+def test_batch_passes_the_budget_to_its_workers(tmp_path: Path) -> None:
+    """A contextvar does not cross processes: ``run_batch`` hands the budget to each worker."""
+    good, entries = _mcap_messages(T0, GOOD)
+    chunks = [
+        ("zstd", compress("zstd", good), len(good), entries),
+        ("zstd", compressed_zeros("zstd", 32 * MiB), 32 * MiB, [(T0 + GOOD * 10_000_000, 0)]),
+    ]
+    path = tmp_path / "m.mcap"
+    path.write_bytes(mcap_file(chunks))
+    result = run_batch([path], tmp_path / "out", load_profile(), jobs=1, max_memory_bytes=64 * MiB)
+    (row,) = result.rows
+    assert "8388608-byte limit" in str(row.error), row
 
 
 def _main(where: Path) -> None:
