@@ -30,6 +30,7 @@ from safety_audit._cli_common import (
     read_overrides,
     say,
 )
+from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -69,6 +70,7 @@ __all__ = ["batch"]
 )
 @overrides_options()
 @fail_on_option("any mission (one that could not be read reaches unknown)")
+@max_memory_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
 def batch(
     paths: tuple[Path, ...],
@@ -90,6 +92,7 @@ def batch(
     when any mission reaches --fail-on, else 3 when any mission could not be assessed, else 0.
     """
     from safety_audit.batch import discover, run_batch  # noqa: PLC0415 - keeps --help light
+    from safety_audit.readers import max_memory  # noqa: PLC0415
 
     if scheduler is not None and jobs is not None:
         raise fail("--jobs sets local processes; with --scheduler the cluster decides", EXIT_USAGE)
@@ -117,6 +120,7 @@ def batch(
             resume=resume,
             scheduler=scheduler,
             progress=progress,
+            max_memory_bytes=max_memory(),  # --max-memory: workers are other processes
         )
     except SafetyAuditError as err:
         raise error_exit(err) from None

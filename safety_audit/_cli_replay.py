@@ -20,6 +20,7 @@ from safety_audit._cli_common import (
     read_overrides,
     say,
 )
+from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 __all__ = ["replay"]
@@ -55,6 +56,7 @@ __all__ = ["replay"]
     is_flag=True,
     help="Neither read nor write the on-disk detection cache ($XDG_CACHE_HOME/safety-audit).",
 )
+@max_memory_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def replay(
     recording: Path,

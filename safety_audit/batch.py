@@ -62,6 +62,7 @@ from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
 from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.profile import Profile
+from safety_audit.readers._decode import check_budget, max_memory
 from safety_audit.reports._export import csv_cell
 
 __all__ = [
@@ -325,7 +326,7 @@ def _failed(mission: Mission, error: str) -> MissionOutput:
     return MissionOutput(mission, "error", one_line(error))
 
 
-def audit_mission(mission: Mission, profile: Profile) -> MissionOutput:
+def audit_mission(mission: Mission, profile: Profile, budget: int | None = None) -> MissionOutput:
     """Audit one mission and render its JSON result and HTML report (a batch's unit of work).
 
     Never raises for a bad recording: its error comes back as the output's one line.
@@ -333,6 +334,7 @@ def audit_mission(mission: Mission, profile: Profile) -> MissionOutput:
     Args:
         mission: The mission.
         profile: The robot profile.
+        budget: Memory budget for reading (None: the default). [bytes]
     """
     from safety_audit.audit import audit  # noqa: PLC0415 - workers import on first use
     from safety_audit.reports import build_report  # noqa: PLC0415
@@ -346,7 +348,7 @@ def audit_mission(mission: Mission, profile: Profile) -> MissionOutput:
     with _MISSION_LOCK, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            result = audit(mission.path, profile, progress=False)
+            result = audit(mission.path, profile, progress=False, max_memory_bytes=budget)
             data = build_report(result)
             json_text = dumps(report_to_dict(data))
             html = render_html_text(data).encode("ascii", "xmlcharrefreplace")
@@ -735,6 +737,7 @@ def _run_local(
     profile: Profile,
     jobs: int,
     done: Callable[[MissionOutput], None],
+    budget: int | None = None,
 ) -> None:
     """Run missions in a local process pool, at most ``2 * jobs`` submitted at a time.
 
@@ -753,7 +756,7 @@ def _run_local(
                 initargs=(os.getpid(),),
             )
             try:
-                broken, answered = _drain(pool, pending, profile, jobs, done)
+                broken, answered = _drain(pool, pending, profile, jobs, done, budget)
             except BaseException:
                 _stop(pool)
                 raise
@@ -769,6 +772,7 @@ def _drain(
     profile: Profile,
     jobs: int,
     done: Callable[[MissionOutput], None],
+    budget: int | None = None,
 ) -> tuple[bool, int]:
     """Run pending missions on ``pool`` until they are done or it breaks: (broken, answered)."""
     running: dict[Future[MissionOutput], Mission] = {}
@@ -777,7 +781,7 @@ def _drain(
     while (pending and not broken) or running:
         while pending and not broken and len(running) < 2 * jobs:
             try:
-                future = pool.submit(audit_mission, pending[0], profile)
+                future = pool.submit(audit_mission, pending[0], profile, budget)
             except BrokenProcessPool:
                 broken = True  # it goes to the next pool
                 break
@@ -801,6 +805,7 @@ def _run_dask(
     profile: Profile,
     address: str,
     done: Callable[[MissionOutput], None],
+    budget: int | None = None,
 ) -> None:
     """Run missions on a Dask distributed cluster (the client connects to ``address``)."""
     try:
@@ -816,7 +821,9 @@ def _run_dask(
     # Workers run in directories of their own, maybe on other machines: every mission's path
     # is already resolved and absolute (see discover), so it names the same file there.
     with client:
-        futures = {client.submit(audit_mission, m, profile, pure=False): m for m in missions}
+        futures = {
+            client.submit(audit_mission, m, profile, budget, pure=False): m for m in missions
+        }
         for future in distributed.as_completed(list(futures), loop=client.loop):
             mission = futures[future]
             try:
@@ -901,6 +908,7 @@ def run_batch(
     resume: bool = False,
     scheduler: str | None = None,
     progress: Callable[[str], None] | None = None,
+    max_memory_bytes: int | None = None,
 ) -> BatchResult:
     """Audit many recordings in parallel and write each mission's outputs and the summary.
 
@@ -919,11 +927,14 @@ def run_batch(
             the same recording SHA-256, profile SHA-256 and tool version.
         scheduler: Address of a Dask distributed scheduler to run on instead.
         progress: Called with one line per mission as it finishes (for stderr).
+        max_memory_bytes: Each worker's memory budget for reading (``--max-memory``); None:
+            the budget in force here, 1 GiB by default. [bytes]
 
     Raises:
         SafetyAuditError: The Dask scheduler cannot be reached.
         OSError: The output folder cannot be written.
     """
+    budget = max_memory() if max_memory_bytes is None else check_budget(max_memory_bytes)
     out = Path(out_dir)
     found = _found(paths)
     missions = _missions(found)
@@ -982,9 +993,9 @@ def run_batch(
     todo.sort(key=lambda m: (-_size(m.path), m.path))
     if todo:
         if scheduler is not None:
-            _run_dask(todo, profile, scheduler, done)
+            _run_dask(todo, profile, scheduler, done, budget)
         else:
-            _run_local(todo, profile, max(1, min(jobs or _cpus(), len(todo))), done)
+            _run_local(todo, profile, max(1, min(jobs or _cpus(), len(todo))), done, budget)
     ordered = tuple(rows[m.name] for m in missions)
     files, parquet = _write_summary(ordered, out, profile)
     return BatchResult(out, ordered, tuple(resumed), files, parquet)

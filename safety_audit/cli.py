@@ -33,6 +33,7 @@ from safety_audit._cli_common import (
 from safety_audit._cli_common import error_exit as _error
 from safety_audit._cli_common import fail as _fail
 from safety_audit._cli_common import one_line as _one_line
+from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -94,6 +95,7 @@ def cli() -> None:
     help="Write the timelines as CSV into this directory (and as Parquet with pyarrow).",
 )
 @fail_on_option("the audit")
+@max_memory_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
@@ -287,6 +289,7 @@ _printable = printable
     show_default=True,
     help="Output format.",
 )
+@max_memory_option()
 def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
     """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity."""
     import json  # noqa: PLC0415

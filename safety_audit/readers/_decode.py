@@ -13,11 +13,17 @@ import contextlib
 import contextvars
 import io
 import json
+import re
 from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, Protocol, cast
 
 import lz4.frame  # type: ignore[import-untyped]
 import zstandard
+
+try:  # the standard library's zstd (Python 3.14), or its backport (a dependency of rosbags)
+    from compression import zstd as _zstd  # type: ignore[import-not-found,unused-ignore]
+except ImportError:  # pragma: no cover - depends on the Python version
+    from backports import zstd as _zstd  # type: ignore[no-redef,unused-ignore]
 from rosbags.typesys import (
     Stores,
     TypesysError,
@@ -27,6 +33,7 @@ from rosbags.typesys import (
 )
 from rosbags.typesys.store import Typestore
 
+from safety_audit.errors import ConfigError
 from safety_audit.readers._source import MessageDecodeError, one_line
 
 if TYPE_CHECKING:
@@ -35,17 +42,22 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_MAX_MEMORY_BYTES",
     "MAX_CHUNK_BYTES",
+    "MIN_MAX_MEMORY_BYTES",
     "CorruptChunkError",
     "Decoder",
     "DefinitionFormat",
     "JsonMessage",
     "TypeRegistry",
+    "check_budget",
     "decode_json",
     "decompress_bounded",
+    "decompress_unit",
     "decompression_limit",
     "failing_decoder",
+    "limit_error",
     "max_memory",
     "memory_budget",
+    "parse_size",
     "ros2_msgtype",
     "store_by_distro",
 ]
@@ -81,14 +93,69 @@ def decompression_limit() -> int:
     return max(1, _budget.get() // _UNIT_SHARE)
 
 
+MIN_MAX_MEMORY_BYTES = 16 << 20
+"""The smallest budget accepted (16 MiB): below it not even a real chunk would fit."""
+
+_SIZE = re.compile(r"(\d+(?:\.\d+)?)\s*([kmgt]?)(?:i?b)?", re.IGNORECASE)
+_SIZE_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+def parse_size(text: str) -> int:
+    """Read a memory size: bytes, or a number with K, M, G or T (binary: ``512M``, ``2G``).
+
+    Args:
+        text: The size, as given to ``--max-memory``.
+
+    Returns:
+        The size. [bytes]
+
+    Raises:
+        ConfigError: Not a size, or a size below ``MIN_MAX_MEMORY_BYTES``.
+    """
+    match = _SIZE.fullmatch(text.strip())
+    if match is None:
+        msg = f"--max-memory: {text[:40]!r} is not a size (bytes, or a number with K, M, G or T)"
+        raise ConfigError(msg)
+    size = int(float(match.group(1)) * _SIZE_UNITS[match.group(2).lower()])
+    check_budget(size)
+    return size
+
+
+def check_budget(max_bytes: object) -> int:
+    """Return ``max_bytes`` if it is a usable memory budget.
+
+    Raises:
+        ConfigError: Not an integer, or below ``MIN_MAX_MEMORY_BYTES``.
+    """
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, int):
+        msg = f"max_memory_bytes must be an integer number of bytes, got {max_bytes!r}"
+        raise ConfigError(msg)
+    if max_bytes < MIN_MAX_MEMORY_BYTES:
+        msg = (
+            f"--max-memory: {max_bytes} bytes is below the least a recording needs "
+            f"({MIN_MAX_MEMORY_BYTES >> 20} MiB)"
+        )
+        raise ConfigError(msg)
+    return max_bytes
+
+
 @contextlib.contextmanager
 def memory_budget(max_bytes: int | None) -> Iterator[None]:
-    """Read recordings under ``max_bytes`` of decompression budget (None: the default).
+    """Read recordings under ``max_bytes`` of memory budget (None: keep the one in force).
+
+    The budget in force is ``DEFAULT_MAX_MEMORY_BYTES`` unless an enclosing ``memory_budget``
+    set another (the command line's ``--max-memory`` does so for the whole command).
 
     Args:
         max_bytes: The budget. [bytes]
+
+    Raises:
+        ConfigError: ``max_bytes`` is not an integer of at least ``MIN_MAX_MEMORY_BYTES``.
     """
-    token = _budget.set(DEFAULT_MAX_MEMORY_BYTES if max_bytes is None else max_bytes)
+    if max_bytes is None:
+        yield
+        return
+    token = _budget.set(check_budget(max_bytes))
     try:
         yield
     finally:
@@ -99,11 +166,27 @@ class CorruptChunkError(Exception):
     """A chunk's data cannot be decompressed to the size its record declares."""
 
 
+def limit_error(size: int, *, declared: bool) -> CorruptChunkError:
+    """The error for a unit of ``size`` bytes over the decompression limit in force.
+
+    Args:
+        size: The size declared, or the size reached so far. [bytes]
+        declared: Whether ``size`` is the size the file declares (else: what decompressed).
+    """
+    limit = decompression_limit()
+    what = f"declares {size}" if declared else f"decompresses to more than {limit}"
+    return CorruptChunkError(
+        f"{what} bytes, over the {limit}-byte limit of one decompressed unit under the "
+        f"{max_memory()}-byte memory budget (--max-memory)"
+    )
+
+
 def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = False) -> bytes:
     """Decompress one chunk of a recording without ever holding more than ``size`` bytes.
 
     The declared size comes from the file and may be damaged, so nothing is allocated from it:
-    output grows piece by piece and decompression stops as soon as it exceeds ``size``.
+    output grows piece by piece and decompression stops as soon as it exceeds ``size``. A
+    declared size over :func:`decompression_limit` is refused before anything is decompressed.
 
     Args:
         method: ``""`` or ``"none"`` (stored), ``"zstd"``, ``"lz4"`` (frame format) or ``"bz2"``.
@@ -116,19 +199,14 @@ def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = F
         The decompressed bytes (exactly ``size`` of them unless ``partial``).
 
     Raises:
-        CorruptChunkError: Unknown method, a declared size over ``MAX_CHUNK_BYTES``, a corrupt
-            stream, or output of another size than declared.
+        CorruptChunkError: Unknown method, a declared size over the decompression limit, a
+            corrupt stream, or output of another size than declared.
     """
     if size < 0 or size > MAX_CHUNK_BYTES:
         raise CorruptChunkError(f"declares {size} decompressed bytes, beyond any real chunk")
-    if method in ("", "none"):
-        out = data
-    elif method == "zstd":
-        out = _unzstd(data, size, partial=partial)
-    elif method in ("lz4", "bz2"):
-        out = _unstream(method, data, size, partial=partial)
-    else:
-        raise CorruptChunkError(f"unsupported compression {method!r}")
+    if size > decompression_limit():
+        raise limit_error(size, declared=True)
+    out = _decompress(method, data, size, partial=partial)
     if len(out) > size or (not partial and len(out) != size):
         raise CorruptChunkError(
             f"decompresses to {'more than ' if len(out) > size else ''}{len(out)} bytes, "
@@ -137,8 +215,59 @@ def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = F
     return out
 
 
+def decompress_unit(method: str, data: bytes) -> bytes:
+    """Decompress one unit whose size is not declared (a compressed message), within the limit.
+
+    Args:
+        method: As for :func:`decompress_bounded`.
+        data: The compressed bytes.
+
+    Returns:
+        The decompressed bytes.
+
+    Raises:
+        CorruptChunkError: Unknown method, a corrupt or cut stream, or more output than
+            :func:`decompression_limit` allows.
+    """
+    limit = decompression_limit()
+    # zstd through a decompressor that knows where a frame ends: with no declared size to
+    # compare with, a frame cut short must still be told from a whole one.
+    if method == "zstd":
+        declared = _zstd_content_size(data)
+        if declared is not None and declared > limit:
+            raise limit_error(declared, declared=True)  # refused before decompressing
+        out = _unstream(method, data, limit, partial=False)
+    else:
+        out = _decompress(method, data, limit, partial=False)
+    if len(out) > limit:
+        raise limit_error(len(out), declared=False)
+    return out
+
+
+def _zstd_content_size(data: bytes) -> int | None:
+    """The content size the first zstd frame of ``data`` states (None: none, or no frame)."""
+    try:
+        size = int(zstandard.get_frame_parameters(data).content_size)
+    except zstandard.ZstdError:
+        return None
+    return None if size == zstandard.CONTENTSIZE_UNKNOWN else size
+
+
+def _decompress(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
+    """At most ``size + 1`` bytes of ``data`` decompressed (one more tells it is too long)."""
+    if method in ("", "none"):
+        return data
+    if method == "zstd":
+        return _unzstd(data, size, partial=partial)
+    if method in ("lz4", "bz2"):
+        return _unstream(method, data, size, partial=partial)
+    raise CorruptChunkError(f"unsupported compression {method!r}")
+
+
 def _unzstd(data: bytes, size: int, *, partial: bool) -> bytes:
-    pieces: list[bytes] = []
+    # Pieces go into a BytesIO, whose getvalue() hands over its buffer without a copy: the
+    # peak is the output once, not twice.
+    out = io.BytesIO()
     total = 0
     reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
     try:
@@ -146,34 +275,63 @@ def _unzstd(data: bytes, size: int, *, partial: bool) -> bytes:
             piece = reader.read(min(_PIECE_BYTES, size + 1 - total))
             if not piece:
                 break
-            pieces.append(piece)
+            out.write(piece)
             total += len(piece)
     except zstandard.ZstdError as err:
         if not partial:
             raise CorruptChunkError(f"zstd: {one_line(err)}") from None
-    return b"".join(pieces)
+    return out.getvalue()
+
+
+def _decompressor(method: str) -> _Stream:
+    if method == "lz4":
+        return cast("_Stream", lz4.frame.LZ4FrameDecompressor())
+    if method == "zstd":
+        return cast("_Stream", _zstd.ZstdDecompressor())
+    return bz2.BZ2Decompressor()
+
+
+class _Stream(Protocol):
+    """A one-stream decompressor (bz2's, lz4's, zstd's) with a bounded ``decompress``."""
+
+    @property
+    def eof(self) -> bool: ...
+    @property
+    def needs_input(self) -> bool: ...
+    @property
+    def unused_data(self) -> bytes: ...
+    def decompress(self, data: bytes, max_length: int = -1) -> bytes: ...
 
 
 def _unstream(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
-    decompressor = lz4.frame.LZ4FrameDecompressor() if method == "lz4" else bz2.BZ2Decompressor()
-    pieces: list[bytes] = []
+    """lz4 (frame), bz2 or zstd; streams (frames) one after the other are all read."""
+    out = io.BytesIO()
     total = 0
     feed = data
     try:
-        while total <= size and not decompressor.eof:
-            piece = decompressor.decompress(feed, max_length=min(_PIECE_BYTES, size + 1 - total))
-            feed = b""
-            pieces.append(piece)
-            total += len(piece)
-            if decompressor.needs_input:
-                break  # the stream ends before its end-of-frame mark
-    except (OSError, EOFError, RuntimeError, ValueError) as err:
+        while True:
+            decompressor = _decompressor(method)
+            while total <= size and not decompressor.eof:
+                piece = decompressor.decompress(
+                    feed, max_length=min(_PIECE_BYTES, size + 1 - total)
+                )
+                feed = b""
+                out.write(piece)
+                total += len(piece)
+                if decompressor.needs_input and not decompressor.eof:
+                    break  # the stream ends before its end-of-frame mark
+            if total > size or not decompressor.eof:
+                break
+            feed = decompressor.unused_data
+            if not feed:
+                break
+    except (OSError, EOFError, RuntimeError, ValueError, _zstd.ZstdError) as err:
         if not partial:
             raise CorruptChunkError(f"{method}: {one_line(err)}") from None
     else:
         if not partial and not decompressor.eof and total <= size:
             raise CorruptChunkError(f"{method}: the compressed stream ends early")
-    return b"".join(pieces)
+    return out.getvalue()
 
 
 def ros2_msgtype(name: str) -> str:

@@ -38,6 +38,7 @@ opening on; the fast path of ``extract_signals`` reads the bag without it.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import io
 import itertools
@@ -45,7 +46,7 @@ import os
 import re
 import shutil
 import struct
-from collections.abc import Collection, Generator, Iterable, Iterator, Mapping
+from collections.abc import Callable, Collection, Generator, Iterable, Iterator, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 from tempfile import TemporaryDirectory
@@ -59,7 +60,10 @@ from rosbags.interfaces import (
     MessageDefinition,
     MessageDefinitionFormat,
 )
-from rosbags.rosbag1 import Reader as Ros1Reader
+from rosbags.rosbag1 import Reader as _RosbagsRos1Reader
+from rosbags.rosbag1.reader import Chunk as _Ros1Chunk
+from rosbags.rosbag1.reader import Header as _Ros1Header
+from rosbags.rosbag1.reader import RecordType as _Ros1RecordType
 from rosbags.rosbag2 import Reader as Ros2Reader
 from rosbags.rosbag2 import ReaderError as Ros2ReaderError
 from rosbags.rosbag2.metadata import ReaderMetadata
@@ -69,14 +73,16 @@ from rosbags.typesys.msg import normalize_msgtype
 
 from safety_audit.errors import LogReadError
 from safety_audit.readers._decode import (
-    MAX_CHUNK_BYTES,
     CorruptChunkError,
     Decoder,
     DefinitionFormat,
     TypeRegistry,
     cdr_decoder,
     decompress_bounded,
+    decompress_unit,
+    decompression_limit,
     failing_decoder,
+    limit_error,
     ros1_decoder,
     store_by_distro,
 )
@@ -112,6 +118,7 @@ _TIME = struct.Struct("<II")  # sec, nsec
 _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 _LZ4_CONTENT_SIZE_FLAG = 0x08
 _NS_PER_S = 1_000_000_000
+_CHUNK_SLACK = 1 << 16  # a compressed stream's overhead over its data [bytes]
 
 _DEFINITION_FORMATS: dict[MessageDefinitionFormat, DefinitionFormat] = {
     MessageDefinitionFormat.MSG: "msg",
@@ -132,6 +139,87 @@ class _Storage(Protocol):
         stop: int | None = None,
     ) -> Iterator[tuple[Connection, int, bytes]]:
         """Yield (connection, log time, payload) in log-time order."""
+
+
+class Ros1Reader(_RosbagsRos1Reader):
+    """rosbags' ROS 1 reader, decompressing each chunk through the bounded decompressor.
+
+    rosbags decompresses a whole chunk with ``bz2.decompress`` or ``lz4.frame.decompress``,
+    with no bound: a chunk of a few hundred kilobytes that expands to gigabytes would take the
+    machine down. Here every chunk decompresses to exactly the size its record declares, never
+    past :func:`~safety_audit.readers._decode.decompression_limit`, or fails with
+    :class:`~safety_audit.readers._decode.CorruptChunkError`.
+
+    Such a chunk is skipped, not the end of reading: its messages are left out, the reading goes
+    on with the next chunk, and ``on_bad`` hears of it.
+
+    Args:
+        path: The bag.
+        on_bad: Called with a skipped chunk's file offset, the cause, and the log time reading
+            had reached (ns).
+    """
+
+    def __init__(
+        self, path: str | RPath, on_bad: Callable[[int, str, int], None] | None = None
+    ) -> None:
+        super().__init__(path)
+        self._on_bad = on_bad
+        self._bad: set[int] = set()
+        self._failed: int | None = None
+
+    def messages(
+        self,
+        connections: Collection[Connection] = (),
+        start: int | None = None,
+        stop: int | None = None,
+    ) -> Generator[tuple[Connection, int, bytes], None, None]:
+        """Yield rosbags' messages, skipping the chunks that cannot be decompressed."""
+        last: int | None = None
+        at_last = 0  # messages yielded at the log time ``last``
+        while True:
+            skip = at_last
+            try:
+                for conn, t, data in super().messages(
+                    connections, start if last is None else last, stop
+                ):
+                    if t == last and skip:
+                        skip -= 1  # yielded before the chunk failed
+                        continue
+                    at_last = at_last + 1 if t == last else 1
+                    last = t
+                    yield conn, t, data
+            except CorruptChunkError as err:
+                pos, self._failed = self._failed, None
+                if pos is None or pos in self._bad:
+                    raise
+                self._bad.add(pos)
+                self.current_chunk = (-1, io.BytesIO())  # rosbags closed the one it held
+                for index in self.indexes.values():
+                    index[:] = [entry for entry in index if entry.chunk_pos != pos]
+                if self._on_bad is not None:
+                    self._on_bad(pos, str(err), last if last is not None else (start or 0))
+                continue
+            return
+
+    def read_chunk(self) -> _Ros1Chunk:
+        """Read a chunk record header; its decompressor is bounded by the size it declares."""
+        assert self.bio is not None
+        start = self.bio.tell()
+        chunk: _Ros1Chunk = super().read_chunk()
+        end = self.bio.tell()
+        self.bio.seek(start)
+        header = _Ros1Header.read(self.bio, _Ros1RecordType.CHUNK)
+        self.bio.seek(end)
+        method = header.get_string("compression")
+        size = header.get_uint32("size")
+        return chunk._replace(decompressor=functools.partial(self._chunk, start, method, size))
+
+    def _chunk(self, pos: int, method: str, size: int, data: bytes) -> bytes:
+        try:
+            return decompress_bounded(method, data, size)
+        except CorruptChunkError:
+            self._failed = pos
+            raise
 
 
 def _log_time(item: tuple[Connection, int, bytes]) -> int:
@@ -157,6 +245,7 @@ class BagSource(LogSource):
         super().__init__(path, fmt)
         self._reader: Ros1Reader | Ros2Reader | None = None
         self._scan: _Ros1Scan | None = None
+        self._bad_chunks: set[int] = set()
         self._index: Bag1 | None = None
         self._connections: list[Connection] = []
         self._in_order = True
@@ -257,7 +346,7 @@ class BagSource(LogSource):
             return
         if problem is None:
             try:
-                self._open_rosbags(Ros1Reader(self._path))
+                self._open_rosbags(Ros1Reader(self._path, self._bad_chunk))
                 return
             except LogReadError:
                 raise
@@ -283,10 +372,18 @@ class BagSource(LogSource):
         ]
         self._take_span(bag.start_ns, bag.stop_ns)
 
+    def _bad_chunk(self, pos: int, why: str, at_ns: int) -> None:
+        """Note a ROS 1 chunk that rosbags' reader skipped (once, however many readers)."""
+        if pos in self._bad_chunks:
+            return
+        self._bad_chunks.add(pos)
+        detail = f"a chunk at byte {pos} cannot be read ({why}); its messages are skipped"
+        self._note(IntegrityIssue(IntegrityKind.UNREADABLE, "", at_ns, at_ns, detail))
+
     def _ros1_reader(self) -> Ros1Reader:
         """The rosbags reader of a sound ROS 1 bag, opened on first use."""
         if self._reader is None:
-            reader = Ros1Reader(self._path)
+            reader = Ros1Reader(self._path, self._bad_chunk)
             reader.open()
             self._reader = reader
         assert isinstance(self._reader, Ros1Reader)
@@ -338,13 +435,18 @@ class BagSource(LogSource):
             return None
         storage = self._reader.storage
         storages = getattr(storage, "storages", None)
-        metadata = getattr(storage, "metadata", None)
-        if (
-            not isinstance(storages, list)
-            or getattr(metadata, "compression_mode", None) == "message"
-        ):
-            return None  # a lone storage file, or per-message compression: rosbags' own path
+        if not isinstance(storages, list):
+            return None  # a lone storage file: rosbags' own path
         return cast("list[_Storage]", storages)
+
+    def _per_message(self) -> bool:
+        """Whether the bag's metadata declares per-message compression.
+
+        Such messages are decompressed here, bounded; rosbags' own path would decompress each
+        with no limit.
+        """
+        metadata = getattr(getattr(self._reader, "storage", None), "metadata", None)
+        return getattr(metadata, "compression_mode", None) == "message"
 
     def _raw_messages(
         self,
@@ -358,10 +460,13 @@ class BagSource(LogSource):
         storages = self._storages()
         if storages is not None:
             streams = []
+            compressed = self._per_message()
             for storage in storages:
                 conns = [c for c in storage.connections if topics is None or c.topic in topics]
                 if conns:
-                    streams.append(storage.messages(conns, start_ns, stop_ns))
+                    found = storage.messages(conns, start_ns, stop_ns)
+                    own = {c.id: c for c in conns}
+                    streams.append(_relabel(found, own, compressed=compressed))
             return heapq.merge(*streams, key=_log_time)
         conns = [c for c in self._connections if topics is None or c.topic in topics]
         if not conns:
@@ -419,7 +524,7 @@ class BagSource(LogSource):
         """
         streams = []
         for conn in conns:
-            reader = stack.enter_context(Ros1Reader(self._path))
+            reader = stack.enter_context(Ros1Reader(self._path, self._bad_chunk))
             own = [c for c in reader.connections if c.id == conn.id]
             streams.append(reader.messages(connections=own, start=start_ns, stop=stop_ns))
         return heapq.merge(*streams, key=_log_time)
@@ -687,6 +792,11 @@ def _check_chunk(bag: _BagFile, pos: int, limit: int) -> int:
     size = _field_int(record.fields, "size", 4)
     if compression not in _ROS1_COMPRESSIONS:
         raise _BagRecordError(f"the chunk at byte {pos} has unknown compression {compression!r}")
+    if size > decompression_limit():
+        raise _BagRecordError(f"the chunk at byte {pos} {limit_error(size, declared=True)}")
+    if record.data_length > decompression_limit() + _CHUNK_SLACK:
+        what = limit_error(record.data_length, declared=True)
+        raise _BagRecordError(f"the chunk at byte {pos} (its compressed data) {what}")
     if compression == "none" and size != record.data_length:
         raise _BagRecordError(
             f"the uncompressed chunk at byte {pos} declares {size} bytes but holds "
@@ -809,6 +919,10 @@ class _Ros1Scan:
         try:
             compression = _field_text(record.fields, "compression")
             declared = _field_int(record.fields, "size", 4)
+            if record.data_length > decompression_limit() + _CHUNK_SLACK:
+                raise CorruptChunkError(
+                    f"its compressed data {limit_error(record.data_length, declared=True)}"
+                )
             raw = self._bag.read(record.data_at, min(record.data_length, size - record.data_at))
             data = decompress_bounded(compression, raw, declared, partial=cut)
         except (_BagRecordError, CorruptChunkError) as err:
@@ -943,17 +1057,11 @@ def _unzstd_file(source: Path, target: Path) -> None:
 
 
 def _unzstd_message(data: bytes) -> bytes:
-    """Decompress one per-message-compressed payload, never past ``MAX_CHUNK_BYTES``."""
-    out = bytearray()
-    with zstandard.ZstdDecompressor().stream_reader(
-        io.BytesIO(data), read_across_frames=True
-    ) as reader:
-        while piece := reader.read(1 << 20):
-            out += piece
-            if len(out) > MAX_CHUNK_BYTES:
-                msg = f"a compressed message decompresses to more than {MAX_CHUNK_BYTES} bytes"
-                raise Ros2ReaderError(msg)
-    return bytes(out)
+    """Decompress one per-message-compressed payload, never past the decompression limit."""
+    try:
+        return decompress_unit("zstd", data)
+    except CorruptChunkError as err:
+        raise Ros2ReaderError(f"a compressed message: {err}") from None
 
 
 def _compressed_messages(storage: Sqlite3Reader | McapReader) -> bool:
