@@ -148,7 +148,7 @@ def test_a_supervisor_only_change_calls_neither_the_reader_nor_the_detectors_aga
     first = counterfactual(THRUSTER, {"supervisor.xcrit": 30})
     assert calls == {"read": 1, "detect": 1}
     assert not first.detection_rerun
-    assert list(private_cache.rglob("*.pickle"))
+    assert list(private_cache.rglob("*.npz"))
 
     # A later run (a new process would start the same way): nothing is read or detected.
     second = counterfactual(THRUSTER, {"supervisor.xcrit": 40, "supervisor.zmin": 50})
@@ -196,9 +196,12 @@ def test_what_reaches_detection_is_in_its_key() -> None:
 
 def test_a_damaged_cache_entry_is_recomputed(private_cache: Path) -> None:
     counterfactual(THRUSTER, {"supervisor.xcrit": 30})
-    for entry in private_cache.rglob("*.pickle"):
-        entry.write_bytes(b"not a pickle")
-    again = counterfactual(THRUSTER, {"supervisor.xcrit": 30})
+    entries = list(private_cache.rglob("*.npz"))
+    assert entries
+    for entry in entries:
+        entry.write_bytes(b"not an entry")
+    with pytest.warns(SafetyAuditWarning, match="detection cache: entry .* is refused"):
+        again = counterfactual(THRUSTER, {"supervisor.xcrit": 30})
     assert again.reads == 1
     assert again.detections == 1
     assert again.baseline.verdict.aborted
