@@ -43,13 +43,12 @@ import io
 import itertools
 import os
 import re
-import shutil
 import struct
 from collections.abc import Collection, Generator, Iterable, Iterator, Mapping
 from contextlib import ExitStack
 from pathlib import Path
 from tempfile import TemporaryDirectory
-from typing import TYPE_CHECKING, BinaryIO, NamedTuple, Protocol, cast
+from typing import TYPE_CHECKING, BinaryIO, NamedTuple
 
 import zstandard
 from rosbags.interfaces import (
@@ -68,15 +67,17 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from rosbags.typesys.msg import normalize_msgtype
 
 from safety_audit.errors import LogReadError
+from safety_audit.readers._bag2_metadata import MetadataError, read_metadata
 from safety_audit.readers._decode import (
-    MAX_CHUNK_BYTES,
     CorruptChunkError,
     Decoder,
     DefinitionFormat,
     TypeRegistry,
     cdr_decoder,
     decompress_bounded,
+    decompression_limit,
     failing_decoder,
+    max_memory,
     ros1_decoder,
     store_by_distro,
 )
@@ -89,6 +90,7 @@ from safety_audit.readers._source import (
     one_line,
     read_error,
 )
+from safety_audit.readers._sqlite_scan import sqlite_storage_problem
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
 
 if TYPE_CHECKING:
@@ -112,26 +114,13 @@ _TIME = struct.Struct("<II")  # sec, nsec
 _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 _LZ4_CONTENT_SIZE_FLAG = 0x08
 _NS_PER_S = 1_000_000_000
+_PIECE_BYTES = 1 << 20
 
 _DEFINITION_FORMATS: dict[MessageDefinitionFormat, DefinitionFormat] = {
     MessageDefinitionFormat.MSG: "msg",
     MessageDefinitionFormat.IDL: "idl",
     MessageDefinitionFormat.NONE: "none",
 }
-
-
-class _Storage(Protocol):
-    """One storage file of a rosbag2 directory, as rosbags' storage plugins expose it."""
-
-    connections: list[Connection]
-
-    def messages(
-        self,
-        connections: Collection[Connection],
-        start: int | None = None,
-        stop: int | None = None,
-    ) -> Iterator[tuple[Connection, int, bytes]]:
-        """Yield (connection, log time, payload) in log-time order."""
 
 
 def _log_time(item: tuple[Connection, int, bytes]) -> int:
@@ -160,6 +149,7 @@ class BagSource(LogSource):
         self._index: Bag1 | None = None
         self._connections: list[Connection] = []
         self._in_order = True
+        self._tally = _RowTally()
         if fmt == "ros1":
             self._open_ros1()
         else:
@@ -181,6 +171,11 @@ class BagSource(LogSource):
         """
         storage = self._reader.storage if isinstance(self._reader, Ros2Reader) else None
         return tuple(storage.paths) if isinstance(storage, _StorageDirectory) else ()
+
+    def _directory(self) -> _Directory | None:
+        """The bag directory's storage reader; None for a lone storage file and ROS 1."""
+        storage = self._reader.storage if isinstance(self._reader, Ros2Reader) else None
+        return storage if isinstance(storage, _Directory) else None
 
     @property
     def ros1_index(self) -> Bag1 | None:
@@ -227,10 +222,12 @@ class BagSource(LogSource):
                 if damage is not None:
                     raise read_error(self._path, damage)
         try:
-            if self._path.is_dir() and not (self._path / "metadata.yaml").is_file():
+            if not self._path.is_dir():
+                self._open_lone_storage()
+            elif not (self._path / "metadata.yaml").is_file():
                 self._open_rosbags(_StorageFilesReader(self._path))
             else:
-                self._open_rosbags(Ros2Reader(self._path))
+                self._open_rosbags(_MetadataReader(self._path))
         except LogReadError:
             raise
         except Exception as err:  # rosbags raises assorted errors on damaged bags
@@ -244,6 +241,25 @@ class BagSource(LogSource):
             self._note(
                 IntegrityIssue(IntegrityKind.TRUNCATED, "", self._end_ns, self._end_ns, detail)
             )
+        directory = self._directory()
+        for note in directory.notes if directory is not None else ():
+            self._note(
+                IntegrityIssue(IntegrityKind.UNREADABLE, "", self._start_ns, self._end_ns, note)
+            )
+
+    def _open_lone_storage(self) -> None:
+        """Open a lone ``.db3`` storage file, its schema checked first."""
+        if self._path.suffix == ".db3":
+            problem = sqlite_storage_problem(self._path)
+            if problem is not None:
+                msg = f"not readable rosbag2 storage: {problem}"
+                raise Ros2ReaderError(msg)
+        reader = Ros2Reader(self._path)
+        self._open_rosbags(reader)
+        storage = reader.storage
+        if isinstance(storage, (Sqlite3Reader, McapReader)):
+            span = _storage_span(storage)
+            self._start_ns, self._end_ns = (0, 0) if span is None else (span[0], span[1] - 1)
 
     def _open_ros1(self) -> None:
         try:
@@ -332,20 +348,6 @@ class BagSource(LogSource):
 
     # --- iteration ----------------------------------------------------------------------------
 
-    def _storages(self) -> list[_Storage] | None:
-        """The storage files of a bag directory, when the bag can be read from them directly."""
-        if not isinstance(self._reader, Ros2Reader):
-            return None
-        storage = self._reader.storage
-        storages = getattr(storage, "storages", None)
-        metadata = getattr(storage, "metadata", None)
-        if (
-            not isinstance(storages, list)
-            or getattr(metadata, "compression_mode", None) == "message"
-        ):
-            return None  # a lone storage file, or per-message compression: rosbags' own path
-        return cast("list[_Storage]", storages)
-
     def _raw_messages(
         self,
         topics: frozenset[str] | None,
@@ -355,17 +357,14 @@ class BagSource(LogSource):
     ) -> Iterator[tuple[Connection, int, bytes]]:
         if self._scan is not None:
             return self._scanned(topics, start_ns, stop_ns)
-        storages = self._storages()
-        if storages is not None:
-            streams = []
-            for storage in storages:
-                conns = [c for c in storage.connections if topics is None or c.topic in topics]
-                if conns:
-                    streams.append(storage.messages(conns, start_ns, stop_ns))
-            return heapq.merge(*streams, key=_log_time)
         conns = [c for c in self._connections if topics is None or c.topic in topics]
         if not conns:
             return iter(())
+        if isinstance(self._reader, Ros2Reader):
+            stream = self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+            if self._directory() is not None:
+                return stream  # checked row by row there
+            return _checked(stream, self._tally)
         if self._index is not None:
             if len(conns) > 1 and self._chunks_overlap():
                 return self._ros1_per_connection(conns, start_ns, stop_ns, stack)
@@ -443,6 +442,11 @@ class BagSource(LogSource):
                 self._note(
                     IntegrityIssue(IntegrityKind.UNREADABLE, "", last_ns, self._end_ns, detail)
                 )
+            finally:
+                directory = self._directory()
+                tally = directory.tally if directory is not None else self._tally
+                for issue in tally.issues(self._start_ns, self._end_ns):
+                    self._note(issue)
 
     # --- decoding -----------------------------------------------------------------------------
 
@@ -934,68 +938,224 @@ def storage_files(folder: Path) -> list[Path]:
     return sorted(kept, key=_split_order)
 
 
+_FILE_RATIO = 100
+"""A compressed storage file may expand to 100 times its size (real sqlite bags: 3 to 15)."""
+
+_FILE_CAP_SHARE = 64
+"""... and never past 64 times the memory budget (64 GiB under the default 1 GiB)."""
+
+_INT64_MAX = 2**63 - 1
+
+
+def file_decompression_limit(compressed_bytes: int) -> int:
+    """Return the most bytes one file-compressed storage file may decompress to on disk.
+
+    A storage file is decompressed into a temporary file, not into memory, so the bound is on
+    disk use and time: ``_FILE_RATIO`` times its compressed size, at least one decompressed
+    unit of the memory budget (:func:`~._decode.decompression_limit`, 128 MiB under the
+    default), at most ``_FILE_CAP_SHARE`` times the budget (64 GiB under the default). A
+    zstd bomb (a few MB expanding to gigabytes) stops at the first bound it passes, in well
+    under a second; ``--max-memory`` raises both the floor and the cap.
+
+    Args:
+        compressed_bytes: Size of the compressed file. [bytes]
+    """
+    ceiling = _FILE_CAP_SHARE * max_memory()
+    return min(ceiling, max(decompression_limit(), _FILE_RATIO * compressed_bytes))
+
+
 def _unzstd_file(source: Path, target: Path) -> None:
-    """Decompress a file-compressed storage file (one or more zstd frames)."""
-    with source.open("rb") as packed, target.open("wb") as unpacked:
+    """Decompress a file-compressed storage file (one or more zstd frames), bounded.
+
+    Streamed piece by piece into ``target``, which must not exist; decompression stops as soon
+    as the output passes :func:`file_decompression_limit`. The caller removes ``target``'s
+    folder, on error too.
+
+    Raises:
+        rosbags.rosbag2.ReaderError: The file is not zstd, is corrupt, or expands past the bound.
+        OSError: It cannot be read, or the output cannot be written (a full disk).
+    """
+    fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    with source.open("rb") as packed, os.fdopen(fd, "wb") as unpacked:
+        limit = file_decompression_limit(os.fstat(packed.fileno()).st_size)
+        written = 0
         decompressor = zstandard.ZstdDecompressor()
-        with decompressor.stream_reader(packed, read_across_frames=True) as reader:
-            shutil.copyfileobj(reader, unpacked)
+        try:
+            with decompressor.stream_reader(packed, read_across_frames=True) as reader:
+                while piece := reader.read(_PIECE_BYTES):
+                    written += len(piece)
+                    if written > limit:
+                        msg = (
+                            f"storage file {source.name} decompresses to more than {limit} bytes "
+                            f"({_FILE_RATIO} times its size, or the --max-memory bound): "
+                            "a zstd bomb or damage, not a recording"
+                        )
+                        raise Ros2ReaderError(msg)
+                    unpacked.write(piece)
+        except zstandard.ZstdError as err:
+            msg = f"storage file {source.name} is not readable zstd ({one_line(err)})"
+            raise Ros2ReaderError(msg) from None
+
+
+class _MessageTooLargeError(Exception):
+    """A per-message-compressed payload that cannot be decompressed within the bound."""
 
 
 def _unzstd_message(data: bytes) -> bytes:
-    """Decompress one per-message-compressed payload, never past ``MAX_CHUNK_BYTES``."""
-    out = bytearray()
-    with zstandard.ZstdDecompressor().stream_reader(
-        io.BytesIO(data), read_across_frames=True
-    ) as reader:
-        while piece := reader.read(1 << 20):
-            out += piece
-            if len(out) > MAX_CHUNK_BYTES:
-                msg = f"a compressed message decompresses to more than {MAX_CHUNK_BYTES} bytes"
-                raise Ros2ReaderError(msg)
-    return bytes(out)
+    """Decompress one per-message-compressed payload, never past ``decompression_limit()``.
+
+    Raises:
+        _MessageTooLargeError: It expands past the bound, or is not readable zstd.
+    """
+    limit = decompression_limit()
+    pieces: list[bytes] = []
+    total = 0
+    try:
+        with zstandard.ZstdDecompressor().stream_reader(
+            io.BytesIO(data), read_across_frames=True
+        ) as reader:
+            while piece := reader.read(min(_PIECE_BYTES, limit + 1 - total)):
+                pieces.append(piece)
+                total += len(piece)
+                if total > limit:
+                    msg = f"a compressed message decompresses to more than {limit} bytes"
+                    raise _MessageTooLargeError(msg)
+    except zstandard.ZstdError as err:
+        raise _MessageTooLargeError(f"a compressed message is not readable zstd ({err})") from None
+    return b"".join(pieces)
+
+
+class _RowTally:
+    """Messages skipped while reading, by topic and cause, to become integrity records.
+
+    rosbag2 writes an INTEGER log time and a BLOB payload in every row; a row holding anything
+    else (text, a real number, NULL, an integer payload) is skipped, as is a negative log time
+    and a compressed payload that cannot be decompressed within the bound.
+    """
+
+    def __init__(self) -> None:
+        self.skipped: dict[tuple[str, str], int] = {}
+
+    def add(self, topic: str, why: str) -> None:
+        """Count one skipped message of ``topic``."""
+        self.skipped[(topic, why)] = self.skipped.get((topic, why), 0) + 1
+
+    def issues(self, start_ns: int, end_ns: int) -> list[IntegrityIssue]:
+        """One record per topic and cause counted so far, dated by the bag's span."""
+        return [
+            IntegrityIssue(
+                IntegrityKind.UNREADABLE,
+                topic,
+                start_ns,
+                end_ns,
+                f"{count} message{'s' if count != 1 else ''} skipped: {why}",
+            )
+            for (topic, why), count in sorted(self.skipped.items())
+        ]
+
+
+def _checked(
+    messages: Iterable[tuple[Connection, object, object]],
+    tally: _RowTally,
+    *,
+    compressed: bool = False,
+) -> Iterator[tuple[Connection, int, bytes]]:
+    """Storage rows with a log time and payload of the types rosbag2 writes; others skipped."""
+    for conn, t, data in messages:
+        if type(t) is not int:
+            tally.add(conn.topic, f"its log time is {_sql_kind(t)}, not an integer")
+            continue
+        if not 0 <= t <= _INT64_MAX:
+            tally.add(conn.topic, "its log time is negative")
+            continue
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            tally.add(conn.topic, f"its payload is {_sql_kind(data)}, not binary data")
+            continue
+        if not compressed:
+            yield conn, t, bytes(data)
+            continue
+        try:
+            unpacked = _unzstd_message(bytes(data))
+        except _MessageTooLargeError as err:
+            tally.add(conn.topic, str(err))
+            continue
+        yield conn, t, unpacked
+
+
+def _sql_kind(value: object) -> str:
+    kinds = {type(None): "NULL", int: "an integer", float: "a real number", str: "text"}
+    return kinds.get(type(value), "binary data" if isinstance(value, bytes) else "unknown")
+
+
+def _first_payload(storage: Sqlite3Reader | McapReader) -> bytes:
+    """The first payload of a storage file (b"" if none, or if it is not binary data)."""
+    if isinstance(storage, Sqlite3Reader):
+        assert storage.dbconn is not None
+        row = storage.dbconn.execute("SELECT data FROM messages LIMIT 1").fetchone()
+        first = row[0] if row else b""
+        return bytes(first[:4]) if isinstance(first, bytes) else b""
+    stream = storage.messages(storage.connections)
+    try:
+        item = next(stream, None)
+    finally:
+        stream.close()
+    return b"" if item is None else bytes(item[2][:4])
 
 
 def _compressed_messages(storage: Sqlite3Reader | McapReader) -> bool:
     """Whether the storage's payloads are zstd frames (per-message compression), not CDR."""
     if not any(c.msgcount for c in storage.connections):
         return False
+    return _first_payload(storage).startswith(_ZSTD_MAGIC)
+
+
+def _storage_span(storage: Sqlite3Reader | McapReader) -> tuple[int, int, int] | None:
+    """(first log time, one past the last, message count) of a storage file; None if empty.
+
+    rosbags takes an sqlite file's span as ``MIN(timestamp)`` and ``MAX(timestamp) + 1``, which
+    a text or out-of-range timestamp turns into nonsense (sqlite orders text after numbers and
+    makes an overflowing sum a real number): here only integer log times from 0 to 2^63-1
+    count, looked up through the timestamp index.
+    """
     if isinstance(storage, Sqlite3Reader):
         assert storage.dbconn is not None
-        row = storage.dbconn.execute("SELECT data FROM messages LIMIT 1").fetchone()
-        first = bytes(row[0] or b"") if row else b""
-    else:
-        stream = storage.messages(storage.connections)
-        try:
-            item = next(stream, None)
-        finally:
-            stream.close()
-        first = b"" if item is None else bytes(item[2][:4])
-    return first.startswith(_ZSTD_MAGIC)
+        ends = []
+        for order in ("ASC", "DESC"):
+            row = storage.dbconn.execute(
+                "SELECT timestamp FROM messages WHERE timestamp BETWEEN 0 AND ? "
+                f"AND typeof(timestamp) = 'integer' ORDER BY timestamp {order} LIMIT 1",
+                (_INT64_MAX,),
+            ).fetchone()
+            if row is None:
+                return None
+            ends.append(int(row[0]))
+        count = storage.metadata.message_count
+        return ends[0], ends[1] + 1, count if type(count) is int else 0
+    meta = storage.metadata
+    if not meta.message_count:
+        return None
+    if not (0 <= meta.start_time <= _INT64_MAX and 0 <= meta.end_time - 1 <= _INT64_MAX):
+        return None
+    return meta.start_time, meta.end_time, meta.message_count
 
 
 def _relabel(
-    messages: Iterable[tuple[Connection, int, bytes]],
-    own: Mapping[int, Connection],
-    *,
-    compressed: bool,
-) -> Iterator[tuple[Connection, int, bytes]]:
-    """One storage's messages on the bag's connections, decompressed if need be."""
+    messages: Iterable[tuple[Connection, object, object]], own: Mapping[int, Connection]
+) -> Iterator[tuple[Connection, object, object]]:
+    """One storage's messages on the bag's connections."""
     for conn, t, data in messages:
-        yield own[conn.id], t, _unzstd_message(data) if compressed else data
+        yield own[conn.id], t, data
 
 
-class _StorageDirectory:
-    """A rosbag2 directory without ``metadata.yaml``, as rosbags' directory reader would see it.
+class _Directory:
+    """A rosbag2 bag directory as rosbags' directory reader would see it, on untrusted input.
 
     It implements the storage protocol of ``rosbags.rosbag2.Reader`` (``connections``,
-    ``metadata``, ``open``, ``close``, ``messages``) and, like rosbags' own directory reader,
-    lists its open storage readers in ``storages``. What ``metadata.yaml`` would say is taken
-    from the storage files: one connection per (topic, type), in order of first appearance, with
-    the message counts of every file summed and the message definition of the first storage that
-    carries one for the type; the time span and count of all files. No ``ros_distro`` is taken
-    (``metadata.yaml`` before version 8 has none either): a type without a stored definition
-    decodes with the default type store.
+    ``metadata``, ``open``, ``close``, ``messages``) and lists its open storage readers in
+    ``storages``. Messages of every storage file are merged by log time and matched to the
+    bag's connections by topic and type only; each row is checked (:func:`_checked`), skipped
+    rows counted in ``tally``. File-compressed storage files are decompressed, bounded, into a
+    private temporary directory that closing (or a failed opening) removes.
 
     Args:
         path: The bag directory.
@@ -1007,15 +1167,18 @@ class _StorageDirectory:
         self.connections: list[Connection] = []
         self.metadata = ReaderMetadata(0, _NO_MESSAGES_START, 0, 0, None, None, None, None)
         self.storages: list[Sqlite3Reader | McapReader] = []
+        self.notes: list[str] = []
+        self.tally = _RowTally()
         self._compressed: list[bool] = []
         self._stack: ExitStack | None = None
+        self._unpacked: Path | None = None
 
     def open(self) -> None:
         """Open every storage file and derive the bag's connections and time span.
 
         Raises:
-            rosbags.rosbag2.ReaderError: No storage file, a storage rosbags cannot open, or a
-                serialisation other than CDR.
+            rosbags.rosbag2.ReaderError: No storage file, a storage that cannot be opened, or
+                metadata that cannot be read.
         """
         stack = ExitStack()
         try:
@@ -1023,27 +1186,203 @@ class _StorageDirectory:
         except BaseException:
             self.storages = []
             self._compressed = []
+            self._unpacked = None
             stack.close()
             raise
         self._stack = stack
+
+    def _open(self, stack: ExitStack) -> None:
+        raise NotImplementedError
+
+    def _open_storage(
+        self, file: Path, stack: ExitStack, *, compressed: bool
+    ) -> Sqlite3Reader | McapReader:
+        """Open one storage file (decompressing it first when ``compressed``)."""
+        path = file
+        if compressed:
+            if self._unpacked is None:
+                self._unpacked = Path(
+                    stack.enter_context(TemporaryDirectory(prefix="safety-audit-"))
+                )
+            path = self._unpacked / file.stem
+            if path.exists():
+                path = self._unpacked / f"{len(self.storages)}-{file.stem}"
+            _unzstd_file(file, path)
+        if path.suffix == ".db3":
+            problem = sqlite_storage_problem(path)
+            if problem is not None:
+                msg = f"storage file {file.name}: {problem}"
+                raise Ros2ReaderError(msg)
+        storage = Sqlite3Reader(path) if path.suffix == ".db3" else McapReader(path)
+        storage.open()
+        stack.callback(storage.close)
+        self.storages.append(storage)
+        return storage
+
+    def _storage_metadata(
+        self, count: int | None = None, span: tuple[int, int] | None = None
+    ) -> tuple[int, int, int, int]:
+        """(duration, start, end, count) of the storage files, or from ``span`` if given."""
+        spans = [s for s in map(_storage_span, self.storages) if s is not None]
+        total = sum(s[2] for s in spans)
+        if span is not None:
+            start, end = span
+        else:
+            start = min((s[0] for s in spans), default=_NO_MESSAGES_START)
+            end = max((s[1] for s in spans), default=0)
+        total = total if count is None else count
+        if not total or end <= start:
+            return 0, _NO_MESSAGES_START, 0, total
+        return end - start, start, end, total
+
+    def close(self) -> None:
+        """Close every storage file (and remove the decompressed ones)."""
+        stack, self._stack = self._stack, None
+        self.connections = []
+        self.storages = []
+        self._compressed = []
+        self._unpacked = None
+        self.metadata = ReaderMetadata(0, _NO_MESSAGES_START, 0, 0, None, None, None, None)
+        if stack is not None:
+            stack.close()
+
+    def messages(
+        self,
+        connections: Collection[Connection],
+        start: int | None = None,
+        stop: int | None = None,
+    ) -> Generator[tuple[Connection, int, bytes], None, None]:
+        """Yield (connection, log time, payload) of these connections, merged by log time."""
+        wanted: dict[tuple[str, str], Connection] = {}
+        for conn in connections:
+            wanted.setdefault((conn.topic, conn.msgtype), conn)
+        streams = []
+        for storage, compressed in zip(self.storages, self._compressed, strict=True):
+            own = {
+                c.id: wanted[(c.topic, c.msgtype)]
+                for c in storage.connections
+                if (c.topic, c.msgtype) in wanted
+            }
+            if own:
+                conns = [c for c in storage.connections if c.id in own]
+                stream = storage.messages(conns, start, stop)
+                streams.append(_checked(_relabel(stream, own), self.tally, compressed=compressed))
+        yield from heapq.merge(*streams, key=_log_time)
+
+    def _check_cdr(self) -> None:
+        formats = {
+            c.ext.serialization_format
+            for c in self.connections
+            if isinstance(c.ext, ConnectionExtRosbag2)
+        }
+        if noncdr := formats - {"cdr"}:
+            msg = f"Serialization format {noncdr!r} is not supported."
+            raise Ros2ReaderError(msg)
+
+
+class _MetadataDirectory(_Directory):
+    """A rosbag2 directory with ``metadata.yaml``, its metadata type-checked.
+
+    Connections come from ``metadata.yaml`` (one per topic entry, numbered in order), each with
+    the message definition of the first storage file that carries one for its type, as
+    rosbags' own directory reader makes them; a descriptive field of the metadata that is wrong
+    (see :mod:`._bag2_metadata`) is replaced by what the storage files say, with a note.
+    """
+
+    def _open(self, stack: ExitStack) -> None:
+        try:
+            meta = read_metadata(self.path)
+        except MetadataError as err:
+            raise Ros2ReaderError(str(err)) from None
+        self.notes = list(meta.notes)
+        self.paths = [self.path / name for name in meta.relative_file_paths]
+        if missing := [p.name for p in self.paths if not p.is_file()]:
+            shown = ", ".join(missing[:5]) + (
+                f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+            )
+            msg = f"storage files listed in metadata.yaml are missing: {shown}"
+            raise Ros2ReaderError(msg)
+        for file in self.paths:
+            storage = self._open_storage(file, stack, compressed=meta.compression_mode == "file")
+            self._compressed.append(meta.compression_mode == "message")
+            if meta.storage_identifier == "sqlite3" and not isinstance(storage, Sqlite3Reader):
+                msg = f"storage file {file.name} is not sqlite3, as metadata.yaml says"
+                raise Ros2ReaderError(msg)
+        definitions: dict[str, MessageDefinition] = {}
+        stored: dict[tuple[str, str], int] = {}
+        for storage in self.storages:
+            for conn in storage.connections:
+                if conn.msgdef.format != MessageDefinitionFormat.NONE:
+                    definitions.setdefault(conn.msgtype, conn.msgdef)
+                key = (conn.topic, conn.msgtype)
+                stored[key] = stored.get(key, 0) + conn.msgcount
+        self.connections = [
+            Connection(
+                id=i + 1,
+                topic=topic.name,
+                msgtype=topic.msgtype,
+                msgdef=definitions.get(
+                    topic.msgtype, MessageDefinition(MessageDefinitionFormat.NONE, "")
+                ),
+                digest=topic.digest,
+                msgcount=(
+                    topic.message_count
+                    if topic.message_count is not None
+                    else stored.get((topic.name, topic.msgtype), 0)
+                ),
+                ext=ConnectionExtRosbag2(topic.serialization_format, []),
+                owner=self,
+            )
+            for i, topic in enumerate(meta.topics)
+        ]
+        self._check_cdr()
+        span = None
+        if meta.start_ns is not None and meta.duration_ns is not None:
+            span = (meta.start_ns, meta.start_ns + meta.duration_ns + 1)
+        duration, start, end, count = self._storage_metadata(meta.message_count, span)
+        self.metadata = ReaderMetadata(
+            duration=duration,
+            start_time=start,
+            end_time=end,
+            message_count=count,
+            compression_format=meta.compression_format,
+            compression_mode=meta.compression_mode,
+            ros_distro=meta.ros_distro,
+            custom=None,
+        )
+        self._foreign_rows()
+
+    def _foreign_rows(self) -> None:
+        """Note sqlite rows whose topic id names no topic: rosbags' join drops them unseen."""
+        for path, storage in zip(self.paths, self.storages, strict=True):
+            if not isinstance(storage, Sqlite3Reader):
+                continue
+            joined = sum(c.msgcount for c in storage.connections)
+            total = storage.metadata.message_count
+            if type(total) is int and total > joined:
+                self.notes.append(
+                    f"storage file {path.name}: {total - joined} messages name a topic id its "
+                    "topics table does not hold; they are skipped"
+                )
+
+
+class _StorageDirectory(_Directory):
+    """A rosbag2 directory without ``metadata.yaml``, read from its storage files.
+
+    What ``metadata.yaml`` would say is taken from the storage files: one connection per
+    (topic, type), in order of first appearance, with the message counts of every file summed
+    and the message definition of the first storage that carries one for the type; the time
+    span and count of all files. No ``ros_distro`` is taken (``metadata.yaml`` before version 8
+    has none either): a type without a stored definition decodes with the default type store.
+    """
 
     def _open(self, stack: ExitStack) -> None:
         self.paths = storage_files(self.path)
         if not self.paths:
             msg = "no metadata.yaml and no rosbag2 storage file (.db3, .mcap)"
             raise Ros2ReaderError(msg)
-        unpacked: Path | None = None
         for file in self.paths:
-            path = file
-            if file.suffix == ".zstd":
-                if unpacked is None:
-                    unpacked = Path(stack.enter_context(TemporaryDirectory(prefix="safety-audit-")))
-                path = unpacked / file.stem
-                _unzstd_file(file, path)
-            storage = Sqlite3Reader(path) if path.suffix == ".db3" else McapReader(path)
-            storage.open()
-            stack.callback(storage.close)
-            self.storages.append(storage)
+            storage = self._open_storage(file, stack, compressed=file.suffix == ".zstd")
             self._compressed.append(_compressed_messages(storage))
         merged: dict[tuple[str, str], Connection] = {}
         definitions: dict[str, MessageDefinition] = {}
@@ -1060,21 +1399,13 @@ class _StorageDirectory:
         self.connections = [
             c._replace(msgdef=definitions.get(c.msgtype, c.msgdef)) for c in merged.values()
         ]
-        formats = {
-            c.ext.serialization_format
-            for c in self.connections
-            if isinstance(c.ext, ConnectionExtRosbag2)
-        }
-        if noncdr := formats - {"cdr"}:
-            msg = f"Serialization format {noncdr!r} is not supported."
-            raise Ros2ReaderError(msg)
-        spans = [s.metadata for s in self.storages if s.metadata.message_count]
-        count = sum(m.message_count for m in spans)
-        start = min((m.start_time for m in spans), default=_NO_MESSAGES_START)
-        end = max((m.end_time for m in spans), default=0)
-        mode = "message" if any(self._compressed) else "file" if unpacked is not None else None
+        self._check_cdr()
+        duration, start, end, count = self._storage_metadata()
+        mode = (
+            "message" if any(self._compressed) else "file" if self._unpacked is not None else None
+        )
         self.metadata = ReaderMetadata(
-            duration=end - start if count else 0,
+            duration=duration,
             start_time=start,
             end_time=end,
             message_count=count,
@@ -1084,36 +1415,14 @@ class _StorageDirectory:
             custom=None,
         )
 
-    def close(self) -> None:
-        """Close every storage file (and remove the decompressed ones)."""
-        stack, self._stack = self._stack, None
-        self.connections = []
-        self.storages = []
-        self._compressed = []
-        self.metadata = ReaderMetadata(0, _NO_MESSAGES_START, 0, 0, None, None, None, None)
-        if stack is not None:
-            stack.close()
 
-    def messages(
-        self,
-        connections: Collection[Connection],
-        start: int | None = None,
-        stop: int | None = None,
-    ) -> Generator[tuple[Connection, int, bytes], None, None]:
-        """Yield (connection, log time, payload) of these connections, merged by log time."""
-        wanted = {(c.topic, c.msgtype): c for c in connections}
-        streams = []
-        for storage, compressed in zip(self.storages, self._compressed, strict=True):
-            own = {
-                c.id: wanted[(c.topic, c.msgtype)]
-                for c in storage.connections
-                if (c.topic, c.msgtype) in wanted
-            }
-            if own:
-                conns = [c for c in storage.connections if c.id in own]
-                stream = storage.messages(conns, start, stop)
-                streams.append(_relabel(stream, own, compressed=compressed))
-        yield from heapq.merge(*streams, key=_log_time)
+class _MetadataReader(Ros2Reader):
+    """rosbags' rosbag2 reader, over a directory whose ``metadata.yaml`` is type-checked."""
+
+    STORAGE_PLUGINS: Mapping[str, type[ReaderProtocol]] = {
+        **Ros2Reader.STORAGE_PLUGINS,
+        "dir": _MetadataDirectory,
+    }
 
 
 class _StorageFilesReader(Ros2Reader):

@@ -21,20 +21,28 @@ import gc
 import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path, PurePath
+from pathlib import Path
 
 import apsw
 import numpy as np
 import numpy.typing as npt
-import yaml
 
-__all__ = ["Bag2", "Bag2Error", "RowBatch", "Storage", "iter_rows", "open_bag2"]
+from safety_audit.readers._bag2_metadata import MetadataError, parse_bounded, read_metadata
+
+__all__ = [
+    "Bag2",
+    "Bag2Error",
+    "RowBatch",
+    "Storage",
+    "iter_rows",
+    "open_bag2",
+    "sqlite_storage_problem",
+]
 
 Int64Array = npt.NDArray[np.int64]
 
 _BATCH_ROWS = 1 << 14
 _CACHE_KIB = 16 << 10
-_MAX_METADATA_VERSION = 9
 
 
 class Bag2Error(Exception):
@@ -147,31 +155,33 @@ def _storage(path: Path) -> Storage:
 def open_bag2(folder: Path) -> Bag2:
     """Read the metadata and the storage tables of an uncompressed sqlite3 bag directory.
 
+    The metadata is read through :func:`~._bag2_metadata.read_metadata`, as the library path
+    reads it, and each storage file's schema checked as there (:func:`sqlite_storage_problem`).
+
     Raises:
         Bag2Error: Another storage plugin, compression, a missing or unreadable metadata file,
             or an unreadable storage: the library path reads (or reports) it.
     """
     try:
-        document = yaml.safe_load((folder / "metadata.yaml").read_text(encoding="utf-8"))
-        info = document["rosbag2_bagfile_information"]
-        if int(info["version"]) > _MAX_METADATA_VERSION:
-            raise Bag2Error("metadata version")
-        if info["storage_identifier"] != "sqlite3":
-            raise Bag2Error("not sqlite3 storage")
-        if str(info.get("compression_mode", "") or "").lower() not in ("", "none"):
-            raise Bag2Error("compressed bag")
-        paths = [folder / PurePath(str(p)).name for p in info["relative_file_paths"]]
-        topics = [
-            (str(t["topic_metadata"]["name"]), str(t["topic_metadata"]["type"]))
-            for t in info["topics_with_message_count"]
-        ]
-        distro = info.get("ros_distro")
-        bag = Bag2(str(distro) if distro is not None else None, topics)
-        for path in paths:
+        meta = read_metadata(folder)
+    except MetadataError as err:
+        raise Bag2Error(str(err)) from None
+    if meta.storage_identifier != "sqlite3":
+        raise Bag2Error("not sqlite3 storage")
+    if meta.compression_mode is not None:
+        raise Bag2Error("compressed bag")
+    topics = [(t.name, t.msgtype) for t in meta.topics]
+    bag = Bag2(meta.ros_distro, topics)
+    try:
+        for name in meta.relative_file_paths:
+            path = folder / name
+            problem = sqlite_storage_problem(path)
+            if problem is not None:
+                raise Bag2Error(problem)
             bag.storages.append(_storage(path))
     except Bag2Error:
         raise
-    except Exception as err:  # yaml, apsw and key errors: let the library path report it
+    except Exception as err:  # apsw and key errors: let the library path report it
         raise Bag2Error(str(err)) from None
     return bag
 
@@ -216,19 +226,135 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
                 if not rows:
                     break
                 ids, stamps, payloads = zip(*rows, strict=True)
+                # The library path skips (and records) rows of other types: leave them to it.
+                if set(map(type, stamps)) != {int} or set(map(type, payloads)) != {bytes}:
+                    raise Bag2Error("a row holds a log time or payload of another type")
             sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
             starts = np.zeros(len(sizes), dtype=np.int64)
             np.cumsum(sizes[:-1], out=starts[1:])
             buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
             del rows, payloads
+            log_ns = np.fromiter(stamps, dtype=np.int64, count=len(stamps))
+            if log_ns.min() < 0:
+                raise Bag2Error("a row holds a negative log time")
             yield RowBatch(
                 buffer,
                 starts,
                 sizes,
                 np.fromiter(ids, dtype=np.int64, count=len(ids)),
-                np.fromiter(stamps, dtype=np.int64, count=len(stamps)),
+                log_ns,
             )
     except apsw.Error as err:
         raise Bag2Error(str(err)) from None
     finally:
         connection.close()
+
+
+_MAX_QOS_CHARS = 1 << 20
+"""Longest ``offered_qos_profiles`` text accepted (1 MiB; rosbag2 writes about 400 B a profile)."""
+
+_TOPIC_COLUMNS = ("name", "type", "serialization_format", "offered_qos_profiles")
+
+
+def _sql_kind(kind: str) -> str:
+    return {
+        "null": "NULL",
+        "integer": "an integer",
+        "real": "a real number",
+        "blob": "binary data",
+    }.get(kind, kind)
+
+
+def sqlite_storage_problem(path: Path) -> str | None:
+    """Why a rosbag2 sqlite3 storage file cannot be read, or None when its schema is sound.
+
+    The tables rosbags reads when opening the file (``topics``, ``schema``,
+    ``message_definitions``) are checked for the SQLite types rosbag2 writes, since rosbags
+    trusts them: an integer topic name, a text schema version or a billion-laughs QoS string
+    would otherwise become a traceback, or a topic whose messages are silently never read. The
+    ``messages`` rows are checked while they are read (a wrong row is skipped and counted).
+
+    Args:
+        path: The ``.db3`` file.
+
+    Returns:
+        One line naming the table, the column and what it holds; None when sound.
+    """
+    try:
+        connection = _connect(path)
+    except apsw.Error as err:
+        return f"sqlite cannot open it ({err})"
+    try:
+        return _schema_problem(connection)
+    except apsw.Error as err:
+        return f"sqlite cannot read its tables ({err})"
+    finally:
+        connection.close()
+
+
+def _columns(connection: apsw.Connection, table: str) -> list[str]:
+    return [str(row[1]) for row in connection.execute(f"PRAGMA table_info({table})")]
+
+
+def _schema_problem(connection: apsw.Connection) -> str | None:
+    tables = {
+        str(row[0])
+        for row in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")
+    }
+    missing = [t for t in ("messages", "topics") if t not in tables]
+    if missing:
+        return f"no {' and no '.join(missing)} table, so not rosbag2 storage"
+    if "schema" in tables:
+        if "schema_version" not in _columns(connection, "schema"):
+            return "its schema table has no schema_version column"
+        row = connection.execute("SELECT typeof(schema_version) FROM schema").fetchone()
+        if row is not None and row[0] != "integer":
+            return f"schema.schema_version is {_sql_kind(row[0])}, not an integer"
+    present = _columns(connection, "topics")
+    needed = ("id", "name", "type", "serialization_format")
+    if absent := [c for c in needed if c not in present]:
+        return f"its topics table has no {', '.join(absent)} column"
+    checks = [c for c in _TOPIC_COLUMNS if c in present]
+    if "type_description_hash" in present:
+        checks.append("type_description_hash")
+    kinds = ", ".join(f"typeof({c})" for c in checks)
+    for row in connection.execute(f"SELECT id, typeof(id), {kinds} FROM topics"):
+        tid, tid_kind, *found = row
+        if tid_kind != "integer":
+            return f"a topics.id is {_sql_kind(tid_kind)}, not an integer"
+        for column, kind in zip(checks, found, strict=True):
+            if kind != "text":
+                return f"topics.{column} of topic id {tid} is {_sql_kind(kind)}, not text"
+    if "offered_qos_profiles" in present:
+        for tid, qos in connection.execute("SELECT id, offered_qos_profiles FROM topics"):
+            problem = _qos_problem(str(qos))
+            if problem is not None:
+                return f"topics.offered_qos_profiles of topic id {tid} {problem}"
+    if "message_definitions" in tables:
+        columns = ("topic_type", "encoding", "encoded_message_definition")
+        if absent := [c for c in columns if c not in _columns(connection, "message_definitions")]:
+            return f"its message_definitions table has no {', '.join(absent)} column"
+        kinds = ", ".join(f"typeof({c})" for c in columns)
+        for row in connection.execute(f"SELECT id, {kinds} FROM message_definitions"):
+            did, *found = row
+            for column, kind in zip(columns, found, strict=True):
+                if kind != "text":
+                    return (
+                        f"message_definitions.{column} of row {did} is {_sql_kind(kind)}, not text"
+                    )
+    return None
+
+
+def _qos_problem(text: str) -> str | None:
+    """Why a QoS string must not reach rosbags' YAML parser, or None."""
+    if len(text) > _MAX_QOS_CHARS:
+        return f"is longer than {_MAX_QOS_CHARS} characters"
+    if not text.strip():
+        return None
+    try:
+        value = parse_bounded(text)
+    except MetadataError as err:
+        return f"is {err}"
+    if value is not None and not isinstance(value, list):
+        return "is not a list of QoS profiles"
+    return None
