@@ -207,6 +207,10 @@ def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+def _in_int64(value: object) -> bool:
+    return _is_int(value) and _INT64_MIN <= value <= _INT64_MAX  # type: ignore[operator]
+
+
 class _Checker:
     """Field checks that either fail (needed fields) or note and ignore (descriptive ones)."""
 
@@ -250,10 +254,14 @@ class _Checker:
         if key not in info:
             return None
         value = info[key]
-        if not isinstance(value, dict):
+        if not isinstance(value, dict) or inner not in value:
             self.note(key, value, f"a mapping with {inner!r}", instead)
             return None
-        return self.optional_int(value.get(inner), f"{key}.{inner}", low=low, instead=instead)
+        found = value[inner]
+        if found is None:
+            self.note(f"{key}.{inner}", found, "an integer", instead)
+            return None
+        return self.optional_int(found, f"{key}.{inner}", low=low, instead=instead)
 
 
 def read_metadata(folder: Path) -> Bag2Metadata:
@@ -317,7 +325,7 @@ def _check(document: object) -> Bag2Metadata:
         info,
         "starting_time",
         "nanoseconds_since_epoch",
-        low=_INT64_MIN,
+        low=0,
         instead="the time span is taken from the storage files",
     )
     duration_ns = check.nested_int(
@@ -437,10 +445,12 @@ def _descriptive(info: dict[object, object], check: _Checker) -> None:
             ("duration", "nanoseconds"),
         ):
             value = entry.get(key)
-            if value is not None and not (isinstance(value, dict) and _is_int(value.get(inner))):
+            if value is not None and not (isinstance(value, dict) and _in_int64(value.get(inner))):
                 check.note(f"files[{i}].{key}", value, f"a mapping with {inner!r}", "not used")
                 return
         count = entry.get("message_count")
-        if count is not None and not _is_int(count):
-            check.note(f"files[{i}].message_count", count, "an integer", "not used")
+        if count is not None and not (_in_int64(count) and count >= 0):
+            check.note(
+                f"files[{i}].message_count", count, "an integer from 0 to 2^63-1", "not used"
+            )
             return

@@ -1336,10 +1336,13 @@ class _MetadataDirectory(_Directory):
             for i, topic in enumerate(meta.topics)
         ]
         self._check_cdr()
-        span = None
-        if meta.start_ns is not None and meta.duration_ns is not None:
-            span = (meta.start_ns, meta.start_ns + meta.duration_ns + 1)
-        duration, start, end, count = self._storage_metadata(meta.message_count, span)
+        duration, start, end, count = self._storage_metadata(meta.message_count)
+        if start == _NO_MESSAGES_START and meta.start_ns is not None and meta.duration_ns:
+            # rosbags takes the span from metadata.yaml, which may disagree with the messages
+            # (rosbag2's own split-bag fixtures do; a hostile one could stretch the audited
+            # mission to years): the messages' own span wins, metadata.yaml's only without one.
+            claimed = (meta.start_ns, meta.start_ns + meta.duration_ns + 1)
+            duration, start, end, count = self._storage_metadata(count, claimed)
         self.metadata = ReaderMetadata(
             duration=duration,
             start_time=start,

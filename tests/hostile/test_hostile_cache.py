@@ -15,6 +15,7 @@ import json
 import os
 import pickle
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -164,7 +165,8 @@ def _variant(good: bytes, name: str) -> bytes:
         "a huge integer": lambda: _raw_npz(b'{"version": ' + b"9" * 5000 + b"}"),
         "not utf-8": lambda: _raw_npz(b"\xff\xfe"),
     }
-    return variants[name]()
+    make: Callable[[], bytes] = variants[name]
+    return make()
 
 
 VARIANTS = [
@@ -246,8 +248,8 @@ def test_a_folder_group_or_others_may_write_is_not_used(
     folder = _plant(tmp_path, stored).parent
     folder.chmod(mode)
     _refused(tmp_path, stored[0], "may be written by group or others")
+    other = dataclasses.replace(cf._decode(stored[1], stored[0], THRUSTER), key="0" * 64)
     with pytest.warns(SafetyAuditWarning, match="may be written by group or others"):
-        other = dataclasses.replace(cf._decode(stored[1], stored[0], THRUSTER), key="0" * 64)
         cf._DiskCache(tmp_path).store(other)
     assert len(list(folder.iterdir())) == 1  # nothing written into it
 
