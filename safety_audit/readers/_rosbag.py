@@ -1208,6 +1208,10 @@ class _Directory:
             if path.exists():
                 path = self._unpacked / f"{len(self.storages)}-{file.stem}"
             _unzstd_file(file, path)
+            if path.suffix == ".mcap":  # checked as the uncompressed ones are, before rosbags
+                damage = _mcap_storage_damage(path)
+                if damage is not None:
+                    raise Ros2ReaderError(damage.replace(path.name, file.name))
         if path.suffix == ".db3":
             problem = sqlite_storage_problem(path)
             if problem is not None:

@@ -38,7 +38,7 @@ from pathlib import Path
 import pytest
 import yaml
 import zstandard
-from rosbags.rosbag2 import CompressionFormat, CompressionMode
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -649,3 +649,31 @@ def warnings_allowed() -> Iterator[None]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SafetyAuditWarning)
         yield
+
+
+def test_a_damaged_mcap_inside_a_compressed_storage_file_is_refused_in_one_line(
+    tmp_path: Path, messages: list[tuple[str, str, int, bytes]]
+) -> None:
+    """A ``.mcap.zstd`` is checked like a ``.mcap`` once decompressed, before rosbags reads it."""
+    bag = tmp_path / "bag"
+    writer = Ros2Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
+    with writer:
+        conns = {}
+        for topic, msgtype, t, data in messages[:300]:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=HUMBLE)
+            writer.write(conns[topic], t, data)
+    (packed,) = bag.glob("*.mcap.zstd")
+    inner = bytearray(zstandard.ZstdDecompressor().stream_reader(packed.read_bytes()).read())
+    # the record after the header gets a length past the end of the file (then the file is cut)
+    at = 8 + 9 + int.from_bytes(inner[9:17], "little")
+    inner[at + 1 : at + 9] = (2**62).to_bytes(8, "little")
+    inner = inner[: len(inner) // 2]
+    packed.write_bytes(zstandard.ZstdCompressor().compress(bytes(inner)))
+    with pytest.raises(LogReadError) as err:
+        open_log(bag)
+    text = str(err.value)
+    assert "\n" not in text
+    assert text.startswith(str(bag))
+    assert packed.name in text
