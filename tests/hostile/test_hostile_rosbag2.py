@@ -517,8 +517,7 @@ def test_a_lone_db3_with_wrong_types_is_read_with_records(
 _BOMB = textwrap.dedent(
     """
     import os, resource, sys, time
-    import safety_audit.readers._rosbag as rosbag
-from safety_audit.cli import main
+    from safety_audit.cli import main
     started = time.monotonic()
     code = main(sys.argv[1:])
     took = time.monotonic() - started
