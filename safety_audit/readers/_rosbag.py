@@ -1008,6 +1008,13 @@ def _unzstd_message(data: bytes) -> bytes:
         _MessageTooLargeError: It expands past the bound, or is not readable zstd.
     """
     limit = decompression_limit()
+    try:
+        declared = zstandard.frame_content_size(data)
+    except zstandard.ZstdError:
+        declared = -1  # not a frame: the decompressor below says why
+    if declared > limit:  # its frame says so: refused before a byte is decompressed
+        msg = f"a compressed message decompresses to more than {limit} bytes"
+        raise _MessageTooLargeError(msg)
     pieces: list[bytes] = []
     total = 0
     try:
