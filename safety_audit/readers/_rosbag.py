@@ -428,6 +428,12 @@ class BagSource(LogSource):
     ) -> Iterator[RawMessage]:
         last_ns = self._start_ns if start_ns is None else start_ns
         read = 0
+        # Rows skipped by this pass: recorded once it has seen them all (an abandoned pass
+        # would report a partial count beside the full one).
+        tally = self._tally = _RowTally()
+        directory = self._directory()
+        if directory is not None:
+            directory.tally = tally
         with ExitStack() as stack:
             try:
                 for conn, log_ns, data in self._raw_messages(topics, start_ns, stop_ns, stack):
@@ -442,11 +448,8 @@ class BagSource(LogSource):
                 self._note(
                     IntegrityIssue(IntegrityKind.UNREADABLE, "", last_ns, self._end_ns, detail)
                 )
-            finally:
-                directory = self._directory()
-                tally = directory.tally if directory is not None else self._tally
-                for issue in tally.issues(self._start_ns, self._end_ns):
-                    self._note(issue)
+            for issue in tally.issues(self._start_ns, self._end_ns):
+                self._note(issue)
 
     # --- decoding -----------------------------------------------------------------------------
 
