@@ -316,8 +316,10 @@ def _check(document: object) -> Bag2Metadata:
         raise check.fail("relative_file_paths", files, "a list of file names")
     names: list[str] = []
     for i, name in enumerate(files):
-        if not isinstance(name, str) or not PurePath(name).name or "\x00" in name:
+        if not isinstance(name, str) or not PurePath(name).name or not name.isprintable():
             raise check.fail(f"relative_file_paths[{i}]", name, "a file name")
+        if PurePath(name).name in names:  # its messages would be read twice
+            raise MetadataError(f"relative_file_paths lists {PurePath(name).name!r} twice")
         names.append(PurePath(name).name)
     compression_format, compression_mode = _compression(info, check)
     topics = _topics(info, check)

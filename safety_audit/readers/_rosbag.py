@@ -1311,7 +1311,7 @@ class _MetadataDirectory(_Directory):
         self.notes = list(meta.notes)
         self.paths = [self.path / name for name in meta.relative_file_paths]
         if missing := [p.name for p in self.paths if not p.is_file()]:
-            shown = ", ".join(missing[:5]) + (
+            shown = ", ".join(repr(name) for name in missing[:5]) + (
                 f" and {len(missing) - 5} more" if len(missing) > 5 else ""
             )
             msg = f"storage files listed in metadata.yaml are missing: {shown}"

@@ -676,3 +676,59 @@ def test_a_damaged_mcap_inside_a_compressed_storage_file_is_refused_in_one_line(
     assert "\n" not in text
     assert text.startswith(str(bag))
     assert packed.name in text
+
+
+def test_a_lying_time_span_does_not_stretch_the_mission(
+    bag: Path, messages: list[tuple[str, str, int, bytes]]
+) -> None:
+    """rosbags takes the span from metadata.yaml; here the messages' own span wins."""
+    path = bag / "metadata.yaml"
+    document = yaml.safe_load(path.read_text())
+    info = document[_ROOT]
+    info["starting_time"]["nanoseconds_since_epoch"] = 1
+    info["duration"]["nanoseconds"] = 10**18
+    path.write_text(yaml.safe_dump(document))
+    times = [t for _, _, t, _ in messages]
+    with open_log(bag) as source:
+        assert (source.start_ns, source.end_ns) == (min(times), max(times))
+
+
+@pytest.mark.parametrize(
+    ("damage", "cause"),
+    [
+        (lambda text: text + "#" * (17 << 20), "larger than"),
+        (lambda text: "\xff".encode("latin-1").decode("latin-1") + text, ""),
+        (
+            lambda text: text.replace(
+                "relative_file_paths:\n  - bag.db3",
+                "relative_file_paths:\n  - bag.db3\n  - bag.db3",
+            ),
+            "twice",
+        ),
+        (lambda text: text.replace("- bag.db3", '- "bag\\e[2J.db3"'), r"relative_file_paths\[0\]"),
+        (lambda text: text.replace("rosbag2_bagfile_information", "other"), "no 'rosbag2_"),
+        (lambda text: "[1, 2", "not valid YAML"),
+    ],
+    ids=[
+        "over 16 MiB",
+        "not UTF-8",
+        "a file listed twice",
+        "an escape in a name",
+        "no root",
+        "cut",
+    ],
+)
+def test_metadata_yaml_bounds(bag: Path, damage: Callable[[str], str], cause: str) -> None:
+    path = bag / "metadata.yaml"
+    text = damage(path.read_text())
+    if cause == "":
+        path.write_bytes(b"\xff\xfe" + text.encode())
+        cause = "not UTF-8"
+    else:
+        path.write_text(text)
+    with pytest.raises(MetadataError, match=cause):
+        read_metadata(bag)
+    with pytest.raises(LogReadError) as err:
+        open_log(bag)
+    assert "\n" not in str(err.value)
+    assert "\x1b" not in str(err.value)
