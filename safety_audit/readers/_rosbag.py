@@ -1372,14 +1372,22 @@ class _MetadataDirectory(_Directory):
     def _foreign_rows(self) -> None:
         """Note sqlite rows whose topic id names no topic: rosbags' join drops them unseen."""
         for path, storage in zip(self.paths, self.storages, strict=True):
-            if not isinstance(storage, Sqlite3Reader):
+            if not isinstance(storage, Sqlite3Reader) or storage.dbconn is None:
                 continue
             joined = sum(c.msgcount for c in storage.connections)
             total = storage.metadata.message_count
-            if type(total) is int and total > joined:
+            if type(total) is not int or total <= joined:
+                continue  # the usual case, known without another pass over the table
+            row = storage.dbconn.execute(
+                "SELECT count(*) FROM messages WHERE topic_id NOT IN (SELECT id FROM topics) "
+                "OR topic_id IS NULL"
+            ).fetchone()
+            foreign = int(row[0]) if row else 0
+            if foreign:
+                rows = "message names" if foreign == 1 else "messages name"
                 self.notes.append(
-                    f"storage file {path.name}: {total - joined} messages name a topic id its "
-                    "topics table does not hold; they are skipped"
+                    f"storage file {path.name}: {foreign} {rows} a topic id its topics table "
+                    "does not hold; skipped"
                 )
 
 
