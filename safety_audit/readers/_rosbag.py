@@ -1068,28 +1068,37 @@ def _checked(
     messages: Iterable[tuple[Connection, object, object]],
     tally: _RowTally,
     *,
+    own: Mapping[int, Connection] | None = None,
     compressed: bool = False,
 ) -> Iterator[tuple[Connection, int, bytes]]:
-    """Storage rows with a log time and payload of the types rosbag2 writes; others skipped."""
+    """Storage rows with a log time and payload of the types rosbag2 writes; others skipped.
+
+    Args:
+        messages: (storage connection, log time, payload) as the storage reader yields them.
+        tally: Where skipped rows are counted.
+        own: Storage connection id to the bag's connection each row is yielded on.
+        compressed: The payloads are zstd frames (per-message compression).
+    """
     for conn, t, data in messages:
+        label = conn if own is None else own[conn.id]
         if type(t) is not int:
-            tally.add(conn.topic, f"its log time is {_sql_kind(t)}, not an integer")
+            tally.add(label.topic, f"its log time is {_sql_kind(t)}, not an integer")
             continue
         if not 0 <= t <= _INT64_MAX:
-            tally.add(conn.topic, "its log time is negative")
+            tally.add(label.topic, f"its log time is {'negative' if t < 0 else 'past 2^63-1 ns'}")
             continue
         if not isinstance(data, (bytes, bytearray, memoryview)):
-            tally.add(conn.topic, f"its payload is {_sql_kind(data)}, not binary data")
+            tally.add(label.topic, f"its payload is {_sql_kind(data)}, not binary data")
             continue
         if not compressed:
-            yield conn, t, bytes(data)
+            yield label, t, bytes(data)
             continue
         try:
             unpacked = _unzstd_message(bytes(data))
         except _MessageTooLargeError as err:
-            tally.add(conn.topic, str(err))
+            tally.add(label.topic, str(err))
             continue
-        yield conn, t, unpacked
+        yield label, t, unpacked
 
 
 def _sql_kind(value: object) -> str:
@@ -1147,14 +1156,6 @@ def _storage_span(storage: Sqlite3Reader | McapReader) -> tuple[int, int, int] |
     if not (0 <= meta.start_time <= _INT64_MAX and 0 <= meta.end_time - 1 <= _INT64_MAX):
         return None
     return meta.start_time, meta.end_time, meta.message_count
-
-
-def _relabel(
-    messages: Iterable[tuple[Connection, object, object]], own: Mapping[int, Connection]
-) -> Iterator[tuple[Connection, object, object]]:
-    """One storage's messages on the bag's connections."""
-    for conn, t, data in messages:
-        yield own[conn.id], t, data
 
 
 class _Directory:
@@ -1280,7 +1281,7 @@ class _Directory:
             if own:
                 conns = [c for c in storage.connections if c.id in own]
                 stream = storage.messages(conns, start, stop)
-                streams.append(_checked(_relabel(stream, own), self.tally, compressed=compressed))
+                streams.append(_checked(stream, self.tally, own=own, compressed=compressed))
         yield from heapq.merge(*streams, key=_log_time)
 
     def _check_cdr(self) -> None:
