@@ -1081,6 +1081,9 @@ def _checked(
     """
     for conn, t, data in messages:
         label = conn if own is None else own[conn.id]
+        if type(t) is int and type(data) is bytes and 0 <= t <= _INT64_MAX and not compressed:
+            yield label, t, data  # every row of a sound bag
+            continue
         if type(t) is not int:
             tally.add(label.topic, f"its log time is {_sql_kind(t)}, not an integer")
             continue
