@@ -467,8 +467,12 @@ class _DiskCache:
     only if the descriptor's owner is the current user and neither group nor others may write
     it. A refused entry is a cache miss with a :class:`~safety_audit.errors.SafetyAuditWarning`;
     entries are written with :func:`~safety_audit.outputs.write_bytes` (a private temporary file
-    beside the target, renamed over it).
+    beside the target, renamed over it). Where the system cannot open a file relative to a
+    folder's descriptor without following symlinks (Windows), there is no disk cache.
     """
+
+    SUPPORTED = os.open in os.supports_dir_fd and hasattr(os, "O_NOFOLLOW")
+    """Whether entries can be opened as safely as described."""
 
     def __init__(self, root: Path) -> None:
         self.root = root
@@ -606,7 +610,8 @@ class Recording:
         """
         self.path = Path(path)
         root = cache_dir if cache_dir is not None else default_cache_dir()
-        self._disk = _DiskCache(root) if use_disk_cache and root is not None else None
+        disk = use_disk_cache and root is not None and _DiskCache.SUPPORTED
+        self._disk = _DiskCache(root) if disk and root is not None else None
         self._progress = progress
         self._fingerprint: tuple[str, int] | None = None
         self._signals: dict[str, Signals] = {}
