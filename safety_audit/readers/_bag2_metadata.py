@@ -167,8 +167,11 @@ def parse_bounded(text: str) -> object:
         raise
     except yaml.YAMLError as err:
         raise MetadataError(f"not valid YAML ({one_line(err, 160)})") from None
-    except (ValueError, TypeError, OverflowError, RecursionError) as err:
-        # a 5000-digit integer (int() refuses it), an unhashable mapping key...
+    except ValueError as err:
+        if "digits" in str(err):  # int() refuses a 5000-digit integer
+            raise MetadataError("an integer is too long to read (over 4300 digits)") from None
+        raise MetadataError(f"a value cannot be read ({one_line(err, 160)})") from None
+    except (TypeError, OverflowError, RecursionError) as err:  # an unhashable key...
         raise MetadataError(f"a value cannot be read ({one_line(err, 160)})") from None
 
 
