@@ -481,7 +481,7 @@ def test_bomb_is_bounded_and_reported(
         assert sum(p.stat().st_size for p in [path, *path.rglob("*")] if p.is_file()) < 2 * MiB
         if container == "ros2-msg" and codec != "zstd":
             # rosbag2 compresses messages with zstd only: another format is not assessable.
-            with pytest.raises(LogReadError, match="not supported"):
+            with pytest.raises(LogReadError, match=r"compression_format must be .zstd."):
                 _raw(path)
             return
         tracemalloc.start()
