@@ -23,15 +23,17 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Hashable, Iterator
+from collections.abc import Callable, Hashable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NoReturn, Protocol
+from typing import TYPE_CHECKING, Any, Literal, NoReturn, Protocol
 
 import yaml
 from yaml.composer import Composer
 from yaml.constructor import SafeConstructor
 from yaml.events import Event
-from yaml.nodes import CollectionNode, MappingNode, Node, ScalarNode, SequenceNode
+from yaml.nodes import CollectionNode, MappingNode, ScalarNode, SequenceNode
+from yaml.nodes import Node as _YamlNode
 from yaml.parser import Parser
 from yaml.reader import Reader
 from yaml.resolver import Resolver
@@ -45,6 +47,9 @@ __all__ = [
     "MAX_INT_DIGITS",
     "MAX_NODES",
     "MAX_SHOWN",
+    "Issue",
+    "Node",
+    "NodeError",
     "YamlError",
     "clip",
     "load_yaml",
@@ -183,7 +188,7 @@ class _Limits(Composer, SafeConstructor, Resolver):
         Resolver.__init__(self)
         self._depth = 0
         self._nodes = 0
-        self._root: Node | None = None
+        self._root: _YamlNode | None = None
 
     if TYPE_CHECKING:  # the parser under the limits gives these
 
@@ -192,7 +197,7 @@ class _Limits(Composer, SafeConstructor, Resolver):
 
     # --- nesting: bounded before the composer recurses ------------------------------------
 
-    def compose_node(self, parent: Node | None, index: int) -> Node | None:
+    def compose_node(self, parent: _YamlNode | None, index: int) -> _YamlNode | None:
         self._depth += 1
         try:
             self._nodes += 1  # every node written, before any alias is expanded
@@ -210,14 +215,14 @@ class _Limits(Composer, SafeConstructor, Resolver):
 
     # --- aliases: the expanded size, before anything is constructed ------------------------
 
-    def get_single_node(self) -> Node | None:
+    def get_single_node(self) -> _YamlNode | None:
         node = super().get_single_node()
         if node is not None:
             _expanded_size(node)
         self._root = node
         return node
 
-    def _at(self, node: Node) -> str:
+    def _at(self, node: _YamlNode) -> str:
         """``key.path: `` of a node, for a message; empty when it is the document itself."""
         path = _path_to(self._root, node) if self._root is not None else ""
         return f"{path}: " if path else ""
@@ -226,7 +231,7 @@ class _Limits(Composer, SafeConstructor, Resolver):
 
     def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Hashable, Any]:
         if isinstance(node, MappingNode):
-            seen: dict[object, Node] = {}
+            seen: dict[object, _YamlNode] = {}
             for key_node, _ in node.value:
                 if key_node.tag == "tag:yaml.org,2002:merge":
                     continue  # merged keys may be overridden: that is what a merge is for
@@ -300,13 +305,13 @@ except ImportError:  # PyYAML without libyaml
     pass
 
 
-def _path_to(root: Node, target: Node) -> str:
+def _path_to(root: _YamlNode, target: _YamlNode) -> str:
     """The key path of ``target`` in the document (``supervisor.zcrit``, ``tasks[0]``).
 
     A mapping's key is shown as the path of the mapping (a key has no path of its own). Each
     node is visited once; `_expanded_size` has bounded the document already.
     """
-    stack: list[tuple[Node, str]] = [(root, "")]
+    stack: list[tuple[_YamlNode, str]] = [(root, "")]
     seen: set[int] = set()
     while stack:
         node, path = stack.pop()
@@ -326,7 +331,7 @@ def _path_to(root: Node, target: Node) -> str:
     return ""
 
 
-def _expanded_size(root: Node) -> None:
+def _expanded_size(root: _YamlNode) -> None:
     """Refuse a document whose aliases expand it too far: a bomb, a cycle, or too deep.
 
     Each node is visited once (an alias is the node it names) and its expanded size and
@@ -340,7 +345,7 @@ def _expanded_size(root: Node) -> None:
     known: dict[int, tuple[int, int]] = {}  # id -> (expanded size, height)
     open_: set[int] = set()
 
-    def measure(node: Node, depth: int) -> tuple[int, int]:
+    def measure(node: _YamlNode, depth: int) -> tuple[int, int]:
         key = id(node)
         if key in open_:
             raise _Refused("an alias refers to a collection that contains it", node.start_mark)
@@ -348,7 +353,7 @@ def _expanded_size(root: Node) -> None:
             size, height = 1, 0
             if isinstance(node, CollectionNode):
                 open_.add(key)
-                children: list[Node] = (
+                children: list[_YamlNode] = (
                     [n for pair in node.value for n in pair]
                     if isinstance(node, MappingNode)
                     else list(node.value)
@@ -533,3 +538,207 @@ def _non_finite_text(text: str) -> bool:
 
 def _must(where: str, expected: str, value: object) -> ConfigError:
     return ConfigError(f"{where} must be {expected}, got {shorten(value)}")
+
+
+# --- typed access to a document ----------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Issue:
+    """One problem of a document, by key path (a profile's are `profile.ProfileIssue`).
+
+    Attributes:
+        path: Key path of the value at fault (``skills.goto.primitives.line.severity``,
+            ``tasks[0].skills[1]``); empty for the document as a whole.
+        message: What is wrong and what was expected, naming the path (``skills.goto.primitives
+            .line.severity must be one of 0, 2, 6, got 3``).
+        severity: ``error`` (the document is rejected) or ``warning`` (legal, probably not
+            meant).
+    """
+
+    path: str
+    message: str
+    severity: Literal["error", "warning"] = "error"
+
+    def __str__(self) -> str:
+        return self.message
+
+
+class NodeError(ConfigError):
+    """Values a `Node` cannot use, with the issues that say why.
+
+    Args:
+        issues: What is wrong, by key path.
+        source: The file the values came from; the message starts with it where given.
+    """
+
+    def __init__(self, issues: Sequence[Issue], source: str = "") -> None:
+        self.issues = list(issues)
+        text = "; ".join(i.message for i in self.issues) or "invalid value"
+        super().__init__(f"{source}: {text}" if source else text)
+
+
+class Node:
+    """A YAML value with its key path, so that every error can say where it is.
+
+    The one reader of a document's structure, for profiles and simulator scenarios alike:
+    mappings with their unknown and missing keys, lists, strings, booleans, choices, and numbers
+    read by `read_number` and `read_integer` (NaN and infinities refused with the key path).
+
+    A strict node (no ``sink``) raises a `NodeError` at the first problem. A collecting node
+    (a ``sink`` shared by the whole document) records the problems that need not stop the
+    reading there (an unknown key) and goes on, so that one reading finds them all; a value it
+    cannot use still raises, and the caller records that error and goes on with the next.
+
+    Args:
+        value: The value as `load_yaml` gave it.
+        path: Its key path (``faults[2].duration_s``); empty for the document.
+        source: The file or package resource it came from; a `NodeError`'s message starts
+            with it.
+        document: What messages call the document where the path is empty (``the profile``).
+        sink: Where a collecting node records problems; None for a strict node.
+    """
+
+    __slots__ = ("collecting", "document", "path", "sink", "source", "value")
+
+    def __init__(
+        self,
+        value: object,
+        path: str = "",
+        source: str = "",
+        *,
+        document: str = "the document",
+        sink: list[Issue] | None = None,
+    ) -> None:
+        self.value = value
+        self.path = path
+        self.source = source
+        self.document = document
+        self.collecting = sink is not None
+        self.sink: list[Issue] = [] if sink is None else sink
+
+    @property
+    def where(self) -> str:
+        """The key path as messages name it."""
+        return self.path or self.document
+
+    def error(self, problem: str) -> NodeError:
+        """Return a `NodeError` about this value: ``{where} {problem}``."""
+        return NodeError([Issue(self.path, f"{self.where} {problem}")], self.source)
+
+    def fail(self, expected: str) -> NodeError:
+        """Return a `NodeError` saying what this value must be."""
+        return self.error(f"must be {expected}, got {shorten(self.value)}")
+
+    def child(self, key: str | int) -> Node:
+        """Return the value at ``key`` of a mapping, or at index ``key`` of a list."""
+        sub = f"{self.path}[{key}]" if isinstance(key, int) else _join(self.path, key)
+        if isinstance(self.value, Mapping) or (isinstance(self.value, list) and isinstance(key, int)):
+            return self._node(self.value[key], sub)
+        raise self.fail("a mapping")
+
+    def mapping(
+        self,
+        required: tuple[str, ...] = (),
+        optional: tuple[str, ...] = (),
+        *,
+        abort_on_missing: bool = True,
+    ) -> dict[str, Node]:
+        """Return the known keys' values of a mapping.
+
+        Unknown keys (and keys that are not strings) are problems; a missing required key too,
+        and it stops here unless ``abort_on_missing`` is false. A collecting node records the
+        problems that do not stop it and returns the known keys.
+
+        Raises:
+            NodeError: The value is not a mapping; a required key is missing; a strict node
+                has an unknown key.
+        """
+        if not isinstance(self.value, Mapping):
+            raise self.fail("a mapping")
+        known = set(required) | set(optional)
+        issues: list[Issue] = []
+        for key in self.value:
+            if not isinstance(key, str):
+                issues.extend(self._node(key, self.path).fail("a mapping with string keys").issues)
+            elif key not in known:
+                where = _join(self.path, key)
+                allowed = ", ".join(sorted(known)) or "none"
+                issues.append(Issue(where, f"unknown key {where} (allowed here: {allowed})"))
+        missing = [
+            Issue(_join(self.path, key), f"missing key {_join(self.path, key)}")
+            for key in required
+            if key not in self.value
+        ]
+        if issues and not self.collecting:
+            raise NodeError(issues[:1], self.source)
+        if missing and (abort_on_missing or not self.collecting):
+            raise NodeError([*issues, *missing] if self.collecting else missing[:1], self.source)
+        self.sink.extend([*issues, *missing])
+        return {key: self.child(key) for key in self.value if isinstance(key, str) and key in known}
+
+    def free_mapping(self) -> dict[str, Node]:
+        """Return the values of a mapping whose keys are names the document chooses."""
+        if not isinstance(self.value, Mapping) or not all(isinstance(k, str) for k in self.value):
+            raise self.fail("a mapping with string keys")
+        return {key: self.child(key) for key in self.value}
+
+    def items(self) -> list[Node]:
+        """Return the elements of a list."""
+        if not isinstance(self.value, list):
+            raise self.fail("a list")
+        return [self.child(i) for i in range(len(self.value))]
+
+    def string(self) -> str:
+        """Return a string that is not empty or blank."""
+        if not isinstance(self.value, str) or not self.value.strip():
+            raise self.fail("a non-empty string")
+        return self.value
+
+    def number(
+        self,
+        *,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        positive: bool = False,
+    ) -> float:
+        """Return a finite number within the given bounds (inclusive), by `read_number`."""
+        try:
+            return read_number(
+                self.value, self.where, minimum=minimum, maximum=maximum, positive=positive
+            )
+        except ConfigError as err:
+            raise NodeError([Issue(self.path, str(err))], self.source) from None
+
+    def integer(self, *, minimum: int = 0) -> int:
+        """Return an integer >= ``minimum`` of at most `MAX_INT_DIGITS` digits."""
+        try:
+            return read_integer(self.value, self.where, minimum=minimum)
+        except ConfigError as err:
+            raise NodeError([Issue(self.path, str(err))], self.source) from None
+
+    def boolean(self) -> bool:
+        """Return true or false."""
+        if not isinstance(self.value, bool):
+            raise self.fail("true or false")
+        return self.value
+
+    def choice(self, *options: str) -> str:
+        """Return one of ``options``."""
+        if not isinstance(self.value, str) or self.value not in options:
+            raise self.fail("one of " + ", ".join(options))
+        return self.value
+
+    def is_null(self) -> bool:
+        """Whether the value is YAML null."""
+        return self.value is None
+
+    def _node(self, value: object, path: str) -> Node:
+        sink = self.sink if self.collecting else None
+        return Node(value, path, self.source, document=self.document, sink=sink)
+
+
+def _join(path: str, key: str) -> str:
+    """A key path one key deeper; a key too long to show is cut (messages only)."""
+    key = clip(key, 80)
+    return f"{path}.{key}" if path else key

@@ -22,8 +22,7 @@ from typing import TYPE_CHECKING, TypeVar
 
 from safety_audit.errors import ConfigError
 from safety_audit.sim._goto import Goal, GoToParams
-from safety_audit.sim._yaml import Node
-from safety_audit.yamlio import load_yaml, read_text, shorten
+from safety_audit.yamlio import Node, load_yaml, read_text, shorten
 
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
@@ -499,7 +498,7 @@ def parse_scenario(text: str, source: str = "<string>", name: str | None = None)
         ConfigError: The text is not a valid scenario.
     """
     doc = load_yaml(text, source)
-    top = Node(doc, "", source).fields(
+    top = Node(doc, "", source, document="the scenario").mapping(
         required=("name", "description", "mission"),
         optional=("summary", "seed", "onboard", "environment", "sensors", "faults"),
     )
@@ -538,7 +537,7 @@ def _numbers(
 ) -> dict[str, float]:
     """Read a flat mapping of numbers over a dataclass's defaults."""
     names = tuple(f.name for f in dataclasses.fields(defaults))
-    given = node.fields(optional=names)
+    given = node.mapping(optional=names)
     out: dict[str, float] = {}
     for key, child in given.items():
         limits = bounds.get(key, {})
@@ -566,15 +565,15 @@ def _params(node: Node, base: GoToParams) -> GoToParams:
 
 
 def _mission(node: Node) -> MissionSpec:
-    m = node.fields(required=("start", "waypoints"), optional=("task", "goto", "dwell_s", "laps"))
-    start = m["start"].fields(required=("x_m", "y_m", "yaw_deg"))
+    m = node.mapping(required=("start", "waypoints"), optional=("task", "goto", "dwell_s", "laps"))
+    start = m["start"].mapping(required=("x_m", "y_m", "yaw_deg"))
     params = _params(m["goto"], GoToParams()) if "goto" in m else GoToParams()
     waypoints = []
     nodes = m["waypoints"].items()
     if not nodes:
         raise m["waypoints"].fail("a list of at least one waypoint")
     for w in nodes:
-        wf = w.fields(required=("x_m", "y_m", "theta_deg"), optional=("name", "goto"))
+        wf = w.mapping(required=("x_m", "y_m", "theta_deg"), optional=("name", "goto"))
         waypoints.append(
             Waypoint(
                 name=wf["name"].string() if "name" in wf else "",
@@ -601,7 +600,7 @@ _SUPERVISOR_KEYS = ("zcrit", "zzcrit", "zmin", "xcrit", "ycrit", "w")
 
 
 def _onboard(node: Node) -> OnboardSpec:
-    o = node.fields(optional=("abort_after_timeout_s", "link_loss_hold_s", "supervisor"))
+    o = node.mapping(optional=("abort_after_timeout_s", "link_loss_hold_s", "supervisor"))
     abort = None
     if "abort_after_timeout_s" in o and not o["abort_after_timeout_s"].is_null():
         abort = o["abort_after_timeout_s"].number(minimum=0.0)
@@ -610,7 +609,7 @@ def _onboard(node: Node) -> OnboardSpec:
         hold = o["link_loss_hold_s"].number(positive=True)
     publish, ignore, thresholds = False, False, {}
     if "supervisor" in o:
-        s = o["supervisor"].fields(optional=("publish_mode", "ignore_timeout", *_SUPERVISOR_KEYS))
+        s = o["supervisor"].mapping(optional=("publish_mode", "ignore_timeout", *_SUPERVISOR_KEYS))
         publish = s["publish_mode"].boolean() if "publish_mode" in s else False
         ignore = s["ignore_timeout"].boolean() if "ignore_timeout" in s else False
         for key in _SUPERVISOR_KEYS:
@@ -628,15 +627,15 @@ def _onboard(node: Node) -> OnboardSpec:
 
 
 def _environment(node: Node) -> EnvironmentSpec:
-    e = node.fields(optional=("current_mps", "wind", "waves"))
+    e = node.mapping(optional=("current_mps", "wind", "waves"))
     east = north = 0.0
     if "current_mps" in e:
-        c = e["current_mps"].fields(optional=("east", "north"))
+        c = e["current_mps"].mapping(optional=("east", "north"))
         east = c["east"].number(minimum=-2.0, maximum=2.0) if "east" in c else 0.0
         north = c["north"].number(minimum=-2.0, maximum=2.0) if "north" in c else 0.0
     wind = None
     if "wind" in e and not e["wind"].is_null():
-        w = e["wind"].fields(
+        w = e["wind"].mapping(
             required=("speed_mps", "from_deg"), optional=("gust_std_mps", "gust_tau_s")
         )
         wind = WindSpec(
@@ -647,7 +646,7 @@ def _environment(node: Node) -> EnvironmentSpec:
         )
     waves = EnvironmentSpec()
     if "waves" in e:
-        v = e["waves"].fields(optional=("surge_std_n", "yaw_std_nm", "tau_s"))
+        v = e["waves"].mapping(optional=("surge_std_n", "yaw_std_nm", "tau_s"))
         waves = EnvironmentSpec(
             wave_surge_std_n=v["surge_std_n"].number(minimum=0.0) if "surge_std_n" in v else 1.0,
             wave_yaw_std_nm=v["yaw_std_nm"].number(minimum=0.0) if "yaw_std_nm" in v else 0.25,
@@ -672,14 +671,14 @@ def _rate_latency(node: Node, values: dict[str, float]) -> None:
     if "rate_hz" in values:
         every = 100.0 / values["rate_hz"]
         if abs(every - round(every)) > 1e-9:
-            raise node.fields(optional=tuple(values))["rate_hz"].fail(
+            raise node.mapping(optional=tuple(values))["rate_hz"].fail(
                 "100 Hz divided by a whole number (100, 50, 20, 10, 5, 1...)"
             )
     if (
         "latency_ms" in values
         and abs(values["latency_ms"] / 10.0 - round(values["latency_ms"] / 10.0)) > 1e-9
     ):
-        raise node.fields(optional=tuple(values))["latency_ms"].fail("a multiple of 10 ms")
+        raise node.mapping(optional=tuple(values))["latency_ms"].fail("a multiple of 10 ms")
 
 
 def _sensor(node: Node, base: _Spec, **bounds: dict[str, float | bool]) -> _Spec:
@@ -689,7 +688,7 @@ def _sensor(node: Node, base: _Spec, **bounds: dict[str, float | bool]) -> _Spec
 
 
 def _sensors(node: Node) -> SensorSpecs:
-    s = node.fields(optional=("gps1", "gps2", "imu", "compass", "battery", "heartbeat", "odometry"))
+    s = node.mapping(optional=("gps1", "gps2", "imu", "compass", "battery", "heartbeat", "odometry"))
     base = SensorSpecs()
     noise = {
         "noise_m": _NON_NEGATIVE,
@@ -750,7 +749,7 @@ def _sensors(node: Node) -> SensorSpecs:
 
 
 def _fault(node: Node, index: int, n_gotos: int) -> FaultSpec:
-    f = node.fields(
+    f = node.mapping(
         required=("target", "mode", "start_s"),
         optional=("id", "goto", "phase", "duration_s", "repeat", "params", "expect"),
     )
@@ -760,7 +759,7 @@ def _fault(node: Node, index: int, n_gotos: int) -> FaultSpec:
     mode = f["mode"].choice(*modes)
     defaults = modes[mode]
     params: dict[str, float] = {}
-    given = f["params"].fields(optional=tuple(defaults)) if "params" in f else {}
+    given = f["params"].mapping(optional=tuple(defaults)) if "params" in f else {}
     for key, default in defaults.items():
         if key in given:
             params[key] = given[key].number()
@@ -777,7 +776,7 @@ def _fault(node: Node, index: int, n_gotos: int) -> FaultSpec:
         duration = f["duration_s"].number(positive=True)
     count, every, jitter = 1, 0.0, 0.0
     if "repeat" in f:
-        r = f["repeat"].fields(required=("count", "every_s"), optional=("jitter_s",))
+        r = f["repeat"].mapping(required=("count", "every_s"), optional=("jitter_s",))
         count = r["count"].integer(minimum=1)
         every = r["every_s"].number(positive=True)
         jitter = r["jitter_s"].number(minimum=0.0) if "jitter_s" in r else 0.0
@@ -793,7 +792,7 @@ def _fault(node: Node, index: int, n_gotos: int) -> FaultSpec:
     source = "software" if target.startswith("software.") else "hardware"
     note = ""
     if "expect" in f:
-        x = f["expect"].fields(optional=("affects", "persistence", "source", "note"))
+        x = f["expect"].mapping(optional=("affects", "persistence", "source", "note"))
         if "affects" in x:
             affects = tuple(item.choice(*PRIMITIVES) for item in x["affects"].items())
         if "persistence" in x:
