@@ -1,0 +1,250 @@
+"""Reading a profile: the shipped ones, a file, a text, with its overrides, into a `Profile`."""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from importlib import resources
+from pathlib import Path
+
+from safety_audit.errors import ConfigError, SafetyAuditWarning
+from safety_audit.profile.overrides import _dump_value, apply_overrides, resolve_override_path
+from safety_audit.profile.sections import (
+    _collect,
+    _cross_check,
+    _declared,
+    _detectors,
+    _known,
+    _model,
+    _resources,
+    _signals,
+    _skills,
+    _supervisor,
+    _tasks,
+    _threshold_notes,
+)
+from safety_audit.profile.spec import Profile, ProfileIssue
+from safety_audit.yamlio import (
+    Node,
+    YamlError,
+    clip,
+    load_yaml,
+    read_text,
+)
+
+__all__ = [
+    "default_profile_path",
+    "load_profile",
+    "parse_profile",
+    "read_profile_text",
+    "shipped_profiles",
+    "validate_profile_text",
+]
+
+
+def default_profile_path() -> Path:
+    """Return the path of the shipped Zarco profile."""
+    return Path(str(resources.files("safety_audit") / "profiles" / "zarco.yaml"))
+
+
+def shipped_profiles() -> tuple[str, ...]:
+    """Return the names of the profiles shipped with the package (``zarco``...)."""
+    folder = resources.files("safety_audit") / "profiles"
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
+
+
+def read_profile_text(path: Path | str | None = None) -> tuple[str, str]:
+    """Read a profile's YAML text without validating it.
+
+    Args:
+        path: A YAML file, a shipped profile's name, or None for the shipped Zarco profile.
+
+    Returns:
+        The text, and its source as messages and provenance name it (a shipped profile by its
+        package path, so that reports are the same bytes on every machine).
+
+    Raises:
+        ConfigError: The file cannot be read, is larger than `yamlio.MAX_FILE_BYTES`, or is not
+            UTF-8 text (the same errors, and so the same exit code, as `load_profile`'s).
+    """
+    file, source = _profile_file(path)
+    return _read_profile_file(file), source
+
+
+def _read_profile_file(file: Path) -> str:
+    try:
+        return read_text(file, "profile")
+    except YamlError as err:
+        if not file.is_file():
+            shipped = ", ".join(shipped_profiles())
+            msg = f"{err} (shipped profiles: {shipped})"
+            raise ConfigError(msg) from None
+        raise
+
+
+def _profile_file(path: Path | str | None) -> tuple[Path, str]:
+    """The file a profile argument names, and its source as messages and provenance say it."""
+    name = None if path is not None else "zarco"
+    if path is not None and not Path(path).is_file() and str(path) in shipped_profiles():
+        name = str(path)
+    file = (
+        Path(str(resources.files("safety_audit") / "profiles" / f"{name}.yaml"))
+        if name
+        else Path(str(path))
+    )
+    # A shipped profile is named by its package path, not by where it was installed, so that
+    # reports of the same recording are the same bytes on every machine.
+    source = str(file) if name is None else f"safety_audit/profiles/{name}.yaml (shipped)"
+    return file, source
+
+
+def load_profile(
+    path: Path | str | None = None, overrides: Mapping[str, object] | None = None
+) -> Profile:
+    """Read and validate a profile: a YAML file, a shipped profile's name, or None for Zarco.
+
+    Args:
+        path: The YAML file, a shipped profile's name, or None for the shipped Zarco profile.
+        overrides: Values to set before validation, by key path (see `apply_overrides`).
+
+    Raises:
+        ConfigError: The file is missing, not YAML, or not a valid profile (every message names
+            the key path).
+    """
+    file, source = _profile_file(path)
+    text = _read_profile_file(file)
+    return parse_profile(text, source=source, overrides=overrides)
+
+
+def parse_profile(
+    text: str, source: str = "<string>", overrides: Mapping[str, object] | None = None
+) -> Profile:
+    """Validate a profile's YAML text.
+
+    Args:
+        text: The YAML document.
+        source: Where it came from, for messages and provenance.
+        overrides: Values to set before validation, by key path (see `apply_overrides`). The
+            profile's ``sha256`` then covers them too, and ``source`` lists them.
+
+    Raises:
+        ConfigError: The text is not a valid profile, or an override names no key. The message
+            lists every error found, each with its key path.
+    """
+    profile, issues, source = _parse(text, source, overrides)
+    errors = [i for i in issues if i.severity == "error"]
+    if errors or profile is None:
+        raise ConfigError(_message(source, errors))
+    for issue in issues:
+        warnings.warn(f"{source}: {issue.message}", SafetyAuditWarning, stacklevel=2)
+    return profile
+
+
+def validate_profile_text(
+    text: str, source: str = "<string>", overrides: Mapping[str, object] | None = None
+) -> tuple[ProfileIssue, ...]:
+    """Every problem of a profile's YAML text at once: its errors, then its warnings.
+
+    It checks exactly what `parse_profile` checks, but does not stop at the first error: the
+    sections, keys and list items around a bad value are still checked. An error that only
+    follows from another (a task naming a skill that is declared but invalid) is not repeated.
+
+    Args:
+        text: The YAML document.
+        source: Where it came from (not part of the messages).
+        overrides: Values to set first, by key path, as `parse_profile` takes them.
+
+    Returns:
+        The issues in document order, errors first; empty for a valid profile without warnings.
+
+    Raises:
+        ConfigError: An override names no key of the profile.
+    """
+    _, issues, _ = _parse(text, source, overrides)
+    return (
+        *(i for i in issues if i.severity == "error"),
+        *(i for i in issues if i.severity == "warning"),
+    )
+
+
+def _message(source: str, errors: Sequence[ProfileIssue]) -> str:
+    if len(errors) == 1:
+        return f"{source}: {errors[0].message}"
+    listed = "; ".join(e.message for e in errors)
+    return f"{source}: {len(errors)} errors: {listed}"
+
+
+def _parse(
+    text: str, source: str, overrides: Mapping[str, object] | None
+) -> tuple[Profile | None, list[ProfileIssue], str]:
+    """The profile (None when there is an error), every issue, and the source with overrides."""
+    try:
+        doc = load_yaml(text)
+    except YamlError as err:
+        return None, [ProfileIssue("", err.problem)], source
+    if overrides:
+        doc = apply_overrides(doc, overrides, source)
+        ordered = sorted(overrides.items())
+        listed = ", ".join(f"{k}={_dump_value(v)}" for k, v in ordered)
+        text = f"{text}\n# overrides: {listed}\n"
+        shown = ", ".join(f"{clip(k, 80)}={_dump_value(v, 80)}" for k, v in ordered)
+        source = f"{source} with {shown}"
+    sink: list[ProfileIssue] = []
+    root = Node(doc, "", source, document="the profile", sink=sink)
+    top = _collect(
+        sink,
+        root.mapping,
+        required=("name", "signals", "tasks", "skills"),
+        optional=("description", "supervisor", "model", "detectors", "resources"),
+        abort_on_missing=False,
+    )
+    if top is None:
+        return None, sink, source
+    resources = _collect(sink, _resources, top["resources"]) if "resources" in top else {}
+    declared_resources = _declared(top.get("resources"))
+    skills = (
+        _collect(sink, _skills, top["skills"], resources or {}, declared_resources)
+        if "skills" in top
+        else None
+    )
+    signals = _collect(sink, _signals, top["signals"]) if "signals" in top else None
+    declared_skills = _declared(top.get("skills"))
+    tasks = _collect(sink, _tasks, top["tasks"], declared_skills) if "tasks" in top else None
+    if skills is not None:
+        _cross_check(skills, signals, _declared(top.get("signals")), top.get("skills"), sink)
+    supervisor = _collect(sink, _supervisor, top.get("supervisor"))
+    model = _collect(sink, _model, top.get("model"))
+    detectors = _collect(sink, _detectors, top.get("detectors"), declared_skills)
+    name = _collect(sink, top["name"].string) if "name" in top else None
+    description = _collect(sink, top["description"].string) if "description" in top else ""
+    if supervisor is not None and tasks is not None:
+        sink.extend(_threshold_notes(supervisor, tasks))
+    if any(i.severity == "error" for i in sink):
+        return None, sink, source
+    if overrides and skills is not None and isinstance(doc, Mapping):
+        # A skill parameter set by an override is a what-if: it wins over the recording's
+        # skill_start values, which otherwise win over the profile's params.
+        for path in overrides:
+            try:
+                keys = resolve_override_path(doc, path)
+            except ConfigError:  # a list value set whole (applied already): not a parameter
+                continue
+            if len(keys) == 4 and keys[0] == "skills" and keys[2] == "params":
+                spec = skills[keys[1]]
+                skills[keys[1]] = replace(spec, pinned=spec.pinned | {keys[3]})
+    profile = Profile(
+        name=_known(name),
+        description=_known(description),
+        signals=_known(signals),
+        tasks=_known(tasks),
+        skills=_known(skills),
+        supervisor=_known(supervisor),
+        model=_known(model),
+        detectors=_known(detectors),
+        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        source=source,
+        resources=resources or {},
+    )
+    return profile, sink, source
