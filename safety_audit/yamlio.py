@@ -633,7 +633,9 @@ class Node:
     def child(self, key: str | int) -> Node:
         """Return the value at ``key`` of a mapping, or at index ``key`` of a list."""
         sub = f"{self.path}[{key}]" if isinstance(key, int) else _join(self.path, key)
-        if isinstance(self.value, Mapping) or (isinstance(self.value, list) and isinstance(key, int)):
+        if isinstance(self.value, Mapping):
+            return self._node(self.value[key], sub)
+        if isinstance(self.value, list) and isinstance(key, int):
             return self._node(self.value[key], sub)
         raise self.fail("a mapping")
 

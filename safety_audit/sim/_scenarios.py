@@ -688,7 +688,9 @@ def _sensor(node: Node, base: _Spec, **bounds: dict[str, float | bool]) -> _Spec
 
 
 def _sensors(node: Node) -> SensorSpecs:
-    s = node.mapping(optional=("gps1", "gps2", "imu", "compass", "battery", "heartbeat", "odometry"))
+    s = node.mapping(
+        optional=("gps1", "gps2", "imu", "compass", "battery", "heartbeat", "odometry")
+    )
     base = SensorSpecs()
     noise = {
         "noise_m": _NON_NEGATIVE,
