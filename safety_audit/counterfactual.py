@@ -99,8 +99,8 @@ _SCORING_FACTORS = frozenset({"severity", "extent", "occurrence"})
 _SCORING_SKILL = frozenset({"essential"})
 """A skill's settings that only the task's sum S reads."""
 
-_DETECTION_CODE = ("readers", "detectors")
-"""Packages whose source is part of the cache key, with ``profile.py`` and ``domains.py``:
+_DETECTION_CODE = ("readers", "detectors", "profile")
+"""Packages whose source is part of the cache key, with ``domains.py``:
 an edited detector (in a source checkout whose version does not change) misses the cache."""
 
 
@@ -120,7 +120,7 @@ def _digest(*parts: object) -> str:
 @cache
 def _code_digest() -> str:
     root = Path(__file__).resolve().parent
-    files = [root / "profile.py", root / "domains.py"]
+    files = [root / "domains.py"]
     for package in _DETECTION_CODE:
         files += sorted((root / package).glob("*.py"))
     digest = hashlib.sha256(tool_version().encode())

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 
 def test_cli_import_does_not_load_matplotlib_or_jinja2() -> None:
     code = (
@@ -59,3 +61,112 @@ def test_stages_import_one_way() -> None:
                 if name.startswith(forbidden)
             ]
     assert offences == []
+
+
+PACKAGE = Path(__file__).resolve().parent.parent / "safety_audit"
+
+
+def _module_name(path: Path, root: Path) -> str:
+    parts = path.relative_to(root.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _kind(name: str, root: Path) -> str | None:
+    """``package``, ``module`` or None (not a module of the tree) for a dotted name."""
+    base = root.parent.joinpath(*name.split("."))
+    if (base / "__init__.py").is_file():
+        return "package"
+    return "module" if base.with_suffix(".py").is_file() else None
+
+
+def _imported(path: Path, package: str) -> list[str]:
+    """Every dotted name a module imports: modules, and ``module.name`` for ``from`` imports."""
+    names: list[str] = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.extend(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative: from the package, one level up per extra dot
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, *([base] if base else [])])
+            names.extend(f"{base}.{alias.name}" for alias in node.names)
+    return names
+
+
+def private_reach_ins(root: Path = PACKAGE) -> list[str]:
+    """Imports of another package's underscore module, or underscore name.
+
+    A private module (``safety_audit.detectors._records``) belongs to its package: the modules
+    of that package (and of the packages below it) may import it; others import what the
+    package's face exports. Likewise a private name belongs to its module's package.
+    """
+    top = root.name
+    offences: list[str] = []
+    for path in sorted(root.rglob("*.py")):
+        module = _module_name(path, root)
+        package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+        for name in _imported(path, package):
+            parts = name.split(".")
+            if parts[0] != top:
+                continue
+            for i, part in enumerate(parts[1:], start=1):
+                if not part.startswith("_") or part.startswith("__"):
+                    continue
+                owner = ".".join(parts[:i])
+                kind = _kind(owner, root)
+                if kind is None:
+                    break  # an attribute of a name, not a module's
+                if kind == "module":  # a name of a module: its package owns it
+                    owner = owner.rpartition(".")[0]
+                if package != owner and not package.startswith(owner + "."):
+                    what = "module" if _kind(".".join(parts[: i + 1]), root) else "name"
+                    offences.append(f"{module} imports {'.'.join(parts[: i + 1])} ({what})")
+                break
+    return sorted(set(offences))
+
+
+def test_the_reach_in_check_finds_private_modules_and_names(tmp_path: Path) -> None:
+    root = tmp_path / "pkg"
+    files = {
+        "__init__.py": "",
+        "_root_helper.py": "",
+        "a/__init__.py": "from pkg.a._inner import thing\n",
+        "a/_inner.py": "",
+        "a/face.py": "from pkg.a._inner import x\nfrom . import _inner\nfrom pkg.a.face import _y\n",
+        "a/deep/__init__.py": "from pkg.a import _inner\n",
+        "b/__init__.py": "",
+        "b/user.py": (
+            "import pkg.a._inner\n"
+            "from pkg.a import _inner\n"
+            "from pkg.a.face import _y, z\n"
+            "from ..a._inner import w\n"
+            "from pkg import _root_helper\n"
+            "from pkg.a.face import thing\n"
+        ),
+    }
+    for name, text in files.items():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text(text)
+    assert private_reach_ins(root) == [
+        "pkg.b.user imports pkg.a._inner (module)",
+        "pkg.b.user imports pkg.a.face._y (name)",
+    ]
+
+
+OWN = ("safety_audit.profile", "safety_audit.yamlio", "safety_audit.sim._scenarios")
+"""Modules already held to the rule (issue 15): the profile package and the YAML readers."""
+
+
+def test_the_profile_and_the_yaml_readers_reach_into_no_private_module() -> None:
+    offences = [o for o in private_reach_ins() if o.startswith(OWN)]
+    assert offences == [], "private reach-ins:\n" + "\n".join(offences)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 15, item 5: other stages still reach into private modules (being removed)",
+)
+def test_no_module_imports_another_packages_private_module() -> None:
+    offences = private_reach_ins()
+    assert offences == [], f"{len(offences)} private reach-ins:\n" + "\n".join(offences)

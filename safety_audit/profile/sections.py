@@ -50,13 +50,18 @@ from safety_audit.yamlio import (
 )
 
 
-def _signals(node: Node) -> dict[str, SignalSpec]:
-    out: dict[str, SignalSpec] = {}
+def _named(node: Node, parse: Callable[[str, Node], _T | None]) -> dict[str, _T]:
+    """Each entry of a mapping whose keys the document names, parsed; a bad one is left out."""
+    out: dict[str, _T] = {}
     for name, sub in node.free_mapping().items():
-        spec = _collect(node.sink, _signal, name, sub)
+        spec = _collect(node.sink, parse, name, sub)
         if spec is not None:
             out[name] = spec
     return out
+
+
+def _signals(node: Node) -> dict[str, SignalSpec]:
+    return _named(node, _signal)
 
 
 def _signal(name: str, sub: Node) -> SignalSpec | None:
@@ -116,12 +121,7 @@ def _domain(node: Node, enum: type[_D]) -> _D:
 
 
 def _resources(node: Node) -> dict[str, ResourceSpec]:
-    out: dict[str, ResourceSpec] = {}
-    for name, sub in node.free_mapping().items():
-        spec = _collect(node.sink, _resource, name, sub)
-        if spec is not None:
-            out[name] = spec
-    return out
+    return _named(node, _resource)
 
 
 def _resource(name: str, sub: Node) -> ResourceSpec:
@@ -235,11 +235,7 @@ def _unit(
 def _skills(
     node: Node, resources: Mapping[str, ResourceSpec], declared_resources: Sequence[str]
 ) -> dict[str, SkillSpec]:
-    out: dict[str, SkillSpec] = {}
-    for name, sub in node.free_mapping().items():
-        spec = _collect(node.sink, _skill, name, sub, resources, declared_resources)
-        if spec is not None:
-            out[name] = spec
+    out = _named(node, lambda name, sub: _skill(name, sub, resources, declared_resources))
     if not node.value:
         raise node.fail("a mapping of at least one skill")
     return out

@@ -17,28 +17,7 @@ from safety_audit.domains import (
     Occurrence,
     Severity,
 )
-from safety_audit.yamlio import Issue as ProfileIssue
-
-__all__ = [
-    "DERIVED_COLUMNS",
-    "MONITOR_RULES",
-    "SKILL_PARAM_KEYS",
-    "DetectorParams",
-    "ModelParams",
-    "MonitorSpec",
-    "PrimitiveSpec",
-    "Profile",
-    "ProfileIssue",
-    "ReconfigPolicy",
-    "ResourceSpec",
-    "SignalSpec",
-    "SkillSpec",
-    "SupervisorParams",
-    "TaskSpec",
-    "ThresholdMode",
-    "TimeoutScope",
-    "UnknownPolicy",
-]
+from safety_audit.yamlio import Issue
 
 ReconfigPolicy = Literal["auto", "logged", "assume_success", "assume_failure", "score_drop"]
 UnknownPolicy = Literal["hold", "worst"]
@@ -356,3 +335,8 @@ class Profile:
     def skill_order(self) -> tuple[str, ...]:
         """Return the skill names in a stable id order (used for tie-breaking)."""
         return tuple(sorted(self.skills))
+
+
+ProfileIssue = Issue
+"""One problem of a profile, found by `safety_audit.profile.validate_profile_text` (the
+document reader's `safety_audit.yamlio.Issue`: key path, message, error or warning)."""
