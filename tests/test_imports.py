@@ -133,7 +133,7 @@ def test_the_reach_in_check_finds_private_modules_and_names(tmp_path: Path) -> N
         "_root_helper.py": "",
         "a/__init__.py": "from pkg.a._inner import thing\n",
         "a/_inner.py": "",
-        "a/face.py": "from pkg.a._inner import x\nfrom . import _inner\nfrom pkg.a.face import _y\n",
+        "a/face.py": "from pkg.a._inner import x\nfrom . import _inner\nfrom .face import _y\n",
         "a/deep/__init__.py": "from pkg.a import _inner\n",
         "b/__init__.py": "",
         "b/user.py": (
