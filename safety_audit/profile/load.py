@@ -5,31 +5,15 @@ from __future__ import annotations
 import hashlib
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
 from safety_audit.errors import ConfigError, SafetyAuditWarning
-from safety_audit.profile.overrides import _dump_value, apply_overrides, resolve_override_path
-from safety_audit.profile.sections import (
-    _collect,
-    _cross_check,
-    _declared,
-    _detectors,
-    _known,
-    _model,
-    _resources,
-    _signals,
-    _skills,
-    _supervisor,
-    _tasks,
-    _threshold_notes,
-)
+from safety_audit.profile.overrides import with_overrides
+from safety_audit.profile.sections import parse_document
 from safety_audit.profile.spec import Profile, ProfileIssue
 from safety_audit.yamlio import (
-    Node,
     YamlError,
-    clip,
     load_yaml,
     read_text,
 )
@@ -185,66 +169,7 @@ def _parse(
     except YamlError as err:
         return None, [ProfileIssue("", err.problem)], source
     if overrides:
-        doc = apply_overrides(doc, overrides, source)
-        ordered = sorted(overrides.items())
-        listed = ", ".join(f"{k}={_dump_value(v)}" for k, v in ordered)
-        text = f"{text}\n# overrides: {listed}\n"
-        shown = ", ".join(f"{clip(k, 80)}={_dump_value(v, 80)}" for k, v in ordered)
-        source = f"{source} with {shown}"
-    sink: list[ProfileIssue] = []
-    root = Node(doc, "", source, document="the profile", sink=sink)
-    top = _collect(
-        sink,
-        root.mapping,
-        required=("name", "signals", "tasks", "skills"),
-        optional=("description", "supervisor", "model", "detectors", "resources"),
-        abort_on_missing=False,
-    )
-    if top is None:
-        return None, sink, source
-    resources = _collect(sink, _resources, top["resources"]) if "resources" in top else {}
-    declared_resources = _declared(top.get("resources"))
-    skills = (
-        _collect(sink, _skills, top["skills"], resources or {}, declared_resources)
-        if "skills" in top
-        else None
-    )
-    signals = _collect(sink, _signals, top["signals"]) if "signals" in top else None
-    declared_skills = _declared(top.get("skills"))
-    tasks = _collect(sink, _tasks, top["tasks"], declared_skills) if "tasks" in top else None
-    if skills is not None:
-        _cross_check(skills, signals, _declared(top.get("signals")), top.get("skills"), sink)
-    supervisor = _collect(sink, _supervisor, top.get("supervisor"))
-    model = _collect(sink, _model, top.get("model"))
-    detectors = _collect(sink, _detectors, top.get("detectors"), declared_skills)
-    name = _collect(sink, top["name"].string) if "name" in top else None
-    description = _collect(sink, top["description"].string) if "description" in top else ""
-    if supervisor is not None and tasks is not None:
-        sink.extend(_threshold_notes(supervisor, tasks))
-    if any(i.severity == "error" for i in sink):
-        return None, sink, source
-    if overrides and skills is not None and isinstance(doc, Mapping):
-        # A skill parameter set by an override is a what-if: it wins over the recording's
-        # skill_start values, which otherwise win over the profile's params.
-        for path in overrides:
-            try:
-                keys = resolve_override_path(doc, path)
-            except ConfigError:  # a list value set whole (applied already): not a parameter
-                continue
-            if len(keys) == 4 and keys[0] == "skills" and keys[2] == "params":
-                spec = skills[keys[1]]
-                skills[keys[1]] = replace(spec, pinned=spec.pinned | {keys[3]})
-    profile = Profile(
-        name=_known(name),
-        description=_known(description),
-        signals=_known(signals),
-        tasks=_known(tasks),
-        skills=_known(skills),
-        supervisor=_known(supervisor),
-        model=_known(model),
-        detectors=_known(detectors),
-        sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
-        source=source,
-        resources=resources or {},
-    )
-    return profile, sink, source
+        doc, text, source = with_overrides(doc, text, source, overrides)
+    sha256 = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    profile, issues = parse_document(doc, source, sha256, overrides or {})
+    return profile, issues, source

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 
 import yaml
 
 from safety_audit.errors import ConfigError
+from safety_audit.profile.spec import SkillSpec
 from safety_audit.yamlio import (
     YamlError,
     clip,
@@ -20,8 +22,10 @@ from safety_audit.yamlio import (
 __all__ = [
     "apply_overrides",
     "parse_override",
+    "pin_parameters",
     "read_overrides",
     "resolve_override_path",
+    "with_overrides",
 ]
 
 
@@ -184,3 +188,40 @@ def apply_overrides(doc: object, overrides: Mapping[str, object], source: str = 
             node = node[key]
         node[keys[-1]] = value
     return out
+
+
+def with_overrides(
+    doc: object, text: str, source: str, overrides: Mapping[str, object]
+) -> tuple[object, str, str]:
+    """A profile document with its overrides applied, and its text and source saying so.
+
+    Returns:
+        The document (`apply_overrides`), the text with the overrides appended as a comment
+        (so that the profile's ``sha256`` covers them), and the source naming them.
+    """
+    doc = apply_overrides(doc, overrides, source)
+    ordered = sorted(overrides.items())
+    listed = ", ".join(f"{k}={_dump_value(v)}" for k, v in ordered)
+    text = f"{text}\n# overrides: {listed}\n"
+    shown = ", ".join(f"{clip(k, 80)}={_dump_value(v, 80)}" for k, v in ordered)
+    return doc, text, f"{source} with {shown}"
+
+
+def pin_parameters(
+    skills: dict[str, SkillSpec], doc: object, overrides: Mapping[str, object]
+) -> None:
+    """Mark the skill parameters an override sets as pinned, in ``skills``.
+
+    A skill parameter set by an override is a what-if: it wins over the recording's
+    skill_start values, which otherwise win over the profile's params.
+    """
+    if not isinstance(doc, Mapping):
+        return
+    for path in overrides:
+        try:
+            keys = resolve_override_path(doc, path)
+        except ConfigError:  # a list value set whole (applied already): not a parameter
+            continue
+        if len(keys) == 4 and keys[0] == "skills" and keys[2] == "params":
+            spec = skills[keys[1]]
+            skills[keys[1]] = replace(spec, pinned=spec.pinned | {keys[3]})

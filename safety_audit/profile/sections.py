@@ -22,6 +22,7 @@ from safety_audit.domains import (
     coerce,
 )
 from safety_audit.errors import ScoringError
+from safety_audit.profile.overrides import pin_parameters
 from safety_audit.profile.spec import (
     DERIVED_COLUMNS,
     MONITOR_RULES,
@@ -32,6 +33,7 @@ from safety_audit.profile.spec import (
     ModelParams,
     MonitorSpec,
     PrimitiveSpec,
+    Profile,
     ProfileIssue,
     ReconfigPolicy,
     ResourceSpec,
@@ -48,6 +50,70 @@ from safety_audit.yamlio import (
     NodeError,
     shorten,
 )
+
+
+def parse_document(
+    doc: object, source: str, sha256: str, overrides: Mapping[str, object]
+) -> tuple[Profile | None, list[ProfileIssue]]:
+    """Validate a profile document, every section, and find every issue in one reading.
+
+    Args:
+        doc: The document as `safety_audit.yamlio.load_yaml` gave it, overrides applied.
+        source: Where it came from, with its overrides (the profile's ``source``).
+        sha256: The SHA-256 of its text with its overrides (the profile's ``sha256``).
+        overrides: The overrides applied, whose skill parameters are pinned.
+
+    Returns:
+        The profile (None when there is an error), and every issue in document order.
+    """
+    sink: list[ProfileIssue] = []
+    root = Node(doc, "", source, document="the profile", sink=sink)
+    top = _collect(
+        sink,
+        root.mapping,
+        required=("name", "signals", "tasks", "skills"),
+        optional=("description", "supervisor", "model", "detectors", "resources"),
+        abort_on_missing=False,
+    )
+    if top is None:
+        return None, sink
+    resources = _collect(sink, _resources, top["resources"]) if "resources" in top else {}
+    declared_resources = _declared(top.get("resources"))
+    skills = (
+        _collect(sink, _skills, top["skills"], resources or {}, declared_resources)
+        if "skills" in top
+        else None
+    )
+    signals = _collect(sink, _signals, top["signals"]) if "signals" in top else None
+    declared_skills = _declared(top.get("skills"))
+    tasks = _collect(sink, _tasks, top["tasks"], declared_skills) if "tasks" in top else None
+    if skills is not None:
+        _cross_check(skills, signals, _declared(top.get("signals")), top.get("skills"), sink)
+    supervisor = _collect(sink, _supervisor, top.get("supervisor"))
+    model = _collect(sink, _model, top.get("model"))
+    detectors = _collect(sink, _detectors, top.get("detectors"), declared_skills)
+    name = _collect(sink, top["name"].string) if "name" in top else None
+    description = _collect(sink, top["description"].string) if "description" in top else ""
+    if supervisor is not None and tasks is not None:
+        sink.extend(_threshold_notes(supervisor, tasks))
+    if any(i.severity == "error" for i in sink):
+        return None, sink
+    if overrides and skills is not None:
+        pin_parameters(skills, doc, overrides)
+    profile = Profile(
+        name=_known(name),
+        description=_known(description),
+        signals=_known(signals),
+        tasks=_known(tasks),
+        skills=_known(skills),
+        supervisor=_known(supervisor),
+        model=_known(model),
+        detectors=_known(detectors),
+        sha256=sha256,
+        source=source,
+        resources=resources or {},
+    )
+    return profile, sink
 
 
 def _named(node: Node, parse: Callable[[str, Node], _T | None]) -> dict[str, _T]:
