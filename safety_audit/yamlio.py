@@ -14,6 +14,10 @@ past a check that it cannot hold:
   ``inf`` or ``1e400``, with the key path (``supervisor.zcrit must be a finite number, got
   .nan``).
 
+A document's structure is read by `Node`, the one typed reader of a YAML value by key path
+(mappings with unknown-key rejection, lists, strings, booleans, choices, and numbers through
+`read_number` and `read_integer`), for profiles and scenarios alike.
+
 Every message shows a value cut to at most `MAX_SHOWN` characters (`shorten`). As YAML 1.2
 does, ``1e3`` (an exponent without a decimal point) is read as the number 1000.0, not the
 string YAML 1.1 makes of it.

@@ -166,3 +166,10 @@ def test_an_unreadable_file_is_one_line_and_exit_2_as_in_audit(
     assert len(lines) == 1
     assert str(missing) in lines[0]
     assert "No such file or directory" in lines[0]
+
+
+def test_a_blank_string_is_refused_as_a_scenario_refuses_it() -> None:
+    """One node reader for profiles and scenarios (issue 15): a blank name is no name."""
+    text = edited(ZARCO, ("    topic: /zarco/gps1/fix\n", "    topic: '   '\n"))
+    messages = [i.message for i in validate_profile_text(text) if i.severity == "error"]
+    assert messages == ["signals.gps1.topic must be a non-empty string, got '   '"]
