@@ -123,6 +123,7 @@ def in_process(doc: dict[str, Any]) -> Callable[..., None]:
         profile: Profile,
         jobs: int,
         done: Callable[[MissionOutput], None],
+        budget: int | None = None,
     ) -> None:
         for mission in missions:
             mine = copy.deepcopy(doc)
