@@ -81,12 +81,12 @@ def tune(
 ) -> None:
     """Tune detector windows and supervisor thresholds on a CORPUS of labelled recordings."""
     from safety_audit.profile import parse_override  # noqa: PLC0415 - keeps --help light
+    from safety_audit.reports import write_tuning_outputs  # noqa: PLC0415
     from safety_audit.tuning import (  # noqa: PLC0415
         DEFAULT_OBJECTIVE,
         parse_objective,
     )
     from safety_audit.tuning import tune as run_tune  # noqa: PLC0415
-    from safety_audit.tuning.report import write_tuning_outputs  # noqa: PLC0415
 
     try:
         profile_file = profile_path if profile_path is not None and profile_path.is_file() else None

@@ -55,7 +55,6 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote
 
 from safety_audit.audit import fingerprint, tool_version
 from safety_audit.errors import OutputError, SafetyAuditError, one_line
@@ -63,22 +62,19 @@ from safety_audit.model.occurrence import level_of_rate
 from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.profile import Profile
 from safety_audit.readers._decode import check_budget, max_memory
-from safety_audit.reports._export import csv_cell
+from safety_audit.reports import csv_cell, render_fleet_html
 
 __all__ = [
-    "FLEET_TEMPLATE",
     "BatchResult",
     "Mission",
     "MissionOutput",
     "MissionRow",
+    "PooledPrimitive",
     "PrimitiveRow",
     "audit_mission",
     "discover",
     "run_batch",
 ]
-
-FLEET_TEMPLATE = "fleet.html.j2"
-"""The fleet page's template, in ``safety_audit/reports/templates``."""
 
 RECORDING_SUFFIXES = (".mcap", ".bag")
 """Files a searched directory contributes (ROS 2 bag directories are found by their layout)."""
@@ -86,7 +82,6 @@ RECORDING_SUFFIXES = (".mcap", ".bag")
 _RESERVED = frozenset({"index", "fleet", "fleet_primitives", "fleet_occurrence"})
 """Output stems of the summary, which no mission may take."""
 
-_LEVELS = ("HIGH", "MEDIUM", "WEAK", "SERIOUS", "FATAL", "UNKNOWN")
 _MISSION_LOCK = threading.Lock()
 """One mission at a time per process: matplotlib and ``warnings.catch_warnings`` are not
 thread-safe, and a Dask worker may run several tasks in threads."""
@@ -1032,8 +1027,21 @@ class _Table:
 
 
 @dataclass(frozen=True, slots=True)
-class _Pooled:
-    """One primitive over the fleet."""
+class PooledPrimitive:
+    """One primitive over the fleet (a row of ``fleet_occurrence.csv``).
+
+    Attributes:
+        skill: Skill.
+        primitive: Primitive.
+        missions: Missions in which the skill ran.
+        faults: Fault records on the primitive, over all missions.
+        episodes: Fault episodes raised, over all missions.
+        skill_h: The skill's running time over all missions. [h]
+        rate_per_h: Episodes per hour of skill time, or None where the skill never ran. [1/h]
+        declared: Declared occurrence level.
+        observed: Occurrence level the pooled rate maps to, or None.
+        worse_than_declared: Whether the observed level is worse than the declared one.
+    """
 
     skill: str
     primitive: str
@@ -1047,14 +1055,14 @@ class _Pooled:
     worse_than_declared: bool
 
 
-def _pooled(rows: Sequence[MissionRow], profile: Profile) -> list[_Pooled]:
+def _pooled(rows: Sequence[MissionRow], profile: Profile) -> list[PooledPrimitive]:
     from safety_audit.domains import Occurrence  # noqa: PLC0415
 
     groups: dict[tuple[str, str], list[PrimitiveRow]] = {}
     for row in rows:
         for p in row.primitives:
             groups.setdefault((p.skill, p.primitive), []).append(p)
-    out: list[_Pooled] = []
+    out: list[PooledPrimitive] = []
     for (skill, prim), items in sorted(groups.items()):
         hours = sum(p.skill_s for p in items) / 3600.0
         episodes = sum(p.episodes for p in items)
@@ -1064,7 +1072,7 @@ def _pooled(rows: Sequence[MissionRow], profile: Profile) -> list[_Pooled]:
         )
         declared = items[0].declared
         out.append(
-            _Pooled(
+            PooledPrimitive(
                 skill,
                 prim,
                 sum(1 for p in items if p.skill_s > 0),
@@ -1080,7 +1088,7 @@ def _pooled(rows: Sequence[MissionRow], profile: Profile) -> list[_Pooled]:
     return out
 
 
-def _tables(rows: Sequence[MissionRow], pooled: Sequence[_Pooled]) -> list[_Table]:
+def _tables(rows: Sequence[MissionRow], pooled: Sequence[PooledPrimitive]) -> list[_Table]:
     missions = _Table(
         "fleet",
         _MISSION_COLUMNS,
@@ -1144,84 +1152,5 @@ def _write_summary(
     pooled = _pooled(rows, profile)
     files, parquet = _write_tables(_tables(rows, pooled), out)
     index = out / "index.html"
-    _render_fleet(rows, pooled, profile, index)
+    render_fleet_html(rows, pooled, profile, index)
     return (*files, index), parquet
-
-
-# --- the fleet page -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class _Point:
-    """A mission on the trend chart: position in the plot's units, and what it shows."""
-
-    x: float
-    y: float
-    aborted: bool
-    title: str
-
-
-def _trend(rows: Sequence[MissionRow]) -> tuple[list[MissionRow], list[_Point], float]:
-    """Missions by start time, and their episodes per hour on a 0-1000 x 0-200 plot."""
-    timed = sorted(
-        # A mission with nothing assessed has no rate: 0 episodes/h would read as a clean one.
-        (r for r in rows if r.start_ns is not None and r.duration_s and r.status == "ok"),
-        key=lambda r: (r.start_ns or 0, r.mission),
-    )
-    rates = [
-        sum(p.episodes for p in r.primitives) / ((r.duration_s or 1.0) / 3600.0) for r in timed
-    ]
-    top = max(rates, default=0.0) or 1.0
-    if not timed:
-        return timed, [], top
-    first, last = timed[0].start_ns or 0, timed[-1].start_ns or 0
-    points: list[_Point] = []
-    for i, (r, rate) in enumerate(zip(timed, rates, strict=True)):
-        if last > first:
-            x = 1000.0 * ((r.start_ns or 0) - first) / (last - first)
-        else:
-            x = 1000.0 * (i + 0.5) / len(timed)
-        points.append(
-            _Point(
-                round(x, 2),
-                round(200.0 - 200.0 * rate / top, 2),
-                bool(r.aborted),
-                f"{r.mission} ({r.start_utc}): {rate:.1f} episodes/h"
-                + (", ABORT" if r.aborted else ""),
-            )
-        )
-    return timed, points, top
-
-
-def _render_fleet(
-    rows: Sequence[MissionRow], pooled: Sequence[_Pooled], profile: Profile, path: Path
-) -> None:
-    from importlib import resources  # noqa: PLC0415
-
-    from safety_audit.reports._templates import environment  # noqa: PLC0415
-
-    env = environment()
-    env.filters["href"] = lambda name: quote(os.fsencode(str(name)))  # a name's own bytes
-    css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
-    levels = dict.fromkeys(_LEVELS, 0)
-    for r in rows:
-        if r.worst_level is not None:
-            levels[r.worst_level] = levels.get(r.worst_level, 0) + 1
-    timed, points, top = _trend(rows)
-    text = env.get_template(FLEET_TEMPLATE).render(
-        rows=rows,
-        aborted=[r for r in rows if r.aborted],
-        failed=[r for r in rows if r.status != "ok"],
-        partial=[r for r in rows if r.status == "ok" and not r.assessable],
-        levels=levels,
-        pooled=pooled,
-        per_mission=[p for r in rows for p in r.primitives if p.episodes or p.faults],
-        timed=timed,
-        points=points,
-        polyline=" ".join(f"{p.x},{p.y}" for p in points),
-        top_rate=top,
-        profile=profile,
-        tool_version=tool_version(),
-        css=css,
-    )
-    write_bytes(path, text.encode("ascii", "xmlcharrefreplace"))

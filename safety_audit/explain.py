@@ -44,8 +44,9 @@ __all__ = [
     "TaskTable",
     "ThresholdCheck",
     "explain_profile",
-    "explanation_to_dict",
-    "format_explanation",
+    "num",
+    "num_set",
+    "unit_coefficients",
 ]
 
 GOTO_SKILL = "goto"
@@ -307,7 +308,8 @@ def explain_profile(profile: Profile) -> ProfileExplanation:
     )
 
 
-def _unit_coefficients(coefficients: Mapping[str, float]) -> bool:
+def unit_coefficients(coefficients: Mapping[str, float]) -> bool:
+    """Whether every factor's coefficient is 1 (the paper's formula, unscaled)."""
     return all(float(coefficients.get(k, 1.0)) == 1.0 for k in _FACTORS)
 
 
@@ -322,7 +324,7 @@ def _scores(
     chis, pers = tuple(chi), tuple(persistence)
     if not chis or not pers:
         return frozenset()
-    if _unit_coefficients(coefficients):
+    if unit_coefficients(coefficients):
         out: set[float] = set()
         for occ in occurrences:
             out |= reachable_scores(prim.severity, prim.extent, occ, chis, pers)
@@ -517,7 +519,7 @@ def _or(words: Sequence[str]) -> str:
 
 def _formula(prim: PrimitiveSpec, k: Mapping[str, float], *, observed: bool) -> str:
     def scaled(name: str, text: str) -> str:
-        return text if k[name] == 1.0 else f"{_num(k[name])}·{text}"
+        return text if k[name] == 1.0 else f"{num(k[name])}·{text}"
 
     occ = "Occurrence" if observed else str(int(prim.occurrence))
     severity = scaled("severity", str(int(prim.severity)))
@@ -640,15 +642,15 @@ def _primitive_findings(profile: Profile, skills: Sequence[SkillTable]) -> list[
                 why = ""
                 if prim.upsilon > 0:
                     why = (
-                        f"; Υ = {_num(prim.upsilon)} and χ + Persistence × Occurrence is at "
-                        f"most {_num(top / prim.upsilon)}, where Fatal needs more than "
-                        f"{_num(fatal_above / prim.upsilon)}"
+                        f"; Υ = {num(prim.upsilon)} and χ + Persistence × Occurrence is at "
+                        f"most {num(top / prim.upsilon)}, where Fatal needs more than "
+                        f"{num(fatal_above / prim.upsilon)}"
                     )
                 out.append(
                     Finding(
                         "never_fatal",
                         path,
-                        f"{path} can never reach Fatal: its highest score is {_num(top)} "
+                        f"{path} can never reach Fatal: its highest score is {num(top)} "
                         f"({level}){why}",
                     )
                 )
@@ -754,8 +756,8 @@ def _feeds_findings(
                         "feeds_double_count",
                         path,
                         f"{path}: while {skill.name}.{prim.name} has no redundancy left, one "
-                        f"hardware fault scores in {skill.name} ({_set(sorted(cause))}) and, "
-                        f"propagated, in {fed} ({_set(sorted(effect))}){where}",
+                        f"hardware fault scores in {skill.name} ({num_set(sorted(cause))}) and, "
+                        f"propagated, in {fed} ({num_set(sorted(effect))}){where}",
                     )
                 )
     return out
@@ -772,15 +774,15 @@ def _threshold_findings(profile: Profile, task: TaskTable) -> list[Finding]:
     integral = all(float(v).is_integer() for v in (*task.sums, *task.r_values))
 
     def shown(c: ThresholdCheck) -> str:
-        value = f"{_num(c.value)}"
+        value = f"{num(c.value)}"
         if task.threshold_mode == "percent" and c.key in ("xcrit", "ycrit"):
-            value = f"{_num(c.value)} % of {_num(task.percent_reference or 0)} = {_num(c.resolved)}"
+            value = f"{num(c.value)} % of {num(task.percent_reference or 0)} = {num(c.resolved)}"
         return f"supervisor.{c.key} = {value}"
 
     def between(lo: float, hi: float) -> str:
         if integral:
-            return f"between {_num(lo + 1)} and {_num(hi - 1)}"
-        return f"strictly between {_num(lo)} and {_num(hi)}"
+            return f"between {num(lo + 1)} and {num(hi - 1)}"
+        return f"strictly between {num(lo)} and {num(hi)}"
 
     what = {"zcrit": "R", "zzcrit": "S", "xcrit": "S", "ycrit": "S", "zmin": "S"}
     never = {
@@ -793,9 +795,9 @@ def _threshold_findings(profile: Profile, task: TaskTable) -> list[Finding]:
     for c in task.thresholds:
         values = task.r_values if c.key == "zcrit" else task.sums
         if c.first is None:
-            edge = f"the highest reachable {what[c.key]} is {_num(values[-1])}"
+            edge = f"the highest reachable {what[c.key]} is {num(values[-1])}"
             if c.key == "ycrit":
-                edge = f"no reachable S is below {_num(c.resolved)}"
+                edge = f"no reachable S is below {num(c.resolved)}"
             out.append(
                 Finding(
                     f"{c.key}_never",
@@ -806,18 +808,18 @@ def _threshold_findings(profile: Profile, task: TaskTable) -> list[Finding]:
         elif c.gap is not None and c.acts_as is not None:
             lo, hi = c.gap
             name = c.guard.split()[-1]
-            effect = f"{name} = {_num(c.value)} acts as {_num(c.acts_as)}"
+            effect = f"{name} = {num(c.value)} acts as {num(c.acts_as)}"
             if c.key in ("xcrit", "zmin"):
-                guard = c.guard.replace(name, _num(c.resolved))
-                effect += f" ({guard} first holds at {_num(c.first)})"
+                guard = c.guard.replace(name, num(c.resolved))
+                effect += f" ({guard} first holds at {num(c.first)})"
             if c.key == "ycrit":
-                effect += f" (S < {_num(c.resolved)} holds only up to {_num(c.first)})"
+                effect += f" (S < {num(c.resolved)} holds only up to {num(c.first)})"
             out.append(
                 Finding(
                     f"{c.key}_gap",
                     f"supervisor.{c.key}",
                     f"{shown(c)}{label} sits in a gap of reachable {what[c.key]}: no value lies "
-                    f"{between(lo, hi)} ({_num(lo)} and {_num(hi)} are reachable), so {effect}",
+                    f"{between(lo, hi)} ({num(lo)} and {num(hi)} are reachable), so {effect}",
                 )
             )
     x, y, zmin, zz = by_key["xcrit"], by_key["ycrit"], by_key["zmin"], by_key["zzcrit"]
@@ -835,8 +837,8 @@ def _threshold_findings(profile: Profile, task: TaskTable) -> list[Finding]:
             Finding(
                 "hysteresis_empty",
                 "supervisor.ycrit",
-                f"no reachable S{label} lies in the hysteresis band [{_num(y.resolved)}, "
-                f"{_num(x.resolved)}]: every S either enters Fault Mode or returns to Normal",
+                f"no reachable S{label} lies in the hysteresis band [{num(y.resolved)}, "
+                f"{num(x.resolved)}]: every S either enters Fault Mode or returns to Normal",
             )
         )
     if zmin.resolved < x.resolved:
@@ -871,7 +873,7 @@ def _threshold_findings(profile: Profile, task: TaskTable) -> list[Finding]:
             Finding(
                 "single_skill_zzcrit",
                 "supervisor.zzcrit",
-                f"supervisor.zzcrit ({_num(zz.value)}) != zcrit ({_num(by_key['zcrit'].value)})"
+                f"supervisor.zzcrit ({num(zz.value)}) != zcrit ({num(by_key['zcrit'].value)})"
                 f"{label} with a single-skill task: R and S are the same there, so the paper "
                 "sets ZZcrit = Zcrit",
             )
@@ -879,202 +881,16 @@ def _threshold_findings(profile: Profile, task: TaskTable) -> list[Finding]:
     return out
 
 
-# --- rendering ---------------------------------------------------------------------------------
+# --- numbers in words --------------------------------------------------------------------------
 
 
-def _num(x: float) -> str:
+def num(x: float) -> str:
     """One way to print every number: integers bare, reals to two decimals."""
     if float(x).is_integer():
         return str(int(x))
     return f"{x:.2f}".rstrip("0").rstrip(".")
 
 
-def _value(x: float) -> int | float:
-    return int(x) if float(x).is_integer() else round(float(x), 6)
-
-
-def _values(xs: Iterable[float]) -> list[int | float]:
-    return [_value(x) for x in xs]
-
-
-def explanation_to_dict(e: ProfileExplanation) -> dict[str, object]:
-    """The explanation as JSON-ready data (integers where scores are integral)."""
-
-    def score_set(values: Sequence[float]) -> dict[str, object]:
-        return {"values": _values(values), "min": _value(values[0]), "max": _value(values[-1])}
-
-    def prim(p: PrimitiveTable) -> dict[str, object]:
-        return {
-            "name": p.name,
-            "severity": p.severity,
-            "extent": p.extent,
-            "occurrence": list(p.occurrence),
-            "upsilon": _value(p.upsilon),
-            "formula": p.formula,
-            "table3": score_set(p.table3),
-            "sources": [
-                {
-                    "source": r.source,
-                    "chi": list(r.chi),
-                    "chi_from": r.chi_from,
-                    "raised": r.raised,
-                    "persistence": list(r.persistence),
-                    **score_set(r.scores),
-                }
-                for r in p.sources
-            ],
-            "raised_by": list(p.raised_by),
-            "reachable": score_set(p.reachable),
-            "levels": list(p.levels),
-            "unknown_worst": None if p.unknown_worst is None else _value(p.unknown_worst),
-        }
-
-    def check(c: ThresholdCheck) -> dict[str, object]:
-        return {
-            "key": c.key,
-            "guard": c.guard,
-            "value": _value(c.value),
-            "resolved": _value(c.resolved),
-            "first": None if c.first is None else _value(c.first),
-            "acts_as": None if c.acts_as is None else _value(c.acts_as),
-            "gap": None if c.gap is None else _values(c.gap),
-        }
-
-    return {
-        "profile": e.profile,
-        "source": e.source,
-        "sha256": e.sha256,
-        "cutpoints": _values(e.cutpoints),
-        "coefficients": {k: _value(v) for k, v in sorted(e.coefficients.items())},
-        "occurrence": e.occurrence,
-        "skills": [
-            {
-                "name": s.name,
-                "essential": s.essential,
-                "active": s.active,
-                "primitives": [prim(p) for p in s.primitives],
-                "reachable": score_set(s.reachable),
-                "levels": list(s.levels),
-                "supervisor_view": _values(s.supervisor_view),
-            }
-            for s in e.skills
-        ],
-        "tasks": [
-            {
-                "name": t.name,
-                "skills": list(t.skills),
-                "counted": list(t.counted),
-                "sums": score_set(t.sums),
-                "r_values": _values(t.r_values),
-                "threshold_mode": t.threshold_mode,
-                "percent_reference": (
-                    None if t.percent_reference is None else _value(t.percent_reference)
-                ),
-                "thresholds": [check(c) for c in t.thresholds],
-            }
-            for t in e.tasks
-        ],
-        "findings": [{"code": f.code, "path": f.path, "message": f.message} for f in e.findings],
-    }
-
-
-def _set(values: Sequence[float]) -> str:
-    return "{" + ", ".join(_num(v) for v in values) + "}"
-
-
-def _range(values: Sequence[float]) -> str:
-    return f"{_num(values[0])} ≤ w ≤ {_num(values[-1])}"
-
-
-def _table(rows: Sequence[Sequence[str]], indent: str) -> list[str]:
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return [
-        (indent + "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True))).rstrip()
-        for row in rows
-    ]
-
-
-def _level_names(levels: Sequence[str]) -> str:
-    return ", ".join(name.capitalize() for name in levels)
-
-
-def format_explanation(e: ProfileExplanation) -> str:
-    """The explanation as plain text, for a terminal: Table 3 first, findings last."""
-    lines = [f"profile {e.profile} ({e.source})"]
-    c0, c1, c2, c3 = (_num(c) for c in e.cutpoints)
-    lines.append(
-        "score of a fault: (Severity × Extent) × [Availability + (Persistence × Occurrence)]"
-    )
-    lines.append(f"levels: High ≤ {c0} < Medium ≤ {c1} < Weak ≤ {c2} < Serious ≤ {c3} < Fatal")
-    if not _unit_coefficients(e.coefficients):
-        listed = ", ".join(f"{k} {_num(v)}" for k, v in sorted(e.coefficients.items()))
-        lines.append(f"coefficients: {listed}")
-    for skill in e.skills:
-        lines.append("")
-        kind = "essential" if skill.essential else "not essential"
-        lines.append(f"skill {skill.name} ({kind}, active: {skill.active})")
-        lines.append("  Table 3 (χ free in 0-2, Persistence 1-2):")
-        rows = [["primitive", "formula", "safety state (w)", "values"]]
-        rows += [[p.name, p.formula, _range(p.table3), _set(p.table3)] for p in skill.primitives]
-        lines += _table(rows, "    ")
-        for p in skill.primitives:
-            lines.append("")
-            lines.append(f"  {p.name}, raised by" + ("" if p.raised_by else " nothing"))
-            lines += [f"    {what}" for what in p.raised_by]
-            rows = [["source", "χ", "from", "raised", "scores (P 1-2)"]]
-            rows += [
-                [
-                    r.source,
-                    ", ".join(str(c) for c in r.chi),
-                    r.chi_from,
-                    ("P " + ", ".join(str(x) for x in r.persistence) if r.raised else "no"),
-                    f"{_set(r.scores)}  {_num(r.scores[0])}-{_num(r.scores[-1])}",
-                ]
-                for r in p.sources
-            ]
-            lines += _table(rows, "    ")
-            lines.append(
-                f"    reachable: {_set(p.reachable)}, levels {_level_names(p.levels)}"
-                + (
-                    f"; UNKNOWN counts as {_num(p.unknown_worst)} (unknown_policy: worst)"
-                    if p.unknown_worst is not None
-                    else ""
-                )
-            )
-        lines.append("")
-        levels = _level_names(skill.levels)
-        lines.append(f"  R({skill.name}) reachable: {_set(skill.reachable)}, levels {levels}")
-        if skill.supervisor_view != skill.reachable:
-            lines.append(f"  R({skill.name}) as the replay sees it: {_set(skill.supervisor_view)}")
-    for task in e.tasks:
-        lines.append("")
-        counted = " + ".join(f"R({s})" for s in task.counted) or "0"
-        lines.append(f"task {task.name}: S = {counted}")
-        lines.append(f"  S reachable: {_set(task.sums)} ({_range(task.sums).replace('w', 'S')})")
-        mode = task.threshold_mode
-        if task.percent_reference is not None:
-            mode += f", xcrit and ycrit in % of {_num(task.percent_reference)}"
-        lines.append(f"  supervisor ({mode}):")
-        rows = [["threshold", "value", "guard", "first reachable", "acts as", "gap"]]
-        for c in task.thresholds:
-            value = (
-                _num(c.value) if c.value == c.resolved else f"{_num(c.value)} → {_num(c.resolved)}"
-            )
-            rows.append(
-                [
-                    c.key,
-                    value,
-                    c.guard,
-                    "never" if c.first is None else _num(c.first),
-                    "" if c.acts_as is None else _num(c.acts_as),
-                    "" if c.gap is None else f"({_num(c.gap[0])}, {_num(c.gap[1])})",
-                ]
-            )
-        lines += _table(rows, "    ")
-    lines.append("")
-    if e.findings:
-        lines.append(f"findings ({len(e.findings)}):")
-        lines += [f"  warning: {f.message}" for f in e.findings]
-    else:
-        lines.append("findings: none")
-    return "\n".join(lines) + "\n"
+def num_set(values: Sequence[float]) -> str:
+    """A set of numbers as the text shows it: ``{1, 2.5, 4}``."""
+    return "{" + ", ".join(num(v) for v in values) + "}"

@@ -1,7 +1,12 @@
 """Reports of an audit: plain report data first, then HTML, PDF, JSON, MCAP and CSV/Parquet.
 
 The outputs: the HTML report, the same report as a paginated PDF, the versioned JSON result,
-an MCAP overlay to open beside the recording, and the timelines as tables.
+an MCAP overlay to open beside the recording, and the timelines as tables. Every other page is
+rendered here too, from the data its analysis returns: the counterfactual replay's page, JSON
+and summary (:func:`render_replay_html`), a batch's fleet page (:func:`render_fleet_html`), the
+tuning report (:func:`write_tuning_outputs`) and ``profile explain``'s text and JSON
+(:func:`format_explanation`). One place, :mod:`safety_audit.reports._templates`, holds the
+Jinja2 environment and the stylesheet.
 
 Importing this package loads neither matplotlib nor Jinja2; the renderers import them when
 called (STYLE habit 3).
@@ -90,9 +95,14 @@ from safety_audit.reports._data import (
 from safety_audit.reports._data import (
     build_report as build_report,
 )
+from safety_audit.reports._explain import explanation_to_dict as explanation_to_dict
+from safety_audit.reports._explain import format_explanation as format_explanation
 from safety_audit.reports._export import PARQUET_HINT as PARQUET_HINT
 from safety_audit.reports._export import Exported as Exported
+from safety_audit.reports._export import csv_cell as csv_cell
 from safety_audit.reports._export import export_tables as export_tables
+from safety_audit.reports._fleet import FLEET_TEMPLATE as FLEET_TEMPLATE
+from safety_audit.reports._fleet import render_fleet_html as render_fleet_html
 from safety_audit.reports._format import fmt as fmt
 from safety_audit.reports._gallery import GalleryEntry as GalleryEntry
 from safety_audit.reports._gallery import gallery_entry as gallery_entry
@@ -104,11 +114,35 @@ from safety_audit.reports._json import result_to_dict as result_to_dict
 from safety_audit.reports._json import write_json as write_json
 from safety_audit.reports._overlay import write_overlay as write_overlay
 from safety_audit.reports._pdf import render_pdf as render_pdf
+from safety_audit.reports._replay import REPLAY_SCHEMA as REPLAY_SCHEMA
+from safety_audit.reports._replay import REPLAY_SCHEMA_VERSION as REPLAY_SCHEMA_VERSION
+from safety_audit.reports._replay import REPLAY_TEMPLATE as REPLAY_TEMPLATE
+from safety_audit.reports._replay import render_replay_html as render_replay_html
+from safety_audit.reports._replay import replay_text as replay_text
+from safety_audit.reports._replay import replay_to_dict as replay_to_dict
+from safety_audit.reports._tuning import METRIC_LABELS as METRIC_LABELS
+from safety_audit.reports._tuning import TUNING_SCHEMA as TUNING_SCHEMA
+from safety_audit.reports._tuning import TUNING_SCHEMA_VERSION as TUNING_SCHEMA_VERSION
+from safety_audit.reports._tuning import TUNING_TEMPLATE as TUNING_TEMPLATE
+from safety_audit.reports._tuning import TuningReport as TuningReport
+from safety_audit.reports._tuning import build_tuning_report as build_tuning_report
+from safety_audit.reports._tuning import render_tuning_html as render_tuning_html
+from safety_audit.reports._tuning import sweep_figure as sweep_figure
+from safety_audit.reports._tuning import tuning_document as tuning_document
+from safety_audit.reports._tuning import write_tuning_outputs as write_tuning_outputs
 
 __all__ = [
+    "FLEET_TEMPLATE",
+    "METRIC_LABELS",
     "PARQUET_HINT",
+    "REPLAY_SCHEMA",
+    "REPLAY_SCHEMA_VERSION",
+    "REPLAY_TEMPLATE",
     "SCHEMA",
     "SCHEMA_VERSION",
+    "TUNING_SCHEMA",
+    "TUNING_SCHEMA_VERSION",
+    "TUNING_TEMPLATE",
     "AdvisoryRow",
     "AnomalyRow",
     "Decomposition",
@@ -135,19 +169,32 @@ __all__ = [
     "TrackView",
     "TrajectoryView",
     "TransitionRow",
+    "TuningReport",
     "UnknownRow",
     "VerdictView",
     "build_report",
+    "build_tuning_report",
+    "csv_cell",
+    "explanation_to_dict",
     "export_tables",
     "fmt",
+    "format_explanation",
     "gallery_entry",
+    "render_fleet_html",
     "render_html",
     "render_index",
     "render_pdf",
+    "render_replay_html",
+    "render_tuning_html",
+    "replay_text",
+    "replay_to_dict",
     "result_to_dict",
     "schema_path",
+    "sweep_figure",
+    "tuning_document",
     "write_json",
     "write_overlay",
+    "write_tuning_outputs",
 ]
 
 

@@ -11,13 +11,12 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from safety_audit.errors import ReportError
 from safety_audit.reports._format import fmt
-from safety_audit.reports._templates import environment
+from safety_audit.reports._templates import environment, stylesheet
 
 __all__ = ["GalleryEntry", "gallery_entry", "render_index"]
 
@@ -132,7 +131,7 @@ def render_index(
         tool_version: The version that wrote the reports, shown in the footer.
     """
     env = environment()
-    css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
+    css = stylesheet()
     counts = {
         status: sum(1 for e in entries if e.status == status)
         for status in ("abort", "unassessable", "ok")

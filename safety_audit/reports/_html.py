@@ -14,14 +14,13 @@ import json
 import os
 from datetime import UTC, datetime
 from functools import partial
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from safety_audit.errors import ReportError
 from safety_audit.reports._format import display, factor_label, fmt
 from safety_audit.reports._json import report_to_dict
-from safety_audit.reports._templates import environment
+from safety_audit.reports._templates import environment, stylesheet
 
 if TYPE_CHECKING:
     from safety_audit.reports._data import ReportData
@@ -70,7 +69,7 @@ def render_html_text(data: ReportData, *, generated_at: datetime | None = None) 
     env.filters["score"] = partial(fmt, places=data.score_places)
     env.filters["value"] = display
     env.filters["factor"] = factor_label
-    css = (resources.files("safety_audit.reports") / "static" / "report.css").read_text("utf-8")
+    css = stylesheet()
     # Keyed "skill-<name>" and "map"; each id prefix is unique in the page.
     figures = {
         key: to_svg(spec, f"fig{index}-")

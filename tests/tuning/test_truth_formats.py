@@ -19,12 +19,12 @@ from tunekit import SimCorpus
 from safety_audit.audit import AuditResult, audit
 from safety_audit.errors import ConfigError
 from safety_audit.profile import load_profile
+from safety_audit.reports import build_tuning_report, render_tuning_html
 from safety_audit.sim import SimResult, truth_path
 from safety_audit.sim.compare import compare_outcome, false_alarms, match_faults
 from safety_audit.tuning import load_truths, tune
 from safety_audit.tuning.corpus import Mission, MissionTruth
 from safety_audit.tuning.metrics import MissionScore, score_mission
-from safety_audit.tuning.report import build_tuning_report, render_tuning_html
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 

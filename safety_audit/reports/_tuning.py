@@ -1,5 +1,8 @@
 """The tuning report: plain report data first, then one self-contained HTML file and JSON.
 
+:func:`safety_audit.tuning.tune` returns the data (a
+:class:`~safety_audit.tuning.recommend.TuningResult`); this module is its report.
+
 :func:`build_tuning_report` turns a :class:`~safety_audit.tuning.recommend.TuningResult` into
 frozen plain values (numbers rounded once, times in seconds); :func:`tuning_document` is their
 JSON form (``tuning.json``, embedded in the page too); :func:`render_tuning_html` draws the
@@ -19,25 +22,29 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from safety_audit.audit import tool_version
+from safety_audit.outputs import write_bytes, write_text
 from safety_audit.reports._format import fmt
-from safety_audit.tuning.metrics import Metrics, MissionScore
-from safety_audit.tuning.recommend import TuningResult, overlay_yaml
-from safety_audit.tuning.sweep import Parameter, Point
+from safety_audit.reports._templates import environment
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
+    from safety_audit.tuning import Metrics, MissionScore, Parameter, Point, TuningResult
+
 __all__ = [
-    "TEMPLATE",
+    "METRIC_LABELS",
     "TUNING_SCHEMA",
+    "TUNING_SCHEMA_VERSION",
+    "TUNING_TEMPLATE",
     "TuningReport",
     "build_tuning_report",
     "render_tuning_html",
+    "sweep_figure",
     "tuning_document",
     "write_tuning_outputs",
 ]
 
-TEMPLATE = "tune.html.j2"
+TUNING_TEMPLATE = "tune.html.j2"
 """The tuning report's template, in ``safety_audit/reports/templates``."""
 
 TUNING_SCHEMA = "safety-audit/tuning"
@@ -316,6 +323,8 @@ def _sweep_view(p: Parameter, points: Sequence[Point], recommended: float, index
 
 def build_tuning_report(result: TuningResult) -> TuningReport:
     """Condense a tuning run into the report's plain values (no HTML, no figures)."""
+    from safety_audit.tuning import overlay_yaml  # noqa: PLC0415 - the tuner loads on use
+
     labelled = result.corpus.labelled
     rec = result.recommended_point
     base = result.baseline
@@ -619,12 +628,10 @@ def sweep_figure(sweep: SweepView) -> str:
 
 def render_tuning_html(report: TuningReport) -> str:
     """Render the tuning report as one self-contained HTML page."""
-    from safety_audit.reports._templates import environment  # noqa: PLC0415
-
     env = environment()
     figures = {s.key: sweep_figure(s) for s in (*report.detector_sweeps, *report.supervisor_sweeps)}
     document = json.loads(json.dumps(tuning_document(report), allow_nan=False))
-    return env.get_template(TEMPLATE).render(
+    return env.get_template(TUNING_TEMPLATE).render(
         report=report, figures=figures, document=document, labels=METRIC_LABELS
     )
 
@@ -643,8 +650,6 @@ def write_tuning_outputs(result: TuningResult, out_dir: Path) -> dict[str, Path]
         "overlay": out_dir / "recommended.yaml",
     }
     html = render_tuning_html(report)
-    from safety_audit.outputs import write_bytes, write_text  # noqa: PLC0415 - atomic writes
-
     write_bytes(paths["report"], html.encode("ascii", "xmlcharrefreplace"))
     text = json.dumps(tuning_document(report), indent=2, allow_nan=False) + "\n"
     write_text(paths["json"], text)
