@@ -23,10 +23,11 @@ import pandas as pd
 import pytest
 
 import safety_audit.counterfactual as cf
-from safety_audit.counterfactual import Recording, counterfactual, replay_to_dict
+from safety_audit.counterfactual import Recording, counterfactual
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.readers._types import Signals
+from safety_audit.reports import replay_to_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT / "sample_logs"
