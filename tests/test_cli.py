@@ -454,7 +454,7 @@ def test_two_outputs_on_one_file_are_refused(tmp_path: Path) -> None:
 
 def test_tune_may_write_inside_a_corpus_folder(tmp_path: Path) -> None:
     """A searched folder is no input: only the files (and bags) in it are."""
-    from safety_audit._cli_common import check_outputs  # noqa: PLC0415
+    from safety_audit.cli._common import check_outputs  # noqa: PLC0415
 
     corpus = tmp_path / "corpus"
     corpus.mkdir()

@@ -12,11 +12,11 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from safety_audit._clidoc import render
 from safety_audit.cli import cli
+from safety_audit.cli.reference import render
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
-REGENERATE = "python -m safety_audit._clidoc > docs/cli.md"
+REGENERATE = "python -m safety_audit.cli.reference > docs/cli.md"
 
 
 def _sections(text: str) -> dict[str, str]:
@@ -30,8 +30,10 @@ def _sections(text: str) -> dict[str, str]:
 def _command_paths(group: click.Group, prefix: str) -> set[str]:
     """Every visible command path under ``group``, read from click's own registry."""
     paths = {prefix}
-    for name, command in group.commands.items():
-        if command.hidden:
+    ctx = click.Context(group, info_name=prefix)
+    for name in group.list_commands(ctx):  # a lazy group lists what it has not loaded yet
+        command = group.get_command(ctx, name)
+        if command is None or command.hidden:
             continue
         if isinstance(command, click.Group):
             paths |= _command_paths(command, f"{prefix} {name}")

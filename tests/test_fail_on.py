@@ -13,7 +13,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from safety_audit._cli_common import (
+from safety_audit.audit import Verdict
+from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
+from safety_audit.cli._common import (
     FAIL_ON_TOKENS,
     LEVELS,
     exit_code,
@@ -21,8 +23,6 @@ from safety_audit._cli_common import (
     parse_fail_on,
     printable,
 )
-from safety_audit.audit import Verdict
-from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
 from safety_audit.errors import ConfigError
 from safety_audit.model.score import Level
 from safety_audit.supervisor.machine import Mode

@@ -9,8 +9,13 @@ from pathlib import Path
 
 
 def test_cli_import_does_not_load_matplotlib_or_jinja2() -> None:
+    # Every command's module: the group imports only the one that runs.
+    commands = ", ".join(
+        f"safety_audit.cli.{name}"
+        for name in ("audit", "batch", "info", "profile", "replay", "simulate", "tune")
+    )
     code = (
-        "import sys, safety_audit.cli, safety_audit; "
+        f"import sys, safety_audit.cli, {commands}, safety_audit.cli.reference, safety_audit; "
         "heavy = [m for m in ('matplotlib', 'jinja2') if m in sys.modules]; "
         "print(','.join(heavy))"
     )

@@ -1,10 +1,16 @@
-"""What every ``safety-audit`` command shares: the exit codes, the one-line error, the gate."""
+"""What every ``safety-audit`` command shares: the exit codes, the one-line error, the gate.
+
+Also the one way a command shows the library's warnings (`warnings_to_stderr`), and the
+options several commands take (``--profile``, ``--set``/``--overrides``, ``--fail-on``,
+``--max-memory``).
+"""
 
 from __future__ import annotations
 
 import os
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -37,6 +43,7 @@ __all__ = [
     "fail_on_text",
     "gate_reached",
     "load_overridden_profile",
+    "max_memory_option",
     "name",
     "one_line",
     "overrides_options",
@@ -46,6 +53,7 @@ __all__ = [
     "reached_by",
     "read_overrides",
     "say",
+    "warnings_to_stderr",
 ]
 
 EXIT_OK = 0
@@ -141,6 +149,20 @@ def echo_warnings(
                 continue
             seen.add(text)
         click.echo(f"safety-audit: warning: {printable(text)}", err=True)
+
+
+@contextmanager
+def warnings_to_stderr(*, once: bool = False) -> Iterator[None]:
+    """Record every warning raised inside, then print each as one escaped line on stderr.
+
+    The one place a command shows the library's warnings (`echo_warnings`). When the block
+    raises, nothing is printed: the error line is what the user needs. With ``once``, a text
+    warned several times (a baseline and a variant loading the same profile) is printed once.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
+    echo_warnings(caught, seen=set() if once else None)
 
 
 def profile_option(what: str) -> Callable[[_F], _F]:
@@ -336,20 +358,16 @@ def _overrides_file(path: Path) -> dict[str, object]:
     return {str(k): v for k, v in doc.items()}
 
 
-def load_overridden_profile(
-    profile_path: Path | None, overrides: Mapping[str, object]
-) -> tuple[Profile, list[warnings.WarningMessage]]:
-    """Load and validate the profile with the overrides set, and the warnings that gave.
+def load_overridden_profile(profile_path: Path | None, overrides: Mapping[str, object]) -> Profile:
+    """Load and validate the profile with the overrides set; its warnings go to stderr.
 
     Raises:
         ConfigError: The profile, or the profile with an override, is invalid.
     """
     from safety_audit.profile import load_profile  # noqa: PLC0415
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        profile = load_profile(profile_path, overrides=dict(overrides) or None)
-    return profile, list(caught)
+    with warnings_to_stderr():
+        return load_profile(profile_path, overrides=dict(overrides) or None)
 
 
 # --- outputs -------------------------------------------------------------------------------------
@@ -376,3 +394,36 @@ def check_outputs(
             msg = f"{seen[key]} and {option} name the same file {path}"
             raise OutputError(msg, usage=True)
         seen.setdefault(key, option)
+
+
+# --- --max-memory --------------------------------------------------------------------------------
+
+MAX_MEMORY_HELP = (
+    "Memory budget for reading recordings: bytes, or a number with K, M, G or T (512M, 2G); "
+    "1G by default, sized for a 4-hour mission. One decompressed chunk or message may take "
+    "an eighth of it; a larger one is skipped as damage and reported."
+)
+
+
+def _enter_budget(ctx: click.Context, _param: click.Parameter, value: str | None) -> None:
+    """Put the budget in force for the rest of the command (until its context closes)."""
+    from safety_audit.readers import memory_budget, parse_size  # noqa: PLC0415
+
+    if value is None:
+        return
+    try:
+        size = parse_size(value)
+    except ConfigError as err:
+        raise click.BadParameter(str(err).removeprefix("--max-memory: ")) from None
+    ctx.with_resource(memory_budget(size))
+
+
+def max_memory_option() -> Callable[[_F], _F]:
+    """The ``--max-memory SIZE`` option; its budget is in force while the command runs."""
+    return click.option(
+        "--max-memory",
+        metavar="SIZE",
+        callback=_enter_budget,
+        expose_value=False,
+        help=MAX_MEMORY_HELP,
+    )

@@ -8,19 +8,19 @@ from typing import TYPE_CHECKING
 
 import click
 
-from safety_audit._cli_common import (
+from safety_audit.cli._common import (
     EXIT_FINDING,
     EXIT_OK,
     EXIT_UNASSESSABLE,
     EXIT_USAGE,
     EXIT_WRITE,
     check_outputs,
-    echo_warnings,
     error_exit,
     fail,
     fail_on_option,
     fail_on_text,
     load_overridden_profile,
+    max_memory_option,
     name,
     one_line,
     overrides_options,
@@ -30,7 +30,6 @@ from safety_audit._cli_common import (
     read_overrides,
     say,
 )
-from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -110,8 +109,7 @@ def batch(
         inputs = (*(Path(m.path) for m in missions), profile_file, overrides_path)
         check_outputs(_batch_outputs(out_dir, missions), inputs)
         overrides = read_overrides(assignments, overrides_path)
-        profile, caught = load_overridden_profile(profile_path, overrides)
-        echo_warnings(caught)
+        profile = load_overridden_profile(profile_path, overrides)
         result = run_batch(
             paths,
             out_dir,

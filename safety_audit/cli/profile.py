@@ -7,7 +7,7 @@ import warnings
 
 import click
 
-from safety_audit._cli_common import EXIT_OK, EXIT_USAGE, error_exit
+from safety_audit.cli._common import EXIT_OK, EXIT_USAGE, error_exit, say
 from safety_audit.errors import SafetyAuditError
 from safety_audit.profile import shipped_profiles
 
@@ -62,7 +62,6 @@ counted in several skills...). Exit 2 when the profile is invalid or cannot be r
 )
 def validate(path: str, fmt: str) -> None:
     """Check a profile and report every problem at once."""
-    from safety_audit._cli_common import say  # noqa: PLC0415 - file names escaped
     from safety_audit.profile import validate_profile_text  # noqa: PLC0415
 
     text, source = _read(path)

@@ -2,25 +2,24 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import click
 
-from safety_audit._cli_common import (
+from safety_audit.cli._common import (
     EXIT_UNASSESSABLE,
     EXIT_WRITE,
     check_outputs,
-    echo_warnings,
     error_exit,
     fail,
+    max_memory_option,
     name,
     overrides_options,
     profile_option,
     read_overrides,
     say,
+    warnings_to_stderr,
 )
-from safety_audit._cli_memory import max_memory_option
 from safety_audit.errors import SafetyAuditError
 
 __all__ = ["replay"]
@@ -91,8 +90,8 @@ def replay(
             (recording, profile_file, overrides_path),
         )
         overrides = read_overrides(assignments, overrides_path)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+        # The baseline and the variant load the same profile: each warning once.
+        with warnings_to_stderr(once=True):
             result = counterfactual(
                 recording,
                 overrides,
@@ -100,8 +99,6 @@ def replay(
                 use_disk_cache=not no_cache,
                 progress=False if quiet else None,
             )
-        # The baseline and the variant load the same profile: each warning once.
-        echo_warnings(caught, seen=set())
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:

@@ -2,22 +2,21 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import click
 
-from safety_audit._cli_common import (
+from safety_audit.cli._common import (
     EXIT_UNASSESSABLE,
     EXIT_WRITE,
     check_outputs,
-    echo_warnings,
     error_exit,
     fail,
     name,
     one_line,
     profile_option,
     say,
+    warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError
 
@@ -98,8 +97,7 @@ def tune(
         )
         overrides = dict(parse_override(a) for a in assignments)
         goal = parse_objective(objective) if objective is not None else DEFAULT_OBJECTIVE
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
+        with warnings_to_stderr():
             result = run_tune(
                 list(corpus),
                 list(truths),
@@ -108,7 +106,6 @@ def tune(
                 sweeps=sweeps,
                 objective=goal,
             )
-        echo_warnings(caught)
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:

@@ -19,8 +19,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from safety_audit._cli_common import name, printable
 from safety_audit.cli import main
+from safety_audit.cli._common import name, printable
 
 ROOT = Path(__file__).resolve().parents[2]
 NOMINAL = ROOT / "sample_logs" / "zarco_nominal.mcap"

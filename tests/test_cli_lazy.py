@@ -1,0 +1,107 @@
+"""The command group imports a command's module only when that command is used.
+
+``safety-audit --help`` lists every command from `safety_audit.cli.COMMANDS`, without importing
+them: the table must say what each command's own help says, and the listing must be the one
+click writes for the loaded commands.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from safety_audit.cli import COMMANDS, LazyCommand, LazyGroup, cli
+
+PACKAGE = Path(__file__).resolve().parents[1] / "safety_audit" / "cli"
+COMMAND_MODULES = sorted(f"safety_audit.cli.{n}" for n in COMMANDS)
+
+
+def _loaded_after(*args: str) -> list[str]:
+    """The command modules a fresh interpreter has imported after ``safety-audit ARGS``."""
+    code = (
+        "import json, sys\n"
+        "from safety_audit.cli import main\n"
+        f"code = main({list(args)!r})\n"
+        "mods = sorted(m for m in sys.modules if m.startswith('safety_audit.cli.'))\n"
+        "print(json.dumps([code, mods]), file=sys.stderr)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    code_, mods = json.loads(run.stderr.strip().splitlines()[-1])
+    assert code_ == 0, run.stderr
+    return [m for m in mods if m != "safety_audit.cli._common"]
+
+
+def test_the_table_names_every_command_module() -> None:
+    modules = {p.stem for p in PACKAGE.glob("*.py")} - {"__init__", "_common", "reference"}
+    assert set(COMMANDS) == modules
+    for name, lazy in COMMANDS.items():
+        assert lazy.target == f"safety_audit.cli.{name}:{name}"
+        assert lazy.load().name == name
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_the_table_says_what_the_command_says(name: str) -> None:
+    command = COMMANDS[name].load()
+    stand_in = COMMANDS[name].stand_in(name)
+    assert command.short_help is None  # else the table would have to hold it instead
+    assert command.help is not None
+    assert COMMANDS[name].summary == " ".join(command.help.partition("\n\n")[0].split())
+    for limit in (20, 45, 57, 72, 200):
+        assert stand_in.get_short_help_str(limit) == command.get_short_help_str(limit)
+
+
+@pytest.mark.parametrize("width", [60, 78, 120])
+def test_the_listing_is_what_click_writes_for_the_loaded_commands(width: int) -> None:
+    lazy = LazyGroup("safety-audit", lazy_commands=COMMANDS, help=cli.help)
+    eager = click.Group("safety-audit", help=cli.help)
+    for name, entry in COMMANDS.items():
+        eager.add_command(entry.load(), name)
+    runner = CliRunner()
+    shown = runner.invoke(lazy, ["--help"], terminal_width=width)
+    expected = runner.invoke(eager, ["--help"], terminal_width=width)
+    assert shown.exit_code == expected.exit_code == 0
+    assert shown.output == expected.output
+    assert not lazy.commands  # listed without loading one
+
+
+def test_help_imports_no_command_module() -> None:
+    assert _loaded_after("--help") == []
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_a_command_imports_its_own_module_only(name: str) -> None:
+    loaded = _loaded_after(name, "--help")
+    assert loaded == [f"safety_audit.cli.{name}"]
+
+
+def test_an_unknown_command_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    from safety_audit.cli import EXIT_USAGE, main  # noqa: PLC0415
+
+    assert main(["nosuch"]) == EXIT_USAGE
+    assert "No such command 'nosuch'" in capsys.readouterr().err
+
+
+def test_a_target_that_is_not_a_command_is_refused() -> None:
+    with pytest.raises(TypeError, match="not a click command"):
+        LazyCommand("safety_audit.cli:COMMANDS", "Nothing.").load()
+
+
+def test_the_program_lists_the_commands_as_the_reference_does() -> None:
+    """A fresh ``--help`` (nothing loaded) prints the reference's section (everything loaded)."""
+    page = (PACKAGE.parents[1] / "docs" / "cli.md").read_text(encoding="utf-8")
+    section = page.split("## safety-audit\n\n```text\n", 1)[1].split("\n```", 1)[0]
+    run = subprocess.run(
+        [sys.executable, "-m", "safety_audit", "--help"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "COLUMNS": "80"},
+        check=True,
+    )
+    assert run.stdout.replace("python -m safety_audit", "safety-audit").rstrip() == section
