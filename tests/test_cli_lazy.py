@@ -105,3 +105,14 @@ def test_the_program_lists_the_commands_as_the_reference_does() -> None:
         check=True,
     )
     assert run.stdout.replace("python -m safety_audit", "safety-audit").rstrip() == section
+
+
+def test_one_warnings_helper_and_no_registration_by_late_import() -> None:
+    """The commands show warnings through `_common.warnings_to_stderr`, and none is imported
+    mid-file to register it (the group's table registers them)."""
+    texts = {p.name: p.read_text(encoding="utf-8") for p in sorted(PACKAGE.glob("*.py"))}
+    recorders = [n for n, t in texts.items() for _ in range(t.count("catch_warnings(record=True)"))]
+    assert recorders == ["_common.py"]
+    assert [n for n, t in texts.items() if "E402" in t] == []
+    for name in COMMANDS:
+        assert 'warnings.simplefilter("always")' not in texts[f"{name}.py"]
