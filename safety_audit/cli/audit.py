@@ -1,0 +1,245 @@
+"""``safety-audit audit``: one recording through the whole pipeline, into its reports."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import click
+
+from safety_audit.cli._common import (
+    EXIT_FINDING,
+    EXIT_UNASSESSABLE,
+    EXIT_WRITE,
+    check_outputs,
+    error_exit,
+    exit_code,
+    fail,
+    fail_on_option,
+    fail_on_text,
+    gate_reached,
+    load_overridden_profile,
+    max_memory_option,
+    name,
+    one_line,
+    overrides_options,
+    profile_option,
+    read_overrides,
+    say,
+    warnings_to_stderr,
+)
+from safety_audit.errors import SafetyAuditError
+
+if TYPE_CHECKING:
+    from safety_audit.audit import AuditResult
+
+__all__ = ["audit"]
+
+
+@click.command()
+@click.argument("recording", type=click.Path(path_type=Path))
+@profile_option("Robot profile")
+@overrides_options()
+@click.option(
+    "-o",
+    "--output",
+    "html_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write the HTML report here.",
+)
+@click.option(
+    "--pdf",
+    "pdf_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write the report as a paginated PDF here (the HTML report's sections and figures).",
+)
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path, dir_okay=False, allow_dash=True),
+    help="Write JSON here; - prints it on stdout (and the summary on stderr).",
+)
+@click.option(
+    "--mcap-out",
+    "mcap_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write an MCAP overlay here (scores, modes, faults in the recording's log time), to "
+    "open beside the recording in Foxglove or PlotJuggler.",
+)
+@click.option(
+    "--export",
+    "export_dir",
+    type=click.Path(path_type=Path, file_okay=False),
+    help="Write the timelines as CSV into this directory (and as Parquet with pyarrow).",
+)
+@fail_on_option("the audit")
+@max_memory_option()
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
+def audit(
+    recording: Path,
+    profile_path: Path | None,
+    assignments: tuple[str, ...],
+    overrides_path: Path | None,
+    html_path: Path | None,
+    pdf_path: Path | None,
+    json_path: Path | None,
+    mcap_path: Path | None,
+    export_dir: Path | None,
+    fail_on: frozenset[str] | None,
+    quiet: bool,
+) -> None:
+    """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
+    from safety_audit.audit import audit as run_audit  # noqa: PLC0415 - keeps --help light
+
+    to_stdout = json_path is not None and str(json_path) == "-"
+    outputs = _Outputs(
+        html_path, None if to_stdout else json_path, mcap_path, export_dir, pdf_path, to_stdout
+    )
+    try:
+        check_outputs(outputs.named(), (recording, _profile_file(profile_path), overrides_path))
+        overrides = read_overrides(assignments, overrides_path)
+        profile = load_overridden_profile(profile_path, overrides)
+        with warnings_to_stderr():
+            result = run_audit(recording, profile, progress=False if quiet else None)
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
+    except OSError as err:
+        where = err.filename or recording
+        raise fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+    try:
+        parquet = _write_outputs(result, outputs)
+    except SafetyAuditError as err:
+        raise error_exit(err) from None
+    except OSError as err:  # a folder that could not be made: the output's fault, not the input's
+        where = err.filename or "an output"
+        raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
+    _summarise(result, outputs, err=to_stdout)
+    if not parquet:
+        from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415
+
+        click.echo(f"safety-audit: {PARQUET_HINT} (the CSV files are written)", err=True)
+    raise click.exceptions.Exit(_gate(result, fail_on, recording))
+
+
+def _profile_file(profile_path: Path | None) -> Path | None:
+    """The profile as an input file to protect (None for a shipped profile's name)."""
+    return profile_path if profile_path is not None and profile_path.is_file() else None
+
+
+def _gate(result: AuditResult, fail_on: frozenset[str] | None, recording: Path) -> int:
+    """Say what the gate reached, or why nothing was assessed, and return the exit code."""
+    verdict = result.verdict
+    tokens = fail_on or frozenset()
+    code = exit_code(verdict, tokens)
+    if code == EXIT_FINDING:
+        reached = fail_on_text(gate_reached(verdict, tokens))
+        click.echo(f"safety-audit: --fail-on {fail_on_text(tokens)}: reached {reached}", err=True)
+    if verdict.nothing_assessed:
+        reason = verdict.not_assessed[0] if verdict.not_assessed else "no data"
+        fail(f"{recording}: could not be assessed: {reason}", code)
+    return code
+
+
+_EXPORT_TABLES = ("skills", "primitives", "tasks", "modes", "faults", "unknown")
+"""The tables ``--export`` writes (``<name>.csv``, ``<name>.parquet``)."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Outputs:
+    """Where the audit command writes: each None when not asked for."""
+
+    html: Path | None
+    json: Path | None
+    mcap: Path | None
+    export: Path | None
+    pdf: Path | None = None
+    json_stdout: bool = False
+
+    def named(self) -> list[tuple[str, Path | None]]:
+        """Each output file with its option, for `check_outputs` (the export's tables too)."""
+        pairs: list[tuple[str, Path | None]] = [
+            ("-o/--output", self.html),
+            ("--pdf", self.pdf),
+            ("--json", self.json),
+            ("--mcap-out", self.mcap),
+            ("--export", self.export),
+        ]
+        if self.export is not None:
+            pairs += [
+                ("--export", self.export / f"{table}.{ext}")
+                for table in _EXPORT_TABLES
+                for ext in ("csv", "parquet")
+            ]
+        return pairs
+
+
+def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
+    """Write every output asked for; return False when the export lacked Parquet."""
+    from safety_audit.reports import (  # noqa: PLC0415
+        build_report,
+        export_tables,
+        render_html,
+        render_pdf,
+        write_json,
+        write_overlay,
+    )
+
+    if outputs.json_stdout:
+        from safety_audit.reports._json import dumps, result_to_dict  # noqa: PLC0415
+
+        click.echo(dumps(result_to_dict(result)), nl=False)
+    if outputs.json is not None:
+        write_json(result, outputs.json)
+    if outputs.html is not None or outputs.pdf is not None:
+        data = build_report(result)
+        if outputs.html is not None:
+            render_html(data, outputs.html)
+        if outputs.pdf is not None:
+            render_pdf(data, outputs.pdf)
+    if outputs.mcap is not None:
+        write_overlay(result, outputs.mcap)
+    if outputs.export is not None:
+        return export_tables(result, outputs.export).parquet
+    return True
+
+
+def _summarise(result: AuditResult, outputs: _Outputs, *, err: bool = False) -> None:
+    """The human summary: on stdout, or on stderr with ``err`` (the JSON took stdout)."""
+    v = result.verdict
+    start = result.recording.start_ns
+    if v.aborted and v.abort_t_ns is not None:
+        head = f"ABORT at {(v.abort_t_ns - start) / 1e9:.1f} s: {v.abort_reason}"
+    elif v.nothing_assessed:
+        head = f"nothing could be assessed (final mode {v.final_mode.value}, on no data)"
+    else:
+        head = f"no abort, final mode {v.final_mode.value}"
+    worst = v.worst_level.name if v.worst_level is not None else "UNKNOWN"
+    say(f"{name(result.recording.path)}: {head}", err=err)
+    n_tr = sum(len(t.transitions) for t in result.replay.tasks)
+    facts = f"worst level {worst}, {len(result.detection.faults)} fault(s), {n_tr} transition(s)"
+    say(f"  {facts}, {'assessable' if v.assessable else 'NOT fully assessable'}", err=err)
+    if v.not_run:
+        say(f"  not run: {', '.join(v.not_run)} (no score, no level)", err=err)
+    # Part of the summary, on stdout: stderr keeps the one error line of an unassessable file.
+    for reason in v.not_assessed[:_REASONS_SHOWN]:
+        say(f"  not assessed: {one_line(reason)}", err=err)
+    if len(v.not_assessed) > _REASONS_SHOWN:
+        more = len(v.not_assessed) - _REASONS_SHOWN
+        say(f"  not assessed: ... and {more} more (see the report)", err=err)
+    labelled = (
+        ("report", outputs.html),
+        ("pdf", outputs.pdf),
+        ("json", outputs.json),
+        ("mcap", outputs.mcap),
+        ("tables", outputs.export),
+    )
+    for label, path in labelled:
+        if path is not None:
+            say(f"  {label}: {name(path)}", err=err)
+    if outputs.json_stdout:
+        say("  json: stdout", err=err)
+
+
+_REASONS_SHOWN = 5
+"""Not-assessed reasons the summary lists; the report and the JSON have them all."""
