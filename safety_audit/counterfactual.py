@@ -60,13 +60,13 @@ from safety_audit.profile import (
     resolve_override_path,
     shipped_profiles,
 )
+from safety_audit.profile.yamlio import load_yaml, read_text
 from safety_audit.readers import extract_signals
 from safety_audit.readers._source import one_line
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.onboard import disagreements
 from safety_audit.supervisor.replay import TaskReplay
-from safety_audit.yamlio import load_yaml, read_text
 
 __all__ = [
     "CACHE_ENV",

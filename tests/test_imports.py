@@ -159,7 +159,7 @@ def test_the_reach_in_check_finds_private_modules_and_names(tmp_path: Path) -> N
     ]
 
 
-OWN = ("safety_audit.profile", "safety_audit.yamlio", "safety_audit.sim._scenarios")
+OWN = ("safety_audit.profile", "safety_audit.profile.yamlio", "safety_audit.sim._scenarios")
 """Modules already held to the rule (issue 15): the profile package and the YAML readers."""
 
 

@@ -107,9 +107,9 @@ def validate(path: str, fmt: str) -> None:
 )
 def explain(path: str, fmt: str) -> None:
     """Explain what a profile's scores and thresholds can do."""
-    from safety_audit.explain import explain_profile  # noqa: PLC0415 - keeps --help light
     from safety_audit.profile import parse_profile  # noqa: PLC0415
     from safety_audit.reports import explanation_to_dict, format_explanation  # noqa: PLC0415
+    from safety_audit.supervisor.explain import explain_profile  # noqa: PLC0415 - keeps --help light
 
     text, source = _read(path)
     try:

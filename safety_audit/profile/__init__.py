@@ -11,8 +11,8 @@ them all (`validate_profile_text` returns them as `ProfileIssue` records).
 
 The rooms: `spec` (the dataclasses and vocabularies), `load` (the shipped profiles, reading a
 file or a text), `overrides` (values set by key path), `sections` (the parser of each section);
-the YAML itself is read by `safety_audit.yamlio` (`load_yaml`, and `Node` for typed access by
-key path, shared with the simulator's scenario files).
+the YAML itself is read by `yamlio` (`load_yaml`, and `Node` for typed access by key path,
+shared with the simulator's scenario files).
 """
 
 from __future__ import annotations

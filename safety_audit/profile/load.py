@@ -12,7 +12,7 @@ from safety_audit.errors import ConfigError, SafetyAuditWarning
 from safety_audit.profile.overrides import with_overrides
 from safety_audit.profile.sections import parse_document
 from safety_audit.profile.spec import Profile, ProfileIssue
-from safety_audit.yamlio import (
+from safety_audit.profile.yamlio import (
     YamlError,
     load_yaml,
     read_text,

@@ -11,7 +11,7 @@ import yaml
 
 from safety_audit.errors import ConfigError
 from safety_audit.profile.spec import SkillSpec
-from safety_audit.yamlio import (
+from safety_audit.profile.yamlio import (
     YamlError,
     clip,
     load_yaml,
@@ -48,7 +48,7 @@ def _dump_value(value: object, limit: int | None = None) -> str:
 def parse_override(assignment: str) -> tuple[str, object]:
     """Split ``PATH=VALUE`` as the command line gives it; VALUE is read as YAML (``30`` is 30).
 
-    The value is read as a profile is (`safety_audit.yamlio`), with the same limits; a
+    The value is read as a profile is (`safety_audit.profile.yamlio`), with the same limits; a
     non-finite number (``.nan``, ``.inf``, ``1e400``) is refused here with its key path.
 
     Raises:
@@ -75,7 +75,7 @@ def parse_override(assignment: str) -> tuple[str, object]:
 def read_overrides(path: Path | str) -> dict[str, object]:
     """Read an overrides file: a YAML mapping of key paths to values (what ``tune`` writes).
 
-    The file is read as a profile is (`safety_audit.yamlio`): bounded in size, UTF-8, no key
+    The file is read as a profile is (`safety_audit.profile.yamlio`): bounded in size, UTF-8, no key
     twice, no alias bomb; a non-finite number is refused with its key path.
 
     Args:

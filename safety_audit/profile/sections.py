@@ -45,7 +45,7 @@ from safety_audit.profile.spec import (
     TimeoutScope,
     UnknownPolicy,
 )
-from safety_audit.yamlio import (
+from safety_audit.profile.yamlio import (
     Node,
     NodeError,
     shorten,
@@ -58,7 +58,7 @@ def parse_document(
     """Validate a profile document, every section, and find every issue in one reading.
 
     Args:
-        doc: The document as `safety_audit.yamlio.load_yaml` gave it, overrides applied.
+        doc: The document as `safety_audit.profile.yamlio.load_yaml` gave it, overrides applied.
         source: Where it came from, with its overrides (the profile's ``source``).
         sha256: The SHA-256 of its text with its overrides (the profile's ``sha256``).
         overrides: The overrides applied, whose skill parameters are pinned.

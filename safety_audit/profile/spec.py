@@ -17,7 +17,7 @@ from safety_audit.domains import (
     Occurrence,
     Severity,
 )
-from safety_audit.yamlio import Issue
+from safety_audit.profile.yamlio import Issue
 
 ReconfigPolicy = Literal["auto", "logged", "assume_success", "assume_failure", "score_drop"]
 UnknownPolicy = Literal["hold", "worst"]
@@ -339,4 +339,4 @@ class Profile:
 
 ProfileIssue = Issue
 """One problem of a profile, found by `safety_audit.profile.validate_profile_text` (the
-document reader's `safety_audit.yamlio.Issue`: key path, message, error or warning)."""
+document reader's `safety_audit.profile.yamlio.Issue`: key path, message, error or warning)."""

@@ -1,8 +1,9 @@
 """``profile explain`` as text and JSON: the paper's Table 3 per primitive, findings last.
 
-:func:`safety_audit.explain.explain_profile` returns the analysis (a
-:class:`~safety_audit.explain.ProfileExplanation`); :func:`format_explanation` prints it for a
-terminal and :func:`explanation_to_dict` is its JSON form (integers where scores are integral).
+:func:`safety_audit.supervisor.explain.explain_profile` returns the analysis (a
+:class:`~safety_audit.supervisor.explain.ProfileExplanation`); :func:`format_explanation`
+prints it for a terminal and :func:`explanation_to_dict` is its JSON form (integers where
+scores are integral).
 """
 
 from __future__ import annotations
@@ -10,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
-from safety_audit.explain import num, num_set, unit_coefficients
+from safety_audit.supervisor.explain import num, num_set, unit_coefficients
 
 if TYPE_CHECKING:
-    from safety_audit.explain import PrimitiveTable, ProfileExplanation, ThresholdCheck
+    from safety_audit.supervisor.explain import PrimitiveTable, ProfileExplanation, ThresholdCheck
 
 __all__ = ["explanation_to_dict", "format_explanation"]
 

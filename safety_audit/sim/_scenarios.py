@@ -1,6 +1,6 @@
 """Scenarios: the mission, the environment, the sensors and the injected faults, from YAML.
 
-A scenario file is read with `safety_audit.yamlio` (the product's one YAML reader, with its
+A scenario file is read with `safety_audit.profile.yamlio` (the product's one YAML reader, with its
 limits on size, aliases, nesting, duplicate keys and numbers) and validated strictly: an unknown
 key, a missing key or a value out of range is a :class:`~safety_audit.errors.ConfigError` that
 names the key path (``faults[2].duration_s must be a number > 0, got -1``). The format is
@@ -21,8 +21,8 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, TypeVar
 
 from safety_audit.errors import ConfigError
+from safety_audit.profile.yamlio import Node, load_yaml, read_text, shorten
 from safety_audit.sim._goto import Goal, GoToParams
-from safety_audit.yamlio import Node, load_yaml, read_text, shorten
 
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance

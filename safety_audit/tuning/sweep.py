@@ -26,11 +26,11 @@ from safety_audit.detectors._records import Detection
 from safety_audit.errors import ConfigError
 from safety_audit.model.timeline import ScoreTimeline, score
 from safety_audit.profile import Profile, load_profile, resolve_override_path
+from safety_audit.profile.yamlio import YamlError, clip, load_yaml, read_number, shorten
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import replay
 from safety_audit.tuning.corpus import Corpus
 from safety_audit.tuning.metrics import Metrics, aggregate, score_mission
-from safety_audit.yamlio import YamlError, clip, load_yaml, read_number, shorten
 
 __all__ = [
     "DEFAULT_GRID",
@@ -271,7 +271,7 @@ def parse_sweep(text: str, profile: Profile) -> Parameter:
         raise ConfigError(msg)
     values: list[Value] = []
     for item in raw.split(","):
-        # Each value is read as a profile's are (safety_audit.yamlio): a finite number.
+        # Each value is read as a profile's are (safety_audit.profile.yamlio): a finite number.
         try:
             value = load_yaml(item) if item.strip() else None
         except YamlError:

@@ -1,10 +1,10 @@
 """Hostile YAML: generators for every class of document a user (or an attacker) can hand us.
 
 Profiles, overrides files, ``--set`` and ``--sweep`` values and simulator scenarios are read by
-one reader (`safety_audit.yamlio`). Each generated document must be refused as a `ConfigError`
-by the library, and as exit 2 with one line on stderr by every command that reads it, quickly
-and in bounded memory: billion laughs at several depths (sequences, mappings, merge keys),
-self-referencing aliases, duplicate keys at several levels, deep nesting of ``[``, ``{`` and
+one reader (`safety_audit.profile.yamlio`). Each generated document must be refused as a
+`ConfigError` by the library, and as exit 2 with one line on stderr by every command that reads
+it, quickly and in bounded memory: billion laughs at several depths (sequences, mappings, merge
+keys), self-referencing aliases, duplicate keys at several levels, deep nesting of ``[``, ``{`` and
 blocks, huge integers, non-UTF-8 bytes, oversized files, and NaN/inf in every numeric field of
 the profile (the fields discovered from the shipped profiles and checked against the JSON
 schema, so that a new numeric field is covered or this test fails).
@@ -37,8 +37,8 @@ from safety_audit.profile import (
     read_profile_text,
     validate_profile_text,
 )
+from safety_audit.profile.yamlio import MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, MAX_SHOWN, load_yaml
 from safety_audit.sim import load_scenario
-from safety_audit.yamlio import MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, MAX_SHOWN, load_yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "sample_logs" / "zarco_thruster_fault.mcap"

@@ -2,7 +2,7 @@
 
 The generator walks the documents themselves, so a numeric field added to a profile is held
 to the rule without a new test; the simulator's scenario files, read by the same node reader
-(`safety_audit.yamlio.Node`), are walked the same way (issue 15, item 4).
+(`safety_audit.profile.yamlio.Node`), are walked the same way (issue 15, item 4).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import yaml
 
 from safety_audit.errors import ConfigError
 from safety_audit.profile import read_profile_text, shipped_profiles, validate_profile_text
+from safety_audit.profile.yamlio import Issue, Node, NodeError, load_yaml
 from safety_audit.sim import parse_scenario, scenario_names
-from safety_audit.yamlio import Issue, Node, NodeError, load_yaml
 
 NON_FINITE = (math.nan, math.inf, -math.inf)
 SCENARIOS = Path(__file__).resolve().parents[2] / "safety_audit" / "sim" / "scenarios"

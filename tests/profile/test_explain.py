@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from safety_audit.cli import EXIT_OK, EXIT_USAGE, main
-from safety_audit.explain import PrimitiveTable, ProfileExplanation, explain_profile
 from safety_audit.profile import load_profile, parse_profile, read_profile_text, shipped_profiles
 from safety_audit.reports import explanation_to_dict, format_explanation
+from safety_audit.supervisor.explain import PrimitiveTable, ProfileExplanation, explain_profile
 
 ZARCO = read_profile_text("zarco")[0]
 HUSKY = read_profile_text("husky")[0]

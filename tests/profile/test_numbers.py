@@ -23,7 +23,7 @@ from safety_audit.profile import (
     read_overrides,
     validate_profile_text,
 )
-from safety_audit.yamlio import read_integer, read_number
+from safety_audit.profile.yamlio import read_integer, read_number
 
 ZARCO = default_profile_path().read_text(encoding="utf-8")
 

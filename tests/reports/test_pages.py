@@ -27,8 +27,8 @@ PAGES = {
     "build_tuning_report": "safety_audit.tuning",
     "render_tuning_html": "safety_audit.tuning",
     "write_tuning_outputs": "safety_audit.tuning",
-    "format_explanation": "safety_audit.explain",
-    "explanation_to_dict": "safety_audit.explain",
+    "format_explanation": "safety_audit.supervisor.explain",
+    "explanation_to_dict": "safety_audit.supervisor.explain",
 }
 """Each page's renderer, and the analysis module it used to live in."""
 
