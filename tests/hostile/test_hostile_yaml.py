@@ -26,7 +26,7 @@ from typing import Any
 import pytest
 import yaml
 
-from safety_audit import yamlio
+from safety_audit.profile import yamlio
 from safety_audit.cli import main
 from safety_audit.errors import ConfigError
 from safety_audit.profile import (
