@@ -26,7 +26,6 @@ from typing import Any
 import pytest
 import yaml
 
-from safety_audit.profile import yamlio
 from safety_audit.cli import main
 from safety_audit.errors import ConfigError
 from safety_audit.profile import (
@@ -36,6 +35,7 @@ from safety_audit.profile import (
     read_overrides,
     read_profile_text,
     validate_profile_text,
+    yamlio,
 )
 from safety_audit.profile.yamlio import MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, MAX_SHOWN, load_yaml
 from safety_audit.sim import load_scenario
