@@ -18,6 +18,8 @@ from safety_audit.domains import (
 from safety_audit.domains import (
     Severity as Severity,
 )
+from safety_audit.model.cause import Cause as Cause
+from safety_audit.model.occurrence import ObservedOccurrence as ObservedOccurrence
 from safety_audit.model.score import (
     DEFAULT_CUTPOINTS as DEFAULT_CUTPOINTS,
 )
@@ -47,9 +49,11 @@ from safety_audit.model.timeline import score as score
 __all__ = [
     "DEFAULT_CUTPOINTS",
     "Availability",
+    "Cause",
     "Extent",
     "FaultSource",
     "Level",
+    "ObservedOccurrence",
     "Occurrence",
     "Persistence",
     "ScoreTimeline",

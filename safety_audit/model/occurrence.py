@@ -19,7 +19,7 @@ from safety_audit.detectors._records import Detection
 from safety_audit.domains import Occurrence
 from safety_audit.profile import Profile
 
-__all__ = ["ObservedOccurrence", "observed_occurrence", "scoring_profile"]
+__all__ = ["ObservedOccurrence", "observed_occurrence", "scoring_profile", "with_observed"]
 
 PROMOTIONS = frozenset({"timeout"})
 """Rules that make an existing fault permanent rather than raise a new episode."""
@@ -109,11 +109,23 @@ def scoring_profile(detection: Detection, profile: Profile, end_ns: int) -> Prof
     """
     if profile.model.occurrence != "observed":
         return profile
-    levels = {
-        (o.skill, o.primitive): o.observed
-        for o in observed_occurrence(detection, profile, end_ns)
-        if o.observed is not None
-    }
+    return with_observed(profile, observed_occurrence(detection, profile, end_ns))
+
+
+def with_observed(profile: Profile, occurrence: tuple[ObservedOccurrence, ...]) -> Profile:
+    """The profile the scores use, given the observed occurrence already computed.
+
+    Args:
+        profile: The audit's profile.
+        occurrence: :func:`observed_occurrence` of the recording under it.
+
+    Returns:
+        ``profile`` itself under ``model.occurrence: declared``; else a copy whose primitives
+        take their observed level where their skill ran.
+    """
+    if profile.model.occurrence != "observed":
+        return profile
+    levels = {(o.skill, o.primitive): o.observed for o in occurrence if o.observed is not None}
     skills = {
         name: dataclasses.replace(
             spec,

@@ -8,7 +8,7 @@ them with numpy, never sample by sample.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,13 +16,15 @@ import numpy.typing as npt
 import pandas as pd
 
 from safety_audit.detectors._records import Detection, FaultRecord
-from safety_audit.domains import Availability, Persistence
+from safety_audit.domains import Availability
 from safety_audit.errors import SafetyAuditWarning
-from safety_audit.model.occurrence import scoring_profile
-from safety_audit.model.score import Level, leite2018_score, levels_of
+from safety_audit.model.cause import Cause, fault_chi, fault_peak, fault_pieces, fault_score
+from safety_audit.model.occurrence import ObservedOccurrence, observed_occurrence, with_observed
+from safety_audit.model.score import Level, levels_of
 from safety_audit.profile import PrimitiveSpec, Profile
 
 __all__ = [
+    "Cause",
     "ScoreTimeline",
     "assessed_skills",
     "fault_chi",
@@ -35,10 +37,14 @@ __all__ = [
 
 @dataclass(frozen=True, slots=True)
 class ScoreTimeline:
-    """Scores as step functions over the recording.
+    """Scores as step functions over the recording, with what each score is made of.
 
     Row k of every frame holds from ``t_ns[k]`` until ``t_ns[k + 1]`` (the last row until
     ``end_ns``). Every frame is indexed by ``t_ns`` (int64 nanoseconds, log time).
+
+    The timeline carries its own explanation, computed where the scores are: the profile the
+    scores used, the observed occurrence, which skills ran and were assessed, and for every R
+    the fault that gives it with its factors. A report reads these; it never scores again.
 
     Attributes:
         t_ns: Change points, sorted, the first at the recording start. [ns]
@@ -51,6 +57,21 @@ class ScoreTimeline:
         partial_unknown: Per skill, True where any primitive is UNKNOWN.
         tasks: Per task, S = Σ R over its essential skills, UNKNOWN counted as 0.
         cutpoints: The level cut points used.
+        start_ns: Start of the recording, ``t_ns[0]``. [ns]
+        profile: The profile the scores used: the audit's, with the observed occurrence
+            levels under ``model.occurrence: observed``.
+        occurrence: Declared and observed occurrence of every primitive, in skill then
+            primitive order.
+        level_codes: Per skill, the level code of R (0-4, -1 UNKNOWN) on the same index.
+        causes: Per skill, one entry per row of ``t_ns``: the fault piece whose score is R
+            there, with its factors; None where R is 0 or UNKNOWN. Among equal scores the
+            primitive first in id order gives R, and within it the fault raised first (then by
+            id).
+        fault_peaks: One per fault record of the detection, in its order: the fault at its
+            worst (its highest piece, the first on a tie); None for a fault on a primitive the
+            profile does not have.
+        ran: Skills that ran (see :func:`ran_skills`).
+        assessed: Skills assessed while they ran (see :func:`assessed_skills`).
     """
 
     t_ns: npt.NDArray[np.int64]
@@ -61,11 +82,18 @@ class ScoreTimeline:
     partial_unknown: pd.DataFrame
     tasks: pd.DataFrame
     cutpoints: tuple[float, float, float, float]
+    start_ns: int
+    profile: Profile
+    occurrence: tuple[ObservedOccurrence, ...]
+    level_codes: pd.DataFrame
+    causes: Mapping[str, tuple[Cause | None, ...]]
+    fault_peaks: tuple[Cause | None, ...]
+    ran: frozenset[str]
+    assessed: frozenset[str]
 
     def levels(self) -> pd.DataFrame:
         """Return skill level codes (0-4, -1 UNKNOWN) on the same index."""
-        codes = levels_of(self.skills.to_numpy(dtype=np.float64), self.cutpoints)
-        return pd.DataFrame(codes, index=self.skills.index, columns=self.skills.columns)
+        return self.level_codes.copy()
 
     def worst_level(self, skill: str) -> Level | None:
         """Return the skill's worst level; None (UNKNOWN) when it was never fully assessed.
@@ -74,11 +102,13 @@ class ScoreTimeline:
         UNKNOWN: missing data is not safety.
         """
         values = self.skills[skill].to_numpy(dtype=np.float64)
-        known = values[~np.isnan(values)]
-        any_unknown = bool(self.partial_unknown[skill].any()) or len(known) < len(values)
-        if len(known) == 0:
+        codes = self.level_codes[skill].to_numpy(dtype=np.int64)
+        known = ~np.isnan(values)
+        any_unknown = bool(self.partial_unknown[skill].any()) or not bool(known.all())
+        if not known.any():
             return None
-        worst = Level(int(levels_of([known.max()], self.cutpoints)[0]))
+        # Levels rise with the score, so the level of the highest score is the highest level.
+        worst = Level(int(codes[known].max()))
         if worst is Level.HIGH and any_unknown:
             return None
         return worst
@@ -113,49 +143,34 @@ def assessed_skills(timeline: ScoreTimeline, detection: Detection) -> frozenset[
         timeline: The score timeline.
         detection: The runs and faults it was scored from.
     """
-    out = {f.skill for f in detection.faults if f.skill in timeline.skills.columns}
-    if len(timeline.t_ns) == 0:
+    return _assessed(
+        timeline.t_ns, timeline.end_ns, set(timeline.skills.columns), timeline.primitives, detection
+    )
+
+
+def _assessed(
+    t_ns: npt.NDArray[np.int64],
+    end_ns: int,
+    skills: set[str],
+    primitives: pd.DataFrame,
+    detection: Detection,
+) -> frozenset[str]:
+    out = {f.skill for f in detection.faults if f.skill in skills}
+    if len(t_ns) == 0:
         return frozenset(out)
-    holds_until = np.append(timeline.t_ns[1:], np.int64(timeline.end_ns))
+    holds_until = np.append(t_ns[1:], np.int64(end_ns))
     for run in detection.runs:
-        if run.skill in out or run.skill not in timeline.skills.columns:
+        if run.skill in out or run.skill not in skills:
             continue
-        stop = run.end_ns if run.end_ns is not None else timeline.end_ns
+        stop = run.end_ns if run.end_ns is not None else end_ns
         if stop <= run.start_ns:
             continue
-        rows = (timeline.t_ns < stop) & (holds_until > run.start_ns)
-        columns = [c for c in timeline.primitives.columns if c.partition(".")[0] == run.skill]
-        values = timeline.primitives[columns].to_numpy(dtype=np.float64)[rows]
+        rows = (t_ns < stop) & (holds_until > run.start_ns)
+        columns = [c for c in primitives.columns if c.partition(".")[0] == run.skill]
+        values = primitives[columns].to_numpy(dtype=np.float64)[rows]
         if bool((~np.isnan(values)).any()):
             out.add(run.skill)
     return frozenset(out)
-
-
-def fault_chi(fault: FaultRecord, primitive: PrimitiveSpec) -> Availability:
-    """χ of a fault, by MODEL.md's precedence.
-
-    1. An explicit χ on the fault record.
-    2. Otherwise the primitive's ``chi_by_source`` for the fault's source.
-    3. Otherwise Singular, the conservative choice (an unknown source, or a source the profile
-       does not list).
-    """
-    if fault.chi is not None:
-        return fault.chi
-    return primitive.chi_by_source.get(fault.source, Availability.SINGULAR)
-
-
-def fault_score(
-    fault: FaultRecord, primitive: PrimitiveSpec, coefficients: dict[str, float] | None = None
-) -> float:
-    """Score of one active fault on its primitive (MODEL.md 4.2)."""
-    return leite2018_score(
-        int(primitive.severity),
-        int(primitive.extent),
-        int(fault_chi(fault, primitive)),
-        int(fault.persistence),
-        int(primitive.occurrence),
-        coefficients=coefficients,
-    )
 
 
 def worst_piece(
@@ -165,50 +180,8 @@ def worst_piece(
 
     Both change over a fault's life as it turns permanent or as the redundancy left changes.
     """
-    pieces = _segments(fault, primitive, coefficients)
-    if not pieces:  # cleared as it was raised
-        return fault_chi(fault, primitive), fault_score(fault, primitive, coefficients)
-    best = max(range(len(pieces)), key=lambda i: (pieces[i][2], -i))
-    return pieces[best][3], pieces[best][2]
-
-
-def _segments(
-    fault: FaultRecord, primitive: PrimitiveSpec, coefficients: dict[str, float] | None
-) -> list[tuple[int, int | None, float, Availability]]:
-    """The fault's score as pieces ``(start, end, score, chi)``.
-
-    The score changes where the fault turns permanent (``permanent_ns``) and where the
-    redundancy left changes χ (``chi_steps``).
-    """
-    cuts = {fault.raised_ns}
-    if fault.permanent_ns is not None and fault.persistence is Persistence.PERMANENT:
-        cuts.add(fault.permanent_ns)
-    cuts.update(t for t, _ in fault.chi_steps)
-    starts = sorted(
-        c
-        for c in cuts
-        if c >= fault.raised_ns and (fault.cleared_ns is None or c < fault.cleared_ns)
-    )
-    pieces: list[tuple[int, int | None, float, Availability]] = []
-    for i, start in enumerate(starts):
-        end = starts[i + 1] if i + 1 < len(starts) else fault.cleared_ns
-        persistence = fault.persistence
-        if fault.permanent_ns is not None and start < fault.permanent_ns:
-            persistence = Persistence.INTERMITTENT
-        chi = fault_chi(fault, primitive)
-        for t, step in fault.chi_steps:
-            if t <= start:
-                chi = step
-        value = leite2018_score(
-            int(primitive.severity),
-            int(primitive.extent),
-            int(chi),
-            int(persistence),
-            int(primitive.occurrence),
-            coefficients=coefficients,
-        )
-        pieces.append((start, end, float(value), chi))
-    return pieces
+    peak = fault_peak(fault, primitive, coefficients, (5, 20, 42, 60))
+    return peak.availability, peak.score
 
 
 def _active(
@@ -228,9 +201,10 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         end_ns: Recording end. [ns]
 
     Returns:
-        The score timeline.
+        The score timeline, with the profile it used and the fault behind every R.
     """
-    profile = scoring_profile(detection, profile, end_ns)
+    occurrence = observed_occurrence(detection, profile, end_ns)
+    profile = with_observed(profile, occurrence)
     never = np.iinfo(np.int64).max
     points = [start_ns]
     for f in detection.faults:
@@ -250,34 +224,48 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     index = pd.Index(grid, name="t_ns")
     coefficients = dict(profile.model.coefficients)
     unit = all(v == 1.0 for v in coefficients.values())
+    cutpoints = profile.model.cutpoints
 
     prim_cols: dict[str, npt.NDArray[np.float64]] = {}
     skill_cols: dict[str, npt.NDArray[np.float64]] = {}
     argmax_cols: dict[str, npt.NDArray[np.object_]] = {}
     partial_cols: dict[str, npt.NDArray[np.bool_]] = {}
+    causes: dict[str, tuple[Cause | None, ...]] = {}
 
     def block_of(
         skill_name: str, faults_of: Sequence[FaultRecord]
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
-        """Primitive scores (rows in id order) and UNKNOWN masks of one skill over the grid."""
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], list[list[Cause | None]]]:
+        """Primitive scores (rows in id order), UNKNOWN masks and the pieces giving them."""
         skill = profile.skills[skill_name]
         block = np.zeros((len(skill.primitives), len(grid)), dtype=np.float64)
         unknown = np.zeros((len(skill.primitives), len(grid)), dtype=np.bool_)
+        givers: list[list[Cause | None]] = []
         for row, prim in enumerate(skill.primitives):
-            faults = [f for f in faults_of if f.skill == skill_name and f.primitive == prim.name]
+            # Raise order, then id: on equal scores the fault raised first gives the score.
+            faults = sorted(
+                (f for f in faults_of if f.skill == skill_name and f.primitive == prim.name),
+                key=lambda f: (f.raised_ns, f.id),
+            )
+            given: list[Cause | None] = [None] * len(grid)
             if faults:
                 pieces = [
                     piece
                     for f in faults
-                    for piece in _segments(f, prim, None if unit else coefficients)
+                    for piece in fault_pieces(f, prim, None if unit else coefficients, cutpoints)
                 ]
-                values = np.asarray([v for _, _, v, _ in pieces])
-                start = np.asarray([s for s, _, _, _ in pieces], dtype=np.int64)
+                values = np.asarray([p.score for p in pieces], dtype=np.float64)
+                start = np.asarray([p.start_ns for p in pieces], dtype=np.int64)
                 end = np.asarray(
-                    [never if e is None else e for _, e, _, _ in pieces], dtype=np.int64
+                    [never if p.end_ns is None else p.end_ns for p in pieces], dtype=np.int64
                 )
-                active = _active(grid, start, end)
-                block[row] = np.where(active, values[:, None], 0.0).max(axis=0)
+                active = np.where(_active(grid, start, end), values[:, None], 0.0)
+                block[row] = active.max(axis=0)
+                first = active.argmax(axis=0)  # the first piece with the highest score
+                given = [
+                    pieces[int(k)] if v > 0.0 else None
+                    for k, v in zip(first.tolist(), block[row].tolist(), strict=True)
+                ]
+            givers.append(given)
             gaps = [
                 u for u in detection.unknown if u.skill == skill_name and u.primitive == prim.name
             ]
@@ -285,11 +273,11 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
                 start = np.asarray([u.start_ns for u in gaps], dtype=np.int64)
                 end = np.asarray([u.end_ns for u in gaps], dtype=np.int64)
                 unknown[row] = _active(grid, start, end).any(axis=0)
-        return block, unknown
+        return block, unknown, givers
 
     for skill_name in profile.skill_order():
         names = [p.name for p in profile.skills[skill_name].primitives]
-        block, unknown = block_of(skill_name, detection.faults)
+        block, unknown, givers = block_of(skill_name, detection.faults)
         # A detected fault is known even where some input is missing; no fault is not.
         prim_values = np.where(unknown & (block == 0.0), np.nan, block)
         for row, name in enumerate(names):
@@ -301,6 +289,10 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         labels = np.asarray(names, dtype=object)[first]
         argmax_cols[skill_name] = np.where(best > 0.0, labels, "")
         partial_cols[skill_name] = any_unknown
+        causes[skill_name] = tuple(
+            givers[int(row)][col] if value > 0.0 else None
+            for col, (row, value) in enumerate(zip(first.tolist(), best.tolist(), strict=True))
+        )
 
     skills = pd.DataFrame(skill_cols, index=index)
     task_cols: dict[str, npt.NDArray[np.float64]] = {}
@@ -336,16 +328,38 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
             task_cols[task.name] = skills[counted].fillna(0.0).sum(axis=1).to_numpy()
     _warn_shared(detection.faults, deduped=profile.model.dedupe_shared_faults)
     _warn_shared_resources(detection.faults, profile, deduped=profile.model.dedupe_shared_faults)
+    primitives = pd.DataFrame(prim_cols, index=index)
+    codes = levels_of(skills.to_numpy(dtype=np.float64), cutpoints)
     return ScoreTimeline(
         t_ns=grid,
         end_ns=end_ns,
-        primitives=pd.DataFrame(prim_cols, index=index),
+        primitives=primitives,
         skills=skills,
         argmax=pd.DataFrame(argmax_cols, index=index),
         partial_unknown=pd.DataFrame(partial_cols, index=index),
         tasks=pd.DataFrame(task_cols, index=index),
-        cutpoints=profile.model.cutpoints,
+        cutpoints=cutpoints,
+        start_ns=start_ns,
+        profile=profile,
+        occurrence=occurrence,
+        level_codes=pd.DataFrame(codes, index=index, columns=skills.columns),
+        causes=causes,
+        fault_peaks=tuple(
+            _peak(f, profile, None if unit else coefficients) for f in detection.faults
+        ),
+        ran=ran_skills(detection, end_ns),
+        assessed=_assessed(grid, end_ns, set(skills.columns), primitives, detection),
     )
+
+
+def _peak(
+    fault: FaultRecord, profile: Profile, coefficients: dict[str, float] | None
+) -> Cause | None:
+    """A fault at its worst, or None when the profile has no such primitive."""
+    prim = _spec(profile, fault)
+    if prim is None:
+        return None
+    return fault_peak(fault, prim, coefficients, profile.model.cutpoints)
 
 
 def _linked(f: FaultRecord, g: FaultRecord, profile: Profile) -> bool:

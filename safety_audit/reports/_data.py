@@ -16,21 +16,20 @@ from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
-from safety_audit.detectors._records import FaultRecord
-from safety_audit.model.occurrence import observed_occurrence, scoring_profile
-from safety_audit.model.score import Level, levels_of
-from safety_audit.model.timeline import assessed_skills, ran_skills, worst_piece
+from safety_audit.model.score import Level
 from safety_audit.readers._types import IntegrityKind
-from safety_audit.reports._decompose import Decomposition, decompose
+from safety_audit.reports._decompose import Decomposition, decomposition
 from safety_audit.reports._format import SCORE_PLACES_REAL, seconds_since
 from safety_audit.reports._trajectory import MapMarker, TrackView, TrajectoryView, trajectory
-from safety_audit.supervisor.machine import Guard, Mode, Thresholds
-from safety_audit.supervisor.onboard import ModeDisagreement, disagreements
+from safety_audit.supervisor.machine import Guard, Mode
 
 if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
+    from safety_audit.detectors._records import FaultRecord
+    from safety_audit.model import Cause
     from safety_audit.model.timeline import ScoreTimeline
     from safety_audit.profile import Profile
+    from safety_audit.supervisor.onboard import ModeDisagreement
     from safety_audit.supervisor.replay import TaskReplay
 
 __all__ = [
@@ -684,14 +683,17 @@ def build_report(result: AuditResult) -> ReportData:
 
     Returns:
         The report data; times in seconds since ``result.recording.start_ns``.
+
+    Every score, level, factor and threshold comes from the model's and the supervisor's
+    results as they carry them (``result.scores``, ``result.replay``); nothing is scored again.
     """
     start = result.recording.start_ns
     profile = result.profile
-    scoring = scoring_profile(result.detection, profile, result.signals.end_ns)
+    scoring = result.scores.profile
     task_rank = {task.name: i for i, task in enumerate(profile.tasks)}
     replays = result.replay.tasks
-    ran = ran_skills(result.detection, result.signals.end_ns)
-    assessed = assessed_skills(result.scores, result.detection)
+    ran = result.scores.ran
+    assessed = result.scores.assessed
     unknown = _unknown_rows(result, start)
     paired = [_requests(tr, start) for tr in replays]
     transitions = _sorted_by_time(
@@ -715,7 +717,10 @@ def build_report(result: AuditResult) -> ReportData:
     )
     faults = tuple(
         sorted(
-            (_fault(f, scoring, start) for f in result.detection.faults),
+            (
+                _fault(f, peak, start)
+                for f, peak in zip(result.detection.faults, result.scores.fault_peaks, strict=True)
+            ),
             key=lambda r: (r.raised_t_s, r.skill, r.primitive, r.id),
         )
     )
@@ -744,7 +749,6 @@ def build_report(result: AuditResult) -> ReportData:
         skills=tuple(
             _skill(
                 result,
-                scoring,
                 name,
                 start,
                 [u for u in unknown if u.skill == name],
@@ -775,16 +779,7 @@ def build_report(result: AuditResult) -> ReportData:
         onboard_recorded=bool(result.detection.recorded_modes),
         onboard=tuple(
             sorted(
-                (
-                    _onboard(result, d, start)
-                    for tr in replays
-                    for d in disagreements(
-                        result.detection.recorded_modes,
-                        tr,
-                        result.signals.start_ns,
-                        result.signals.end_ns,
-                    )
-                ),
+                (_onboard(result, d, start) for d in result.replay.onboard),
                 key=lambda r: (r.start_t_s, task_rank[r.task]),
             )
         ),
@@ -799,7 +794,7 @@ def build_report(result: AuditResult) -> ReportData:
                 None if o.rate_per_h is None else round(o.rate_per_h, 3),
                 o.worse_than_declared,
             )
-            for o in observed_occurrence(result.detection, profile, result.signals.end_ns)
+            for o in result.scores.occurrence
         ),
         occurrence_scoring=profile.model.occurrence,
         faults=faults,
@@ -947,7 +942,6 @@ def _not_run(result: AuditResult, name: str, start: int) -> SkillView:
 
 def _skill(
     result: AuditResult,
-    scoring: Profile,
     name: str,
     start: int,
     unknown: list[UnknownRow],
@@ -958,7 +952,7 @@ def _skill(
         return _not_run(result, name, start)
     scores: ScoreTimeline = result.scores
     values = scores.skills[name].to_numpy(dtype=np.float64)
-    codes = levels_of(values, scores.cutpoints)
+    codes = scores.level_codes[name].to_numpy(dtype=np.int64)
     partial = scores.partial_unknown[name].to_numpy(dtype=bool)
     argmax = scores.argmax[name].tolist()
     times = [seconds_since(int(t), start) for t in scores.t_ns]
@@ -988,7 +982,7 @@ def _skill(
         for k, (t, score, code, part, prim) in enumerate(raw)
     )
     known = [step.score for step in steps if step.score is not None]
-    worst = scores.worst_level(name) if name in assessed_skills(scores, result.detection) else None
+    worst = scores.worst_level(name) if name in scores.assessed else None
     lossy = any(i.kind in _LOSSY for i in result.signals.integrity)
     if worst is Level.HIGH and lossy:
         worst = None  # High where read, but the file lost data: not High
@@ -1002,38 +996,28 @@ def _skill(
         steps=steps,
         unknown=tuple(unknown),
         primitives=tuple(p.name for p in spec.primitives),
-        worst=_worst_moment(result, scoring, name, start, values, argmax),
+        worst=_worst_moment(scores, name, start, values),
     )
 
 
 def _worst_moment(
-    result: AuditResult,
-    scoring: Profile,
-    name: str,
-    start: int,
-    values: np.ndarray,
-    argmax: list[object],
+    scores: ScoreTimeline, name: str, start: int, values: np.ndarray
 ) -> Decomposition | None:
     """R's factors at the first grid row where R is highest (rows that hold for no time skipped)."""
-    scores = result.scores
     rows = [i for i in range(len(values)) if scores.t_ns[i] < scores.end_ns or i == 0]
     known = [i for i in rows if not math.isnan(float(values[i])) and float(values[i]) > 0.0]
     if not known:
         return None
     top = max(float(values[i]) for i in known)
     at = next(i for i in known if float(values[i]) == top)
-    primitive = str(argmax[at])
-    prim = next((p for p in scoring.skills[name].primitives if p.name == primitive), None)
-    if prim is None:
+    cause = scores.causes[name][at]
+    if cause is None:
         return None
-    t_ns = int(scores.t_ns[at])
-    faults = [f for f in result.detection.faults if f.skill == name and f.primitive == primitive]
-    coefficients = None if _unit_coefficients(scoring) else dict(scoring.model.coefficients)
-    return decompose(faults, prim, t_ns, seconds_since(t_ns, start), top, coefficients)
+    return decomposition(cause, seconds_since(int(scores.t_ns[at]), start))
 
 
-def _thresholds(result: AuditResult, counted: int) -> ThresholdsView:
-    th = Thresholds.from_params(result.profile.supervisor, counted)
+def _thresholds(tr: TaskReplay) -> ThresholdsView:
+    th = tr.thresholds
     return ThresholdsView(
         zcrit=float(th.zcrit),
         zzcrit=float(th.zzcrit),
@@ -1063,7 +1047,7 @@ def _task(result: AuditResult, tr: TaskReplay, start: int, assessed: frozenset[s
         final_mode=tr.final_mode.value,
         abort_t_s=None if tr.abort_t_ns is None else seconds_since(tr.abort_t_ns, start),
         abort_reason=tr.abort_reason,
-        thresholds=_thresholds(result, len(counted)),
+        thresholds=_thresholds(tr),
         modes=tuple(
             ModeInterval(seconds_since(a, start), seconds_since(b, start), mode.value)
             for a, b, mode in modes
@@ -1178,21 +1162,7 @@ def _onboard(result: AuditResult, d: ModeDisagreement, start: int) -> OnboardRow
     )
 
 
-def _fault(f: FaultRecord, profile: Profile, start: int) -> FaultRow:
-    chi: int | None = None
-    value: float | None = None
-    level = UNKNOWN
-    skill = profile.skills.get(f.skill)
-    prim = None
-    if skill is not None:
-        prim = next((p for p in skill.primitives if p.name == f.primitive), None)
-    if prim is not None:
-        coefficients = dict(profile.model.coefficients)
-        worst_chi, value = worst_piece(
-            f, prim, None if _unit_coefficients(profile) else coefficients
-        )
-        chi = int(worst_chi)
-        level = _level_name(int(levels_of([value], profile.model.cutpoints)[0]))
+def _fault(f: FaultRecord, peak: Cause | None, start: int) -> FaultRow:
     evidence: list[tuple[str, Scalar]] = []
     for key, item in sorted(f.evidence.items()):
         evidence.append((str(key), _scalar(item)))
@@ -1203,9 +1173,9 @@ def _fault(f: FaultRecord, profile: Profile, start: int) -> FaultRow:
         rule=f.rule,
         persistence=f.persistence.name,
         source=f.source.value,
-        chi=chi,
-        score=value,
-        level=level,
+        chi=None if peak is None else int(peak.availability),
+        score=None if peak is None else peak.score,
+        level=UNKNOWN if peak is None else peak.level.name,
         raised_t_s=seconds_since(f.raised_ns, start),
         cleared_t_s=None if f.cleared_ns is None else seconds_since(f.cleared_ns, start),
         evidence=tuple(evidence),

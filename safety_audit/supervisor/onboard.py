@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from safety_audit.detectors._records import RecordedMode
 from safety_audit.supervisor.machine import Mode
-from safety_audit.supervisor.replay import TaskReplay
+
+if TYPE_CHECKING:  # the replay records its disagreements, so it imports this module
+    from safety_audit.supervisor.replay import TaskReplay
 
 __all__ = ["DEFAULT_TOLERANCE_NS", "ModeDisagreement", "disagreements", "parse_mode"]
 

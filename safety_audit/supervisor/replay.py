@@ -39,6 +39,7 @@ from safety_audit.supervisor.machine import (
     Transition,
     Update,
 )
+from safety_audit.supervisor.onboard import ModeDisagreement, disagreements
 
 __all__ = ["Replay", "TaskReplay", "replay", "resolve_policy"]
 
@@ -58,6 +59,8 @@ class TaskReplay:
         abort_t_ns: First abort, or None. [ns]
         abort_reason: The first abort's guard and numbers, or None.
         unknown_intervals: (start, end) [ns] where some R entered by ``unknown_policy``.
+        thresholds: The absolute thresholds the task's supervisor ran with (percent mode
+            resolved).
     """
 
     task: str
@@ -70,6 +73,7 @@ class TaskReplay:
     abort_t_ns: int | None
     abort_reason: str | None
     unknown_intervals: tuple[tuple[int, int], ...]
+    thresholds: Thresholds
 
     def modes(self, start_ns: int, end_ns: int) -> list[tuple[int, int, Mode]]:
         """Return the mode as intervals (start, end, mode) covering [start_ns, end_ns]."""
@@ -92,11 +96,15 @@ class Replay:
         policy: The reconfiguration-outcome policy used (resolved, never ``auto``).
         unknown_policy: How UNKNOWN scores were entered.
         tasks: One replay per task, in profile order.
+        onboard: Where the robot's recorded mode (``Detection.recorded_modes``) differs from a
+            task's recomputed one, task by task in profile order; empty without recorded
+            modes.
     """
 
     policy: str
     unknown_policy: str
     tasks: tuple[TaskReplay, ...]
+    onboard: tuple[ModeDisagreement, ...]
 
     @property
     def aborted(self) -> bool:
@@ -177,7 +185,16 @@ def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None 
         _replay_task(task, r_frame, scores, profile, policy, logged, unknown_spans)
         for task in profile.tasks
     )
-    return Replay(policy=policy, unknown_policy=profile.supervisor.unknown_policy, tasks=tasks)
+    recorded = detection.recorded_modes if detection is not None else ()
+    onboard = tuple(
+        d for tr in tasks for d in disagreements(recorded, tr, scores.start_ns, scores.end_ns)
+    )
+    return Replay(
+        policy=policy,
+        unknown_policy=profile.supervisor.unknown_policy,
+        tasks=tasks,
+        onboard=onboard,
+    )
 
 
 def _replay_task(
@@ -190,8 +207,9 @@ def _replay_task(
     unknown_spans: tuple[tuple[int, int], ...],
 ) -> TaskReplay:
     counted = [s for s in task.skills if profile.skills[s].essential]
+    thresholds = Thresholds.from_params(profile.supervisor, len(counted))
     machine = Supervisor(
-        Thresholds.from_params(profile.supervisor, len(counted)),
+        thresholds,
         skills=task.skills,
         counted=counted,
         cutpoints=profile.model.cutpoints,
@@ -247,6 +265,7 @@ def _replay_task(
         abort_t_ns=machine.abort_t_ns,
         abort_reason=machine.abort_reason,
         unknown_intervals=unknown_spans,
+        thresholds=thresholds,
     )
 
 

@@ -10,7 +10,7 @@ from safety_audit.audit import audit
 from safety_audit.detectors._records import RecordedMode
 from safety_audit.profile import load_profile
 from safety_audit.reports import build_report
-from safety_audit.supervisor.machine import Guard, Mode, Transition
+from safety_audit.supervisor.machine import Guard, Mode, Thresholds, Transition
 from safety_audit.supervisor.onboard import disagreements, parse_mode
 from safety_audit.supervisor.replay import TaskReplay
 
@@ -46,6 +46,7 @@ def replay(*changes: tuple[float, Mode]) -> TaskReplay:
         abort_t_ns=None,
         abort_reason=None,
         unknown_intervals=(),
+        thresholds=Thresholds.from_params(load_profile().supervisor, 1),
     )
 
 
