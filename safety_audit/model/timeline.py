@@ -16,7 +16,6 @@ import numpy.typing as npt
 import pandas as pd
 
 from safety_audit.detectors._records import Detection, FaultRecord
-from safety_audit.domains import Availability
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.cause import Cause, fault_chi, fault_peak, fault_pieces, fault_score
 from safety_audit.model.occurrence import ObservedOccurrence, observed_occurrence, with_observed
@@ -31,7 +30,6 @@ __all__ = [
     "fault_score",
     "ran_skills",
     "score",
-    "worst_piece",
 ]
 
 
@@ -173,17 +171,6 @@ def _assessed(
     return frozenset(out)
 
 
-def worst_piece(
-    fault: FaultRecord, primitive: PrimitiveSpec, coefficients: dict[str, float] | None = None
-) -> tuple[Availability, float]:
-    """χ and score of the fault at its worst moment; the first such moment on a tie.
-
-    Both change over a fault's life as it turns permanent or as the redundancy left changes.
-    """
-    peak = fault_peak(fault, primitive, coefficients, (5, 20, 42, 60))
-    return peak.availability, peak.score
-
-
 def _active(
     grid: npt.NDArray[np.int64], start: npt.NDArray[np.int64], end: npt.NDArray[np.int64]
 ) -> npt.NDArray[np.bool_]:
@@ -233,9 +220,12 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     causes: dict[str, tuple[Cause | None, ...]] = {}
 
     def block_of(
-        skill_name: str, faults_of: Sequence[FaultRecord]
+        skill_name: str, faults_of: Sequence[FaultRecord], *, causes: bool = False
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_], list[list[Cause | None]]]:
-        """Primitive scores (rows in id order), UNKNOWN masks and the pieces giving them."""
+        """Primitive scores (rows in id order), UNKNOWN masks and the pieces giving the scores.
+
+        The pieces (one list per primitive, one entry per grid point) only when ``causes``.
+        """
         skill = profile.skills[skill_name]
         block = np.zeros((len(skill.primitives), len(grid)), dtype=np.float64)
         unknown = np.zeros((len(skill.primitives), len(grid)), dtype=np.bool_)
@@ -246,7 +236,7 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
                 (f for f in faults_of if f.skill == skill_name and f.primitive == prim.name),
                 key=lambda f: (f.raised_ns, f.id),
             )
-            given: list[Cause | None] = [None] * len(grid)
+            given: list[Cause | None] = [None] * len(grid) if causes else []
             if faults:
                 pieces = [
                     piece
@@ -260,11 +250,12 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
                 )
                 active = np.where(_active(grid, start, end), values[:, None], 0.0)
                 block[row] = active.max(axis=0)
-                first = active.argmax(axis=0)  # the first piece with the highest score
-                given = [
-                    pieces[int(k)] if v > 0.0 else None
-                    for k, v in zip(first.tolist(), block[row].tolist(), strict=True)
-                ]
+                if causes:
+                    first = active.argmax(axis=0)  # the first piece with the highest score
+                    given = [
+                        pieces[int(k)] if v > 0.0 else None
+                        for k, v in zip(first.tolist(), block[row].tolist(), strict=True)
+                    ]
             givers.append(given)
             gaps = [
                 u for u in detection.unknown if u.skill == skill_name and u.primitive == prim.name
@@ -277,7 +268,7 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
 
     for skill_name in profile.skill_order():
         names = [p.name for p in profile.skills[skill_name].primitives]
-        block, unknown, givers = block_of(skill_name, detection.faults)
+        block, unknown, givers = block_of(skill_name, detection.faults, causes=True)
         # A detected fault is known even where some input is missing; no fault is not.
         prim_values = np.where(unknown & (block == 0.0), np.nan, block)
         for row, name in enumerate(names):

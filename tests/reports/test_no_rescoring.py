@@ -67,7 +67,6 @@ def test_the_list_of_forbidden_functions_is_complete() -> None:
         "safety_audit.model.timeline.score",
         "safety_audit.model.timeline.ran_skills",
         "safety_audit.model.timeline.assessed_skills",
-        "safety_audit.model.timeline.worst_piece",
         "safety_audit.model.cause.fault_chi",
         "safety_audit.model.cause.fault_score",
         "safety_audit.model.cause.fault_pieces",
