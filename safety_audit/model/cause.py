@@ -205,13 +205,22 @@ def fault_peak(
     primitive: PrimitiveSpec,
     coefficients: Mapping[str, float] | None,
     cutpoints: tuple[float, float, float, float],
+    pieces: list[Cause] | None = None,
 ) -> Cause:
     """The fault at its worst: its highest piece, the first on a tie.
 
     A fault that cleared as it was raised has no piece; it is then scored as recorded (its
     persistence and χ), over no time.
+
+    Args:
+        fault: The fault record.
+        primitive: Its primitive, with the factors the scores use.
+        coefficients: The scoring coefficients, or None when all are 1.
+        cutpoints: The level cut points.
+        pieces: Its :func:`fault_pieces` under the same arguments, when already computed.
     """
-    pieces = fault_pieces(fault, primitive, coefficients, cutpoints)
+    if pieces is None:
+        pieces = fault_pieces(fault, primitive, coefficients, cutpoints)
     if not pieces:
         span = (fault.raised_ns, fault.cleared_ns)
         chi = fault_chi(fault, primitive)

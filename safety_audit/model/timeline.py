@@ -218,6 +218,22 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     argmax_cols: dict[str, npt.NDArray[np.object_]] = {}
     partial_cols: dict[str, npt.NDArray[np.bool_]] = {}
     causes: dict[str, tuple[Cause | None, ...]] = {}
+    scored: dict[int, list[Cause]] = {}
+
+    def pieces_of(fault: FaultRecord, prim: PrimitiveSpec) -> list[Cause]:
+        """The fault's pieces, scored once however often they are asked for."""
+        key = id(fault)
+        if key not in scored:
+            scored[key] = fault_pieces(fault, prim, None if unit else coefficients, cutpoints)
+        return scored[key]
+
+    def peak(fault: FaultRecord) -> Cause | None:
+        """The fault at its worst, or None when the profile has no such primitive."""
+        prim = _spec(profile, fault)
+        if prim is None:
+            return None
+        pieces = pieces_of(fault, prim)
+        return fault_peak(fault, prim, None if unit else coefficients, cutpoints, pieces)
 
     def block_of(
         skill_name: str, faults_of: Sequence[FaultRecord], *, causes: bool = False
@@ -238,11 +254,7 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
             )
             given: list[Cause | None] = [None] * len(grid) if causes else []
             if faults:
-                pieces = [
-                    piece
-                    for f in faults
-                    for piece in fault_pieces(f, prim, None if unit else coefficients, cutpoints)
-                ]
+                pieces = [piece for f in faults for piece in pieces_of(f, prim)]
                 values = np.asarray([p.score for p in pieces], dtype=np.float64)
                 start = np.asarray([p.start_ns for p in pieces], dtype=np.int64)
                 end = np.asarray(
@@ -335,22 +347,10 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         occurrence=occurrence,
         level_codes=pd.DataFrame(codes, index=index, columns=skills.columns),
         causes=causes,
-        fault_peaks=tuple(
-            _peak(f, profile, None if unit else coefficients) for f in detection.faults
-        ),
+        fault_peaks=tuple(peak(f) for f in detection.faults),
         ran=ran_skills(detection, end_ns),
         assessed=_assessed(grid, end_ns, set(skills.columns), primitives, detection),
     )
-
-
-def _peak(
-    fault: FaultRecord, profile: Profile, coefficients: dict[str, float] | None
-) -> Cause | None:
-    """A fault at its worst, or None when the profile has no such primitive."""
-    prim = _spec(profile, fault)
-    if prim is None:
-        return None
-    return fault_peak(fault, prim, coefficients, profile.model.cutpoints)
 
 
 def _linked(f: FaultRecord, g: FaultRecord, profile: Profile) -> bool:

@@ -169,3 +169,29 @@ def test_one_float_helper() -> None:
     assert fmt(-0.0001) == "0.000"
     assert fmt(None) == "\N{EM DASH}"
     assert fmt(math.nan) == "UNKNOWN"
+
+
+def test_the_worst_moment_is_the_cause_the_timeline_carries(abort_result: AuditResult) -> None:
+    """The decomposition lays out the fault piece the model kept for R; it scores nothing."""
+    (goto,) = build_report(abort_result).skills
+    w = goto.worst
+    assert w is not None
+    causes = [c for c in abort_result.scores.causes["goto"] if c is not None]
+    top = max(causes, key=lambda c: c.score)  # the first piece at the highest R
+    assert (w.fault_id, w.primitive, w.score) == (top.fault_id, top.primitive, top.score)
+    assert (w.upsilon, w.chi_term, w.psi) == (top.upsilon, top.chi, top.psi)
+    assert w.score == w.upsilon * (w.chi_term + w.psi)
+
+
+def test_thresholds_and_occurrence_come_from_the_results(multi_result: AuditResult) -> None:
+    data = build_report(multi_result)
+    for view, task in zip(data.tasks, multi_result.replay.tasks, strict=True):
+        th = task.thresholds
+        assert (view.thresholds.xcrit, view.thresholds.zzcrit, view.thresholds.w) == (
+            th.xcrit,
+            th.zzcrit,
+            th.w,
+        )
+    assert [(o.skill, o.primitive, o.episodes) for o in data.occurrence] == [
+        (o.skill, o.primitive, o.episodes) for o in multi_result.scores.occurrence
+    ]
