@@ -396,7 +396,7 @@ from pathlib import Path
 import safety_audit.batch as batch
 
 
-def slow(mission, profile):  # a mission that takes minutes
+def slow(mission, profile, budget=None):  # a mission that takes minutes
     marks = Path(os.environ["SLOW_MARKS"])
     (marks / f"worker-{os.getpid()}").write_text(str(os.getppid()))
     time.sleep(120)
