@@ -3,13 +3,12 @@
 The PDF has the HTML report's sections, in the same order and under the same headings, with the
 same figures drawn as vector graphics: each figure's drawing function (see ``_figures``) draws
 into the page itself, its constrained layout confined to a rectangle of the figure's size.
-Text, tables and the verdict banner are laid out by a small flow layout over landscape A4 pages
-drawn with matplotlib's PDF backend, so no dependency beyond the one the figures need.
+Text, tables and the verdict banner are laid out by the small flow layout of ``_pdf_layout``
+over landscape A4 pages drawn with matplotlib's PDF backend, so no dependency beyond the one the
+figures need. This module holds the sections; the engine knows nothing of audits.
 
 Recorded text is untrusted here too. Nothing needs escaping in a PDF, but a string must not
-break the layout: every string is cleaned (characters the font lacks become escapes, mathtext
-is off) and wrapped by its measured width, a word longer than its column is broken, and a table
-cell keeps at most :data:`MAX_CELL_LINES` lines.
+break the layout: the engine cleans and wraps every string it draws (see ``_pdf_layout``).
 
 The bytes are deterministic: no creation date, a fixed creator and producer, fonts embedded as
 subset TrueType, and the timestamp shown is the one the HTML report shows.
@@ -18,7 +17,6 @@ subset TrueType, and the timestamp shown is the one the HTML report shows.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from datetime import datetime
 from functools import partial
 from pathlib import Path
@@ -26,34 +24,13 @@ from typing import TYPE_CHECKING
 
 from safety_audit.reports._data import NOT_RUN, UNKNOWN
 from safety_audit.reports._format import display, factor_label, fmt
+from safety_audit.reports._pdf_layout import MUTED, SMALL, Cell, Col, Flow
 
 if TYPE_CHECKING:
-    from matplotlib.backends.backend_pdf import PdfPages
-    from matplotlib.figure import Figure
-
     from safety_audit.reports._data import ReportData, SkillView
     from safety_audit.reports._figures import FigureSpec
 
-__all__ = ["MAX_CELL_LINES", "PAGE_SIZE_IN", "render_pdf"]
-
-PAGE_SIZE_IN = (11.69, 8.27)
-"""Landscape A4. [in]"""
-
-MAX_CELL_LINES = 8
-"""Lines a table cell keeps; longer text ends in an ellipsis (the JSON result has it all)."""
-
-_PT = 72.0
-_MARGIN_X = (PAGE_SIZE_IN[0] * _PT - 10.6 * _PT) / 2.0
-_MARGIN_TOP = 28.0
-_MARGIN_BOTTOM = 34.0
-_BODY = 8.6
-_SMALL = 7.6
-_LEADING = 1.28
-_INK = "#1d1f23"
-_MUTED = "#5b6270"
-_LINE = "#d5d9e0"
-_HEAD_BG = "#eef0f4"
-_ZEBRA = "#f6f7f9"
+__all__ = ["render_pdf"]
 
 _BANNERS = {
     "abort": ("#fdecec", "#b3141b", "#b3141b"),
@@ -72,26 +49,6 @@ MODE_TEXT = {
 }
 
 
-@dataclass(frozen=True, slots=True)
-class Cell:
-    """A table cell: its text and, for level and mode chips, its colours."""
-
-    text: str
-    bg: str | None = None
-    fg: str | None = None
-    bold: bool = False
-
-
-@dataclass(frozen=True, slots=True)
-class Col:
-    """A table column: heading, relative width, alignment and font."""
-
-    title: str
-    weight: float
-    align: str = "left"
-    mono: bool = False
-
-
 def _level(level: str) -> Cell:
     from safety_audit.reports._figures import BAND_COLOURS, BAND_TEXT  # noqa: PLC0415
 
@@ -106,320 +63,10 @@ def _mode(mode: str) -> Cell:
     return Cell(mode, MODE_COLOURS.get(mode, "#9e9e9e"), MODE_TEXT.get(mode, "#ffffff"), True)
 
 
-class _Flow:
-    """Pages filled from the top: headings, paragraphs, key-value lists, tables, figures."""
-
-    def __init__(self, pdf: PdfPages, footer: str) -> None:
-        self._pdf = pdf
-        self._footer = footer
-        self._page: Figure | None = None
-        self._has_figure = False
-        self._number = 0
-        self._y = 0.0
-        self.width = PAGE_SIZE_IN[0] * _PT - 2 * _MARGIN_X
-        self._height = PAGE_SIZE_IN[1] * _PT
-
-    # --- pages ---------------------------------------------------------------------------
-
-    @property
-    def _bottom(self) -> float:
-        return self._height - _MARGIN_BOTTOM
-
-    def _current(self) -> Figure:
-        if self._page is None:
-            self.new_page()
-        assert self._page is not None
-        return self._page
-
-    def new_page(self) -> None:
-        from matplotlib.figure import Figure  # noqa: PLC0415
-
-        self.finish()
-        self._page = Figure(figsize=PAGE_SIZE_IN)
-        self._has_figure = False
-        self._number += 1
-        self._y = _MARGIN_TOP
-        self._put(_MARGIN_X, self._height - 18.0, self._footer, _SMALL, colour=_MUTED)
-        self._put(
-            _MARGIN_X + self.width,
-            self._height - 18.0,
-            f"page {self._number}",
-            _SMALL,
-            colour=_MUTED,
-            ha="right",
-        )
-
-    def finish(self) -> None:
-        if self._page is not None:
-            self._pdf.savefig(self._page)  # type: ignore[no-untyped-call]
-            self._page = None
-
-    def room(self, height: float) -> None:
-        """Start a new page unless ``height`` points fit below the cursor."""
-        if self._page is None or self._y + height > self._bottom:
-            self.new_page()
-
-    def keep_with_figure(self, height: float) -> None:
-        """Start a new page unless a figure and ``height`` points in all fit on this one."""
-        if self._has_figure:
-            self.new_page()
-        else:
-            self.room(height)
-
-    # --- drawing primitives --------------------------------------------------------------
-
-    def _put(
-        self,
-        x: float,
-        y: float,
-        text: str,
-        size: float,
-        *,
-        colour: str = _INK,
-        bold: bool = False,
-        mono: bool = False,
-        ha: str = "left",
-    ) -> None:
-        """Draw text with its top at ``y`` points from the page top."""
-        from safety_audit.reports._text import FONT, MONO  # noqa: PLC0415
-
-        if not text.strip():
-            return  # an empty cell draws nothing, and costs nothing
-
-        page = self._current()
-        page.text(
-            x / (PAGE_SIZE_IN[0] * _PT),
-            1.0 - y / self._height,
-            text,
-            fontsize=size,
-            fontfamily=MONO if mono else FONT,
-            fontweight="bold" if bold else "normal",
-            color=colour,
-            ha=ha,
-            va="top",
-            linespacing=_LEADING,
-            parse_math=False,
-        )
-
-    def _rect(self, x: float, y: float, w: float, h: float, colour: str) -> None:
-        from matplotlib.patches import Rectangle  # noqa: PLC0415
-
-        page = self._current()
-        W, H = PAGE_SIZE_IN[0] * _PT, self._height  # noqa: N806
-        page.add_artist(
-            Rectangle(
-                (x / W, 1.0 - (y + h) / H),
-                w / W,
-                h / H,
-                transform=page.transFigure,
-                facecolor=colour,
-                edgecolor="none",
-                zorder=0,
-            )
-        )
-
-    @staticmethod
-    def lines(
-        text: str,
-        width: float,
-        size: float,
-        *,
-        mono: bool = False,
-        bold: bool = False,
-        max_lines: int | None = None,
-    ) -> list[str]:
-        from safety_audit.reports._text import FONT, MONO, clean, wrap  # noqa: PLC0415
-
-        family = MONO if mono else FONT
-        return wrap(clean(text, family), width, size, family, bold=bold, max_lines=max_lines)
-
-    # --- blocks --------------------------------------------------------------------------
-
-    def heading(self, text: str, level: int = 2) -> None:
-        size = {1: 17.0, 2: 13.5, 3: 11.0, 4: 9.8}[level]
-        keep = {1: 60.0, 2: 110.0, 3: 80.0, 4: 60.0}[level]
-        self.room(keep)
-        self._y += 8.0 if level <= 2 else 5.0
-        for line in self.lines(text, self.width, size, bold=True):
-            self._put(_MARGIN_X, self._y, line, size, bold=True)
-            self._y += size * _LEADING
-        if level <= 2:
-            self._rect(_MARGIN_X, self._y, self.width, 1.2, _LINE)
-            self._y += 5.0
-        else:
-            self._y += 2.0
-
-    def para(
-        self,
-        text: str,
-        *,
-        size: float = _BODY,
-        colour: str = _INK,
-        mono: bool = False,
-        bold: bool = False,
-        indent: float = 0.0,
-    ) -> None:
-        lines = self.lines(text, self.width - indent, size, mono=mono, bold=bold)
-        step = size * _LEADING
-        while lines:
-            self.room(step)
-            fit = max(1, int((self._bottom - self._y) // step))
-            chunk, lines = lines[:fit], lines[fit:]
-            self._put(
-                _MARGIN_X + indent,
-                self._y,
-                "\n".join(chunk),
-                size,
-                colour=colour,
-                mono=mono,
-                bold=bold,
-            )
-            self._y += step * len(chunk)
-        self._y += 3.0
-
-    def kv(self, pairs: Sequence[tuple[str, str]], *, mono_values: bool = False) -> None:
-        label_w = 118.0
-        step = _BODY * _LEADING
-        for label, value in pairs:
-            lines = self.lines(value, self.width - label_w, _BODY, mono=mono_values)
-            lines = lines[: MAX_CELL_LINES * 2]
-            self.room(step * min(len(lines), 4))
-            self._put(_MARGIN_X, self._y, label, _BODY, bold=True)
-            while lines:
-                self.room(step)
-                fit = max(1, int((self._bottom - self._y) // step))
-                chunk, lines = lines[:fit], lines[fit:]
-                self._put(_MARGIN_X + label_w, self._y, "\n".join(chunk), _BODY, mono=mono_values)
-                self._y += step * len(chunk)
-        self._y += 3.0
-
-    def table(self, cols: Sequence[Col], rows: Sequence[Sequence[Cell | str]]) -> None:
-        total = sum(c.weight for c in cols)
-        widths = [self.width * c.weight / total for c in cols]
-        pad = 4.0
-        size = _SMALL
-        step = size * _LEADING
-
-        def header() -> None:
-            height = step + 2 * pad
-            self._rect(_MARGIN_X, self._y, self.width, height, _HEAD_BG)
-            x = _MARGIN_X
-            for col, w in zip(cols, widths, strict=True):
-                title = self.lines(col.title, w - 2 * pad, size, bold=True, max_lines=1)[0]
-                tx = x + w - pad if col.align == "right" else x + pad
-                self._put(tx, self._y + pad, title, size, bold=True, ha=col.align)
-                x += w
-            self._y += height
-
-        self.room(2 * (step + 2 * pad))
-        header()
-        for k, row in enumerate(rows):
-            cells = [c if isinstance(c, Cell) else Cell(c) for c in row]
-            wrapped = [
-                self.lines(
-                    cell.text,
-                    w - 2 * pad - (6.0 if cell.bg else 0.0),
-                    size,
-                    mono=col.mono,
-                    bold=cell.bold,
-                    max_lines=MAX_CELL_LINES,
-                )
-                for cell, col, w in zip(cells, cols, widths, strict=True)
-            ]
-            height = step * max(len(w) for w in wrapped) + 2 * pad
-            if self._y + height > self._bottom:
-                self.new_page()
-                header()
-            if k % 2:
-                self._rect(_MARGIN_X, self._y, self.width, height, _ZEBRA)
-            x = _MARGIN_X
-            for cell, col, w, lines in zip(cells, cols, widths, wrapped, strict=True):
-                if cell.bg is not None and cell.text:
-                    from safety_audit.reports._text import FONT, text_width_pt  # noqa: PLC0415
-
-                    chip = text_width_pt(lines[0], size, FONT, bold=True) + 6.0
-                    cx = x + w - pad - chip if col.align == "right" else x + pad
-                    self._rect(cx, self._y + pad - 1.0, chip, step + 1.0, cell.bg)
-                    self._put(
-                        cx + 3.0, self._y + pad, lines[0], size, colour=cell.fg or _INK, bold=True
-                    )
-                else:
-                    tx = x + w - pad if col.align == "right" else x + pad
-                    self._put(
-                        tx,
-                        self._y + pad,
-                        "\n".join(lines),
-                        size,
-                        mono=col.mono,
-                        bold=cell.bold,
-                        colour=cell.fg or _INK,
-                        ha=col.align,
-                    )
-                x += w
-            self._y += height
-            self._rect(_MARGIN_X, self._y - 0.5, self.width, 0.5, _LINE)
-        self._y += 6.0
-
-    def figure(self, spec: FigureSpec) -> None:
-        """Draw a figure at the cursor, on a page of its own layout (one figure per page)."""
-        from matplotlib.layout_engine import ConstrainedLayoutEngine  # noqa: PLC0415
-
-        from safety_audit.reports._figures import FIGURE_WIDTH_IN  # noqa: PLC0415
-
-        height = spec.height_in * _PT
-        if self._has_figure or self._page is None or self._y + height > self._bottom:
-            self.new_page()
-        page = self._current()
-        W, H = PAGE_SIZE_IN[0] * _PT, self._height  # noqa: N806
-        rect = (
-            _MARGIN_X / W,
-            1.0 - (self._y + height) / H,
-            FIGURE_WIDTH_IN * _PT / W,
-            height / H,
-        )
-        page.set_layout_engine(ConstrainedLayoutEngine(rect=rect))
-        spec.draw(page)
-        self._has_figure = True
-        self._y += height + 4.0
-
-    def banner(
-        self, headline: str, sub: Sequence[str], facts: Sequence[tuple[str, str]], status: str
-    ) -> None:
-        bg, bar, ink = _BANNERS[status]
-        sub_lines = [ln for text in sub for ln in self.lines(text, self.width - 30.0, 10.0)]
-        fact_lines = [
-            (label, self.lines(value, self.width - 130.0, _BODY, mono=True, max_lines=2))
-            for label, value in facts
-        ]
-        height = (
-            16.0
-            + 24.0
-            + 12.5 * len(sub_lines)
-            + sum(_BODY * _LEADING * len(v) for _, v in fact_lines)
-            + 12.0
-        )
-        self.room(height)
-        top = self._y
-        self._rect(_MARGIN_X, top, self.width, height, bg)
-        self._rect(_MARGIN_X, top, 9.0, height, bar)
-        y = top + 12.0
-        self._put(_MARGIN_X + 22.0, y, headline, 20.0, colour=ink, bold=True)
-        y += 28.0
-        for line in sub_lines:
-            self._put(_MARGIN_X + 22.0, y, line, 10.0)
-            y += 12.5
-        y += 4.0
-        for label, values in fact_lines:
-            self._put(_MARGIN_X + 22.0, y, label, _BODY, bold=True)
-            self._put(_MARGIN_X + 130.0, y, "\n".join(values), _BODY, mono=True)
-            y += _BODY * _LEADING * len(values)
-        self._y = top + height + 10.0
-
-
 # --- the report's sections, in the HTML report's order ---------------------------------------
 
 
-def _verdict(flow: _Flow, data: ReportData) -> None:
+def _verdict(flow: Flow, data: ReportData) -> None:
     v, p = data.verdict, data.provenance
     worst = v.worst_level
     if v.nothing_assessed:
@@ -439,37 +86,37 @@ def _verdict(flow: _Flow, data: ReportData) -> None:
     if v.status == "abort":
         task = f" (task {v.abort_task})" if v.abort_task else ""
         sub = [f"The fault supervisor would have aborted the mission{task}: {v.abort_reason}"]
-        flow.banner(f"ABORT at {fmt(v.abort_t_s)} s", sub, facts, "abort")
+        flow.banner(f"ABORT at {fmt(v.abort_t_s)} s", sub, facts, _BANNERS["abort"])
     elif v.status == "ok":
         sub = [
             "The fault supervisor would not have aborted the mission, and every skill was "
             "assessed over the whole recording."
         ]
-        flow.banner("No abort", sub, facts, "ok")
+        flow.banner("No abort", sub, facts, _BANNERS["ok"])
     elif v.nothing_assessed:
         first = (
             "No skill could be assessed at any time: this report says nothing about the "
             "mission's safety. No score, no level and no mode below is a finding of safety:"
         )
         sub = [first, *(f"\N{BULLET} {reason}" for reason in v.not_assessed)]
-        flow.banner("CANNOT TELL: NOTHING ASSESSED", sub, facts, "nothing")
+        flow.banner("CANNOT TELL: NOTHING ASSESSED", sub, facts, _BANNERS["nothing"])
     else:
         first = (
             "No abort was found in the parts that could be assessed, but missing data is "
             "not safety:"
         )
         sub = [first, *(f"\N{BULLET} {reason}" for reason in v.not_assessed)]
-        flow.banner("NOT FULLY ASSESSABLE", sub, facts, "unassessable")
+        flow.banner("NOT FULLY ASSESSABLE", sub, facts, _BANNERS["unassessable"])
     if v.status == "abort" and not v.assessable:
         sub = [
             "Parts of the recording could not be assessed; there, the absence of a finding "
             "means nothing:",
             *(f"\N{BULLET} {reason}" for reason in v.not_assessed),
         ]
-        flow.banner("NOT FULLY ASSESSABLE", sub, [], "unassessable")
+        flow.banner("NOT FULLY ASSESSABLE", sub, [], _BANNERS["unassessable"])
 
 
-def _integrity(flow: _Flow, data: ReportData) -> None:
+def _integrity(flow: Flow, data: ReportData) -> None:
     flow.heading("Data integrity")
     if data.integrity:
         flow.para(
@@ -523,7 +170,7 @@ def _integrity(flow: _Flow, data: ReportData) -> None:
         )
 
 
-def _mission(flow: _Flow, data: ReportData) -> None:
+def _mission(flow: Flow, data: ReportData) -> None:
     m = data.mission
     flow.heading("Mission")
     distance = (
@@ -540,36 +187,32 @@ def _mission(flow: _Flow, data: ReportData) -> None:
             ("Topics", str(len(m.topics))),
         ]
     )
-    if m.runs:
-        flow.table(
+    flow.table(
+        [
+            Col("Skill", 1.1),
+            Col("Task", 1.1),
+            Col("#", 0.4, "right"),
+            Col("Start [s]", 0.9, "right"),
+            Col("End [s]", 0.9, "right"),
+            Col("Duration [s]", 1.0, "right"),
+            Col("Result", 1.0),
+            Col("Parameters", 4.2, mono=True),
+        ],
+        [
             [
-                Col("Skill", 1.1),
-                Col("Task", 1.1),
-                Col("#", 0.4, "right"),
-                Col("Start [s]", 0.9, "right"),
-                Col("End [s]", 0.9, "right"),
-                Col("Duration [s]", 1.0, "right"),
-                Col("Result", 1.0),
-                Col("Parameters", 4.2, mono=True),
-            ],
-            [
-                [
-                    r.skill,
-                    r.task,
-                    str(r.index),
-                    fmt(r.start_t_s),
-                    fmt(r.end_t_s),
-                    fmt(r.end_t_s - r.start_t_s)
-                    if r.end_t_s is not None
-                    else "(running at the end)",
-                    r.result or "(none logged)",
-                    ", ".join(f"{name}={display(value)}" for name, value in r.params),
-                ]
-                for r in m.runs
-            ],
-        )
-    else:
-        flow.para("No skill execution was found in the mission events.", colour=_MUTED)
+                r.skill,
+                r.task,
+                str(r.index),
+                fmt(r.start_t_s),
+                fmt(r.end_t_s),
+                fmt(r.end_t_s - r.start_t_s) if r.end_t_s is not None else "(running at the end)",
+                r.result or "(none logged)",
+                ", ".join(f"{name}={display(value)}" for name, value in r.params),
+            ]
+            for r in m.runs
+        ],
+        empty="No skill execution was found in the mission events.",
+    )
     if m.topics:
         flow.heading(f"Topics in the recording ({len(m.topics)})", 4)
         flow.table(
@@ -582,7 +225,7 @@ def _mission(flow: _Flow, data: ReportData) -> None:
         )
 
 
-def _trajectory(flow: _Flow, data: ReportData, specs: dict[str, FigureSpec]) -> None:
+def _trajectory(flow: Flow, data: ReportData, specs: dict[str, FigureSpec]) -> None:
     if "map" in specs:
         flow.keep_with_figure(specs["map"].height_in * 72.0 + 64.0)
     flow.heading("Trajectory")
@@ -590,7 +233,7 @@ def _trajectory(flow: _Flow, data: ReportData, specs: dict[str, FigureSpec]) -> 
         flow.para(
             "The recording has no position track (no odometry pose and no GNSS fix the profile "
             "maps), so there is no map.",
-            colour=_MUTED,
+            colour=MUTED,
         )
         return
     flow.para(
@@ -602,12 +245,12 @@ def _trajectory(flow: _Flow, data: ReportData, specs: dict[str, FigureSpec]) -> 
     flow.para(
         "Trajectory, east [m] against north [m], equal scales. Markers are placed on "
         f"{data.trajectory.reference} at the event's time.",
-        size=_SMALL,
-        colour=_MUTED,
+        size=SMALL,
+        colour=MUTED,
     )
 
 
-def _why(flow: _Flow, data: ReportData, s: SkillView) -> None:
+def _why(flow: Flow, data: ReportData, s: SkillView) -> None:
     w = s.worst
     if w is None:
         return
@@ -660,7 +303,7 @@ def _why(flow: _Flow, data: ReportData, s: SkillView) -> None:
     )
 
 
-def _timelines(flow: _Flow, data: ReportData, specs: dict[str, FigureSpec]) -> None:
+def _timelines(flow: Flow, data: ReportData, specs: dict[str, FigureSpec]) -> None:
     if data.skills:
         first = specs[f"skill-{data.skills[0].name}"]
         flow.keep_with_figure(first.height_in * 72.0 + 110.0)
@@ -697,8 +340,8 @@ def _timelines(flow: _Flow, data: ReportData, specs: dict[str, FigureSpec]) -> N
             "Below the modes, one row per primitive: its fault episodes, light while "
             "intermittent and dark once permanent, striped when the source is software, crossed "
             "when unknown; grey hatching where the primitive was UNKNOWN.",
-            size=_SMALL,
-            colour=_MUTED,
+            size=SMALL,
+            colour=MUTED,
         )
         _why(flow, data, s)
         flow.heading(f"Timeline of R as a table ({len(s.steps)} step(s))", 4)
@@ -725,7 +368,7 @@ def _timelines(flow: _Flow, data: ReportData, specs: dict[str, FigureSpec]) -> N
         )
 
 
-def _transitions(flow: _Flow, data: ReportData) -> None:
+def _transitions(flow: Flow, data: ReportData) -> None:
     score = partial(fmt, places=data.score_places)
     flow.heading("Supervisor transitions")
     for t in data.tasks:
@@ -743,65 +386,60 @@ def _transitions(flow: _Flow, data: ReportData) -> None:
             f"{score(th.zzcrit)}, Zmin {score(th.zmin)}, Xcrit {score(th.xcrit)}, Ycrit "
             f"{score(th.ycrit)}, W {th.w}."
         )
-    if data.transitions:
-        flow.table(
+    flow.table(
+        [
+            Col("t [s]", 0.9, "right"),
+            Col("Task", 1.2),
+            Col("From", 1.3),
+            Col("To", 1.3),
+            Col("Guard", 1.7, mono=True),
+            Col("S", 0.7, "right"),
+            Col("max R", 0.7, "right"),
+            Col("Skill", 1.1),
+            Col("Fails", 0.5, "right"),
+        ],
+        [
             [
-                Col("t [s]", 0.9, "right"),
-                Col("Task", 1.2),
-                Col("From", 1.3),
-                Col("To", 1.3),
-                Col("Guard", 1.7, mono=True),
-                Col("S", 0.7, "right"),
-                Col("max R", 0.7, "right"),
-                Col("Skill", 1.1),
-                Col("Fails", 0.5, "right"),
-            ],
-            [
-                [
-                    fmt(t.t_s),
-                    t.task,
-                    _mode(t.src),
-                    _mode(t.dst),
-                    t.guard,
-                    score(t.s),
-                    score(t.max_r),
-                    t.skill,
-                    str(t.fails),
-                ]
-                for t in data.transitions
-            ],
-        )
-    else:
-        flow.para(
+                fmt(t.t_s),
+                t.task,
+                _mode(t.src),
+                _mode(t.dst),
+                t.guard,
+                score(t.s),
+                score(t.max_r),
+                t.skill,
+                str(t.fails),
+            ]
+            for t in data.transitions
+        ],
+        empty=(
             "No transition, but the replay had no assessed score: this says nothing about the "
             "mission."
             if data.verdict.nothing_assessed
-            else "No transition: the supervisor stayed in NORMAL throughout.",
-            colour=_MUTED,
-        )
+            else "No transition: the supervisor stayed in NORMAL throughout."
+        ),
+    )
     flow.heading("Advisory measures", 3)
     flow.para(
         "The paper's decision primitive for the worst skill's level (section 3.3), where it "
         "changed. Advisory only: it never drives the supervisor (erratum E10 in docs/model.md)."
     )
-    if data.advisory:
-        flow.table(
-            [
-                Col("t [s]", 1.0, "right"),
-                Col("Task", 1.5),
-                Col("Worst level", 1.3),
-                Col("Measure", 4.0),
-            ],
-            [[fmt(a.t_s), a.task, _level(a.level), a.measure] for a in data.advisory],
-        )
-    else:
-        flow.para("No advisory measure.", colour=_MUTED)
+    flow.table(
+        [
+            Col("t [s]", 1.0, "right"),
+            Col("Task", 1.5),
+            Col("Worst level", 1.3),
+            Col("Measure", 4.0),
+        ],
+        [[fmt(a.t_s), a.task, _level(a.level), a.measure] for a in data.advisory],
+        empty="No advisory measure.",
+    )
     flow.heading("The robot's own supervisor", 3)
     if not data.onboard_recorded:
         flow.para(
             "The recording does not carry the onboard supervisor's mode (the profile's "
             "supervisor_mode signal), so its decisions cannot be compared.",
-            colour=_MUTED,
+            colour=MUTED,
         )
     elif data.onboard:
         flow.para(
@@ -836,11 +474,11 @@ def _transitions(flow: _Flow, data: ReportData) -> None:
         flow.para(
             "The robot's recorded mode agrees with the recomputed one throughout (to within a "
             "second).",
-            colour=_MUTED,
+            colour=MUTED,
         )
 
 
-def _faults(flow: _Flow, data: ReportData) -> None:
+def _faults(flow: Flow, data: ReportData) -> None:
     score = partial(fmt, places=data.score_places)
     flow.heading("Faults")
     if not data.faults:
@@ -849,7 +487,7 @@ def _faults(flow: _Flow, data: ReportData) -> None:
             "means nothing here."
             if data.verdict.nothing_assessed
             else "No fault was detected.",
-            colour=_MUTED,
+            colour=MUTED,
         )
         return
     flow.para(
@@ -892,7 +530,7 @@ def _faults(flow: _Flow, data: ReportData) -> None:
     )
 
 
-def _occurrence(flow: _Flow, data: ReportData) -> None:
+def _occurrence(flow: Flow, data: ReportData) -> None:
     flow.heading("Occurrence: declared versus observed")
     declared = (
         ", as the paper does; an observed level above the declared one says the profile may be "
@@ -906,9 +544,6 @@ def _occurrence(flow: _Flow, data: ReportData) -> None:
         f"model.occurrence_rates_per_h. The scores use the {data.occurrence_scoring} level"
         f"{declared}. One short recording is weak evidence of a rate."
     )
-    if not data.occurrence:
-        flow.para("The profile declares no primitive.", colour=_MUTED)
-        return
     flow.table(
         [
             Col("Skill", 1.2),
@@ -933,10 +568,11 @@ def _occurrence(flow: _Flow, data: ReportData) -> None:
             ]
             for o in data.occurrence
         ],
+        empty="The profile declares no primitive.",
     )
 
 
-def _reconfiguration(flow: _Flow, data: ReportData) -> None:
+def _reconfiguration(flow: Flow, data: ReportData) -> None:
     score = partial(fmt, places=data.score_places)
     pol = data.policy
     flow.heading("Reconfiguration requests and outcomes")
@@ -957,33 +593,31 @@ def _reconfiguration(flow: _Flow, data: ReportData) -> None:
         "reconfiguration that never happened would have done, so this policy is an assumption "
         f"of the audit. Exhausted reconfigurations {exhausted}."
     )
-    if data.requests:
-        flow.table(
+    flow.table(
+        [
+            Col("t [s]", 0.9, "right"),
+            Col("Task", 1.2),
+            Col("Skills (R), in priority order", 3.0),
+            Col("Outcome", 1.0),
+            Col("Outcome at [s]", 1.1, "right"),
+            Col("Decided by", 1.2),
+        ],
+        [
             [
-                Col("t [s]", 0.9, "right"),
-                Col("Task", 1.2),
-                Col("Skills (R), in priority order", 3.0),
-                Col("Outcome", 1.0),
-                Col("Outcome at [s]", 1.1, "right"),
-                Col("Decided by", 1.2),
-            ],
-            [
-                [
-                    fmt(r.t_s),
-                    r.task,
-                    ", ".join(
-                        f"{name} ({score(value)})"
-                        for name, value in zip(r.skills, r.scores, strict=True)
-                    ),
-                    r.outcome,
-                    fmt(r.outcome_t_s),
-                    r.decided_by or "",
-                ]
-                for r in data.requests
-            ],
-        )
-    else:
-        flow.para("The supervisor requested no reconfiguration.", colour=_MUTED)
+                fmt(r.t_s),
+                r.task,
+                ", ".join(
+                    f"{name} ({score(value)})"
+                    for name, value in zip(r.skills, r.scores, strict=True)
+                ),
+                r.outcome,
+                fmt(r.outcome_t_s),
+                r.decided_by or "",
+            ]
+            for r in data.requests
+        ],
+        empty="The supervisor requested no reconfiguration.",
+    )
     if data.anomalies:
         flow.heading("Ignored events", 3)
         flow.table(
@@ -1001,7 +635,7 @@ def _pairs(items: Sequence[tuple[str, object]]) -> str:
     return ", ".join(f"{name}={display(value)}" for name, value in items)  # type: ignore[arg-type]
 
 
-def _profile(flow: _Flow, data: ReportData) -> None:
+def _profile(flow: Flow, data: ReportData) -> None:
     p = data.provenance
     flow.heading("Profile")
     flow.kv(
@@ -1050,7 +684,7 @@ def _profile(flow: _Flow, data: ReportData) -> None:
     )
 
 
-def _provenance(flow: _Flow, data: ReportData, stamp: str) -> None:
+def _provenance(flow: Flow, data: ReportData, stamp: str) -> None:
     p = data.provenance
     flow.heading("Provenance")
     flow.kv(
@@ -1083,7 +717,7 @@ def _provenance(flow: _Flow, data: ReportData, stamp: str) -> None:
     flow.para(
         "The machine-readable result (schema safety-audit/result) is the JSON the audit writes "
         "with --json; the HTML report embeds it.",
-        colour=_MUTED,
+        colour=MUTED,
     )
 
 
@@ -1125,7 +759,7 @@ def render_pdf(data: ReportData, path: Path | str, *, generated_at: datetime | N
         from safety_audit.outputs import atomic_output  # noqa: PLC0415 - never truncated
 
         with atomic_output(path) as out, PdfPages(out, metadata=metadata) as pdf:
-            flow = _Flow(pdf, footer)
+            flow = Flow(pdf, footer)
             _verdict(flow, data)
             _integrity(flow, data)
             _mission(flow, data)
