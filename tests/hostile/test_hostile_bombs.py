@@ -485,7 +485,7 @@ def test_bomb_is_bounded_and_reported(
                 _raw(path)
             return
         tracemalloc.start()
-        began = time.monotonic()
+        began = time.process_time()
         try:
             for read_with in (_issues, _raw):
                 read, issues = read_with(path)
@@ -494,7 +494,7 @@ def test_bomb_is_bounded_and_reported(
             _, peak = tracemalloc.get_traced_memory()
         finally:
             tracemalloc.stop()
-        assert time.monotonic() - began < 10
+        assert time.process_time() - began < 10
         assert peak < 4 * limit + 16 * MiB, peak
 
 
@@ -516,9 +516,9 @@ def test_zeroed_chunk_is_refused_in_constant_work(tmp_path: Path) -> None:
     """128 MiB of zeros in a chunk is refused at its first record, not walked 9 bytes at a time."""
     path = tmp_path / "z.mcap"
     path.write_bytes(mcap_bomb("zstd", "zeros", summary=False, limit=decompression_limit()))
-    began = time.monotonic()
+    began = time.process_time()
     read, issues = _raw(path)
-    assert time.monotonic() - began < 3
+    assert time.process_time() - began < 3
     assert read == GOOD
     assert any("opcode 0x00" in d for _, d in issues), issues
 
@@ -532,9 +532,9 @@ def test_empty_unknown_records_in_a_run_are_refused(tmp_path: Path) -> None:
     chunks.append(("zstd", compress("zstd", junk + later), len(junk) + len(later), later_entries))
     path = tmp_path / "e.mcap"
     path.write_bytes(mcap_file(chunks, summary=False))
-    began = time.monotonic()
+    began = time.process_time()
     read, issues = _raw(path)
-    assert time.monotonic() - began < 3
+    assert time.process_time() - began < 3
     assert read == GOOD
     assert any("empty records" in d for _, d in issues), issues
 

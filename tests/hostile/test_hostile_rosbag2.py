@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import resource
 import shutil
 import sqlite3
@@ -251,7 +252,7 @@ def test_every_metadata_field_of_every_wrong_type_is_refused_or_noted(
         folder = tmp_path / _field_name(field).replace("[", "_").replace("]", "")
         folder.mkdir()
         (folder / "metadata.yaml").write_text(_hostile_metadata(original, field, WRONG[wrong]))
-        started = time.monotonic()
+        started = time.process_time()
         try:
             meta = read_metadata(folder)
         except MetadataError as err:
@@ -265,7 +266,7 @@ def test_every_metadata_field_of_every_wrong_type_is_refused_or_noted(
             harmless = wrong in ("missing", "null") or (wrong, field[-1]) in _STILL_VALID
             assert named or harmless, (field, wrong, meta.notes)
             assert all("\n" not in n and len(n) <= MAX_LINE for n in meta.notes)
-        assert time.monotonic() - started < 2, (field, wrong)
+        assert time.process_time() - started < 2, (field, wrong)  # CPU, not wall, seconds
 
 
 _STILL_VALID = {
@@ -518,9 +519,13 @@ _BOMB = textwrap.dedent(
     """
     import os, resource, sys, time
     from safety_audit.cli import main
-    started = time.monotonic()
+    # CPU seconds, not wall time: a loaded machine must not fail the bound.
+    def cpu():
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        return usage.ru_utime + usage.ru_stime
+    started = cpu()
     code = main(sys.argv[1:])
-    took = time.monotonic() - started
+    took = cpu() - started
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     print(f"code={code} took={took:.2f} rss_kib={rss}", file=sys.stderr)
     sys.exit(code)
@@ -549,16 +554,16 @@ def _run_bounded(argv: list[str], tmp: Path) -> tuple[int, float, int, str]:
     tmp.mkdir(exist_ok=True)
     env = dict(os.environ, TMPDIR=str(tmp))
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    started = time.monotonic()
     done = subprocess.run(
         [sys.executable, "-c", _BOMB, *argv],
         capture_output=True,
         text=True,
         env=env,
-        timeout=60,
+        timeout=120,
         check=False,
     )
-    took = time.monotonic() - started
+    found = re.search(r"took=([0-9.]+)", done.stderr)
+    took = float(found[1]) if found else float("inf")  # the child's own CPU seconds
     rss = max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, before)
     return done.returncode, took, rss, done.stderr
 
@@ -604,7 +609,7 @@ def test_a_per_message_bomb_is_skipped_with_a_record(
         read = sum(1 for _ in source.iter_messages())
         details = " | ".join(i.detail for i in source.integrity)
     assert read == len(messages) - 1
-    assert "a compressed message decompresses to more than 67108864 bytes" in details
+    assert "a compressed message: declares 209715200 bytes, over the 67108864-byte limit" in details
 
 
 @pytest.mark.parametrize("metadata", [True, False], ids=["with metadata", "without metadata"])

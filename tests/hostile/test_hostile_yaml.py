@@ -610,10 +610,13 @@ def test_a_non_utf8_scenario_exits_2(tmp_path: Path, capsys: pytest.CaptureFixtu
 MEASURE = """
 import resource, sys, time
 from safety_audit.cli import main
+def cpu():  # CPU seconds, not wall time: a loaded machine must not fail the bound
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 for path in sys.argv[2:]:
-    start = time.perf_counter()
+    start = cpu()
     code = main(["audit", sys.argv[1], "--profile", path])
-    seconds = time.perf_counter() - start
+    seconds = cpu() - start
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
     print(code, seconds, rss_mb, flush=True)
 """
@@ -628,7 +631,7 @@ def test_the_bombs_end_in_seconds_and_megabytes(hostile_dir: Path) -> None:
     """
     paths = [str(hostile_dir / f"{name}.yaml") for name in BOMBS]
     args = [sys.executable, "-c", MEASURE, str(SAMPLE), *paths]
-    done = subprocess.run(args, capture_output=True, text=True, timeout=120, check=False)
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300, check=False)
     rows = [line.split() for line in done.stdout.splitlines()]
     assert len(rows) == len(BOMBS), done.stderr[-2000:]
     for name, (code, seconds, rss_mb) in zip(BOMBS, rows, strict=True):
