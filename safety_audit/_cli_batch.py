@@ -91,12 +91,12 @@ def batch(
     index.html. A recording that cannot be read is listed with its error. The exit code is 1
     when any mission reaches --fail-on, else 3 when any mission could not be assessed, else 0.
     """
-    from safety_audit.batch import discover, run_batch  # noqa: PLC0415 - keeps --help light
+    from safety_audit.batch import find_missions, run_batch  # noqa: PLC0415 - keeps --help light
     from safety_audit.readers import max_memory  # noqa: PLC0415
 
     if scheduler is not None and jobs is not None:
         raise fail("--jobs sets local processes; with --scheduler the cluster decides", EXIT_USAGE)
-    missions = discover(paths)
+    missions = find_missions(paths)
     if not missions:
         shown = ", ".join(str(p) for p in paths[:3]) + (" ..." if len(paths) > 3 else "")
         raise fail(f"no recording (*.mcap, *.bag, bag directory) found in {shown}", EXIT_USAGE)

@@ -19,7 +19,7 @@ from safety_audit.supervisor.replay import Replay, replay
 
 __all__ = [
     "AuditResult",
-    "RecordingInfo",
+    "AuditedRecording",
     "Verdict",
     "assess",
     "audit",
@@ -32,7 +32,7 @@ _LOSSY = (IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED, IntegrityKind.DECOD
 
 
 @dataclass(frozen=True, slots=True)
-class RecordingInfo:
+class AuditedRecording:
     """Provenance of the audited recording.
 
     Attributes:
@@ -87,7 +87,7 @@ class Verdict:
 class AuditResult:
     """Everything one audit produced, for the report and the JSON result."""
 
-    recording: RecordingInfo
+    recording: AuditedRecording
     profile: Profile
     signals: Signals
     detection: Detection
@@ -187,7 +187,7 @@ def assess(
     timeline = score(detection, profile, signals.start_ns, signals.end_ns)
     supervised = replay(timeline, profile, detection)
     return AuditResult(
-        recording=RecordingInfo(
+        recording=AuditedRecording(
             path=path,
             sha256=sha256,
             format=signals.format,

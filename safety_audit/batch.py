@@ -15,7 +15,7 @@ Dask cluster with ``--scheduler``) and writes into DIR:
   primitive per hour, observed occurrence across the fleet, trends by recording start time).
 
 Each recording is one mission however it was named (paths are resolved), and no two missions
-share an output name (see :func:`discover`). Every file is written atomically through
+share an output name (see :func:`find_missions`). Every file is written atomically through
 :mod:`safety_audit.outputs`, never through a planted symlink, never over an input; the workers
 die with the batch process, however it ends.
 
@@ -73,7 +73,7 @@ __all__ = [
     "MissionRow",
     "PrimitiveRow",
     "audit_mission",
-    "discover",
+    "find_missions",
     "run_batch",
 ]
 
@@ -103,7 +103,7 @@ class Mission:
         path: The recording, resolved: an absolute path with every symlink and ``..`` followed
             (``os.path.realpath``), so that one file is one mission however it was named.
         name: Stem of its outputs in the batch's folder (``<name>.json``, ``<name>.html``),
-            unique in the batch (see :func:`discover`).
+            unique in the batch (see :func:`find_missions`).
     """
 
     path: str
@@ -246,7 +246,7 @@ def _names(reals: Sequence[str]) -> list[str]:
         for group in clashes:
             plain = [i for i in group if levels[i] == 0]
             longer = plain or [i for i in group if levels[i] < len(_DIGITS) - 1]
-            if not longer:  # the same resolved path twice: discover never gives one
+            if not longer:  # the same resolved path twice: find_missions never gives one
                 shown = ", ".join(reals[i] for i in group)
                 msg = f"{shown}: these recordings would write the same output {names[group[0]]}"
                 raise SafetyAuditError(msg)
@@ -254,7 +254,7 @@ def _names(reals: Sequence[str]) -> list[str]:
                 levels[i] += 1
 
 
-def discover(paths: Iterable[Path | str]) -> list[Mission]:
+def find_missions(paths: Iterable[Path | str]) -> list[Mission]:
     """Return the missions of a batch, in path order, each with a unique output name.
 
     A file is a mission, whatever it holds (one that is not a recording fails as a mission). A
@@ -819,7 +819,7 @@ def _run_dask(
         msg = f"cannot connect to the Dask scheduler at {address}: {one_line(str(err))}"
         raise SafetyAuditError(msg) from None
     # Workers run in directories of their own, maybe on other machines: every mission's path
-    # is already resolved and absolute (see discover), so it names the same file there.
+    # is already resolved and absolute (see find_missions), so it names the same file there.
     with client:
         futures = {
             client.submit(audit_mission, m, profile, budget, pure=False): m for m in missions
@@ -918,7 +918,7 @@ def run_batch(
     does not die, and every mission is reported as an error).
 
     Args:
-        paths: Recordings and directories to search (see :func:`discover`).
+        paths: Recordings and directories to search (see :func:`find_missions`).
         out_dir: Output folder; created when missing.
         profile: The robot profile for every mission.
         jobs: Local worker processes; the CPUs available when None. Ignored with

@@ -52,7 +52,7 @@ from safety_audit.detectors._records import (
     Unknown,
 )
 from safety_audit.domains import Availability, FaultSource, Persistence
-from safety_audit.errors import ConfigError, OutputError, SafetyAuditWarning
+from safety_audit.errors import ConfigError, OutputError, SafetyAuditWarning, one_line
 from safety_audit.outputs import write_bytes
 from safety_audit.profile import (
     Profile,
@@ -62,7 +62,6 @@ from safety_audit.profile import (
     shipped_profiles,
 )
 from safety_audit.readers import extract_signals
-from safety_audit.readers._source import one_line
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.onboard import disagreements

@@ -20,9 +20,20 @@ __all__ = [
 ]
 
 
-def one_line(text: str) -> str:
-    """Collapse every run of whitespace (newlines too) to one space: an error as one line."""
-    return " ".join(text.split())
+def one_line(text: object, limit: int | None = None) -> str:
+    """Collapse every run of whitespace (newlines too) to one space: an error as one line.
+
+    Library messages can hold whole message definitions with newlines; a report line must not.
+
+    Args:
+        text: The text, or an exception (shown as ``TypeName: message``).
+        limit: The most characters kept (a longer line ends in ``...``); None keeps all.
+    """
+    if isinstance(text, BaseException):
+        body = str(text).strip()
+        text = f"{type(text).__name__}: {body}" if body else type(text).__name__
+    flat = " ".join(str(text).split())
+    return flat if limit is None or len(flat) <= limit else flat[: limit - 3] + "..."
 
 
 class SafetyAuditError(Exception):

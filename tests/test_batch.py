@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from safety_audit.batch import BatchResult, _workers_env, discover, run_batch
+from safety_audit.batch import BatchResult, _workers_env, find_missions, run_batch
 from safety_audit.cli import EXIT_OK, EXIT_UNASSESSABLE, main
 from safety_audit.profile import load_profile
 
@@ -74,7 +74,7 @@ def batch(corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> BatchResult
 
 
 def test_discovery_finds_recordings_and_bag_directories_in_path_order(corpus: Path) -> None:
-    missions = discover([corpus])
+    missions = find_missions([corpus])
     paths = [Path(m.path).relative_to(corpus).as_posix() for m in missions]
     assert paths == sorted(paths)
     assert set(paths) == {f"day1/{n}" for n in GOOD} | {CORRUPT, FORMULA}
@@ -82,13 +82,13 @@ def test_discovery_finds_recordings_and_bag_directories_in_path_order(corpus: Pa
     assert names["zarco_gps_jumps_ros2"] == "zarco_gps_jumps_ros2"
     assert names["zarco_nominal.mcap"] == "zarco_nominal"
     # The same stem twice gets a digest of the resolved path each; so do the summary's names.
-    twice = discover([corpus / "day1" / "zarco_nominal.mcap", SAMPLES / "zarco_nominal.mcap"])
+    twice = find_missions([corpus / "day1" / "zarco_nominal.mcap", SAMPLES / "zarco_nominal.mcap"])
     assert len({m.name for m in twice}) == 2
     for m in twice:
         assert m.path == os.path.realpath(m.path)
         digest = hashlib.sha256(os.fsencode(m.path)).hexdigest()[:8]
         assert m.name == f"zarco_nominal-{digest}"
-    (index,) = discover([Path("elsewhere/index.mcap")])
+    (index,) = find_missions([Path("elsewhere/index.mcap")])
     assert index.name.startswith("index-")
 
 

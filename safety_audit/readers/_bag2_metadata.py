@@ -29,7 +29,7 @@ from pathlib import Path, PurePath
 
 import yaml
 
-from safety_audit.readers._source import one_line
+from safety_audit.errors import one_line
 
 __all__ = [
     "MAX_METADATA_BYTES",

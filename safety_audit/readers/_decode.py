@@ -33,8 +33,8 @@ from rosbags.typesys import (
 )
 from rosbags.typesys.store import Typestore
 
-from safety_audit.errors import ConfigError
-from safety_audit.readers._source import MessageDecodeError, one_line
+from safety_audit.errors import ConfigError, one_line
+from safety_audit.readers._source import CAUSE_CHARS, MessageDecodeError
 
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
@@ -279,7 +279,7 @@ def _unzstd(data: bytes, size: int, *, partial: bool) -> bytes:
             total += len(piece)
     except zstandard.ZstdError as err:
         if not partial:
-            raise CorruptChunkError(f"zstd: {one_line(err)}") from None
+            raise CorruptChunkError(f"zstd: {one_line(err, CAUSE_CHARS)}") from None
     return out.getvalue()
 
 
@@ -327,7 +327,7 @@ def _unstream(method: str, data: bytes, size: int, *, partial: bool) -> bytes:
                 break
     except (OSError, EOFError, RuntimeError, ValueError, _zstd.ZstdError) as err:
         if not partial:
-            raise CorruptChunkError(f"{method}: {one_line(err)}") from None
+            raise CorruptChunkError(f"{method}: {one_line(err, CAUSE_CHARS)}") from None
     else:
         if not partial and not decompressor.eof and total <= size:
             raise CorruptChunkError(f"{method}: the compressed stream ends early")
@@ -409,7 +409,7 @@ class TypeRegistry:
             # rosbags raises assorted exceptions on malformed definition text.
             types = _parse_definition(msgtype, fmt, text)
         except Exception as err:
-            return f"cannot parse the definition of {msgtype!r}: {one_line(err)}"
+            return f"cannot parse the definition of {msgtype!r}: {one_line(err, CAUSE_CHARS)}"
         if msgtype not in types:
             return f"the stored definition does not define {msgtype!r}"
         try:
@@ -419,10 +419,12 @@ class TypeRegistry:
             try:
                 own.register(types)
             except Exception as err:
-                return f"cannot register the definition of {msgtype!r}: {one_line(err)}"
+                return (
+                    f"cannot register the definition of {msgtype!r}: {one_line(err, CAUSE_CHARS)}"
+                )
             return own
         except Exception as err:
-            return f"cannot register the definition of {msgtype!r}: {one_line(err)}"
+            return f"cannot register the definition of {msgtype!r}: {one_line(err, CAUSE_CHARS)}"
         return self._shared
 
 

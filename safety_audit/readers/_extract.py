@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from safety_audit.errors import ConfigError
+from safety_audit.errors import ConfigError, one_line
 from safety_audit.profile import Profile, SignalSpec
 from safety_audit.readers._decode import memory_budget, ros2_msgtype
 from safety_audit.readers._fast import Request, TopicRows, read_fast
@@ -46,7 +46,7 @@ from safety_audit.readers._fields import (
 )
 from safety_audit.readers._open import open_log
 from safety_audit.readers._progress import Progress
-from safety_audit.readers._source import LogSource, MessageDecodeError, one_line
+from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
 
 __all__ = ["extract_signals"]
@@ -368,7 +368,7 @@ def _rows(source: LogSource, raw: RawMessage, buffers: list[_Buffer]) -> str | N
             try:
                 message = source.deserialize(raw)
             except MessageDecodeError as err:
-                return failure or f"cannot deserialise: {one_line(err)}"
+                return failure or f"cannot deserialise: {one_line(err, CAUSE_CHARS)}"
         problem = buf.append(message, raw.log_time_ns)
         if problem is not None:
             failure = failure or problem
@@ -420,7 +420,7 @@ def _missing(source: LogSource, plan: _Plan, declared: bool) -> IntegrityIssue:
 def _decode_issue(topic: str, state: _Topic) -> IntegrityIssue:
     detail = (
         f"{state.failed} of {state.read} messages could not be used; "
-        f"first error: {one_line(state.first_error)}"
+        f"first error: {one_line(state.first_error, CAUSE_CHARS)}"
     )
     return IntegrityIssue(
         IntegrityKind.DECODE_ERROR, topic, state.fail_first_ns, state.fail_last_ns, detail

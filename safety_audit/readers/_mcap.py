@@ -31,6 +31,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, ChunkIndex, Footer, Header, Schema, Statistics
 from mcap.summary import Summary
 
+from safety_audit.errors import one_line
 from safety_audit.readers._decode import (
     MAX_CHUNK_BYTES,
     CorruptChunkError,
@@ -46,7 +47,7 @@ from safety_audit.readers._decode import (
     ros1_decoder,
     ros2_msgtype,
 )
-from safety_audit.readers._source import LogSource, MessageDecodeError, one_line, read_error
+from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError, read_error
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
 
 __all__ = ["MCAP_MAGIC", "McapSource"]
@@ -111,7 +112,7 @@ def _parse(parser: type[_R], body: bytes) -> _R:
     except _BadRecordError:
         raise
     except Exception as err:  # bad UTF-8, struct errors...: the body is malformed
-        raise _BadRecordError(one_line(err)) from None
+        raise _BadRecordError(one_line(err, CAUSE_CHARS)) from None
     return record
 
 

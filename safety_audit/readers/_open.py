@@ -6,10 +6,10 @@ import os
 import warnings
 from pathlib import Path
 
-from safety_audit.errors import LogReadError, SafetyAuditWarning
+from safety_audit.errors import LogReadError, SafetyAuditWarning, one_line
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
 from safety_audit.readers._rosbag import BagSource, storage_files
-from safety_audit.readers._source import LogSource, one_line, read_error
+from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
 
 __all__ = ["open_log"]
 
@@ -95,7 +95,7 @@ def open_log(path: Path | str) -> LogSource:
     except OSError as err:
         raise read_error(file, f"cannot read: {err.strerror or err}") from None
     except Exception as err:  # never let a library traceback escape for bad input
-        raise read_error(file, f"cannot open: {one_line(err)}") from None
+        raise read_error(file, f"cannot open: {one_line(err, CAUSE_CHARS)}") from None
     raise read_error(file, "not a recording: no MCAP or ROS bag signature")
 
 
@@ -126,5 +126,5 @@ def _read_without_metadata(folder: Path, source: BagSource) -> str:
     return one_line(
         f"{folder}: metadata.yaml is missing, so the bag was read from its {len(names)} "
         f"storage {files} ({shown}); `ros2 bag reindex` would restore metadata.yaml",
-        limit=600,
+        600,
     )

@@ -70,7 +70,7 @@ from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from rosbags.typesys.msg import normalize_msgtype
 
-from safety_audit.errors import LogReadError
+from safety_audit.errors import LogReadError, one_line
 from safety_audit.readers._bag2_metadata import MetadataError, read_metadata
 from safety_audit.readers._decode import (
     CorruptChunkError,
@@ -90,10 +90,10 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._ros1_scan import Bag1, count_entries, open_bag1
 from safety_audit.readers._source import (
+    CAUSE_CHARS,
     Format,
     LogSource,
     MessageDecodeError,
-    one_line,
     read_error,
 )
 from safety_audit.readers._sqlite_scan import sqlite_storage_problem
@@ -323,7 +323,8 @@ class BagSource(LogSource):
             cut = _sqlite_shortfalls(self._path)
             cause = _explain("ros2", err)
             if cut:
-                cause = f"{cut[0]}, and sqlite cannot open a cut database ({one_line(err)})"
+                why = one_line(err, CAUSE_CHARS)
+                cause = f"{cut[0]}, and sqlite cannot open a cut database ({why})"
             raise read_error(self._path, cause) from None
         for shortfall in _sqlite_shortfalls(self._path):
             detail = f"{shortfall}; only what sqlite could still read is kept"
@@ -539,7 +540,7 @@ class BagSource(LogSource):
                     yield RawMessage(conn.topic, conn.msgtype, log_ns, bytes(data))
             except Exception as err:  # rosbags raises assorted errors on damaged chunks
                 detail = (
-                    f"reading stopped after {read} messages ({one_line(err)}); "
+                    f"reading stopped after {read} messages ({one_line(err, CAUSE_CHARS)}); "
                     "later messages are lost"
                 )
                 self._note(
@@ -583,7 +584,7 @@ def _ros1_index(file: BinaryIO) -> tuple[Bag1, dict[int, int]] | None:
 
 
 def _explain(fmt: Format, err: Exception) -> str:
-    cause = one_line(err)
+    cause = one_line(err, CAUSE_CHARS)
     if fmt == "ros1" and ("index" in cause.lower() or "reindex" in cause.lower()):
         return (
             f"ROS 1 bag index is missing or damaged, as in a truncated or unfinished "
@@ -1102,7 +1103,7 @@ def _unzstd_file(source: Path, target: Path) -> None:
                         raise Ros2ReaderError(msg)
                     unpacked.write(piece)
         except zstandard.ZstdError as err:
-            msg = f"storage file {source.name} is not readable zstd ({one_line(err)})"
+            msg = f"storage file {source.name} is not readable zstd ({one_line(err, CAUSE_CHARS)})"
             raise Ros2ReaderError(msg) from None
 
 

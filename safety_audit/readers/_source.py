@@ -8,14 +8,15 @@ from pathlib import Path
 from types import TracebackType
 from typing import Literal, Self
 
-from safety_audit.errors import LogReadError, SafetyAuditError
+from safety_audit.errors import LogReadError, SafetyAuditError, one_line
 from safety_audit.readers._types import IntegrityIssue, RawMessage
 
-__all__ = ["LogSource", "MessageDecodeError", "one_line"]
+__all__ = ["CAUSE_CHARS", "LogSource", "MessageDecodeError", "read_error"]
 
 Format = Literal["mcap", "ros2", "ros1"]
 
-_MAX_CAUSE_CHARS = 300
+CAUSE_CHARS = 300
+"""The most characters of a library's error the readers quote in a message."""
 
 
 class MessageDecodeError(SafetyAuditError):
@@ -24,21 +25,9 @@ class MessageDecodeError(SafetyAuditError):
     slug = "errors-reading"
 
 
-def one_line(text: object, limit: int = _MAX_CAUSE_CHARS) -> str:
-    """Collapse an error or text to one line of at most ``limit`` characters.
-
-    Library messages can hold whole message definitions with newlines; a report line must not.
-    """
-    if isinstance(text, BaseException):
-        body = str(text).strip()
-        text = f"{type(text).__name__}: {body}" if body else type(text).__name__
-    flat = " ".join(str(text).split())
-    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
-
-
 def read_error(path: Path, cause: object) -> LogReadError:
     """Build the one-line ``LogReadError`` that names the file and the cause."""
-    return LogReadError(one_line(f"{path}: {one_line(cause)}", limit=2 * _MAX_CAUSE_CHARS))
+    return LogReadError(one_line(f"{path}: {one_line(cause, CAUSE_CHARS)}", 2 * CAUSE_CHARS))
 
 
 class LogSource(ABC):
@@ -136,7 +125,7 @@ class LogSource(ABC):
         except MessageDecodeError:
             raise
         except Exception as err:  # deserialisers raise anything on corrupt payloads
-            raise MessageDecodeError(one_line(err)) from None
+            raise MessageDecodeError(one_line(err, CAUSE_CHARS)) from None
 
     @abstractmethod
     def _make_decoder(self, key: tuple[str, str]) -> Callable[[bytes], object]:

@@ -48,7 +48,7 @@ import numpy as np
 import numpy.typing as npt
 
 from safety_audit.errors import ConfigError
-from safety_audit.sim._engine import MISSION_START_STEP, GotoRun, Occurrence, Trajectory, run
+from safety_audit.sim._engine import MISSION_START_STEP, FaultOccurrence, GotoRun, Trajectory, run
 from safety_audit.sim._recording import (
     LOG_START_NS,
     MODE_TOPIC,
@@ -602,7 +602,7 @@ def _goto_truth(traj: Trajectory, goto: GotoRun) -> GotoTruth:
     )
 
 
-def _fault_interval(traj: Trajectory, scenario: Scenario, occ: Occurrence) -> FaultInterval:
+def _fault_interval(traj: Trajectory, scenario: Scenario, occ: FaultOccurrence) -> FaultInterval:
     fault = occ.fault
     goto, phase = _phase_at(traj, occ.start_step)
     end = occ.end_step

@@ -49,8 +49,8 @@ __all__ = [
     "DT_S",
     "ODOM_EVERY",
     "ODOM_LATENCY_STEPS",
+    "FaultOccurrence",
     "GotoRun",
-    "Occurrence",
     "Trajectory",
     "run",
 ]
@@ -141,7 +141,7 @@ def _odom_errors(rng: np.random.Generator, n: int) -> FloatArray:
 
 
 @dataclass(frozen=True, slots=True)
-class Occurrence:
+class FaultOccurrence:
     """One occurrence of a declared fault, placed on the simulation's steps.
 
     Attributes:
@@ -234,7 +234,7 @@ class Trajectory:
     events: tuple[tuple[int, str], ...]
     goals: tuple[tuple[int, Waypoint], ...]
     runs: tuple[GotoRun, ...]
-    occurrences: tuple[Occurrence, ...]
+    occurrences: tuple[FaultOccurrence, ...]
     compass_fault_deg: FloatArray
     heartbeat_steps: IntArray
     hold_steps: IntArray
@@ -273,8 +273,8 @@ class _Faults:
             rng.uniform(-f.jitter_s, f.jitter_s, f.count) if f.jitter_s > 0 else np.zeros(f.count)
             for f in self.faults
         ]
-        self.occurrences: list[Occurrence] = []
-        self.active: list[Occurrence] = []
+        self.occurrences: list[FaultOccurrence] = []
+        self.active: list[FaultOccurrence] = []
 
     def reference(self, k: int, goto: int, phase: Phase | None) -> None:
         """Place the faults whose reference is GoTo ``goto`` (1-based) at ``phase``."""
@@ -285,9 +285,9 @@ class _Faults:
             for i in range(fault.count):
                 start = k + round((fault.start_s + i * fault.every_s + float(jitter[i])) / DT_S)
                 end = None if fault.duration_s is None else start + round(fault.duration_s / DT_S)
-                self.occurrences.append(Occurrence(fault, i, start, end))
+                self.occurrences.append(FaultOccurrence(fault, i, start, end))
 
-    def at(self, k: int) -> list[Occurrence]:
+    def at(self, k: int) -> list[FaultOccurrence]:
         """Occurrences active at step ``k``, in declaration order."""
         self.active = [o for o in self.occurrences if o.active(k)]
         return self.active
@@ -311,7 +311,7 @@ class _Fusion:
         self.compass_alpha = 1.0 - math.exp(-ODOM_EVERY * DT_S / spec.compass_tau_s)
         self.lost_alpha = 1.0 - math.exp(-ODOM_EVERY * DT_S / IMU_LOST_YAW_TAU_S)
 
-    def compass(self, active: list[Occurrence], heading_deg: float) -> float:
+    def compass(self, active: list[FaultOccurrence], heading_deg: float) -> float:
         """Return what the active faults add to a compass reading, in degrees."""
         err = 0.0
         for occ in active:
@@ -328,7 +328,7 @@ class _Fusion:
         self.compass_err_deg = err
         return err
 
-    def odometry(self, active: list[Occurrence]) -> tuple[float, float, float, float]:
+    def odometry(self, active: list[FaultOccurrence]) -> tuple[float, float, float, float]:
         """Advance the filter by one odometry period; return the extra x, y, yaw, r errors."""
         offsets = [[0.0, 0.0], [0.0, 0.0]]
         valid = [True, True]
@@ -413,7 +413,7 @@ class _Battery:
         return self.locked
 
 
-def _misbehaviour(active: list[Occurrence]) -> tuple[Misbehaviour | None, float]:
+def _misbehaviour(active: list[FaultOccurrence]) -> tuple[Misbehaviour | None, float]:
     for occ in active:
         fault = occ.fault
         if fault.target.startswith("software."):
@@ -423,7 +423,7 @@ def _misbehaviour(active: list[Occurrence]) -> tuple[Misbehaviour | None, float]
 
 
 def _setpoints(
-    active: list[Occurrence],
+    active: list[FaultOccurrence],
     cmd_left: float,
     cmd_right: float,
     state: VehicleState,

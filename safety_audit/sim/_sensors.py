@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from safety_audit.sim._engine import Occurrence, Trajectory
+from safety_audit.sim._engine import FaultOccurrence, Trajectory
 from safety_audit.sim._scenarios import GnssSpec, SensorSpecs
 
 __all__ = [
@@ -170,7 +170,7 @@ def _source(steps: IntArray, latency_steps: int) -> IntArray:
     return np.maximum(steps - latency_steps, 0)
 
 
-def _during(steps: IntArray, occurrences: list[Occurrence]) -> BoolArray:
+def _during(steps: IntArray, occurrences: list[FaultOccurrence]) -> BoolArray:
     """Per step, whether any of the occurrences is active."""
     mask = np.zeros(len(steps), dtype=bool)
     for occ in occurrences:
@@ -179,7 +179,7 @@ def _during(steps: IntArray, occurrences: list[Occurrence]) -> BoolArray:
     return mask
 
 
-def _of(traj: Trajectory, targets: tuple[str, ...], mode: str) -> list[Occurrence]:
+def _of(traj: Trajectory, targets: tuple[str, ...], mode: str) -> list[FaultOccurrence]:
     return [o for o in traj.occurrences if o.fault.target in targets and o.fault.mode == mode]
 
 

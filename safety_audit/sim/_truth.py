@@ -34,7 +34,7 @@ from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.score import Level
 from safety_audit.model.timeline import ScoreTimeline, score
 from safety_audit.profile import MonitorSpec, Profile, load_profile
-from safety_audit.sim._engine import GotoRun, Occurrence
+from safety_audit.sim._engine import FaultOccurrence, GotoRun
 from safety_audit.sim._scenarios import FaultSpec, OnboardSpec
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay, replay
@@ -278,7 +278,7 @@ def _goto_records(faults: Sequence[TruthFault]) -> list[FaultRecord]:
 
 def perfect_audit(
     runs: Sequence[GotoRun],
-    occurrences: Sequence[Occurrence],
+    occurrences: Sequence[FaultOccurrence],
     task: str,
     start_ns: int,
     end_ns: int,

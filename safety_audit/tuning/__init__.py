@@ -12,7 +12,7 @@ from safety_audit.tuning.corpus import (
     Label,
     Mission,
     MissionTruth,
-    discover,
+    find_recordings,
     load_truths,
     read_corpus,
 )
@@ -42,7 +42,7 @@ __all__ = [
     "Point",
     "Sensitivity",
     "TuningResult",
-    "discover",
+    "find_recordings",
     "load_truths",
     "overlay_yaml",
     "parse_objective",

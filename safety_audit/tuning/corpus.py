@@ -40,7 +40,7 @@ __all__ = [
     "MissionTruth",
     "Skipped",
     "TruthSet",
-    "discover",
+    "find_recordings",
     "load_truths",
     "read_corpus",
     "recording_name",
@@ -204,7 +204,7 @@ def _is_recording(path: Path) -> bool:
     return path.suffix in _RECORDING_SUFFIXES
 
 
-def discover(paths: Iterable[Path]) -> tuple[Path, ...]:
+def find_recordings(paths: Iterable[Path]) -> tuple[Path, ...]:
     """The recordings named by the command line: files, ROS 2 bag directories, and folders.
 
     A folder that is not a ROS 2 bag is searched recursively for ``*.mcap`` and ``*.bag`` files

@@ -28,7 +28,7 @@ from safety_audit.domains import Occurrence
 from safety_audit.errors import ConfigError, LogReadError
 from safety_audit.model.occurrence import level_of_rate, observed_occurrence
 from safety_audit.profile import Profile, load_profile
-from safety_audit.tuning.corpus import Corpus, TruthSet, discover, load_truths, read_corpus
+from safety_audit.tuning.corpus import Corpus, TruthSet, find_recordings, load_truths, read_corpus
 from safety_audit.tuning.metrics import METRICS
 from safety_audit.tuning.sweep import (
     Engine,
@@ -323,7 +323,7 @@ def tune(
     order: dict[Stage, int] = {"detect": 0, "score": 1, "replay": 2}
     parameters = tuple(sorted(chosen.values(), key=lambda p: (order[p.stage], p.key)))
     truths: TruthSet = load_truths(truth_paths, profile)
-    corpus = read_corpus(discover(paths), truths, profile)
+    corpus = read_corpus(find_recordings(paths), truths, profile)
     if not corpus.missions and corpus.skipped:
         first = corpus.skipped[0]
         msg = (

@@ -33,7 +33,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from safety_audit import batch as batch_module
-from safety_audit.batch import Mission, MissionOutput, _fold, audit_mission, discover, run_batch
+from safety_audit.batch import (
+    Mission,
+    MissionOutput,
+    _fold,
+    audit_mission,
+    find_missions,
+    run_batch,
+)
 from safety_audit.cli import main
 from safety_audit.errors import OutputError
 from safety_audit.profile import Profile, load_profile
@@ -179,7 +186,7 @@ def test_generated_name_sets_map_missions_to_outputs_injectively(
             path.write_bytes(os.fsencode(str(path)))
             files.append(path)
         # Names equal to other missions' digest names, beside them.
-        for m in discover([root]):
+        for m in find_missions([root]):
             if m.name != Path(m.path).name.rsplit(".", 1)[0] and data.draw(st.booleans()):
                 impostor = root / data.draw(st.sampled_from(FOLDERS)) / f"{m.name}.mcap"
                 if not impostor.exists():
@@ -203,9 +210,9 @@ def test_generated_name_sets_map_missions_to_outputs_injectively(
             elif how == "twice":
                 given += [path, path]
         order = data.draw(st.permutations(given))
-        missions = discover(order)
+        missions = find_missions(order)
         check_injective(missions, files)
-        assert discover(list(reversed(order))) == missions  # the order given changes nothing
+        assert find_missions(list(reversed(order))) == missions  # the order given changes nothing
 
         out = Path(tmp) / "out"
         result = run_batch(order, out, load_profile(), jobs=1)
@@ -234,13 +241,13 @@ def test_the_same_recording_however_named_is_one_mission(tmp_path: Path) -> None
         tmp_path / "alias.mcap",
         tmp_path,  # found again by the scan
     ]
-    (mission,) = discover(given)
+    (mission,) = find_missions(given)
     assert mission == Mission(os.path.realpath(tmp_path / "d2" / "a.mcap"), "a")
     # A ROS 2 bag's directory and a file of it: one recording.
     bag = tmp_path / "bag"
     shutil.copytree(SAMPLES / "zarco_gps_jumps_ros2", bag)
     inside = sorted(bag.iterdir())
-    (found,) = discover([*inside, bag, *inside])
+    (found,) = find_missions([*inside, bag, *inside])
     assert found == Mission(os.path.realpath(bag), "bag")
 
 
@@ -249,10 +256,10 @@ def test_a_symlink_loop_in_a_searched_folder_ends(tmp_path: Path) -> None:
     for name in ("x", "y", "z"):
         (tmp_path / name).symlink_to(tmp_path)
     found: list[list[Mission]] = []
-    thread = threading.Thread(target=lambda: found.append(discover([tmp_path])), daemon=True)
+    thread = threading.Thread(target=lambda: found.append(find_missions([tmp_path])), daemon=True)
     thread.start()
     thread.join(5.0)
-    assert found, "discover did not end in 5 s"
+    assert found, "find_missions did not end in 5 s"
     assert [m.name for m in found[0]] == ["a"]
 
 
@@ -281,7 +288,7 @@ def test_a_name_equal_to_the_aborting_missions_digest_name_cannot_hide_the_abort
         (tmp_path / folder).mkdir()
     shutil.copyfile(NOMINAL, tmp_path / "d1" / "a.mcap")
     shutil.copyfile(ABORTING, tmp_path / "d2" / "a.mcap")
-    names = {Path(m.path).parent.name: m.name for m in discover([tmp_path])}
+    names = {Path(m.path).parent.name: m.name for m in find_missions([tmp_path])}
     hidden = names["d2"]  # a-<8 hex digits>
     assert hidden.startswith("a-")
     impostor = tmp_path / "d3" / f"{hidden}.mcap"

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safety_audit.audit import AuditResult, RecordingInfo, judge
+from safety_audit.audit import AuditedRecording, AuditResult, judge
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.errors import SafetyAuditWarning
@@ -86,7 +86,7 @@ def make_result(
     timeline = score(detection, profile, START_NS, end_ns)
     supervised = replay(timeline, profile, detection)
     return AuditResult(
-        recording=RecordingInfo(
+        recording=AuditedRecording(
             path=Path("mission.mcap"),
             sha256="ab" * 32,
             format="mcap",
