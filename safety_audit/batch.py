@@ -62,7 +62,7 @@ from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
 from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.profile import Profile
-from safety_audit.readers._decode import check_budget, max_memory
+from safety_audit.readers import RECORDING_SUFFIXES, check_budget, is_recording, max_memory
 from safety_audit.reports._export import csv_cell
 
 __all__ = [
@@ -80,8 +80,6 @@ __all__ = [
 FLEET_TEMPLATE = "fleet.html.j2"
 """The fleet page's template, in ``safety_audit/reports/templates``."""
 
-RECORDING_SUFFIXES = (".mcap", ".bag")
-"""Files a searched directory contributes (ROS 2 bag directories are found by their layout)."""
 
 _RESERVED = frozenset({"index", "fleet", "fleet_primitives", "fleet_occurrence"})
 """Output stems of the summary, which no mission may take."""
@@ -110,10 +108,6 @@ class Mission:
     name: str
 
 
-def _is_bag_dir(folder: Path) -> bool:
-    return (folder / "metadata.yaml").is_file() or any(folder.glob("*.db3"))
-
-
 def _search(folder: Path, seen: set[tuple[int, int]]) -> list[Path]:
     """Recordings under ``folder``; ``seen`` holds the folders visited (a symlink loop ends)."""
     found: list[Path] = []
@@ -127,8 +121,8 @@ def _search(folder: Path, seen: set[tuple[int, int]]) -> list[Path]:
     seen.add((st.st_dev, st.st_ino))
     for entry in entries:
         if entry.is_dir():
-            found.extend([entry] if _is_bag_dir(entry) else _search(entry, seen))
-        elif entry.suffix in RECORDING_SUFFIXES:
+            found.extend([entry] if is_recording(entry) else _search(entry, seen))
+        elif is_recording(entry):
             found.append(entry)
     return found
 
@@ -188,7 +182,7 @@ def _found(paths: Iterable[Path | str]) -> dict[str, str]:
     entries: dict[str, str] = {}
     for given in paths:
         p = Path(given)
-        candidates = _search(p, seen) if p.is_dir() and not _is_bag_dir(p) else [p]
+        candidates = _search(p, seen) if p.is_dir() and not is_recording(p) else [p]
         for candidate in candidates:
             text = os.fspath(candidate)
             entries.setdefault(_real(text), _entry(text))
@@ -198,7 +192,7 @@ def _found(paths: Iterable[Path | str]) -> dict[str, str]:
     inodes: set[tuple[int, int]] = set()
     for real in sorted(entries):
         folder = os.path.dirname(real)
-        if folder in entries and folder != real and _is_bag_dir(Path(folder)):
+        if folder in entries and folder != real and is_recording(Path(folder)):
             continue
         inode = _identity(real)
         if inode is not None:
@@ -258,16 +252,17 @@ def find_missions(paths: Iterable[Path | str]) -> list[Mission]:
     """Return the missions of a batch, in path order, each with a unique output name.
 
     A file is a mission, whatever it holds (one that is not a recording fails as a mission). A
-    directory with ``metadata.yaml`` or rosbag2 ``.db3`` storage is a ROS 2 bag; any other
-    directory is searched, depth first in name order, for ``*.mcap`` and ``*.bag`` files and bag
-    directories (each folder once, so a symlink loop ends). A path that does not exist is a
-    mission too, which fails with its error.
+    ROS 2 bag directory (with ``metadata.yaml``, or without it the storage files of one bag) is
+    one; any other directory is searched, depth first in name order, for recordings as
+    :func:`~safety_audit.readers.is_recording` tells them (``*.mcap``, ``*.bag`` and ``*.db3``
+    files, bag directories; each folder once, so a symlink loop ends). A path that does not
+    exist is a mission too, which fails with its error.
 
     Every path is resolved (``os.path.realpath``) and each file is one mission, however it was
     named: given twice, through a symlink or ``..``, found in a searched folder and given
     directly, or a hard link of another. A mission's output name is its stem (the file name
-    without ``.mcap``/``.bag``) where that is unique in the batch, compared without case and
-    Unicode normalisation (control characters in it replaced by ``_``); otherwise, and for a
+    without ``.mcap``/``.bag``/``.db3``) where that is unique in the batch, compared without case
+    and Unicode normalisation (control characters in it replaced by ``_``); otherwise, and for a
     summary's own names (``index``, ``fleet``...),
     a hidden file's name or one over 160 bytes, it is ``<stem>-<hex>``, the first 8 hex digits
     (16, or all 64, if still not unique) of the resolved path's SHA-256. A stem that equals

@@ -2,12 +2,14 @@
 
 ``open_log`` detects the format from the content and returns a ``LogSource``;
 ``extract_signals`` turns a recording and a profile into ``Signals`` (frames plus integrity
-findings). Every decompression is bounded by a memory budget (``memory_budget``,
+findings); ``is_recording`` says what a recording is (for the folder searches of ``batch`` and
+``tune``). Every decompression is bounded by a memory budget (``memory_budget``,
 ``--max-memory``; 1 GiB by default): one chunk or message may take an eighth of it.
 """
 
 from safety_audit.readers._decode import (
     DEFAULT_MAX_MEMORY_BYTES,
+    check_budget,
     max_memory,
     memory_budget,
     parse_size,
@@ -15,11 +17,13 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._extract import extract_signals
 from safety_audit.readers._info import RecordingInfo, TopicInfo, describe
 from safety_audit.readers._open import open_log
+from safety_audit.readers._recording import RECORDING_SUFFIXES, is_recording
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
 
 __all__ = [
     "DEFAULT_MAX_MEMORY_BYTES",
+    "RECORDING_SUFFIXES",
     "IntegrityIssue",
     "IntegrityKind",
     "LogSource",
@@ -28,8 +32,10 @@ __all__ = [
     "RecordingInfo",
     "Signals",
     "TopicInfo",
+    "check_budget",
     "describe",
     "extract_signals",
+    "is_recording",
     "max_memory",
     "memory_budget",
     "open_log",

@@ -8,7 +8,8 @@ from pathlib import Path
 
 from safety_audit.errors import LogReadError, SafetyAuditWarning, one_line
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
-from safety_audit.readers._rosbag import BagSource, storage_files
+from safety_audit.readers._recording import storage_files
+from safety_audit.readers._rosbag import BagSource
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
 
 __all__ = ["open_log"]

@@ -43,7 +43,6 @@ import heapq
 import io
 import itertools
 import os
-import re
 import struct
 from collections.abc import Callable, Collection, Generator, Iterable, Iterator, Mapping
 from contextlib import ExitStack
@@ -88,6 +87,7 @@ from safety_audit.readers._decode import (
     store_by_distro,
 )
 from safety_audit.readers._mcap import McapSource
+from safety_audit.readers._recording import storage_files
 from safety_audit.readers._ros1_scan import Bag1, count_entries, open_bag1
 from safety_audit.readers._source import (
     CAUSE_CHARS,
@@ -103,7 +103,7 @@ if TYPE_CHECKING:
     from rosbags.interfaces.typing import RPath
     from rosbags.rosbag2.reader import ReaderProtocol
 
-__all__ = ["BagSource", "storage_files"]
+__all__ = ["BagSource"]
 
 _NO_MESSAGES_START = 2**63 - 1
 
@@ -1023,31 +1023,6 @@ class _Ros1Scan:
 # --- rosbag2 storage files ------------------------------------------------------------------------
 
 _ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
-_STORAGE_NAME = re.compile(r"(?P<stem>.*?)(?:_(?P<index>\d+))?\.(?:db3|mcap)(?:\.zstd)?", re.DOTALL)
-
-
-def _split_order(path: Path) -> tuple[str, int, str]:
-    match = _STORAGE_NAME.fullmatch(path.name)
-    assert match is not None
-    index = match.group("index")
-    return match.group("stem"), -1 if index is None else int(index), path.name
-
-
-def storage_files(folder: Path) -> list[Path]:
-    """The rosbag2 storage files directly in ``folder``, in split order (``name_0``, ``name_1``...).
-
-    They are the ``.db3`` (sqlite3) and ``.mcap`` files and their zstd-compressed forms
-    (``.db3.zstd``, ``.mcap.zstd``); a compressed file whose uncompressed twin is there too (the
-    recorder stopped while compressing it) is left out.
-
-    Raises:
-        OSError: The directory cannot be listed.
-    """
-    found = {p.name: p for p in folder.iterdir() if _STORAGE_NAME.fullmatch(p.name) and p.is_file()}
-    kept = [p for name, p in found.items() if not (name.endswith(".zstd") and name[:-5] in found)]
-    return sorted(kept, key=_split_order)
-
-
 _FILE_RATIO = 100
 """A compressed storage file may expand to 100 times its size (real sqlite bags: 3 to 15)."""
 

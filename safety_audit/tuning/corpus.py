@@ -28,8 +28,7 @@ from pathlib import Path
 
 from safety_audit.errors import ConfigError, LogReadError, TimelineError
 from safety_audit.profile import Profile
-from safety_audit.readers import extract_signals
-from safety_audit.readers._types import Signals
+from safety_audit.readers import RECORDING_SUFFIXES, Signals, extract_signals, is_recording
 
 __all__ = [
     "CSV_COLUMNS",
@@ -56,8 +55,6 @@ SIM_SCHEMA = "safety-audit/sim-truth"
 SIM_SKILL = "goto"
 """The skill the simulator's ground truth covers."""
 
-_RECORDING_SUFFIXES = (".mcap", ".bag")
-_ROS2_METADATA = "metadata.yaml"
 _PERSISTENCES = ("intermittent", "permanent")
 _SOURCES = ("hardware", "software", "unknown")
 _START_TOLERANCE_NS = 1_000_000
@@ -198,18 +195,13 @@ def recording_name(path: Path) -> str:
     return Path(path).name
 
 
-def _is_recording(path: Path) -> bool:
-    if path.is_dir():
-        return (path / _ROS2_METADATA).is_file()
-    return path.suffix in _RECORDING_SUFFIXES
-
-
 def find_recordings(paths: Iterable[Path]) -> tuple[Path, ...]:
     """The recordings named by the command line: files, ROS 2 bag directories, and folders.
 
-    A folder that is not a ROS 2 bag is searched recursively for ``*.mcap`` and ``*.bag`` files
-    and bag directories (those holding ``metadata.yaml``). Files given by name are taken as they
-    are, whatever their suffix.
+    A folder that is not a recording is searched recursively for recordings, as the readers
+    tell them (:func:`~safety_audit.readers.is_recording`: ``*.mcap``, ``*.bag`` and ``*.db3``
+    files, ROS 2 bag directories with or without ``metadata.yaml``). Files given by name are
+    taken as they are, whatever their suffix.
 
     Raises:
         ConfigError: A path does not exist.
@@ -220,14 +212,14 @@ def find_recordings(paths: Iterable[Path]) -> tuple[Path, ...]:
         if not path.exists():
             msg = f"{path}: no such file or directory"
             raise ConfigError(msg)
-        if path.is_file() or _is_recording(path):
+        if path.is_file() or is_recording(path):
             found.append(path)
             continue
         stack = [path]
         while stack:
             folder = stack.pop()
             for child in sorted(folder.iterdir(), reverse=True):
-                if _is_recording(child):
+                if is_recording(child):
                     found.append(child)
                 elif child.is_dir():
                     stack.append(child)
@@ -436,7 +428,7 @@ def _truth_files(paths: Iterable[Path]) -> list[Path]:
 def _recording_beside(truth_file: Path) -> list[Path]:
     """The recordings a simulator truth file sits beside (``x.truth.json`` for ``x.mcap``)."""
     stem = truth_file.name.removesuffix(".truth.json")
-    return [truth_file.with_name(stem + s) for s in ("", *_RECORDING_SUFFIXES)]
+    return [truth_file.with_name(stem + s) for s in ("", *RECORDING_SUFFIXES)]
 
 
 def load_truths(paths: Iterable[Path], profile: Profile) -> TruthSet:

@@ -30,7 +30,7 @@ from safety_audit.cli import EXIT_OK, EXIT_UNASSESSABLE, main
 from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.readers import MessageDecodeError, Signals, extract_signals, open_log
-from safety_audit.readers._rosbag import storage_files
+from safety_audit.readers._recording import storage_files
 from safety_audit.reports import result_to_dict
 from safety_audit.sim import run_scenario, write_recording
 
