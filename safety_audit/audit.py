@@ -7,13 +7,11 @@ from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from safety_audit.detectors import detect
-from safety_audit.detectors._records import Detection
+from safety_audit.detectors import Detection, detect
 from safety_audit.model.score import Level
 from safety_audit.model.timeline import ScoreTimeline, assessed_skills, ran_skills, score
 from safety_audit.profile import Profile, load_profile
-from safety_audit.readers import extract_signals
-from safety_audit.readers._types import IntegrityKind, Signals
+from safety_audit.readers import IntegrityKind, Signals, extract_signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay, replay
 

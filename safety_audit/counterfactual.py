@@ -42,14 +42,14 @@ import pandas as pd
 import yaml
 
 from safety_audit.audit import AuditResult, assess, fingerprint, tool_version
-from safety_audit.detectors import detect
-from safety_audit.detectors._records import (
+from safety_audit.detectors import (
     Detection,
     FaultRecord,
     ReconfigOutcome,
     RecordedMode,
     SkillRun,
     Unknown,
+    detect,
 )
 from safety_audit.domains import Availability, FaultSource, Persistence
 from safety_audit.errors import ConfigError, OutputError, SafetyAuditWarning, one_line
@@ -61,8 +61,7 @@ from safety_audit.profile import (
     resolve_override_path,
     shipped_profiles,
 )
-from safety_audit.readers import extract_signals
-from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
+from safety_audit.readers import IntegrityIssue, IntegrityKind, Signals, extract_signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.onboard import disagreements
 from safety_audit.supervisor.replay import TaskReplay

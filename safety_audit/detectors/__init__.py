@@ -28,7 +28,7 @@ from safety_audit.detectors.goto import FaultDraft, goto_faults, to_record
 from safety_audit.domains import Availability, FaultSource
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import SKILL_PARAM_KEYS, Profile
-from safety_audit.readers._types import IntegrityKind, Signals
+from safety_audit.readers import IntegrityKind, Signals
 
 __all__ = [
     "Detection",

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
+from safety_audit.detectors import Detection, FaultRecord, SkillRun, Unknown
 from safety_audit.detectors.generic import resource_chi
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.errors import SafetyAuditWarning

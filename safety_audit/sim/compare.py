@@ -70,7 +70,7 @@ import numpy as np
 import numpy.typing as npt
 
 from safety_audit.audit import AuditResult
-from safety_audit.detectors._records import FaultRecord, Unknown
+from safety_audit.detectors import FaultRecord, Unknown
 from safety_audit.detectors.generic import WATCHDOG_FACTOR
 from safety_audit.model.score import Level
 from safety_audit.profile import Profile

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from safety_audit.detectors._records import RecordedMode
+from safety_audit.detectors import RecordedMode
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import TaskReplay
 

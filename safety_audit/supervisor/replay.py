@@ -23,7 +23,7 @@ from itertools import count
 import numpy as np
 import pandas as pd
 
-from safety_audit.detectors._records import Detection, ReconfigOutcome
+from safety_audit.detectors import Detection, ReconfigOutcome
 from safety_audit.domains import Availability, Persistence
 from safety_audit.model.score import Level, leite2018_score
 from safety_audit.model.timeline import ScoreTimeline

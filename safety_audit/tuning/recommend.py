@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from safety_audit.detectors._records import Detection
+from safety_audit.detectors import Detection
 from safety_audit.domains import Occurrence
 from safety_audit.errors import ConfigError, LogReadError
 from safety_audit.model.occurrence import level_of_rate, observed_occurrence

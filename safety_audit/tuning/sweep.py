@@ -21,8 +21,7 @@ from pathlib import Path
 from typing import Literal
 
 from safety_audit.audit import judge
-from safety_audit.detectors import detect
-from safety_audit.detectors._records import Detection
+from safety_audit.detectors import Detection, detect
 from safety_audit.errors import ConfigError
 from safety_audit.model.timeline import ScoreTimeline, score
 from safety_audit.profile import Profile, load_profile, resolve_override_path
