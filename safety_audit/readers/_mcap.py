@@ -32,6 +32,7 @@ from mcap.records import Channel, ChunkIndex, Footer, Header, Schema, Statistics
 from mcap.summary import Summary
 
 from safety_audit.errors import one_line
+from safety_audit.readers._bounded import CutError, read_at
 from safety_audit.readers._decode import (
     MAX_CHUNK_BYTES,
     CorruptChunkError,
@@ -69,10 +70,6 @@ _ZEROED = "a record of reserved opcode 0x00: the data is zeroed or damaged"
 _EMPTY = f"more than {_EMPTY_RUN} empty records in a row: the data is damaged"
 
 _R = TypeVar("_R")
-
-
-class _CutError(Exception):
-    """A record runs past the end of the file."""
 
 
 class _BadRecordError(Exception):
@@ -236,26 +233,20 @@ class McapSource(LogSource):
 
     def _read(self, pos: int, n: int) -> bytes:
         """Read ``n`` bytes at ``pos``, refusing before any allocation if the file is shorter."""
-        if n < 0 or pos < 0 or pos + n > self._size:
-            raise _CutError(f"{n} bytes at byte {pos} run past the end of the file")
-        self._file.seek(pos)
-        data = self._file.read(n)
-        if len(data) != n:
-            raise _CutError(f"the file ends {n - len(data)} bytes early at byte {pos}")
-        return data
+        return read_at(self._file, self._size, pos, n)
 
     def _head(self, pos: int, limit: int) -> tuple[int, int, int]:
         """Return (opcode, body offset, body length) of the record at ``pos``.
 
         Raises:
-            _CutError: The record head or body runs past ``limit``.
+            CutError: The record head or body runs past ``limit``.
         """
         if pos + _RECORD_HEAD.size > limit:
-            raise _CutError(f"a record head at byte {pos} runs past byte {limit}")
+            raise CutError(f"a record head at byte {pos} runs past byte {limit}")
         opcode, length = _RECORD_HEAD.unpack(self._read(pos, _RECORD_HEAD.size))
         body = pos + _RECORD_HEAD.size
         if length > limit - body:
-            raise _CutError(f"a record of {length} bytes at byte {pos} runs past byte {limit}")
+            raise CutError(f"a record of {length} bytes at byte {pos} runs past byte {limit}")
         return opcode, body, length
 
     def _ends_with_magic(self) -> bool:
@@ -274,7 +265,7 @@ class McapSource(LogSource):
             if opcode != Opcode.HEADER:
                 raise read_error(self._path, "MCAP file does not start with a header record")
             _parse(Header, self._read(body, length))
-        except (_CutError, _BadRecordError) as err:
+        except (CutError, _BadRecordError) as err:
             raise read_error(self._path, f"MCAP header is unreadable: {err}") from None
         return body + length
 
@@ -302,7 +293,7 @@ class McapSource(LogSource):
                 if zlib.crc32(covered) != footer.summary_crc:
                     raise _BadRecordError("the summary's CRC does not match its contents")
             summary = _summary_of(section)
-        except (_CutError, _BadRecordError) as err:
+        except (CutError, _BadRecordError) as err:
             self._summary_damage = str(err)
             return None
         return summary if _usable_summary(summary, start) else None
@@ -404,7 +395,7 @@ class McapSource(LogSource):
                 break
             try:
                 opcode, body, length = self._head(pos, self._size)
-            except _CutError as err:
+            except CutError as err:
                 for message in self._salvage(pos, schemas, orphans):
                     if not read:
                         self._first_ns = message[1]
@@ -531,7 +522,7 @@ class McapSource(LogSource):
         """Compare the data section with the CRC its DataEnd record holds (0: none)."""
         try:
             (expected,) = struct.unpack_from("<I", self._read(body, min(length, 4)))
-        except (_CutError, struct.error):
+        except (CutError, struct.error):
             return
         if expected == 0:
             return
@@ -614,7 +605,7 @@ class McapSource(LogSource):
             if opcode != Opcode.CHUNK:
                 raise _BadRecordError("the chunk index points at another kind of record")
             return self._chunk_at(body, length)
-        except (_CutError, _BadRecordError) as err:
+        except (CutError, _BadRecordError) as err:
             self._note_bad_chunk(index, str(err))
             return []
 

@@ -7,6 +7,7 @@ import warnings
 from pathlib import Path
 
 from safety_audit.errors import LogReadError, SafetyAuditWarning, one_line
+from safety_audit.readers._bounded import ROS1_MAGIC
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
 from safety_audit.readers._recording import storage_files
 from safety_audit.readers._rosbag import BagSource
@@ -14,7 +15,6 @@ from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
 
 __all__ = ["open_log"]
 
-_ROS1_MAGIC = b"#ROSBAG V2.0\n"
 _ROSBAG_PREFIX = b"#ROSBAG V"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
@@ -63,7 +63,7 @@ def open_log(path: Path | str) -> LogSource:
         raise read_error(file, "empty file (0 bytes), not a recording")
     starts = (
         (MCAP_MAGIC, "an MCAP file"),
-        (_ROS1_MAGIC, "a ROS 1 bag"),
+        (ROS1_MAGIC, "a ROS 1 bag"),
         (_SQLITE_MAGIC, "an SQLite file"),
     )
     for magic, name in starts:
@@ -74,7 +74,7 @@ def open_log(path: Path | str) -> LogSource:
     try:
         if head.startswith(MCAP_MAGIC):
             return McapSource(file)
-        if head.startswith(_ROS1_MAGIC):
+        if head.startswith(ROS1_MAGIC):
             return BagSource(file, "ros1")
         if head.startswith(_ROSBAG_PREFIX):
             version = head[len(_ROSBAG_PREFIX) :].split(b"\n", 1)[0].decode("ascii", "replace")

@@ -32,6 +32,19 @@ import numpy as np
 import numpy.typing as npt
 from rosbags.typesys.msg import normalize_msgtype
 
+from safety_audit.readers._bounded import (
+    OP_BAG_HEADER,
+    OP_CHUNK,
+    OP_CHUNK_INFO,
+    OP_CONNECTION,
+    OP_INDEX,
+    OP_MESSAGE,
+    ROS1_MAGIC,
+    FormatError,
+    field_int,
+    header_fields,
+    read_at,
+)
 from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
 
 __all__ = [
@@ -47,13 +60,6 @@ __all__ = [
 
 Int64Array = npt.NDArray[np.int64]
 
-_MAGIC = b"#ROSBAG V2.0\n"
-_OP_MESSAGE = 0x02
-_OP_BAG_HEADER = 0x03
-_OP_INDEX = 0x04
-_OP_CHUNK = 0x05
-_OP_CHUNK_INFO = 0x06
-_OP_CONNECTION = 0x07
 _GROUP_BYTES = 8 << 20
 _CHUNK_SLACK = 1 << 16  # a compressed stream's overhead over its data [bytes]
 _NS_PER_S = 1_000_000_000
@@ -67,8 +73,8 @@ NO_MESSAGES_START = 2**63 - 1
 """rosbags' start time of a chunk (and of a bag) without messages."""
 
 
-class Bag1Error(Exception):
-    """The bag cannot be scanned safely; read it through the library instead."""
+Bag1Error = FormatError
+"""The bag cannot be scanned safely; read it through the library instead."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,31 +152,6 @@ class Group1:
     rows: dict[int, tuple[Int64Array, Int64Array, Int64Array]] = field(default_factory=dict)
 
 
-def _fields(raw: bytes) -> dict[str, bytes]:
-    """The ``name=value`` fields of a record header."""
-    out: dict[str, bytes] = {}
-    pos = 0
-    while pos < len(raw):
-        if pos + 4 > len(raw):
-            raise Bag1Error("header field length cut short")
-        (size,) = struct.unpack_from("<I", raw, pos)
-        pos += 4
-        item = raw[pos : pos + size]
-        if len(item) != size or b"=" not in item:
-            raise Bag1Error("malformed header field")
-        name, _, value = item.partition(b"=")
-        out[name.decode()] = value
-        pos += size
-    return out
-
-
-def _number(fields: dict[str, bytes], name: str, size: int) -> int:
-    value = fields.get(name)
-    if value is None or len(value) != size:
-        raise Bag1Error(f"header field {name!r} missing or malformed")
-    return int.from_bytes(value, "little")
-
-
 class _File:
     def __init__(self, stream: BinaryIO) -> None:
         self.stream = stream
@@ -178,19 +159,13 @@ class _File:
         self.size = stream.tell()
 
     def read(self, pos: int, n: int) -> bytes:
-        if pos < 0 or n < 0 or pos + n > self.size:
-            raise Bag1Error("read past the end of the file")
-        self.stream.seek(pos)
-        data = self.stream.read(n)
-        if len(data) != n:
-            raise Bag1Error("short read")
-        return data
+        return read_at(self.stream, self.size, pos, n)
 
     def record(self, pos: int, op: int) -> tuple[dict[str, bytes], int, int]:
         """(header fields, data offset, data length) of the record at ``pos``."""
         (header_len,) = struct.unpack("<I", self.read(pos, 4))
-        fields = _fields(self.read(pos + 4, header_len))
-        if _number(fields, "op", 1) != op:
+        fields = header_fields(self.read(pos + 4, header_len))
+        if field_int(fields, "op", 1) != op:
             raise Bag1Error(f"expected record op {op:#x} at byte {pos}")
         data_at = pos + 8 + header_len
         (data_len,) = struct.unpack("<I", self.read(pos + 4 + header_len, 4))
@@ -217,12 +192,12 @@ def _time(fields: dict[str, bytes], name: str) -> int:
 
 def _connection(fields: dict[str, bytes], data: bytes) -> Connection1:
     """A connection record, read as rosbags reads it (strict UTF-8, an integer latching)."""
-    inner = _fields(data)
+    inner = header_fields(data)
     callerid = inner.get("callerid")
     latching = inner.get("latching")
     latched = None if latching is None else latching.decode()
     return Connection1(
-        id=_number(fields, "conn", 4),
+        id=field_int(fields, "conn", 4),
         topic=_normalize_topic(fields["topic"].decode()),
         msgtype=normalize_msgtype(inner["type"].decode()),
         definition=inner["message_definition"].decode(),
@@ -244,30 +219,30 @@ def open_bag1(stream: BinaryIO) -> Bag1:
     """
     try:
         file = _File(stream)
-        if file.read(0, len(_MAGIC)) != _MAGIC:
+        if file.read(0, len(ROS1_MAGIC)) != ROS1_MAGIC:
             raise Bag1Error("not a ROS 1 bag v2.0")
-        header, _, _ = file.record(len(_MAGIC), _OP_BAG_HEADER)
+        header, _, _ = file.record(len(ROS1_MAGIC), OP_BAG_HEADER)
         if header.get("encryptor"):
             raise Bag1Error("encrypted bag")
-        pos = _number(header, "index_pos", 8)
-        conn_count = _number(header, "conn_count", 4)
-        chunk_count = _number(header, "chunk_count", 4)
+        pos = field_int(header, "index_pos", 8)
+        conn_count = field_int(header, "conn_count", 4)
+        chunk_count = field_int(header, "chunk_count", 4)
         if pos == 0:
             raise Bag1Error("bag without index")
         bag = Bag1()
         if chunk_count == 0:
             return bag  # rosbags reads no connection record then
         for _ in range(conn_count):
-            fields, data_at, data_len = file.record(pos, _OP_CONNECTION)
+            fields, data_at, data_len = file.record(pos, OP_CONNECTION)
             bag.connections.append(_connection(fields, file.read(data_at, data_len)))
             pos = data_at + data_len
         for _ in range(chunk_count):
-            fields, data_at, data_len = file.record(pos, _OP_CHUNK_INFO)
-            count = _number(fields, "count", 4)
-            if _number(fields, "ver", 4) != 1 or data_len != 8 * count:
+            fields, data_at, data_len = file.record(pos, OP_CHUNK_INFO)
+            count = field_int(fields, "count", 4)
+            if field_int(fields, "ver", 4) != 1 or data_len != 8 * count:
                 raise Bag1Error("malformed chunk info")
             pairs = np.frombuffer(file.read(data_at, data_len), dtype=_U32).reshape(-1, 2)
-            chunk_pos = _number(fields, "chunk_pos", 8)
+            chunk_pos = field_int(fields, "chunk_pos", 8)
             conns = tuple(pairs[:, 0].tolist())
             if count:
                 start, stop = _time(fields, "start_time"), _time(fields, "end_time") + 1
@@ -298,7 +273,7 @@ def count_entries(stream: BinaryIO, bag: Bag1) -> dict[int, int]:
     layout: list[str] | None = None
     try:
         for info in bag.chunks:
-            fields, data_at, data_len = file.record(info.pos, _OP_CHUNK)
+            fields, data_at, data_len = file.record(info.pos, OP_CHUNK)
             if fields["compression"].decode() not in _COMPRESSIONS:
                 raise Bag1Error("unknown chunk compression")
             pos = data_at + data_len
@@ -334,14 +309,14 @@ def _index_record(file: _File, pos: int) -> tuple[list[str], int, int, int]:
             raise Bag1Error("index record header of another shape")
         order.append(key)
         at += 4 + size
-    fields = _fields(raw)
-    if _number(fields, "op", 1) != _OP_INDEX or _number(fields, "ver", 4) != 1:
+    fields = header_fields(raw)
+    if field_int(fields, "op", 1) != OP_INDEX or field_int(fields, "ver", 4) != 1:
         raise Bag1Error("malformed index record")
-    count = _number(fields, "count", 4)
+    count = field_int(fields, "count", 4)
     (entries_len,) = struct.unpack_from("<I", head, 4 + _INDEX_HEADER_BYTES)
     if entries_len != 12 * count or pos + 8 + _INDEX_HEADER_BYTES + entries_len > file.size:
         raise Bag1Error("malformed index record")
-    return order, _number(fields, "conn", 4), count, entries_len
+    return order, field_int(fields, "conn", 4), count, entries_len
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -383,8 +358,8 @@ def _locate(
     for length in lengths:
         chosen = np.flatnonzero(header_len == length) if len(lengths) > 1 else None
         first = int(off[0] if chosen is None else off[chosen[0]])
-        fields = _fields(data[first + 4 : first + 4 + length])
-        if _number(fields, "op", 1) != _OP_MESSAGE:
+        fields = header_fields(data[first + 4 : first + 4 + length])
+        if field_int(fields, "op", 1) != OP_MESSAGE:
             raise Bag1Error("index entry not at a message record")
         if len(fields.get("conn", b"")) != 4 or len(fields.get("time", b"")) != 8:
             raise Bag1Error("malformed message header")
@@ -446,14 +421,14 @@ class _Planned:
 
 def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | None:
     """Read a chunk's record header and index records; None when it holds nothing wanted."""
-    fields, data_at, data_len = file.record(info.pos, _OP_CHUNK)
+    fields, data_at, data_len = file.record(info.pos, OP_CHUNK)
     pos = data_at + data_len
     entries: list[tuple[int, npt.NDArray[np.void]]] = []
     for _ in info.connections:
-        index_fields, entries_at, entries_len = file.record(pos, _OP_INDEX)
-        count = _number(index_fields, "count", 4)
-        conn = _number(index_fields, "conn", 4)
-        if _number(index_fields, "ver", 4) != 1 or entries_len != 12 * count:
+        index_fields, entries_at, entries_len = file.record(pos, OP_INDEX)
+        count = field_int(index_fields, "count", 4)
+        conn = field_int(index_fields, "conn", 4)
+        if field_int(index_fields, "ver", 4) != 1 or entries_len != 12 * count:
             raise Bag1Error("malformed index record")
         if conn in wanted and count:
             if any(c == conn for c, _ in entries):
@@ -463,7 +438,7 @@ def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | N
         pos = entries_at + entries_len
     if not entries:
         return None
-    size = _number(fields, "size", 4)
+    size = field_int(fields, "size", 4)
     if size > decompression_limit() or data_len > decompression_limit() + _CHUNK_SLACK:
         raise Bag1Error("chunk declares a size over the decompression limit")
     return _Planned(data_at, data_len, fields["compression"].decode(), size, entries)

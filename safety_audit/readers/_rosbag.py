@@ -71,6 +71,20 @@ from rosbags.typesys.msg import normalize_msgtype
 
 from safety_audit.errors import LogReadError, one_line
 from safety_audit.readers._bag2_metadata import MetadataError, read_metadata
+from safety_audit.readers._bounded import (
+    OP_BAG_HEADER,
+    OP_CHUNK,
+    OP_CHUNK_INFO,
+    OP_CONNECTION,
+    OP_INDEX,
+    OP_MESSAGE,
+    ROS1_MAGIC,
+    CutError,
+    RecordError,
+    field_int,
+    header_fields,
+    read_at,
+)
 from safety_audit.readers._decode import (
     CorruptChunkError,
     Decoder,
@@ -107,13 +121,6 @@ __all__ = ["BagSource"]
 
 _NO_MESSAGES_START = 2**63 - 1
 
-_ROS1_MAGIC = b"#ROSBAG V2.0\n"
-_OP_MESSAGE = 0x02
-_OP_BAG_HEADER = 0x03
-_OP_INDEX = 0x04
-_OP_CHUNK = 0x05
-_OP_CHUNK_INFO = 0x06
-_OP_CONNECTION = 0x07
 _ROS1_COMPRESSIONS = ("none", "bz2", "lz4")
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<II")  # sec, nsec
@@ -597,14 +604,6 @@ def _explain(fmt: Format, err: Exception) -> str:
 # --- ROS 1 bags, record by record -----------------------------------------------------------------
 
 
-class _BagCutError(Exception):
-    """A record runs past the end of the file."""
-
-
-class _BagRecordError(Exception):
-    """A record is malformed."""
-
-
 class _BagRecord(NamedTuple):
     """One ROS 1 record: its header fields and where its data lies."""
 
@@ -619,36 +618,10 @@ class _BagRecord(NamedTuple):
         return self.data_at + self.data_length
 
 
-def _header_fields(raw: bytes) -> dict[str, bytes]:
-    """Parse a record header: fields of ``<u32 length><name>=<value>``."""
-    fields: dict[str, bytes] = {}
-    pos = 0
-    while pos < len(raw):
-        if pos + 4 > len(raw):
-            raise _BagRecordError("a header field's length runs past its header")
-        (size,) = _U32.unpack_from(raw, pos)
-        pos += 4
-        if size > len(raw) - pos:
-            raise _BagRecordError(f"a header field of {size} bytes runs past its header")
-        name, sep, value = raw[pos : pos + size].partition(b"=")
-        if not sep:
-            raise _BagRecordError("a header field has no '='")
-        fields[name.decode("utf-8", "replace")] = value
-        pos += size
-    return fields
-
-
-def _field_int(fields: dict[str, bytes], name: str, size: int) -> int:
-    value = fields.get(name)
-    if value is None or len(value) != size:
-        raise _BagRecordError(f"no {size}-byte field {name!r}")
-    return int.from_bytes(value, "little")
-
-
 def _field_time(fields: dict[str, bytes], name: str) -> int:
     value = fields.get(name)
     if value is None or len(value) != 8:
-        raise _BagRecordError(f"no time field {name!r}")
+        raise RecordError(f"no time field {name!r}")
     sec, nsec = _TIME.unpack(value)
     return int(sec) * _NS_PER_S + int(nsec)
 
@@ -656,7 +629,7 @@ def _field_time(fields: dict[str, bytes], name: str) -> int:
 def _field_text(fields: dict[str, bytes], name: str) -> str:
     value = fields.get(name)
     if value is None:
-        raise _BagRecordError(f"no field {name!r}")
+        raise RecordError(f"no field {name!r}")
     return value.decode("utf-8", "replace")
 
 
@@ -664,20 +637,20 @@ def _record_in(data: bytes, pos: int) -> tuple[_BagRecord, bytes]:
     """Parse the record at ``pos`` of an in-memory buffer (a chunk); return it and its data.
 
     Raises:
-        _BagCutError: The record runs past the end of ``data``.
-        _BagRecordError: It is malformed.
+        CutError: The record runs past the end of ``data``.
+        RecordError: It is malformed.
     """
     if pos + 4 > len(data):
-        raise _BagCutError("a record's header length runs past the chunk")
+        raise CutError("a record's header length runs past the chunk")
     (header_length,) = _U32.unpack_from(data, pos)
     at = pos + 4 + header_length
     if at + 4 > len(data):
-        raise _BagCutError(f"a record header of {header_length} bytes runs past the chunk")
-    fields = _header_fields(data[pos + 4 : at])
+        raise CutError(f"a record header of {header_length} bytes runs past the chunk")
+    fields = header_fields(data[pos + 4 : at])
     (data_length,) = _U32.unpack_from(data, at)
     if at + 4 + data_length > len(data):
-        raise _BagCutError(f"a record's {data_length} data bytes run past the chunk")
-    record = _BagRecord(fields, _field_int(fields, "op", 1), at + 4, data_length)
+        raise CutError(f"a record's {data_length} data bytes run past the chunk")
+    record = _BagRecord(fields, field_int(fields, "op", 1), at + 4, data_length)
     return record, data[at + 4 : at + 4 + data_length]
 
 
@@ -692,46 +665,40 @@ class _BagFile:
         """Read ``n`` bytes at ``pos``.
 
         Raises:
-            _BagCutError: The file is shorter.
+            CutError: The file is shorter.
         """
-        if n < 0 or pos < 0 or pos + n > self.size:
-            raise _BagCutError(f"{n} bytes at byte {pos} run past the end of the file")
-        self.file.seek(pos)
-        data = self.file.read(n)
-        if len(data) != n:
-            raise _BagCutError(f"the file ends early at byte {pos + len(data)}")
-        return data
+        return read_at(self.file, self.size, pos, n)
 
     def record(self, pos: int) -> _BagRecord:
         """The record at ``pos``; its data may run past the end of the file (check ``end``).
 
         Raises:
-            _BagCutError: Its header runs past the end of the file.
-            _BagRecordError: Its header is malformed.
+            CutError: Its header runs past the end of the file.
+            RecordError: Its header is malformed.
         """
         (header_length,) = _U32.unpack(self.read(pos, 4))
         if header_length > self.size - pos - 8:
-            raise _BagCutError(
+            raise CutError(
                 f"a record header of {header_length} bytes at byte {pos} runs past the end"
             )
-        fields = _header_fields(self.read(pos + 4, header_length))
+        fields = header_fields(self.read(pos + 4, header_length))
         (data_length,) = _U32.unpack(self.read(pos + 4 + header_length, 4))
-        return _BagRecord(fields, _field_int(fields, "op", 1), pos + 8 + header_length, data_length)
+        return _BagRecord(fields, field_int(fields, "op", 1), pos + 8 + header_length, data_length)
 
     def whole(self, pos: int, op: int, limit: int | None = None) -> _BagRecord:
         """The record at ``pos``, which must be an ``op`` record ending by ``limit``.
 
         Raises:
-            _BagCutError: It runs past ``limit`` (the end of the file by default).
-            _BagRecordError: It is malformed or another kind of record.
+            CutError: It runs past ``limit`` (the end of the file by default).
+            RecordError: It is malformed or another kind of record.
         """
         record = self.record(pos)
         if record.op != op:
-            raise _BagRecordError(
+            raise RecordError(
                 f"expected a record of op {op:#04x} at byte {pos}, found {record.op:#04x}"
             )
         if record.end > (self.size if limit is None else limit):
-            raise _BagCutError(f"the record at byte {pos} runs past byte {limit or self.size}")
+            raise CutError(f"the record at byte {pos} runs past byte {limit or self.size}")
         return record
 
 
@@ -741,11 +708,11 @@ def _ros1_index_problem(bag: _BagFile) -> tuple[IntegrityKind, str] | None:
     The kind says whether the bag looks cut short (TRUNCATED) or damaged (UNREADABLE).
     """
     try:
-        header = bag.whole(len(_ROS1_MAGIC), _OP_BAG_HEADER)
-        index_pos = _field_int(header.fields, "index_pos", 8)
-        conn_count = _field_int(header.fields, "conn_count", 4)
-        chunk_count = _field_int(header.fields, "chunk_count", 4)
-    except (_BagCutError, _BagRecordError) as err:
+        header = bag.whole(len(ROS1_MAGIC), OP_BAG_HEADER)
+        index_pos = field_int(header.fields, "index_pos", 8)
+        conn_count = field_int(header.fields, "conn_count", 4)
+        chunk_count = field_int(header.fields, "chunk_count", 4)
+    except (CutError, RecordError) as err:
         return IntegrityKind.UNREADABLE, f"its bag header is unreadable ({err})"
     if index_pos == 0:
         return IntegrityKind.TRUNCATED, "it has no index: its recorder did not close it"
@@ -759,46 +726,46 @@ def _ros1_index_problem(bag: _BagFile) -> tuple[IntegrityKind, str] | None:
     try:
         pos = index_pos
         for _ in range(conn_count):
-            record = bag.whole(pos, _OP_CONNECTION)
-            _header_fields(bag.read(record.data_at, record.data_length))
+            record = bag.whole(pos, OP_CONNECTION)
+            header_fields(bag.read(record.data_at, record.data_length))
             pos = record.end
         chunks: list[tuple[int, int]] = []
         for _ in range(chunk_count):
-            record = bag.whole(pos, _OP_CHUNK_INFO)
-            count = _field_int(record.fields, "count", 4)
-            if _field_int(record.fields, "ver", 4) != 1 or record.data_length != 8 * count:
-                raise _BagRecordError(f"the chunk info record at byte {pos} is malformed")
-            chunks.append((_field_int(record.fields, "chunk_pos", 8), count))
+            record = bag.whole(pos, OP_CHUNK_INFO)
+            count = field_int(record.fields, "count", 4)
+            if field_int(record.fields, "ver", 4) != 1 or record.data_length != 8 * count:
+                raise RecordError(f"the chunk info record at byte {pos} is malformed")
+            chunks.append((field_int(record.fields, "chunk_pos", 8), count))
             pos = record.end
         for chunk_pos, count in chunks:
             pos = _check_chunk(bag, chunk_pos, index_pos)
             for _ in range(count):
-                record = bag.whole(pos, _OP_INDEX, index_pos)
-                entries = _field_int(record.fields, "count", 4)
-                if _field_int(record.fields, "ver", 4) != 1 or record.data_length != 12 * entries:
-                    raise _BagRecordError(f"the index record at byte {pos} is malformed")
+                record = bag.whole(pos, OP_INDEX, index_pos)
+                entries = field_int(record.fields, "count", 4)
+                if field_int(record.fields, "ver", 4) != 1 or record.data_length != 12 * entries:
+                    raise RecordError(f"the index record at byte {pos} is malformed")
                 pos = record.end
-    except _BagCutError as err:
+    except CutError as err:
         return IntegrityKind.TRUNCATED, f"its index is cut short ({err})"
-    except _BagRecordError as err:
+    except RecordError as err:
         return IntegrityKind.UNREADABLE, f"its index is damaged ({err})"
     return None
 
 
 def _check_chunk(bag: _BagFile, pos: int, limit: int) -> int:
     """Check the chunk record at ``pos`` as the index lists it; return where it ends."""
-    record = bag.whole(pos, _OP_CHUNK, limit)
+    record = bag.whole(pos, OP_CHUNK, limit)
     compression = _field_text(record.fields, "compression")
-    size = _field_int(record.fields, "size", 4)
+    size = field_int(record.fields, "size", 4)
     if compression not in _ROS1_COMPRESSIONS:
-        raise _BagRecordError(f"the chunk at byte {pos} has unknown compression {compression!r}")
+        raise RecordError(f"the chunk at byte {pos} has unknown compression {compression!r}")
     if size > decompression_limit():
-        raise _BagRecordError(f"the chunk at byte {pos} {limit_error(size, declared=True)}")
+        raise RecordError(f"the chunk at byte {pos} {limit_error(size, declared=True)}")
     if record.data_length > decompression_limit() + _CHUNK_SLACK:
         what = limit_error(record.data_length, declared=True)
-        raise _BagRecordError(f"the chunk at byte {pos} (its compressed data) {what}")
+        raise RecordError(f"the chunk at byte {pos} (its compressed data) {what}")
     if compression == "none" and size != record.data_length:
-        raise _BagRecordError(
+        raise RecordError(
             f"the uncompressed chunk at byte {pos} declares {size} bytes but holds "
             f"{record.data_length}"
         )
@@ -807,7 +774,7 @@ def _check_chunk(bag: _BagFile, pos: int, limit: int) -> int:
         if frame[:4] == _LZ4_MAGIC and frame[4] & _LZ4_CONTENT_SIZE_FLAG:
             declared = int.from_bytes(frame[6:14], "little")
             if declared != size:
-                raise _BagRecordError(
+                raise RecordError(
                     f"the lz4 chunk at byte {pos} declares {declared} bytes, its record {size}"
                 )
     return record.end
@@ -840,8 +807,8 @@ class _Ros1Scan:
         self._orphans = 0
         self._stop: tuple[bool, int, str] | None = None
         try:
-            header = bag.whole(len(_ROS1_MAGIC), _OP_BAG_HEADER)
-        except (_BagCutError, _BagRecordError) as err:
+            header = bag.whole(len(ROS1_MAGIC), OP_BAG_HEADER)
+        except (CutError, RecordError) as err:
             hint = (
                 "a ROS 1 bag header is unreadable, as in a truncated or damaged recording "
                 f"({err}); `rosbag reindex` may recover it"
@@ -875,22 +842,22 @@ class _Ros1Scan:
         while pos < size:
             try:
                 record = self._bag.record(pos)
-            except _BagCutError as err:
+            except CutError as err:
                 self._stop = (True, pos, str(err))
                 break
-            except _BagRecordError as err:
+            except RecordError as err:
                 self._stop = (False, pos, f"unrecognisable bytes: {err}")
                 break
             cut = record.end > size
-            if record.op == _OP_CHUNK:
+            if record.op == OP_CHUNK:
                 for cid, t, data in self._chunk(pos, record, cut=cut, last_ns=last_ns):
                     if self._first_ns is None:
                         self._first_ns = t
                     last_ns = t
                     yield cid, t, data
-            elif record.op == _OP_CONNECTION and not cut:
+            elif record.op == OP_CONNECTION and not cut:
                 self._connection(record.fields, self._bag.read(record.data_at, record.data_length))
-            elif record.op == _OP_MESSAGE and not cut:
+            elif record.op == OP_MESSAGE and not cut:
                 message = self._message(
                     record.fields, self._bag.read(record.data_at, record.data_length)
                 )
@@ -899,7 +866,7 @@ class _Ros1Scan:
                         self._first_ns = message[1]
                     last_ns = message[1]
                     yield message
-            elif record.op not in (_OP_INDEX, _OP_CHUNK_INFO, _OP_BAG_HEADER, _OP_CHUNK):
+            elif record.op not in (OP_INDEX, OP_CHUNK_INFO, OP_BAG_HEADER, OP_CHUNK):
                 self._stop = (False, pos, f"a record of unknown op {record.op:#04x}")
                 break
             if cut:
@@ -918,14 +885,14 @@ class _Ros1Scan:
         size = self._bag.size
         try:
             compression = _field_text(record.fields, "compression")
-            declared = _field_int(record.fields, "size", 4)
+            declared = field_int(record.fields, "size", 4)
             if record.data_length > decompression_limit() + _CHUNK_SLACK:
                 raise CorruptChunkError(
                     f"its compressed data {limit_error(record.data_length, declared=True)}"
                 )
             raw = self._bag.read(record.data_at, min(record.data_length, size - record.data_at))
             data = decompress_bounded(compression, raw, declared, partial=cut)
-        except (_BagRecordError, CorruptChunkError) as err:
+        except (RecordError, CorruptChunkError) as err:
             if not cut:
                 self._bad_chunks.append((pos, str(err), last_ns))
             return
@@ -933,16 +900,16 @@ class _Ros1Scan:
         while at < len(data):
             try:
                 inner, payload = _record_in(data, at)
-            except _BagCutError as err:
+            except CutError as err:
                 if not cut:
                     self._bad_chunks.append((pos, str(err), last_ns))
                 return
-            except _BagRecordError as err:
+            except RecordError as err:
                 self._bad_chunks.append((pos, str(err), last_ns))
                 return
-            if inner.op == _OP_CONNECTION:
+            if inner.op == OP_CONNECTION:
                 self._connection(inner.fields, payload)
-            elif inner.op == _OP_MESSAGE:
+            elif inner.op == OP_MESSAGE:
                 message = self._message(inner.fields, payload)
                 if message is not None:
                     last_ns = message[1]
@@ -951,17 +918,17 @@ class _Ros1Scan:
 
     def _connection(self, fields: dict[str, bytes], data: bytes) -> None:
         try:
-            cid = _field_int(fields, "conn", 4)
+            cid = field_int(fields, "conn", 4)
             if cid in self._by_id:
                 return
-            described = _header_fields(data)
+            described = header_fields(data)
             topic = _ros1_topic(_field_text(fields, "topic"))
             msgtype = normalize_msgtype(_field_text(described, "type"))
             definition = described.get("message_definition", b"").decode("utf-8", "replace")
             digest = described.get("md5sum", b"").decode("ascii", "replace")
             callerid = described.get("callerid")
             latching = described.get("latching", b"").decode("ascii", "replace")
-        except _BagRecordError:
+        except RecordError:
             return  # its messages count as orphans
         self._by_id[cid] = Connection(
             cid,
@@ -979,9 +946,9 @@ class _Ros1Scan:
 
     def _message(self, fields: dict[str, bytes], data: bytes) -> tuple[int, int, bytes] | None:
         try:
-            cid = _field_int(fields, "conn", 4)
+            cid = field_int(fields, "conn", 4)
             t = _field_time(fields, "time")
-        except _BagRecordError:
+        except RecordError:
             self._orphans += 1
             return None
         if cid not in self._by_id:
