@@ -9,18 +9,14 @@ of a binary format (MCAP, ROS 1 bags) reads through :func:`read_at`, and the two
 from __future__ import annotations
 
 import struct
+from enum import IntEnum
 from typing import BinaryIO
 
 __all__ = [
-    "OP_BAG_HEADER",
-    "OP_CHUNK",
-    "OP_CHUNK_INFO",
-    "OP_CONNECTION",
-    "OP_INDEX",
-    "OP_MESSAGE",
     "ROS1_MAGIC",
     "CutError",
     "FormatError",
+    "Op",
     "RecordError",
     "field_int",
     "header_fields",
@@ -31,13 +27,17 @@ _U32 = struct.Struct("<I")
 
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 """The first bytes of a ROS 1 bag (format 2.0)."""
-OP_MESSAGE = 0x02
-OP_BAG_HEADER = 0x03
-OP_INDEX = 0x04
-OP_CHUNK = 0x05
-OP_CHUNK_INFO = 0x06
-OP_CONNECTION = 0x07
-"""The ``op`` of each kind of ROS 1 record."""
+
+
+class Op(IntEnum):
+    """The ``op`` header field of each kind of ROS 1 record."""
+
+    MESSAGE = 0x02
+    BAG_HEADER = 0x03
+    INDEX = 0x04
+    CHUNK = 0x05
+    CHUNK_INFO = 0x06
+    CONNECTION = 0x07
 
 
 class FormatError(Exception):

@@ -33,14 +33,9 @@ import numpy.typing as npt
 from rosbags.typesys.msg import normalize_msgtype
 
 from safety_audit.readers._bounded import (
-    OP_BAG_HEADER,
-    OP_CHUNK,
-    OP_CHUNK_INFO,
-    OP_CONNECTION,
-    OP_INDEX,
-    OP_MESSAGE,
     ROS1_MAGIC,
     FormatError,
+    Op,
     field_int,
     header_fields,
     read_at,
@@ -221,7 +216,7 @@ def open_bag1(stream: BinaryIO) -> Bag1:
         file = _File(stream)
         if file.read(0, len(ROS1_MAGIC)) != ROS1_MAGIC:
             raise Bag1Error("not a ROS 1 bag v2.0")
-        header, _, _ = file.record(len(ROS1_MAGIC), OP_BAG_HEADER)
+        header, _, _ = file.record(len(ROS1_MAGIC), Op.BAG_HEADER)
         if header.get("encryptor"):
             raise Bag1Error("encrypted bag")
         pos = field_int(header, "index_pos", 8)
@@ -233,11 +228,11 @@ def open_bag1(stream: BinaryIO) -> Bag1:
         if chunk_count == 0:
             return bag  # rosbags reads no connection record then
         for _ in range(conn_count):
-            fields, data_at, data_len = file.record(pos, OP_CONNECTION)
+            fields, data_at, data_len = file.record(pos, Op.CONNECTION)
             bag.connections.append(_connection(fields, file.read(data_at, data_len)))
             pos = data_at + data_len
         for _ in range(chunk_count):
-            fields, data_at, data_len = file.record(pos, OP_CHUNK_INFO)
+            fields, data_at, data_len = file.record(pos, Op.CHUNK_INFO)
             count = field_int(fields, "count", 4)
             if field_int(fields, "ver", 4) != 1 or data_len != 8 * count:
                 raise Bag1Error("malformed chunk info")
@@ -273,7 +268,7 @@ def count_entries(stream: BinaryIO, bag: Bag1) -> dict[int, int]:
     layout: list[str] | None = None
     try:
         for info in bag.chunks:
-            fields, data_at, data_len = file.record(info.pos, OP_CHUNK)
+            fields, data_at, data_len = file.record(info.pos, Op.CHUNK)
             if fields["compression"].decode() not in _COMPRESSIONS:
                 raise Bag1Error("unknown chunk compression")
             pos = data_at + data_len
@@ -310,7 +305,7 @@ def _index_record(file: _File, pos: int) -> tuple[list[str], int, int, int]:
         order.append(key)
         at += 4 + size
     fields = header_fields(raw)
-    if field_int(fields, "op", 1) != OP_INDEX or field_int(fields, "ver", 4) != 1:
+    if field_int(fields, "op", 1) != Op.INDEX or field_int(fields, "ver", 4) != 1:
         raise Bag1Error("malformed index record")
     count = field_int(fields, "count", 4)
     (entries_len,) = struct.unpack_from("<I", head, 4 + _INDEX_HEADER_BYTES)
@@ -359,7 +354,7 @@ def _locate(
         chosen = np.flatnonzero(header_len == length) if len(lengths) > 1 else None
         first = int(off[0] if chosen is None else off[chosen[0]])
         fields = header_fields(data[first + 4 : first + 4 + length])
-        if field_int(fields, "op", 1) != OP_MESSAGE:
+        if field_int(fields, "op", 1) != Op.MESSAGE:
             raise Bag1Error("index entry not at a message record")
         if len(fields.get("conn", b"")) != 4 or len(fields.get("time", b"")) != 8:
             raise Bag1Error("malformed message header")
@@ -421,11 +416,11 @@ class _Planned:
 
 def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | None:
     """Read a chunk's record header and index records; None when it holds nothing wanted."""
-    fields, data_at, data_len = file.record(info.pos, OP_CHUNK)
+    fields, data_at, data_len = file.record(info.pos, Op.CHUNK)
     pos = data_at + data_len
     entries: list[tuple[int, npt.NDArray[np.void]]] = []
     for _ in info.connections:
-        index_fields, entries_at, entries_len = file.record(pos, OP_INDEX)
+        index_fields, entries_at, entries_len = file.record(pos, Op.INDEX)
         count = field_int(index_fields, "count", 4)
         conn = field_int(index_fields, "conn", 4)
         if field_int(index_fields, "ver", 4) != 1 or entries_len != 12 * count:

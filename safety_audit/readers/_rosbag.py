@@ -72,14 +72,9 @@ from rosbags.typesys.msg import normalize_msgtype
 from safety_audit.errors import LogReadError, one_line
 from safety_audit.readers._bag2_metadata import MetadataError, read_metadata
 from safety_audit.readers._bounded import (
-    OP_BAG_HEADER,
-    OP_CHUNK,
-    OP_CHUNK_INFO,
-    OP_CONNECTION,
-    OP_INDEX,
-    OP_MESSAGE,
     ROS1_MAGIC,
     CutError,
+    Op,
     RecordError,
     field_int,
     header_fields,
@@ -708,7 +703,7 @@ def _ros1_index_problem(bag: _BagFile) -> tuple[IntegrityKind, str] | None:
     The kind says whether the bag looks cut short (TRUNCATED) or damaged (UNREADABLE).
     """
     try:
-        header = bag.whole(len(ROS1_MAGIC), OP_BAG_HEADER)
+        header = bag.whole(len(ROS1_MAGIC), Op.BAG_HEADER)
         index_pos = field_int(header.fields, "index_pos", 8)
         conn_count = field_int(header.fields, "conn_count", 4)
         chunk_count = field_int(header.fields, "chunk_count", 4)
@@ -726,12 +721,12 @@ def _ros1_index_problem(bag: _BagFile) -> tuple[IntegrityKind, str] | None:
     try:
         pos = index_pos
         for _ in range(conn_count):
-            record = bag.whole(pos, OP_CONNECTION)
+            record = bag.whole(pos, Op.CONNECTION)
             header_fields(bag.read(record.data_at, record.data_length))
             pos = record.end
         chunks: list[tuple[int, int]] = []
         for _ in range(chunk_count):
-            record = bag.whole(pos, OP_CHUNK_INFO)
+            record = bag.whole(pos, Op.CHUNK_INFO)
             count = field_int(record.fields, "count", 4)
             if field_int(record.fields, "ver", 4) != 1 or record.data_length != 8 * count:
                 raise RecordError(f"the chunk info record at byte {pos} is malformed")
@@ -740,7 +735,7 @@ def _ros1_index_problem(bag: _BagFile) -> tuple[IntegrityKind, str] | None:
         for chunk_pos, count in chunks:
             pos = _check_chunk(bag, chunk_pos, index_pos)
             for _ in range(count):
-                record = bag.whole(pos, OP_INDEX, index_pos)
+                record = bag.whole(pos, Op.INDEX, index_pos)
                 entries = field_int(record.fields, "count", 4)
                 if field_int(record.fields, "ver", 4) != 1 or record.data_length != 12 * entries:
                     raise RecordError(f"the index record at byte {pos} is malformed")
@@ -754,7 +749,7 @@ def _ros1_index_problem(bag: _BagFile) -> tuple[IntegrityKind, str] | None:
 
 def _check_chunk(bag: _BagFile, pos: int, limit: int) -> int:
     """Check the chunk record at ``pos`` as the index lists it; return where it ends."""
-    record = bag.whole(pos, OP_CHUNK, limit)
+    record = bag.whole(pos, Op.CHUNK, limit)
     compression = _field_text(record.fields, "compression")
     size = field_int(record.fields, "size", 4)
     if compression not in _ROS1_COMPRESSIONS:
@@ -807,7 +802,7 @@ class _Ros1Scan:
         self._orphans = 0
         self._stop: tuple[bool, int, str] | None = None
         try:
-            header = bag.whole(len(ROS1_MAGIC), OP_BAG_HEADER)
+            header = bag.whole(len(ROS1_MAGIC), Op.BAG_HEADER)
         except (CutError, RecordError) as err:
             hint = (
                 "a ROS 1 bag header is unreadable, as in a truncated or damaged recording "
@@ -849,15 +844,15 @@ class _Ros1Scan:
                 self._stop = (False, pos, f"unrecognisable bytes: {err}")
                 break
             cut = record.end > size
-            if record.op == OP_CHUNK:
+            if record.op == Op.CHUNK:
                 for cid, t, data in self._chunk(pos, record, cut=cut, last_ns=last_ns):
                     if self._first_ns is None:
                         self._first_ns = t
                     last_ns = t
                     yield cid, t, data
-            elif record.op == OP_CONNECTION and not cut:
+            elif record.op == Op.CONNECTION and not cut:
                 self._connection(record.fields, self._bag.read(record.data_at, record.data_length))
-            elif record.op == OP_MESSAGE and not cut:
+            elif record.op == Op.MESSAGE and not cut:
                 message = self._message(
                     record.fields, self._bag.read(record.data_at, record.data_length)
                 )
@@ -866,7 +861,7 @@ class _Ros1Scan:
                         self._first_ns = message[1]
                     last_ns = message[1]
                     yield message
-            elif record.op not in (OP_INDEX, OP_CHUNK_INFO, OP_BAG_HEADER, OP_CHUNK):
+            elif record.op not in (Op.INDEX, Op.CHUNK_INFO, Op.BAG_HEADER, Op.CHUNK):
                 self._stop = (False, pos, f"a record of unknown op {record.op:#04x}")
                 break
             if cut:
@@ -907,9 +902,9 @@ class _Ros1Scan:
             except RecordError as err:
                 self._bad_chunks.append((pos, str(err), last_ns))
                 return
-            if inner.op == OP_CONNECTION:
+            if inner.op == Op.CONNECTION:
                 self._connection(inner.fields, payload)
-            elif inner.op == OP_MESSAGE:
+            elif inner.op == Op.MESSAGE:
                 message = self._message(inner.fields, payload)
                 if message is not None:
                     last_ns = message[1]
