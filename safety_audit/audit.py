@@ -7,19 +7,17 @@ from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from safety_audit.detectors import detect
-from safety_audit.detectors._records import Detection
+from safety_audit.detectors import Detection, detect
 from safety_audit.model.score import Level
 from safety_audit.model.timeline import ScoreTimeline, assessed_skills, ran_skills, score
 from safety_audit.profile import Profile, load_profile
-from safety_audit.readers import extract_signals
-from safety_audit.readers._types import IntegrityKind, Signals
+from safety_audit.readers import IntegrityKind, Signals, extract_signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay, replay
 
 __all__ = [
     "AuditResult",
-    "RecordingInfo",
+    "AuditedRecording",
     "Verdict",
     "assess",
     "audit",
@@ -32,7 +30,7 @@ _LOSSY = (IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED, IntegrityKind.DECOD
 
 
 @dataclass(frozen=True, slots=True)
-class RecordingInfo:
+class AuditedRecording:
     """Provenance of the audited recording.
 
     Attributes:
@@ -87,7 +85,7 @@ class Verdict:
 class AuditResult:
     """Everything one audit produced, for the report and the JSON result."""
 
-    recording: RecordingInfo
+    recording: AuditedRecording
     profile: Profile
     signals: Signals
     detection: Detection
@@ -187,7 +185,7 @@ def assess(
     timeline = score(detection, profile, signals.start_ns, signals.end_ns)
     supervised = replay(timeline, profile, detection)
     return AuditResult(
-        recording=RecordingInfo(
+        recording=AuditedRecording(
             path=path,
             sha256=sha256,
             format=signals.format,

@@ -15,7 +15,7 @@ Dask cluster with ``--scheduler``) and writes into DIR:
   primitive per hour, observed occurrence across the fleet, trends by recording start time).
 
 Each recording is one mission however it was named (paths are resolved), and no two missions
-share an output name (see :func:`discover`). Every file is written atomically through
+share an output name (see :func:`find_missions`). Every file is written atomically through
 :mod:`safety_audit.outputs`, never through a planted symlink, never over an input; the workers
 die with the batch process, however it ends.
 
@@ -61,7 +61,7 @@ from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.model.occurrence import level_of_rate
 from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.profile import Profile
-from safety_audit.readers._decode import check_budget, max_memory
+from safety_audit.readers import RECORDING_SUFFIXES, check_budget, is_recording, max_memory
 from safety_audit.reports import csv_cell, render_fleet_html
 
 __all__ = [
@@ -72,12 +72,10 @@ __all__ = [
     "PooledPrimitive",
     "PrimitiveRow",
     "audit_mission",
-    "discover",
+    "find_missions",
     "run_batch",
 ]
 
-RECORDING_SUFFIXES = (".mcap", ".bag")
-"""Files a searched directory contributes (ROS 2 bag directories are found by their layout)."""
 
 _RESERVED = frozenset({"index", "fleet", "fleet_primitives", "fleet_occurrence"})
 """Output stems of the summary, which no mission may take."""
@@ -98,15 +96,11 @@ class Mission:
         path: The recording, resolved: an absolute path with every symlink and ``..`` followed
             (``os.path.realpath``), so that one file is one mission however it was named.
         name: Stem of its outputs in the batch's folder (``<name>.json``, ``<name>.html``),
-            unique in the batch (see :func:`discover`).
+            unique in the batch (see :func:`find_missions`).
     """
 
     path: str
     name: str
-
-
-def _is_bag_dir(folder: Path) -> bool:
-    return (folder / "metadata.yaml").is_file() or any(folder.glob("*.db3"))
 
 
 def _search(folder: Path, seen: set[tuple[int, int]]) -> list[Path]:
@@ -122,8 +116,8 @@ def _search(folder: Path, seen: set[tuple[int, int]]) -> list[Path]:
     seen.add((st.st_dev, st.st_ino))
     for entry in entries:
         if entry.is_dir():
-            found.extend([entry] if _is_bag_dir(entry) else _search(entry, seen))
-        elif entry.suffix in RECORDING_SUFFIXES:
+            found.extend([entry] if is_recording(entry) else _search(entry, seen))
+        elif is_recording(entry):
             found.append(entry)
     return found
 
@@ -183,7 +177,7 @@ def _found(paths: Iterable[Path | str]) -> dict[str, str]:
     entries: dict[str, str] = {}
     for given in paths:
         p = Path(given)
-        candidates = _search(p, seen) if p.is_dir() and not _is_bag_dir(p) else [p]
+        candidates = _search(p, seen) if p.is_dir() and not is_recording(p) else [p]
         for candidate in candidates:
             text = os.fspath(candidate)
             entries.setdefault(_real(text), _entry(text))
@@ -193,7 +187,7 @@ def _found(paths: Iterable[Path | str]) -> dict[str, str]:
     inodes: set[tuple[int, int]] = set()
     for real in sorted(entries):
         folder = os.path.dirname(real)
-        if folder in entries and folder != real and _is_bag_dir(Path(folder)):
+        if folder in entries and folder != real and is_recording(Path(folder)):
             continue
         inode = _identity(real)
         if inode is not None:
@@ -241,7 +235,7 @@ def _names(reals: Sequence[str]) -> list[str]:
         for group in clashes:
             plain = [i for i in group if levels[i] == 0]
             longer = plain or [i for i in group if levels[i] < len(_DIGITS) - 1]
-            if not longer:  # the same resolved path twice: discover never gives one
+            if not longer:  # the same resolved path twice: find_missions never gives one
                 shown = ", ".join(reals[i] for i in group)
                 msg = f"{shown}: these recordings would write the same output {names[group[0]]}"
                 raise SafetyAuditError(msg)
@@ -249,20 +243,21 @@ def _names(reals: Sequence[str]) -> list[str]:
                 levels[i] += 1
 
 
-def discover(paths: Iterable[Path | str]) -> list[Mission]:
+def find_missions(paths: Iterable[Path | str]) -> list[Mission]:
     """Return the missions of a batch, in path order, each with a unique output name.
 
     A file is a mission, whatever it holds (one that is not a recording fails as a mission). A
-    directory with ``metadata.yaml`` or rosbag2 ``.db3`` storage is a ROS 2 bag; any other
-    directory is searched, depth first in name order, for ``*.mcap`` and ``*.bag`` files and bag
-    directories (each folder once, so a symlink loop ends). A path that does not exist is a
-    mission too, which fails with its error.
+    ROS 2 bag directory (with ``metadata.yaml``, or without it the storage files of one bag) is
+    one; any other directory is searched, depth first in name order, for recordings as
+    :func:`~safety_audit.readers.is_recording` tells them (``*.mcap``, ``*.bag`` and ``*.db3``
+    files, bag directories; each folder once, so a symlink loop ends). A path that does not
+    exist is a mission too, which fails with its error.
 
     Every path is resolved (``os.path.realpath``) and each file is one mission, however it was
     named: given twice, through a symlink or ``..``, found in a searched folder and given
     directly, or a hard link of another. A mission's output name is its stem (the file name
-    without ``.mcap``/``.bag``) where that is unique in the batch, compared without case and
-    Unicode normalisation (control characters in it replaced by ``_``); otherwise, and for a
+    without ``.mcap``/``.bag``/``.db3``) where that is unique in the batch, compared without case
+    and Unicode normalisation (control characters in it replaced by ``_``); otherwise, and for a
     summary's own names (``index``, ``fleet``...),
     a hidden file's name or one over 160 bytes, it is ``<stem>-<hex>``, the first 8 hex digits
     (16, or all 64, if still not unique) of the resolved path's SHA-256. A stem that equals
@@ -814,7 +809,7 @@ def _run_dask(
         msg = f"cannot connect to the Dask scheduler at {address}: {one_line(str(err))}"
         raise SafetyAuditError(msg) from None
     # Workers run in directories of their own, maybe on other machines: every mission's path
-    # is already resolved and absolute (see discover), so it names the same file there.
+    # is already resolved and absolute (see find_missions), so it names the same file there.
     with client:
         futures = {
             client.submit(audit_mission, m, profile, budget, pure=False): m for m in missions
@@ -913,7 +908,7 @@ def run_batch(
     does not die, and every mission is reported as an error).
 
     Args:
-        paths: Recordings and directories to search (see :func:`discover`).
+        paths: Recordings and directories to search (see :func:`find_missions`).
         out_dir: Output folder; created when missing.
         profile: The robot profile for every mission.
         jobs: Local worker processes; the CPUs available when None. Ignored with

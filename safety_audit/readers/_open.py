@@ -6,14 +6,15 @@ import os
 import warnings
 from pathlib import Path
 
-from safety_audit.errors import LogReadError, SafetyAuditWarning
+from safety_audit.errors import LogReadError, SafetyAuditWarning, one_line
+from safety_audit.readers._bounded import ROS1_MAGIC
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
-from safety_audit.readers._rosbag import BagSource, storage_files
-from safety_audit.readers._source import LogSource, one_line, read_error
+from safety_audit.readers._recording import storage_files
+from safety_audit.readers._rosbag import BagSource
+from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
 
 __all__ = ["open_log"]
 
-_ROS1_MAGIC = b"#ROSBAG V2.0\n"
 _ROSBAG_PREFIX = b"#ROSBAG V"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
@@ -62,7 +63,7 @@ def open_log(path: Path | str) -> LogSource:
         raise read_error(file, "empty file (0 bytes), not a recording")
     starts = (
         (MCAP_MAGIC, "an MCAP file"),
-        (_ROS1_MAGIC, "a ROS 1 bag"),
+        (ROS1_MAGIC, "a ROS 1 bag"),
         (_SQLITE_MAGIC, "an SQLite file"),
     )
     for magic, name in starts:
@@ -73,7 +74,7 @@ def open_log(path: Path | str) -> LogSource:
     try:
         if head.startswith(MCAP_MAGIC):
             return McapSource(file)
-        if head.startswith(_ROS1_MAGIC):
+        if head.startswith(ROS1_MAGIC):
             return BagSource(file, "ros1")
         if head.startswith(_ROSBAG_PREFIX):
             version = head[len(_ROSBAG_PREFIX) :].split(b"\n", 1)[0].decode("ascii", "replace")
@@ -95,7 +96,7 @@ def open_log(path: Path | str) -> LogSource:
     except OSError as err:
         raise read_error(file, f"cannot read: {err.strerror or err}") from None
     except Exception as err:  # never let a library traceback escape for bad input
-        raise read_error(file, f"cannot open: {one_line(err)}") from None
+        raise read_error(file, f"cannot open: {one_line(err, CAUSE_CHARS)}") from None
     raise read_error(file, "not a recording: no MCAP or ROS bag signature")
 
 
@@ -126,5 +127,5 @@ def _read_without_metadata(folder: Path, source: BagSource) -> str:
     return one_line(
         f"{folder}: metadata.yaml is missing, so the bag was read from its {len(names)} "
         f"storage {files} ({shown}); `ros2 bag reindex` would restore metadata.yaml",
-        limit=600,
+        600,
     )

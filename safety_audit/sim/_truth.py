@@ -27,14 +27,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
+from safety_audit.detectors import Detection, FaultRecord, SkillRun, Unknown
 from safety_audit.detectors.generic import resource_chi
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.score import Level
 from safety_audit.model.timeline import ScoreTimeline, score
 from safety_audit.profile import MonitorSpec, Profile, load_profile
-from safety_audit.sim._engine import GotoRun, Occurrence
+from safety_audit.sim._engine import FaultOccurrence, GotoRun
 from safety_audit.sim._scenarios import FaultSpec, OnboardSpec
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay, replay
@@ -278,7 +278,7 @@ def _goto_records(faults: Sequence[TruthFault]) -> list[FaultRecord]:
 
 def perfect_audit(
     runs: Sequence[GotoRun],
-    occurrences: Sequence[Occurrence],
+    occurrences: Sequence[FaultOccurrence],
     task: str,
     start_ns: int,
     end_ns: int,

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from safety_audit.detectors._records import RecordedMode
+from safety_audit.detectors import RecordedMode
 from safety_audit.supervisor.machine import Mode
 
 if TYPE_CHECKING:  # the replay records its disagreements, so it imports this module
