@@ -327,9 +327,12 @@ def audit_mission(mission: Mission, profile: Profile, budget: int | None = None)
         budget: Memory budget for reading (None: the default). [bytes]
     """
     from safety_audit.audit import audit  # noqa: PLC0415 - workers import on first use
-    from safety_audit.reports import build_report  # noqa: PLC0415
-    from safety_audit.reports._html import render_html_text  # noqa: PLC0415
-    from safety_audit.reports._json import dumps, report_to_dict  # noqa: PLC0415
+    from safety_audit.reports import (  # noqa: PLC0415
+        build_report,
+        dumps,
+        render_html_text,
+        report_to_dict,
+    )
 
     started = time.perf_counter()
     if _recording_kind(mission.path) is False:

@@ -168,10 +168,6 @@ def test_the_profile_and_the_yaml_readers_reach_into_no_private_module() -> None
     assert offences == [], "private reach-ins:\n" + "\n".join(offences)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 15, item 5: other stages still reach into private modules (being removed)",
-)
 def test_no_module_imports_another_packages_private_module() -> None:
     offences = private_reach_ins()
     assert offences == [], f"{len(offences)} private reach-ins:\n" + "\n".join(offences)

@@ -186,7 +186,7 @@ def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
     )
 
     if outputs.json_stdout:
-        from safety_audit.reports._json import dumps, result_to_dict  # noqa: PLC0415
+        from safety_audit.reports import dumps, result_to_dict  # noqa: PLC0415
 
         click.echo(dumps(result_to_dict(result)), nl=False)
     if outputs.json is not None:

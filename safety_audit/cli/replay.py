@@ -76,11 +76,11 @@ def replay(
     from safety_audit.counterfactual import counterfactual  # noqa: PLC0415 - keeps --help light
     from safety_audit.outputs import write_text  # noqa: PLC0415
     from safety_audit.reports import (  # noqa: PLC0415
+        dumps,
         render_replay_html,
         replay_text,
         replay_to_dict,
     )
-    from safety_audit.reports._json import dumps  # noqa: PLC0415
 
     to_stdout = json_path is not None and str(json_path) == "-"
     try:

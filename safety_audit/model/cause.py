@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from safety_audit.detectors._records import FaultRecord
+from safety_audit.detectors import FaultRecord
 from safety_audit.domains import (
     Availability,
     Extent,

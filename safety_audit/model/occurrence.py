@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safety_audit.detectors._records import Detection
+from safety_audit.detectors import Detection
 from safety_audit.domains import Occurrence
 from safety_audit.profile import Profile
 

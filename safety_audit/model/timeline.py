@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from safety_audit.detectors._records import Detection, FaultRecord
+from safety_audit.detectors import Detection, FaultRecord
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.cause import Cause, fault_chi, fault_peak, fault_pieces, fault_score
 from safety_audit.model.occurrence import ObservedOccurrence, observed_occurrence, with_observed

@@ -108,8 +108,11 @@ from safety_audit.reports._gallery import GalleryEntry as GalleryEntry
 from safety_audit.reports._gallery import gallery_entry as gallery_entry
 from safety_audit.reports._gallery import render_index as render_index
 from safety_audit.reports._html import render_html as render_html
+from safety_audit.reports._html import render_html_text as render_html_text
 from safety_audit.reports._json import SCHEMA as SCHEMA
 from safety_audit.reports._json import SCHEMA_VERSION as SCHEMA_VERSION
+from safety_audit.reports._json import dumps as dumps
+from safety_audit.reports._json import report_to_dict as report_to_dict
 from safety_audit.reports._json import result_to_dict as result_to_dict
 from safety_audit.reports._json import write_json as write_json
 from safety_audit.reports._overlay import write_overlay as write_overlay
@@ -175,6 +178,7 @@ __all__ = [
     "build_report",
     "build_tuning_report",
     "csv_cell",
+    "dumps",
     "explanation_to_dict",
     "export_tables",
     "fmt",
@@ -182,12 +186,14 @@ __all__ = [
     "gallery_entry",
     "render_fleet_html",
     "render_html",
+    "render_html_text",
     "render_index",
     "render_pdf",
     "render_replay_html",
     "render_tuning_html",
     "replay_text",
     "replay_to_dict",
+    "report_to_dict",
     "result_to_dict",
     "schema_path",
     "sweep_figure",

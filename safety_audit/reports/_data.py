@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, TypeVar
 import numpy as np
 
 from safety_audit.model.score import Level
-from safety_audit.readers._types import IntegrityKind
+from safety_audit.readers import IntegrityKind
 from safety_audit.reports._decompose import Decomposition, decomposition
 from safety_audit.reports._format import SCORE_PLACES_REAL, seconds_since
 from safety_audit.reports._rows import (
@@ -58,7 +58,7 @@ from safety_audit.supervisor.machine import Guard, Mode
 
 if TYPE_CHECKING:
     from safety_audit.audit import AuditResult
-    from safety_audit.detectors._records import FaultRecord
+    from safety_audit.detectors import FaultRecord
     from safety_audit.model import Cause
     from safety_audit.model.timeline import ScoreTimeline
     from safety_audit.profile import Profile
