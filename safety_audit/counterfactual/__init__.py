@@ -121,7 +121,7 @@ def _digest(*parts: object) -> str:
 
 @cache
 def _code_digest() -> str:
-    root = Path(__file__).resolve().parent
+    root = Path(__file__).resolve().parents[1]  # safety_audit/
     files = [root / "domains.py"]
     for package in _DETECTION_CODE:
         files += sorted((root / package).glob("*.py"))
