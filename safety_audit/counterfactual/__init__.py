@@ -47,8 +47,7 @@ from safety_audit.counterfactual._cache import (  # noqa: F401
     detection_key,
     reading_key,
 )
-from safety_audit.detectors import detect
-from safety_audit.detectors._records import Detection
+from safety_audit.detectors import Detection, detect
 from safety_audit.errors import ConfigError
 from safety_audit.profile import (
     Profile,
@@ -58,8 +57,7 @@ from safety_audit.profile import (
     shipped_profiles,
 )
 from safety_audit.profile.yamlio import load_yaml, read_text
-from safety_audit.readers import extract_signals
-from safety_audit.readers._types import Signals
+from safety_audit.readers import Signals, extract_signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.onboard import disagreements
 from safety_audit.supervisor.replay import TaskReplay

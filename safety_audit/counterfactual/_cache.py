@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from safety_audit.audit import tool_version
-from safety_audit.detectors._records import (
+from safety_audit.detectors import (
     Detection,
     FaultRecord,
     ReconfigOutcome,
@@ -36,11 +36,9 @@ from safety_audit.detectors._records import (
 from safety_audit.domains import Availability, FaultSource, Persistence
 from safety_audit.errors import OutputError, SafetyAuditWarning
 from safety_audit.outputs import write_bytes
-from safety_audit.profile import (
-    Profile,
-)
+from safety_audit.profile import Profile
+from safety_audit.readers import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.readers._source import one_line
-from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 
 CACHE_ENV = "XDG_CACHE_HOME"
 """The cache lives in ``$XDG_CACHE_HOME/safety-audit`` (``~/.cache/safety-audit`` unset)."""

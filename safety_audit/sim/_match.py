@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol
 
-from safety_audit.detectors._records import FaultRecord, Unknown
+from safety_audit.detectors import FaultRecord, Unknown
 from safety_audit.detectors.generic import WATCHDOG_FACTOR
 from safety_audit.profile import Profile
 

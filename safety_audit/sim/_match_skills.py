@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
-from safety_audit.detectors._records import FaultRecord, Unknown
+from safety_audit.detectors import FaultRecord, Unknown
 from safety_audit.profile import Profile
 from safety_audit.sim import SimResult
 from safety_audit.sim._match import (

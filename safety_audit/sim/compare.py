@@ -69,7 +69,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from safety_audit.audit import AuditResult
-from safety_audit.detectors._records import FaultRecord
+from safety_audit.detectors import FaultRecord
 from safety_audit.model.score import Level
 from safety_audit.profile import Profile
 from safety_audit.sim import SimResult
