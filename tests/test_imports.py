@@ -7,8 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 
 def test_cli_import_does_not_load_matplotlib_or_jinja2() -> None:
     # Every command's module: the group imports only the one that runs.
