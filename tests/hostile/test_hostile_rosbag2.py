@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import resource
 import shutil
 import sqlite3
 import subprocess
@@ -553,7 +552,6 @@ def bomb_bag(
 def _run_bounded(argv: list[str], tmp: Path) -> tuple[int, float, int, str]:
     tmp.mkdir(exist_ok=True)
     env = dict(os.environ, TMPDIR=str(tmp))
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     done = subprocess.run(
         [sys.executable, "-c", _BOMB, *argv],
         capture_output=True,
@@ -562,9 +560,11 @@ def _run_bounded(argv: list[str], tmp: Path) -> tuple[int, float, int, str]:
         timeout=120,
         check=False,
     )
-    found = re.search(r"took=([0-9.]+)", done.stderr)
-    took = float(found[1]) if found else float("inf")  # the child's own CPU seconds
-    rss = max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, before)
+    found = re.search(r"took=([0-9.]+) rss_kib=([0-9]+)", done.stderr)
+    # The child's own CPU seconds and peak RSS: RUSAGE_CHILDREN would hold the largest child
+    # this whole test process ever waited for.
+    took = float(found[1]) if found else float("inf")
+    rss = int(found[2]) if found else 1 << 40
     return done.returncode, took, rss, done.stderr
 
 
