@@ -50,7 +50,7 @@ from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.readers import IntegrityKind, extract_signals, open_log
 from safety_audit.readers._decode import decompression_limit, memory_budget
-from safety_audit.readers._rosbag import Ros1Reader
+from safety_audit.readers._ros1_recover import Ros1Reader
 
 NS = 1_000_000_000
 T0 = 1_700_000_000 * NS

@@ -43,7 +43,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
-import safety_audit.readers._rosbag as rosbag
+import safety_audit.readers._ros2_dir as ros2_dir
 from safety_audit.cli import EXIT_UNASSESSABLE, main
 from safety_audit.errors import LogReadError, SafetyAuditWarning
 from safety_audit.profile import load_profile
@@ -628,19 +628,19 @@ def test_the_decompressed_storage_is_removed_when_opening_stops(
     tmp = tmp_path / "tmpdir"
     tmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(tmp))
-    real = rosbag._unzstd_file
+    real = ros2_dir._unzstd_file
 
     def stopping(source: Path, target: Path) -> None:
         real(source, target)
         assert target.stat().st_size > 0
         raise stop("stopped")
 
-    monkeypatch.setattr(rosbag, "_unzstd_file", stopping)
+    monkeypatch.setattr(ros2_dir, "_unzstd_file", stopping)
     expected = KeyboardInterrupt if stop is KeyboardInterrupt else LogReadError
     with pytest.raises(expected), warnings_allowed():
         open_log(bag)
     assert list(tmp.iterdir()) == []
-    monkeypatch.setattr(rosbag, "_unzstd_file", real)
+    monkeypatch.setattr(ros2_dir, "_unzstd_file", real)
     with warnings_allowed(), open_log(bag) as source:  # and a sound one is read, then removed
         assert sum(1 for _ in source.iter_messages()) == 200
         assert len(list(tmp.iterdir())) == 1
