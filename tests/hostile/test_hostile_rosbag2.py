@@ -525,7 +525,9 @@ _BOMB = textwrap.dedent(
     started = cpu()
     code = main(sys.argv[1:])
     took = cpu() - started
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    # VmHWM is this image's own peak: ru_maxrss would keep the forking parent's across exec.
+    with open("/proc/self/status") as status:
+        rss = next(int(line.split()[1]) for line in status if line.startswith("VmHWM:"))
     print(f"code={code} took={took:.2f} rss_kib={rss}", file=sys.stderr)
     sys.exit(code)
     """

@@ -617,7 +617,9 @@ for path in sys.argv[2:]:
     start = cpu()
     code = main(["audit", sys.argv[1], "--profile", path])
     seconds = cpu() - start
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
+    # VmHWM is this image's own peak: ru_maxrss would keep the forking parent's across exec.
+    with open("/proc/self/status") as status:
+        rss_mb = next(int(x.split()[1]) for x in status if x.startswith("VmHWM:")) // 1024
     print(code, seconds, rss_mb, flush=True)
 """
 BOMBS = ["laughs-9", "laughs-12", "laughs-merge", "nest-[-400000", "int-100000", "size-10MB"]
