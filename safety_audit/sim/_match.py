@@ -8,7 +8,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
+from typing import Literal, Protocol
 
 from safety_audit.detectors import FaultRecord, Unknown
 from safety_audit.detectors.generic import WATCHDOG_FACTOR
@@ -106,6 +106,14 @@ class _HitChecks:
         """The earliest hit's ``raised_ns`` minus the truth's, in ns; None without hits."""
         first = earliest_raise_ns(self.hits)
         return None if first is None else first - self.truth.raised_ns
+
+    def hit_status(self) -> Literal["found", "wrong_source", "wrong_persistence"]:
+        """With hits: found, or the first criterion they fail (source, then persistence)."""
+        if not self.source_ok:
+            return "wrong_source"
+        if not self.persistence_ok:
+            return "wrong_persistence"
+        return "found"
 
 
 def _overlapped(unknown: Sequence[Unknown], skill: str, primitive: str, lo: int, hi: int) -> bool:

@@ -111,11 +111,7 @@ class FaultMatch(_HitChecks):
         """Found, or the first criterion it fails: primitive, source, persistence."""
         if not self.hits:
             return "wrong_primitive" if self.elsewhere else "missed"
-        if not self.source_ok:
-            return "wrong_source"
-        if not self.persistence_ok:
-            return "wrong_persistence"
-        return "found"
+        return self.hit_status()
 
     @property
     def delay_ns(self) -> int | None:

@@ -72,11 +72,7 @@ class SkillFaultMatch(_HitChecks):
         """Found, or the first criterion it fails: unit, source, persistence."""
         if not self.hits:
             return "wrong_unit" if self.other_units else "missed"
-        if not self.source_ok:
-            return "wrong_source"
-        if not self.persistence_ok:
-            return "wrong_persistence"
-        return "found"
+        return self.hit_status()
 
     @property
     def coverage(self) -> str:
