@@ -309,53 +309,23 @@ def overrides_options(*, with_set: bool = True) -> Callable[[_F], _F]:
 def read_overrides(assignments: Sequence[str], overrides_path: Path | None) -> dict[str, object]:
     """The overrides ``--overrides FILE`` and ``--set`` give, ``--set`` last (it wins).
 
-    The file is read by ``safety_audit.profile.read_overrides`` (bounded and hardened as a
-    profile is) where the installed version has it, else here.
+    The file is read by :func:`safety_audit.profile.read_overrides`, bounded and hardened as a
+    profile is.
 
     Raises:
         ConfigError: The file cannot be read, is not YAML or not a mapping of key paths, or a
             ``--set`` is not ``PATH=VALUE``.
     """
-    from safety_audit import profile as profile_module  # noqa: PLC0415
+    from safety_audit.profile import parse_override  # noqa: PLC0415
+    from safety_audit.profile import read_overrides as read_file  # noqa: PLC0415
 
     out: dict[str, object] = {}
     if overrides_path is not None:
-        reader = getattr(profile_module, "read_overrides", None)
-        file_values = reader(overrides_path) if reader is not None else None
-        out.update(file_values if file_values is not None else _overrides_file(overrides_path))
+        out.update(read_file(overrides_path))
     for assignment in assignments:
-        key, value = profile_module.parse_override(assignment)
+        key, value = parse_override(assignment)
         out[key] = value
     return out
-
-
-def _overrides_file(path: Path) -> dict[str, object]:
-    """An overrides file read with PyYAML's safe loader (where profile has no reader of its own)."""
-    import yaml  # noqa: PLC0415
-
-    where = click.format_filename(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        msg = f"{where}: cannot read overrides file: {err.strerror or err}"
-        raise ConfigError(msg) from None
-    except UnicodeDecodeError:
-        msg = f"{where}: overrides file is not UTF-8 text"
-        raise ConfigError(msg) from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        msg = f"{where}: not valid YAML: {one_line(str(err))[:200]}"
-        raise ConfigError(msg) from None
-    except RecursionError:
-        msg = f"{where}: not valid YAML: nested too deeply"
-        raise ConfigError(msg) from None
-    if doc is None:
-        return {}
-    if not isinstance(doc, dict) or not all(isinstance(k, str) and k for k in doc):
-        msg = f"{where}: an overrides file must be a YAML mapping of key paths to values"
-        raise ConfigError(msg)
-    return {str(k): v for k, v in doc.items()}
 
 
 def load_overridden_profile(profile_path: Path | None, overrides: Mapping[str, object]) -> Profile:
