@@ -59,7 +59,6 @@ from safety_audit.profile import (
 from safety_audit.profile.yamlio import load_yaml, read_text
 from safety_audit.readers import Signals, extract_signals
 from safety_audit.supervisor.machine import Mode
-from safety_audit.supervisor.onboard import disagreements
 from safety_audit.supervisor.replay import TaskReplay
 
 __all__ = [
@@ -335,7 +334,10 @@ def _side(result: AuditResult, task: TaskReplay) -> RunSide:
         final_mode=task.final_mode,
         transitions=len(task.transitions),
         fault_time_ns=outside,
-        onboard_disagreements=len(disagreements(recorded, task, start, end)) if recorded else None,
+        # The replay found them already; counted here per task.
+        onboard_disagreements=(
+            sum(d.task == task.task for d in result.replay.onboard) if recorded else None
+        ),
         modes=modes,
     )
 
