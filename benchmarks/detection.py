@@ -28,9 +28,9 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from safety_audit.audit import audit, tool_version
 from safety_audit.detectors import FaultRecord
 from safety_audit.model.score import Level
+from safety_audit.pipeline import audit, tool_version
 from safety_audit.profile import load_profile
 from safety_audit.sim import load_scenario, run_scenario, scenario_names, write_recording
 from safety_audit.sim.compare import (
@@ -389,7 +389,7 @@ def render(
         f"{profile_source}, sha256 {profile_sha[:16]}). Do not edit: regenerate it.",
         "",
         "Every shipped simulator scenario is simulated with each seed, written as MCAP, audited "
-        "with the profile (`safety_audit.audit.audit`) and compared with its ground truth by "
+        "with the profile (`safety_audit.pipeline.audit`) and compared with its ground truth by "
         "`safety_audit.sim.compare`, the functions `tests/sim/test_truth.py` judges with. " + truth,
         "",
         "- **injected**: fault occurrences the scenario injects; **truth**: the perfect "

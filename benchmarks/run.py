@@ -151,7 +151,7 @@ def _task_library(path: Path) -> int:
 
 
 def _task_audit(path: Path) -> int:
-    from safety_audit.audit import audit
+    from safety_audit.pipeline import audit
     from safety_audit.reports import write_json
 
     result = audit(path)
@@ -161,7 +161,7 @@ def _task_audit(path: Path) -> int:
 
 
 def _task_audit_html(path: Path) -> int:
-    from safety_audit.audit import audit
+    from safety_audit.pipeline import audit
     from safety_audit.reports import build_report, render_html, write_json
 
     result = audit(path)

@@ -8,8 +8,6 @@ replay -> report.
 This module imports neither matplotlib nor jinja2; the report functions load them when called.
 """
 
-from safety_audit.audit import AuditResult as AuditResult
-from safety_audit.audit import audit as audit
 from safety_audit.detectors import detect as detect
 from safety_audit.errors import (
     ConfigError as ConfigError,
@@ -36,6 +34,8 @@ from safety_audit.errors import (
     TimelineError as TimelineError,
 )
 from safety_audit.model import score as score
+from safety_audit.pipeline import AuditResult as AuditResult
+from safety_audit.pipeline import audit as audit
 from safety_audit.profile import Profile as Profile
 from safety_audit.profile import load_profile as load_profile
 from safety_audit.readers import extract_signals as extract_signals

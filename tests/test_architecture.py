@@ -49,5 +49,5 @@ def test_no_file_does_several_jobs() -> None:
 
 def test_the_checks_see_rooms() -> None:
     # The row pattern must find the page's rooms, or the first test could not fail.
-    assert {"readers/", "reports/", "cli/", "audit.py", "errors.py"} <= _named_rooms()
+    assert {"readers/", "reports/", "cli/", "pipeline.py", "errors.py"} <= _named_rooms()
     assert "readers/" in _rooms()

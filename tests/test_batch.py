@@ -108,7 +108,7 @@ def test_each_mission_is_what_a_single_audit_writes(batch: BatchResult, tmp_path
 
 
 def test_every_missions_json_is_the_audits(batch: BatchResult) -> None:
-    from safety_audit.audit import audit  # noqa: PLC0415
+    from safety_audit.pipeline import audit  # noqa: PLC0415
     from safety_audit.reports import result_to_dict  # noqa: PLC0415
     from safety_audit.reports._json import dumps  # noqa: PLC0415
 

@@ -16,10 +16,10 @@ from pathlib import Path
 import pytest
 
 import safety_audit.counterfactual as cf
-from safety_audit.audit import audit
 from safety_audit.cli import EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
 from safety_audit.counterfactual import Recording, counterfactual, detection_key, reading_key
 from safety_audit.errors import SafetyAuditWarning
+from safety_audit.pipeline import audit
 from safety_audit.profile import default_profile_path, load_profile
 from safety_audit.readers import extract_signals
 from safety_audit.reports import result_to_dict

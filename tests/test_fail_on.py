@@ -13,7 +13,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from safety_audit.audit import Verdict
 from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_UNASSESSABLE, EXIT_USAGE, main
 from safety_audit.cli._common import (
     FAIL_ON_TOKENS,
@@ -25,6 +24,7 @@ from safety_audit.cli._common import (
 )
 from safety_audit.errors import ConfigError
 from safety_audit.model.score import Level
+from safety_audit.pipeline import Verdict
 from safety_audit.supervisor.machine import Mode
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -29,16 +29,16 @@ FORBIDDEN = {
         "safety_audit.supervisor",
         "safety_audit.reports",
         "safety_audit.detectors",
-        "safety_audit.audit",
+        "safety_audit.pipeline",
     ),
     "detectors": (
         "safety_audit.model",
         "safety_audit.supervisor",
         "safety_audit.reports",
-        "safety_audit.audit",
+        "safety_audit.pipeline",
     ),
-    "model": ("safety_audit.supervisor", "safety_audit.reports", "safety_audit.audit"),
-    "supervisor": ("safety_audit.reports", "safety_audit.audit"),
+    "model": ("safety_audit.supervisor", "safety_audit.reports", "safety_audit.pipeline"),
+    "supervisor": ("safety_audit.reports", "safety_audit.pipeline"),
 }
 
 

@@ -47,7 +47,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from safety_audit.audit import fingerprint, tool_version
 from safety_audit.batch._missions import (
     Mission,
     MissionOutput,
@@ -71,6 +70,7 @@ from safety_audit.batch._summary import (
 )
 from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.outputs import check_not_input, write_bytes
+from safety_audit.pipeline import fingerprint, tool_version
 from safety_audit.profile import Profile
 from safety_audit.readers import check_budget, max_memory
 

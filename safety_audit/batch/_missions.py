@@ -270,7 +270,7 @@ def audit_mission(mission: Mission, profile: Profile, budget: int | None = None)
         profile: The robot profile.
         budget: Memory budget for reading (None: the default). [bytes]
     """
-    from safety_audit.audit import audit  # noqa: PLC0415 - workers import on first use
+    from safety_audit.pipeline import audit  # noqa: PLC0415 - workers import on first use
     from safety_audit.reports import (  # noqa: PLC0415
         build_report,
         dumps,

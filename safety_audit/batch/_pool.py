@@ -19,7 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
 _PRELOAD = [
-    "safety_audit.audit",
+    "safety_audit.pipeline",
     "safety_audit.reports._html",
     "safety_audit.reports._figures",
     "safety_audit.reports._json",

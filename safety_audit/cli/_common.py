@@ -20,7 +20,7 @@ from safety_audit.errors import ConfigError, OutputError, SafetyAuditError, one_
 from safety_audit.profile import shipped_profiles
 
 if TYPE_CHECKING:
-    from safety_audit.audit import Verdict
+    from safety_audit.pipeline import Verdict
     from safety_audit.profile import Profile
 
 _F = TypeVar("_F", bound=Callable[..., object])

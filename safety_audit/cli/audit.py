@@ -32,7 +32,7 @@ from safety_audit.cli._common import (
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
-    from safety_audit.audit import AuditResult
+    from safety_audit.pipeline import AuditResult
 
 __all__ = ["audit"]
 
@@ -90,7 +90,7 @@ def audit(
     quiet: bool,
 ) -> None:
     """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
-    from safety_audit.audit import audit as run_audit  # noqa: PLC0415 - keeps --help light
+    from safety_audit.pipeline import audit as run_audit  # noqa: PLC0415 - keeps --help light
 
     to_stdout = json_path is not None and str(json_path) == "-"
     outputs = _Outputs(

@@ -31,8 +31,6 @@ from pathlib import Path
 
 import yaml
 
-from safety_audit.audit import AuditResult, assess, fingerprint
-
 # The cache, and the names of its format the tests of hostile entries reach from here.
 from safety_audit.counterfactual._cache import (  # noqa: F401
     _CACHE_LAYOUT,
@@ -49,6 +47,7 @@ from safety_audit.counterfactual._cache import (  # noqa: F401
 )
 from safety_audit.detectors import Detection, detect
 from safety_audit.errors import ConfigError
+from safety_audit.pipeline import AuditResult, assess, fingerprint
 from safety_audit.profile import (
     Profile,
     default_profile_path,

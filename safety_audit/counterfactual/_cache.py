@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from safety_audit.audit import tool_version
 from safety_audit.detectors import (
     Detection,
     FaultRecord,
@@ -36,6 +35,7 @@ from safety_audit.detectors import (
 from safety_audit.domains import Availability, FaultSource, Persistence
 from safety_audit.errors import OutputError, SafetyAuditWarning, one_line
 from safety_audit.outputs import write_bytes
+from safety_audit.pipeline import tool_version
 from safety_audit.profile import Profile
 from safety_audit.readers import IntegrityIssue, IntegrityKind, Signals
 

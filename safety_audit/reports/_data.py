@@ -57,10 +57,10 @@ from safety_audit.reports._trajectory import MapMarker, TrackView, TrajectoryVie
 from safety_audit.supervisor.machine import Guard, Mode
 
 if TYPE_CHECKING:
-    from safety_audit.audit import AuditResult
     from safety_audit.detectors import FaultRecord
     from safety_audit.model import Cause
     from safety_audit.model.timeline import ScoreTimeline
+    from safety_audit.pipeline import AuditResult
     from safety_audit.profile import Profile
     from safety_audit.supervisor.onboard import ModeDisagreement
     from safety_audit.supervisor.replay import TaskReplay

@@ -35,7 +35,7 @@ from safety_audit.reports._data import NOT_RUN, UNKNOWN, ReportData, build_repor
 from safety_audit.reports._format import seconds_since
 
 if TYPE_CHECKING:
-    from safety_audit.audit import AuditResult
+    from safety_audit.pipeline import AuditResult
 
 __all__ = ["PARQUET_HINT", "TABLES", "Exported", "export_tables", "safe_cell"]
 

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import quote
 
-from safety_audit.audit import tool_version
 from safety_audit.outputs import write_bytes
+from safety_audit.pipeline import tool_version
 from safety_audit.reports._templates import environment, stylesheet
 
 if TYPE_CHECKING:

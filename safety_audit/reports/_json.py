@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 from safety_audit.reports._data import Decomposition, FaultRow, ReportData, build_report
 
 if TYPE_CHECKING:
-    from safety_audit.audit import AuditResult
+    from safety_audit.pipeline import AuditResult
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "dumps", "report_to_dict", "result_to_dict", "write_json"]
 

@@ -38,7 +38,7 @@ from safety_audit.reports._json import fault_to_dict
 from safety_audit.supervisor.machine import Guard, Mode
 
 if TYPE_CHECKING:
-    from safety_audit.audit import AuditResult
+    from safety_audit.pipeline import AuditResult
 
 __all__ = ["OVERLAY_SCHEMA", "OVERLAY_VERSION", "SCHEMAS", "write_overlay"]
 

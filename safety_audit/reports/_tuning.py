@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from safety_audit.audit import tool_version
 from safety_audit.outputs import write_bytes, write_text
+from safety_audit.pipeline import tool_version
 from safety_audit.reports._format import fmt
 from safety_audit.reports._templates import environment
 

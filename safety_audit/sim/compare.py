@@ -50,7 +50,7 @@ GoTo-only profile's), or every primitive beyond GoTo is judged
 
 Example:
     >>> from pathlib import Path
-    >>> from safety_audit.audit import audit
+    >>> from safety_audit.pipeline import audit
     >>> from safety_audit.sim import run_scenario, write_recording
     >>> from safety_audit.sim.compare import compare
     >>> sim = write_recording(run_scenario("gps_jumps"), Path("j.mcap"))  # doctest: +SKIP
@@ -68,9 +68,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from safety_audit.audit import AuditResult
 from safety_audit.detectors import FaultRecord
 from safety_audit.model.score import Level
+from safety_audit.pipeline import AuditResult
 from safety_audit.profile import Profile
 from safety_audit.sim import SimResult
 from safety_audit.sim._match import (
@@ -400,7 +400,7 @@ def compare(
 
     Args:
         sim: What :func:`~safety_audit.sim.write_recording` returned.
-        result: :func:`safety_audit.audit.audit` of ``sim.path``.
+        result: :func:`safety_audit.pipeline.audit` of ``sim.path``.
         truth: The truth to judge against; :func:`truth_for` the audit's profile when None.
 
     Returns:

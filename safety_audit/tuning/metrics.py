@@ -28,8 +28,8 @@ import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from safety_audit.audit import Verdict
 from safety_audit.detectors import Detection, FaultRecord, SkillRun
+from safety_audit.pipeline import Verdict
 from safety_audit.profile import Profile
 from safety_audit.sim.compare import (
     earliest_raise_ns,

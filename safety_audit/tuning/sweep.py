@@ -20,10 +20,10 @@ from itertools import pairwise
 from pathlib import Path
 from typing import Literal
 
-from safety_audit.audit import judge
 from safety_audit.detectors import Detection, detect
 from safety_audit.errors import ConfigError
 from safety_audit.model.timeline import ScoreTimeline, score
+from safety_audit.pipeline import judge
 from safety_audit.profile import Profile, load_profile, resolve_override_path
 from safety_audit.profile.yamlio import YamlError, clip, load_yaml, read_number, shorten
 from safety_audit.supervisor.machine import Mode

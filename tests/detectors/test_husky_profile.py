@@ -20,8 +20,8 @@ import numpy.typing as npt
 import pytest
 from rosbags.highlevel import AnyReader
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.model.score import Level
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import MonitorSpec, Profile, load_profile, shipped_profiles
 
 REALDATA = Path(__file__).resolve().parents[2].parent / "shared" / "realdata"

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.detectors import FaultRecord
 from safety_audit.domains import Availability, FaultSource, Persistence
 from safety_audit.model.score import Level
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import Profile, load_profile
 from safety_audit.sim import FaultInterval, SimResult, run_scenario, write_recording
 

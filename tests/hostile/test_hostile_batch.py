@@ -115,7 +115,7 @@ def wait_for(check: Callable[[], bool], timeout_s: float) -> bool:
 @pytest.fixture(scope="module")
 def template() -> dict[str, Any]:
     """A real mission's JSON result, which the in-process runner below re-addresses."""
-    from safety_audit.audit import audit  # noqa: PLC0415
+    from safety_audit.pipeline import audit  # noqa: PLC0415
     from safety_audit.reports import result_to_dict  # noqa: PLC0415
 
     return result_to_dict(audit(str(NOMINAL), load_profile(), progress=False))

@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun
 from safety_audit.domains import Availability, FaultSource, Persistence
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model import Cause, Level, ScoreTimeline, leite2018_score, score
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import Profile, load_profile
 
 ROOT = Path(__file__).resolve().parents[2]

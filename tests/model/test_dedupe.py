@@ -9,11 +9,11 @@ from typing import Any
 import pytest
 import yaml
 
-from safety_audit.audit import audit
 from safety_audit.detectors._records import Detection, FaultRecord
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.timeline import score, shared_fault_groups
+from safety_audit.pipeline import audit
 from safety_audit.profile import load_profile, parse_profile
 from safety_audit.supervisor.machine import Mode, Supervisor, Thresholds, Update
 

@@ -25,9 +25,9 @@ import yaml
 from rosbags.rosbag2 import CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 
-from safety_audit.audit import audit
 from safety_audit.cli import EXIT_OK, EXIT_UNASSESSABLE, main
 from safety_audit.errors import LogReadError, SafetyAuditWarning
+from safety_audit.pipeline import audit
 from safety_audit.profile import load_profile
 from safety_audit.readers import MessageDecodeError, Signals, extract_signals, open_log
 from safety_audit.readers._recording import storage_files

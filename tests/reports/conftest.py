@@ -2,7 +2,7 @@
 
 Each case goes through the real pipeline from fault records on: hand-made ``FaultRecord``s ->
 ``safety_audit.model.timeline.score`` -> ``safety_audit.supervisor.replay.replay`` ->
-``safety_audit.audit.judge``, over small synthetic signal frames. Only the recording and the
+``safety_audit.pipeline.judge``, over small synthetic signal frames. Only the recording and the
 detectors are skipped, so these tests do not depend on sample logs.
 """
 
@@ -21,11 +21,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safety_audit.audit import AuditedRecording, AuditResult, judge
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.model.timeline import score
+from safety_audit.pipeline import AuditedRecording, AuditResult, judge
 from safety_audit.profile import Profile, default_profile_path, load_profile, parse_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.supervisor.replay import replay

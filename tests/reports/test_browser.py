@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from safety_audit.audit import AuditResult, audit
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.reports import build_report, render_html
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from safety_audit.audit import AuditResult, audit
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.reports import build_report, render_html, write_json
 from safety_audit.sim import simulate
 

@@ -12,9 +12,9 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_USAGE, main
 from safety_audit.detectors._records import Unknown
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.reports import PARQUET_HINT, _export, build_report, export_tables, result_to_dict
 from safety_audit.reports._export import TABLES, safe_cell
 

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from safety_audit.audit import AuditResult
+from safety_audit.pipeline import AuditResult
 from safety_audit.reports import result_to_dict
 from safety_audit.reports._json import dumps
 

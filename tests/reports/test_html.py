@@ -14,9 +14,9 @@ from typing import Any
 
 import pytest
 
-from safety_audit.audit import AuditResult
 from safety_audit.detectors._records import Unknown
 from safety_audit.errors import ReportError
+from safety_audit.pipeline import AuditResult
 from safety_audit.reports import build_report, render_html, result_to_dict
 from safety_audit.reports._html import resolve_generated_at
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from safety_audit.audit import AuditResult
+from safety_audit.pipeline import AuditResult
 from safety_audit.reports import result_to_dict, schema_path, write_json
 
 

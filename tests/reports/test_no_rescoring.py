@@ -22,8 +22,8 @@ from typing import Any
 
 import pytest
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.errors import SafetyAuditWarning
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import Profile, load_profile
 from safety_audit.reports import build_report, render_html, render_pdf, write_json
 from safety_audit.supervisor.machine import Supervisor, Thresholds

@@ -12,9 +12,9 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.cli import EXIT_FINDING, EXIT_OK, EXIT_USAGE, main
 from safety_audit.detectors._records import Unknown
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.reports import result_to_dict, write_overlay
 from safety_audit.reports._overlay import SCHEMAS
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from safety_audit.audit import AuditResult, audit
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 from safety_audit.reports import build_report, render_html, render_pdf
 from safety_audit.reports._html import render_html_text

@@ -9,8 +9,8 @@ from typing import Any
 
 import pytest
 
-from safety_audit.audit import AuditResult
 from safety_audit.detectors._records import SkillRun, Unknown
+from safety_audit.pipeline import AuditResult
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 from safety_audit.reports import ReportData, build_report, fmt
 from safety_audit.reports._data import level_bands

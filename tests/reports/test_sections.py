@@ -16,8 +16,8 @@ from typing import Any
 
 import pytest
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.domains import FaultSource, Persistence
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.reports import build_report, render_html, write_json
 from safety_audit.reports._figures import _episode_parts
 from safety_audit.reports._html import render_html_text

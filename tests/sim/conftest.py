@@ -22,7 +22,7 @@ from simkit import Full, Samples, load_make_samples
 from zarco_checker import Run, read_messages
 from zarco_checker import audit as oracle
 
-from safety_audit.audit import audit
+from safety_audit.pipeline import audit
 from safety_audit.sim import SimResult, run_scenario, write_recording
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
-from safety_audit.audit import AuditResult
+from safety_audit.pipeline import AuditResult
 from safety_audit.sim import Scenario, SimResult
 from safety_audit.sim._goto import Goal
 from safety_audit.sim._scenarios import Waypoint

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.detectors import FaultRecord, Unknown
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.errors import SafetyAuditWarning
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import load_profile
 from safety_audit.sim import SimResult, run_scenario, write_recording
 from safety_audit.sim._truth import JUDGED_PRIMITIVES, SkillFault, TruthFault

@@ -17,7 +17,7 @@ from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag2 import Reader as Ros2Reader
 from simkit import short
 
-from safety_audit.audit import audit
+from safety_audit.pipeline import audit
 from safety_audit.profile import load_profile
 from safety_audit.reports import result_to_dict
 from safety_audit.sim import (

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import pytest
 from simkit import Full
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.errors import SafetyAuditWarning
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import load_profile
 from safety_audit.sim import SimResult, scenario_names
 from safety_audit.sim._truth import JUDGED_PRIMITIVES, perfect_audit_for

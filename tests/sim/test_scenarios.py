@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from zarco_checker import Run
 
-from safety_audit.audit import audit
+from safety_audit.pipeline import audit
 from safety_audit.sim import simulate
 
 PARAMS = {

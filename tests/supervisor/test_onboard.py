@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from safety_audit.audit import audit
 from safety_audit.detectors._records import RecordedMode
+from safety_audit.pipeline import audit
 from safety_audit.profile import load_profile
 from safety_audit.reports import build_report
 from safety_audit.supervisor.machine import Guard, Mode, Thresholds, Transition

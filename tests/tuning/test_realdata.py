@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from safety_audit.audit import audit
+from safety_audit.pipeline import audit
 from safety_audit.profile import load_profile
 from safety_audit.tuning import tune
 from safety_audit.tuning.sweep import default_parameters

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from tunekit import SimCorpus
 
-from safety_audit.audit import AuditResult, audit
 from safety_audit.errors import ConfigError
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import load_profile
 from safety_audit.reports import build_tuning_report, render_tuning_html
 from safety_audit.sim import SimResult, truth_path

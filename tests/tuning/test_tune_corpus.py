@@ -16,7 +16,7 @@ from html.parser import HTMLParser
 import yaml
 from tunekit import MISTUNED, SimCorpus, Tuned
 
-from safety_audit.audit import audit
+from safety_audit.pipeline import audit
 from safety_audit.profile import load_profile
 from safety_audit.sim import scenario_names
 
