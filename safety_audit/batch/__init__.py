@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from safety_audit.batch._cluster import CONNECT_TIMEOUT_S, connect, probe
 from safety_audit.batch._missions import (
     Mission,
     MissionOutput,
@@ -68,13 +69,14 @@ from safety_audit.batch._summary import (
     _row_from_doc,
     _write_summary,
 )
-from safety_audit.errors import OutputError, SafetyAuditError, one_line
+from safety_audit.errors import OutputError, SafetyAuditError
 from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.pipeline import fingerprint, tool_version
 from safety_audit.profile import Profile
 from safety_audit.readers import check_budget, max_memory
 
 __all__ = [
+    "CONNECT_TIMEOUT_S",
     "BatchResult",
     "Mission",
     "MissionOutput",
@@ -190,16 +192,13 @@ def _run_dask(
     budget: int | None = None,
 ) -> None:
     """Run missions on a Dask distributed cluster (the client connects to ``address``)."""
+    probe(address)  # again: run_batch probed before reading, which takes time
     try:
         distributed = importlib.import_module("distributed")
     except ImportError as err:
         msg = "--scheduler needs dask.distributed: pip install 'safety-audit[dask]'"
         raise SafetyAuditError(msg) from err
-    try:
-        client = distributed.Client(address, set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as err:
-        msg = f"cannot connect to the Dask scheduler at {address}: {one_line(str(err))}"
-        raise SafetyAuditError(msg) from None
+    client = connect(distributed, address)
     # Workers run in directories of their own, maybe on other machines: every mission's path
     # is already resolved and absolute (see find_missions), so it names the same file there.
     with client:
@@ -313,10 +312,13 @@ def run_batch(
             the budget in force here, 1 GiB by default. [bytes]
 
     Raises:
-        SafetyAuditError: The Dask scheduler cannot be reached.
+        ConfigError: The Dask scheduler cannot be reached within `CONNECT_TIMEOUT_S`.
+        SafetyAuditError: dask.distributed is not installed.
         OSError: The output folder cannot be written.
     """
     budget = max_memory() if max_memory_bytes is None else check_budget(max_memory_bytes)
+    if scheduler is not None:
+        probe(scheduler)  # before anything is read or written: a wrong address fails at once
     out = Path(out_dir)
     found = _found(paths)
     missions = _missions(found)

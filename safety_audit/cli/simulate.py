@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -13,12 +14,49 @@ from safety_audit.cli._common import (
     error_exit,
     fail,
     name,
+    printable,
     say,
     warnings_to_stderr,
 )
-from safety_audit.errors import SafetyAuditError
+from safety_audit.errors import SafetyAuditError, one_line
+
+if TYPE_CHECKING:
+    from safety_audit.readers import Progress
 
 __all__ = ["simulate"]
+
+
+class _Bars:
+    """One progress bar per stage of a simulation, on stderr when it is a terminal."""
+
+    def __init__(self, label: str) -> None:
+        from safety_audit.readers import Progress  # noqa: PLC0415
+
+        self._progress = Progress
+        self._label = printable(one_line(label, 60))
+        self._stage: str | None = None
+        self._bar: Progress | None = None
+        self._done = 0
+
+    def update(self, stage: str, done: int, total: int) -> None:
+        if stage != self._stage:
+            self.close()
+            self._stage, self._done = stage, 0
+            self._bar = self._progress(total, f"{stage} {self._label}")
+        assert self._bar is not None
+        self._bar.advance(done - self._done)
+        self._done = done
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+    def __enter__(self) -> _Bars:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 @click.command()
@@ -75,8 +113,10 @@ def simulate(
             [("-o/--output", out), ("--truth", sim.truth_path(out) if truth else None)], inputs
         )
         chosen = next(f for f in sim.FORMATS if f == fmt)
-        with warnings_to_stderr():
-            result = sim.simulate(scenario, out, seed=seed, fmt=chosen, compress=compress)
+        with warnings_to_stderr(), _Bars(Path(scenario).name) as bars:
+            result = sim.simulate(
+                scenario, out, seed=seed, fmt=chosen, compress=compress, progress=bars.update
+            )
         if truth:
             sim.write_truth(result, sim.truth_path(out))
     except SafetyAuditError as err:

@@ -17,6 +17,7 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._extract import extract_signals
 from safety_audit.readers._info import RecordingInfo, TopicInfo, describe
 from safety_audit.readers._open import open_log
+from safety_audit.readers._progress import Progress
 from safety_audit.readers._recording import RECORDING_SUFFIXES, is_recording
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
@@ -28,6 +29,7 @@ __all__ = [
     "IntegrityKind",
     "LogSource",
     "MessageDecodeError",
+    "Progress",
     "RawMessage",
     "RecordingInfo",
     "Signals",

@@ -35,14 +35,15 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Literal
+from typing import Literal, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -54,6 +55,7 @@ from safety_audit.sim._recording import (
     MODE_TOPIC,
     STEP_NS,
     TOPICS,
+    Message,
     build_messages,
     topics_of,
     write_mcap,
@@ -87,6 +89,7 @@ __all__ = [
     "GotoTruth",
     "Outcome",
     "PhaseInterval",
+    "ProgressCallback",
     "Scenario",
     "SimResult",
     "Simulation",
@@ -104,6 +107,8 @@ __all__ = [
 ]
 
 Format = Literal["mcap", "ros2", "ros1"]
+ProgressCallback = Callable[[str, int, int], None]
+"""Told (stage, done, total) now and then by :func:`simulate`, for a progress bar."""
 FORMATS: tuple[Format, ...] = ("mcap", "ros2", "ros1")
 """Output formats :func:`simulate` writes."""
 
@@ -387,12 +392,18 @@ class Simulation:
     onboard_differs: bool
 
 
-def run_scenario(scenario: str | Path | Scenario, *, seed: int | None = None) -> Simulation:
+def run_scenario(
+    scenario: str | Path | Scenario,
+    *,
+    seed: int | None = None,
+    progress: ProgressCallback | None = None,
+) -> Simulation:
     """Simulate a scenario in memory.
 
     Args:
         scenario: A shipped scenario's name, the path of a scenario file, or a scenario.
         seed: Seed of all noise (the scenario's own when None).
+        progress: Called now and then with ``("simulating", steps done, most steps)``.
 
     Returns:
         The simulation, ready for :func:`write_recording`.
@@ -405,11 +416,13 @@ def run_scenario(scenario: str | Path | Scenario, *, seed: int | None = None) ->
     if seed < 0:
         raise ConfigError(f"seed must be >= 0, got {seed}")
     seq_odom, seq_env, seq_sensors, seq_faults = np.random.SeedSequence(seed).spawn(4)
+    on_step = None if progress is None else functools.partial(progress, "simulating")
     traj = run(
         spec,
         np.random.default_rng(seq_odom),
         np.random.default_rng(seq_env),
         np.random.default_rng(seq_faults),
+        on_step=on_step,
     )
     meas = measure(traj, spec.sensors, seq_sensors)
     end_ns = _t_ns(traj.n_steps - 1)
@@ -434,7 +447,12 @@ def run_scenario(scenario: str | Path | Scenario, *, seed: int | None = None) ->
 
 
 def write_recording(
-    sim: Simulation, out: Path, fmt: Format = "mcap", *, compress: bool = False
+    sim: Simulation,
+    out: Path,
+    fmt: Format = "mcap",
+    *,
+    compress: bool = False,
+    progress: ProgressCallback | None = None,
 ) -> SimResult:
     """Write a simulation as a recording.
 
@@ -447,6 +465,7 @@ def write_recording(
             ``ros1`` (a ROS 1 bag).
         compress: For bags, compress as the ROS tools can: the ROS 2 storage file with zstd,
             the ROS 1 chunks with LZ4. MCAP chunks are always zstd-compressed.
+        progress: Called now and then with ``("writing", messages written, messages)``.
 
     Returns:
         The recording's time span and the ground truth.
@@ -467,6 +486,7 @@ def write_recording(
         traj, sim.measurements, sim.onboard_modes, ros_version=1 if fmt == "ros1" else 2
     )
     out.parent.mkdir(parents=True, exist_ok=True)
+    written = messages if progress is None else _Counted(messages, progress)
     # Written in a private folder beside the output and renamed into place only when whole: a
     # full disk or a crash leaves no half-written recording (a bag directory is renamed whole).
     with _staged(out) as staged:
@@ -476,11 +496,11 @@ def write_recording(
                 "seed": str(sim.seed),
                 "generator": "safety_audit.sim",
             }
-            write_mcap(staged, messages, metadata, topics)
+            write_mcap(staged, written, metadata, topics)
         elif fmt == "ros2":
-            write_ros2(staged, messages, topics, compress=compress)
+            write_ros2(staged, written, topics, compress=compress)
         else:
-            write_ros1(staged, messages, topics, compress=compress)
+            write_ros1(staged, written, topics, compress=compress)
 
     counts = dict.fromkeys(topics, 0)
     for msg in messages:
@@ -507,6 +527,34 @@ def write_recording(
         message_counts=MappingProxyType(counts),
         track=_track(traj),
     )
+
+
+class _Counted(Sequence[Message]):
+    """The messages, telling ``progress`` every few thousand that a writer has taken."""
+
+    _EVERY = 5000
+
+    def __init__(self, messages: Sequence[Message], progress: ProgressCallback) -> None:
+        self._messages = messages
+        self._progress = progress
+
+    def __len__(self) -> int:
+        return len(self._messages)
+
+    @overload
+    def __getitem__(self, index: int) -> Message: ...
+    @overload
+    def __getitem__(self, index: slice) -> Sequence[Message]: ...
+    def __getitem__(self, index: int | slice) -> Message | Sequence[Message]:
+        return self._messages[index]
+
+    def __iter__(self) -> Iterator[Message]:
+        total = len(self._messages)
+        for i, msg in enumerate(self._messages):
+            if i % self._EVERY == 0:
+                self._progress("writing", i, total)
+            yield msg
+        self._progress("writing", total, total)
 
 
 @contextlib.contextmanager
@@ -549,6 +597,7 @@ def simulate(
     seed: int | None = None,
     fmt: Format = "mcap",
     compress: bool = False,
+    progress: ProgressCallback | None = None,
 ) -> SimResult:
     """Simulate one scenario and write it as a recording.
 
@@ -561,6 +610,8 @@ def simulate(
             same recording.
         fmt: ``mcap``, ``ros2`` or ``ros1``.
         compress: Compress bags (see :func:`write_recording`).
+        progress: Called now and then with (stage, done, total): ``simulating`` steps, then
+            ``writing`` messages; for a progress bar.
 
     Returns:
         The recording's time span and the ground truth.
@@ -574,7 +625,8 @@ def simulate(
     out = Path(out)
     if fmt == "ros2" and out.exists():
         raise ConfigError(f"{out} exists already; rosbag2 bags are written to a new directory")
-    return write_recording(run_scenario(scenario, seed=seed), out, fmt, compress=compress)
+    sim = run_scenario(scenario, seed=seed, progress=progress)
+    return write_recording(sim, out, fmt, compress=compress, progress=progress)
 
 
 def _goto_truth(traj: Trajectory, goto: GotoRun) -> GotoTruth:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -63,6 +64,8 @@ DT_S = 0.01
 """Simulation step, the IMU period. [s]"""
 SUBSTEPS = 2
 """Integration substeps per simulation step."""
+_PROGRESS_EVERY = 1000
+"""Steps between two calls of ``run``'s ``on_step`` (10 s of mission)."""
 ODOM_EVERY = 2
 """Odometry every 2 steps: 50 Hz."""
 CMD_EVERY = 5
@@ -460,6 +463,7 @@ def run(
     rng_faults: np.random.Generator,
     vehicle: VehicleParams | None = None,
     gains: ControllerGains | None = None,
+    on_step: Callable[[int, int], None] | None = None,
 ) -> Trajectory:
     """Run one scenario's closed loop from the recording start to its end.
 
@@ -470,6 +474,8 @@ def run(
         rng_faults: Fault jitter, the fusion's reaction to sensor faults, heartbeat losses.
         vehicle: Vehicle constants (defaults to Zarco's).
         gains: Controller tuning (defaults to the onboard one).
+        on_step: Called now and then with (steps done, the most steps the mission can take),
+            for a progress bar; the mission may end before the most.
 
     Returns:
         The trajectory and everything the robot published from the loop.
@@ -565,6 +571,8 @@ def run(
             next_start, mission_done = None, k
 
     k = 0
+    if on_step is not None:
+        on_step(0, max_steps)
     while True:
         drift = current
         if wind is not None:
@@ -731,6 +739,8 @@ def run(
             substeps=SUBSTEPS,
         )
         k += 1
+        if on_step is not None and k % _PROGRESS_EVERY == 0:
+            on_step(k, max_steps)
 
     n_steps = end_step + 1
     h = np.asarray(hist, dtype=np.float64)

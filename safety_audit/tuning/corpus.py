@@ -418,6 +418,9 @@ def _truth_files(paths: Iterable[Path]) -> list[Path]:
     out: list[Path] = []
     for given in paths:
         path = Path(given)
+        if not path.exists():
+            msg = f"--truth {path}: no such file or folder"
+            raise ConfigError(msg)
         if path.is_dir():
             out.extend(sorted(path.rglob("*.truth.json")))
         else:
@@ -434,9 +437,12 @@ def _recording_beside(truth_file: Path) -> list[Path]:
 def load_truths(paths: Iterable[Path], profile: Profile) -> TruthSet:
     """Read every truth given: simulator truth files, label CSVs, or folders of truth files.
 
+    Truths are labels the user gives, like a profile: one that is missing or unreadable is a
+    usage error (exit 2), not an unassessable recording.
+
     Raises:
-        LogReadError: A truth file cannot be read.
-        ConfigError: A truth file is neither kind, a label names an unknown skill or primitive,
+        ConfigError: A truth path does not exist, a truth file cannot be read or is neither
+            kind, a label names an unknown skill or primitive,
             or two truths label the same recording name.
     """
     by_name: dict[str, MissionTruth] = {}
@@ -448,10 +454,10 @@ def load_truths(paths: Iterable[Path], profile: Profile) -> TruthSet:
             text = file.read_text(encoding="utf-8-sig")
         except OSError as err:
             msg = f"{file}: cannot read truth: {err.strerror or err}"
-            raise LogReadError(msg) from err
+            raise ConfigError(msg) from err
         except UnicodeDecodeError as err:
             msg = f"{file}: truth is not UTF-8 text"
-            raise LogReadError(msg) from err
+            raise ConfigError(msg) from err
         if file.suffix.lower() == ".csv":
             found = _csv_truths(text, origin, profile)
         else:

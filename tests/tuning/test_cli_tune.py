@@ -129,6 +129,26 @@ def test_bad_truth_exits_2_naming_the_file(
     assert "target" in err[0]
 
 
+@pytest.mark.parametrize("kind", ["missing", "dangling", "not_utf8", "missing_dir"])
+def test_a_truth_that_cannot_be_read_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
+    truth = tmp_path / ("gone" if kind == "missing_dir" else "labels.csv")
+    if kind == "dangling":
+        truth.symlink_to(tmp_path / "nowhere.csv")
+    elif kind == "not_utf8":
+        truth.write_bytes(b"recording,target\n\xff\xfe\x00bad\n")
+    out = tmp_path / "o"
+    code = main(
+        ["tune", str(SAMPLES / "zarco_nominal.mcap"), "--truth", str(truth), "-o", str(out)]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, err  # labels are the user's input, like a profile: not exit 3
+    assert len(err) == 1
+    assert truth.name in err[0]
+    assert not out.exists()
+
+
 def test_unlabelled_corpus_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     labels = tmp_path / "labels.csv"
     labels.write_text("recording,target,start_s,end_s\nother.mcap,none,,\n", encoding="utf-8")
