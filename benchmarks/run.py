@@ -8,10 +8,15 @@
 3. Prints the table of medians, ratios to the anchors and peak RSS, checks the targets, and
    writes it all to ``benchmarks/results.md``.
 
-Anchors (what the targets compare with): the ``mcap`` library's bare iteration over every
-message, ``mcap-ros2-support``'s decoding of every message, and rosbags' ``AnyReader`` with
-every message deserialised (ROS 2 sqlite3 and ROS 1). Ours: ``extract_signals`` with the
-shipped Zarco profile on each format, and the whole audit to JSON.
+Floors (what the performance targets are multiples of): the physical work of each format and
+nothing else: the MCAP file read and every chunk decompressed, every message blob of the rosbag2
+sqlite3 storage read, the ROS 1 bag read and every chunk decompressed. Anchors (what users would
+otherwise run): the ``mcap`` library's bare iteration over every message, ``mcap-ros2-support``'s
+decoding of every message, and rosbags' ``AnyReader`` with every message deserialised (ROS 2
+sqlite3 and ROS 1). Ours: ``extract_signals`` with the shipped Zarco profile on each format, the
+audit to JSON (and HTML) in-process, and the whole ``safety-audit audit --json`` process.
+4. Unless ``--no-fleet``, the fleet batches of ``fleet.py``: 100 one-hour missions with 1 and 2
+   local workers and on a Dask cluster started as separate processes.
 """
 
 from __future__ import annotations
@@ -105,6 +110,116 @@ def ensure_mission(hours: int) -> dict[str, Path]:
 # --- the tasks, each run in a child process ---------------------------------------------
 
 
+def _task_floor_mcap(path: Path) -> int:
+    """The physical floor of an MCAP file: read it and decompress every chunk, nothing else."""
+    import struct
+
+    import lz4.frame
+    import zstandard
+
+    data = path.read_bytes()
+    zstd = zstandard.ZstdDecompressor()
+    total, pos = 0, 8  # after the magic
+    while pos + 9 <= len(data):
+        opcode = data[pos]
+        (length,) = struct.unpack_from("<Q", data, pos + 1)
+        body = pos + 9
+        pos = body + length
+        if opcode == 0x0F:  # DataEnd: the summary after it is not data
+            break
+        if opcode != 0x06:
+            continue
+        (size,) = struct.unpack_from("<Q", data, body + 16)
+        (name_len,) = struct.unpack_from("<I", data, body + 28)
+        at = body + 32
+        compression = data[at : at + name_len].decode()
+        at += name_len
+        (records_len,) = struct.unpack_from("<Q", data, at)
+        records = data[at + 8 : at + 8 + records_len]
+        if compression == "zstd":
+            total += len(zstd.decompress(records, max_output_size=size))
+        elif compression == "lz4":
+            total += len(lz4.frame.decompress(records))
+        else:
+            total += len(records)
+    return total
+
+
+def _task_floor_ros2(path: Path) -> int:
+    """The floor of a rosbag2 bag: every storage file read (decompressed when compressed)."""
+    import sqlite3
+
+    import yaml
+    import zstandard
+
+    meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    mode = meta.get("compression_mode", "") or ""
+    total = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in meta["relative_file_paths"]:
+            file = path / name
+            if mode.upper() == "FILE" and name.endswith(".zstd"):
+                plain = Path(tmp) / file.stem
+                with file.open("rb") as src, plain.open("wb") as dst:
+                    zstandard.ZstdDecompressor().copy_stream(src, dst)
+                file = plain
+            if file.suffix == ".mcap":
+                total += _task_floor_mcap(file)
+                continue
+            db = sqlite3.connect(f"file:{file}?mode=ro", uri=True)
+            try:
+                for (blob,) in db.execute("SELECT data FROM messages"):
+                    total += len(blob)
+            finally:
+                db.close()
+    return total
+
+
+def _task_floor_ros1(path: Path) -> int:
+    """The floor of a ROS 1 bag: read it and decompress every chunk (bz2, lz4), nothing else."""
+    import bz2
+    import struct
+
+    import lz4.frame
+
+    data = path.read_bytes()
+    total, pos = 0, data.index(b"\n") + 1  # after "#ROSBAG V2.0"
+    while pos + 4 <= len(data):
+        (header_len,) = struct.unpack_from("<I", data, pos)
+        header = data[pos + 4 : pos + 4 + header_len]
+        pos += 4 + header_len
+        (data_len,) = struct.unpack_from("<I", data, pos)
+        body = data[pos + 4 : pos + 4 + data_len]
+        pos += 4 + data_len
+        fields: dict[bytes, bytes] = {}
+        at = 0
+        while at + 4 <= len(header):
+            (field_len,) = struct.unpack_from("<I", header, at)
+            key, _, value = header[at + 4 : at + 4 + field_len].partition(b"=")
+            fields[key] = value
+            at += 4 + field_len
+        if fields.get(b"op") != b"\x05":
+            continue
+        compression = fields.get(b"compression", b"none")
+        if compression == b"bz2":
+            total += len(bz2.decompress(body))
+        elif compression == b"lz4":
+            total += len(lz4.frame.decompress(body))
+        else:
+            total += len(body)
+    return total
+
+
+def _task_noop(path: Path) -> int:
+    """The interpreter with the audit's imports, for the baseline of peak RSS."""
+    import safety_audit.pipeline
+    import safety_audit.reports
+
+    del safety_audit
+
+    return 0
+
+
 def _task_mcap_bare(path: Path) -> int:
     from mcap.reader import make_reader
 
@@ -191,6 +306,10 @@ def _task_rosbags_df(path: Path) -> int:
 
 
 TASKS = {
+    "floor_mcap": _task_floor_mcap,
+    "floor_ros2": _task_floor_ros2,
+    "floor_ros1": _task_floor_ros1,
+    "noop": _task_noop,
     "mcap_bare": _task_mcap_bare,
     "mcap_ros2": _task_mcap_ros2,
     "rosbags": _task_rosbags,
@@ -258,6 +377,22 @@ def run_child(task: str, path: Path) -> tuple[float, float, int]:
     return float(result["seconds"]), usage.ru_maxrss / 1024.0, int(result["count"])
 
 
+def run_cli(path: Path) -> tuple[float, float, int]:
+    """(wall seconds, peak RSS in MB, 0) of the whole ``safety-audit audit PATH --json OUT``."""
+    script = Path(sys.executable).with_name("safety-audit")
+    head = [str(script)] if script.is_file() else [sys.executable, "-m", "safety_audit"]
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [*head, "audit", str(path), "--json", str(Path(tmp) / "r.json")]
+        started = time.perf_counter()
+        proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, status, usage = os.wait4(proc.pid, 0)
+        seconds = time.perf_counter() - started
+    code = os.waitstatus_to_exitcode(status)
+    if code not in (0, 1):
+        raise SystemExit(f"safety-audit audit {path} failed with exit code {code}")
+    return seconds, usage.ru_maxrss / 1024.0, 0
+
+
 def _has(module: str) -> bool:
     import importlib.util
 
@@ -270,6 +405,8 @@ def _has(module: str) -> bool:
 def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
     jobs: list[Job] = []
     for h in hours:
+        jobs += [Job(FLOOR_LABEL[fmt], f"floor_{fmt}", fmt, h) for fmt in FORMATS]
+        jobs += [Job(NOOP_LABEL, "noop", "mcap", h)]
         jobs += [
             Job("mcap bare iteration", "mcap_bare", "mcap", h),
             Job("mcap-ros2 decode all", "mcap_ros2", "mcap", h),
@@ -284,6 +421,7 @@ def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
         jobs += [Job(f"extract_signals ({fmt})", "extract", fmt, h) for fmt in FORMATS]
         jobs += [Job(f"audit to JSON ({fmt})", "audit", fmt, h) for fmt in FORMATS]
         jobs += [Job(f"audit to JSON and HTML ({fmt})", "audit_html", fmt, h) for fmt in FORMATS]
+        jobs += [Job(f"{CLI_LABEL} ({fmt})", "cli_audit", fmt, h) for fmt in FORMATS]
         if baseline and h == min(hours):
             jobs += [
                 Job(f"extract_signals, library path ({fmt})", "library", fmt, h) for fmt in FORMATS
@@ -291,13 +429,28 @@ def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
     return jobs
 
 
+FLOOR_LABEL = {
+    "mcap": "floor: read + decompress every chunk (mcap)",
+    "ros2": "floor: read every storage file's messages (ros2)",
+    "ros1": "floor: read + decompress every chunk (ros1)",
+}
+NOOP_LABEL = "interpreter + the audit's imports, no work"
+CLI_LABEL = "whole `safety-audit audit --json` process"
+OURS = ("extract", "audit", "audit_html", "library", "cli_audit")
+FLOOR_LIMIT = 3.0
+"""In-process audit to JSON: at most this many times its format's floor."""
+CLI_FLOOR_LIMIT = 5.0
+"""The whole audit process on the 1-hour MCAP: at most this many times the MCAP floor."""
+AUDIT_SCALE_LIMIT = 4.2
+"""The 4-hour audit at most this many times the 1-hour one."""
+RSS_ABOVE_INTERPRETER_MB_PER_H = 100.0
+"""Peak RSS of the audit above the interpreter's own (with the imports), per mission hour."""
 ANCHOR = {"mcap": ("mcap_bare", "mcap"), "ros2": ("rosbags", "ros2"), "ros1": ("rosbags", "ros1")}
 LIMIT = {"mcap": 0.25, "ros2": 0.5, "ros1": 0.5}
 SCALE_LIMIT = 4.4
 RSS_PER_HOUR_MB = 250.0
 DECODE_SPEEDUP = 16.0
 HTML_LIMIT_S = 3.0
-BATCH_SPEEDUP = 1.8
 
 
 def _git_head() -> str:
@@ -343,7 +496,8 @@ def report(
     runs: int,
     loads: tuple[str, str],
     counts: dict[int, int],
-    batch: dict[int, list[float]] | None = None,
+    fleet: dict[str, list[float]] | None = None,
+    fleet_missions: int = 0,
 ) -> str:
     lines: list[str] = []
     out = lines.append
@@ -366,44 +520,52 @@ def report(
     for h in hours:
         out(f"Mission of {h} h: {counts.get(h, 0):,} messages in each format.".replace(",", " "))
     out("")
-    out("| mission | task | median (s) | min-max (s) | x anchor | peak RSS (MB) |")
-    out("|---|---|---:|---:|---:|---:|")
+    out("| mission | task | median (s) | min-max (s) | x floor | x anchor | peak RSS (MB) |")
+    out("|---|---|---:|---:|---:|---:|---:|")
     for job, timing in timings.items():
-        ratio = ""
-        if job.task in ("extract", "audit", "audit_html", "library"):
+        ratio = floor_ratio = ""
+        if job.task in OURS:
             anchor = timings.get(Job(*_anchor_job(job)))
             if anchor is not None:
                 ratio = f"{timing.median / anchor.median:.3f}"
+        if job.task in OURS or job.task in ("mcap_bare", "mcap_ros2", "rosbags", "rosbags_df"):
+            floor = timings.get(_floor_job(job.fmt, job.hours))
+            if floor is not None:
+                floor_ratio = f"{timing.median / floor.median:.1f}"
         low, high = min(timing.seconds), max(timing.seconds)
         out(
             f"| {job.hours} h | {job.label} | {timing.median:.2f} | {low:.2f}-{high:.2f} | "
-            f"{ratio} | {timing.peak_mb:.0f} |"
+            f"{floor_ratio} | {ratio} | {timing.peak_mb:.0f} |"
         )
     out("")
-    out("Anchors: MCAP rows are compared with the mcap bare iteration of the same file, ROS 2 and ")
-    out("ROS 1 rows with rosbags AnyReader + deserialise of the same bag.")
+    out(
+        "Floors: the physical work of each format and nothing else, in the same run: the MCAP "
+        "file read and every zstd chunk decompressed; every message blob of the rosbag2 bag's "
+        "sqlite3 storage read; the ROS 1 bag read and every chunk decompressed (these are "
+        "uncompressed). `x floor` is a row's median over its format's floor. Anchors: MCAP rows "
+        "are compared with the mcap bare iteration of the same file, ROS 2 and ROS 1 rows with "
+        "rosbags AnyReader + deserialise of the same bag. The whole process row is the wall "
+        "time of `safety-audit audit FILE --json OUT` from start to exit, imports included."
+    )
     out("")
-    rows = targets(timings, hours)
-    if batch:
+    rows = floor_targets(timings, hours) + targets(timings, hours)
+    if fleet:
         out(
-            "Batch: `safety_audit.batch.run_batch` over the 20 simulated missions of "
-            "`benchmarks/batch.py`, each run in a fresh interpreter, pool start-up included."
+            f"Fleet: `safety-audit batch` over {fleet_missions} copies of the 1-hour MCAP mission, "
+            "each batch a whole process as a user runs it (pool start-up included); Dask: "
+            "`dask scheduler` and `dask worker --nworkers 2 --nthreads 1` started as separate "
+            "processes beforehand (their start-up not timed). All three wrote the same results."
         )
         out("")
-        out("| workers | median (s) | runs (s) |")
-        out("|---:|---:|---|")
-        for jobs, seconds in sorted(batch.items()):
-            runs_s = ", ".join(f"{x:.2f}" for x in seconds)
-            out(f"| {jobs} | {statistics.median(seconds):.2f} | {runs_s} |")
+        out("| batch | median (s) | runs (s) |")
+        out("|---|---:|---|")
+        for label, seconds in fleet.items():
+            runs_s = ", ".join(f"{x:.1f}" for x in seconds)
+            out(f"| {label} | {statistics.median(seconds):.1f} | {runs_s} |")
         out("")
-        one, two = statistics.median(batch[1]), statistics.median(batch[2])
-        rows.append(
-            (
-                f"batch of 20 missions: 2 workers >= {BATCH_SPEEDUP} x faster than 1",
-                f"{one / two:.2f} x ({one:.2f} s / {two:.2f} s)",
-                one / two >= BATCH_SPEEDUP,
-            )
-        )
+        import fleet as fleet_bench  # benchmarks/fleet.py, beside this script
+
+        rows += fleet_bench.fleet_targets(fleet, fleet_missions)
     out("## Targets")
     out("")
     out("| target | measured | holds |")
@@ -412,6 +574,62 @@ def report(
         out(f"| {target} | {measured} | {'yes' if holds else '**no**'} |")
     out("")
     return "\n".join(lines)
+
+
+def _floor_job(fmt: str, hours: int) -> Job:
+    return Job(FLOOR_LABEL[fmt], f"floor_{fmt}", fmt, hours)
+
+
+def floor_targets(timings: dict[Job, Timing], hours: list[int]) -> list[tuple[str, str, bool]]:
+    """The targets of the performance floor: multiples of each format's own floor."""
+    rows: list[tuple[str, str, bool]] = []
+    for fmt in FORMATS:
+        for h in hours:
+            floor = timings.get(_floor_job(fmt, h))
+            ours = timings.get(Job(f"audit to JSON ({fmt})", "audit", fmt, h))
+            if floor and ours and h == 1:
+                ratio = ours.median / floor.median
+                rows.append(
+                    (
+                        f"{fmt} {h} h: audit to JSON in-process <= {FLOOR_LIMIT:g} x floor",
+                        f"{ratio:.1f} x ({ours.median:.2f} s / {floor.median:.2f} s)",
+                        ratio <= FLOOR_LIMIT,
+                    )
+                )
+            cli = timings.get(Job(f"{CLI_LABEL} ({fmt})", "cli_audit", fmt, h))
+            if floor and cli and fmt == "mcap" and h == 1:
+                ratio = cli.median / floor.median
+                rows.append(
+                    (
+                        f"mcap 1 h: {CLI_LABEL} <= {CLI_FLOOR_LIMIT:g} x floor",
+                        f"{ratio:.1f} x ({cli.median:.2f} s / {floor.median:.2f} s)",
+                        ratio <= CLI_FLOOR_LIMIT,
+                    )
+                )
+            noop = timings.get(Job(NOOP_LABEL, "noop", "mcap", h))
+            if ours and noop:
+                above = (ours.peak_mb - noop.peak_mb) / h
+                rows.append(
+                    (
+                        f"{fmt} {h} h: audit peak RSS <= {RSS_ABOVE_INTERPRETER_MB_PER_H:.0f} MB "
+                        "per hour above the interpreter",
+                        f"{above:.0f} MB/h ({ours.peak_mb:.0f} MB - {noop.peak_mb:.0f} MB)",
+                        above <= RSS_ABOVE_INTERPRETER_MB_PER_H,
+                    )
+                )
+        if 1 in hours and 4 in hours:
+            one = timings.get(Job(f"audit to JSON ({fmt})", "audit", fmt, 1))
+            four = timings.get(Job(f"audit to JSON ({fmt})", "audit", fmt, 4))
+            if one and four:
+                scale = four.median / one.median
+                rows.append(
+                    (
+                        f"{fmt}: 4 h audit <= {AUDIT_SCALE_LIMIT} x 1 h audit",
+                        f"{scale:.2f} x ({four.median:.2f} s / {one.median:.2f} s)",
+                        scale <= AUDIT_SCALE_LIMIT,
+                    )
+                )
+    return rows
 
 
 def _anchor_job(job: Job) -> tuple[str, str, str, int]:
@@ -509,10 +727,19 @@ def main() -> None:
     parser.add_argument(
         "--no-baseline", action="store_true", help="skip the library-path extraction (slow)"
     )
+    parser.add_argument(
+        "--no-anchors",
+        action="store_true",
+        help="skip the other libraries' rows (minutes each): floors and ours only",
+    )
     parser.add_argument("--no-write", action="store_true", help="do not write results.md")
     parser.add_argument(
-        "--no-batch", action="store_true", help="skip the batch of 20 missions (batch.py)"
+        "--no-fleet", action="store_true", help="skip the fleet batches (fleet.py; many minutes)"
     )
+    parser.add_argument(
+        "--fleet-missions", type=int, default=100, help="missions of the fleet (default 100)"
+    )
+    parser.add_argument("--fleet-runs", type=int, default=1, help="runs of each fleet batch")
     parser.add_argument("--task", nargs=2, metavar=("TASK", "PATH"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.task:
@@ -522,13 +749,21 @@ def main() -> None:
     missions = {h: ensure_mission(h) for h in hours}
     loads = (" ".join(f"{x:.2f}" for x in os.getloadavg()), "")
     jobs = jobs_for(hours, baseline=not args.no_baseline)
+    if args.no_anchors:
+        jobs = [
+            j for j in jobs if j.task not in ("mcap_bare", "mcap_ros2", "rosbags", "rosbags_df")
+        ]
     timings: dict[Job, Timing] = {}
     counts: dict[int, int] = {}
     for run in range(args.runs):
         for job in jobs:
             if job.task == "library" and run > 0:
                 continue  # the old path, once: it is there for scale, not for a target
-            seconds, rss, count = run_child(job.task, missions[job.hours][job.fmt])
+            path = missions[job.hours][job.fmt]
+            if job.task == "cli_audit":
+                seconds, rss, count = run_cli(path)
+            else:
+                seconds, rss, count = run_child(job.task, path)
             timing = timings.setdefault(job, Timing([], [], count))
             timing.seconds.append(seconds)
             timing.rss_mb.append(rss)
@@ -539,18 +774,13 @@ def main() -> None:
                 f"{seconds:7.2f} s  {rss:6.0f} MB",
                 flush=True,
             )
-    batch_times: dict[int, list[float]] = {}
-    if not args.no_batch:
-        import batch  # benchmarks/batch.py, beside this script
+    fleet: dict[str, list[float]] = {}
+    if not args.no_fleet and 1 in missions:
+        import fleet as fleet_bench  # benchmarks/fleet.py, beside this script
 
-        corpus = batch.ensure_corpus()
-        for run in range(args.runs):
-            for jobs in (1, 2):
-                seconds, _ = batch.run_child(jobs, corpus)
-                batch_times.setdefault(jobs, []).append(seconds)
-                print(f"run {run + 1}/{args.runs}  batch of 20, {jobs} worker(s) {seconds:7.2f} s")
+        fleet = fleet_bench.run_fleet(missions[1]["mcap"], args.fleet_missions, args.fleet_runs)
     loads = (loads[0], " ".join(f"{x:.2f}" for x in os.getloadavg()))
-    text = report(timings, hours, args.runs, loads, counts, batch_times)
+    text = report(timings, hours, args.runs, loads, counts, fleet, args.fleet_missions)
     print()
     print(text)
     if not args.no_write:

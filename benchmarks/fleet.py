@@ -1,0 +1,207 @@
+"""Benchmark a fleet batch: 100 one-hour missions with 1 and 2 local workers, and on Dask.
+
+``python benchmarks/fleet.py`` (``benchmarks/run.py`` runs it too, unless ``--no-fleet``):
+
+1. Copies the cached 1-hour MCAP mission of ``run.py`` into ``benchmarks/.data/fleet/`` as
+   ``--missions`` files (100 by default, 5.8 GB; real copies, because a batch audits a file once
+   however many names it has, hard links included).
+2. Times ``safety-audit batch FLEET -o OUT`` as a user runs it, a whole process each: with
+   ``--jobs 1``, with ``--jobs 2``, and on a Dask cluster started as users start one:
+   ``dask scheduler`` and ``dask worker --nworkers 2 --nthreads 1`` as separate processes, the
+   batch given ``--scheduler``. The cluster's start-up is not timed; the batch's own is.
+3. Checks that the three batches wrote the same bytes, and prints the speed-ups (targets: 2
+   workers at least 1.9x faster than 1; Dask within 10 % of the local pool of 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+DATA = HERE / ".data" / "fleet"
+MISSIONS = 100
+SPEEDUP = 1.9
+"""2 local workers at least this many times faster than 1."""
+DASK_SLACK = 0.10
+"""Dask with 2 worker processes within this fraction of the local pool of 2."""
+ENV = dict(os.environ, SOURCE_DATE_EPOCH="1780000000")
+"""The audits' time of writing pinned, so that the three batches can be compared byte for byte."""
+
+
+def ensure_fleet(source: Path, missions: int) -> Path:
+    """A folder of ``missions`` copies of ``source`` (kept for later runs)."""
+    DATA.mkdir(parents=True, exist_ok=True)
+    size = source.stat().st_size
+    wanted = {f"mission_{i:03d}.mcap" for i in range(missions)}
+    for stale in DATA.glob("*.mcap"):
+        if stale.name not in wanted:
+            stale.unlink()
+    made = 0
+    for name in sorted(wanted):
+        target = DATA / name
+        if target.is_file() and target.stat().st_size == size:
+            continue
+        shutil.copyfile(source, target)
+        made += 1
+    if made:
+        print(f"copied {made} mission(s) into {DATA}", flush=True)
+    return DATA
+
+
+def _command() -> list[str]:
+    script = Path(sys.executable).with_name("safety-audit")
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "safety_audit"]
+
+
+def _digest(folder: Path) -> str:
+    """The batch's outputs, the fleet page's time of writing aside."""
+    digest = hashlib.sha256()
+    for file in sorted(folder.iterdir()):
+        if file.suffix == ".json" and file.name != "fleet.json":
+            digest.update(file.name.encode())
+            digest.update(file.read_bytes())
+    return digest.hexdigest()
+
+
+def run_batch(fleet: Path, extra: list[str]) -> tuple[float, str]:
+    """(wall seconds, digest of the outputs) of one ``safety-audit batch`` process."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out"
+        command = [*_command(), "batch", str(fleet), "-o", str(out), *extra]
+        started = time.perf_counter()
+        proc = subprocess.run(command, capture_output=True, text=True, check=False, env=ENV)
+        seconds = time.perf_counter() - started
+        if proc.returncode not in (0, 1):
+            raise SystemExit(f"{' '.join(command)} failed ({proc.returncode}):\n{proc.stderr}")
+        return seconds, _digest(out)
+
+
+@dataclass
+class Cluster:
+    """A Dask scheduler and a worker process started as a user starts them."""
+
+    scheduler: subprocess.Popen[bytes]
+    worker: subprocess.Popen[bytes]
+    address: str
+
+    def stop(self) -> None:
+        for proc in (self.worker, self.scheduler):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in (self.worker, self.scheduler):
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def start_cluster(workers: int, folder: Path) -> Cluster:
+    """``dask scheduler`` and ``dask worker --nworkers WORKERS --nthreads 1``, ready."""
+    dask = Path(sys.executable).with_name("dask")
+    head = [str(dask)] if dask.is_file() else [sys.executable, "-m", "distributed.cli.dask_spec"]
+    file = folder / "scheduler.json"
+    scheduler = subprocess.Popen(
+        [*head, "scheduler", "--port", "0", "--dashboard-address", ":0",
+         "--scheduler-file", str(file)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV,
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not file.is_file() or not file.read_text().strip():
+        if time.monotonic() > deadline or scheduler.poll() is not None:
+            scheduler.kill()
+            raise SystemExit("the Dask scheduler did not start")
+        time.sleep(0.2)
+    address = json.loads(file.read_text())["address"]
+    worker = subprocess.Popen(
+        [*head, "worker", address, "--nworkers", str(workers), "--nthreads", "1",
+         "--dashboard-address", ":0", "--local-directory", str(folder)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV,
+    )  # fmt: skip
+    cluster = Cluster(scheduler, worker, address)
+    from distributed import Client
+
+    with Client(address, timeout="30s") as client:
+        client.wait_for_workers(workers, timeout=120)
+        # Each worker process imports the audit once; a user's long-lived cluster has.
+        client.run(lambda: __import__("safety_audit.batch") and None)
+    return cluster
+
+
+def run_fleet(source: Path, missions: int = MISSIONS, runs: int = 1) -> dict[str, list[float]]:
+    """Time the three batches ``runs`` times each, interleaved; check they agree."""
+    fleet = ensure_fleet(source, missions)
+    times: dict[str, list[float]] = {"1 local worker": [], "2 local workers": [], "Dask, 2": []}
+    digests: set[str] = set()
+    with tempfile.TemporaryDirectory() as tmp:
+        cluster = start_cluster(2, Path(tmp))
+        try:
+            for run in range(runs):
+                for label, extra in (
+                    ("1 local worker", ["--jobs", "1"]),
+                    ("2 local workers", ["--jobs", "2"]),
+                    ("Dask, 2", ["--scheduler", cluster.address]),
+                ):
+                    seconds, digest = run_batch(fleet, extra)
+                    times[label].append(seconds)
+                    digests.add(digest)
+                    print(f"run {run + 1}/{runs}  fleet of {missions}, {label:16s} "
+                          f"{seconds:8.1f} s", flush=True)  # fmt: skip
+        finally:
+            cluster.stop()
+    if len(digests) != 1:
+        raise SystemExit("the three batches wrote different results")
+    return times
+
+
+def fleet_targets(times: dict[str, list[float]], missions: int) -> list[tuple[str, str, bool]]:
+    one = statistics.median(times["1 local worker"])
+    two = statistics.median(times["2 local workers"])
+    dask = statistics.median(times["Dask, 2"])
+    return [
+        (
+            f"batch of {missions} one-hour missions: 2 workers >= {SPEEDUP} x faster than 1",
+            f"{one / two:.2f} x ({one:.1f} s / {two:.1f} s)",
+            one / two >= SPEEDUP,
+        ),
+        (
+            f"the same batch on Dask (2 worker processes) within {DASK_SLACK:.0%} of the "
+            "local pool of 2",
+            f"{dask / two:.3f} x ({dask:.1f} s / {two:.1f} s)",
+            dask / two <= 1 + DASK_SLACK,
+        ),
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--missions", type=int, default=MISSIONS, help="default 100")
+    parser.add_argument("--runs", type=int, default=1, help="runs per batch (default 1)")
+    args = parser.parse_args()
+    sys.path.insert(0, str(HERE))
+    import run as bench  # benchmarks/run.py, beside this script
+
+    source = bench.ensure_mission(1)["mcap"]
+    times = run_fleet(source, args.missions, args.runs)
+    print(f"\n{os.cpu_count()} cores; load average {os.getloadavg()}")
+    for label, seconds in times.items():
+        print(f"| {label} | {statistics.median(seconds):.1f} s |")
+    for target, measured, holds in fleet_targets(times, args.missions):
+        print(f"{target}: {measured}: {'holds' if holds else 'does NOT hold'}")
+
+
+if __name__ == "__main__":
+    main()
