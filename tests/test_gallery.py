@@ -98,7 +98,7 @@ def test_gallery_json_is_current(
     main(["audit", recording, "--profile", profile, "--json", str(out)])
     shipped = json.loads((ROOT / "reports" / f"{name}.json").read_text())
     fresh = json.loads(out.read_text())
-    for key in ("tool_version",):
+    for key in ("tool_version", "audit"):  # the version and the run time are not the result
         shipped.pop(key, None)
         fresh.pop(key, None)
     assert fresh == shipped, "regenerate the gallery: see reports/README.md"

@@ -276,6 +276,7 @@ def audit_mission(mission: Mission, profile: Profile, budget: int | None = None)
         dumps,
         render_html_text,
         report_to_dict,
+        run_time,
     )
 
     started = time.perf_counter()
@@ -285,10 +286,11 @@ def audit_mission(mission: Mission, profile: Profile, budget: int | None = None)
     with _MISSION_LOCK, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
+            run_at = run_time()  # when this mission's audit ran: SOURCE_DATE_EPOCH or the clock
             result = audit(mission.path, profile, progress=False, max_memory_bytes=budget)
             data = build_report(result)
-            json_text = dumps(report_to_dict(data))
-            html = render_html_text(data).encode("ascii", "xmlcharrefreplace")
+            json_text = dumps(report_to_dict(data, run_at=run_at))
+            html = render_html_text(data, generated_at=run_at).encode("ascii", "xmlcharrefreplace")
         except SafetyAuditError as err:
             return _failed(mission, str(err))
         except OSError as err:

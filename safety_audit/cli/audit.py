@@ -33,6 +33,7 @@ from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
     from safety_audit.pipeline import AuditResult
+    from safety_audit.reports import RunTime
 
 __all__ = ["audit"]
 
@@ -100,6 +101,7 @@ def audit(
         check_outputs(outputs.named(), (recording, _profile_file(profile_path), overrides_path))
         overrides = read_overrides(assignments, overrides_path)
         profile = load_overridden_profile(profile_path, overrides)
+        run_at = _run_at()  # when the audit ran, one time for every output
         with warnings_to_stderr():
             result = run_audit(recording, profile, progress=False if quiet else None)
     except SafetyAuditError as err:
@@ -108,7 +110,7 @@ def audit(
         where = err.filename or recording
         raise fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
     try:
-        parquet = _write_outputs(result, outputs)
+        parquet = _write_outputs(result, outputs, run_at)
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:  # a folder that could not be made: the output's fault, not the input's
@@ -174,7 +176,14 @@ class _Outputs:
         return pairs
 
 
-def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
+def _run_at() -> RunTime:
+    """When the audit runs: ``SOURCE_DATE_EPOCH`` if set, else the wall clock; a malformed one is a ConfigError."""
+    from safety_audit.reports import run_time  # noqa: PLC0415
+
+    return run_time()
+
+
+def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> bool:
     """Write every output asked for; return False when the export lacked Parquet."""
     from safety_audit.reports import (  # noqa: PLC0415
         build_report,
@@ -185,18 +194,18 @@ def _write_outputs(result: AuditResult, outputs: _Outputs) -> bool:
         write_overlay,
     )
 
-    if outputs.json_stdout:
-        from safety_audit.reports import dumps, result_to_dict  # noqa: PLC0415
-
-        click.echo(dumps(result_to_dict(result)), nl=False)
-    if outputs.json is not None:
-        write_json(result, outputs.json)
-    if outputs.html is not None or outputs.pdf is not None:
+    if outputs.json_stdout or any(o is not None for o in (outputs.json, outputs.html, outputs.pdf)):
         data = build_report(result)
+        if outputs.json_stdout:
+            from safety_audit.reports import dumps, report_to_dict  # noqa: PLC0415
+
+            click.echo(dumps(report_to_dict(data, run_at=run_at)), nl=False)
+        if outputs.json is not None:
+            write_json(data, outputs.json, run_at=run_at)
         if outputs.html is not None:
-            render_html(data, outputs.html)
+            render_html(data, outputs.html, generated_at=run_at)
         if outputs.pdf is not None:
-            render_pdf(data, outputs.pdf)
+            render_pdf(data, outputs.pdf, generated_at=run_at)
     if outputs.mcap is not None:
         write_overlay(result, outputs.mcap)
     if outputs.export is not None:

@@ -63,6 +63,9 @@ from safety_audit.reports._data import (
     RunRow as RunRow,
 )
 from safety_audit.reports._data import (
+    RunTime as RunTime,
+)
+from safety_audit.reports._data import (
     SkillView as SkillView,
 )
 from safety_audit.reports._data import (
@@ -94,6 +97,9 @@ from safety_audit.reports._data import (
 )
 from safety_audit.reports._data import (
     build_report as build_report,
+)
+from safety_audit.reports._data import (
+    run_time as run_time,
 )
 from safety_audit.reports._explain import explanation_to_dict as explanation_to_dict
 from safety_audit.reports._explain import format_explanation as format_explanation
@@ -164,6 +170,7 @@ __all__ = [
     "ReportData",
     "RequestRow",
     "RunRow",
+    "RunTime",
     "SkillView",
     "TaskView",
     "ThresholdsView",
@@ -195,6 +202,7 @@ __all__ = [
     "replay_to_dict",
     "report_to_dict",
     "result_to_dict",
+    "run_time",
     "schema_path",
     "sweep_figure",
     "tuning_document",

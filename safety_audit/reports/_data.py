@@ -15,11 +15,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Iterable, Mapping
+from datetime import UTC, datetime
 from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
+from safety_audit.errors import ConfigError
 from safety_audit.model.score import Level
 from safety_audit.readers import IntegrityKind
 from safety_audit.reports._decompose import Decomposition, decomposition
@@ -86,6 +89,7 @@ __all__ = [
     "ReportData",
     "RequestRow",
     "RunRow",
+    "RunTime",
     "SkillView",
     "TaskView",
     "ThresholdsView",
@@ -97,7 +101,101 @@ __all__ = [
     "UnknownRow",
     "VerdictView",
     "build_report",
+    "recording_span",
+    "run_time",
 ]
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class RunTime:
+    """When the audit ran (not the recording's log time), and where that time came from.
+
+    Attributes:
+        at: The time, UTC, whole seconds.
+        source: ``"clock"`` (the wall clock when the report was made), ``"SOURCE_DATE_EPOCH"``
+            (pinned by that environment variable, for byte-identical output) or ``"given"``
+            (passed in by the caller).
+    """
+
+    at: datetime
+    source: str
+
+    @property
+    def iso(self) -> str:
+        """ISO 8601 UTC text, as the JSON result carries it (``2026-06-01T10:02:12Z``)."""
+        return self.at.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+    @property
+    def label(self) -> str:
+        """The line a report shows: ``2026-06-01 10:02:12 UTC (wall clock)``."""
+        how = {"clock": "wall clock", "given": "given by the caller"}.get(self.source, self.source)
+        return f"{self.at.strftime('%Y-%m-%d %H:%M:%S')} UTC ({how})"
+
+
+def run_time(at: datetime | RunTime | None = None) -> RunTime:
+    """Return when the audit ran: ``at``, else ``SOURCE_DATE_EPOCH``, else the wall clock now.
+
+    ``SOURCE_DATE_EPOCH`` follows reproducible-builds.org: a non-negative integer number of
+    seconds since 1970-01-01 00:00:00 UTC. A malformed value is an error (the convention asks a
+    build to fail rather than silently use the clock).
+
+    Args:
+        at: An explicit time (a naive one is taken as UTC), or a run time already resolved.
+
+    Returns:
+        The run time, truncated to whole seconds.
+
+    Raises:
+        ConfigError: ``SOURCE_DATE_EPOCH`` is set but is not a non-negative integer.
+    """
+    if isinstance(at, RunTime):
+        return at
+    if at is not None:
+        when = at.replace(tzinfo=UTC) if at.tzinfo is None else at.astimezone(UTC)
+        return RunTime(when.replace(microsecond=0), "given")
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is not None:
+        text = epoch.strip()
+        try:
+            if not text.isdigit():
+                raise ValueError(text)
+            return RunTime(datetime.fromtimestamp(int(text), UTC), "SOURCE_DATE_EPOCH")
+        except (ValueError, OverflowError, OSError) as err:
+            msg = (
+                "SOURCE_DATE_EPOCH must be a non-negative integer number of seconds since "
+                f"1970-01-01 UTC, got {epoch[:40]!r}"
+            )
+            raise ConfigError(msg) from err
+    return RunTime(datetime.now(UTC).replace(microsecond=0), "clock")
+
+
+def _utc(t_ns: int) -> datetime | None:
+    """A log time as a UTC datetime (whole seconds), or None when it is not a calendar date."""
+    try:
+        return datetime.fromtimestamp(t_ns // 1_000_000_000, UTC)
+    except (ValueError, OverflowError, OSError):
+        return None
+
+
+def recording_span(provenance: Provenance) -> str:
+    """The recording's own first and last message, log time, as a report shows them.
+
+    Args:
+        provenance: The report's provenance.
+
+    Returns:
+        ``2026-06-01 10:00:00 – 10:02:12 UTC (log time)`` (the date repeated when the
+        recording crosses midnight), or a note when the recording has no message.
+    """
+    start, end = provenance.start_ns, provenance.end_ns
+    if start == 0 and end == 0:
+        return "no message (no log time)"
+    first, last = _utc(start), _utc(end)
+    if first is None or last is None:
+        return f"{start} ns \N{EN DASH} {end} ns (log time, not a calendar date)"
+    tail = "%H:%M:%S" if first.date() == last.date() else "%Y-%m-%d %H:%M:%S"
+    return f"{first.strftime('%Y-%m-%d %H:%M:%S')} \N{EN DASH} {last.strftime(tail)} UTC (log time)"
+
 
 _LOSSY = (IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED, IntegrityKind.DECODE_ERROR)
 """Integrity findings that lose data: a level of High over what was read is not High."""

@@ -15,9 +15,18 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from safety_audit.reports._data import Decomposition, FaultRow, ReportData, build_report
+from safety_audit.reports._data import (
+    Decomposition,
+    FaultRow,
+    ReportData,
+    RunTime,
+    build_report,
+    run_time,
+)
 
 if TYPE_CHECKING:
+    from datetime import datetime
+
     from safety_audit.pipeline import AuditResult
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "dumps", "report_to_dict", "result_to_dict", "write_json"]
@@ -71,28 +80,45 @@ def _worst_to_dict(d: Decomposition | None) -> dict[str, object] | None:
     }
 
 
-def result_to_dict(result: AuditResult) -> dict[str, object]:
+def result_to_dict(
+    result: AuditResult, *, run_at: datetime | RunTime | None = None
+) -> dict[str, object]:
     """Return the versioned JSON result of an audit as plain Python values.
 
     Args:
         result: The audit result.
+        run_at: When the audit ran (``audit.run_at``); defaults to ``SOURCE_DATE_EPOCH`` if
+            set, else the wall clock now (:func:`~safety_audit.reports._data.run_time`).
 
     Returns:
         A dict of str, int, float, bool, None, lists and dicts only; no NaN.
+
+    Raises:
+        ConfigError: ``SOURCE_DATE_EPOCH`` is malformed.
     """
-    return report_to_dict(build_report(result))
+    return report_to_dict(build_report(result), run_at=run_at)
 
 
-def write_json(result: AuditResult, path: Path | str) -> None:
+def write_json(
+    result: AuditResult | ReportData,
+    path: Path | str,
+    *,
+    run_at: datetime | RunTime | None = None,
+) -> None:
     """Write the versioned JSON result of an audit.
 
     Args:
-        result: The audit result.
+        result: The audit result, or its report data already built.
         path: Output file; overwritten.
+        run_at: When the audit ran, as :func:`result_to_dict` takes it.
+
+    Raises:
+        ConfigError: ``SOURCE_DATE_EPOCH`` is malformed.
     """
     from safety_audit.outputs import write_text  # noqa: PLC0415 - atomic, never truncated
 
-    write_text(path, dumps(result_to_dict(result)))
+    data = result if isinstance(result, ReportData) else build_report(result)
+    write_text(path, dumps(report_to_dict(data, run_at=run_at)))
 
 
 def dumps(result: dict[str, object]) -> str:
@@ -100,14 +126,26 @@ def dumps(result: dict[str, object]) -> str:
     return json.dumps(result, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def report_to_dict(data: ReportData) -> dict[str, object]:
-    """Return the versioned JSON result of already-built report data."""
+def report_to_dict(
+    data: ReportData, *, run_at: datetime | RunTime | None = None
+) -> dict[str, object]:
+    """Return the versioned JSON result of already-built report data.
+
+    ``audit.run_at`` is when the audit ran (``run_at``, else ``SOURCE_DATE_EPOCH``, else the
+    wall clock), ``audit.run_at_source`` which of them; ``recording.start_ns``/``end_ns`` are
+    the recording's own log time.
+
+    Raises:
+        ConfigError: ``SOURCE_DATE_EPOCH`` is malformed.
+    """
     prov = data.provenance
     verdict = data.verdict
+    run = run_time(run_at)
     return {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
         "tool_version": prov.tool_version,
+        "audit": {"run_at": run.iso, "run_at_source": run.source},
         "recording": {
             "path": prov.recording_path,
             "sha256": prov.recording_sha256,

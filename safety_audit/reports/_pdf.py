@@ -22,7 +22,7 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from safety_audit.reports._data import NOT_RUN, UNKNOWN
+from safety_audit.reports._data import NOT_RUN, UNKNOWN, RunTime, recording_span, run_time
 from safety_audit.reports._format import display, factor_label, fmt
 from safety_audit.reports._pdf_layout import MUTED, SMALL, Cell, Col, Flow
 
@@ -684,7 +684,7 @@ def _profile(flow: Flow, data: ReportData) -> None:
     )
 
 
-def _provenance(flow: Flow, data: ReportData, stamp: str) -> None:
+def _provenance(flow: Flow, data: ReportData, stamp: str, span: str) -> None:
     p = data.provenance
     flow.heading("Provenance")
     flow.kv(
@@ -694,6 +694,7 @@ def _provenance(flow: Flow, data: ReportData, stamp: str) -> None:
             ("Format", p.recording_format),
             ("SHA-256", p.recording_sha256),
             ("Size", f"{p.recording_size_bytes} B"),
+            ("Recording time", span),
             ("Log time", f"{p.start_ns} ns to {p.end_ns} ns"),
             ("Profile", f"{p.profile_name} ({p.profile_source})"),
             ("Profile SHA-256", p.profile_sha256),
@@ -711,7 +712,7 @@ def _provenance(flow: Flow, data: ReportData, stamp: str) -> None:
                 'Robot", Robotics 7(3), 32, 2018, doi:10.3390/robotics7030032, with the errata '
                 "and decisions of docs/model.md.",
             ),
-            ("Generated", stamp),
+            ("Audit run", stamp),
         ]
     )
     flow.para(
@@ -721,33 +722,37 @@ def _provenance(flow: Flow, data: ReportData, stamp: str) -> None:
     )
 
 
-def render_pdf(data: ReportData, path: Path | str, *, generated_at: datetime | None = None) -> None:
+def render_pdf(
+    data: ReportData, path: Path | str, *, generated_at: datetime | RunTime | None = None
+) -> None:
     """Write the report as a paginated PDF with the HTML report's sections and figures.
 
     Args:
         data: The report data from :func:`~safety_audit.reports.build_report`.
         path: Output file; overwritten.
-        generated_at: Timestamp shown in the report; defaults to ``SOURCE_DATE_EPOCH`` or the
-            recording's end time, never the wall clock.
+        generated_at: When the audit ran, as the HTML report takes it (``SOURCE_DATE_EPOCH``
+            if set, else the wall clock now); the recording's own log time is shown beside it.
 
     Raises:
-        ReportError: ``SOURCE_DATE_EPOCH`` is malformed.
+        ConfigError: ``SOURCE_DATE_EPOCH`` is malformed.
     """
     # Deferred so that importing safety_audit.reports loads no matplotlib.
     from matplotlib.backends.backend_pdf import PdfPages  # noqa: PLC0415
 
     from safety_audit.reports._figures import figure_specs, style  # noqa: PLC0415
-    from safety_audit.reports._html import resolve_generated_at  # noqa: PLC0415
     from safety_audit.reports._text import clean  # noqa: PLC0415
 
-    stamp = resolve_generated_at(data, generated_at).strftime("%Y-%m-%dT%H:%M:%SZ")
+    run, span = run_time(generated_at), recording_span(data.provenance)
     prov = data.provenance
     name = (
         prov.recording_path
         if len(prov.recording_path) <= 90
         else ("\N{HORIZONTAL ELLIPSIS}" + prov.recording_path[-89:])
     )
-    footer = f"safety-audit {prov.tool_version} \N{EM DASH} audit of {name} \N{EM DASH} {stamp}"
+    footer = (
+        f"safety-audit {prov.tool_version} \N{EM DASH} audit of {name} \N{EM DASH} "
+        f"audit run {run.label} \N{EM DASH} recording {span}"
+    )
     metadata = {
         "Title": clean(f"Safety audit of {prov.recording_path}"),
         "Creator": f"safety-audit {prov.tool_version}",
@@ -770,5 +775,5 @@ def render_pdf(data: ReportData, path: Path | str, *, generated_at: datetime | N
             _occurrence(flow, data)
             _reconfiguration(flow, data)
             _profile(flow, data)
-            _provenance(flow, data, stamp)
+            _provenance(flow, data, run.label, span)
             flow.finish()

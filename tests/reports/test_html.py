@@ -15,10 +15,10 @@ from typing import Any
 import pytest
 
 from safety_audit.detectors._records import Unknown
-from safety_audit.errors import ReportError
+from safety_audit.errors import ConfigError
 from safety_audit.pipeline import AuditResult
 from safety_audit.reports import build_report, render_html, result_to_dict
-from safety_audit.reports._html import resolve_generated_at
+from safety_audit.reports._data import RunTime, recording_span, run_time
 
 NETWORK = re.compile(r"(?i)\b(?:https?:)?//[a-z0-9.-]+\.[a-z]")
 
@@ -149,22 +149,66 @@ def test_renders_byte_identically(tmp_path: Path, abort_result: AuditResult) -> 
     assert (tmp_path / "a.html").read_bytes() == (tmp_path / "b.html").read_bytes()
 
 
-def test_timestamp_is_injected_never_the_clock(
+def test_run_time_is_the_clock_unless_pinned(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    before = datetime.now(UTC).replace(microsecond=0)
+    run = run_time()
+    assert run.source == "clock"
+    assert before <= run.at <= datetime.now(UTC)
+    assert run.at.microsecond == 0
+    given = datetime(2030, 1, 2, 3, 4, 5, 678, tzinfo=UTC)
+    assert run_time(given) == RunTime(given.replace(microsecond=0), "given")
+    assert run_time(datetime(2030, 1, 2, 3, 4, 5)).at == given.replace(microsecond=0)  # naive: UTC
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", " 1000000000 ")
+    pinned = run_time()
+    assert pinned == RunTime(datetime(2001, 9, 9, 1, 46, 40, tzinfo=UTC), "SOURCE_DATE_EPOCH")
+    assert pinned.iso == "2001-09-09T01:46:40Z"
+    assert pinned.label == "2001-09-09 01:46:40 UTC (SOURCE_DATE_EPOCH)"
+
+
+@pytest.mark.parametrize("bad", ["yesterday", "-1", "1.5", "", "1e9", "99999999999999999999"])
+def test_a_malformed_source_date_epoch_is_an_error(
+    bad: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", bad)
+    with pytest.raises(ConfigError, match="SOURCE_DATE_EPOCH must be a non-negative integer"):
+        run_time()
+
+
+def test_the_report_shows_the_run_and_the_recording_apart(
     tmp_path: Path, abort_result: AuditResult, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     data = build_report(abort_result)
     monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
-    end = datetime(2023, 11, 14, 22, 14, 20, 123456, tzinfo=UTC)  # the recording's end
-    assert resolve_generated_at(data) == end
-    given = datetime(2030, 1, 2, 3, 4, 5, tzinfo=UTC)
-    assert resolve_generated_at(data, given) == given
+    render_html(data, tmp_path / "now.html")
+    text = " ".join(" ".join(parse(tmp_path / "now.html").text).split())
+    today = datetime.now(UTC).strftime("%Y-%m-%d")
+    assert f"Audit run {today}" in text
+    assert "UTC (wall clock)" in text
+    span = "2023-11-14 22:13:20 \N{EN DASH} 22:14:20 UTC (log time)"
+    assert recording_span(data.provenance) == span
+    assert f"Recording time {span}" in text
+    assert "2023-11-14T22:14:20Z" not in text  # the recording's end is not the run time
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1000000000")
-    assert resolve_generated_at(data) == datetime(2001, 9, 9, 1, 46, 40, tzinfo=UTC)
     render_html(data, tmp_path / "epoch.html")
-    assert "2001-09-09T01:46:40Z" in (tmp_path / "epoch.html").read_text()
-    monkeypatch.setenv("SOURCE_DATE_EPOCH", "yesterday")
-    with pytest.raises(ReportError, match="SOURCE_DATE_EPOCH"):
-        resolve_generated_at(data)
+    text = " ".join(" ".join(parse(tmp_path / "epoch.html").text).split())
+    assert "Audit run 2001-09-09 01:46:40 UTC (SOURCE_DATE_EPOCH)" in text
+    assert f"Recording: {span}" in text  # the footer says both
+
+
+def test_recording_span_is_labelled_for_odd_log_times(abort_result: AuditResult) -> None:
+    import dataclasses  # noqa: PLC0415
+
+    prov = build_report(abort_result).provenance
+    day = 86_400 * 10**9
+    crossing = dataclasses.replace(prov, start_ns=day - 10**9, end_ns=day + 10**9)
+    assert recording_span(crossing) == (
+        "1970-01-01 23:59:59 \N{EN DASH} 1970-01-02 00:00:01 UTC (log time)"
+    )
+    empty = dataclasses.replace(prov, start_ns=0, end_ns=0)
+    assert recording_span(empty) == "no message (no log time)"
+    huge = dataclasses.replace(prov, start_ns=0, end_ns=10**30)
+    assert "not a calendar date" in recording_span(huge)
 
 
 def test_hostile_text_is_escaped(rendered: dict[str, Path], cases: Any) -> None:
@@ -193,7 +237,7 @@ def test_embedded_json_is_the_result(
     embedded = json.loads(body)
     assert validate(embedded) == []
     report = embedded.pop("report")
-    assert report == {"generated_at": "2023-11-14T22:14:20Z"}
+    assert report == {"generated_at": embedded["audit"]["run_at"]}
     assert embedded == json.loads(json.dumps(result_to_dict(abort_result)))
 
 
