@@ -11,6 +11,12 @@ Schemas (``jsonschema`` schema encoding), so the viewers decode them without a p
   or HIGH.
 - ``/safety_audit/tasks/<task>/S``: the task's cumulative score S where it changes; no message
   for a task none of whose skills was assessed.
+
+Both score channels are written as steps, because a plot (Foxglove's Plot panel, PlotJuggler)
+joins consecutive points with a straight line: 1 ns before each change the previous value is
+repeated, and the last value is repeated at the recording's end. Those repeated points carry
+``"hold": true``; a consumer that wants the changes only skips them. Between any two
+consecutive points of a score channel the value is constant, or they are 1 ns apart.
 - ``/safety_audit/supervisor/<task>/mode``: one message per transition of the replay.
 - ``/safety_audit/faults``: one message when each fault is raised and one when it clears.
 - ``/safety_audit/unknown``: one message where each UNKNOWN interval starts and one where it
@@ -56,6 +62,12 @@ _LEVELS = [level.name for level in Level] + [UNKNOWN, NOT_RUN]
 _T_S = {
     "type": "number",
     "description": "Seconds since the recording's first message (log time).",
+}
+
+_HOLD = {
+    "const": True,
+    "description": "Present on a repeated point only: the previous value 1 ns before a change, "
+    "or the last value at the recording's end, so that plots draw steps, not ramps.",
 }
 
 
@@ -107,14 +119,20 @@ SCHEMAS: dict[str, bytes] = {
                 "type": "boolean",
                 "description": "False for a skill that never ran: no R, level NOT_RUN.",
             },
+            "hold": _HOLD,
         },
-        {"R"},
+        {"R", "hold"},
     ),
     "safety_audit.TaskScore": _schema(
         "safety_audit.TaskScore",
         "A task's cumulative score S (sum of its essential skills' R, UNKNOWN counted as 0).",
-        {"t_s": _T_S, "task": {"type": "string"}, "S": {"type": "number", "minimum": 0}},
-        set(),
+        {
+            "t_s": _T_S,
+            "task": {"type": "string"},
+            "S": {"type": "number", "minimum": 0},
+            "hold": _HOLD,
+        },
+        {"hold"},
     ),
     "safety_audit.SupervisorTransition": _schema(
         "safety_audit.SupervisorTransition",
@@ -222,8 +240,31 @@ class _Overlay:
         return len(self.channels) - 1
 
     def add(self, channel: int, t_s: float, message: dict[str, object]) -> None:
+        self.add_ns(channel, self.log_time(t_s), message)
+
+    def add_ns(self, channel: int, t_ns: int, message: dict[str, object]) -> None:
         data = json.dumps(message, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
-        self.messages.append((self.log_time(t_s), channel, len(self.messages), data.encode()))
+        self.messages.append((t_ns, channel, len(self.messages), data.encode()))
+
+    def steps(self, channel: int, points: list[tuple[float, dict[str, object]]], end: int) -> None:
+        """Add a step series: each (t_s, message) at its change, the previous one held 1 ns before.
+
+        The last message is held at ``end`` (the recording's last log time [ns]) too, so that a
+        line plot draws flat steps from change to change, never ramps.
+        """
+        previous: tuple[int, dict[str, object]] | None = None
+        for t_s, point in points:
+            t_ns = self.log_time(t_s)
+            if previous is not None and t_ns - 1 > previous[0]:
+                self._hold(channel, previous[1], t_ns - 1)
+            self.add_ns(channel, t_ns, point)
+            previous = (t_ns, point)
+        if previous is not None and end > previous[0]:
+            self._hold(channel, previous[1], end)
+
+    def _hold(self, channel: int, point: dict[str, object], t_ns: int) -> None:
+        held = point | {"t_s": (t_ns - self.start_ns) / 1e9, "hold": True}
+        self.add_ns(channel, t_ns, held)
 
     def log_time(self, t_s: float) -> int:
         """Seconds since the start back to log time (exact to the ns for weeks of recording)."""
@@ -245,8 +286,10 @@ def _collect(data: ReportData) -> _Overlay:
     def say(t_s: float, level: int, text: str) -> None:
         lines.append((t_s, level, text))
 
+    end = data.provenance.end_ns
     for skill in data.skills:
         channel = out.channel(f"{PREFIX}/skills/{skill.name}/score", "safety_audit.SkillScore")
+        points: list[tuple[float, dict[str, object]]] = []
         for step in skill.steps:
             message: dict[str, object] = {"t_s": step.t_s, "skill": skill.name}
             if step.score is not None:
@@ -259,7 +302,8 @@ def _collect(data: ReportData) -> _Overlay:
                 "partial_unknown": step.partial_unknown,
                 "ran": skill.ran,
             }
-            out.add(channel, step.t_s, message)
+            points.append((step.t_s, message))
+        out.steps(channel, points, end)
         if not skill.ran:
             say(0.0, _WARNING, f"skill {skill.name}: not run (no score, no level)")
     if data.verdict.nothing_assessed:
@@ -271,8 +315,11 @@ def _collect(data: ReportData) -> _Overlay:
         )
     for task in data.tasks:
         channel = out.channel(f"{PREFIX}/tasks/{task.name}/S", "safety_audit.TaskScore")
-        for t_s, value in task.s_steps:
-            out.add(channel, t_s, {"t_s": t_s, "task": task.name, "S": value})
+        out.steps(
+            channel,
+            [(t_s, {"t_s": t_s, "task": task.name, "S": v}) for t_s, v in task.s_steps],
+            end,
+        )
     for task in data.tasks:
         channel = out.channel(
             f"{PREFIX}/supervisor/{task.name}/mode", "safety_audit.SupervisorTransition"

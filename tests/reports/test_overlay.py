@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import re
 import shutil
 from collections import defaultdict
 from pathlib import Path
@@ -195,7 +197,8 @@ def test_skill_and_task_channels_follow_the_json_timeline(
         ov = overlay_of(result, tmp_path / f"{n}.mcap")
         doc: dict[str, Any] = result_to_dict(result)
         for skill in doc["skills"]:
-            messages = ov.docs(f"/safety_audit/skills/{skill['name']}/score")
+            changes = ov.docs(f"/safety_audit/skills/{skill['name']}/score")
+            messages = [m for m in changes if not m.get("hold")]
             assert len(messages) == len(skill["timeline"])
             for m, step in zip(messages, skill["timeline"], strict=True):
                 assert m["t_s"] == step["t_s"]
@@ -204,11 +207,81 @@ def test_skill_and_task_channels_follow_the_json_timeline(
                 assert m["unknown"] is (step["score"] is None)
                 assert m["primitive"] == step["primitive"]
                 assert m["partial_unknown"] == step["partial_unknown"]
-        s_values = [m["S"] for m in ov.docs("/safety_audit/tasks/inspection/S")]
+        s_values = [
+            m["S"] for m in ov.docs("/safety_audit/tasks/inspection/S") if not m.get("hold")
+        ]
         assert s_values[0] == 0.0
         assert max(s_values) == max(
             (p["score"] or 0.0) for s in doc["skills"] for p in s["timeline"]
         )
+
+
+SCORE_TOPIC = re.compile(r"^/safety_audit/(?:skills/[^/]+/score|tasks/[^/]+/S)$")
+
+
+def _value(doc: dict[str, Any]) -> tuple[object, ...]:
+    """What a plot of a score channel draws from one message (everything but time and hold)."""
+    return tuple(sorted((k, v) for k, v in doc.items() if k not in {"t_s", "hold"}))
+
+
+def _step_cases(cases: Any) -> dict[str, AuditResult]:
+    """Audits whose score channels step in different ways: faults, UNKNOWN, several skills."""
+    at = cases.at
+    multi = cases.multi_skill_profile()
+    return {
+        "faults": cases.make_result(faults=cases.thruster_faults()),
+        "unknown": cases.make_result(
+            faults=cases.thruster_faults(),
+            unknown=[Unknown("goto", "acceleration_control", at(5.0), at(9.0), "imu stale")],
+        ),
+        "unknown-to-end": cases.make_result(
+            unknown=[Unknown("goto", "acceleration_control", at(30.0), at(60.0), "imu stale")],
+        ),
+        "quiet": cases.make_result(),
+        "multi": cases.make_result(faults=cases.thruster_faults(), profile=multi),
+    }
+
+
+def test_score_channels_are_steps(
+    thruster: AuditResult, no_imu: AuditResult, cases: Any, tmp_path: Path
+) -> None:
+    results = {"thruster": thruster, "no_imu": no_imu} | _step_cases(cases)
+    for name, result in results.items():
+        ov = overlay_of(result, tmp_path / f"{name}.mcap")
+        end = result.recording.end_ns
+        topics = sorted(t for t in ov.by_topic if SCORE_TOPIC.match(t))
+        assert any("/skills/" in t for t in topics), name
+        assert any("/tasks/" in t for t in topics), name
+        changed = 0
+        for topic in topics:
+            points = ov.by_topic[topic]
+            assert [t for t, _ in points] == sorted(t for t, _ in points), (name, topic)
+            for (t0, a), (t1, b) in itertools.pairwise(points):
+                # A line between two points is flat, or vertical (1 ns wide): a step, no ramp.
+                assert _value(a) == _value(b) or t1 - t0 <= 1, (name, topic, t0, t1)
+                if _value(a) != _value(b):
+                    changed += 1
+                    assert b.get("hold") is None, (name, topic, t1)  # a change is never a hold
+                    assert a.get("hold") is True or t1 - t0 == 0, (name, topic, t0)
+            last_t, last = points[-1]
+            assert last_t == end, (name, topic)  # the last value reaches the recording's end
+            assert last.get("hold") is True or len(points) == 1 or last_t == points[-2][0] + 1
+        assert changed > 0 or name == "quiet", name
+
+
+def test_a_hold_repeats_the_value_before_it(thruster: AuditResult, tmp_path: Path) -> None:
+    ov = overlay_of(thruster, tmp_path / "o.mcap")
+    start = thruster.recording.start_ns
+    r = ov.by_topic["/safety_audit/skills/goto/score"]
+    held = [(i, t, doc) for i, (t, doc) in enumerate(r) if doc.get("hold")]
+    changes = [doc for _, doc in r if not doc.get("hold")]
+    assert len(changes) >= 10  # R steps many times in the thruster sample
+    assert len(held) == len(changes)  # one before every change but the first, one at the end
+    for i, t_ns, doc in held:
+        assert doc["t_s"] == (t_ns - start) / 1e9
+        assert _value(doc) == _value(r[i - 1][1])
+        if i + 1 < len(r):
+            assert r[i + 1][0] == t_ns + 1
 
 
 def test_unknown_intervals_start_and_end(no_imu: AuditResult, tmp_path: Path) -> None:
