@@ -110,6 +110,9 @@ def batch(
         check_outputs(_batch_outputs(out_dir, missions), inputs)
         overrides = read_overrides(assignments, overrides_path)
         profile = load_overridden_profile(profile_path, overrides)
+        from safety_audit.reports import run_time  # noqa: PLC0415 - keeps --help light
+
+        run_time()  # a malformed SOURCE_DATE_EPOCH fails once here, not in every mission
         result = run_batch(
             paths,
             out_dir,
