@@ -8,24 +8,29 @@ repository root, and the reports name their recordings that way, as a user who r
     python reports/make_gallery.py --no-pdf   # without the PDFs
     python reports/make_gallery.py zarco_nominal   # only the named reports (the index lists all)
     python reports/make_gallery.py --index-only    # only index.html, from the JSON results
+    python reports/make_gallery.py --out /tmp/g    # into another folder (to compare two runs)
 
 gallery.tsv has one report a line: name, recording, profile and what it shows, tab-separated.
 A recording that is not beside this checkout (the real Husky bag lives in ../shared/realdata) is
 skipped with a note and its report, if any, is kept; the index is built from every report's JSON
 result. The output is deterministic: the same recordings, profiles and tool version give the same
-bytes.
+bytes. The reports' "audit run" time is ``SOURCE_DATE_EPOCH`` (reproducible-builds.org): the
+environment's if set, else the time of the checkout's last commit (``git log -1 --format=%ct``),
+so a regeneration at the same commit gives the same bytes; the reports label it as such.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
+import subprocess
 import sys
 import time
 import warnings
 from pathlib import Path
 
-from safety_audit.audit import audit, tool_version
+from safety_audit.pipeline import audit, tool_version
 from safety_audit.profile import load_profile
 from safety_audit.reports import (
     build_report,
@@ -54,13 +59,39 @@ def read_list(path: Path) -> list[tuple[str, str, str, str]]:
     return rows
 
 
+def pin_source_date_epoch() -> str:
+    """Set ``SOURCE_DATE_EPOCH`` unless it is set: the last commit's time; return it."""
+    if os.environ.get("SOURCE_DATE_EPOCH"):
+        return os.environ["SOURCE_DATE_EPOCH"]
+    git = shutil.which("git")
+    if git is None:
+        sys.exit("set SOURCE_DATE_EPOCH (git is not here to give the last commit's time)")
+    done = subprocess.run(
+        [git, "-C", str(ROOT), "log", "-1", "--format=%ct"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    epoch = done.stdout.strip()
+    if done.returncode != 0 or not epoch.isdigit():
+        sys.exit("set SOURCE_DATE_EPOCH (no git commit to take the time from)")
+    os.environ["SOURCE_DATE_EPOCH"] = epoch
+    return epoch
+
+
 def main(argv: list[str] | None = None) -> int:
     """Render the reports asked for, then the index; return the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("names", nargs="*", help="render only these reports")
     parser.add_argument("--no-pdf", action="store_true", help="do not write the PDF reports")
     parser.add_argument("--index-only", action="store_true", help="only rewrite index.html")
+    parser.add_argument(
+        "--out", type=Path, default=HERE, help="write into this folder (default: reports/)"
+    )
     args = parser.parse_args(argv)
+    out: Path = args.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"SOURCE_DATE_EPOCH={pin_source_date_epoch()} (the reports' audit run time)")
     rows = read_list(HERE / "gallery.tsv")
     unknown = set(args.names) - {name for name, _, _, _ in rows}
     if unknown:
@@ -79,29 +110,29 @@ def main(argv: list[str] | None = None) -> int:
         for warning in caught:
             print(f"{name}: warning: {warning.message}")
         data = build_report(result)
-        write_json(result, HERE / f"{name}.json")
-        render_html(data, HERE / f"{name}.html")
+        write_json(data, out / f"{name}.json")
+        render_html(data, out / f"{name}.html")
         if not args.no_pdf:
-            render_pdf(data, HERE / f"{name}.pdf")
+            render_pdf(data, out / f"{name}.pdf")
         print(f"{name}: {time.perf_counter() - started:.1f} s")
     entries = []
     for name, _, _, description in rows:
-        result_path = HERE / f"{name}.json"
+        result_path = out / f"{name}.json"
         if not result_path.is_file():
             print(f"{name}: not in the index, it has no JSON result yet")
             continue
         links = {
-            kind: f"{name}.{kind}" if (HERE / f"{name}.{kind}").is_file() else None
+            kind: f"{name}.{kind}" if (out / f"{name}.{kind}").is_file() else None
             for kind in ("html", "pdf", "json")
         }
         entries.append(gallery_entry(name, description, result_path, links))
     render_index(
         entries,
-        HERE / "index.html",
+        out / "index.html",
         title="safety-audit gallery: the reports of the shipped sample recordings",
         tool_version=tool_version(),
     )
-    print(f"index: {len(entries)} report(s) in {HERE / 'index.html'}")
+    print(f"index: {len(entries)} report(s) in {out / 'index.html'}")
     return 0
 
 
