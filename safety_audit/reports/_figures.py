@@ -320,22 +320,74 @@ def _threshold_labels(skill: SkillView, tasks: Sequence[TaskView]) -> dict[float
     return out
 
 
+THRESHOLD_LABEL = "threshold-label"
+"""The gid of each threshold's label (the tests find them by it)."""
+
+_LABEL_PT = 8.5 * 1.25 + 2.0 * 1.0
+"""Height of one threshold label: its font size, line spacing and box padding. [pt]"""
+
+
+def spread(wanted: Sequence[float], gap: float, low: float = 0.0, high: float = 1.0) -> list[float]:
+    """Place labels on one axis as near their wish as possible and at least ``gap`` apart.
+
+    A 1-D repulsion: each label is pushed up off the one below it, then, if the top one is past
+    ``high``, the stack is pushed down from there. Labels that cannot all fit between ``low``
+    and ``high`` keep their gap and run below ``low`` rather than overlap.
+
+    Args:
+        wanted: Wished positions, ascending (axes fraction, say).
+        gap: Least distance between two labels' positions (a label's height).
+        low: Lowest position.
+        high: Highest position (of a label's base).
+
+    Returns:
+        The positions, ascending, in the order of ``wanted``.
+    """
+    out: list[float] = []
+    for w in wanted:
+        out.append(max(w, out[-1] + gap) if out else max(w, low))
+    if out and out[-1] > high:
+        out[-1] = high
+        for i in range(len(out) - 2, -1, -1):
+            out[i] = min(out[i], out[i + 1] - gap)
+    return out
+
+
+def _threshold_value(value: float) -> str:
+    """A threshold as its label shows it: whole scores as such, others to 3 places at most."""
+    if float(value).is_integer():
+        return fmt(value, 0)
+    return f"{value:.3f}".rstrip("0").rstrip(".")
+
+
 def _draw_thresholds(ax: Axes, skill: SkillView, tasks: Sequence[TaskView], top: float) -> None:
-    side = blended_transform_factory(ax.transAxes, ax.transData)
-    for value, names in sorted(_threshold_labels(skill, tasks).items()):
-        if value > top:
-            continue
+    """Draw each threshold's line, its label just above it, labels moved apart when close.
+
+    Equal thresholds share one label (``Xcrit = Ycrit = 20``); close ones get one label each,
+    spread in axes coordinates so that no two overlap (each names its value, so a label moved
+    off its line still says which it is).
+    """
+    drawn = [(v, n) for v, n in sorted(_threshold_labels(skill, tasks).items()) if v <= top]
+    low = -0.025 * top  # the axes' lower limit, as _draw_skill sets it
+    fig = ax.figure
+    height_in = fig.get_size_inches()[1] if isinstance(fig, Figure) else 4.0
+    height_in *= ax.get_position().height
+    # The axes' height before constrained layout, which only grows it here: a safe estimate.
+    gap = _LABEL_PT / (72.0 * height_in)
+    wanted = [(value - low) / (top - low) + 0.006 for value, _ in drawn]
+    for (value, names), y in zip(drawn, spread(wanted, gap, 0.0, 1.0 - gap), strict=True):
         ax.axhline(value, color=THRESHOLD_COLOUR, lw=1.0, ls=(0, (5, 3)), zorder=2)
         ax.text(
             0.004,
-            value + top * 0.006,
-            clean(f"{' = '.join(names)} = {fmt(value, 0)}"),
-            transform=side,
+            y,
+            clean(f"{' = '.join(names)} = {_threshold_value(value)}"),
+            transform=ax.transAxes,
             va="bottom",
             ha="left",
             fontsize=8.5,
             color=THRESHOLD_COLOUR,
             zorder=6,
+            gid=THRESHOLD_LABEL,
             bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.75, "pad": 1.0},
         )
 

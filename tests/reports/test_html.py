@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -341,3 +342,125 @@ def test_nothing_assessed(tmp_path: Path, cases: Any) -> None:
     html = (tmp_path / "none.html").read_text()
     assert "No skill could be assessed at any time" in html
     assert "no skill execution found" in html
+
+
+# --- long missions: the runs table folds past 20 rows, so the plots stay near the top ---------
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+_HARNESS = """<!DOCTYPE html><html><body style="margin:0">
+<iframe id="f" src="{src}" style="width:{width}px;height:900px;border:0"></iframe>
+<pre id="out"></pre>
+<script>
+document.getElementById("f").addEventListener("load", function () {{
+  var d = this.contentDocument, out = {{width: d.documentElement.scrollWidth}};
+  {ids}.forEach(function (id) {{
+    var e = d.getElementById(id);
+    out[id] = e ? e.getBoundingClientRect().top + d.defaultView.scrollY : null;
+  }});
+  document.getElementById("out").textContent = JSON.stringify(out);
+}});
+</script></body></html>
+"""
+
+
+def measure(page: Path, ids: list[str], width: int = 1300) -> dict[str, Any]:
+    """Lay a page out in headless Chromium at ``width`` px; return its scroll width and the
+    top of each element by id [px]. The page is framed by a harness whose script measures it
+    (the report itself runs no script)."""
+    assert CHROMIUM is not None
+    harness = page.with_name(f"{page.stem}.measure.html")
+    harness.write_text(
+        _HARNESS.format(src=page.name, width=width, ids=json.dumps(ids)), encoding="utf-8"
+    )
+    run = subprocess.run(
+        [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--allow-file-access-from-files",
+            "--host-resolver-rules=MAP * ~NOTFOUND",
+            f"--user-data-dir={page.parent / 'chromium-profile'}",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            harness.resolve().as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    found = re.search(r'<pre id="out">([^<]*)</pre>', run.stdout)
+    assert found, run.stderr[-2000:]
+    assert found.group(1), run.stderr[-2000:]
+    result: dict[str, Any] = json.loads(found.group(1).replace("&quot;", '"'))
+    return result
+
+
+def long_mission(cases: Any, count: int) -> AuditResult:
+    """A mission of ``count`` GoTo runs, 10 s apart, one of them aborted."""
+    from safety_audit.detectors._records import SkillRun  # noqa: PLC0415
+    from safety_audit.profile import load_profile  # noqa: PLC0415
+
+    params = dict(load_profile().skills["goto"].params)
+    at = cases.at
+    runs = [
+        SkillRun(
+            "goto",
+            "inspection",
+            i,
+            at(2.0 + 10 * i),
+            at(10.0 + 10 * i),
+            params,
+            "aborted" if i == count // 2 else "success",
+        )
+        for i in range(count)
+    ]
+    return cases.make_result(
+        runs=runs, duration_s=10.0 * count + 20.0, faults=cases.thruster_faults()
+    )
+
+
+def runs_tables(path: Path) -> tuple[list[int], list[int]]:
+    """The skill-run numbers shown in view and those folded into the details element."""
+    raw = path.read_text(encoding="ascii")
+    section = raw[raw.index('<section id="mission">') : raw.index('<section id="trajectory">')]
+    folded = section.split('<details id="runs-rest">', 1)
+    rows = re.compile(r'<tr><td>goto</td><td>inspection</td><td class="num">(\d+)</td>')
+    shown = [int(n) for n in rows.findall(folded[0])]
+    rest = (
+        [int(n) for n in rows.findall(folded[1].split("</details>", 1)[0])]
+        if len(folded) > 1
+        else []
+    )
+    return shown, rest
+
+
+@pytest.mark.parametrize("count", [1, 20, 21, 120])
+def test_the_runs_table_folds_past_20_rows(cases: Any, tmp_path: Path, count: int) -> None:
+    path = tmp_path / "long.html"
+    render_html(build_report(long_mission(cases, count)), path)
+    shown, rest = runs_tables(path)
+    assert shown + rest == list(range(count))  # every run, once, in order
+    if count <= 20:
+        assert rest == []
+    else:
+        assert shown == list(range(10))
+        text = " ".join(" ".join(parse(path).text).split())
+        assert f"{count} skill runs. Results: success {count - 1}, aborted 1." in text
+        assert f"The other {count - 10} skill runs" in text
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
+def test_a_long_missions_plots_stay_near_the_top(cases: Any, tmp_path: Path) -> None:
+    short, long = tmp_path / "short.html", tmp_path / "long.html"
+    render_html(build_report(long_mission(cases, 1)), short)
+    render_html(build_report(long_mission(cases, 120)), long)
+    ids = ["timelines", "trajectory"]
+    a, b = measure(short, ids), measure(long, ids)
+    assert a["timelines"] is not None
+    assert b["timelines"] is not None
+    # Ten rows in view (plus a line and a fold) instead of 120: well under 1,000 px further down.
+    assert b["timelines"] - a["timelines"] < 700, (a, b)
+    assert b["width"] <= 1300
