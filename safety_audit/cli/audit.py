@@ -177,7 +177,7 @@ class _Outputs:
 
 
 def _run_at() -> RunTime:
-    """When the audit runs: ``SOURCE_DATE_EPOCH`` if set, else the wall clock; a malformed one is a ConfigError."""
+    """When the audit runs: ``SOURCE_DATE_EPOCH`` if set, else the wall clock (ConfigError)."""
     from safety_audit.reports import run_time  # noqa: PLC0415
 
     return run_time()
