@@ -320,8 +320,8 @@ def _threshold_labels(skill: SkillView, tasks: Sequence[TaskView]) -> dict[float
     return out
 
 
-THRESHOLD_LABEL = "threshold-label"
-"""The gid of each threshold's label (the tests find them by it)."""
+THRESHOLD_LABEL = "threshold-label-"
+"""The start of each threshold label's gid, numbered (an SVG id: unique in the figure)."""
 
 _LABEL_PT = 8.5 * 1.25 + 2.0 * 1.0
 """Height of one threshold label: its font size, line spacing and box padding. [pt]"""
@@ -375,7 +375,8 @@ def _draw_thresholds(ax: Axes, skill: SkillView, tasks: Sequence[TaskView], top:
     # The axes' height before constrained layout, which only grows it here: a safe estimate.
     gap = _LABEL_PT / (72.0 * height_in)
     wanted = [(value - low) / (top - low) + 0.006 for value, _ in drawn]
-    for (value, names), y in zip(drawn, spread(wanted, gap, 0.0, 1.0 - gap), strict=True):
+    placed = zip(drawn, spread(wanted, gap, 0.0, 1.0 - gap), strict=True)
+    for number, ((value, names), y) in enumerate(placed):
         ax.axhline(value, color=THRESHOLD_COLOUR, lw=1.0, ls=(0, (5, 3)), zorder=2)
         ax.text(
             0.004,
@@ -387,7 +388,7 @@ def _draw_thresholds(ax: Axes, skill: SkillView, tasks: Sequence[TaskView], top:
             fontsize=8.5,
             color=THRESHOLD_COLOUR,
             zorder=6,
-            gid=THRESHOLD_LABEL,
+            gid=f"{THRESHOLD_LABEL}{number}",
             bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.75, "pad": 1.0},
         )
 

@@ -55,7 +55,7 @@ def labels_of(cases: Any, overrides: dict[str, float]) -> list[Text]:
         FigureCanvasAgg(fig)
         spec.draw(fig)
         fig.canvas.draw()
-    return [t for t in fig.findobj(Text) if t.get_gid() == THRESHOLD_LABEL]
+    return [t for t in fig.findobj(Text) if (t.get_gid() or "").startswith(THRESHOLD_LABEL)]
 
 
 @pytest.mark.parametrize("name", list(THRESHOLDS))
