@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -15,10 +16,10 @@ from typing import Any
 import pytest
 
 from safety_audit.detectors._records import Unknown
-from safety_audit.errors import ReportError
+from safety_audit.errors import ConfigError
 from safety_audit.pipeline import AuditResult
 from safety_audit.reports import build_report, render_html, result_to_dict
-from safety_audit.reports._html import resolve_generated_at
+from safety_audit.reports._data import RunTime, recording_span, run_time
 
 NETWORK = re.compile(r"(?i)\b(?:https?:)?//[a-z0-9.-]+\.[a-z]")
 
@@ -149,22 +150,66 @@ def test_renders_byte_identically(tmp_path: Path, abort_result: AuditResult) -> 
     assert (tmp_path / "a.html").read_bytes() == (tmp_path / "b.html").read_bytes()
 
 
-def test_timestamp_is_injected_never_the_clock(
+def test_run_time_is_the_clock_unless_pinned(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    before = datetime.now(UTC).replace(microsecond=0)
+    run = run_time()
+    assert run.source == "clock"
+    assert before <= run.at <= datetime.now(UTC)
+    assert run.at.microsecond == 0
+    given = datetime(2030, 1, 2, 3, 4, 5, 678, tzinfo=UTC)
+    assert run_time(given) == RunTime(given.replace(microsecond=0), "given")
+    assert run_time(datetime(2030, 1, 2, 3, 4, 5)).at == given.replace(microsecond=0)  # naive: UTC
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", " 1000000000 ")
+    pinned = run_time()
+    assert pinned == RunTime(datetime(2001, 9, 9, 1, 46, 40, tzinfo=UTC), "SOURCE_DATE_EPOCH")
+    assert pinned.iso == "2001-09-09T01:46:40Z"
+    assert pinned.label == "2001-09-09 01:46:40 UTC (SOURCE_DATE_EPOCH)"
+
+
+@pytest.mark.parametrize("bad", ["yesterday", "-1", "1.5", "", "1e9", "99999999999999999999"])
+def test_a_malformed_source_date_epoch_is_an_error(
+    bad: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", bad)
+    with pytest.raises(ConfigError, match="SOURCE_DATE_EPOCH must be a non-negative integer"):
+        run_time()
+
+
+def test_the_report_shows_the_run_and_the_recording_apart(
     tmp_path: Path, abort_result: AuditResult, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     data = build_report(abort_result)
     monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
-    end = datetime(2023, 11, 14, 22, 14, 20, 123456, tzinfo=UTC)  # the recording's end
-    assert resolve_generated_at(data) == end
-    given = datetime(2030, 1, 2, 3, 4, 5, tzinfo=UTC)
-    assert resolve_generated_at(data, given) == given
+    render_html(data, tmp_path / "now.html")
+    text = " ".join(" ".join(parse(tmp_path / "now.html").text).split())
+    today = datetime.now(UTC).strftime("%Y-%m-%d")
+    assert f"Audit run {today}" in text
+    assert "UTC (wall clock)" in text
+    span = "2023-11-14 22:13:20 \N{EN DASH} 22:14:20 UTC (log time)"
+    assert recording_span(data.provenance) == span
+    assert f"Recording time {span}" in text
+    assert "2023-11-14T22:14:20Z" not in text  # the recording's end is not the run time
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1000000000")
-    assert resolve_generated_at(data) == datetime(2001, 9, 9, 1, 46, 40, tzinfo=UTC)
     render_html(data, tmp_path / "epoch.html")
-    assert "2001-09-09T01:46:40Z" in (tmp_path / "epoch.html").read_text()
-    monkeypatch.setenv("SOURCE_DATE_EPOCH", "yesterday")
-    with pytest.raises(ReportError, match="SOURCE_DATE_EPOCH"):
-        resolve_generated_at(data)
+    text = " ".join(" ".join(parse(tmp_path / "epoch.html").text).split())
+    assert "Audit run 2001-09-09 01:46:40 UTC (SOURCE_DATE_EPOCH)" in text
+    assert f"Recording: {span}" in text  # the footer says both
+
+
+def test_recording_span_is_labelled_for_odd_log_times(abort_result: AuditResult) -> None:
+    import dataclasses  # noqa: PLC0415
+
+    prov = build_report(abort_result).provenance
+    day = 86_400 * 10**9
+    crossing = dataclasses.replace(prov, start_ns=day - 10**9, end_ns=day + 10**9)
+    assert recording_span(crossing) == (
+        "1970-01-01 23:59:59 \N{EN DASH} 1970-01-02 00:00:01 UTC (log time)"
+    )
+    empty = dataclasses.replace(prov, start_ns=0, end_ns=0)
+    assert recording_span(empty) == "no message (no log time)"
+    huge = dataclasses.replace(prov, start_ns=0, end_ns=10**30)
+    assert "not a calendar date" in recording_span(huge)
 
 
 def test_hostile_text_is_escaped(rendered: dict[str, Path], cases: Any) -> None:
@@ -193,7 +238,7 @@ def test_embedded_json_is_the_result(
     embedded = json.loads(body)
     assert validate(embedded) == []
     report = embedded.pop("report")
-    assert report == {"generated_at": "2023-11-14T22:14:20Z"}
+    assert report == {"generated_at": embedded["audit"]["run_at"]}
     assert embedded == json.loads(json.dumps(result_to_dict(abort_result)))
 
 
@@ -297,3 +342,125 @@ def test_nothing_assessed(tmp_path: Path, cases: Any) -> None:
     html = (tmp_path / "none.html").read_text()
     assert "No skill could be assessed at any time" in html
     assert "no skill execution found" in html
+
+
+# --- long missions: the runs table folds past 20 rows, so the plots stay near the top ---------
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+_HARNESS = """<!DOCTYPE html><html><body style="margin:0">
+<iframe id="f" src="{src}" style="width:{width}px;height:900px;border:0"></iframe>
+<pre id="out"></pre>
+<script>
+document.getElementById("f").addEventListener("load", function () {{
+  var d = this.contentDocument, out = {{width: d.documentElement.scrollWidth}};
+  {ids}.forEach(function (id) {{
+    var e = d.getElementById(id);
+    out[id] = e ? e.getBoundingClientRect().top + d.defaultView.scrollY : null;
+  }});
+  document.getElementById("out").textContent = JSON.stringify(out);
+}});
+</script></body></html>
+"""
+
+
+def measure(page: Path, ids: list[str], width: int = 1300) -> dict[str, Any]:
+    """Lay a page out in headless Chromium at ``width`` px; return its scroll width and the
+    top of each element by id [px]. The page is framed by a harness whose script measures it
+    (the report itself runs no script)."""
+    assert CHROMIUM is not None
+    harness = page.with_name(f"{page.stem}.measure.html")
+    harness.write_text(
+        _HARNESS.format(src=page.name, width=width, ids=json.dumps(ids)), encoding="utf-8"
+    )
+    run = subprocess.run(
+        [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--allow-file-access-from-files",
+            "--host-resolver-rules=MAP * ~NOTFOUND",
+            f"--user-data-dir={page.parent / 'chromium-profile'}",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            harness.resolve().as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    found = re.search(r'<pre id="out">([^<]*)</pre>', run.stdout)
+    assert found, run.stderr[-2000:]
+    assert found.group(1), run.stderr[-2000:]
+    result: dict[str, Any] = json.loads(found.group(1).replace("&quot;", '"'))
+    return result
+
+
+def long_mission(cases: Any, count: int) -> AuditResult:
+    """A mission of ``count`` GoTo runs, 10 s apart, one of them aborted."""
+    from safety_audit.detectors._records import SkillRun  # noqa: PLC0415
+    from safety_audit.profile import load_profile  # noqa: PLC0415
+
+    params = dict(load_profile().skills["goto"].params)
+    at = cases.at
+    runs = [
+        SkillRun(
+            "goto",
+            "inspection",
+            i,
+            at(2.0 + 10 * i),
+            at(10.0 + 10 * i),
+            params,
+            "aborted" if i == count // 2 else "success",
+        )
+        for i in range(count)
+    ]
+    return cases.make_result(
+        runs=runs, duration_s=10.0 * count + 20.0, faults=cases.thruster_faults()
+    )
+
+
+def runs_tables(path: Path) -> tuple[list[int], list[int]]:
+    """The skill-run numbers shown in view and those folded into the details element."""
+    raw = path.read_text(encoding="ascii")
+    section = raw[raw.index('<section id="mission">') : raw.index('<section id="trajectory">')]
+    folded = section.split('<details id="runs-rest">', 1)
+    rows = re.compile(r'<tr><td>goto</td><td>inspection</td><td class="num">(\d+)</td>')
+    shown = [int(n) for n in rows.findall(folded[0])]
+    rest = (
+        [int(n) for n in rows.findall(folded[1].split("</details>", 1)[0])]
+        if len(folded) > 1
+        else []
+    )
+    return shown, rest
+
+
+@pytest.mark.parametrize("count", [1, 20, 21, 120])
+def test_the_runs_table_folds_past_20_rows(cases: Any, tmp_path: Path, count: int) -> None:
+    path = tmp_path / "long.html"
+    render_html(build_report(long_mission(cases, count)), path)
+    shown, rest = runs_tables(path)
+    assert shown + rest == list(range(count))  # every run, once, in order
+    if count <= 20:
+        assert rest == []
+    else:
+        assert shown == list(range(10))
+        text = " ".join(" ".join(parse(path).text).split())
+        assert f"{count} skill runs. Results: success {count - 1}, aborted 1." in text
+        assert f"The other {count - 10} skill runs" in text
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
+def test_a_long_missions_plots_stay_near_the_top(cases: Any, tmp_path: Path) -> None:
+    short, long = tmp_path / "short.html", tmp_path / "long.html"
+    render_html(build_report(long_mission(cases, 1)), short)
+    render_html(build_report(long_mission(cases, 120)), long)
+    ids = ["timelines", "trajectory"]
+    a, b = measure(short, ids), measure(long, ids)
+    assert a["timelines"] is not None
+    assert b["timelines"] is not None
+    # Ten rows in view (plus a line and a fold) instead of 120: well under 1,000 px further down.
+    assert b["timelines"] - a["timelines"] < 700, (a, b)
+    assert b["width"] <= 1300
