@@ -25,7 +25,7 @@ import time
 import warnings
 from pathlib import Path
 
-from safety_audit.audit import audit, tool_version
+from safety_audit.pipeline import audit, tool_version
 from safety_audit.profile import load_profile
 from safety_audit.reports import (
     build_report,

@@ -5,51 +5,53 @@ Monitoring Model for a Faulty Mobile Robot", Robotics 7(3), 32, 2018
 (doi:10.3390/robotics7030032): recording -> signals -> fault records -> scores -> supervisor
 replay -> report.
 
-This module imports neither matplotlib nor jinja2; the report functions load them when called.
+Importing this package is light: every name but the errors is imported on first use (PEP 562),
+so ``import safety_audit`` and ``safety-audit --help`` load neither pandas, numpy nor the
+pipeline, and the report functions load matplotlib and jinja2 only when called. The notebook
+API is documented in ``docs/api.md``.
 """
 
-from safety_audit.detectors import detect as detect
-from safety_audit.errors import (
-    ConfigError as ConfigError,
-)
-from safety_audit.errors import (
-    LogReadError as LogReadError,
-)
-from safety_audit.errors import (
-    ReplayError as ReplayError,
-)
-from safety_audit.errors import (
-    ReportError as ReportError,
-)
-from safety_audit.errors import (
-    SafetyAuditError as SafetyAuditError,
-)
-from safety_audit.errors import (
-    SafetyAuditWarning as SafetyAuditWarning,
-)
-from safety_audit.errors import (
-    ScoringError as ScoringError,
-)
-from safety_audit.errors import (
-    TimelineError as TimelineError,
-)
-from safety_audit.model import score as score
-from safety_audit.pipeline import AuditResult as AuditResult
-from safety_audit.pipeline import audit as audit
-from safety_audit.profile import Profile as Profile
-from safety_audit.profile import load_profile as load_profile
-from safety_audit.readers import extract_signals as extract_signals
-from safety_audit.readers import open_log as open_log
-from safety_audit.reports import build_report as build_report
-from safety_audit.reports import render_html as render_html
-from safety_audit.reports import render_pdf as render_pdf
-from safety_audit.reports import write_json as write_json
-from safety_audit.supervisor import replay as replay
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+from safety_audit.errors import ConfigError as ConfigError
+from safety_audit.errors import LogReadError as LogReadError
+from safety_audit.errors import OutputError as OutputError
+from safety_audit.errors import ReplayError as ReplayError
+from safety_audit.errors import ReportError as ReportError
+from safety_audit.errors import SafetyAuditError as SafetyAuditError
+from safety_audit.errors import SafetyAuditWarning as SafetyAuditWarning
+from safety_audit.errors import ScoringError as ScoringError
+from safety_audit.errors import TimelineError as TimelineError
+
+if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports each on first use
+    from safety_audit.detectors import detect as detect
+    from safety_audit.frames import Frames as Frames
+    from safety_audit.model import score as score
+    from safety_audit.model.score import Level as Level
+    from safety_audit.pipeline import AuditResult as AuditResult
+    from safety_audit.pipeline import audit as audit
+    from safety_audit.profile import Profile as Profile
+    from safety_audit.profile import load_profile as load_profile
+    from safety_audit.readers import extract_signals as extract_signals
+    from safety_audit.readers import open_log as open_log
+    from safety_audit.reports import build_report as build_report
+    from safety_audit.reports import render_html as render_html
+    from safety_audit.reports import render_pdf as render_pdf
+    from safety_audit.reports import write_json as write_json
+    from safety_audit.supervisor import replay as replay
+    from safety_audit.supervisor.machine import Mode as Mode
 
 __all__ = [
     "AuditResult",
     "ConfigError",
+    "Frames",
+    "Level",
     "LogReadError",
+    "Mode",
+    "OutputError",
     "Profile",
     "ReplayError",
     "ReportError",
@@ -69,3 +71,40 @@ __all__ = [
     "score",
     "write_json",
 ]
+
+_LAZY = {
+    "AuditResult": "safety_audit.pipeline",
+    "Frames": "safety_audit.frames",
+    "Level": "safety_audit.model.score",
+    "Mode": "safety_audit.supervisor.machine",
+    "Profile": "safety_audit.profile",
+    "audit": "safety_audit.pipeline",
+    "build_report": "safety_audit.reports",
+    "detect": "safety_audit.detectors",
+    "extract_signals": "safety_audit.readers",
+    "load_profile": "safety_audit.profile",
+    "open_log": "safety_audit.readers",
+    "render_html": "safety_audit.reports",
+    "render_pdf": "safety_audit.reports",
+    "replay": "safety_audit.supervisor",
+    # The package's attribute, the function: ``safety_audit.model.score`` the module is shadowed.
+    "score": "safety_audit.model",
+    "write_json": "safety_audit.reports",
+}
+"""Each public name imported on first use, and the module it comes from."""
+
+
+def __getattr__(name: str) -> object:
+    """Import a public name on first use (PEP 562), and keep it for the next."""
+    module = _LAZY.get(name)
+    if module is None:
+        msg = f"module {__name__!r} has no attribute {name!r}"
+        raise AttributeError(msg)
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    """The public names, the not yet imported ones too (for completion in a notebook)."""
+    return sorted({*globals(), *__all__})

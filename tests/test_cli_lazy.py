@@ -116,3 +116,61 @@ def test_one_warnings_helper_and_no_registration_by_late_import() -> None:
     assert [n for n, t in texts.items() if "E402" in t] == []
     for name in COMMANDS:
         assert 'warnings.simplefilter("always")' not in texts[f"{name}.py"]
+
+
+HEAVY = (
+    "pandas",
+    "numpy",
+    "matplotlib",
+    "jinja2",
+    "mcap",
+    "rosbags",
+    "safety_audit.pipeline",
+)
+"""What the group's help and version, and every command's help, never load."""
+
+_PROBE = """
+import contextlib, io, json, sys
+import click
+from safety_audit.cli import COMMANDS, cli, main
+
+HEAVY = {heavy!r}
+def heavy():
+    return sorted(m for m in HEAVY if m in sys.modules)
+
+def run(args):
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        code = main(args)
+    return {{"args": args, "code": code, "heavy": heavy(), "out": out.getvalue()[:80]}}
+
+steps = [run(["--help"]), run(["--version"])]
+for name in sorted(COMMANDS):
+    steps.append(run([name, "--help"]))
+    command = cli.get_command(click.Context(cli), name)
+    if isinstance(command, click.Group):
+        for sub in sorted(command.list_commands(click.Context(command))):
+            steps.append(run([name, sub, "--help"]))
+print(json.dumps(steps))
+"""
+
+
+def test_help_and_version_load_nothing_heavy() -> None:
+    """``safety-audit --help``, ``--version`` and every ``CMD --help`` (subcommands too), in
+    one fresh interpreter, one after another: none loads pandas, numpy, the plotting or
+    templating stacks, the recording libraries or the pipeline."""
+    code = _PROBE.format(heavy=HEAVY)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    steps = json.loads(run.stdout)
+    assert len(steps) > 2 + len(COMMANDS)  # a group's subcommands were found and shown
+    for step in steps:
+        assert step["code"] == 0, step
+        assert step["out"].strip(), step  # it printed the help (or the version)
+        assert step["heavy"] == [], step
+
+
+def test_the_heavy_probe_sees_a_heavy_import() -> None:
+    code = _PROBE.format(heavy=HEAVY).replace(
+        "steps = [", "import safety_audit.pipeline\nsteps = ["
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert all("safety_audit.pipeline" in step["heavy"] for step in json.loads(run.stdout))

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import ast
+import importlib
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 
 def test_cli_import_does_not_load_matplotlib_or_jinja2() -> None:
@@ -240,3 +243,80 @@ def test_the_rendering_scan_finds_every_form_of_import(tmp_path: Path) -> None:
         "tuning/report.py line 7: jinja2",
         "tuning/report.py line 8: jinja2.sandbox",
     ]
+
+
+HEAVY = (
+    "pandas",
+    "numpy",
+    "matplotlib",
+    "jinja2",
+    "mcap",
+    "rosbags",
+    "safety_audit.pipeline",
+)
+"""What ``import safety_audit`` and the command line's help and version never load."""
+
+
+def _heavy_after(code: str) -> list[str]:
+    """The heavy modules (`HEAVY`) a fresh interpreter holds after running ``code``."""
+    probe = f"{code}\nimport sys\nprint(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    return [m for m in run.stdout.strip().split(",") if m]
+
+
+def test_import_safety_audit_loads_nothing_heavy() -> None:
+    """Like click's own test of what ``import click`` loads: the package face is lazy."""
+    assert _heavy_after("import safety_audit; dir(safety_audit); safety_audit.ConfigError") == []
+
+
+def test_the_heavy_check_sees_a_heavy_import() -> None:
+    loaded = _heavy_after("import safety_audit; safety_audit.audit")
+    assert {"pandas", "numpy", "safety_audit.pipeline"} <= set(loaded)
+
+
+def _lazy_table() -> tuple[dict[str, str], set[str], list[str]]:
+    """``_LAZY``, the names the ``TYPE_CHECKING`` block imports, and ``__all__``, from the AST."""
+    tree = ast.parse((PACKAGE / "__init__.py").read_text(encoding="utf-8"))
+    lazy: dict[str, str] = {}
+    typed: set[str] = set()
+    public: list[str] = []
+    for node in tree.body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            for stmt in node.body:
+                assert isinstance(stmt, ast.ImportFrom)
+                for alias in stmt.names:
+                    assert alias.asname == alias.name  # re-exported, as mypy wants it
+                    typed.add(alias.name)
+                    lazy[alias.name] = str(stmt.module)
+        elif isinstance(node, ast.AnnAssign | ast.Assign):
+            target = node.target if isinstance(node, ast.AnnAssign) else node.targets[0]
+            if isinstance(target, ast.Name) and target.id == "__all__":
+                public = list(ast.literal_eval(node.value))  # type: ignore[arg-type]
+    return lazy, typed, public
+
+
+def test_every_public_name_is_typed_and_lazy() -> None:
+    """mypy and IDEs see every public name (the ``TYPE_CHECKING`` block), and each one resolves
+    on first use to the object its module defines."""
+    import safety_audit  # noqa: PLC0415
+    from safety_audit import errors  # noqa: PLC0415
+
+    typed_from, typed, public = _lazy_table()
+    eager = {name for name in public if hasattr(errors, name)}
+    assert typed | eager == set(public)
+    assert typed == set(safety_audit._LAZY)
+    for name in typed:
+        assert safety_audit._LAZY[name] == typed_from[name], name
+        source = importlib.import_module(typed_from[name])
+        assert getattr(safety_audit, name) is getattr(source, name), name
+    assert set(dir(safety_audit)) >= set(public)
+
+
+def test_an_unknown_name_is_an_attribute_error_and_submodules_still_import() -> None:
+    import safety_audit  # noqa: PLC0415
+
+    with pytest.raises(AttributeError, match="has no attribute 'nosuch'"):
+        safety_audit.nosuch  # type: ignore[attr-defined]  # noqa: B018
+    from safety_audit import outputs  # noqa: PLC0415 - a submodule, not a lazy name
+
+    assert outputs.__name__ == "safety_audit.outputs"

@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, TypeVar
 import click
 
 from safety_audit.errors import ConfigError, OutputError, SafetyAuditError, one_line
-from safety_audit.profile import shipped_profiles
 
 if TYPE_CHECKING:
     from safety_audit.pipeline import Verdict
@@ -167,6 +166,8 @@ def warnings_to_stderr(*, once: bool = False) -> Iterator[None]:
 
 def profile_option(what: str) -> Callable[[_F], _F]:
     """The ``--profile`` option every command takes, into ``profile_path``: ``what`` it is for."""
+    from safety_audit.profile import shipped_profiles  # noqa: PLC0415 - keeps --help light
+
     shipped = ", ".join(shipped_profiles())
     return click.option(
         "--profile",
