@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from safety_audit.detectors import Detection, detect
+from safety_audit.errors import ConfigError
 from safety_audit.model.score import Level
 from safety_audit.model.timeline import ScoreTimeline, assessed_skills, ran_skills, score
-from safety_audit.profile import Profile, load_profile
+from safety_audit.profile import Profile, load_profile, read_overrides
 from safety_audit.readers import IntegrityKind, Signals, extract_signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay, replay
+
+if TYPE_CHECKING:
+    from safety_audit.frames import Frames
 
 __all__ = [
     "AuditResult",
@@ -23,6 +29,7 @@ __all__ = [
     "audit",
     "fingerprint",
     "judge",
+    "resolve_profile",
     "tool_version",
 ]
 
@@ -83,7 +90,18 @@ class Verdict:
 
 @dataclass(frozen=True, slots=True)
 class AuditResult:
-    """Everything one audit produced, for the report and the JSON result."""
+    """Everything one audit produced, for the report and the JSON result.
+
+    Attributes:
+        recording: The recording's provenance.
+        profile: The profile as given (``scores.profile`` is the one the scores used).
+        signals: The extracted signals, indexed by log time [ns].
+        detection: Fault records, skill runs and UNKNOWN intervals.
+        scores: The score timeline, indexed by log time [ns].
+        replay: The supervisor's replay of every task.
+        verdict: What a reader wants first.
+        tool_version: The safety-audit version that audited.
+    """
 
     recording: AuditedRecording
     profile: Profile
@@ -93,6 +111,24 @@ class AuditResult:
     replay: Replay
     verdict: Verdict
     tool_version: str
+
+    def frames(self) -> Frames:
+        """Return the audit's results as pandas DataFrames, for a notebook.
+
+        Each frame is indexed by ``t_s``, seconds since the recording's first message, and
+        holds the log time ``t_ns`` [ns] as a column; see `safety_audit.frames.Frames`. The
+        frames read the results as they are (nothing is scored again) and are built anew on
+        each call.
+        """
+        from safety_audit.frames import frames  # noqa: PLC0415 - pandas only when asked
+
+        return frames(self)
+
+    def to_json(self) -> str:
+        """Return the versioned JSON result, the document ``safety-audit audit --json`` writes."""
+        from safety_audit.reports import dumps, result_to_dict  # noqa: PLC0415
+
+        return dumps(result_to_dict(self))
 
 
 def tool_version() -> str:
@@ -132,8 +168,9 @@ def _fingerprint(path: Path) -> tuple[str, int]:
 
 def audit(
     path: Path | str,
-    profile: Profile | None = None,
+    profile: Profile | Path | str | None = None,
     *,
+    overrides: Mapping[str, object] | Path | str | None = None,
     progress: bool | None = None,
     max_memory_bytes: int | None = None,
 ) -> AuditResult:
@@ -141,7 +178,12 @@ def audit(
 
     Args:
         path: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
-        profile: The robot profile; the shipped Zarco profile when None.
+        profile: The robot profile: a shipped profile's name (``"husky"``, ``"zarco"``), the
+            path of a YAML file, a loaded `Profile`, or None for the shipped Zarco profile.
+        overrides: Profile values to set before validation, as ``--set`` and ``--overrides``
+            set them: a mapping of key paths to values (``{"supervisor.xcrit": 30}``), or the
+            path of an overrides YAML file. Needs ``profile`` as a name or a path (a loaded
+            `Profile` has no YAML left to set values in).
         progress: Progress bar on stderr while reading; None shows it only on a terminal.
         max_memory_bytes: Memory budget for reading the recording (``--max-memory``): one
             decompressed chunk or message may take an eighth of it, a larger one is skipped as
@@ -149,14 +191,57 @@ def audit(
 
     Raises:
         LogReadError: The recording cannot be read at all.
-        ConfigError: ``max_memory_bytes`` is below 16 MiB.
+        ConfigError: The profile or an override is invalid (the message names the key path),
+            the overrides file cannot be read, or ``max_memory_bytes`` is below 16 MiB.
     """
-    profile = profile if profile is not None else load_profile()
+    profile = resolve_profile(profile, overrides)
     file = Path(path)
     signals = extract_signals(file, profile, progress=progress, max_memory_bytes=max_memory_bytes)
     detection = detect(signals, profile)
     sha, size = _fingerprint(file)
     return assess(file, sha, size, signals, detection, profile)
+
+
+def resolve_profile(
+    profile: Profile | Path | str | None,
+    overrides: Mapping[str, object] | Path | str | None = None,
+) -> Profile:
+    """The profile `audit` takes, loaded and validated as the command line loads it.
+
+    Args:
+        profile: A shipped profile's name, a YAML file, a `Profile`, or None for Zarco.
+        overrides: A mapping of key paths to values, or an overrides YAML file, or None.
+
+    Raises:
+        ConfigError: The profile cannot be read or is invalid, an override names no key or has
+            a bad value, or overrides are given with a loaded `Profile`.
+    """
+    if isinstance(overrides, str | Path):
+        values = read_overrides(overrides)
+    elif isinstance(overrides, Mapping):
+        bad = [k for k in overrides if not isinstance(k, str) or not k]
+        if bad:
+            msg = f"overrides: keys are key paths (supervisor.xcrit), got {bad[0]!r}"
+            raise ConfigError(msg)
+        values = dict(overrides)
+    elif overrides is None:
+        values = {}
+    else:
+        given = type(overrides).__name__
+        msg = f"overrides: a mapping of key paths to values or a file, got {given}"
+        raise ConfigError(msg)
+    if isinstance(profile, Profile):
+        if values:
+            msg = (
+                f"overrides need the profile's YAML: give the profile {profile.name!r} by its "
+                "shipped name or its file, not as a loaded Profile"
+            )
+            raise ConfigError(msg)
+        return profile
+    if profile is not None and not isinstance(profile, str | Path):
+        msg = f"profile: a shipped name, a YAML file or a Profile, got {type(profile).__name__}"
+        raise ConfigError(msg)
+    return load_profile(profile, overrides=values or None)
 
 
 def assess(

@@ -55,6 +55,16 @@ class Level(IntEnum):
     FATAL = 4
     """Service cannot be delivered; the mission must stop."""
 
+    def __str__(self) -> str:
+        """The level's name (``HIGH``), for people; ``int()`` and comparisons keep the code."""
+        return self.name
+
+    def __format__(self, spec: str) -> str:
+        """The name, as `str` (``:>8`` pads it); a numeric format (``:d``, ``:.1f``) the code."""
+        if spec and spec[-1] in "bcdoxXneEfFgG%":
+            return format(int(self), spec)
+        return format(self.name, spec)
+
 
 def _check(name: str, values: npt.NDArray[np.float64], domain: Iterable[int]) -> None:
     allowed = sorted(int(v) for v in domain)

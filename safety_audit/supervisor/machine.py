@@ -44,6 +44,10 @@ class Mode(Enum):
     ABORT = "ABORT"
     """Mission aborted; terminal."""
 
+    def __str__(self) -> str:
+        """The mode's name (``NORMAL``), for people."""
+        return self.name
+
 
 class Guard(Enum):
     """Why a transition was taken."""
