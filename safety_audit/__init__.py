@@ -94,15 +94,17 @@ _LAZY = {
 """Each public name imported on first use, and the module it comes from."""
 
 
-def __getattr__(name: str) -> object:
-    """Import a public name on first use (PEP 562), and keep it for the next."""
-    module = _LAZY.get(name)
-    if module is None:
-        msg = f"module {__name__!r} has no attribute {name!r}"
-        raise AttributeError(msg)
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+if not TYPE_CHECKING:  # hidden from mypy, which would otherwise accept any name of the package
+
+    def __getattr__(name: str) -> object:
+        """Import a public name on first use (PEP 562), and keep it for the next."""
+        module = _LAZY.get(name)
+        if module is None:
+            msg = f"module {__name__!r} has no attribute {name!r}"
+            raise AttributeError(msg)
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value
+        return value
 
 
 def __dir__() -> list[str]:

@@ -276,7 +276,7 @@ def _model_functions() -> list[tuple[Any, str, Callable[..., Any]]]:
         importlib.import_module(f"safety_audit.{n}")
         for n in ("model.timeline", "model.occurrence", "model.cause", "supervisor.replay")
     ]
-    found = []
+    found: list[tuple[Any, str, Callable[..., Any]]] = []
     for module in modules:
         for name, value in vars(module).items():
             if inspect.isfunction(value) and value.__module__.startswith(
