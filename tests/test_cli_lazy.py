@@ -126,8 +126,11 @@ HEAVY = (
     "mcap",
     "rosbags",
     "safety_audit.pipeline",
+    "safety_audit.profile",
+    "yaml",
 )
-"""What the group's help and version, and every command's help, never load."""
+"""What the group's help and version, and every command's help, never load (the profile
+package and its YAML reader too: they were most of a command's ``--help``)."""
 
 _PROBE = """
 import contextlib, io, json, sys
@@ -174,3 +177,13 @@ def test_the_heavy_probe_sees_a_heavy_import() -> None:
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert all("safety_audit.pipeline" in step["heavy"] for step in json.loads(run.stdout))
+
+
+def test_the_help_lists_the_shipped_profiles_as_the_profile_package_does() -> None:
+    from safety_audit.cli._common import shipped_profile_names  # noqa: PLC0415
+    from safety_audit.profile import shipped_profiles  # noqa: PLC0415
+
+    assert shipped_profile_names() == shipped_profiles()
+    assert "husky" in shipped_profile_names()
+    help_text = CliRunner().invoke(cli, ["audit", "--help"], terminal_width=200).output
+    assert f"({', '.join(shipped_profiles())})" in " ".join(help_text.split())

@@ -11,6 +11,7 @@ import os
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -52,6 +53,7 @@ __all__ = [
     "reached_by",
     "read_overrides",
     "say",
+    "shipped_profile_names",
     "warnings_to_stderr",
 ]
 
@@ -164,11 +166,19 @@ def warnings_to_stderr(*, once: bool = False) -> Iterator[None]:
     echo_warnings(caught, seen=set() if once else None)
 
 
+def shipped_profile_names() -> tuple[str, ...]:
+    """The shipped profiles' names, as `safety_audit.profile.shipped_profiles` lists them.
+
+    Listed here from the package's ``profiles`` folder, so that a command's ``--help`` does not
+    import the profile package (its YAML reader and validators: most of the help's start-up).
+    """
+    folder = resources.files("safety_audit") / "profiles"
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
+
+
 def profile_option(what: str) -> Callable[[_F], _F]:
     """The ``--profile`` option every command takes, into ``profile_path``: ``what`` it is for."""
-    from safety_audit.profile import shipped_profiles  # noqa: PLC0415 - keeps --help light
-
-    shipped = ", ".join(shipped_profiles())
+    shipped = ", ".join(shipped_profile_names())
     return click.option(
         "--profile",
         "profile_path",

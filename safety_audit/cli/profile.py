@@ -7,13 +7,12 @@ import warnings
 
 import click
 
-from safety_audit.cli._common import EXIT_OK, EXIT_USAGE, error_exit, say
+from safety_audit.cli._common import EXIT_OK, EXIT_USAGE, error_exit, say, shipped_profile_names
 from safety_audit.errors import SafetyAuditError
-from safety_audit.profile import shipped_profiles
 
 __all__ = ["profile"]
 
-_PATH_HELP = "a YAML file, or a shipped profile's name (" + ", ".join(shipped_profiles()) + ")"
+_PATH_HELP = "a YAML file, or a shipped profile's name (" + ", ".join(shipped_profile_names()) + ")"
 
 
 def _read(path: str) -> tuple[str, str]:
