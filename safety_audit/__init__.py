@@ -94,10 +94,56 @@ _LAZY = {
 """Each public name imported on first use, and the module it comes from."""
 
 
+__version__: str
+"""The installed safety-audit version (read on first use)."""
+
+
+def _installed_version() -> str:
+    """The installed distribution's version, from its ``METADATA``.
+
+    Found as importlib.metadata finds it, in the first ``safety_audit-*.dist-info`` folder on
+    ``sys.path``, but without importing importlib.metadata: that import alone costs more CPU
+    than the rest of ``safety-audit --version``. Any other layout falls back to it.
+    """
+    import os  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+
+    for entry in sys.path:
+        folder = entry or "."
+        try:
+            with os.scandir(folder) as found:
+                names = sorted(
+                    e.name
+                    for e in found
+                    if e.name.startswith("safety_audit-") and e.name.endswith(".dist-info")
+                )
+        except OSError:  # not a folder (a zip file), or gone
+            continue
+        for name in names:
+            try:
+                with open(os.path.join(folder, name, "METADATA"), encoding="utf-8") as fh:
+                    for line in fh:
+                        if not line.strip():
+                            break  # the end of the headers
+                        if line.startswith("Version:"):
+                            return line.partition(":")[2].strip()
+            except OSError:
+                continue
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    try:
+        return version("safety-audit")
+    except PackageNotFoundError:  # running from a source tree without installing
+        return "0+unknown"
+
+
 if not TYPE_CHECKING:  # hidden from mypy, which would otherwise accept any name of the package
 
     def __getattr__(name: str) -> object:
         """Import a public name on first use (PEP 562), and keep it for the next."""
+        if name == "__version__":
+            globals()[name] = _installed_version()
+            return globals()[name]
         module = _LAZY.get(name)
         if module is None:
             msg = f"module {__name__!r} has no attribute {name!r}"

@@ -128,9 +128,11 @@ HEAVY = (
     "safety_audit.pipeline",
     "safety_audit.profile",
     "yaml",
+    "importlib.metadata",
 )
 """What the group's help and version, and every command's help, never load (the profile
-package and its YAML reader too: they were most of a command's ``--help``)."""
+package and its YAML reader too: they were most of a command's ``--help``; importlib.metadata
+cost ``--version`` more than the rest of it)."""
 
 _PROBE = """
 import contextlib, io, json, sys
@@ -187,3 +189,15 @@ def test_the_help_lists_the_shipped_profiles_as_the_profile_package_does() -> No
     assert "husky" in shipped_profile_names()
     help_text = CliRunner().invoke(cli, ["audit", "--help"], terminal_width=200).output
     assert f"({', '.join(shipped_profiles())})" in " ".join(help_text.split())
+
+
+def test_the_version_is_the_installed_distributions() -> None:
+    from importlib.metadata import version  # noqa: PLC0415
+
+    import safety_audit  # noqa: PLC0415
+    from safety_audit.pipeline import tool_version  # noqa: PLC0415
+
+    assert safety_audit.__version__ == version("safety-audit") == tool_version()
+    shown = CliRunner().invoke(cli, ["--version"], prog_name="safety-audit")
+    assert shown.exit_code == 0
+    assert shown.output == f"safety-audit, version {tool_version()}\n"  # as click's own says it

@@ -145,12 +145,29 @@ COMMANDS: dict[str, LazyCommand] = {
 """Every command: its name, where it lives and its one-line help."""
 
 
+def _show_version(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    """``--version``, as click's ``version_option`` shows it, without importlib.metadata."""
+    if not value or ctx.resilient_parsing:
+        return
+    from safety_audit import __version__  # noqa: PLC0415
+
+    click.echo(f"{ctx.find_root().info_name}, version {__version__}", color=ctx.color)
+    ctx.exit()
+
+
 @click.group(
     cls=LazyGroup,
     lazy_commands=COMMANDS,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
-@click.version_option(package_name="safety-audit")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_show_version,
+    help="Show the version and exit.",
+)
 def cli() -> None:
     """Audit mobile-robot recordings with the Leite-Pinto-Matos (2018) safety model."""
 
