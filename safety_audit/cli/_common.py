@@ -11,7 +11,6 @@ import os
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
 
@@ -172,6 +171,8 @@ def shipped_profile_names() -> tuple[str, ...]:
     Listed here from the package's ``profiles`` folder, so that a command's ``--help`` does not
     import the profile package (its YAML reader and validators: most of the help's start-up).
     """
+    from importlib import resources  # noqa: PLC0415 - not for the group's --help
+
     folder = resources.files("safety_audit") / "profiles"
     return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
 
