@@ -221,7 +221,7 @@ def resolve_profile(
     elif isinstance(overrides, Mapping):
         bad = [k for k in overrides if not isinstance(k, str) or not k]
         if bad:
-            msg = f"overrides: keys are key paths (supervisor.xcrit), got {bad[0]!r}"
+            msg = f"overrides: keys are key paths (supervisor.xcrit), got {repr(bad[0])[:80]}"
             raise ConfigError(msg)
         values = dict(overrides)
     elif overrides is None:
