@@ -17,6 +17,8 @@ import io
 import json
 import math
 import re
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -317,6 +319,17 @@ def test_to_json_is_what_the_cli_writes(
     text = out.read_text(encoding="utf-8")
     assert result.to_json() == text
     assert json.loads(text)["recording"]["path"] == str(THRUSTER)
+
+
+def test_to_json_and_frames_load_no_plotting_or_templating() -> None:
+    code = (
+        "import sys, safety_audit\n"
+        f"result = safety_audit.audit({str(THRUSTER)!r}, 'zarco', progress=False)\n"
+        "result.to_json(); result.frames()\n"
+        "print(','.join(m for m in ('matplotlib', 'jinja2') if m in sys.modules))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == ""
 
 
 # --- Level and Mode ------------------------------------------------------------------------------
