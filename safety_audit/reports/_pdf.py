@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 from safety_audit.reports._data import NOT_RUN, UNKNOWN
 from safety_audit.reports._format import display, factor_label, fmt
-from safety_audit.reports._pdf_layout import MUTED, SMALL, Cell, Col, Flow
+from safety_audit.reports._pdf_layout import MUTED, Cell, Col, Flow
 
 if TYPE_CHECKING:
     from safety_audit.reports._data import ReportData, SkillView
@@ -226,8 +226,17 @@ def _mission(flow: Flow, data: ReportData) -> None:
 
 
 def _trajectory(flow: Flow, data: ReportData, specs: dict[str, FigureSpec]) -> None:
+    intro = (
+        "The path in metres east and north: odometry and each GNSS receiver, with a marker "
+        "where the supervisor's mode changed (coloured by the mode it entered) and a cross "
+        f"where a fault rose (coloured by its level). {data.trajectory.note}"
+    )
+    caption = (
+        "Trajectory, east [m] against north [m], equal scales. Markers are placed on "
+        f"{data.trajectory.reference} at the event's time."
+    )
     if "map" in specs:
-        flow.keep_with_figure(specs["map"].height_in * 72.0 + 64.0)
+        flow.keep_with_figure(64.0, specs["map"], caption)
     flow.heading("Trajectory")
     if "map" not in specs:
         flow.para(
@@ -236,18 +245,8 @@ def _trajectory(flow: Flow, data: ReportData, specs: dict[str, FigureSpec]) -> N
             colour=MUTED,
         )
         return
-    flow.para(
-        "The path in metres east and north: odometry and each GNSS receiver, with a marker "
-        "where the supervisor's mode changed (coloured by the mode it entered) and a cross "
-        f"where a fault rose (coloured by its level). {data.trajectory.note}"
-    )
-    flow.figure(specs["map"])
-    flow.para(
-        "Trajectory, east [m] against north [m], equal scales. Markers are placed on "
-        f"{data.trajectory.reference} at the event's time.",
-        size=SMALL,
-        colour=MUTED,
-    )
+    flow.para(intro)
+    flow.figure(specs["map"], caption)
 
 
 def _why(flow: Flow, data: ReportData, s: SkillView) -> None:
@@ -303,10 +302,22 @@ def _why(flow: Flow, data: ReportData, s: SkillView) -> None:
     )
 
 
+def _skill_caption(data: ReportData, s: SkillView) -> str:
+    return (
+        f"R of skill {s.name} against mission time [s]; hatched: R UNKNOWN (inputs missing "
+        "or stale), dotted: some primitive UNKNOWN. Dashed lines: the supervisor's "
+        "thresholds (Zcrit on R; ZZcrit, Zmin, Xcrit and Ycrit on the task's cumulative S). "
+        f"Where R is UNKNOWN the replay entered it by the {data.policy.unknown} policy. "
+        "Below the modes, one row per primitive: its fault episodes, light while "
+        "intermittent and dark once permanent, striped when the source is software, crossed "
+        "when unknown; grey hatching where the primitive was UNKNOWN."
+    )
+
+
 def _timelines(flow: Flow, data: ReportData, specs: dict[str, FigureSpec]) -> None:
     if data.skills:
-        first = specs[f"skill-{data.skills[0].name}"]
-        flow.keep_with_figure(first.height_in * 72.0 + 110.0)
+        first = data.skills[0]
+        flow.keep_with_figure(110.0, specs[f"skill-{first.name}"], _skill_caption(data, first))
     flow.heading("Safety-state timelines")
     bands = ", ".join(b.label for b in data.bands)
     flow.para(
@@ -317,8 +328,9 @@ def _timelines(flow: Flow, data: ReportData, specs: dict[str, FigureSpec]) -> No
     )
     score = partial(fmt, places=data.score_places)
     for s in data.skills:
-        # The skill's heading and summary stay on the page of its figure.
-        flow.keep_with_figure(specs[f"skill-{s.name}"].height_in * 72.0 + 36.0)
+        # The skill's heading and summary stay on the page of its figure and caption.
+        caption = _skill_caption(data, s)
+        flow.keep_with_figure(36.0, specs[f"skill-{s.name}"], caption)
         flow.heading(f"Skill {s.name}", 3)
         essential = (
             "counts in S"
@@ -331,18 +343,7 @@ def _timelines(flow: Flow, data: ReportData, specs: dict[str, FigureSpec]) -> No
             else "Not run: this skill never ran in the recording; no score, no level"
         )
         flow.para(f"{summary}    {essential}    Task(s): {', '.join(s.tasks) or '(none)'}")
-        flow.figure(specs[f"skill-{s.name}"])
-        flow.para(
-            f"R of skill {s.name} against mission time [s]; hatched: R UNKNOWN (inputs missing "
-            "or stale), dotted: some primitive UNKNOWN. Dashed lines: the supervisor's "
-            "thresholds (Zcrit on R; ZZcrit, Zmin, Xcrit and Ycrit on the task's cumulative S). "
-            f"Where R is UNKNOWN the replay entered it by the {data.policy.unknown} policy. "
-            "Below the modes, one row per primitive: its fault episodes, light while "
-            "intermittent and dark once permanent, striped when the source is software, crossed "
-            "when unknown; grey hatching where the primitive was UNKNOWN.",
-            size=SMALL,
-            colour=MUTED,
-        )
+        flow.figure(specs[f"skill-{s.name}"], caption)
         _why(flow, data, s)
         flow.heading(f"Timeline of R as a table ({len(s.steps)} step(s))", 4)
         flow.table(
@@ -734,6 +735,7 @@ def render_pdf(data: ReportData, path: Path | str, *, generated_at: datetime | N
         ReportError: ``SOURCE_DATE_EPOCH`` is malformed.
     """
     # Deferred so that importing safety_audit.reports loads no matplotlib.
+    from matplotlib import rc_context  # noqa: PLC0415
     from matplotlib.backends.backend_pdf import PdfPages  # noqa: PLC0415
 
     from safety_audit.reports._figures import figure_specs, style  # noqa: PLC0415
@@ -754,7 +756,10 @@ def render_pdf(data: ReportData, path: Path | str, *, generated_at: datetime | N
         "Producer": f"safety-audit {prov.tool_version}",
         "CreationDate": None,
     }
-    with style():
+    # matplotlib 3.11 sizes the PDF's font subsets by ps.fonttype, whose default (3) puts
+    # every character past U+00FF (the model's symbols, dashes) into a second copy of each
+    # font; at 42 each font is embedded once, as one subset of up to 65,536 glyphs.
+    with style(), rc_context({"ps.fonttype": 42}):
         specs = figure_specs(data)
         from safety_audit.outputs import atomic_output  # noqa: PLC0415 - never truncated
 

@@ -35,6 +35,8 @@ __all__ = [
     "Col",
     "Drawing",
     "Flow",
+    "Placed",
+    "column_widths",
 ]
 
 PAGE_SIZE_IN = (11.69, 8.27)
@@ -43,8 +45,12 @@ PAGE_SIZE_IN = (11.69, 8.27)
 CONTENT_WIDTH_IN = 10.6
 """Width of the text column, centred on the page; a figure takes all of it. [in]"""
 
-MAX_CELL_LINES = 8
+MAX_CELL_LINES = 24
 """Lines a table cell keeps; longer text ends in an ellipsis (the JSON result has it all)."""
+
+_MIN_FIGURE = 0.8
+"""A figure shrinks to this share of its height, at least, to stay on the page of its caption
+and the heading before it."""
 
 PT = 72.0
 """Points per inch. [pt/in]"""
@@ -94,6 +100,25 @@ class Col:
     mono: bool = False
 
 
+@dataclass(frozen=True, slots=True)
+class Placed:
+    """Where a block landed: its kind, its text (a table's first heading), page and top.
+
+    Attributes:
+        kind: ``heading``, ``para``, ``table``, ``figure`` or ``caption``.
+        text: The block's text, as given.
+        page: Page number, from 1.
+        top: Distance of its top from the page's top. [pt]
+        bottom: Distance of its bottom from the page's top, on the page it ends on. [pt]
+    """
+
+    kind: str
+    text: str
+    page: int
+    top: float
+    bottom: float = 0.0
+
+
 class Drawing(Protocol):
     """A figure to draw into the page: its height and how to draw it."""
 
@@ -123,6 +148,8 @@ class Flow:
         self._y = 0.0
         self.width = PAGE_SIZE_IN[0] * PT - 2 * _MARGIN_X
         self._height = PAGE_SIZE_IN[1] * PT
+        self.placed: list[Placed] = []
+        """Every heading, paragraph, table, figure and caption, with the page it starts on."""
 
     # --- pages ---------------------------------------------------------------------------
 
@@ -166,12 +193,23 @@ class Flow:
         if self._page is None or self._y + height > self._bottom:
             self.new_page()
 
-    def keep_with_figure(self, height: float) -> None:
-        """Start a new page unless a figure and ``height`` points in all fit on this one."""
-        if self._has_figure:
+    def keep_with_figure(self, height: float, spec: Drawing, caption: str = "") -> None:
+        """Keep ``height`` points of what comes first on the page of a figure and its caption.
+
+        Starts a new page unless the lead, the figure (shrunk as far as :meth:`figure` would
+        shrink it) and its caption fit below the cursor; one figure a page.
+        """
+        needed = height + _MIN_FIGURE * spec.height_in * PT + self._caption_height(caption)
+        if self._has_figure or self._page is None or self._y + needed > self._bottom:
             self.new_page()
-        else:
-            self.room(height)
+
+    def _log(self, kind: str, text: str) -> None:
+        self.placed.append(Placed(kind, text, self._number, self._y))
+
+    def _ended(self) -> None:
+        """Note where the last block ended."""
+        last = self.placed[-1]
+        self.placed[-1] = Placed(last.kind, last.text, last.page, last.top, self._y)
 
     # --- drawing primitives --------------------------------------------------------------
 
@@ -188,24 +226,23 @@ class Flow:
         ha: str = "left",
     ) -> None:
         """Draw text with its top at ``y`` points from the page top."""
-        from safety_audit.reports._text import FONT, MONO  # noqa: PLC0415
+        from safety_audit.reports._text import FONT, MONO, TextLines  # noqa: PLC0415
 
         if not text.strip():
             return  # an empty cell draws nothing, and costs nothing
-
-        page = self._current()
-        page.text(
-            x / (PAGE_SIZE_IN[0] * PT),
-            1.0 - y / self._height,
-            text,
-            fontsize=size,
-            fontfamily=MONO if mono else FONT,
-            fontweight="bold" if bold else "normal",
-            color=colour,
-            ha=ha,
-            va="top",
-            linespacing=_LEADING,
-            parse_math=False,
+        self._current().add_artist(
+            TextLines(
+                x,
+                y,
+                self._height,
+                text.split("\n"),
+                size,
+                MONO if mono else FONT,
+                bold=bold,
+                colour=colour,
+                align=ha,
+                leading=_LEADING,
+            )
         )
 
     def _rect(self, x: float, y: float, w: float, h: float, colour: str) -> None:
@@ -272,6 +309,7 @@ class Flow:
         keep = {1: 60.0, 2: 110.0, 3: 80.0, 4: 60.0}[level]
         self.room(keep)
         self._y += 8.0 if level <= 2 else 5.0
+        self._log("heading", text)
         for line in self.lines(text, self.width, size, bold=True):
             self._put(_MARGIN_X, self._y, line, size, bold=True)
             self._y += size * _LEADING
@@ -293,7 +331,10 @@ class Flow:
     ) -> None:
         """A paragraph, wrapped to the column less ``indent`` points, over pages if it must."""
         lines = self.lines(text, self.width - indent, size, mono=mono, bold=bold)
+        self.room(size * _LEADING)
+        self._log("para", text)
         self._run(_MARGIN_X + indent, lines, size, colour=colour, mono=mono, bold=bold)
+        self._ended()
         self._y += 3.0
 
     def kv(self, pairs: Sequence[tuple[str, str]], *, mono_values: bool = False) -> None:
@@ -317,8 +358,13 @@ class Flow:
     ) -> None:
         """A table with a shaded heading row, repeated on every page the table runs onto.
 
+        The columns' widths come from their content, measured in the font they are drawn in
+        (see :func:`column_widths`): a cell wraps at spaces, a word is broken only when it is
+        wider than its column by itself, and a chip is never broken.
+
         Args:
-            cols: The columns, their widths shared out of the column's by weight.
+            cols: The columns; a column's weight shares out the room left over when every
+                column has the width of its longest line.
             rows: One sequence of cells a row, as many as ``cols``; a plain string is a
                 :class:`Cell` without colours.
             empty: Written instead of the table, in muted ink, when there is no row; without
@@ -327,29 +373,41 @@ class Flow:
         if not rows and empty is not None:
             self.para(empty, colour=MUTED)
             return
-        total = sum(c.weight for c in cols)
-        widths = [self.width * c.weight / total for c in cols]
         size = SMALL
         step = size * _LEADING
+        grid = [[c if isinstance(c, Cell) else Cell(c) for c in row] for row in rows]
+        widths = column_widths(cols, grid, self.width, size)
+        titles = [
+            self.lines(col.title, w - 2 * _PAD, size, bold=True, max_lines=3)
+            for col, w in zip(cols, widths, strict=True)
+        ]
+        head_height = step * max(len(t) for t in titles) + 2 * _PAD
 
         def header() -> None:
-            height = step + 2 * _PAD
-            self._rect(_MARGIN_X, self._y, self.width, height, _HEAD_BG)
+            self._rect(_MARGIN_X, self._y, self.width, head_height, _HEAD_BG)
             x = _MARGIN_X
-            for col, w in zip(cols, widths, strict=True):
-                title = self.lines(col.title, w - 2 * _PAD, size, bold=True, max_lines=1)[0]
-                self._put(_aligned(x, w, col), self._y + _PAD, title, size, bold=True, ha=col.align)
+            for col, w, title in zip(cols, widths, titles, strict=True):
+                self._put(
+                    _aligned(x, w, col),
+                    self._y + _PAD,
+                    "\n".join(title),
+                    size,
+                    bold=True,
+                    ha=col.align,
+                )
                 x += w
-            self._y += height
+            self._y += head_height
 
-        self.room(2 * (step + 2 * _PAD))
+        self.room(head_height + step + 2 * _PAD)
+        self._log("table", cols[0].title if cols else "")
         header()
-        for k, row in enumerate(rows):
-            cells = [c if isinstance(c, Cell) else Cell(c) for c in row]
+        for k, cells in enumerate(grid):
             wrapped = [
-                self.lines(
+                [self.lines(cell.text, 1e9, size, bold=True)[0]]
+                if cell.bg is not None
+                else self.lines(
                     cell.text,
-                    w - 2 * _PAD - (_CHIP if cell.bg else 0.0),
+                    w - 2 * _PAD,
                     size,
                     mono=col.mono,
                     bold=cell.bold,
@@ -381,6 +439,7 @@ class Flow:
                 x += w
             self._y += height
             self._rect(_MARGIN_X, self._y - 0.5, self.width, 0.5, _LINE)
+        self._ended()
         self._y += 6.0
 
     def _chip(
@@ -394,14 +453,39 @@ class Flow:
         self._rect(cx, self._y + _PAD - 1.0, chip, step + 1.0, bg)
         self._put(cx + _CHIP / 2, self._y + _PAD, text, size, colour=fg, bold=True)
 
-    def figure(self, spec: Drawing) -> None:
-        """Draw a figure at the cursor, on a page of its own layout (one figure per page)."""
-        from matplotlib.layout_engine import ConstrainedLayoutEngine  # noqa: PLC0415
+    def _caption_height(self, caption: str) -> float:
+        if not caption:
+            return 0.0
+        return 4.0 + SMALL * _LEADING * len(self.lines(caption, self.width, SMALL)) + 3.0
 
+    def figure(self, spec: Drawing, caption: str = "") -> None:
+        """Draw a figure at the cursor with its caption under it, one figure a page.
+
+        The caption is kept with its figure: when both do not fit below the cursor, the figure
+        shrinks (to :data:`_MIN_FIGURE` of its height at most) or, failing that, starts a new
+        page.
+
+        Args:
+            spec: The figure.
+            caption: Text under the figure, small and muted; none when empty.
+        """
+        from matplotlib.layout_engine import ConstrainedLayoutEngine  # noqa: PLC0415
+        from matplotlib.text import Text  # noqa: PLC0415
+
+        from safety_audit.reports._text import NO_LIGATURES  # noqa: PLC0415
+
+        below = self._caption_height(caption)
         height = spec.height_in * PT
-        if self._has_figure or self._page is None or self._y + height > self._bottom:
+        if (
+            self._has_figure
+            or self._page is None
+            or self._y + _MIN_FIGURE * height + below > self._bottom
+        ):
             self.new_page()
+        # Shrunk to fit with its caption; on a page of its own, as far as it must.
+        height = min(height, self._bottom - self._y - below - 4.0)
         page = self._current()
+        self._log("figure", "")
         W, H = PAGE_SIZE_IN[0] * PT, self._height  # noqa: N806
         rect = (
             _MARGIN_X / W,
@@ -411,8 +495,15 @@ class Flow:
         )
         page.set_layout_engine(ConstrainedLayoutEngine(rect=rect))
         spec.draw(page)
+        for text in page.findobj(Text):  # the figure's labels and legends: no ligature either
+            text.set_fontfeatures(NO_LIGATURES)
         self._has_figure = True
         self._y += height + 4.0
+        self._ended()
+        if caption:
+            self.para(caption, size=SMALL, colour=MUTED)
+            last = self.placed[-1]
+            self.placed[-1] = Placed("caption", last.text, last.page, last.top, last.bottom)
 
     def banner(
         self,
@@ -458,6 +549,95 @@ class Flow:
             self._put(_MARGIN_X + 130.0, y, "\n".join(values), BODY, mono=True)
             y += BODY * _LEADING * len(values)
         self._y = top + height + 10.0
+
+
+def column_widths(
+    cols: Sequence[Col], rows: Sequence[Sequence[Cell]], width: float, size: float
+) -> list[float]:
+    """Share ``width`` points out among the columns by what their cells hold.
+
+    The way a browser lays out an automatic table: each column has a natural width (its longest
+    line unwrapped) and a minimum (its widest word, or its widest chip, which never breaks).
+    When every natural width fits, each column gets it and the rest is shared by weight;
+    otherwise every column gets its minimum (its heading unwrapped, when that fits) and the
+    rest goes where wrapping costs most, in proportion to what it would take unwrapped. Only
+    when the minimums do not fit either do words break at identifier boundaries (see
+    :func:`~safety_audit.reports._text.identifier_pieces`), and between characters last.
+
+    Args:
+        cols: The columns.
+        rows: The cells, a row each.
+        width: Width of the table. [pt]
+        size: Font size of the cells. [pt]
+
+    Returns:
+        The width of each column [pt], summing to ``width``.
+    """
+    from safety_audit.reports._text import (  # noqa: PLC0415
+        FONT,
+        MONO,
+        clean,
+        identifier_pieces,
+        text_width_pt,
+    )
+
+    n = len(cols)
+    natural = [0.0] * n
+    least = [0.0] * n  # the widest word
+    floor = [0.0] * n  # the widest identifier piece, or chip
+    headed = [0.0] * n  # the widest word, or the heading on one line
+    for k, col in enumerate(cols):
+        family = MONO if col.mono else FONT
+        title = clean(col.title)
+        natural[k] = headed[k] = text_width_pt(title, size, FONT, bold=True)
+        # A heading wraps at its spaces like any cell, into at most three lines.
+        words = title.split()
+        least[k] = max((text_width_pt(w, size, FONT, bold=True) for w in words), default=0.0)
+        floor[k] = least[k]
+        for row in rows:
+            cell = row[k]
+            if not cell.text:
+                continue
+            if cell.bg is not None:  # a chip: one line, never broken
+                chip = text_width_pt(clean(cell.text), size, FONT, bold=True) + _CHIP
+                natural[k] = max(natural[k], chip)
+                least[k] = max(least[k], chip)
+                floor[k] = max(floor[k], chip)
+                continue
+            fam = family
+            text = clean(cell.text, fam)
+            for line in text.split("\n"):
+                natural[k] = max(natural[k], text_width_pt(line, size, fam, bold=cell.bold))
+                for word in line.split(" "):
+                    w = text_width_pt(word, size, fam, bold=cell.bold)
+                    if w <= least[k]:
+                        continue
+                    least[k] = w
+                    piece = max(
+                        text_width_pt(p, size, fam, bold=cell.bold)
+                        for p in identifier_pieces(word) or [""]
+                    )
+                    floor[k] = max(floor[k], piece)
+    pad = 2 * _PAD
+    natural = [v + pad for v in natural]
+    least = [v + pad for v in least]
+    headed = [max(v + pad, m) for v, m in zip(headed, least, strict=True)]
+    floor = [min(v + pad, m) for v, m in zip(floor, least, strict=True)]
+    if sum(natural) <= width:
+        total = sum(c.weight for c in cols) or 1.0
+        spare = width - sum(natural)
+        return [v + spare * c.weight / total for v, c in zip(natural, cols, strict=True)]
+    for low, high in ((headed, natural), (least, headed), (floor, least)):
+        if sum(low) <= width:
+            spare = width - sum(low)
+            gaps = [h - lo for lo, h in zip(low, high, strict=True)]
+            return [lo + spare * g / sum(gaps) for lo, g in zip(low, gaps, strict=True)]
+    # Not even every identifier piece fits: chips keep their width, the rest is shared by it.
+    chips = [any(row[k].bg is not None and row[k].text for row in rows) for k in range(n)]
+    fixed = sum(f for f, c in zip(floor, chips, strict=True) if c)
+    loose = sum(f for f, c in zip(floor, chips, strict=True) if not c)
+    scale = max(width - fixed, pad * n) / loose if loose else 1.0
+    return [f if c else f * scale for f, c in zip(floor, chips, strict=True)]
 
 
 def _aligned(x: float, w: float, col: Col) -> float:
