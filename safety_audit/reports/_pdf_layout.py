@@ -78,6 +78,9 @@ _PAD = 4.0
 """Padding of a table cell. [pt]"""
 _CHIP = 6.0
 """Extra width of a coloured chip beyond its text. [pt]"""
+_UNBREAKABLE = 16
+"""A piece of an identifier (see ``identifier_pieces``) up to this many characters is broken
+between its characters only when the table has no room at all."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -562,7 +565,8 @@ def column_widths(
     otherwise every column gets its minimum (its heading unwrapped, when that fits) and the
     rest goes where wrapping costs most, in proportion to what it would take unwrapped. Only
     when the minimums do not fit either do words break at identifier boundaries (see
-    :func:`~safety_audit.reports._text.identifier_pieces`), and between characters last.
+    :func:`~safety_audit.reports._text.identifier_pieces`), then pieces longer than
+    :data:`_UNBREAKABLE` characters between characters, and short ones last.
 
     Args:
         cols: The columns.
@@ -584,16 +588,37 @@ def column_widths(
     n = len(cols)
     natural = [0.0] * n
     least = [0.0] * n  # the widest word
-    floor = [0.0] * n  # the widest identifier piece, or chip
     headed = [0.0] * n  # the widest word, or the heading on one line
+    floor = [0.0] * n  # the widest identifier piece, or chip
+    hard = [0.0] * n  # the widest identifier piece of at most _UNBREAKABLE characters, or chip
+    measured: dict[tuple[str, str, bool], tuple[float, float, float]] = {}
+
+    def measure(word: str, family: str, bold: bool) -> tuple[float, float, float]:
+        """Return the widths [pt] of a word, of its widest piece and of its widest short one."""
+        key = (word, family, bold)
+        if key not in measured:
+            pieces = [
+                (p, text_width_pt(p, size, family, bold=bold)) for p in identifier_pieces(word)
+            ]
+            measured[key] = (
+                text_width_pt(word, size, family, bold=bold),
+                max((w for _, w in pieces), default=0.0),
+                max((w for p, w in pieces if len(p) <= _UNBREAKABLE), default=0.0),
+            )
+        return measured[key]
+
+    def take(k: int, word: str, family: str, bold: bool) -> None:
+        whole, piece, short = measure(word, family, bold)
+        least[k] = max(least[k], whole)
+        floor[k] = max(floor[k], piece)
+        hard[k] = max(hard[k], short)
+
     for k, col in enumerate(cols):
         family = MONO if col.mono else FONT
         title = clean(col.title)
         natural[k] = headed[k] = text_width_pt(title, size, FONT, bold=True)
-        # A heading wraps at its spaces like any cell, into at most three lines.
-        words = title.split()
-        least[k] = max((text_width_pt(w, size, FONT, bold=True) for w in words), default=0.0)
-        floor[k] = least[k]
+        for word in title.split():  # a heading wraps like any cell, into at most three lines
+            take(k, word, FONT, True)
         for row in rows:
             cell = row[k]
             if not cell.text:
@@ -603,41 +628,35 @@ def column_widths(
                 natural[k] = max(natural[k], chip)
                 least[k] = max(least[k], chip)
                 floor[k] = max(floor[k], chip)
+                hard[k] = max(hard[k], chip)
                 continue
-            fam = family
-            text = clean(cell.text, fam)
+            text = clean(cell.text, family)
             for line in text.split("\n"):
-                natural[k] = max(natural[k], text_width_pt(line, size, fam, bold=cell.bold))
+                natural[k] = max(natural[k], text_width_pt(line, size, family, bold=cell.bold))
                 for word in line.split(" "):
-                    w = text_width_pt(word, size, fam, bold=cell.bold)
-                    if w <= least[k]:
-                        continue
-                    least[k] = w
-                    piece = max(
-                        text_width_pt(p, size, fam, bold=cell.bold)
-                        for p in identifier_pieces(word) or [""]
-                    )
-                    floor[k] = max(floor[k], piece)
+                    take(k, word, family, cell.bold)
     pad = 2 * _PAD
     natural = [v + pad for v in natural]
     least = [v + pad for v in least]
     headed = [max(v + pad, m) for v, m in zip(headed, least, strict=True)]
-    floor = [min(v + pad, m) for v, m in zip(floor, least, strict=True)]
+    floor = [v + pad for v in floor]
+    hard = [v + pad for v in hard]
     if sum(natural) <= width:
         total = sum(c.weight for c in cols) or 1.0
         spare = width - sum(natural)
         return [v + spare * c.weight / total for v, c in zip(natural, cols, strict=True)]
-    for low, high in ((headed, natural), (least, headed), (floor, least)):
+    tiers = ((headed, natural), (least, headed), (floor, least), (hard, floor))
+    for low, high in tiers:
         if sum(low) <= width:
             spare = width - sum(low)
             gaps = [h - lo for lo, h in zip(low, high, strict=True)]
             return [lo + spare * g / sum(gaps) for lo, g in zip(low, gaps, strict=True)]
-    # Not even every identifier piece fits: chips keep their width, the rest is shared by it.
+    # Not even the short pieces fit: chips keep their width, the rest is shared by it.
     chips = [any(row[k].bg is not None and row[k].text for row in rows) for k in range(n)]
-    fixed = sum(f for f, c in zip(floor, chips, strict=True) if c)
-    loose = sum(f for f, c in zip(floor, chips, strict=True) if not c)
+    fixed = sum(f for f, c in zip(hard, chips, strict=True) if c)
+    loose = sum(f for f, c in zip(hard, chips, strict=True) if not c)
     scale = max(width - fixed, pad * n) / loose if loose else 1.0
-    return [f if c else f * scale for f, c in zip(floor, chips, strict=True)]
+    return [f if c else f * scale for f, c in zip(hard, chips, strict=True)]
 
 
 def _aligned(x: float, w: float, col: Col) -> float:
