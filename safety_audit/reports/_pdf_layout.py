@@ -202,9 +202,17 @@ class Flow:
         Starts a new page unless the lead, the figure (shrunk as far as :meth:`figure` would
         shrink it) and its caption fit below the cursor; one figure a page.
         """
-        needed = height + _MIN_FIGURE * spec.height_in * PT + self._caption_height(caption)
+        needed = height + self._least_figure(spec, caption) + self._caption_height(caption)
         if self._has_figure or self._page is None or self._y + needed > self._bottom:
             self.new_page()
+
+    def _least_figure(self, spec: Drawing, caption: str) -> float:
+        """Return the least height [pt] a figure may shrink to, to stay with its caption.
+
+        :data:`_MIN_FIGURE` of its height, or of what a page leaves it when it is taller.
+        """
+        fresh = self._bottom - _MARGIN_TOP - self._caption_height(caption) - 4.0
+        return _MIN_FIGURE * min(spec.height_in * PT, fresh)
 
     def _log(self, kind: str, text: str) -> None:
         self.placed.append(Placed(kind, text, self._number, self._y))
@@ -482,7 +490,7 @@ class Flow:
         if (
             self._has_figure
             or self._page is None
-            or self._y + _MIN_FIGURE * height + below > self._bottom
+            or self._y + self._least_figure(spec, caption) + below + 4.0 > self._bottom
         ):
             self.new_page()
         # Shrunk to fit with its caption; on a page of its own, as far as it must.
