@@ -171,6 +171,17 @@ def _task_audit_html(path: Path) -> int:
     return sum(len(frame) for frame in result.signals.frames.values())
 
 
+def _task_audit_pdf(path: Path) -> int:
+    from safety_audit.pipeline import audit
+    from safety_audit.reports import build_report, render_pdf, write_json
+
+    result = audit(path)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_json(result, Path(tmp) / "result.json")
+        render_pdf(build_report(result), Path(tmp) / "report.pdf")
+    return sum(len(frame) for frame in result.signals.frames.values())
+
+
 ODOM_KEYS = (
     "pose.pose.position.x",
     "pose.pose.position.y",
@@ -198,6 +209,7 @@ TASKS = {
     "library": _task_library,
     "audit": _task_audit,
     "audit_html": _task_audit_html,
+    "audit_pdf": _task_audit_pdf,
     "rosbags_df": _task_rosbags_df,
 }
 
@@ -284,6 +296,8 @@ def jobs_for(hours: list[int], baseline: bool) -> list[Job]:
         jobs += [Job(f"extract_signals ({fmt})", "extract", fmt, h) for fmt in FORMATS]
         jobs += [Job(f"audit to JSON ({fmt})", "audit", fmt, h) for fmt in FORMATS]
         jobs += [Job(f"audit to JSON and HTML ({fmt})", "audit_html", fmt, h) for fmt in FORMATS]
+        # The report is the same whatever the format: the PDF is timed on the MCAP file only.
+        jobs += [Job("audit to JSON and PDF (mcap)", "audit_pdf", "mcap", h)]
         if baseline and h == min(hours):
             jobs += [
                 Job(f"extract_signals, library path ({fmt})", "library", fmt, h) for fmt in FORMATS
@@ -297,6 +311,7 @@ SCALE_LIMIT = 4.4
 RSS_PER_HOUR_MB = 250.0
 DECODE_SPEEDUP = 16.0
 HTML_LIMIT_S = 3.0
+PDF_LIMIT_S = 6.0
 BATCH_SPEEDUP = 1.8
 
 
@@ -370,7 +385,7 @@ def report(
     out("|---|---|---:|---:|---:|---:|")
     for job, timing in timings.items():
         ratio = ""
-        if job.task in ("extract", "audit", "audit_html", "library"):
+        if job.task in ("extract", "audit", "audit_html", "audit_pdf", "library"):
             anchor = timings.get(Job(*_anchor_job(job)))
             if anchor is not None:
                 ratio = f"{timing.median / anchor.median:.3f}"
@@ -470,6 +485,16 @@ def targets(timings: dict[Job, Timing], hours: list[int]) -> list[tuple[str, str
                         f"{fmt} 1 h: the HTML report adds <= {HTML_LIMIT_S:.0f} s",
                         f"{extra:.2f} s ({html.median:.2f} s - {ours.median:.2f} s)",
                         extra <= HTML_LIMIT_S,
+                    )
+                )
+            pdf = timings.get(Job(f"audit to JSON and PDF ({fmt})", "audit_pdf", fmt, h))
+            if h == 1 and ours and pdf:
+                extra = pdf.median - ours.median
+                rows.append(
+                    (
+                        f"{fmt} 1 h: the PDF report adds <= {PDF_LIMIT_S:.0f} s",
+                        f"{extra:.2f} s ({pdf.median:.2f} s - {ours.median:.2f} s)",
+                        extra <= PDF_LIMIT_S,
                     )
                 )
         if 1 in hours and 4 in hours:
