@@ -42,6 +42,9 @@ MONO = "DejaVu Sans Mono"
 
 ELLIPSIS = "\N{HORIZONTAL ELLIPSIS}"
 
+_SLACK = 1e-6
+"""Rounding allowance of a width compared with the width it must fit. [pt]"""
+
 NO_LIGATURES = ("-liga", "-clig")
 """Font features of the text drawn: no ligature. matplotlib embeds a ligature's glyph (the "fi"
 of "profile") in a second copy of its font, and text is measured character by character."""
@@ -169,6 +172,7 @@ def wrap(
     """
     lines: list[str] = []
     space = text_width_pt(" ", size_pt, family, bold=bold)
+    width_pt += _SLACK  # a column as wide as its text holds it, whatever the rounding
     for paragraph in text.split("\n"):
         current, current_w = "", 0.0
         for word in paragraph.split(" "):
