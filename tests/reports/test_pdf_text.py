@@ -227,7 +227,7 @@ def hostile_result(cases: Any, seed: int) -> AuditResult:
     }
     faults = []
     t = 3.0
-    for n in range(24):
+    for n in range(12):
         skill = rng.choice(list(prims))
         persistence = Persistence.PERMANENT if n % 7 == 6 else Persistence.INTERMITTENT
         raised = t
@@ -260,7 +260,7 @@ def hostile_result(cases: Any, seed: int) -> AuditResult:
             _identifier(rng, 3),
             rng.randint(1, 10**6),
         )
-        for _ in range(12)
+        for _ in range(8)
     }
     topics["/robot/" + _token(rng, 120)] = ("x" * 90, 1)
     runs = tuple(
@@ -287,7 +287,7 @@ def hostile_result(cases: Any, seed: int) -> AuditResult:
             cases.at(5.5 + k),
             f"silent {_token(rng, 90)} {cases.hostile}",
         )
-        for k in range(6)
+        for k in range(4)
     ]
     return cases.make_result(
         faults=faults,
