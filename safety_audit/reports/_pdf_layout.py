@@ -78,6 +78,8 @@ _PAD = 4.0
 """Padding of a table cell. [pt]"""
 _CHIP = 6.0
 """Extra width of a coloured chip beyond its text. [pt]"""
+_WIDEST = 0.4
+"""The share of a table's width its widest column can claim by the length of its words."""
 _UNBREAKABLE = 16
 """A piece of an identifier (see ``identifier_pieces``) up to this many characters is broken
 between its characters only when the table has no room at all."""
@@ -649,6 +651,13 @@ def column_widths(
     headed = [max(v + pad, m) for v, m in zip(headed, least, strict=True)]
     floor = [v + pad for v in floor]
     hard = [v + pad for v in hard]
+    # No column claims more than _WIDEST of the table for its words: a very long token would
+    # otherwise starve every other column (it breaks at its boundaries instead).
+    cap = [max(_WIDEST * width, h) for h in hard]
+    natural, headed, least, floor = (
+        [min(v, c) for v, c in zip(values, cap, strict=True)]
+        for values in (natural, headed, least, floor)
+    )
     if sum(natural) <= width:
         total = sum(c.weight for c in cols) or 1.0
         spare = width - sum(natural)
