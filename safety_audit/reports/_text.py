@@ -7,6 +7,9 @@ box and warn, so it is shown as its ``\uXXXX`` escape instead. Long text is wrap
 width at spaces, and a word longer than a line is broken at its identifier boundaries (between
 characters only when those are not enough), so no string can run off the page.
 
+:class:`TextLines` draws such lines on a PDF page straight through the renderer, without
+ligatures and without measuring them again (the PDF report's text is most of its drawing time).
+
 This module imports matplotlib; only the renderers import it, when called.
 """
 
