@@ -1,9 +1,15 @@
-"""``safety-audit info``: what a recording holds, before any audit."""
+"""``safety-audit info``: what a recording holds, before any audit; a folder, one line each.
+
+A RECORDING that is one recording (a file, a ROS 2 bag directory: see
+:func:`safety_audit.readers.is_recording`) is described topic by topic. Any other folder is
+searched for recordings exactly as ``batch`` searches it (:func:`safety_audit.batch.find_missions`)
+and listed one line per recording. A folder holding none is refused as before (exit 3).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -16,12 +22,29 @@ from safety_audit.cli._common import (
     printable,
     warnings_to_stderr,
 )
-from safety_audit.errors import SafetyAuditError
+from safety_audit.errors import SafetyAuditError, one_line
 
 if TYPE_CHECKING:
-    from safety_audit.readers import RecordingInfo
+    from safety_audit.profile import Profile
+    from safety_audit.readers import IntegrityIssue, RecordingInfo
+    from safety_audit.readers._info import Check
 
 __all__ = ["info"]
+
+_TOPIC_CHARS = 80
+"""Most characters of a topic or type name a text line shows (JSON keeps them whole)."""
+_DETAIL_CHARS = 300
+"""Most characters of a finding's detail a text line shows."""
+_SHOWN_PER_TOPIC = 5
+"""Findings of one kind on one topic a text listing shows; the rest are counted."""
+_JSON_FINDINGS = 1000
+"""Most findings a JSON document lists (``integrity_total`` counts them all)."""
+
+
+def _short(text: str, limit: int) -> str:
+    """Escaped for a terminal and cut to ``limit`` characters (marked with ``...``)."""
+    shown = printable(text)
+    return shown if len(shown) <= limit else shown[: limit - 3] + "..."
 
 
 @click.command()
@@ -43,98 +66,254 @@ __all__ = ["info"]
 )
 @max_memory_option()
 def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
-    """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity."""
-    import json  # noqa: PLC0415
+    """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity.
 
+    Log times come from the recording's index where it has one (MCAP summary, ROS 1 bag
+    index, rosbag2 metadata); otherwise every message is read, with a progress bar on a
+    terminal. A folder that is not itself a bag is listed one line per recording found in it
+    (as batch finds them).
+    """
     from safety_audit.profile import load_profile  # noqa: PLC0415
-    from safety_audit.readers import describe  # noqa: PLC0415
+    from safety_audit.readers import is_recording  # noqa: PLC0415
 
+    checks: list[Check] = []  # extra producers of findings (describe's ``checks``) go here
     try:
         with warnings_to_stderr():
             profile = load_profile(profile_path) if profile_path is not None else None
-            summary = describe(recording, profile)
+            if recording.is_dir() and not is_recording(recording):
+                listed = _folder(recording, profile, fmt, checks)
+                if listed:
+                    return
+            summary = _describe(recording, profile, checks)
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:
         where = err.filename or recording
         raise fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
-    start = summary.start_ns
     if fmt == "json":
-        doc = {
-            "schema": "safety-audit/info",
-            "schema_version": 1,
-            "path": str(summary.path),
-            "format": summary.format,
-            "size_bytes": summary.size_bytes,
-            "start_ns": summary.start_ns,
-            "end_ns": summary.end_ns,
-            "duration_s": round(summary.duration_s, 9),
-            "message_count": summary.message_count,
-            "topics": [
-                {
-                    "topic": t.topic,
-                    "type": t.msgtype,
-                    "count": t.count,
-                    "rate_hz": round(t.rate_hz, 6),
-                    "period_s": t.period_s,
-                    "first_t_s": round((t.first_ns - start) / 1e9, 9) if t.count else None,
-                    "last_t_s": round((t.last_ns - start) / 1e9, 9) if t.count else None,
-                    "max_gap_s": round(t.max_gap_s, 9),
-                    "gaps": t.gaps,
-                    "profile_signal": t.profile_signal or None,
-                }
-                for t in summary.topics
-            ],
-            "integrity": [
-                {
-                    "kind": i.kind.value,
-                    "topic": i.topic,
-                    "start_t_s": round((i.start_ns - start) / 1e9, 9),
-                    "end_t_s": round((i.end_ns - start) / 1e9, 9),
-                    "detail": i.detail,
-                }
-                for i in summary.integrity
-            ],
-        }
-        click.echo(json.dumps(doc, indent=2))
+        import json  # noqa: PLC0415
+
+        click.echo(json.dumps(_doc(summary), indent=2))
         return
     _echo_info(summary)
 
 
-def _echo_info(summary: RecordingInfo) -> None:
+def _describe(recording: Path, profile: Profile | None, checks: list[Check]) -> RecordingInfo:
+    from safety_audit.readers import describe  # noqa: PLC0415
+
+    return describe(recording, profile, checks=checks)
+
+
+def _seconds(ns: int, start: int) -> float:
+    return round((ns - start) / 1e9, 9)
+
+
+def _issue_doc(issue: IntegrityIssue, start: int) -> dict[str, Any]:
+    return {
+        "kind": issue.kind.value,
+        "topic": issue.topic,
+        "start_t_s": _seconds(issue.start_ns, start),
+        "end_t_s": _seconds(issue.end_ns, start),
+        "detail": issue.detail,
+    }
+
+
+def _doc(summary: RecordingInfo) -> dict[str, Any]:
+    """The JSON document of one recording (``schema_version`` 2: rates may be null)."""
     start = summary.start_ns
+    return {
+        "schema": "safety-audit/info",
+        "schema_version": 2,
+        "path": str(summary.path),
+        "format": summary.format,
+        "size_bytes": summary.size_bytes,
+        "start_ns": summary.start_ns,
+        "end_ns": summary.end_ns,
+        "duration_s": round(summary.duration_s, 9),
+        "message_count": summary.message_count,
+        "timing_source": summary.timing_source,
+        "topics": [
+            {
+                "topic": t.topic,
+                "type": t.msgtype,
+                "count": t.count,
+                "rate_hz": None if t.rate_hz is None else round(t.rate_hz, 6),
+                "period_s": t.period_s,
+                "first_t_s": _seconds(t.first_ns, start) if t.count else None,
+                "last_t_s": _seconds(t.last_ns, start) if t.count else None,
+                "max_gap_s": round(t.max_gap_s, 9),
+                "gaps": t.gaps,
+                "timing": t.timing,
+                "profile_signal": t.profile_signal or None,
+            }
+            for t in summary.topics
+        ],
+        "integrity_total": len(summary.integrity),
+        "integrity": [_issue_doc(i, start) for i in summary.integrity[:_JSON_FINDINGS]],
+    }
+
+
+def _echo_info(summary: RecordingInfo) -> None:
     size_mib = summary.size_bytes / 2**20
     click.echo(f"recording: {name(summary.path)}")
     click.echo(f"format:    {summary.format}")
     click.echo(f"size:      {size_mib:.2f} MiB ({summary.size_bytes} B)")
     click.echo(f"duration:  {summary.duration_s:.3f} s")
     click.echo(f"messages:  {summary.message_count}")
+    click.echo(f"timing:    from the {summary.timing_source}")
     click.echo(f"topics:    {len(summary.topics)}")
     rows = [("topic", "type", "count", "rate [Hz]", "max gap [s]", "gaps", "signal")]
     rows += [
         (
-            printable(t.topic),
-            printable(t.msgtype),
+            _short(t.topic, _TOPIC_CHARS),
+            _short(t.msgtype, _TOPIC_CHARS),
             str(t.count),
-            f"{t.rate_hz:.2f}",
+            "-" if t.rate_hz is None else f"{t.rate_hz:.2f}",
             f"{t.max_gap_s:.3f}",
-            str(t.gaps),
+            str(t.gaps) if t.timing in ("profile", "periodic") else f"- ({t.timing})",
             t.profile_signal or "-",
         )
         for t in summary.topics
     ]
+    _table(rows, left=(0, 1, 5, 6))
+    _echo_findings(summary.integrity, summary.start_ns)
+
+
+def _table(rows: list[tuple[str, ...]], left: tuple[int, ...]) -> None:
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for row in rows:
         cells = [
-            c.ljust(w) if i < 2 or i == 6 else c.rjust(w)
+            c.ljust(w) if i in left else c.rjust(w)
             for i, (c, w) in enumerate(zip(row, widths, strict=True))
         ]
         click.echo("  " + "  ".join(cells).rstrip())
-    if not summary.integrity:
+
+
+def _echo_findings(issues: tuple[IntegrityIssue, ...], start: int) -> None:
+    if not issues:
         click.echo("integrity: no findings")
         return
-    click.echo(f"integrity: {len(summary.integrity)} finding(s)")
-    for issue in summary.integrity:
+    click.echo(f"integrity: {len(issues)} finding(s)")
+    shown: dict[tuple[str, str], int] = {}
+    for issue in issues:
+        key = (issue.kind.value, issue.topic)
+        shown[key] = shown.get(key, 0) + 1
+        if shown[key] > _SHOWN_PER_TOPIC:
+            continue
         span = f"{(issue.start_ns - start) / 1e9:.3f}-{(issue.end_ns - start) / 1e9:.3f} s"
-        where = f" {printable(issue.topic)}" if issue.topic else ""
-        click.echo(f"  {issue.kind.value}{where} [{span}]: {printable(issue.detail)}")
+        where = f" {_short(issue.topic, _TOPIC_CHARS)}" if issue.topic else ""
+        click.echo(f"  {issue.kind.value}{where} [{span}]: {_short(issue.detail, _DETAIL_CHARS)}")
+    for (kind, topic), count in shown.items():
+        if count > _SHOWN_PER_TOPIC:
+            where = f" on {_short(topic, _TOPIC_CHARS)}" if topic else ""
+            click.echo(f"  ... and {count - _SHOWN_PER_TOPIC} more {kind} finding(s){where}")
+
+
+# --- a folder of recordings ------------------------------------------------------------------
+
+
+def _findings_text(summary: RecordingInfo) -> str:
+    """A short count of findings: ``0``, ``3 (gap 2, truncated 1)``."""
+    if not summary.integrity:
+        return "0"
+    kinds: dict[str, int] = {}
+    for issue in summary.integrity:
+        kinds[issue.kind.value] = kinds.get(issue.kind.value, 0) + 1
+    parts = ", ".join(f"{kind} {n}" for kind, n in kinds.items())
+    return f"{len(summary.integrity)} ({parts})"
+
+
+def _folder(folder: Path, profile: Profile | None, fmt: str, checks: list[Check]) -> bool:
+    """List each recording of a folder on one line; False when it holds none.
+
+    Raises:
+        click.exceptions.Exit: Some recording could not be read (exit 3, after the listing).
+    """
+    from safety_audit.batch import find_missions  # noqa: PLC0415
+
+    missions = find_missions([folder])
+    if not missions:
+        return False
+    base = folder.resolve()
+    described: list[tuple[str, RecordingInfo | str]] = []
+    for mission in missions:
+        path = Path(mission.path)
+        try:
+            shown = str(path.relative_to(base))
+        except ValueError:  # reached through a symlink out of the folder
+            shown = str(path)
+        try:
+            described.append((shown, _describe(path, profile, checks)))
+        except SafetyAuditError as err:
+            described.append((shown, one_line(str(err))))
+        except OSError as err:
+            described.append((shown, one_line(f"{path}: {err.strerror or err}")))
+    failed = sum(isinstance(d, str) for _, d in described)
+    if fmt == "json":
+        import json  # noqa: PLC0415
+
+        click.echo(json.dumps(_folder_doc(folder, described), indent=2))
+    else:
+        _echo_folder(folder, described)
+    if failed:
+        what = "recording" if failed == 1 else "recordings"
+        raise fail(
+            f"{folder}: {failed} of {len(described)} {what} could not be read",
+            EXIT_UNASSESSABLE,
+        )
+    return True
+
+
+def _folder_doc(folder: Path, described: list[tuple[str, RecordingInfo | str]]) -> dict[str, Any]:
+    recordings: list[dict[str, Any]] = []
+    for shown, d in described:
+        if isinstance(d, str):
+            recordings.append({"recording": shown, "error": d})
+            continue
+        kinds: dict[str, int] = {}
+        for issue in d.integrity:
+            kinds[issue.kind.value] = kinds.get(issue.kind.value, 0) + 1
+        recordings.append(
+            {
+                "recording": shown,
+                "path": str(d.path),
+                "format": d.format,
+                "duration_s": round(d.duration_s, 9),
+                "message_count": d.message_count,
+                "topic_count": len(d.topics),
+                "size_bytes": d.size_bytes,
+                "findings": len(d.integrity),
+                "findings_by_kind": kinds,
+                "timing_source": d.timing_source,
+                "error": None,
+            }
+        )
+    return {
+        "schema": "safety-audit/info-folder",
+        "schema_version": 1,
+        "path": str(folder),
+        "recordings": recordings,
+    }
+
+
+def _echo_folder(folder: Path, described: list[tuple[str, RecordingInfo | str]]) -> None:
+    what = "recording" if len(described) == 1 else "recordings"
+    click.echo(f"folder:    {name(folder)} ({len(described)} {what}, as batch finds them)")
+    rows = [("recording", "format", "duration [s]", "messages", "topics", "size [MiB]", "findings")]
+    for shown, d in described:
+        label = _short(shown, _TOPIC_CHARS)
+        if isinstance(d, str):
+            rows.append((label, "-", "-", "-", "-", "-", f"unreadable: {_short(d, _DETAIL_CHARS)}"))
+            continue
+        rows.append(
+            (
+                label,
+                d.format,
+                f"{d.duration_s:.3f}",
+                str(d.message_count),
+                str(len(d.topics)),
+                f"{d.size_bytes / 2**20:.2f}",
+                _findings_text(d),
+            )
+        )
+    _table(rows, left=(0, 1, 6))

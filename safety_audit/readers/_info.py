@@ -1,22 +1,49 @@
 """What is in a recording, like ``mcap info`` and ``ros2 bag info``, with its integrity findings.
 
-Timing comes from the log times alone; no message is deserialised. A topic's expected period is
-the profile's where the profile maps it, else the topic's own median interval, and a silence of
-more than ``gap_factor`` periods is a gap.
+Timing comes from the log times alone; no message is deserialised. Where the recording indexes
+its messages (an MCAP summary with message indexes, a ROS 1 bag's index, a rosbag2 bag's
+metadata and uncompressed storage), the log times are read from the index
+(:mod:`._summary`); otherwise every message is read, with a progress bar on a terminal.
+
+Each topic is timed by :mod:`._gaps`: with a profile that maps it, the profile's period and the
+audit's GAP rule; otherwise its own median period, a gap needing both a large ratio and a
+minimum length, collapsed into one finding per topic, and none for event-like or irregular
+publishers.
+
+Other producers add findings through ``checks``: callables given the open recording and the
+per-topic log times, whose integrity records join the list (``info``'s command line passes
+them; see :data:`Check`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from safety_audit.profile import Profile, SignalSpec
+from safety_audit.readers._gaps import time_topic
 from safety_audit.readers._open import open_log
+from safety_audit.readers._progress import Progress
+from safety_audit.readers._source import LogSource
+from safety_audit.readers._summary import indexed_times
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 
-__all__ = ["RecordingInfo", "TopicInfo", "describe"]
+__all__ = ["SCANNED", "Check", "RecordingInfo", "TopicInfo", "describe"]
+
+Int64Array = npt.NDArray[np.int64]
+
+SCANNED = "every message read"
+"""``RecordingInfo.timing_source`` when the recording had no usable index."""
+
+Check = Callable[[LogSource, Mapping[str, Int64Array]], Iterable[IntegrityIssue]]
+"""An extra check ``describe`` runs on the open recording, given each topic's sorted log
+times [ns]; what it returns joins the integrity findings."""
+
+_PROGRESS_STEP = 4096
 
 
 @dataclass(frozen=True, slots=True)
@@ -26,14 +53,18 @@ class TopicInfo:
     Attributes:
         topic: Topic name (untrusted text from the file).
         msgtype: ROS 2 spelling of its type.
-        count: Messages read.
-        first_ns: First log time. [ns]
-        last_ns: Last log time. [ns]
-        rate_hz: Mean rate over its own span; 0 with fewer than two messages. [Hz]
+        count: Messages.
+        first_ns: First log time (0 without messages). [ns]
+        last_ns: Last log time (0 without messages). [ns]
+        rate_hz: Mean rate over its own span; None with fewer than two messages or a span of
+            zero. [Hz]
         period_s: Expected period: the profile's, else the median interval; None if unknown. [s]
         max_gap_s: Longest interval between consecutive messages. [s]
-        gaps: Intervals longer than ``gap_factor`` expected periods.
+        gaps: Silences found (see ``timing``).
         profile_signal: The profile signal mapped to this topic, or ''.
+        timing: How its gaps were looked for: ``profile`` (the profile's period), ``periodic``
+            (its own median period), or why not at all: ``event``, ``few``, ``irregular``,
+            ``bursty``.
     """
 
     topic: str
@@ -41,11 +72,12 @@ class TopicInfo:
     count: int
     first_ns: int
     last_ns: int
-    rate_hz: float
+    rate_hz: float | None
     period_s: float | None
     max_gap_s: float
     gaps: int
     profile_signal: str
+    timing: str = "periodic"
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,10 +90,12 @@ class RecordingInfo:
         size_bytes: Size on disk (all files of a bag directory). [B]
         start_ns: First message, log time. [ns]
         end_ns: Last message, log time. [ns]
-        message_count: Messages read.
+        message_count: Messages.
         topics: Per topic, sorted by name.
         integrity: Findings: the reader's own (truncation, damage), gaps, and, with a profile,
             topics it needs that the recording lacks.
+        timing_source: Where the log times came from: the index (``MCAP summary and message
+            indexes``, ``ROS 1 bag index``...) or :data:`SCANNED`.
     """
 
     path: Path
@@ -72,6 +106,7 @@ class RecordingInfo:
     message_count: int
     topics: tuple[TopicInfo, ...]
     integrity: tuple[IntegrityIssue, ...]
+    timing_source: str = SCANNED
 
     @property
     def duration_s(self) -> float:
@@ -85,15 +120,39 @@ def _size(path: Path) -> int:
     return path.stat().st_size
 
 
+def _scan(source: LogSource, progress: bool | None) -> dict[str, Int64Array]:
+    """Every message's log time, read message by message."""
+    total = sum(count for _, count in source.topics.values())
+    times: dict[str, list[int]] = {}
+    with Progress(total, f"reading {source.path.name[:40]!r}", enabled=progress) as bar:
+        pending = 0
+        for raw in source.iter_messages():
+            times.setdefault(raw.topic, []).append(raw.log_time_ns)
+            pending += 1
+            if pending == _PROGRESS_STEP:
+                bar.advance(pending)
+                pending = 0
+    return {topic: np.sort(np.asarray(ts, dtype=np.int64)) for topic, ts in times.items()}
+
+
 def describe(
-    path: Path | str, profile: Profile | None = None, *, gap_factor: float = 5.0
+    path: Path | str,
+    profile: Profile | None = None,
+    *,
+    gap_factor: float = 5.0,
+    progress: bool | None = None,
+    checks: Sequence[Check] = (),
 ) -> RecordingInfo:
     """Summarise a recording without deserialising its messages.
 
     Args:
         path: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
         profile: Optional: expected periods of the topics it maps, and its required topics.
-        gap_factor: A silence longer than this many expected periods is a gap. [1]
+        gap_factor: A mapped topic silent for more than this many profile periods has a gap,
+            as in the audit. [1]
+        progress: When every message must be read: True to draw a progress bar on stderr,
+            False never, None only on a terminal.
+        checks: Extra checks run on the open recording (see :data:`Check`).
 
     Raises:
         LogReadError: The recording cannot be read at all.
@@ -103,38 +162,44 @@ def describe(
     if profile is not None:
         mapped = {spec.topic: spec for spec in profile.signals.values()}
     with open_log(file) as source:
-        times: dict[str, list[int]] = {}
-        types: dict[str, str] = {topic: t for topic, (t, _) in source.topics.items()}
-        for raw in source.iter_messages():
-            times.setdefault(raw.topic, []).append(raw.log_time_ns)
-            types.setdefault(raw.topic, raw.msgtype)
-        issues = list(source.integrity)
+        indexed = indexed_times(source)
+        if indexed is not None:
+            times, how = dict(indexed.times), indexed.source
+        else:
+            times, how = _scan(source, progress), SCANNED
+        types = {topic: t for topic, (t, _) in source.topics.items()}
+        extra = [issue for check in checks for issue in check(source, times)]
+        issues = list(source.integrity) + extra
         fmt = source.format
-    all_times = [t for ts in times.values() for t in ts]
-    start = min(all_times) if all_times else 0
-    end = max(all_times) if all_times else 0
+    nonempty = [ts for ts in times.values() if len(ts)]
+    start = min(int(ts[0]) for ts in nonempty) if nonempty else 0
+    end = max(int(ts[-1]) for ts in nonempty) if nonempty else 0
+    empty = np.zeros(0, dtype=np.int64)
     topics: list[TopicInfo] = []
     for topic in sorted(set(types) | set(times)):
-        stamps = np.sort(np.asarray(times.get(topic, []), dtype=np.int64))
+        stamps = times.get(topic, empty)
         spec = mapped.get(topic)
-        period_s = spec.period_s if spec is not None else _median_period_s(stamps)
-        gaps: list[IntegrityIssue] = []
-        if period_s is not None and len(stamps):
-            # A mapped topic must cover the whole recording, as extract_signals checks it.
-            edges = np.concatenate([[start], stamps, [end]]) if spec is not None else stamps
-            deltas = np.diff(edges)
-            for i in np.flatnonzero(deltas > round(gap_factor * period_s * 1e9)):
-                detail = f"silent for {deltas[i] / 1e9:.3f} s (expected period {period_s:.3f} s)"
-                gaps.append(
-                    IntegrityIssue(
-                        IntegrityKind.GAP, topic, int(edges[i]), int(edges[i + 1]), detail
-                    )
-                )
-        issues.extend(gaps)
-        topics.append(_topic(topic, types[topic], stamps, period_s, len(gaps), spec))
+        timing = time_topic(topic, types.get(topic, ""), stamps, start, end, spec, gap_factor)
+        issues.extend(timing.findings)
+        count = len(stamps)
+        topics.append(
+            TopicInfo(
+                topic=topic,
+                msgtype=types.get(topic, ""),
+                count=count,
+                first_ns=int(stamps[0]) if count else 0,
+                last_ns=int(stamps[-1]) if count else 0,
+                rate_hz=timing.rate_hz,
+                period_s=timing.period_s,
+                max_gap_s=timing.max_gap_s,
+                gaps=timing.gaps,
+                profile_signal=spec.name if spec is not None else "",
+                timing=timing.regular,
+            )
+        )
     if profile is not None:
         for spec in profile.signals.values():
-            if spec.required and spec.topic not in times:
+            if spec.required and not len(times.get(spec.topic, empty)):
                 issues.append(
                     IntegrityIssue(
                         IntegrityKind.MISSING_TOPIC,
@@ -152,39 +217,8 @@ def describe(
         size_bytes=_size(file),
         start_ns=start,
         end_ns=end,
-        message_count=len(all_times),
+        message_count=sum(len(ts) for ts in times.values()),
         topics=tuple(topics),
         integrity=tuple(issues),
-    )
-
-
-def _median_period_s(stamps: np.ndarray) -> float | None:
-    if len(stamps) < 3:
-        return None
-    median = float(np.median(np.diff(stamps))) / 1e9
-    return median if median > 0 else None
-
-
-def _topic(
-    topic: str,
-    msgtype: str,
-    stamps: np.ndarray,
-    period_s: float | None,
-    gaps: int,
-    spec: SignalSpec | None,
-) -> TopicInfo:
-    count = len(stamps)
-    deltas = np.diff(stamps) if count > 1 else np.zeros(0, dtype=np.int64)
-    span_ns = int(stamps[-1] - stamps[0]) if count > 1 else 0
-    return TopicInfo(
-        topic=topic,
-        msgtype=msgtype,
-        count=count,
-        first_ns=int(stamps[0]) if count else 0,
-        last_ns=int(stamps[-1]) if count else 0,
-        rate_hz=(count - 1) / (span_ns / 1e9) if span_ns > 0 else 0.0,
-        period_s=period_s,
-        max_gap_s=float(deltas.max()) / 1e9 if len(deltas) else 0.0,
-        gaps=gaps,
-        profile_signal=spec.name if spec is not None else "",
+        timing_source=how,
     )

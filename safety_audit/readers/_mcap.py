@@ -222,6 +222,11 @@ class McapSource(LogSource):
         return self._summary is not None
 
     @property
+    def summary(self) -> Summary | None:
+        """The intact summary the file is read through; None when it is read sequentially."""
+        return self._summary
+
+    @property
     def summary_damage(self) -> str | None:
         """Why the file's footer or summary, though present, could not be used (None: fine).
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from safety_audit.errors import LogReadError, SafetyAuditWarning, one_line
 from safety_audit.readers._bounded import ROS1_MAGIC
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
-from safety_audit.readers._recording import storage_files
+from safety_audit.readers._recording import is_recording, storage_files
 from safety_audit.readers._rosbag import BagSource
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
 
@@ -29,7 +29,10 @@ def open_log(path: Path | str) -> LogSource:
     by the ``metadata.yaml`` of their directory (sqlite3 or mcap storage); a lone rosbag2
     ``.db3`` storage file is read too. A bag directory without ``metadata.yaml`` is read from
     its storage files (``.db3``, ``.mcap``, and their ``.zstd`` forms, in split order), with a
-    :class:`~safety_audit.errors.SafetyAuditWarning` that names them. Use the result as a
+    :class:`~safety_audit.errors.SafetyAuditWarning` that names them, when they are one bag's
+    (:func:`~safety_audit.readers.is_recording`: sqlite or compressed storage, MCAP files named
+    as splits ``<name>_0.mcap``...; a lone MCAP file too). A folder of several MCAP files named
+    otherwise holds several recordings, not one bag, and is refused. Use the result as a
     context manager.
 
     Args:
@@ -40,8 +43,9 @@ def open_log(path: Path | str) -> LogSource:
 
     Raises:
         LogReadError: The path does not exist, cannot be read, is empty, or is not a
-            recording (a directory with neither ``metadata.yaml`` nor storage files). The
-            message is one line naming the file and the cause.
+            recording (a directory with neither ``metadata.yaml`` nor storage files, or one
+            holding several MCAP recordings that are not one bag's splits). The message is one
+            line naming the file and the cause.
 
     Warns:
         SafetyAuditWarning: A bag directory without ``metadata.yaml`` was read from its
@@ -105,9 +109,18 @@ def _open_directory(folder: Path) -> LogSource:
         if not os.access(folder / "metadata.yaml", os.R_OK):
             raise read_error(folder, "permission denied on metadata.yaml")
         return BagSource(folder, "ros2")
-    if not storage_files(folder):
+    files = storage_files(folder)
+    if not files:
         raise read_error(
             folder, "directory holds no bag (no metadata.yaml, no rosbag2 .db3 or .mcap file)"
+        )
+    if len(files) > 1 and not is_recording(folder):
+        raise read_error(
+            folder,
+            f"a folder of {len(files)} MCAP recordings, not one bag: no metadata.yaml, and its "
+            "files are not named as one bag's splits (<name>_0.mcap, <name>_1.mcap...); "
+            "open one file, or list them all with `safety-audit info` or audit them with "
+            "`safety-audit batch`",
         )
     source = BagSource(folder, "ros2")
     try:

@@ -71,8 +71,9 @@ def is_recording(path: Path | str) -> bool:
     splits, ``<stem>_0.mcap``, ``<stem>_1.mcap``...). A file is one when its name ends in
     ``.mcap``, ``.bag`` or ``.db3``. A path that cannot be examined is not one.
 
-    ``open_log`` given a directory by name reads a little more than this: a folder of MCAP files
-    not named as one bag's splits is read as one bag without metadata, as before.
+    ``open_log`` given a directory by name reads a little more than this: a folder holding one
+    MCAP file not named as a split is read as a bag without metadata (it is one recording
+    either way); a folder of several such files is refused.
 
     Args:
         path: A file or directory.
