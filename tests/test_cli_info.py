@@ -104,3 +104,100 @@ def test_unreadable_is_one_line_exit_3(tmp_path: Path) -> None:
     assert proc.returncode == EXIT_UNASSESSABLE
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "notes.mcap" in proc.stderr
+
+
+# --- index, rates, folders -------------------------------------------------------------------
+
+SAMPLES = ROOT / "sample_logs"
+
+
+def _mcap(path: Path, topics: dict[str, list[int]]) -> Path:
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("Ping", "jsonschema", b"{}")
+        channels = {topic: w.register_channel(topic, "json", sid) for topic in topics}
+        for t, topic in sorted((t, topic) for topic, ts in topics.items() for t in ts):
+            w.add_message(channels[topic], t, b"{}", t)
+        w.finish()
+    return path
+
+
+def test_json_says_where_the_times_came_from_and_gives_no_rate_without_a_span(
+    tmp_path: Path,
+) -> None:
+    path = _mcap(
+        tmp_path / "r.mcap", {"/once": [5], "/same": [7] * 30, "/ok": list(range(0, 10**9, 10**7))}
+    )
+    doc = info_json(str(path))
+    assert doc["schema_version"] == 2
+    assert doc["timing_source"] == "MCAP summary and message indexes"
+    topics = {t["topic"]: t for t in doc["topics"]}  # type: ignore[union-attr,index]
+    assert topics["/once"]["rate_hz"] is None
+    assert topics["/same"]["rate_hz"] is None  # 30 messages in one instant
+    assert topics["/ok"]["rate_hz"] == pytest.approx(100.0)
+    assert doc["integrity_total"] == 0
+
+
+def test_a_long_topic_name_is_cut_in_the_text_table(tmp_path: Path) -> None:
+    long = "/" + "x" * 5000
+    path = _mcap(tmp_path / "r.mcap", {long: list(range(0, 10**9, 10**8))})
+    proc = subprocess.run(
+        [sys.executable, "-m", "safety_audit", "info", str(path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert max(len(line) for line in proc.stdout.splitlines()) < 400
+    assert "xxx..." in proc.stdout
+
+
+def test_the_samples_folder_is_listed_one_line_per_recording(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["info", str(SAMPLES)]) == EXIT_OK
+    out = capsys.readouterr().out.splitlines()
+    names = sorted(p.name for p in SAMPLES.iterdir() if p.suffix in (".mcap", ".bag"))
+    names.append("zarco_gps_jumps_ros2")
+    assert out[0].startswith(f"folder:    {SAMPLES} ({len(names)} recordings")
+    rows = {line.split()[0]: line.split() for line in out[2:]}
+    assert sorted(rows) == sorted(names)
+    assert rows["zarco_gps_jumps_ros2"][1:3] == ["ros2", "73.860"]
+    assert rows["zarco_nominal.mcap"][-1] == "0"
+    assert rows["zarco_thruster_fault_truncated.mcap"][-3:] == ["1", "(truncated", "1)"]
+
+
+def test_a_folder_lists_what_batch_finds_and_exits_3_for_an_unreadable_one(
+    tmp_path: Path,
+) -> None:
+    folder = tmp_path / "missions"
+    folder.mkdir()
+    _mcap(folder / "a.mcap", {"/p": list(range(0, 10**9, 10**8))})
+    (folder / "nested").mkdir()
+    _mcap(folder / "nested" / "b.mcap", {"/p": [1, 2]})
+    (folder / "broken.bag").write_bytes(b"#ROSBAG V2.0\n" + b"\0" * 20)
+    (folder / "notes.txt").write_text("not a recording")
+    proc = subprocess.run(
+        [sys.executable, "-m", "safety_audit", "info", str(folder)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == EXIT_UNASSESSABLE
+    lines = proc.stdout.splitlines()
+    assert [line.split()[0] for line in lines[2:]] == ["a.mcap", "broken.bag", "nested/b.mcap"]
+    assert "unreadable:" in lines[3]
+    assert proc.stderr.strip() == f"safety-audit: {folder}: 1 of 3 recordings could not be read"
+    doc = json.loads(
+        subprocess.run(
+            [sys.executable, "-m", "safety_audit", "info", "--format", "json", str(folder)],
+            capture_output=True,
+            text=True,
+            check=False,
+        ).stdout
+    )
+    assert doc["schema"] == "safety-audit/info-folder"
+    by_name = {r["recording"]: r for r in doc["recordings"]}
+    assert by_name["a.mcap"]["message_count"] == 10
+    assert by_name["a.mcap"]["error"] is None
+    assert by_name["broken.bag"]["error"]

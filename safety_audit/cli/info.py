@@ -8,6 +8,7 @@ and listed one line per recording. A folder holding none is refused as before (e
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -179,7 +180,7 @@ def _echo_info(summary: RecordingInfo) -> None:
     _echo_findings(summary.integrity, summary.start_ns)
 
 
-def _table(rows: list[tuple[str, ...]], left: tuple[int, ...]) -> None:
+def _table(rows: Sequence[Sequence[str]], left: tuple[int, ...]) -> None:
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for row in rows:
         cells = [
@@ -256,7 +257,7 @@ def _folder(folder: Path, profile: Profile | None, fmt: str, checks: list[Check]
     else:
         _echo_folder(folder, described)
     if failed:
-        what = "recording" if failed == 1 else "recordings"
+        what = "recording" if len(described) == 1 else "recordings"
         raise fail(
             f"{folder}: {failed} of {len(described)} {what} could not be read",
             EXIT_UNASSESSABLE,

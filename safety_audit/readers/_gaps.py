@@ -231,7 +231,12 @@ def time_topic(
     if not where.size:
         return TopicTiming(rate, period_s, max_gap_s, regular, 0, ())
     return TopicTiming(
-        rate, period_s, max_gap_s, regular, int(where.size), (_collapsed(topic, stamps, where, deltas, period_s, start_ns, limit_ns),)
+        rate,
+        period_s,
+        max_gap_s,
+        regular,
+        int(where.size),
+        (_collapsed(topic, stamps, where, deltas, period_s, start_ns, limit_ns),),
     )
 
 

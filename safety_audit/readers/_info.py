@@ -132,6 +132,7 @@ def _scan(source: LogSource, progress: bool | None) -> dict[str, Int64Array]:
             if pending == _PROGRESS_STEP:
                 bar.advance(pending)
                 pending = 0
+        bar.advance(pending)
     return {topic: np.sort(np.asarray(ts, dtype=np.int64)) for topic, ts in times.items()}
 
 

@@ -86,7 +86,9 @@ def indexed_times(source: LogSource) -> IndexedTimes | None:
     return None
 
 
-def _checked(times: dict[str, list[Int64Array]], counts: Mapping[str, int]) -> dict[str, Int64Array]:
+def _checked(
+    times: dict[str, list[Int64Array]], counts: Mapping[str, int]
+) -> dict[str, Int64Array]:
     """Sorted times per topic; they must number what the reader counted, topic by topic."""
     out = {topic: np.sort(np.concatenate(parts)) for topic, parts in times.items() if parts}
     if {t: len(v) for t, v in out.items() if len(v)} != {t: n for t, n in counts.items() if n}:
@@ -143,9 +145,7 @@ def _message_index(block: bytes, at: int, cid: int) -> Int64Array:
 
 def _mcap(source: McapSource) -> IndexedTimes:
     counts = {topic: n for topic, (_, n) in source.topics.items()}
-    return IndexedTimes(
-        "MCAP summary and message indexes", _checked(_mcap_times(source), counts)
-    )
+    return IndexedTimes("MCAP summary and message indexes", _checked(_mcap_times(source), counts))
 
 
 # --- ROS 1 ----------------------------------------------------------------------------------
@@ -201,15 +201,15 @@ def _ros2(source: BagSource) -> IndexedTimes:
     times: dict[str, list[Int64Array]] = {}
     if meta.storage_identifier == "mcap" and all(p.suffix == ".mcap" for p in files):
         for file in files:
-            with McapSource(file) as storage:
-                for topic, parts in _mcap_times(storage).items():
+            with McapSource(file) as part:
+                for topic, parts in _mcap_times(part).items():
                     times.setdefault(topic, []).extend(parts)
         return IndexedTimes("rosbag2 metadata and MCAP message indexes", _checked(times, counts))
     if meta.storage_identifier == "sqlite3":
         try:
             bag = open_bag2(folder)
-            for storage in bag.storages:
-                for topic, parts in _sqlite_times(storage.path, storage.topics).items():
+            for db3 in bag.storages:
+                for topic, parts in _sqlite_times(db3.path, db3.topics).items():
                     times.setdefault(topic, []).extend(parts)
         except (Bag2Error, apsw.Error):
             raise _NoIndexError("sqlite storage not read") from None
@@ -217,9 +217,7 @@ def _ros2(source: BagSource) -> IndexedTimes:
     raise _NoIndexError("other storage")
 
 
-def _sqlite_times(
-    path: Path, topics: Mapping[int, tuple[str, str]]
-) -> dict[str, list[Int64Array]]:
+def _sqlite_times(path: Path, topics: Mapping[int, tuple[str, str]]) -> dict[str, list[Int64Array]]:
     """Each topic's ``timestamp`` column, no payload read (the same connection flags as rows)."""
     connection = apsw.Connection(
         f"file:{path}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI

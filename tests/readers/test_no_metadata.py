@@ -427,6 +427,7 @@ def test_cli_audit_and_info_read_a_bag_without_metadata(
     for doc in docs.values():
         doc.pop("path")
         doc.pop("size_bytes")  # less by the size of metadata.yaml
+        doc.pop("timing_source")  # without metadata.yaml every message is read
     assert docs[bag] == docs[simulated["plain"]]
     assert runs[simulated["plain"]].stderr == ""
     assert runs[bag].stderr.splitlines() == [
@@ -463,6 +464,11 @@ def test_directory_without_storage_files_is_refused_in_one_line(
         assert main([command, str(folder)]) == EXIT_UNASSESSABLE
         captured = capsys.readouterr()
         (line,) = captured.err.splitlines()
+        if command == "info" and contents == ("sub/rec_0.db3",):
+            # info lists the recordings of a folder as batch finds them: the bag sub/ is one
+            assert "\n  sub " in captured.out
+            assert line == f"safety-audit: {folder}: 1 of 1 recording could not be read"
+            continue
         assert line.startswith(f"safety-audit: {folder}: directory holds no bag")
         assert "Traceback" not in captured.err
 
