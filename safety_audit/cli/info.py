@@ -74,13 +74,16 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
     terminal. A folder that is not itself a bag is listed one line per recording found in it
     (as batch finds them).
     """
-    from safety_audit.profile import load_profile  # noqa: PLC0415
     from safety_audit.readers import is_recording  # noqa: PLC0415
 
     checks: list[Check] = []  # extra producers of findings (describe's ``checks``) go here
     try:
         with warnings_to_stderr():
-            profile = load_profile(profile_path) if profile_path is not None else None
+            profile = None
+            if profile_path is not None:
+                from safety_audit.profile import load_profile  # noqa: PLC0415
+
+                profile = load_profile(profile_path)
             if recording.is_dir() and not is_recording(recording):
                 listed = _folder(recording, profile, fmt, checks)
                 if listed:

@@ -28,12 +28,15 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
-from safety_audit.profile import SignalSpec
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
+
+if TYPE_CHECKING:
+    from safety_audit.profile import SignalSpec
 
 __all__ = [
     "GAP_RATIO",

@@ -20,17 +20,20 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
-from safety_audit.profile import Profile, SignalSpec
 from safety_audit.readers._gaps import time_topic
 from safety_audit.readers._open import open_log
 from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import LogSource
 from safety_audit.readers._summary import indexed_times
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
+
+if TYPE_CHECKING:  # without --profile, info never loads the profile package
+    from safety_audit.profile import Profile, SignalSpec
 
 __all__ = ["SCANNED", "Check", "RecordingInfo", "TopicInfo", "describe"]
 

@@ -5,13 +5,16 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from safety_audit.errors import LogReadError, SafetyAuditWarning, one_line
 from safety_audit.readers._bounded import ROS1_MAGIC
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
 from safety_audit.readers._recording import is_recording, storage_files
-from safety_audit.readers._rosbag import BagSource
-from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
+from safety_audit.readers._source import CAUSE_CHARS, Format, LogSource, read_error
+
+if TYPE_CHECKING:
+    from safety_audit.readers._rosbag import BagSource
 
 __all__ = ["open_log"]
 
@@ -79,13 +82,13 @@ def open_log(path: Path | str) -> LogSource:
         if head.startswith(MCAP_MAGIC):
             return McapSource(file)
         if head.startswith(ROS1_MAGIC):
-            return BagSource(file, "ros1")
+            return _bag(file, "ros1")
         if head.startswith(_ROSBAG_PREFIX):
             version = head[len(_ROSBAG_PREFIX) :].split(b"\n", 1)[0].decode("ascii", "replace")
             raise read_error(file, f"ROS bag format version {version} is not supported (2.0 is)")
         if head.startswith(_SQLITE_MAGIC):
             if file.suffix == ".db3":
-                return BagSource(file, "ros2")
+                return _bag(file, "ros2")
             raise read_error(
                 file, "an SQLite file not named .db3; if it is rosbag2 storage, open its bag"
             )
@@ -104,11 +107,18 @@ def open_log(path: Path | str) -> LogSource:
     raise read_error(file, "not a recording: no MCAP or ROS bag signature")
 
 
+def _bag(path: Path, fmt: Format) -> BagSource:
+    """A ROS bag, through rosbags (imported on first use: an MCAP file never needs it)."""
+    from safety_audit.readers._rosbag import BagSource  # noqa: PLC0415
+
+    return BagSource(path, fmt)
+
+
 def _open_directory(folder: Path) -> LogSource:
     if (folder / "metadata.yaml").is_file():
         if not os.access(folder / "metadata.yaml", os.R_OK):
             raise read_error(folder, "permission denied on metadata.yaml")
-        return BagSource(folder, "ros2")
+        return _bag(folder, "ros2")
     files = storage_files(folder)
     if not files:
         raise read_error(
@@ -122,7 +132,7 @@ def _open_directory(folder: Path) -> LogSource:
             "open one file, or list them all with `safety-audit info` or audit them with "
             "`safety-audit batch`",
         )
-    source = BagSource(folder, "ros2")
+    source = _bag(folder, "ros2")
     try:
         warnings.warn(_read_without_metadata(folder, source), SafetyAuditWarning, stacklevel=3)
     except BaseException:  # warnings turned into errors: do not leak the open files

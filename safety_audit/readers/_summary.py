@@ -28,19 +28,18 @@ import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
-import apsw
 import numpy as np
 import numpy.typing as npt
 
-from safety_audit.readers._bag2_metadata import MetadataError, read_metadata
 from safety_audit.readers._bounded import CutError, FormatError, Op, read_at
 from safety_audit.readers._mcap import McapSource
-from safety_audit.readers._ros1_scan import Bag1, _File, _index_record
-from safety_audit.readers._rosbag import BagSource
 from safety_audit.readers._source import LogSource
-from safety_audit.readers._sqlite_scan import Bag2Error, open_bag2
+
+if TYPE_CHECKING:  # the bag readers are imported when a bag is open (they are, by then)
+    from safety_audit.readers._ros1_scan import Bag1
+    from safety_audit.readers._rosbag import BagSource
 
 __all__ = ["IndexedTimes", "indexed_times"]
 
@@ -52,7 +51,6 @@ _PAIR = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 _ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 _NS_PER_S = 1_000_000_000
 _ROWS = 1 << 16
-_INT63 = 2**63
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +75,10 @@ def indexed_times(source: LogSource) -> IndexedTimes | None:
     try:
         if isinstance(source, McapSource):
             return _mcap(source)
+        if source.format == "mcap":
+            return None
+        from safety_audit.readers._rosbag import BagSource  # noqa: PLC0415
+
         if isinstance(source, BagSource) and source.format == "ros1":
             return _ros1(source)
         if isinstance(source, BagSource) and source.path.is_dir():
@@ -86,11 +88,18 @@ def indexed_times(source: LogSource) -> IndexedTimes | None:
     return None
 
 
+def _sorted(times: Int64Array) -> Int64Array:
+    """The times in order (chunk by chunk they mostly are: checking is cheaper than sorting)."""
+    if len(times) < 2 or bool(np.all(times[1:] >= times[:-1])):
+        return times
+    return np.sort(times, kind="stable")
+
+
 def _checked(
     times: dict[str, list[Int64Array]], counts: Mapping[str, int]
 ) -> dict[str, Int64Array]:
     """Sorted times per topic; they must number what the reader counted, topic by topic."""
-    out = {topic: np.sort(np.concatenate(parts)) for topic, parts in times.items() if parts}
+    out = {topic: _sorted(np.concatenate(parts)) for topic, parts in times.items() if parts}
     if {t: len(v) for t, v in out.items() if len(v)} != {t: n for t, n in counts.items() if n}:
         raise _NoIndexError("the index does not count what the reader counted")
     return out
@@ -113,21 +122,27 @@ def _mcap_times(source: McapSource) -> dict[str, list[Int64Array]]:
             if not chunk.message_index_offsets:
                 continue  # an empty chunk, or one without indexes: the counts below tell
             block = read_at(file, size, base, chunk.message_index_length)
-            for cid, offset in chunk.message_index_offsets.items():
-                stamps = _message_index(block, offset - base, cid)
-                if len(stamps) and (
-                    int(stamps.min()) < chunk.message_start_time
-                    or int(stamps.max()) > chunk.message_end_time
-                ):
-                    raise _NoIndexError("a message index time outside its chunk")
+            own = [
+                (cid, _message_index(block, offset - base, cid))
+                for cid, offset in chunk.message_index_offsets.items()
+            ]
+            every = np.concatenate([stamps for _, stamps in own])
+            if chunk.message_end_time >= 2**63:
+                raise _NoIndexError("a chunk ends past 2^63 ns")
+            if len(every) and (
+                int(every.min()) < chunk.message_start_time
+                or int(every.max()) > chunk.message_end_time
+            ):
+                raise _NoIndexError("a message index time outside its chunk")
+            for cid, stamps in own:
                 found[cid] = found.get(cid, 0) + len(stamps)
-                times.setdefault(summary.channels[cid].topic, []).append(stamps)
+                times.setdefault(summary.channels[cid].topic, []).append(stamps.view(np.int64))
     if {c: n for c, n in found.items() if n} != {c: n for c, n in expected.items() if n}:
         raise _NoIndexError("message indexes do not count what the statistics count")
     return times
 
 
-def _message_index(block: bytes, at: int, cid: int) -> Int64Array:
+def _message_index(block: bytes, at: int, cid: int) -> npt.NDArray[np.uint64]:
     """The log times of one message index record at ``at`` of a chunk's index block."""
     if at < 0 or at + _MESSAGE_INDEX_HEAD.size > len(block):
         raise _NoIndexError("a message index offset outside its chunk's index block")
@@ -137,10 +152,8 @@ def _message_index(block: bytes, at: int, cid: int) -> Int64Array:
         raise _NoIndexError("a malformed message index record")
     if body + pairs > len(block):
         raise _NoIndexError("a message index record past its chunk's index block")
-    log_time = np.frombuffer(block, dtype=_PAIR, count=pairs // 16, offset=body)["log_time"]
-    if len(log_time) and int(log_time.max()) >= _INT63:
-        raise _NoIndexError("a log time past 2^63 ns")
-    return log_time.astype(np.int64)
+    # Unsigned: the chunk's span (checked by the caller, under 2^63) bounds every time.
+    return np.frombuffer(block, dtype=_PAIR, count=pairs // 16, offset=body)["log_time"]
 
 
 def _mcap(source: McapSource) -> IndexedTimes:
@@ -163,6 +176,8 @@ def _ros1(source: BagSource) -> IndexedTimes:
 
 def _ros1_times(stream: BinaryIO, bag: Bag1) -> dict[str, list[Int64Array]]:
     """Each connection's index entries, after each chunk, as :func:`count_entries` walks them."""
+    from safety_audit.readers._ros1_scan import _File, _index_record  # noqa: PLC0415
+
     file = _File(stream)
     topic_of = {c.id: c.topic for c in bag.connections}
     times: dict[str, list[Int64Array]] = {}
@@ -187,6 +202,11 @@ def _ros1_times(stream: BinaryIO, bag: Bag1) -> dict[str, list[Int64Array]]:
 
 
 def _ros2(source: BagSource) -> IndexedTimes:
+    import apsw  # noqa: PLC0415
+
+    from safety_audit.readers._bag2_metadata import MetadataError, read_metadata  # noqa: PLC0415
+    from safety_audit.readers._sqlite_scan import Bag2Error, open_bag2  # noqa: PLC0415
+
     folder = source.path
     if not (folder / "metadata.yaml").is_file():
         raise _NoIndexError("no metadata.yaml")
@@ -219,6 +239,8 @@ def _ros2(source: BagSource) -> IndexedTimes:
 
 def _sqlite_times(path: Path, topics: Mapping[int, tuple[str, str]]) -> dict[str, list[Int64Array]]:
     """Each topic's ``timestamp`` column, no payload read (the same connection flags as rows)."""
+    import apsw  # noqa: PLC0415
+
     connection = apsw.Connection(
         f"file:{path}?immutable=1", flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI
     )

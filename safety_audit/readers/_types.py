@@ -6,9 +6,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-import pandas as pd
+if TYPE_CHECKING:  # annotations only: reading a recording's index never loads pandas
+    import pandas as pd
 
 __all__ = ["IntegrityIssue", "IntegrityKind", "RawMessage", "Signals"]
 
