@@ -42,6 +42,19 @@ _JSON_FINDINGS = 1000
 """Most findings a JSON document lists (``integrity_total`` counts them all)."""
 
 
+_LOOKED = ("profile", "periodic")
+"""Timings under which gaps are looked for."""
+_GAPS_BY = {
+    "profile": "profile period",
+    "periodic": "median period",
+    "event": "none: events",
+    "few": "none: few msgs",
+    "irregular": "none: irregular",
+    "bursty": "none: bursts",
+}
+"""The "gaps by" column: what a topic's gaps are measured against, or why they are not."""
+
+
 def _short(text: str, limit: int) -> str:
     """Escaped for a terminal and cut to ``limit`` characters (marked with ``...``)."""
     shown = printable(text)
@@ -166,7 +179,7 @@ def _echo_info(summary: RecordingInfo) -> None:
     click.echo(f"messages:  {summary.message_count}")
     click.echo(f"timing:    from the {summary.timing_source}")
     click.echo(f"topics:    {len(summary.topics)}")
-    rows = [("topic", "type", "count", "rate [Hz]", "max gap [s]", "gaps", "signal")]
+    rows = [("topic", "type", "count", "rate [Hz]", "max gap [s]", "gaps", "gaps by", "signal")]
     rows += [
         (
             _short(t.topic, _TOPIC_CHARS),
@@ -174,12 +187,13 @@ def _echo_info(summary: RecordingInfo) -> None:
             str(t.count),
             "-" if t.rate_hz is None else f"{t.rate_hz:.2f}",
             f"{t.max_gap_s:.3f}",
-            str(t.gaps) if t.timing in ("profile", "periodic") else f"- ({t.timing})",
+            str(t.gaps) if t.timing in _LOOKED else "-",
+            _GAPS_BY.get(t.timing, t.timing),
             t.profile_signal or "-",
         )
         for t in summary.topics
     ]
-    _table(rows, left=(0, 1, 5, 6))
+    _table(rows, left=(0, 1, 6, 7))
     _echo_findings(summary.integrity, summary.start_ns)
 
 
