@@ -26,9 +26,16 @@ from safety_audit.cli._common import (
 from safety_audit.errors import SafetyAuditError, one_line
 
 if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable, Mapping
+
+    import numpy as np
+    import numpy.typing as npt
+
     from safety_audit.profile import Profile
-    from safety_audit.readers import IntegrityIssue, RecordingInfo
-    from safety_audit.readers._info import Check
+    from safety_audit.readers import IntegrityIssue, LogSource, RecordingInfo
+
+    Check = Callable[[LogSource, Mapping[str, npt.NDArray[np.int64]]], Iterable[IntegrityIssue]]
+    """An extra check ``describe`` runs on the open recording (``readers.describe``'s checks)."""
 
 __all__ = ["info"]
 
