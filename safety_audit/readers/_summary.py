@@ -18,7 +18,10 @@ recording indexes them, they are read from the index alone:
 
 Anything else, or anything that does not check out, gives None, and the caller reads every
 message (a progress bar on a terminal). A missing or damaged index is never a finding here: the
-reader's own integrity records say what is wrong with the file.
+reader's own integrity records say what is wrong with the file. What no check can see is an
+index that lies consistently (no checksum covers MCAP message indexes or ROS 1 index records):
+a time changed inside its chunk's span is taken as written, as ``mcap info`` takes it; the audit
+reads the messages themselves.
 """
 
 from __future__ import annotations
@@ -85,6 +88,8 @@ def indexed_times(source: LogSource) -> IndexedTimes | None:
             return _ros2(source)
     except (_NoIndexError, CutError, FormatError, OSError, ValueError, struct.error):
         return None
+    except Exception:  # a hostile index raises anything: the scan reads (or reports) the file
+        return None
     return None
 
 
@@ -130,10 +135,10 @@ def _mcap_times(source: McapSource) -> dict[str, list[Int64Array]]:
             if chunk.message_end_time >= 2**63:
                 raise _NoIndexError("a chunk ends past 2^63 ns")
             if len(every) and (
-                int(every.min()) < chunk.message_start_time
-                or int(every.max()) > chunk.message_end_time
+                int(every.min()) != chunk.message_start_time
+                or int(every.max()) != chunk.message_end_time
             ):
-                raise _NoIndexError("a message index time outside its chunk")
+                raise _NoIndexError("message index times that do not span their chunk's")
             for cid, stamps in own:
                 found[cid] = found.get(cid, 0) + len(stamps)
                 times.setdefault(summary.channels[cid].topic, []).append(stamps.view(np.int64))

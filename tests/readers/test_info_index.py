@@ -121,3 +121,47 @@ def test_open_log_refuses_a_folder_of_mcap_recordings_but_reads_a_bag(
             source = open_log(bag)
         with source:
             assert sum(1 for _ in source.iter_messages()) == count
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_a_damaged_message_index_is_never_believed(rec, seed: int) -> None:  # type: ignore[no-untyped-def]
+    """Message indexes lie outside the summary's CRC: bytes flipped in them are checked.
+
+    What the checks cannot see (a time changed inside its chunk's span, an offset) is taken as
+    written: at most the flipped times differ from the messages' own.
+    """
+    import numpy as np  # noqa: PLC0415
+    from mcap.reader import make_reader  # noqa: PLC0415
+
+    from safety_audit.readers._info import _scan  # noqa: PLC0415
+    from safety_audit.readers._summary import indexed_times  # noqa: PLC0415
+
+    path = rec.mcap(rec.zarco(6.0), chunk_size=4096)
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    spans = [
+        (c.chunk_start_offset + c.chunk_length, c.message_index_length)
+        for c in summary.chunk_indexes
+    ]
+    rng = np.random.default_rng(seed)
+    data = bytearray(path.read_bytes())
+    flips = int(rng.integers(1, 6))
+    for _ in range(flips):
+        start, length = spans[int(rng.integers(len(spans)))]
+        at = start + int(rng.integers(length))
+        data[at] = (data[at] + int(rng.integers(1, 256))) % 256
+    path.write_bytes(bytes(data))
+    with open_log(path) as source:
+        indexed = indexed_times(source)
+        scanned = _scan(source, False)
+    if indexed is not None:
+        assert set(indexed.times) == set(scanned)
+        differ = 0
+        for topic, times in scanned.items():
+            got = indexed.times[topic]
+            assert len(got) == len(times)
+            assert bool(np.all(np.diff(got) >= 0))
+            differ += int(np.count_nonzero(~np.isin(got, times)))
+        assert differ <= flips  # each flipped byte changes one time at most
+    describe(path, progress=False)  # never raises
