@@ -5,13 +5,16 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from safety_audit.errors import LogReadError, SafetyAuditWarning, one_line
 from safety_audit.readers._bounded import ROS1_MAGIC
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
-from safety_audit.readers._recording import storage_files
-from safety_audit.readers._rosbag import BagSource
-from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
+from safety_audit.readers._recording import is_recording, storage_files
+from safety_audit.readers._source import CAUSE_CHARS, Format, LogSource, read_error
+
+if TYPE_CHECKING:
+    from safety_audit.readers._rosbag import BagSource
 
 __all__ = ["open_log"]
 
@@ -29,7 +32,10 @@ def open_log(path: Path | str) -> LogSource:
     by the ``metadata.yaml`` of their directory (sqlite3 or mcap storage); a lone rosbag2
     ``.db3`` storage file is read too. A bag directory without ``metadata.yaml`` is read from
     its storage files (``.db3``, ``.mcap``, and their ``.zstd`` forms, in split order), with a
-    :class:`~safety_audit.errors.SafetyAuditWarning` that names them. Use the result as a
+    :class:`~safety_audit.errors.SafetyAuditWarning` that names them, when they are one bag's
+    (:func:`~safety_audit.readers.is_recording`: sqlite or compressed storage, MCAP files named
+    as splits ``<name>_0.mcap``...; a lone MCAP file too). A folder of several MCAP files named
+    otherwise holds several recordings, not one bag, and is refused. Use the result as a
     context manager.
 
     Args:
@@ -40,8 +46,9 @@ def open_log(path: Path | str) -> LogSource:
 
     Raises:
         LogReadError: The path does not exist, cannot be read, is empty, or is not a
-            recording (a directory with neither ``metadata.yaml`` nor storage files). The
-            message is one line naming the file and the cause.
+            recording (a directory with neither ``metadata.yaml`` nor storage files, or one
+            holding several MCAP recordings that are not one bag's splits). The message is one
+            line naming the file and the cause.
 
     Warns:
         SafetyAuditWarning: A bag directory without ``metadata.yaml`` was read from its
@@ -75,13 +82,13 @@ def open_log(path: Path | str) -> LogSource:
         if head.startswith(MCAP_MAGIC):
             return McapSource(file)
         if head.startswith(ROS1_MAGIC):
-            return BagSource(file, "ros1")
+            return _bag(file, "ros1")
         if head.startswith(_ROSBAG_PREFIX):
             version = head[len(_ROSBAG_PREFIX) :].split(b"\n", 1)[0].decode("ascii", "replace")
             raise read_error(file, f"ROS bag format version {version} is not supported (2.0 is)")
         if head.startswith(_SQLITE_MAGIC):
             if file.suffix == ".db3":
-                return BagSource(file, "ros2")
+                return _bag(file, "ros2")
             raise read_error(
                 file, "an SQLite file not named .db3; if it is rosbag2 storage, open its bag"
             )
@@ -100,16 +107,32 @@ def open_log(path: Path | str) -> LogSource:
     raise read_error(file, "not a recording: no MCAP or ROS bag signature")
 
 
+def _bag(path: Path, fmt: Format) -> BagSource:
+    """A ROS bag, through rosbags (imported on first use: an MCAP file never needs it)."""
+    from safety_audit.readers._rosbag import BagSource  # noqa: PLC0415
+
+    return BagSource(path, fmt)
+
+
 def _open_directory(folder: Path) -> LogSource:
     if (folder / "metadata.yaml").is_file():
         if not os.access(folder / "metadata.yaml", os.R_OK):
             raise read_error(folder, "permission denied on metadata.yaml")
-        return BagSource(folder, "ros2")
-    if not storage_files(folder):
+        return _bag(folder, "ros2")
+    files = storage_files(folder)
+    if not files:
         raise read_error(
             folder, "directory holds no bag (no metadata.yaml, no rosbag2 .db3 or .mcap file)"
         )
-    source = BagSource(folder, "ros2")
+    if len(files) > 1 and not is_recording(folder):
+        raise read_error(
+            folder,
+            f"a folder of {len(files)} MCAP recordings, not one bag: no metadata.yaml, and its "
+            "files are not named as one bag's splits (<name>_0.mcap, <name>_1.mcap...); "
+            "open one file, or list them all with `safety-audit info` or audit them with "
+            "`safety-audit batch`",
+        )
+    source = _bag(folder, "ros2")
     try:
         warnings.warn(_read_without_metadata(folder, source), SafetyAuditWarning, stacklevel=3)
     except BaseException:  # warnings turned into errors: do not leak the open files
