@@ -5,22 +5,36 @@
 findings); ``is_recording`` says what a recording is (for the folder searches of ``batch`` and
 ``tune``). Every decompression is bounded by a memory budget (``memory_budget``,
 ``--max-memory``; 1 GiB by default): one chunk or message may take an eighth of it.
+
+Each name is imported on first use (PEP 562): ``safety-audit info`` reads a summary without
+loading pandas or the decoders of the extraction.
 """
 
-from safety_audit.readers._decode import (
-    DEFAULT_MAX_MEMORY_BYTES,
-    check_budget,
-    max_memory,
-    memory_budget,
-    parse_size,
-)
-from safety_audit.readers._extract import extract_signals
-from safety_audit.readers._info import RecordingInfo, TopicInfo, describe
-from safety_audit.readers._open import open_log
-from safety_audit.readers._progress import Progress
-from safety_audit.readers._recording import RECORDING_SUFFIXES, is_recording
-from safety_audit.readers._source import LogSource, MessageDecodeError
-from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # what mypy sees; at run time __getattr__ imports each on first use
+    from safety_audit.readers._decode import DEFAULT_MAX_MEMORY_BYTES as DEFAULT_MAX_MEMORY_BYTES
+    from safety_audit.readers._decode import check_budget as check_budget
+    from safety_audit.readers._decode import max_memory as max_memory
+    from safety_audit.readers._decode import memory_budget as memory_budget
+    from safety_audit.readers._decode import parse_size as parse_size
+    from safety_audit.readers._extract import extract_signals as extract_signals
+    from safety_audit.readers._info import RecordingInfo as RecordingInfo
+    from safety_audit.readers._info import TopicInfo as TopicInfo
+    from safety_audit.readers._info import describe as describe
+    from safety_audit.readers._open import open_log as open_log
+    from safety_audit.readers._progress import Progress as Progress
+    from safety_audit.readers._recording import RECORDING_SUFFIXES as RECORDING_SUFFIXES
+    from safety_audit.readers._recording import is_recording as is_recording
+    from safety_audit.readers._source import LogSource as LogSource
+    from safety_audit.readers._source import MessageDecodeError as MessageDecodeError
+    from safety_audit.readers._types import IntegrityIssue as IntegrityIssue
+    from safety_audit.readers._types import IntegrityKind as IntegrityKind
+    from safety_audit.readers._types import RawMessage as RawMessage
+    from safety_audit.readers._types import Signals as Signals
 
 __all__ = [
     "DEFAULT_MAX_MEMORY_BYTES",
@@ -43,3 +57,42 @@ __all__ = [
     "open_log",
     "parse_size",
 ]
+
+_LAZY = {
+    "DEFAULT_MAX_MEMORY_BYTES": "safety_audit.readers._decode",
+    "IntegrityIssue": "safety_audit.readers._types",
+    "IntegrityKind": "safety_audit.readers._types",
+    "LogSource": "safety_audit.readers._source",
+    "MessageDecodeError": "safety_audit.readers._source",
+    "Progress": "safety_audit.readers._progress",
+    "RECORDING_SUFFIXES": "safety_audit.readers._recording",
+    "RawMessage": "safety_audit.readers._types",
+    "RecordingInfo": "safety_audit.readers._info",
+    "Signals": "safety_audit.readers._types",
+    "TopicInfo": "safety_audit.readers._info",
+    "check_budget": "safety_audit.readers._decode",
+    "describe": "safety_audit.readers._info",
+    "extract_signals": "safety_audit.readers._extract",
+    "is_recording": "safety_audit.readers._recording",
+    "max_memory": "safety_audit.readers._decode",
+    "memory_budget": "safety_audit.readers._decode",
+    "open_log": "safety_audit.readers._open",
+    "parse_size": "safety_audit.readers._decode",
+}
+"""Each public name, and the module it is imported from on first use."""
+
+
+if not TYPE_CHECKING:  # hidden from mypy, which would otherwise accept any name of the package
+
+    def __getattr__(name: str) -> object:
+        """Import a public name on first use (PEP 562), and keep it for the next."""
+        module = _LAZY.get(name)
+        if module is None:
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value
+        return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
