@@ -19,7 +19,8 @@ from safety_audit.cli._common import (
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
-    from safety_audit.readers import RecordingInfo
+    from safety_audit.profile import Profile
+    from safety_audit.readers import IntegrityIssue, RecordingInfo
 
 __all__ = ["info"]
 
@@ -41,8 +42,15 @@ __all__ = ["info"]
     show_default=True,
     help="Output format.",
 )
+@click.option(
+    "--clocks",
+    is_flag=True,
+    help="Also reconcile each topic's header stamps with its log times (offset, drift, jumps, "
+    "log times out of order, zero and 1970 stamps). Decodes every message's header stamp, with "
+    "a progress bar on a terminal; always done, on the mapped topics, with --profile.",
+)
 @max_memory_option()
-def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
+def info(recording: Path, profile_path: Path | None, fmt: str, clocks: bool) -> None:
     """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity."""
     import json  # noqa: PLC0415
 
@@ -53,6 +61,7 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
         with warnings_to_stderr():
             profile = load_profile(profile_path) if profile_path is not None else None
             summary = describe(recording, profile)
+            clock = _clocks(recording, profile) if clocks or profile is not None else None
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:
@@ -96,9 +105,46 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
                 for i in summary.integrity
             ],
         }
+        if clock is not None:
+            doc["clocks"] = [_clock_json(i, start) for i in clock]
         click.echo(json.dumps(doc, indent=2))
         return
     _echo_info(summary)
+    if clock is not None:
+        _echo_clocks(clock, start)
+
+
+# --- clocks (info --clocks; with --profile always) ----------------------------------------------
+
+
+def _clocks(recording: Path, profile: Profile | None) -> tuple[IntegrityIssue, ...]:
+    from safety_audit.readers import check_clocks  # noqa: PLC0415
+
+    return check_clocks(recording, profile)
+
+
+def _clock_json(issue: IntegrityIssue, start: int) -> dict[str, object]:
+    return {
+        "kind": issue.kind.value,
+        "topic": issue.topic,
+        "start_t_s": round((issue.start_ns - start) / 1e9, 9),
+        "end_t_s": round((issue.end_ns - start) / 1e9, 9),
+        "size": issue.size,
+        "unit": issue.unit,
+        "detail": issue.detail,
+    }
+
+
+def _echo_clocks(found: tuple[IntegrityIssue, ...], start: int) -> None:
+    if not found:
+        click.echo("clocks: header stamps and log times agree")
+        return
+    click.echo(f"clocks: {len(found)} finding(s)")
+    for issue in found:
+        span = f"{(issue.start_ns - start) / 1e9:.3f}-{(issue.end_ns - start) / 1e9:.3f} s"
+        click.echo(
+            f"  {issue.kind.value} {printable(issue.topic)} [{span}]: {printable(issue.detail)}"
+        )
 
 
 def _echo_info(summary: RecordingInfo) -> None:

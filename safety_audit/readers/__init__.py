@@ -3,10 +3,12 @@
 ``open_log`` detects the format from the content and returns a ``LogSource``;
 ``extract_signals`` turns a recording and a profile into ``Signals`` (frames plus integrity
 findings); ``is_recording`` says what a recording is (for the folder searches of ``batch`` and
-``tune``). Every decompression is bounded by a memory budget (``memory_budget``,
+``tune``); ``check_clocks`` reconciles each topic's header stamps with its log times (for
+``info``). Every decompression is bounded by a memory budget (``memory_budget``,
 ``--max-memory``; 1 GiB by default): one chunk or message may take an eighth of it.
 """
 
+from safety_audit.readers._clock import check_clocks
 from safety_audit.readers._decode import (
     DEFAULT_MAX_MEMORY_BYTES,
     check_budget,
@@ -33,6 +35,7 @@ __all__ = [
     "Signals",
     "TopicInfo",
     "check_budget",
+    "check_clocks",
     "describe",
     "extract_signals",
     "is_recording",

@@ -15,8 +15,16 @@ Integrity findings and the time they refer to:
   type other than the profile's (interval: first to last failing message).
 - GAP: a periodic signal silent for longer than ``gap_factor`` periods, counted on the log times
   of the rows its frame holds, including the edges of the recording.
-- OUT_OF_ORDER / DUPLICATE: per topic, stamps (the frame's index stamps: log time, or header
-  stamp) that go backwards or repeat, in the order the messages were logged.
+- DUPLICATE: per topic, stamps (the frame's index stamps: log time, or header stamp) that
+  repeat.
+- OUT_OF_ORDER, CLOCK_OFFSET, CLOCK_JUMP, ZERO_STAMP: per mapped topic, the reconciliation of
+  its clocks (:func:`._clock.reconcile`): log times going backwards in file order, header
+  stamps going backwards, the header stamps' offset, drift and jumps against log time, and
+  unset (zero, 1970) header stamps. The header stamp is read for every mapped message whose
+  type has one, whichever clock its signals use; the file order is known on the fast path for
+  MCAP and ROS 1 (one connection per topic), and nowhere else (the libraries yield messages by
+  log time, so no log time goes backwards there). The frames are sorted by their index stamps
+  whatever the file order.
 - UNREADABLE: a topic from which fewer messages could be read than the recording's index lists.
 - TRUNCATED / UNREADABLE with topic '': damage the reader met in the file itself.
 """
@@ -34,6 +42,7 @@ import pandas as pd
 
 from safety_audit.errors import ConfigError, one_line
 from safety_audit.profile import Profile, SignalSpec
+from safety_audit.readers._clock import reconcile
 from safety_audit.readers._decode import memory_budget, ros2_msgtype
 from safety_audit.readers._fast import Request, TopicRows, read_fast
 from safety_audit.readers._fields import (
@@ -182,6 +191,9 @@ class _Topic:
 
     __slots__ = (
         "buffers",
+        "clock",
+        "clock_log",
+        "clock_stamp",
         "fail_first_ns",
         "fail_last_ns",
         "failed",
@@ -200,6 +212,21 @@ class _Topic:
         self.first_error = ""
         self.fail_first_ns = 0
         self.fail_last_ns = 0
+        self.clock = True  # header stamps read so far (library path), until one is missing
+        self.clock_log: list[int] = []
+        self.clock_stamp: list[int] = []
+
+    def note_stamp(self, message: object, log_ns: int) -> None:
+        """Keep a decoded message's header stamp for the reconciliation (library path)."""
+        try:
+            stamp = header_stamp_ns(message)
+        except (FieldError, *_ACCESS_ERRORS):
+            self.clock = False  # no header on this topic: nothing to reconcile
+            self.clock_log = []
+            self.clock_stamp = []
+            return
+        self.clock_log.append(log_ns)
+        self.clock_stamp.append(stamp)
 
     def fail(self, log_ns: int, reason: str) -> None:
         if not self.failed:
@@ -265,6 +292,7 @@ def _requests(states: Mapping[str, _Topic]) -> dict[str, Request]:
             msgtypes=frozenset(buf.plan.msgtype for buf in state.buffers),
             paths=tuple(paths),
             stamp=any(buf.header for buf in state.buffers),
+            clock=True,
         )
     return out
 
@@ -288,11 +316,13 @@ def _extract(
             continue
         states.setdefault(topic, _Topic([])).buffers.append(_Buffer(plan, declared[1]))
 
+    clocks: dict[str, _Clock] = {}
     if states:
         total = sum(present[topic][1] for topic in states)
         with Progress(total, f"reading {source.path.name}", progress) as bar:
             done = read_fast(source, _requests(states), bar) if fast else {}
             for topic, rows in done.items():
+                clocks[topic] = _fast_clock(rows)
                 state = states[topic]
                 state.read = rows.read
                 if rows.read:
@@ -303,6 +333,8 @@ def _extract(
             rest = {topic: state for topic, state in states.items() if topic not in done}
             if rest:
                 _read(source, rest, bar)
+            for topic, state in rest.items():
+                clocks[topic] = _library_clock(state)
 
     frames: dict[str, pd.DataFrame] = {}
     damaged = any(i.topic == "" for i in source.integrity)
@@ -319,6 +351,7 @@ def _extract(
             issues.extend(_stamp_issues(topic, buf))
             if buf.plan.spec.period_s is not None:
                 issues.extend(_gaps(source, topic, buf, gap_factor))
+        issues.extend(_reconcile(topic, state, clocks[topic]))
     issues.extend(source.integrity)
     ordered = {p.spec.name: frames[p.spec.name] for p in plans if p.spec.name in frames}
     return Signals(
@@ -341,7 +374,7 @@ def _read(source: LogSource, states: Mapping[str, _Topic], bar: Progress) -> Non
             state.first_ns = log_ns
         state.read += 1
         state.last_ns = log_ns
-        failure = _rows(source, raw, state.buffers)
+        failure = _rows(source, raw, state)
         if failure is not None:
             state.fail(log_ns, failure)
         count += 1
@@ -350,12 +383,12 @@ def _read(source: LogSource, states: Mapping[str, _Topic], bar: Progress) -> Non
             count = 0
 
 
-def _rows(source: LogSource, raw: RawMessage, buffers: list[_Buffer]) -> str | None:
+def _rows(source: LogSource, raw: RawMessage, state: _Topic) -> str | None:
     """Add the message's row to each buffer; return the first failure, if any."""
     failure: str | None = None
     message: object = None
     decoded = False
-    for buf in buffers:
+    for buf in state.buffers:
         expected = buf.plan.msgtype
         if raw.msgtype != expected:
             failure = failure or (
@@ -369,6 +402,8 @@ def _rows(source: LogSource, raw: RawMessage, buffers: list[_Buffer]) -> str | N
                 message = source.deserialize(raw)
             except MessageDecodeError as err:
                 return failure or f"cannot deserialise: {one_line(err, CAUSE_CHARS)}"
+            if state.clock:
+                state.note_stamp(message, raw.log_time_ns)
         problem = buf.append(message, raw.log_time_ns)
         if problem is not None:
             failure = failure or problem
@@ -437,6 +472,7 @@ def _short_read(source: LogSource, topic: str, state: _Topic, declared: int) -> 
 
 
 def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
+    """Repeated index stamps (stamps going backwards are the reconciliation's)."""
     rows = buf.rows()
     n = rows.n
     if n < 2:
@@ -444,34 +480,77 @@ def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
     stamps = rows.stamp_ns
     log_ns = rows.log_ns
     which = "header" if buf.header else "log-time"
-    out: list[IntegrityIssue] = []
-    step = np.diff(stamps)
-    back = np.flatnonzero(step < 0) + 1
-    if back.size:
-        worst_s = float(-step.min()) / _NS_PER_S
-        detail = (
-            f"{back.size} of {n} {which} stamps go backwards (largest step back {worst_s:.6g} s)"
-        )
-        out.append(
-            IntegrityIssue(
-                IntegrityKind.OUT_OF_ORDER,
-                topic,
-                int(log_ns[back[0]]),
-                int(log_ns[back[-1]]),
-                detail,
-            )
-        )
     order = np.argsort(stamps, kind="stable")
     ordered = stamps[order]
-    repeats = order[1:][ordered[1:] == ordered[:-1]]
-    if repeats.size:
-        when = log_ns[repeats]
-        distinct = int(np.unique(ordered[1:][ordered[1:] == ordered[:-1]]).size)
-        detail = f"{repeats.size} of {n} {which} stamps repeat an earlier one ({distinct} values)"
-        out.append(
-            IntegrityIssue(IntegrityKind.DUPLICATE, topic, int(when.min()), int(when.max()), detail)
+    same = ordered[1:] == ordered[:-1]
+    repeats = order[1:][same]
+    if not repeats.size:
+        return []
+    when = log_ns[repeats]
+    distinct = int(np.unique(ordered[1:][same]).size)
+    detail = f"{repeats.size} of {n} {which} stamps repeat an earlier one ({distinct} values)"
+    return [
+        IntegrityIssue(
+            IntegrityKind.DUPLICATE,
+            topic,
+            int(when.min()),
+            int(when.max()),
+            detail,
+            size=float(repeats.size),
+            unit="messages",
         )
-    return out
+    ]
+
+
+@dataclass(frozen=True, slots=True)
+class _Clock:
+    """A topic's two clocks, message by message, for the reconciliation.
+
+    Attributes:
+        log_ns: Log times, in file order when ``file_order``, else in log-time order. [ns]
+        stamp_ns: The header stamps of the same messages; None when the type has none. [ns]
+        file_order: Whether ``log_ns`` is in file order.
+    """
+
+    log_ns: npt.NDArray[np.int64]
+    stamp_ns: npt.NDArray[np.int64] | None
+    file_order: bool
+
+
+def _fast_clock(rows: TopicRows) -> _Clock:
+    where = rows.file_rows
+    log_ns = rows.log_ns if where is None else rows.log_ns[where]
+    stamps = rows.stamp_ns
+    if stamps is not None and where is not None:
+        stamps = stamps[where]
+    return _Clock(log_ns, stamps, rows.file_known)
+
+
+def _library_clock(state: _Topic) -> _Clock:
+    if state.clock and state.clock_log:
+        log_ns = np.asarray(state.clock_log, dtype=np.int64)
+        return _Clock(log_ns, np.asarray(state.clock_stamp, dtype=np.int64), file_order=False)
+    # The library yields messages by log time: without header stamps there is nothing to check.
+    return _Clock(np.empty(0, dtype=np.int64), None, file_order=False)
+
+
+def _reconcile(topic: str, state: _Topic, clock: _Clock) -> list[IntegrityIssue]:
+    specs = [buf.plan.spec for buf in state.buffers]
+    periods = [spec.period_s for spec in specs if spec.period_s is not None]
+    uses: list[str] = []
+    for stamp, label in (("log", "log time"), ("header", "the header stamp")):
+        names = [repr(spec.name) for spec in specs if spec.stamp == stamp]
+        if names:
+            uses.append(f"{', '.join(names)} {'uses' if len(names) == 1 else 'use'} {label}")
+    note = "signal " + "; ".join(uses) if uses else ""
+    return reconcile(
+        topic,
+        clock.log_ns,
+        clock.stamp_ns,
+        min(periods) if periods else None,
+        file_order=clock.file_order,
+        clock_note=note,
+    )
 
 
 def _gaps(source: LogSource, topic: str, buf: _Buffer, gap_factor: float) -> list[IntegrityIssue]:
@@ -502,16 +581,16 @@ def _gaps(source: LogSource, topic: str, buf: _Buffer, gap_factor: float) -> lis
 
 def _sorted_unique(issues: list[IntegrityIssue]) -> tuple[IntegrityIssue, ...]:
     seen: set[tuple[IntegrityKind, str, int, int]] = set()
-    once: set[tuple[IntegrityKind, str]] = set()
+    once: set[tuple[IntegrityKind, str, str]] = set()
     kept: list[IntegrityIssue] = []
     for issue in issues:
         key = (issue.kind, issue.topic, issue.start_ns, issue.end_ns)
-        per_topic = issue.kind in (IntegrityKind.OUT_OF_ORDER, IntegrityKind.DUPLICATE)
-        if key in seen or (per_topic and (issue.kind, issue.topic) in once):
+        per_topic = issue.kind is IntegrityKind.DUPLICATE  # once per topic, not per signal
+        if key in seen or (per_topic and (issue.kind, issue.topic, issue.detail) in once):
             continue
         seen.add(key)
         if per_topic:
-            once.add((issue.kind, issue.topic))
+            once.add((issue.kind, issue.topic, issue.detail))
         kept.append(issue)
     kept.sort(key=lambda i: (i.start_ns, _KIND_ORDER[i.kind], i.topic))
     return tuple(kept)

@@ -70,11 +70,14 @@ class Request:
         msgtypes: The message types its signals expect.
         paths: The mapped field paths of all its signals, each once.
         stamp: Whether some signal is stamped by the header.
+        clock: Also gather the header stamp when the type has one (for the reconciliation of
+            the clocks); a type without one is read all the same, without stamps.
     """
 
     msgtypes: frozenset[str]
     paths: tuple[str, ...]
     stamp: bool
+    clock: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,13 +86,20 @@ class TopicRows:
 
     Attributes:
         log_ns: Log times. [ns]
-        stamp_ns: Header stamps when requested. [ns]
+        stamp_ns: Header stamps when requested (and, for ``clock``, when the type has them).
+            [ns]
         columns: Field path to values (float64, or object arrays of ``str``).
+        file_rows: The rows in file order (``log_ns[file_rows]`` are the log times as the file
+            holds them); None when that is the rows' own order, or when ``file_known`` is not.
+        file_known: Whether the file order is known (not for rosbag2 sqlite3, whose rows are
+            read by log time, nor for a ROS 1 topic on several connections).
     """
 
     log_ns: Int64Array
     stamp_ns: Int64Array | None
     columns: Mapping[str, Column]
+    file_rows: Int64Array | None = None
+    file_known: bool = True
 
     @property
     def read(self) -> int:
@@ -122,6 +132,7 @@ class _Topic:
         expected: int,
         *,
         ranked: bool = False,
+        file_known: bool = True,
     ) -> None:
         self.topic = topic
         self.msgtype = msgtype
@@ -129,12 +140,13 @@ class _Topic:
         self.layout = layout
         self.capacity = max(expected, 16)
         self.log_ns = np.empty(self.capacity, dtype=np.int64)
-        self.stamp_ns = np.empty(self.capacity, dtype=np.int64) if request.stamp else None
+        self.stamp_ns = np.empty(self.capacity, dtype=np.int64) if layout.stamps else None
         self.ranks = np.empty(self.capacity, dtype=np.int64) if ranked else None
         self.columns: list[Column | None] = [None] * len(request.paths)
         self.samples: list[_Sample] = []
         self.rows = 0
         self.failed = False
+        self.file_known = file_known and not ranked
 
     def add(
         self,
@@ -220,12 +232,13 @@ class _Topic:
         columns: dict[str, Column] = {}
         for path, column in zip(self.request.paths, self.columns, strict=True):
             columns[path] = np.empty(0, dtype=np.float64) if column is None else arrange(column)
-        rows = TopicRows(arrange(self.log_ns), stamp_ns, columns)
         if permutation is None:
             where: Int64Array | None = None
         else:
             where = np.empty(n, dtype=np.int64)
             where[permutation] = np.arange(n)
+        file_rows = where if self.file_known else None
+        rows = TopicRows(arrange(self.log_ns), stamp_ns, columns, file_rows, self.file_known)
         if not self._samples_agree(source, rows, where):
             return None
         return rows
@@ -329,9 +342,14 @@ def _layout(
         store = registry.store_for(msgtype, fmt, text)
     except MessageDecodeError:
         return None
-    return MessageLayout.compile(
-        store, msgtype, request.paths, stamp=request.stamp, encoding=encoding
-    )
+    stamp = request.stamp or request.clock
+    layout = MessageLayout.compile(store, msgtype, request.paths, stamp=stamp, encoding=encoding)
+    if layout is None and stamp and not request.stamp:
+        # No header stamp to reconcile (or one the layout does not gather): the fields only.
+        layout = MessageLayout.compile(
+            store, msgtype, request.paths, stamp=False, encoding=encoding
+        )
+    return layout
 
 
 def _mcap_topic(
@@ -461,7 +479,7 @@ def _read_ros2(
         layout = _layout(registry, msgtype, fmts[fmt], text, request, "cdr")
         if layout is not None:
             expected = min(source.topics[topic][1], limit)
-            topics[topic] = _Topic(topic, msgtype, request, layout, expected)
+            topics[topic] = _Topic(topic, msgtype, request, layout, expected, file_known=False)
     if not topics:
         return {}
     try:

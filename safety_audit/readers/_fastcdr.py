@@ -517,6 +517,11 @@ class MessageLayout:
             return None  # a path names a field the type does not have
         return cls(encoding, ops, slots, columns, stamp_slots, int(store.max_sequence_length))
 
+    @property
+    def stamps(self) -> bool:
+        """Whether :meth:`decode` gives the header stamps."""
+        return self._stamp is not None
+
     def decode(self, buf: U8Array, starts: Int64Array, sizes: Int64Array) -> Decoded | None:
         """Decode the mapped fields of messages ``buf[starts[i] : starts[i] + sizes[i]]``.
 

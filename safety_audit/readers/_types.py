@@ -27,9 +27,15 @@ class IntegrityKind(Enum):
     GAP = "gap"
     """A topic silent for longer than its expected period allows."""
     OUT_OF_ORDER = "out_of_order"
-    """Stamps that go backwards."""
+    """Stamps that go backwards: log times in file order, or header stamps in log-time order."""
     DUPLICATE = "duplicate"
     """Repeated stamps on one topic."""
+    CLOCK_OFFSET = "clock_offset"
+    """Header stamps that sit away from log time (a constant lag), or drift against it."""
+    CLOCK_JUMP = "clock_jump"
+    """A step in header stamp minus log time: one of the two clocks jumped."""
+    ZERO_STAMP = "zero_stamp"
+    """Header stamps of zero, or in 1970 while log time is not (an unset clock)."""
 
 
 class RawMessage(NamedTuple):
@@ -59,6 +65,10 @@ class IntegrityIssue:
         end_ns: End of the affected interval. [ns]
         detail: Human-readable detail (untrusted text from the file is kept verbatim; renderers
             escape it).
+        size: How large the finding is, in ``unit`` (the clock findings give one: the offset,
+            the drift, the jump, the largest step back, the count of zero stamps); None when
+            the detail says it all.
+        unit: The unit of ``size``: ``s``, ``s/h`` or ``messages`` ('' without a size).
     """
 
     kind: IntegrityKind
@@ -66,6 +76,8 @@ class IntegrityIssue:
     start_ns: int
     end_ns: int
     detail: str
+    size: float | None = None
+    unit: str = ""
 
 
 @dataclass(frozen=True, slots=True)

@@ -29,6 +29,7 @@ from safety_audit.reports._rows import (
     UNKNOWN,
     AdvisoryRow,
     AnomalyRow,
+    ClockRow,
     FactorRow,
     FaultRow,
     IntegrityRow,
@@ -70,6 +71,7 @@ __all__ = [
     "UNKNOWN",
     "AdvisoryRow",
     "AnomalyRow",
+    "ClockRow",
     "Decomposition",
     "FactorRow",
     "FaultRow",
@@ -173,6 +175,7 @@ def build_report(result: AuditResult) -> ReportData:
     return ReportData(
         verdict=_verdict(result, start),
         integrity=_integrity(result, start),
+        clocks=_clocks(result),
         mission=dataclasses.replace(mission, distance_m=distance, distance_source=distance_source),
         skills=tuple(
             _skill(
@@ -316,8 +319,17 @@ def _integrity(result: AuditResult, start: int) -> tuple[IntegrityRow, ...]:
             start_t_s=seconds_since(i.start_ns, start),
             end_t_s=seconds_since(i.end_ns, start),
             detail=i.detail,
+            size=i.size,
+            unit=i.unit,
         )
         for i in issues
+    )
+
+
+def _clocks(result: AuditResult) -> tuple[ClockRow, ...]:
+    return tuple(
+        ClockRow(signal=name, topic=spec.topic, stamp=spec.stamp)
+        for name, spec in result.profile.signals.items()
     )
 
 

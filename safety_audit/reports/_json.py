@@ -173,9 +173,12 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
                 "start_t_s": i.start_t_s,
                 "end_t_s": i.end_t_s,
                 "detail": i.detail,
+                "size": i.size,
+                "unit": i.unit,
             }
             for i in data.integrity
         ],
+        "clocks": [{"signal": c.signal, "topic": c.topic, "stamp": c.stamp} for c in data.clocks],
         "runs": [
             {
                 "skill": r.skill,

@@ -146,9 +146,23 @@ def _integrity(flow: Flow, data: ReportData) -> None:
         )
     else:
         flow.para(
-            "No integrity issue: no gaps, reordering, decode errors or missing topics were found.",
+            "No integrity issue: no gaps, reordering, clock disagreements, decode errors or "
+            "missing topics were found.",
             colour="#1f7a33",
             bold=True,
+        )
+    if data.clocks:
+        flow.heading("Clocks", 3)
+        flow.para(
+            "The clock each signal's samples are timed by: the recording's log time or the "
+            "message's header stamp (the profile's stamp chooses)."
+        )
+        flow.table(
+            [Col("Signal", 2.0, mono=True), Col("Topic", 3.4, mono=True), Col("Clock", 1.6)],
+            [
+                [c.signal, c.topic, "header stamp" if c.stamp == "header" else "log time"]
+                for c in data.clocks
+            ],
         )
     if data.unknown:
         flow.heading("UNKNOWN intervals", 3)

@@ -94,6 +94,9 @@ class IntegrityRow:
         start_t_s: Start of the affected interval since the recording start. [s]
         end_t_s: End of the affected interval. [s]
         detail: Untrusted text from the reader, kept verbatim.
+        size: The finding's size in ``unit`` (the clock findings: offset, drift, jump, step
+            back, count), or None.
+        unit: ``s``, ``s/h``, ``messages``, or '' without a size.
     """
 
     kind: str
@@ -101,6 +104,8 @@ class IntegrityRow:
     start_t_s: float
     end_t_s: float
     detail: str
+    size: float | None = None
+    unit: str = ""
 
     @property
     def duration_s(self) -> float:
@@ -599,6 +604,21 @@ class OccurrenceRow:
 
 
 @dataclass(frozen=True, slots=True)
+class ClockRow:
+    """Which clock one signal's frame is indexed by (and its checks' times are on).
+
+    Attributes:
+        signal: The profile's signal name.
+        topic: Its topic; untrusted text, kept verbatim.
+        stamp: ``log`` (the recording's log time) or ``header`` (the message's header stamp).
+    """
+
+    signal: str
+    topic: str
+    stamp: str
+
+
+@dataclass(frozen=True, slots=True)
 class ReportData:
     """Everything a report shows, as plain data.
 
@@ -625,6 +645,7 @@ class ReportData:
         score_places: Decimal places for scores (0 while every coefficient is 1).
         trajectory: The map: odometry and GNSS tracks, mode changes and fault onsets.
         factors: Every primitive's factors, in skill then id order.
+        clocks: Which clock each signal used, in profile order.
     """
 
     verdict: VerdictView
@@ -649,3 +670,4 @@ class ReportData:
     score_places: int
     trajectory: TrajectoryView
     factors: tuple[FactorRow, ...]
+    clocks: tuple[ClockRow, ...] = ()

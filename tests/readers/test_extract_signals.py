@@ -245,9 +245,15 @@ def test_header_stamps_index_the_frame_and_reveal_disorder(rec) -> None:
     assert frame.index[0] == 5 * NS
     assert frame["x_m"].tolist() == [0.0, 1.0, 3.0, 2.0, 4.0, 5.0, 6.0, 7.0]
     by_kind = {i.kind: i for i in signals.integrity}
-    assert set(by_kind) == {IntegrityKind.OUT_OF_ORDER, IntegrityKind.DUPLICATE}
+    # The stamps are in 1970 while log time is not: an unset clock, in order or not.
+    assert set(by_kind) == {
+        IntegrityKind.OUT_OF_ORDER,
+        IntegrityKind.DUPLICATE,
+        IntegrityKind.ZERO_STAMP,
+    }
     ooo = by_kind[IntegrityKind.OUT_OF_ORDER]
-    assert ooo.detail.startswith("1 of 8 header stamps go backwards")
+    assert ooo.detail.startswith("header stamps step back once in file order (of 8 messages)")
+    assert ooo.size == pytest.approx(0.05)
     assert ooo.start_ns == ooo.end_ns == rec.t0_ns + 3 * NS // 10
     dup = by_kind[IntegrityKind.DUPLICATE]
     assert dup.detail.startswith("2 of 8 header stamps repeat")
@@ -353,7 +359,10 @@ def test_json_encoded_mcap_through_attribute_access(tmp_path: Path) -> None:
     assert frame["w"].tolist() == [1.0, 1.0, 1.0]
     assert frame["frame"].tolist() == ["map"] * 3
     assert frame["tag"].tolist() == ["b"] * 3
-    assert signals.integrity == ()
+    # Stamped at 7 s, logged at 100 ns: the header leads log time by 7 s.
+    assert [(i.kind, i.size) for i in signals.integrity] == [
+        (IntegrityKind.CLOCK_OFFSET, pytest.approx(7.0))
+    ]
 
 
 def test_ros1_encoded_mcap(tmp_path: Path) -> None:
