@@ -47,6 +47,7 @@ __all__ = [
     "JUMP_LIMIT_S",
     "OFFSET_LIMIT_S",
     "check_clocks",
+    "in_file_order",
     "reconcile",
 ]
 
@@ -93,6 +94,11 @@ _BLOCKS = 64
 """The differences are summarised as the medians of this many blocks of messages."""
 _MIN_BLOCK = 8
 """A block holds at least this many messages (fewer messages: no jump or drift is looked for)."""
+_LOG_TYPES = frozenset({"rcl_interfaces/msg/Log", "rosgraph_msgs/msg/Log"})
+"""Log records (``/rosout``) are stamped by each node's clock when it logged: ``info --clocks``
+leaves them out (a profile that maps one has them reconciled like any topic)."""
+_CANDIDATES = 8
+"""Where a step between two blocks is, among this many of their largest single changes."""
 _MIN_SPAN_S = 10.0
 """No drift is estimated over less than this much log time. [s]"""
 
@@ -133,11 +139,15 @@ def reconcile(
     if stamp_ns is None:
         return out
     stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
-    set_ = stamp_ns != 0
-    # In file order when known: a log time that steps back does not make its stamp step back.
-    # 1970 stamps (simulated time) are in order or not like any other; zero stamps are unset.
-    out.extend(_stamp_order(topic, log_ns[set_], stamp_ns[set_], file_order))
     valid = _zero_stamps(topic, log_ns, stamp_ns, out)
+    # In file order when known: a log time that steps back does not make its stamp step back.
+    # Stamps all in 1970 (simulated time) are in order or not like any other; zero stamps, and
+    # 1970 stamps among real ones, are unset.
+    ordered = valid if valid is None or valid.any() else stamp_ns != 0
+    if ordered is None:
+        out.extend(_stamp_order(topic, log_ns, stamp_ns, file_order))
+    else:
+        out.extend(_stamp_order(topic, log_ns[ordered], stamp_ns[ordered], file_order))
     if valid is not None:
         log_ns, stamp_ns = log_ns[valid], stamp_ns[valid]
     if len(log_ns) < 2:
@@ -152,6 +162,30 @@ def reconcile(
     out.extend(jumps)
     out.extend(_drift(topic, log_sorted, diff, jumps))
     return out
+
+
+def in_file_order(
+    log_ns: Int64Array, stamp_ns: Int64Array, file_log: Int64Array | None
+) -> tuple[Int64Array, Int64Array, bool]:
+    """Put messages read by log time (ties in file order) back in file order.
+
+    Args:
+        log_ns: Log times, sorted, as a library yields them. [ns]
+        stamp_ns: Their header stamps. [ns]
+        file_log: The same messages' log times in file order (from the file's index), or None.
+
+    Returns:
+        (log times, stamps, whether in file order): in file order when ``file_log`` is the
+        same messages, else as given.
+    """
+    if file_log is None or len(file_log) != len(log_ns):
+        return log_ns, stamp_ns, False
+    order = np.argsort(file_log, kind="stable")
+    if not np.array_equal(file_log[order], log_ns):
+        return log_ns, stamp_ns, False
+    in_file = np.empty_like(stamp_ns)
+    in_file[order] = stamp_ns
+    return file_log, in_file, True
 
 
 # --- order ------------------------------------------------------------------------------------
@@ -194,9 +228,9 @@ def _stamp_order(
     if not back.size:
         return []
     worst_s = float(-step.min()) / _NS_PER_S
-    order = "file" if file_order else "log-time"
+    which = "file" if file_order else "log-time"
     detail = (
-        f"header stamps step back {_times(back.size)} in {order} order (of {len(stamps)} "
+        f"header stamps step back {_times(back.size)} in {which} order (of {len(stamps)} "
         f"messages), by up to {_ms(worst_s)}"
     )
     when = log_ns[back]
@@ -249,7 +283,8 @@ def _zero_stamps(
             unit="messages",
         )
     )
-    return ~bad
+    good: npt.NDArray[np.bool_] = ~bad
+    return good
 
 
 # --- offset, drift and jumps --------------------------------------------------------------------
@@ -317,15 +352,21 @@ def _jumps(
     steps = np.diff(medians)
     found: list[tuple[int, float]] = []
     for b in np.flatnonzero(np.abs(steps) > limit_ns):
-        # The step lies in block b or b + 1: at the largest single change of diff there.
+        # The step lies in block b or b + 1, at one of the largest single changes of diff there
+        # (a stalled queue makes others): the one with the largest step between the medians.
         lo, hi = int(b) * size, min(len(diff), (int(b) + 2) * size)
         local = np.abs(np.diff(diff[lo:hi]))
-        at = lo + int(np.argmax(local)) + 1
+        best: tuple[float, int, float, float] | None = None
+        for i in np.argsort(local)[-_CANDIDATES:]:
+            at = lo + int(i) + 1
+            before = float(np.median(diff[max(0, at - size) : at]))
+            after = float(np.median(diff[at : at + size]))
+            if best is None or abs(after - before) > abs(best[0]):
+                best = (after - before, at, before, after)
+        assert best is not None
+        jump_ns, at, before, after = best
         if found and at - found[-1][0] < size:
             continue  # the same step, seen from the next block pair
-        before = float(np.median(diff[max(0, at - size) : at]))
-        after = float(np.median(diff[at : at + size]))
-        jump_ns = after - before
         if abs(jump_ns) <= limit_ns:
             continue
         # It lasts (latency that rises while a queue stalls falls back, or a recorder that
@@ -344,7 +385,7 @@ def _jumps(
     for at, jump_s in found:
         log_step = int(log_ns[at] - log_ns[at - 1])
         stamp_step = int(stamps[at] - stamps[at - 1])
-        if abs(log_step - period_ns) > abs(stamp_step - period_ns):
+        if abs(log_step - period_ns) > abs(stamp_step - period_ns) + period_ns / 2:
             which = f"log time stepped {_signed(log_step / _NS_PER_S)} while header stamps"
             which += f" moved {_signed(stamp_step / _NS_PER_S)}"
         else:
@@ -383,9 +424,12 @@ def _drift(
     total_s = slope * span_s  # slope: [s/s]
     if abs(total_s) <= DRIFT_LIMIT_S:
         return []
-    scatter_s = float(np.median(np.abs(medians / _NS_PER_S - (slope * centres + intercept))))
+    values = medians / _NS_PER_S
+    scatter_s = float(np.mean(np.abs(values - (slope * centres + intercept))))
     if scatter_s > DRIFT_LIMIT_S / 2:
         return []  # not a line: latency that wanders (several publishers, a stalling queue)
+    if _step_scatter_s(values) < scatter_s:
+        return []  # one step (smaller than a jump) fits better than a line: not a drift
     way = "gain on" if slope > 0 else "fall behind"
     detail = (
         f"header stamps {way} log time by {_s(abs(total_s))} over {span_s:.0f} s "
@@ -440,12 +484,16 @@ def check_clocks(
 
 def _scan(source: LogSource, progress: bool | None) -> list[IntegrityIssue]:
     """Read every topic's log times and header stamps (fast path first, then the library)."""
-    from safety_audit.readers._fast import Request, read_fast  # noqa: PLC0415
+    from safety_audit.readers._fast import Request, file_log_times, read_fast  # noqa: PLC0415
     from safety_audit.readers._fields import header_stamp_ns  # noqa: PLC0415
     from safety_audit.readers._progress import Progress  # noqa: PLC0415
     from safety_audit.readers._source import MessageDecodeError  # noqa: PLC0415
 
-    topics = {topic: (msgtype, n) for topic, (msgtype, n) in source.topics.items() if n}
+    topics = {
+        topic: (msgtype, n)
+        for topic, (msgtype, n) in source.topics.items()
+        if n and msgtype not in _LOG_TYPES
+    }
     requests = {
         topic: Request(frozenset({msgtype}), (), stamp=False, clock=True)
         for topic, (msgtype, _) in topics.items()
@@ -482,13 +530,30 @@ def _scan(source: LogSource, progress: bool | None) -> list[IntegrityIssue]:
                 continue
             logs[raw.topic].append(raw.log_time_ns)
             kept.append(stamp)
+        order = file_log_times(source, rest)
         for topic in rest:
             kept = stamps_of[topic]
+            file_log = order.get(topic)
             if kept:
                 log_ns = np.asarray(logs[topic], dtype=np.int64)
                 stamp_ns = np.asarray(kept, dtype=np.int64)
-                out.extend(reconcile(topic, log_ns, stamp_ns, file_order=False))
+                log_ns, stamp_ns, known = in_file_order(log_ns, stamp_ns, file_log)
+                out.extend(reconcile(topic, log_ns, stamp_ns, file_order=known))
+            elif file_log is not None:
+                out.extend(reconcile(topic, file_log, None))
     return out
+
+
+def _step_scatter_s(values: npt.NDArray[np.float64]) -> float:
+    """The mean distance of ``values`` from the best single step (a level, then another)."""
+    best = float("inf")
+    for b in range(1, len(values)):
+        left, right = values[:b], values[b:]
+        spread = float(
+            np.abs(left - np.median(left)).sum() + np.abs(right - np.median(right)).sum()
+        )
+        best = min(best, spread / len(values))
+    return best
 
 
 # --- formatting ---------------------------------------------------------------------------------
@@ -499,7 +564,13 @@ def _s(seconds: float) -> str:
 
 
 def _ms(seconds: float) -> str:
-    return f"{seconds * 1e3:.3g} ms" if seconds < 1 else f"{seconds:.3f} s"
+    if seconds >= 1:
+        return f"{seconds:.3f} s"
+    if seconds >= 1e-3:
+        return f"{seconds * 1e3:.3g} ms"
+    if seconds >= 1e-6:
+        return f"{seconds * 1e6:.3g} us"
+    return f"{seconds * 1e9:.0f} ns"
 
 
 def _times(count: int) -> str:

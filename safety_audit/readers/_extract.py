@@ -42,9 +42,9 @@ import pandas as pd
 
 from safety_audit.errors import ConfigError, one_line
 from safety_audit.profile import Profile, SignalSpec
-from safety_audit.readers._clock import reconcile
+from safety_audit.readers._clock import in_file_order, reconcile
 from safety_audit.readers._decode import memory_budget, ros2_msgtype
-from safety_audit.readers._fast import Request, TopicRows, read_fast
+from safety_audit.readers._fast import Request, TopicRows, file_log_times, read_fast
 from safety_audit.readers._fields import (
     FieldError,
     Getter,
@@ -333,8 +333,9 @@ def _extract(
             rest = {topic: state for topic, state in states.items() if topic not in done}
             if rest:
                 _read(source, rest, bar)
+            order = file_log_times(source, rest) if rest else {}
             for topic, state in rest.items():
-                clocks[topic] = _library_clock(state)
+                clocks[topic] = _library_clock(state, order.get(topic))
 
     frames: dict[str, pd.DataFrame] = {}
     damaged = any(i.topic == "" for i in source.integrity)
@@ -526,11 +527,14 @@ def _fast_clock(rows: TopicRows) -> _Clock:
     return _Clock(log_ns, stamps, rows.file_known)
 
 
-def _library_clock(state: _Topic) -> _Clock:
+def _library_clock(state: _Topic, file_log: npt.NDArray[np.int64] | None) -> _Clock:
+    """The library's messages (by log time) put back in file order where it is known."""
     if state.clock and state.clock_log:
         log_ns = np.asarray(state.clock_log, dtype=np.int64)
-        return _Clock(log_ns, np.asarray(state.clock_stamp, dtype=np.int64), file_order=False)
-    # The library yields messages by log time: without header stamps there is nothing to check.
+        stamps = np.asarray(state.clock_stamp, dtype=np.int64)
+        return _Clock(*in_file_order(log_ns, stamps, file_log))
+    if file_log is not None:
+        return _Clock(file_log, None, file_order=True)  # no header: the log order only
     return _Clock(np.empty(0, dtype=np.int64), None, file_order=False)
 
 

@@ -25,7 +25,7 @@ without ``metadata.yaml``: the library path reads it from its storage files.
 from __future__ import annotations
 
 import struct
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,7 +52,7 @@ from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._sqlite_scan import Bag2Error, iter_rows, open_bag2
 from safety_audit.readers._types import RawMessage
 
-__all__ = ["Request", "TopicRows", "read_fast"]
+__all__ = ["Request", "TopicRows", "file_log_times", "read_fast"]
 
 Int64Array = npt.NDArray[np.int64]
 Column = npt.NDArray[Any]
@@ -309,6 +309,77 @@ def read_fast(
     if isinstance(source, BagSource) and source.format == "ros1":
         return _read_ros1(source, requests, progress)
     return {}
+
+
+def file_log_times(source: LogSource, topics: Collection[str]) -> dict[str, Int64Array]:
+    """Per topic, its log times in file order, as the fast path would see them.
+
+    For the library path, whose messages come by log time: read from the same scans as the fast
+    path (MCAP chunks through their message indexes, ROS 1 chunks through their index records),
+    on the same conditions (an undamaged, indexed file; a ROS 1 topic on one connection), so
+    that both paths know the same file order. Topics whose order cannot be known this way (and
+    every topic of a rosbag2 sqlite3 bag, read by log time) are left out.
+    """
+    if source.integrity or not topics:
+        return {}
+    wanted_topics = frozenset(topics)
+    try:
+        if isinstance(source, McapSource):
+            return _mcap_file_order(source, wanted_topics)
+        if isinstance(source, BagSource) and source.format == "ros1":
+            return _ros1_file_order(source, wanted_topics)
+    except (ScanError, Bag1Error, OSError):
+        return {}
+    return {}
+
+
+def _mcap_file_order(source: McapSource, topics: frozenset[str]) -> dict[str, Int64Array]:
+    if not source.indexed:
+        return {}
+    with source.path.open("rb") as stream:
+        try:
+            summary = SeekingReader(stream, record_size_limit=_RECORD_SIZE_LIMIT).get_summary()
+        except Exception:
+            return {}
+        if summary is None or not summary.chunk_indexes:
+            return {}
+        by_topic: dict[str, list[int]] = {}
+        for cid in sorted(summary.channels):
+            if summary.channels[cid].topic in topics:
+                by_topic.setdefault(summary.channels[cid].topic, []).append(cid)
+        parts: dict[str, list[Int64Array]] = {topic: [] for topic in by_topic}
+        wanted = frozenset(cid for cids in by_topic.values() for cid in cids)
+        for group in scan_chunks(stream, summary.chunk_indexes, wanted):
+            for topic, cids in by_topic.items():
+                found = [group.rows[cid] for cid in cids if cid in group.rows]
+                if len(found) == 1:
+                    parts[topic].append(found[0].log_ns)
+                elif found:  # several channels: back to file order
+                    log_ns, chunks, records = (
+                        np.concatenate([getattr(r, a) for r in found])
+                        for a in ("log_ns", "chunk_offsets", "record_offsets")
+                    )
+                    parts[topic].append(log_ns[np.lexsort((records, chunks))])
+    return {t: np.concatenate(p) if p else np.empty(0, np.int64) for t, p in parts.items()}
+
+
+def _ros1_file_order(source: BagSource, topics: frozenset[str]) -> dict[str, Int64Array]:
+    with source.path.open("rb") as stream:
+        bag = source.ros1_index
+        if bag is None:
+            bag = open_bag1(stream)
+        by_topic: dict[str, list[int]] = {}
+        for conn in bag.connections:
+            if conn.topic in topics:
+                by_topic.setdefault(conn.topic, []).append(conn.id)
+        single = {topic: cids[0] for topic, cids in by_topic.items() if len(cids) == 1}
+        parts: dict[str, list[Int64Array]] = {topic: [] for topic in single}
+        for group in iter_groups(stream, bag, frozenset(single.values())):
+            for topic, cid in single.items():
+                found = group.rows.get(cid)
+                if found is not None:
+                    parts[topic].append(found[2])
+    return {t: np.concatenate(p) if p else np.empty(0, np.int64) for t, p in parts.items()}
 
 
 # --- MCAP ---------------------------------------------------------------------------------------

@@ -46,7 +46,9 @@ class Defect:
         topic: The topic.
         offset_s: Added to every header stamp (negative: the stamps lag log time). [s]
         drift_s_per_h: Added to the header stamps, growing linearly from the first message. [s/h]
-        jump_s: Added to the header stamps from the middle message on. [s]
+        jump_s: Added to the header stamps from message ``jump_at`` (a fraction of the topic's
+            messages) on. [s]
+        jump_at: See ``jump_s``.
         zero: This many messages (spread evenly) get a zero header stamp; with ``epoch`` they
             get a stamp ``epoch`` seconds after 1970 instead.
         epoch: See ``zero``. [s]
@@ -59,6 +61,7 @@ class Defect:
     offset_s: float = 0.0
     drift_s_per_h: float = 0.0
     jump_s: float = 0.0
+    jump_at: float = 0.75
     zero: int = 0
     epoch: float = 0.0
     back: int = 0
@@ -77,12 +80,14 @@ def read_mcap(path: Path) -> list[Msg]:
 def read_ros1(path: Path) -> list[Msg]:
     with Ros1Reader(path) as reader:
         return [
-            Msg(conn.topic, conn.msgtype, t, bytes(data))
-            for conn, t, data in reader.messages()
+            Msg(conn.topic, conn.msgtype, t, bytes(data)) for conn, t, data in reader.messages()
         ]
 
 
 def _has_header(msgtype: str) -> bool:
+    """Whether the stamp is at byte 4 (a Header first, or a bare Header)."""
+    if msgtype == "std_msgs/msg/Header":
+        return True
     fields = HUMBLE.fielddefs[msgtype][1]
     return bool(fields) and fields[0][0] == "header"
 
@@ -105,11 +110,11 @@ def inject(messages: Sequence[Msg], defects: Sequence[Defect], *, ros1: bool) ->
             sec, nsec = struct.unpack_from(fmt, m.data, at)
             stamp = sec * NS + nsec
             shift = defect.offset_s + defect.drift_s_per_h * (m.log_ns - first_ns) / NS / 3600
-            if k >= len(rows) // 2:
+            if k >= round(len(rows) * defect.jump_at):
                 shift += defect.jump_s
             stamp += round(shift * NS)
             if k in zero_rows:
-                stamp = round(defect.epoch * NS) + k * 1000
+                stamp = round(defect.epoch * NS) + k * 1000 if defect.epoch else 0
             data = bytearray(m.data)
             struct.pack_into(fmt, data, at, *divmod(stamp, NS))
             out[i] = Msg(m.topic, m.msgtype, m.log_ns, bytes(data))
