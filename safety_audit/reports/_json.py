@@ -173,8 +173,8 @@ def report_to_dict(data: ReportData) -> dict[str, object]:
                 "start_t_s": i.start_t_s,
                 "end_t_s": i.end_t_s,
                 "detail": i.detail,
-                "size": i.size,
-                "unit": i.unit,
+                # The finding's size, for the kinds that have one (the clock findings).
+                **({} if i.size is None else {"size": i.size, "unit": i.unit}),
             }
             for i in data.integrity
         ],
