@@ -146,7 +146,11 @@ def test_ros2_bags_with_every_standard_type(realdata: Path, bag: str) -> None:
     assert signals.frames["fix"]["lon_deg"].tolist() == pytest.approx([-122.4194] * 2)
     assert signals.frames["imu"]["az_mps2"].tolist() == pytest.approx([9.8] * 2)
     assert signals.frames["battery"]["voltage_v"].tolist() == pytest.approx([12.6] * 2)
-    assert signals.integrity == ()
+    # The fixture's NavSatFix stamps are 5.5 and 13.9 s before their log times (its other
+    # signals' are within 0.1 s, or a period, of theirs): a header lag, nothing lost.
+    (lag,) = signals.integrity
+    assert (lag.kind, lag.topic) == (IntegrityKind.CLOCK_OFFSET, "/test/sensor_msgs/nav_sat_fix")
+    assert lag.size == pytest.approx(-9.71, abs=0.01)
 
 
 def test_ros2_dashing_bag_without_type_definitions(realdata: Path) -> None:
