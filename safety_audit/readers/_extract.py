@@ -32,6 +32,7 @@ Integrity findings and the time they refer to:
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -213,20 +214,20 @@ class _Topic:
         self.fail_first_ns = 0
         self.fail_last_ns = 0
         self.clock = True  # header stamps read so far (library path), until one is missing
-        self.clock_log: list[int] = []
-        self.clock_stamp: list[int] = []
+        self.clock_log = array("q")  # 8 bytes a message, not a Python int's 36
+        self.clock_stamp = array("q")
 
     def note_stamp(self, message: object, log_ns: int) -> None:
         """Keep a decoded message's header stamp for the reconciliation (library path)."""
         try:
-            stamp = header_stamp_ns(message)
-        except (FieldError, *_ACCESS_ERRORS):
-            self.clock = False  # no header on this topic: nothing to reconcile
-            self.clock_log = []
-            self.clock_stamp = []
+            self.clock_stamp.append(header_stamp_ns(message))
+        except (FieldError, OverflowError, *_ACCESS_ERRORS):
+            # No header on this topic (or a stamp past int64): nothing to reconcile.
+            self.clock = False
+            self.clock_log = array("q")
+            self.clock_stamp = array("q")
             return
         self.clock_log.append(log_ns)
-        self.clock_stamp.append(stamp)
 
     def fail(self, log_ns: int, reason: str) -> None:
         if not self.failed:
@@ -530,8 +531,8 @@ def _fast_clock(rows: TopicRows) -> _Clock:
 def _library_clock(state: _Topic, file_log: npt.NDArray[np.int64] | None) -> _Clock:
     """The library's messages (by log time) put back in file order where it is known."""
     if state.clock and state.clock_log:
-        log_ns = np.asarray(state.clock_log, dtype=np.int64)
-        stamps = np.asarray(state.clock_stamp, dtype=np.int64)
+        log_ns = np.frombuffer(state.clock_log, dtype=np.int64).copy()
+        stamps = np.frombuffer(state.clock_stamp, dtype=np.int64).copy()
         return _Clock(*in_file_order(log_ns, stamps, file_log))
     if file_log is not None:
         return _Clock(file_log, None, file_order=True)  # no header: the log order only
