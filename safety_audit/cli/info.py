@@ -85,8 +85,15 @@ def _short(text: str, limit: int) -> str:
     show_default=True,
     help="Output format.",
 )
+@click.option(
+    "--clocks",
+    is_flag=True,
+    help="Also reconcile each topic's header stamps with its log times (offset, drift, jumps, "
+    "log times out of order, zero and 1970 stamps). Decodes every message's header stamp, with "
+    "a progress bar on a terminal; always done, on the mapped topics, with --profile.",
+)
 @max_memory_option()
-def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
+def info(recording: Path, profile_path: Path | None, fmt: str, clocks: bool) -> None:
     """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity.
 
     Log times come from the recording's index where it has one (MCAP summary, ROS 1 bag
@@ -109,6 +116,7 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
                 if listed:
                     return
             summary = _describe(recording, profile, checks)
+            clock = _clocks(recording, profile) if clocks or profile is not None else None
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:
@@ -117,9 +125,38 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
     if fmt == "json":
         import json  # noqa: PLC0415
 
-        click.echo(json.dumps(_doc(summary), indent=2))
+        doc = _doc(summary)
+        if clock is not None:
+            doc["clocks"] = [_clock_json(i, summary.start_ns) for i in clock]
+        click.echo(json.dumps(doc, indent=2))
         return
     _echo_info(summary)
+    if clock is not None:
+        _echo_clocks(clock, summary.start_ns)
+
+
+# --- clocks (info --clocks; with --profile always) ----------------------------------------------
+
+
+def _clocks(recording: Path, profile: Profile | None) -> tuple[IntegrityIssue, ...]:
+    from safety_audit.readers import check_clocks  # noqa: PLC0415
+
+    return check_clocks(recording, profile)
+
+
+def _clock_json(issue: IntegrityIssue, start: int) -> dict[str, object]:
+    return {**_issue_doc(issue, start), "size": issue.size, "unit": issue.unit}
+
+
+def _echo_clocks(found: tuple[IntegrityIssue, ...], start: int) -> None:
+    if not found:
+        click.echo("clocks: header stamps and log times agree")
+        return
+    click.echo(f"clocks: {len(found)} finding(s)")
+    for issue in found:
+        span = f"{(issue.start_ns - start) / 1e9:.3f}-{(issue.end_ns - start) / 1e9:.3f} s"
+        topic, detail = _short(issue.topic, _TOPIC_CHARS), _short(issue.detail, _DETAIL_CHARS)
+        click.echo(f"  {issue.kind.value} {topic} [{span}]: {detail}")
 
 
 def _describe(recording: Path, profile: Profile | None, checks: list[Check]) -> RecordingInfo:

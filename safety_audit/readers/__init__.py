@@ -3,7 +3,8 @@
 ``open_log`` detects the format from the content and returns a ``LogSource``;
 ``extract_signals`` turns a recording and a profile into ``Signals`` (frames plus integrity
 findings); ``is_recording`` says what a recording is (for the folder searches of ``batch`` and
-``tune``). Every decompression is bounded by a memory budget (``memory_budget``,
+``tune``); ``check_clocks`` reconciles each topic's header stamps with its log times (for
+``info``). Every decompression is bounded by a memory budget (``memory_budget``,
 ``--max-memory``; 1 GiB by default): one chunk or message may take an eighth of it.
 
 Each name is imported on first use (PEP 562): ``safety-audit info`` reads a summary without
@@ -16,6 +17,7 @@ import importlib
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # what mypy sees; at run time __getattr__ imports each on first use
+    from safety_audit.readers._clock import check_clocks as check_clocks
     from safety_audit.readers._decode import DEFAULT_MAX_MEMORY_BYTES as DEFAULT_MAX_MEMORY_BYTES
     from safety_audit.readers._decode import check_budget as check_budget
     from safety_audit.readers._decode import max_memory as max_memory
@@ -49,6 +51,7 @@ __all__ = [
     "Signals",
     "TopicInfo",
     "check_budget",
+    "check_clocks",
     "describe",
     "extract_signals",
     "is_recording",
@@ -59,6 +62,7 @@ __all__ = [
 ]
 
 _LAZY = {
+    "check_clocks": "safety_audit.readers._clock",
     "DEFAULT_MAX_MEMORY_BYTES": "safety_audit.readers._decode",
     "IntegrityIssue": "safety_audit.readers._types",
     "IntegrityKind": "safety_audit.readers._types",

@@ -25,7 +25,7 @@ without ``metadata.yaml``: the library path reads it from its storage files.
 from __future__ import annotations
 
 import struct
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,7 +52,7 @@ from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._sqlite_scan import Bag2Error, iter_rows, open_bag2
 from safety_audit.readers._types import RawMessage
 
-__all__ = ["Request", "TopicRows", "read_fast"]
+__all__ = ["Request", "TopicRows", "file_log_times", "read_fast"]
 
 Int64Array = npt.NDArray[np.int64]
 Column = npt.NDArray[Any]
@@ -70,11 +70,14 @@ class Request:
         msgtypes: The message types its signals expect.
         paths: The mapped field paths of all its signals, each once.
         stamp: Whether some signal is stamped by the header.
+        clock: Also gather the header stamp when the type has one (for the reconciliation of
+            the clocks); a type without one is read all the same, without stamps.
     """
 
     msgtypes: frozenset[str]
     paths: tuple[str, ...]
     stamp: bool
+    clock: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,13 +86,20 @@ class TopicRows:
 
     Attributes:
         log_ns: Log times. [ns]
-        stamp_ns: Header stamps when requested. [ns]
+        stamp_ns: Header stamps when requested (and, for ``clock``, when the type has them).
+            [ns]
         columns: Field path to values (float64, or object arrays of ``str``).
+        file_rows: The rows in file order (``log_ns[file_rows]`` are the log times as the file
+            holds them); None when that is the rows' own order, or when ``file_known`` is not.
+        file_known: Whether the file order is known (not for rosbag2 sqlite3, whose rows are
+            read by log time, nor for a ROS 1 topic on several connections).
     """
 
     log_ns: Int64Array
     stamp_ns: Int64Array | None
     columns: Mapping[str, Column]
+    file_rows: Int64Array | None = None
+    file_known: bool = True
 
     @property
     def read(self) -> int:
@@ -122,6 +132,7 @@ class _Topic:
         expected: int,
         *,
         ranked: bool = False,
+        file_known: bool = True,
     ) -> None:
         self.topic = topic
         self.msgtype = msgtype
@@ -129,12 +140,13 @@ class _Topic:
         self.layout = layout
         self.capacity = max(expected, 16)
         self.log_ns = np.empty(self.capacity, dtype=np.int64)
-        self.stamp_ns = np.empty(self.capacity, dtype=np.int64) if request.stamp else None
+        self.stamp_ns = np.empty(self.capacity, dtype=np.int64) if layout.stamps else None
         self.ranks = np.empty(self.capacity, dtype=np.int64) if ranked else None
         self.columns: list[Column | None] = [None] * len(request.paths)
         self.samples: list[_Sample] = []
         self.rows = 0
         self.failed = False
+        self.file_known = file_known and not ranked
 
     def add(
         self,
@@ -220,12 +232,13 @@ class _Topic:
         columns: dict[str, Column] = {}
         for path, column in zip(self.request.paths, self.columns, strict=True):
             columns[path] = np.empty(0, dtype=np.float64) if column is None else arrange(column)
-        rows = TopicRows(arrange(self.log_ns), stamp_ns, columns)
         if permutation is None:
             where: Int64Array | None = None
         else:
             where = np.empty(n, dtype=np.int64)
             where[permutation] = np.arange(n)
+        file_rows = where if self.file_known else None
+        rows = TopicRows(arrange(self.log_ns), stamp_ns, columns, file_rows, self.file_known)
         if not self._samples_agree(source, rows, where):
             return None
         return rows
@@ -298,6 +311,77 @@ def read_fast(
     return {}
 
 
+def file_log_times(source: LogSource, topics: Collection[str]) -> dict[str, Int64Array]:
+    """Per topic, its log times in file order, as the fast path would see them.
+
+    For the library path, whose messages come by log time: read from the same scans as the fast
+    path (MCAP chunks through their message indexes, ROS 1 chunks through their index records),
+    on the same conditions (an undamaged, indexed file; a ROS 1 topic on one connection), so
+    that both paths know the same file order. Topics whose order cannot be known this way (and
+    every topic of a rosbag2 sqlite3 bag, read by log time) are left out.
+    """
+    if source.integrity or not topics:
+        return {}
+    wanted_topics = frozenset(topics)
+    try:
+        if isinstance(source, McapSource):
+            return _mcap_file_order(source, wanted_topics)
+        if isinstance(source, BagSource) and source.format == "ros1":
+            return _ros1_file_order(source, wanted_topics)
+    except (ScanError, Bag1Error, OSError):
+        return {}
+    return {}
+
+
+def _mcap_file_order(source: McapSource, topics: frozenset[str]) -> dict[str, Int64Array]:
+    if not source.indexed:
+        return {}
+    with source.path.open("rb") as stream:
+        try:
+            summary = SeekingReader(stream, record_size_limit=_RECORD_SIZE_LIMIT).get_summary()
+        except Exception:
+            return {}
+        if summary is None or not summary.chunk_indexes:
+            return {}
+        by_topic: dict[str, list[int]] = {}
+        for cid in sorted(summary.channels):
+            if summary.channels[cid].topic in topics:
+                by_topic.setdefault(summary.channels[cid].topic, []).append(cid)
+        parts: dict[str, list[Int64Array]] = {topic: [] for topic in by_topic}
+        wanted = frozenset(cid for cids in by_topic.values() for cid in cids)
+        for group in scan_chunks(stream, summary.chunk_indexes, wanted):
+            for topic, cids in by_topic.items():
+                found = [group.rows[cid] for cid in cids if cid in group.rows]
+                if len(found) == 1:
+                    parts[topic].append(found[0].log_ns)
+                elif found:  # several channels: back to file order
+                    log_ns, chunks, records = (
+                        np.concatenate([getattr(r, a) for r in found])
+                        for a in ("log_ns", "chunk_offsets", "record_offsets")
+                    )
+                    parts[topic].append(log_ns[np.lexsort((records, chunks))])
+    return {t: np.concatenate(p) if p else np.empty(0, np.int64) for t, p in parts.items()}
+
+
+def _ros1_file_order(source: BagSource, topics: frozenset[str]) -> dict[str, Int64Array]:
+    with source.path.open("rb") as stream:
+        bag = source.ros1_index
+        if bag is None:
+            bag = open_bag1(stream)
+        by_topic: dict[str, list[int]] = {}
+        for conn in bag.connections:
+            if conn.topic in topics:
+                by_topic.setdefault(conn.topic, []).append(conn.id)
+        single = {topic: cids[0] for topic, cids in by_topic.items() if len(cids) == 1}
+        parts: dict[str, list[Int64Array]] = {topic: [] for topic in single}
+        for group in iter_groups(stream, bag, frozenset(single.values())):
+            for topic, cid in single.items():
+                found = group.rows.get(cid)
+                if found is not None:
+                    parts[topic].append(found[2])
+    return {t: np.concatenate(p) if p else np.empty(0, np.int64) for t, p in parts.items()}
+
+
 # --- MCAP ---------------------------------------------------------------------------------------
 
 
@@ -329,9 +413,14 @@ def _layout(
         store = registry.store_for(msgtype, fmt, text)
     except MessageDecodeError:
         return None
-    return MessageLayout.compile(
-        store, msgtype, request.paths, stamp=request.stamp, encoding=encoding
-    )
+    stamp = request.stamp or request.clock
+    layout = MessageLayout.compile(store, msgtype, request.paths, stamp=stamp, encoding=encoding)
+    if layout is None and stamp and not request.stamp:
+        # No header stamp to reconcile (or one the layout does not gather): the fields only.
+        layout = MessageLayout.compile(
+            store, msgtype, request.paths, stamp=False, encoding=encoding
+        )
+    return layout
 
 
 def _mcap_topic(
@@ -461,7 +550,7 @@ def _read_ros2(
         layout = _layout(registry, msgtype, fmts[fmt], text, request, "cdr")
         if layout is not None:
             expected = min(source.topics[topic][1], limit)
-            topics[topic] = _Topic(topic, msgtype, request, layout, expected)
+            topics[topic] = _Topic(topic, msgtype, request, layout, expected, file_known=False)
     if not topics:
         return {}
     try:

@@ -211,9 +211,12 @@ def report_to_dict(
                 "start_t_s": i.start_t_s,
                 "end_t_s": i.end_t_s,
                 "detail": i.detail,
+                # The finding's size, for the kinds that have one (the clock findings).
+                **({} if i.size is None else {"size": i.size, "unit": i.unit}),
             }
             for i in data.integrity
         ],
+        "clocks": [{"signal": c.signal, "topic": c.topic, "stamp": c.stamp} for c in data.clocks],
         "runs": [
             {
                 "skill": r.skill,
