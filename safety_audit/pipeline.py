@@ -11,7 +11,7 @@ from safety_audit.detectors import Detection, detect
 from safety_audit.model.score import Level
 from safety_audit.model.timeline import ScoreTimeline, assessed_skills, ran_skills, score
 from safety_audit.profile import Profile, load_profile
-from safety_audit.readers import IntegrityKind, Signals, extract_signals
+from safety_audit.readers import IntegrityKind, Signals, TypesArg, extract_signals
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import Replay, replay
 
@@ -136,6 +136,7 @@ def audit(
     *,
     progress: bool | None = None,
     max_memory_bytes: int | None = None,
+    types: TypesArg = None,
 ) -> AuditResult:
     """Audit one recording.
 
@@ -146,14 +147,20 @@ def audit(
         max_memory_bytes: Memory budget for reading the recording (``--max-memory``): one
             decompressed chunk or message may take an eighth of it, a larger one is skipped as
             damage. None: the budget in force, 1 GiB by default. [bytes]
+        types: Message definitions for the types the recording carries none of (``--types``;
+            with the profile's ``types:``): folders or files of ``.msg``/``.idl`` definitions,
+            or ``UserTypes`` (see :func:`safety_audit.readers.extract_signals`).
 
     Raises:
-        LogReadError: The recording cannot be read at all.
-        ConfigError: ``max_memory_bytes`` is below 16 MiB.
+        LogReadError: The recording cannot be read at all, or a required signal's type is
+            defined nowhere.
+        ConfigError: ``max_memory_bytes`` is below 16 MiB, or a definition given is bad.
     """
     profile = profile if profile is not None else load_profile()
     file = Path(path)
-    signals = extract_signals(file, profile, progress=progress, max_memory_bytes=max_memory_bytes)
+    signals = extract_signals(
+        file, profile, progress=progress, max_memory_bytes=max_memory_bytes, types=types
+    )
     detection = detect(signals, profile)
     sha, size = _fingerprint(file)
     return assess(file, sha, size, signals, detection, profile)

@@ -35,6 +35,7 @@ when they run.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import json
 import os
@@ -72,7 +73,7 @@ from safety_audit.errors import OutputError, SafetyAuditError, one_line
 from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.pipeline import fingerprint, tool_version
 from safety_audit.profile import Profile
-from safety_audit.readers import check_budget, max_memory
+from safety_audit.readers import TypesArg, UserTypes, check_budget, max_memory, resolve_types
 
 __all__ = [
     "BatchResult",
@@ -114,12 +115,33 @@ class BatchResult:
 # --- running --------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True, slots=True)
+class _Work:
+    """What every mission of a batch is audited with (sent to each worker with the mission).
+
+    Attributes:
+        profile: The robot profile (its ``types:`` already read into ``types``).
+        budget: Memory budget for reading. [bytes]
+        types: The message definitions given, parsed (None: none).
+    """
+
+    profile: Profile
+    budget: int | None
+    types: UserTypes | None
+
+    @property
+    def args(self) -> tuple[Profile, int | None] | tuple[Profile, int | None, UserTypes]:
+        """`audit_mission`'s arguments after the mission (the definitions only when given)."""
+        if self.types is None:
+            return (self.profile, self.budget)
+        return (self.profile, self.budget, self.types)
+
+
 def _run_local(
     missions: Sequence[Mission],
-    profile: Profile,
+    work: _Work,
     jobs: int,
     done: Callable[[MissionOutput], None],
-    budget: int | None = None,
 ) -> None:
     """Run missions in a local process pool, at most ``2 * jobs`` submitted at a time.
 
@@ -138,7 +160,7 @@ def _run_local(
                 initargs=(os.getpid(),),
             )
             try:
-                broken, answered = _drain(pool, pending, profile, jobs, done, budget)
+                broken, answered = _drain(pool, pending, work, jobs, done)
             except BaseException:
                 _stop(pool)
                 raise
@@ -151,10 +173,9 @@ def _run_local(
 def _drain(
     pool: ProcessPoolExecutor,
     pending: deque[Mission],
-    profile: Profile,
+    work: _Work,
     jobs: int,
     done: Callable[[MissionOutput], None],
-    budget: int | None = None,
 ) -> tuple[bool, int]:
     """Run pending missions on ``pool`` until they are done or it breaks: (broken, answered)."""
     running: dict[Future[MissionOutput], Mission] = {}
@@ -163,7 +184,7 @@ def _drain(
     while (pending and not broken) or running:
         while pending and not broken and len(running) < 2 * jobs:
             try:
-                future = pool.submit(audit_mission, pending[0], profile, budget)
+                future = pool.submit(audit_mission, pending[0], *work.args)
             except BrokenProcessPool:
                 broken = True  # it goes to the next pool
                 break
@@ -184,10 +205,9 @@ def _drain(
 
 def _run_dask(
     missions: Sequence[Mission],
-    profile: Profile,
+    work: _Work,
     address: str,
     done: Callable[[MissionOutput], None],
-    budget: int | None = None,
 ) -> None:
     """Run missions on a Dask distributed cluster (the client connects to ``address``)."""
     try:
@@ -203,9 +223,7 @@ def _run_dask(
     # Workers run in directories of their own, maybe on other machines: every mission's path
     # is already resolved and absolute (see find_missions), so it names the same file there.
     with client:
-        futures = {
-            client.submit(audit_mission, m, profile, budget, pure=False): m for m in missions
-        }
+        futures = {client.submit(audit_mission, m, *work.args, pure=False): m for m in missions}
         for future in distributed.as_completed(list(futures), loop=client.loop):
             mission = futures[future]
             try:
@@ -291,6 +309,7 @@ def run_batch(
     scheduler: str | None = None,
     progress: Callable[[str], None] | None = None,
     max_memory_bytes: int | None = None,
+    types: TypesArg = None,
 ) -> BatchResult:
     """Audit many recordings in parallel and write each mission's outputs and the summary.
 
@@ -311,12 +330,20 @@ def run_batch(
         progress: Called with one line per mission as it finishes (for stderr).
         max_memory_bytes: Each worker's memory budget for reading (``--max-memory``); None:
             the budget in force here, 1 GiB by default. [bytes]
+        types: Message definitions for the types recordings carry none of (``--types``),
+            with the profile's ``types:``: read here once and sent to the workers parsed (a
+            Dask worker need not see the files). With them, ``resume`` audits every mission
+            again: a result does not record the definitions it was decoded with.
 
     Raises:
         SafetyAuditError: The Dask scheduler cannot be reached.
         OSError: The output folder cannot be written.
     """
     budget = max_memory() if max_memory_bytes is None else check_budget(max_memory_bytes)
+    user = resolve_types(profile.types, types)
+    if profile.types:  # read here; the workers get them parsed
+        profile = dataclasses.replace(profile, types=())
+    work = _Work(profile, budget, user)
     out = Path(out_dir)
     found = _found(paths)
     missions = _missions(found)
@@ -330,7 +357,7 @@ def run_batch(
     resumed: list[str] = []
     todo: list[Mission] = []
     for mission in missions:
-        doc = _up_to_date(mission, out, profile) if resume else None
+        doc = _up_to_date(mission, out, profile) if resume and user is None else None
         if doc is None:
             todo.append(mission)
             continue
@@ -375,9 +402,9 @@ def run_batch(
     todo.sort(key=lambda m: (-_size(m.path), m.path))
     if todo:
         if scheduler is not None:
-            _run_dask(todo, profile, scheduler, done, budget)
+            _run_dask(todo, work, scheduler, done)
         else:
-            _run_local(todo, profile, max(1, min(jobs or _cpus(), len(todo))), done, budget)
+            _run_local(todo, work, max(1, min(jobs or _cpus(), len(todo))), done)
     ordered = tuple(rows[m.name] for m in missions)
     files, parquet = _write_summary(ordered, out, profile)
     return BatchResult(out, ordered, tuple(resumed), files, parquet)

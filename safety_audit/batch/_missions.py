@@ -22,7 +22,7 @@ from pathlib import Path
 
 from safety_audit.errors import SafetyAuditError, one_line
 from safety_audit.profile import Profile
-from safety_audit.readers import RECORDING_SUFFIXES, is_recording
+from safety_audit.readers import RECORDING_SUFFIXES, UserTypes, is_recording
 
 _RESERVED = frozenset({"index", "fleet", "fleet_primitives", "fleet_occurrence"})
 """Output stems of the summary, which no mission may take."""
@@ -260,7 +260,12 @@ def _failed(mission: Mission, error: str) -> MissionOutput:
     return MissionOutput(mission, "error", one_line(error))
 
 
-def audit_mission(mission: Mission, profile: Profile, budget: int | None = None) -> MissionOutput:
+def audit_mission(
+    mission: Mission,
+    profile: Profile,
+    budget: int | None = None,
+    types: UserTypes | None = None,
+) -> MissionOutput:
     """Audit one mission and render its JSON result and HTML report (a batch's unit of work).
 
     Never raises for a bad recording: its error comes back as the output's one line.
@@ -269,6 +274,7 @@ def audit_mission(mission: Mission, profile: Profile, budget: int | None = None)
         mission: The mission.
         profile: The robot profile.
         budget: Memory budget for reading (None: the default). [bytes]
+        types: The message definitions given (``--types``), parsed.
     """
     from safety_audit.pipeline import audit  # noqa: PLC0415 - workers import on first use
     from safety_audit.reports import (  # noqa: PLC0415
@@ -285,7 +291,9 @@ def audit_mission(mission: Mission, profile: Profile, budget: int | None = None)
     with _MISSION_LOCK, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            result = audit(mission.path, profile, progress=False, max_memory_bytes=budget)
+            result = audit(
+                mission.path, profile, progress=False, max_memory_bytes=budget, types=types
+            )
             data = build_report(result)
             json_text = dumps(report_to_dict(data))
             html = render_html_text(data).encode("ascii", "xmlcharrefreplace")

@@ -2,7 +2,7 @@
 
 Also the one way a command shows the library's warnings (`warnings_to_stderr`), and the
 options several commands take (``--profile``, ``--set``/``--overrides``, ``--fail-on``,
-``--max-memory``).
+``--max-memory``, ``--types``).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from safety_audit.profile import shipped_profiles
 if TYPE_CHECKING:
     from safety_audit.pipeline import Verdict
     from safety_audit.profile import Profile
+    from safety_audit.readers import UserTypes
 
 _F = TypeVar("_F", bound=Callable[..., object])
 
@@ -43,6 +44,7 @@ __all__ = [
     "fail_on_text",
     "gate_reached",
     "load_overridden_profile",
+    "load_types_option",
     "max_memory_option",
     "name",
     "one_line",
@@ -53,6 +55,7 @@ __all__ = [
     "reached_by",
     "read_overrides",
     "say",
+    "types_option",
     "warnings_to_stderr",
 ]
 
@@ -397,3 +400,43 @@ def max_memory_option() -> Callable[[_F], _F]:
         expose_value=False,
         help=MAX_MEMORY_HELP,
     )
+
+
+# --- --types -------------------------------------------------------------------------------------
+
+TYPES_HELP = (
+    "Message definitions for the types a recording carries none of (a ROS 2 sqlite3 bag from "
+    "Humble or earlier): a folder of .msg/.idl files, a ROS workspace's share/ tree or install/ "
+    "prefix, or one file; repeat for several (a later one wins for a type both define). Adds to "
+    "the profile's types:. A definition the recording carries wins; one that differs from it is "
+    "a type_conflict integrity record."
+)
+
+
+def types_option() -> Callable[[_F], _F]:
+    """The ``--types PATH`` option (repeatable), into ``types_paths``."""
+    return click.option(
+        "--types",
+        "types_paths",
+        multiple=True,
+        metavar="PATH",
+        type=click.Path(path_type=Path),
+        help=TYPES_HELP,
+    )
+
+
+def load_types_option(
+    types_paths: Sequence[Path], profile: Profile | None = None
+) -> UserTypes | None:
+    """The definitions ``--types`` and the profile's ``types:`` give (``--types`` wins).
+
+    Read once here, so that a command's workers get them parsed.
+
+    Raises:
+        ConfigError: A path that does not exist or holds no definition, a bound exceeded, or a
+            file that cannot be read or parsed (one line naming the file and the cause).
+    """
+    from safety_audit.readers import resolve_types  # noqa: PLC0415
+
+    own = profile.types if profile is not None else ()
+    return resolve_types(own, list(types_paths) or None)

@@ -27,6 +27,7 @@ from safety_audit.cli._common import (
     profile_option,
     read_overrides,
     say,
+    types_option,
     warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError
@@ -75,6 +76,7 @@ __all__ = ["audit"]
 )
 @fail_on_option("the audit")
 @max_memory_option()
+@types_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
@@ -87,6 +89,7 @@ def audit(
     mcap_path: Path | None,
     export_dir: Path | None,
     fail_on: frozenset[str] | None,
+    types_paths: tuple[Path, ...],
     quiet: bool,
 ) -> None:
     """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
@@ -101,7 +104,12 @@ def audit(
         overrides = read_overrides(assignments, overrides_path)
         profile = load_overridden_profile(profile_path, overrides)
         with warnings_to_stderr():
-            result = run_audit(recording, profile, progress=False if quiet else None)
+            result = run_audit(
+                recording,
+                profile,
+                progress=False if quiet else None,
+                types=list(types_paths) or None,
+            )
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:

@@ -20,6 +20,7 @@ from safety_audit.cli._common import (
     fail_on_option,
     fail_on_text,
     load_overridden_profile,
+    load_types_option,
     max_memory_option,
     name,
     one_line,
@@ -29,6 +30,7 @@ from safety_audit.cli._common import (
     reached_by,
     read_overrides,
     say,
+    types_option,
 )
 from safety_audit.errors import SafetyAuditError
 
@@ -70,6 +72,7 @@ __all__ = ["batch"]
 @overrides_options()
 @fail_on_option("any mission (one that could not be read reaches unknown)")
 @max_memory_option()
+@types_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
 def batch(
     paths: tuple[Path, ...],
@@ -81,6 +84,7 @@ def batch(
     fail_on: frozenset[str] | None,
     resume: bool,
     scheduler: str | None,
+    types_paths: tuple[Path, ...],
     quiet: bool,
 ) -> None:
     """Audit every recording in PATHS (files, bag directories, or folders to search).
@@ -110,6 +114,7 @@ def batch(
         check_outputs(_batch_outputs(out_dir, missions), inputs)
         overrides = read_overrides(assignments, overrides_path)
         profile = load_overridden_profile(profile_path, overrides)
+        user_types = load_types_option(types_paths, profile)  # read once, sent to the workers
         result = run_batch(
             paths,
             out_dir,
@@ -119,6 +124,7 @@ def batch(
             scheduler=scheduler,
             progress=progress,
             max_memory_bytes=max_memory(),  # --max-memory: workers are other processes
+            types=user_types,
         )
     except SafetyAuditError as err:
         raise error_exit(err) from None

@@ -14,6 +14,7 @@ from safety_audit.cli._common import (
     max_memory_option,
     name,
     printable,
+    types_option,
     warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError
@@ -42,7 +43,10 @@ __all__ = ["info"]
     help="Output format.",
 )
 @max_memory_option()
-def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
+@types_option()
+def info(
+    recording: Path, profile_path: Path | None, fmt: str, types_paths: tuple[Path, ...]
+) -> None:
     """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity."""
     import json  # noqa: PLC0415
 
@@ -52,7 +56,7 @@ def info(recording: Path, profile_path: Path | None, fmt: str) -> None:
     try:
         with warnings_to_stderr():
             profile = load_profile(profile_path) if profile_path is not None else None
-            summary = describe(recording, profile)
+            summary = describe(recording, profile, types=list(types_paths) or None)
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:

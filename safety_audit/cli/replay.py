@@ -18,6 +18,7 @@ from safety_audit.cli._common import (
     profile_option,
     read_overrides,
     say,
+    types_option,
     warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError
@@ -56,6 +57,7 @@ __all__ = ["replay"]
     help="Neither read nor write the on-disk detection cache ($XDG_CACHE_HOME/safety-audit).",
 )
 @max_memory_option()
+@types_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def replay(
     recording: Path,
@@ -65,6 +67,7 @@ def replay(
     json_path: Path | None,
     html_path: Path | None,
     no_cache: bool,
+    types_paths: tuple[Path, ...],
     quiet: bool,
 ) -> None:
     """Replay RECORDING with changed profile values and show where the supervisor's modes differ.
@@ -98,6 +101,7 @@ def replay(
                 profile_path,
                 use_disk_cache=not no_cache,
                 progress=False if quiet else None,
+                types=list(types_paths) or None,
             )
     except SafetyAuditError as err:
         raise error_exit(err) from None

@@ -56,7 +56,7 @@ from safety_audit.profile import (
     shipped_profiles,
 )
 from safety_audit.profile.yamlio import load_yaml, read_text
-from safety_audit.readers import Signals, extract_signals
+from safety_audit.readers import Signals, TypesArg, UserTypes, extract_signals, resolve_types
 from safety_audit.supervisor.machine import Mode
 from safety_audit.supervisor.replay import TaskReplay
 
@@ -95,6 +95,7 @@ class Recording:
         cache_dir: Path | None = None,
         use_disk_cache: bool = True,
         progress: bool | None = False,
+        types: TypesArg = None,
     ) -> None:
         """Prepare to audit ``path``.
 
@@ -103,6 +104,8 @@ class Recording:
             cache_dir: The disk cache's folder; :func:`default_cache_dir` when None.
             use_disk_cache: False keeps the caches in memory only.
             progress: Progress bar while reading (None: only on a terminal).
+            types: Message definitions for the types the recording carries none of (with
+                each profile's ``types:``); their digest is part of every cache key.
         """
         self.path = Path(path)
         root = cache_dir if cache_dir is not None else default_cache_dir()
@@ -112,6 +115,8 @@ class Recording:
         self._fingerprint: tuple[str, int] | None = None
         self._signals: dict[str, Signals] = {}
         self._detections: dict[str, tuple[Signals, Detection]] = {}
+        self._types = types
+        self._resolved: dict[tuple[Path, ...], UserTypes | None] = {}
         self.reads = 0
         self.detections = 0
         self.disk_hits = 0
@@ -126,11 +131,23 @@ class Recording:
             self._fingerprint = fingerprint(self.path)
         return self._fingerprint
 
+    def _user_types(self, profile: Profile) -> UserTypes | None:
+        """The definitions in force under ``profile`` (its ``types:`` and ours), read once."""
+        if profile.types not in self._resolved:
+            self._resolved[profile.types] = resolve_types(profile.types, self._types)
+        return self._resolved[profile.types]
+
     def _read(self, profile: Profile) -> Signals:
-        key = reading_key(profile)
+        user = self._user_types(profile)
+        key = reading_key(profile, user.digest if user else "")
         if key not in self._signals:
             self.reads += 1
-            self._signals[key] = extract_signals(self.path, profile, progress=self._progress)
+            self._signals[key] = extract_signals(
+                self.path,
+                dataclasses.replace(profile, types=()) if profile.types else profile,
+                progress=self._progress,
+                types=user,
+            )
         return self._signals[key]
 
     def detected(self, profile: Profile) -> tuple[Signals, Detection]:
@@ -141,7 +158,10 @@ class Recording:
         """
         sha, _ = self._identity()
         # The path too: a reader's integrity details may name the file they were read from.
-        key = _digest(sha, str(self.path), detection_key(profile), _code_digest())
+        user = self._user_types(profile)
+        key = _digest(
+            sha, str(self.path), detection_key(profile, user.digest if user else ""), _code_digest()
+        )
         if key in self._detections:
             return self._detections[key]
         entry = self._disk.load(key) if self._disk is not None else None
@@ -393,6 +413,7 @@ def counterfactual(
     recording: Recording | None = None,
     use_disk_cache: bool = True,
     progress: bool | None = False,
+    types: TypesArg = None,
 ) -> Counterfactual:
     """Audit a recording under a profile and under the same profile with changed values.
 
@@ -404,6 +425,9 @@ def counterfactual(
         recording: A :class:`Recording` of ``path`` to reuse (its caches carry over).
         use_disk_cache: Whether to use the on-disk detection cache.
         progress: Progress bar while reading.
+        types: Message definitions for the types the recording carries none of
+            (``--types``), with the profile's ``types:``; ignored with ``recording``, which
+            has its own.
 
     Raises:
         ConfigError: The profile or an override is invalid.
@@ -415,7 +439,9 @@ def counterfactual(
     base_profile = load_profile(profile_path)
     var_profile = load_profile(profile_path, overrides)
     changes = _changes(profile_path, overrides)
-    rec = recording or Recording(path, use_disk_cache=use_disk_cache, progress=progress)
+    rec = recording or Recording(
+        path, use_disk_cache=use_disk_cache, progress=progress, types=types
+    )
     reads, runs = rec.reads, rec.detections
     baseline = rec.audit(base_profile)
     variant = rec.audit(var_profile)

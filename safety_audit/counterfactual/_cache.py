@@ -88,12 +88,18 @@ def _code_digest() -> str:
     return digest.hexdigest()
 
 
-def reading_key(profile: Profile) -> str:
-    """Return the key of what reading a recording depends on: the profile's ``signals``."""
+def reading_key(profile: Profile, types_digest: str = "") -> str:
+    """Return the key of what reading a recording depends on: the profile's ``signals``.
+
+    And the digest of the message definitions given (``--types``, the profile's ``types:``)
+    when there are any: a reading is never reused under other definitions.
+    """
+    if types_digest:
+        return _digest("signals", sorted(profile.signals.items()), "types", types_digest)
     return _digest("signals", sorted(profile.signals.items()))
 
 
-def detection_key(profile: Profile) -> str:
+def detection_key(profile: Profile, types_digest: str = "") -> str:
     """Return the key of what detection depends on (the docstring of this module lists it)."""
     skills = [
         (
@@ -104,7 +110,7 @@ def detection_key(profile: Profile) -> str:
         for name, skill in sorted(profile.skills.items())
     ]
     return _digest(
-        reading_key(profile),
+        reading_key(profile, types_digest),
         profile.tasks,
         skills,
         sorted(profile.resources.items()),

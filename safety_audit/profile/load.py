@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import warnings
 from collections.abc import Mapping, Sequence
@@ -99,7 +100,11 @@ def load_profile(
     """
     file, source = _profile_file(path)
     text = _read_profile_file(file)
-    return parse_profile(text, source=source, overrides=overrides)
+    profile = parse_profile(text, source=source, overrides=overrides)
+    if not profile.types:
+        return profile
+    # types: paths are relative to the profile file, as a profile's author writes them.
+    return dataclasses.replace(profile, types=tuple(file.parent / p for p in profile.types))
 
 
 def parse_profile(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from itertools import pairwise
+from pathlib import Path
 from typing import Literal, ParamSpec, TypeVar, cast
 
 from safety_audit.domains import (
@@ -72,7 +73,7 @@ def parse_document(
         sink,
         root.mapping,
         required=("name", "signals", "tasks", "skills"),
-        optional=("description", "supervisor", "model", "detectors", "resources"),
+        optional=("description", "supervisor", "model", "detectors", "resources", "types"),
         abort_on_missing=False,
     )
     if top is None:
@@ -94,6 +95,7 @@ def parse_document(
     detectors = _collect(sink, _detectors, top.get("detectors"), declared_skills)
     name = _collect(sink, top["name"].string) if "name" in top else None
     description = _collect(sink, top["description"].string) if "description" in top else ""
+    types = _collect(sink, _types, top["types"]) if "types" in top else ()
     if supervisor is not None and tasks is not None:
         sink.extend(_threshold_notes(supervisor, tasks))
     if any(i.severity == "error" for i in sink):
@@ -112,8 +114,20 @@ def parse_document(
         sha256=sha256,
         source=source,
         resources=resources or {},
+        types=_known(types),
     )
     return profile, sink
+
+
+_MAX_TYPE_PATHS = 64
+
+
+def _types(node: Node) -> tuple[Path, ...]:
+    """``types:``: a list of folders or files of message definitions (as written)."""
+    items = node.items()
+    if len(items) > _MAX_TYPE_PATHS:
+        raise node.error(f"at most {_MAX_TYPE_PATHS} paths, got {len(items)}")
+    return tuple(Path(item.string()) for item in items)
 
 
 def _named(node: Node, parse: Callable[[str, Node], _T | None]) -> dict[str, _T]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 from safety_audit.domains import (
@@ -318,6 +319,8 @@ class Profile:
         sha256: SHA-256 of the profile's YAML text.
         source: Where the profile was read from.
         resources: Resources (redundant units) primitives depend on.
+        types: Folders and files of message definitions (``.msg``/``.idl``) for the types a
+            recording carries none of, each resolved against the profile file's folder.
     """
 
     name: str
@@ -331,6 +334,7 @@ class Profile:
     sha256: str
     source: str
     resources: Mapping[str, ResourceSpec] = field(default_factory=dict)
+    types: tuple[Path, ...] = ()
 
     def skill_order(self) -> tuple[str, ...]:
         """Return the skill names in a stable id order (used for tie-breaking)."""

@@ -34,7 +34,8 @@ from rosbags.typesys import (
 from rosbags.typesys.store import Typestore
 
 from safety_audit.errors import ConfigError, one_line
-from safety_audit.readers._source import CAUSE_CHARS, MessageDecodeError
+from safety_audit.readers._source import CAUSE_CHARS, MessageDecodeError, MissingDefinitionError
+from safety_audit.readers._usertypes import UserTypes, field_difference, references
 
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
@@ -367,16 +368,34 @@ def _parse_definition(msgtype: str, fmt: DefinitionFormat, text: str) -> Typesdi
 class TypeRegistry:
     """Typestores for one recording, keyed by type name and definition text.
 
+    A definition the recording carries wins. The user's definitions (``--types``, a
+    profile's ``types:``) serve the types it does not carry, before the fallback store (the
+    robot's own installation knows its types better than a guess of its distribution); a user
+    definition whose fields differ from the recording's is kept as a conflict
+    (:meth:`conflicts`), for the integrity record.
+
     Args:
         fallback: Store for types whose definition the recording does not carry (ROS 2 sqlite
             bags written before Iron); None to treat them as undecodable.
+        user: The user's definitions, or None.
     """
 
-    def __init__(self, fallback: Stores | None = None) -> None:
+    def __init__(self, fallback: Stores | None = None, user: UserTypes | None = None) -> None:
         self._shared = get_typestore(Stores.EMPTY)
         self._fallback_id = fallback
         self._fallback: Typestore | None = None
-        self._cache: dict[tuple[str, DefinitionFormat, str], Typestore | str] = {}
+        self._user = user if user is not None and user.definitions else None
+        self._user_store: Typestore | None = None
+        self._cache: dict[tuple[str, DefinitionFormat, str], Typestore | MessageDecodeError] = {}
+        self._conflicts: dict[tuple[str, DefinitionFormat, str], tuple[str, ...]] = {}
+
+    def conflicts(self, msgtype: str, fmt: DefinitionFormat, text: str) -> tuple[str, ...]:
+        """How the user's definitions differ from the recording's one of ``msgtype`` (built).
+
+        One line per type (``msgtype`` or a type it uses) whose fields differ; empty when
+        none does, or when the recording carries no definition.
+        """
+        return self._conflicts.get((msgtype, fmt, text), ())
 
     def store_for(self, msgtype: str, fmt: DefinitionFormat, text: str) -> Typestore:
         """Return a typestore that knows ``msgtype``.
@@ -389,8 +408,8 @@ class TypeRegistry:
         if found is None:
             found = self._build(msgtype, fmt, text)
             self._cache[key] = found
-        if isinstance(found, str):
-            raise MessageDecodeError(found)
+        if isinstance(found, MessageDecodeError):
+            raise type(found)(str(found))
         return found
 
     def _fallback_store(self) -> Typestore | None:
@@ -398,13 +417,97 @@ class TypeRegistry:
             self._fallback = get_typestore(self._fallback_id)
         return self._fallback
 
-    def _build(self, msgtype: str, fmt: DefinitionFormat, text: str) -> Typestore | str:
+    def _differences(self, types: Typesdict) -> tuple[str, ...]:
+        """The user's definitions whose fields differ from the recording's (the recording's win)."""
+        assert self._user is not None
+        out: list[str] = []
+        for name in sorted(types):
+            given = self._user.definitions.get(name)
+            if given is None:
+                continue
+            file = self._user.file_of(name)
+            differs = field_difference(types[name], given, first="the recording", second=file)
+            if differs is not None:
+                out.append(f"{name}: the recording's definition is used; {differs}")
+        return tuple(out)
+
+    def _without_definition(self, msgtype: str) -> Typestore | MessageDecodeError:
+        """A store for a type the recording does not define: the user's, or the fallback."""
+        store = self._fallback_store()
+        if self._user is not None:
+            found = self._from_user(msgtype, store)
+            if isinstance(found, str):
+                return MissingDefinitionError(found)
+            if found is not None:
+                return found
+        if store is not None and msgtype in store.fielddefs:
+            return store
+        where = f" nor in the {self._fallback_id.value} type store" if self._fallback_id else ""
+        given = " nor in the definitions given" if self._user is not None else ""
+        return MissingDefinitionError(
+            f"no definition of {msgtype!r} in the recording{where}{given}; give its .msg or "
+            ".idl file with --types DIR (or the profile's types:)"
+        )
+
+    def _from_user(self, msgtype: str, fallback: Typestore | None) -> Typestore | str | None:
+        """A store of ``msgtype`` with every type it uses, the user's first (None: none is theirs).
+
+        Each type resolves to the user's definition, else to the fallback store's, the same way
+        for every type, so the types of one registry never disagree.
+        """
+        assert self._user is not None
+        given = self._user.definitions
+        base = fallback.fielddefs if fallback is not None else {}
+        store = self._user_store
+        have = store.fielddefs if store is not None else get_typestore(Stores.EMPTY).fielddefs
+        closure: dict[str, object] = {}
+        todo = [msgtype]
+        theirs = False
+        while todo:
+            name = todo.pop()
+            if name in closure:
+                continue
+            if name in given:
+                definition = given[name]
+                theirs = True
+            elif name in base:
+                definition = base[name]
+            elif name in have:
+                continue  # builtin_interfaces, already in every store
+            elif name == msgtype:
+                return None
+            else:
+                user = next((n for n, d in closure.items() if name in set(references(d))), msgtype)
+                return (
+                    f"the definition of {user!r} ({self._user.file_of(user) or 'given'}) uses "
+                    f"{name!r}, defined neither in the definitions given nor in the "
+                    f"{self._fallback_id.value if self._fallback_id else 'recording'}"
+                )
+            closure[name] = definition
+            todo.extend(references(definition))
+        if not theirs:
+            return None
+        if store is None:
+            store = self._user_store = get_typestore(Stores.EMPTY)
+        fresh = {k: v for k, v in closure.items() if k not in store.fielddefs}
+        try:
+            if fresh:
+                store.register(cast("Typesdict", fresh))
+        except Exception as err:
+            return (
+                f"cannot register the given definition of {msgtype!r}: {one_line(err, CAUSE_CHARS)}"
+            )
+        return store
+
+    def _build(
+        self, msgtype: str, fmt: DefinitionFormat, text: str
+    ) -> Typestore | MessageDecodeError:
         if fmt == "none" or not text.strip():
-            store = self._fallback_store()
-            if store is not None and msgtype in store.fielddefs:
-                return store
-            where = f" nor in the {self._fallback_id.value} type store" if self._fallback_id else ""
-            return f"no definition of {msgtype!r} in the recording{where}"
+            return self._without_definition(msgtype)
+        found = self._build_recorded(msgtype, fmt, text)
+        return MessageDecodeError(found) if isinstance(found, str) else found
+
+    def _build_recorded(self, msgtype: str, fmt: DefinitionFormat, text: str) -> Typestore | str:
         try:
             # rosbags raises assorted exceptions on malformed definition text.
             types = _parse_definition(msgtype, fmt, text)
@@ -412,6 +515,8 @@ class TypeRegistry:
             return f"cannot parse the definition of {msgtype!r}: {one_line(err, CAUSE_CHARS)}"
         if msgtype not in types:
             return f"the stored definition does not define {msgtype!r}"
+        if self._user is not None:
+            self._conflicts[(msgtype, fmt, text)] = self._differences(types)
         try:
             self._shared.register(types)
         except TypesysError:

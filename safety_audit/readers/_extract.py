@@ -19,6 +19,13 @@ Integrity findings and the time they refer to:
   stamp) that go backwards or repeat, in the order the messages were logged.
 - UNREADABLE: a topic from which fewer messages could be read than the recording's index lists.
 - TRUNCATED / UNREADABLE with topic '': damage the reader met in the file itself.
+- TYPE_CONFLICT: per mapped topic, a message definition the user gave (``types=``, the
+  profile's ``types:``) whose fields differ from the one the recording carries, which is used
+  (interval: the recording span).
+
+A required signal whose topic carries a type defined nowhere (a custom type in a ROS 2 sqlite3
+bag from Humble or earlier, without ``--types``) is refused with one line naming the topic and
+the type: every reading of it would fail.
 """
 
 from __future__ import annotations
@@ -46,8 +53,9 @@ from safety_audit.readers._fields import (
 )
 from safety_audit.readers._open import open_log
 from safety_audit.readers._progress import Progress
-from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError
+from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError, read_error
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
+from safety_audit.readers._usertypes import TypesArg, UserTypes, resolve_types
 
 __all__ = ["extract_signals"]
 
@@ -217,6 +225,7 @@ def extract_signals(
     progress: bool | None = None,
     fast: bool = True,
     max_memory_bytes: int | None = None,
+    types: TypesArg = None,
 ) -> Signals:
     """Extract the profile's signals from a recording.
 
@@ -233,26 +242,59 @@ def extract_signals(
         max_memory_bytes: Memory budget for reading; one decompressed chunk or message may take
             an eighth of it, and a larger one is skipped as damage (an integrity finding).
             None: the budget in force (``memory_budget``; 1 GiB by default). [bytes]
+        types: Message definitions for types the recording carries none of, with the
+            profile's ``types:`` (these win over the profile's): parsed ``UserTypes``, or
+            folders and files of ``.msg``/``.idl`` definitions (see
+            :func:`safety_audit.readers.load_types`). A definition the recording carries wins;
+            a given one that differs from it is a TYPE_CONFLICT finding. An open ``LogSource``
+            decodes with the definitions ``open_log`` was given, and these must be the same.
 
     Returns:
         One frame per signal found, and every integrity finding, sorted by (start_ns, kind,
         topic).
 
     Raises:
-        LogReadError: The recording cannot be opened.
-        ConfigError: A field path in the profile is malformed, or ``max_memory_bytes`` is
-            below 16 MiB (or not an integer).
+        LogReadError: The recording cannot be opened, or a required signal's topic carries a
+            type whose definition is nowhere (not in the recording, rosbags' store of its
+            distribution, nor the definitions given): one line naming the topic and the type.
+        ConfigError: A field path in the profile is malformed, ``max_memory_bytes`` is
+            below 16 MiB (or not an integer), or a message definition given cannot be read.
         ValueError: ``gap_factor`` is not a positive number.
     """
     if not (math.isfinite(gap_factor) and gap_factor > 0):
         msg = f"gap_factor must be a positive number, got {gap_factor!r}"
         raise ValueError(msg)
     plans = _compile(profile)
+    user = resolve_types(profile.types, types)
     with memory_budget(max_memory_bytes):
         if isinstance(path_or_source, LogSource):
+            _same_types(path_or_source, user)
             return _extract(path_or_source, plans, gap_factor, progress, fast)
-        with open_log(path_or_source) as source:
+        with open_log(path_or_source, types=user) as source:
             return _extract(source, plans, gap_factor, progress, fast)
+
+
+def _same_types(source: LogSource, user: UserTypes | None) -> None:
+    have = source.user_types
+    if (have.digest if have else "") != (user.digest if user else ""):
+        msg = (
+            f"{source.path}: the recording was opened with other message definitions than "
+            "the profile's types: and types= give; pass them to open_log(path, types=...)"
+        )
+        raise ConfigError(msg)
+
+
+def _refuse_undefined(source: LogSource, states: Mapping[str, _Topic]) -> None:
+    """Refuse a required signal whose topic's type has no definition anywhere (one line)."""
+    for topic, state in states.items():
+        msgtype = source.topics[topic][0]
+        for buf in state.buffers:
+            if not (buf.plan.spec.required and buf.plan.msgtype == msgtype):
+                continue
+            problem = source.missing_definition(topic, msgtype)
+            if problem is not None:
+                cause = f"signal {buf.plan.spec.name!r} on topic {topic!r}: {problem}"
+                raise read_error(source.path, cause)
 
 
 def _requests(states: Mapping[str, _Topic]) -> dict[str, Request]:
@@ -288,6 +330,7 @@ def _extract(
             continue
         states.setdefault(topic, _Topic([])).buffers.append(_Buffer(plan, declared[1]))
 
+    _refuse_undefined(source, states)
     if states:
         total = sum(present[topic][1] for topic in states)
         with Progress(total, f"reading {source.path.name}", progress) as bar:
@@ -304,6 +347,8 @@ def _extract(
             if rest:
                 _read(source, rest, bar)
 
+    for topic in states:  # the decoders built: a TYPE_CONFLICT is known for every topic read
+        source.missing_definition(topic, present[topic][0])
     frames: dict[str, pd.DataFrame] = {}
     damaged = any(i.topic == "" for i in source.integrity)
     for topic, state in states.items():

@@ -50,7 +50,7 @@ from safety_audit.readers._ros1_scan import Bag1Error, iter_groups, open_bag1
 from safety_audit.readers._rosbag import BagSource
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._sqlite_scan import Bag2Error, iter_rows, open_bag2
-from safety_audit.readers._types import RawMessage
+from safety_audit.readers._types import IntegrityKind, RawMessage
 
 __all__ = ["Request", "TopicRows", "read_fast"]
 
@@ -287,7 +287,7 @@ def read_fast(
         The topics read, each exactly as the library path would have read it; the others are
         left to the library path.
     """
-    if source.integrity:
+    if any(i.kind is not IntegrityKind.TYPE_CONFLICT for i in source.integrity):
         return {}  # damage found on opening: the library path reads and reports it
     if isinstance(source, McapSource):
         return _read_mcap(source, requests, progress)
@@ -384,7 +384,7 @@ def _read_mcap(
             channel = summary.channels[cid]
             if channel.topic in requests:
                 by_topic.setdefault(channel.topic, []).append(channel)
-        registry = TypeRegistry()
+        registry = TypeRegistry(user=source.user_types)
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
         limit = _row_limit(path)
         topics: dict[str, _Topic] = {}
@@ -446,7 +446,7 @@ def _read_ros2(
         bag = open_bag2(folder)
     except Bag2Error:
         return {}
-    registry = TypeRegistry(fallback=store_by_distro(bag.distro))
+    registry = TypeRegistry(fallback=store_by_distro(bag.distro), user=source.user_types)
     limit = _row_limit(folder)
     topics: dict[str, _Topic] = {}
     for topic, request in requests.items():
@@ -527,7 +527,7 @@ def _read_ros1(
         types: dict[str, set[str]] = {c.topic: set() for c in bag.connections}
         for conn in bag.connections:
             types[conn.topic].add(conn.msgtype)
-        registry = TypeRegistry()
+        registry = TypeRegistry(user=source.user_types)
         limit = _row_limit(source.path)
         topics: dict[str, _Topic] = {}
         for topic, conns in by_topic.items():

@@ -1,20 +1,25 @@
 """What is in a recording, like ``mcap info`` and ``ros2 bag info``, with its integrity findings.
 
-Timing comes from the log times alone; no message is deserialised. A topic's expected period is
+Timing comes from the log times alone; no message is deserialised (a mapped topic's type
+definition is looked up: one defined nowhere is a finding). A topic's expected period is
 the profile's where the profile maps it, else the topic's own median interval, and a silence of
 more than ``gap_factor`` periods is a gap.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from safety_audit.profile import Profile, SignalSpec
+from safety_audit.readers._decode import ros2_msgtype
 from safety_audit.readers._open import open_log
+from safety_audit.readers._source import LogSource
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
+from safety_audit.readers._usertypes import TypesArg, resolve_types
 
 __all__ = ["RecordingInfo", "TopicInfo", "describe"]
 
@@ -86,7 +91,11 @@ def _size(path: Path) -> int:
 
 
 def describe(
-    path: Path | str, profile: Profile | None = None, *, gap_factor: float = 5.0
+    path: Path | str,
+    profile: Profile | None = None,
+    *,
+    gap_factor: float = 5.0,
+    types: TypesArg = None,
 ) -> RecordingInfo:
     """Summarise a recording without deserialising its messages.
 
@@ -94,27 +103,34 @@ def describe(
         path: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
         profile: Optional: expected periods of the topics it maps, and its required topics.
         gap_factor: A silence longer than this many expected periods is a gap. [1]
+        types: Message definitions for the types the recording carries none of (with the
+            profile's ``types:``): a mapped topic whose type is defined nowhere is a
+            DECODE_ERROR finding, one whose given definition differs from the recording's a
+            TYPE_CONFLICT.
 
     Raises:
         LogReadError: The recording cannot be read at all.
+        ConfigError: A message definition given cannot be read.
     """
     file = Path(path)
     mapped: dict[str, SignalSpec] = {}
     if profile is not None:
         mapped = {spec.topic: spec for spec in profile.signals.values()}
-    with open_log(file) as source:
+    user = resolve_types(profile.types if profile is not None else (), types)
+    with open_log(file, types=user) as source:
+        undefined = _undefined(source, mapped)
         times: dict[str, list[int]] = {}
-        types: dict[str, str] = {topic: t for topic, (t, _) in source.topics.items()}
+        msgtypes: dict[str, str] = {topic: t for topic, (t, _) in source.topics.items()}
         for raw in source.iter_messages():
             times.setdefault(raw.topic, []).append(raw.log_time_ns)
-            types.setdefault(raw.topic, raw.msgtype)
-        issues = list(source.integrity)
+            msgtypes.setdefault(raw.topic, raw.msgtype)
+        issues = [*source.integrity, *undefined]
         fmt = source.format
     all_times = [t for ts in times.values() for t in ts]
     start = min(all_times) if all_times else 0
     end = max(all_times) if all_times else 0
     topics: list[TopicInfo] = []
-    for topic in sorted(set(types) | set(times)):
+    for topic in sorted(set(msgtypes) | set(times)):
         stamps = np.sort(np.asarray(times.get(topic, []), dtype=np.int64))
         spec = mapped.get(topic)
         period_s = spec.period_s if spec is not None else _median_period_s(stamps)
@@ -131,7 +147,7 @@ def describe(
                     )
                 )
         issues.extend(gaps)
-        topics.append(_topic(topic, types[topic], stamps, period_s, len(gaps), spec))
+        topics.append(_topic(topic, msgtypes[topic], stamps, period_s, len(gaps), spec))
     if profile is not None:
         for spec in profile.signals.values():
             if spec.required and spec.topic not in times:
@@ -188,3 +204,23 @@ def _topic(
         gaps=gaps,
         profile_signal=spec.name if spec is not None else "",
     )
+
+
+def _undefined(source: LogSource, mapped: Mapping[str, SignalSpec]) -> list[IntegrityIssue]:
+    """A DECODE_ERROR for each mapped topic whose type has no definition anywhere.
+
+    Building the decoders also records each TYPE_CONFLICT in the source's integrity.
+    """
+    out: list[IntegrityIssue] = []
+    for topic, spec in mapped.items():
+        found = source.topics.get(topic)
+        if found is None or found[0] != ros2_msgtype(spec.msgtype):
+            continue
+        problem = source.missing_definition(topic, found[0])
+        if problem is not None:
+            detail = f"signal {spec.name!r}: {problem}"
+            issue = IntegrityIssue(
+                IntegrityKind.DECODE_ERROR, topic, source.start_ns, source.end_ns, detail
+            )
+            out.append(issue)
+    return out

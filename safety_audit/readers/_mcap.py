@@ -50,6 +50,7 @@ from safety_audit.readers._decode import (
 )
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError, read_error
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
+from safety_audit.readers._usertypes import UserTypes
 
 __all__ = ["MCAP_MAGIC", "McapSource"]
 
@@ -185,18 +186,19 @@ class McapSource(LogSource):
 
     Args:
         path: The file; it must start with the MCAP magic.
+        types: The user's message definitions (a schema the file carries wins over them).
 
     Raises:
         LogReadError: Not even the MCAP header record can be read.
     """
 
-    def __init__(self, path: Path) -> None:
-        super().__init__(path, "mcap")
+    def __init__(self, path: Path, types: UserTypes | None = None) -> None:
+        super().__init__(path, "mcap", types)
         self._file: BinaryIO = path.open("rb")
         self._size = os.fstat(self._file.fileno()).st_size
         self._channels: dict[int, _ChannelInfo] = {}
         self._by_name: dict[tuple[str, str], _ChannelInfo] = {}
-        self._types = TypeRegistry()
+        self._types = TypeRegistry(user=types)
         self._summary: Summary | None = None
         self._in_order = True
         self._data_start = 0
@@ -646,7 +648,9 @@ class McapSource(LogSource):
         try:
             store = self._types.store_for(info.msgtype, fmt, info.schema_text)
         except MessageDecodeError as err:
+            self._definition_failed(key, err)
             return failing_decoder(str(err))
+        self._note_conflicts(key[0], self._types.conflicts(info.msgtype, fmt, info.schema_text))
         return make(store, info.msgtype)
 
     def _release(self) -> None:

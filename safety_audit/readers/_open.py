@@ -12,6 +12,7 @@ from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
 from safety_audit.readers._recording import storage_files
 from safety_audit.readers._rosbag import BagSource
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, read_error
+from safety_audit.readers._usertypes import TypesArg, UserTypes, resolve_types
 
 __all__ = ["open_log"]
 
@@ -22,7 +23,7 @@ _SIGNATURE_BYTES = 16
 _NAMED_FILES = 5
 
 
-def open_log(path: Path | str) -> LogSource:
+def open_log(path: Path | str, *, types: TypesArg = None) -> LogSource:
     """Open a recording, detecting its format from its content rather than its name.
 
     MCAP files are recognised by their magic bytes, ROS 1 bags by ``#ROSBAG V2.0``, ROS 2 bags
@@ -34,6 +35,11 @@ def open_log(path: Path | str) -> LogSource:
 
     Args:
         path: File or bag directory.
+        types: Message definitions for the types the recording carries none of (a ROS 2
+            sqlite3 bag from Humble or earlier): parsed ``UserTypes``, or folders and files of
+            ``.msg``/``.idl`` definitions (see :func:`safety_audit.readers.load_types`). A
+            definition the recording carries wins; one that differs from it is a
+            TYPE_CONFLICT finding.
 
     Returns:
         The open recording.
@@ -42,15 +48,18 @@ def open_log(path: Path | str) -> LogSource:
         LogReadError: The path does not exist, cannot be read, is empty, or is not a
             recording (a directory with neither ``metadata.yaml`` nor storage files). The
             message is one line naming the file and the cause.
+        ConfigError: ``types`` names a definition that cannot be read (one line naming the
+            file and the cause).
 
     Warns:
         SafetyAuditWarning: A bag directory without ``metadata.yaml`` was read from its
             storage files (one line, naming them).
     """
     file = Path(path)
+    user = resolve_types((), types)
     try:
         if file.is_dir():
-            return _open_directory(file)
+            return _open_directory(file, user)
         if not file.exists():
             raise read_error(file, "no such file or directory")
         with file.open("rb") as stream:
@@ -73,15 +82,15 @@ def open_log(path: Path | str) -> LogSource:
             raise read_error(file, cause)
     try:
         if head.startswith(MCAP_MAGIC):
-            return McapSource(file)
+            return McapSource(file, user)
         if head.startswith(ROS1_MAGIC):
-            return BagSource(file, "ros1")
+            return BagSource(file, "ros1", user)
         if head.startswith(_ROSBAG_PREFIX):
             version = head[len(_ROSBAG_PREFIX) :].split(b"\n", 1)[0].decode("ascii", "replace")
             raise read_error(file, f"ROS bag format version {version} is not supported (2.0 is)")
         if head.startswith(_SQLITE_MAGIC):
             if file.suffix == ".db3":
-                return BagSource(file, "ros2")
+                return BagSource(file, "ros2", user)
             raise read_error(
                 file, "an SQLite file not named .db3; if it is rosbag2 storage, open its bag"
             )
@@ -100,16 +109,16 @@ def open_log(path: Path | str) -> LogSource:
     raise read_error(file, "not a recording: no MCAP or ROS bag signature")
 
 
-def _open_directory(folder: Path) -> LogSource:
+def _open_directory(folder: Path, user: UserTypes | None) -> LogSource:
     if (folder / "metadata.yaml").is_file():
         if not os.access(folder / "metadata.yaml", os.R_OK):
             raise read_error(folder, "permission denied on metadata.yaml")
-        return BagSource(folder, "ros2")
+        return BagSource(folder, "ros2", user)
     if not storage_files(folder):
         raise read_error(
             folder, "directory holds no bag (no metadata.yaml, no rosbag2 .db3 or .mcap file)"
         )
-    source = BagSource(folder, "ros2")
+    source = BagSource(folder, "ros2", user)
     try:
         warnings.warn(_read_without_metadata(folder, source), SafetyAuditWarning, stacklevel=3)
     except BaseException:  # warnings turned into errors: do not leak the open files

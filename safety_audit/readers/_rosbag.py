@@ -74,6 +74,7 @@ from safety_audit.readers._source import (
 )
 from safety_audit.readers._sqlite_scan import sqlite_storage_problem
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
+from safety_audit.readers._usertypes import UserTypes
 
 __all__ = ["BagSource"]
 
@@ -93,14 +94,15 @@ class BagSource(LogSource):
     Args:
         path: The bag.
         fmt: ``ros1`` or ``ros2``.
+        types: The user's message definitions, for types the bag carries none of.
 
     Raises:
         LogReadError: The bag cannot be opened (an unreadable ROS 1 bag header, unsupported
             serialisation, unreadable metadata, an sqlite file sqlite refuses...).
     """
 
-    def __init__(self, path: Path, fmt: Format) -> None:
-        super().__init__(path, fmt)
+    def __init__(self, path: Path, fmt: Format, types: UserTypes | None = None) -> None:
+        super().__init__(path, fmt, types)
         self._reader: Ros1Reader | Ros2Reader | None = None
         self._scan: Ros1Scan | None = None
         self._bad_chunks: set[int] = set()
@@ -113,7 +115,7 @@ class BagSource(LogSource):
         else:
             self._open_ros2()
         self._types = TypeRegistry(
-            fallback=store_by_distro(self._distro()) if fmt == "ros2" else None
+            fallback=store_by_distro(self._distro()) if fmt == "ros2" else None, user=types
         )
         topics: dict[str, tuple[str, int]] = {}
         for conn in self._connections:
@@ -429,7 +431,9 @@ class BagSource(LogSource):
         try:
             store = self._types.store_for(msgtype, fmt, conn.msgdef.data)
         except MessageDecodeError as err:
+            self._definition_failed(key, err)
             return failing_decoder(str(err))
+        self._note_conflicts(topic, self._types.conflicts(msgtype, fmt, conn.msgdef.data))
         make = ros1_decoder if self._format == "ros1" else cdr_decoder
         return make(store, msgtype)
 

@@ -6,12 +6,21 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import Literal, Self
+from typing import TYPE_CHECKING, Literal, Self
 
 from safety_audit.errors import LogReadError, SafetyAuditError, one_line
-from safety_audit.readers._types import IntegrityIssue, RawMessage
+from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
 
-__all__ = ["CAUSE_CHARS", "LogSource", "MessageDecodeError", "read_error"]
+if TYPE_CHECKING:
+    from safety_audit.readers._usertypes import UserTypes
+
+__all__ = [
+    "CAUSE_CHARS",
+    "LogSource",
+    "MessageDecodeError",
+    "MissingDefinitionError",
+    "read_error",
+]
 
 Format = Literal["mcap", "ros2", "ros1"]
 
@@ -23,6 +32,10 @@ class MessageDecodeError(SafetyAuditError):
     """One message could not be deserialised (its recording stays readable)."""
 
     slug = "errors-reading"
+
+
+class MissingDefinitionError(MessageDecodeError):
+    """A message type whose definition neither the recording nor any store nor the user has."""
 
 
 def read_error(path: Path, cause: object) -> LogReadError:
@@ -42,8 +55,10 @@ class LogSource(ABC):
         format: ``mcap``, ``ros2`` or ``ros1``.
     """
 
-    def __init__(self, path: Path, fmt: Format) -> None:
+    def __init__(self, path: Path, fmt: Format, types: UserTypes | None = None) -> None:
         self._path = path
+        self._user_types = types
+        self._missing: dict[tuple[str, str], str] = {}
         self._format: Format = fmt
         self._topics: dict[str, tuple[str, int]] = {}
         self._start_ns = 0
@@ -66,6 +81,11 @@ class LogSource(ABC):
     def topics(self) -> Mapping[str, tuple[str, int]]:
         """Topic name to (message type in ROS 2 spelling, message count)."""
         return self._topics
+
+    @property
+    def user_types(self) -> UserTypes | None:
+        """The user's message definitions this recording is decoded with (None: none given)."""
+        return self._user_types
 
     @property
     def start_ns(self) -> int:
@@ -126,6 +146,34 @@ class LogSource(ABC):
             raise
         except Exception as err:  # deserialisers raise anything on corrupt payloads
             raise MessageDecodeError(one_line(err, CAUSE_CHARS)) from None
+
+    def missing_definition(self, topic: str, msgtype: str) -> str | None:
+        """Why messages of ``msgtype`` on ``topic`` cannot be decoded for want of a definition.
+
+        Builds the (topic, type) decoder if it is not built yet, which also records a
+        TYPE_CONFLICT finding where the user's definitions differ from the recording's.
+
+        Returns:
+            One line naming the type (None: a definition was found, or the type fails for
+            another reason, which reading reports).
+        """
+        key = (topic, msgtype)
+        if key not in self._decoders:
+            self._decoders[key] = self._make_decoder(key)
+        return self._missing.get(key)
+
+    def _definition_failed(self, key: tuple[str, str], err: MessageDecodeError) -> None:
+        """Remember a (topic, type) whose definition is missing (for `missing_definition`)."""
+        if isinstance(err, MissingDefinitionError):
+            self._missing[key] = str(err)
+
+    def _note_conflicts(self, topic: str, conflicts: Iterable[str]) -> None:
+        """Record each user definition that differs from the recording's (TYPE_CONFLICT)."""
+        for line in conflicts:
+            issue = IntegrityIssue(
+                IntegrityKind.TYPE_CONFLICT, topic, self._start_ns, self._end_ns, line
+            )
+            self._note(issue)
 
     @abstractmethod
     def _make_decoder(self, key: tuple[str, str]) -> Callable[[bytes], object]:

@@ -30,6 +30,9 @@ class IntegrityKind(Enum):
     """Stamps that go backwards."""
     DUPLICATE = "duplicate"
     """Repeated stamps on one topic."""
+    TYPE_CONFLICT = "type_conflict"
+    """A message definition given by the user differs from the one the recording carries
+    (the recording's is used)."""
 
 
 class RawMessage(NamedTuple):
