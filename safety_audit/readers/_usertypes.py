@@ -66,6 +66,7 @@ _CAUSE_CHARS = 200
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _SUFFIXES = (".msg", ".idl")
 _IGNORE_MARK = ".rosbags_ignore"
+_PREPROCESSOR = re.compile(r"^[ \t]*#[^\n]*$", re.MULTILINE)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -76,8 +77,9 @@ class UserTypes:
         definitions: Type name (``pkg/msg/Name``) to its rosbags definition (constants,
             fields), as ``Typestore.register`` takes them.
         files: Type name to the file that defined it (as given, for messages).
-        digest: SHA-256 of the definitions (not of the files' comments or layout): what a
-            cache key holds, so that a reading is never reused under other definitions.
+        digest: SHA-256 of the definitions' fields (what decoding depends on; not the files'
+            comments, layout or constants): what a cache key holds, so that a reading is never
+            reused under other definitions.
     """
 
     definitions: Mapping[str, Any]
@@ -98,7 +100,8 @@ TypesArg: TypeAlias = "UserTypes | Path | str | Iterable[Path | str] | None"
 
 def _make(definitions: Mapping[str, Any], files: Mapping[str, str]) -> UserTypes:
     ordered = dict(sorted(definitions.items()))
-    digest = hashlib.sha256(repr(sorted(ordered.items())).encode("utf-8")).hexdigest()
+    shape = [(name, _normalised(definition)) for name, definition in ordered.items()]
+    digest = hashlib.sha256(repr(shape).encode("utf-8")).hexdigest()
     return UserTypes(ordered, {k: files[k] for k in ordered}, digest)
 
 
@@ -290,7 +293,9 @@ def _parse_text(kind: str, name: str, text: str) -> Typesdict:
     """Rosbags' parse of one file's text (cached: a warm batch worker parses each once)."""
     if kind == ".msg":
         return get_types_from_msg(text, name)
-    return get_types_from_idl(text)
+    # rosidl writes #include lines, which rosbags' IDL parser does not take: the types they
+    # name are found by name, as the other definitions given or a standard store's.
+    return get_types_from_idl(_PREPROCESSOR.sub("", text))
 
 
 def _parse_file(origin: str, path: Path) -> Typesdict:
