@@ -16,6 +16,7 @@ from safety_audit.cli._common import (
     one_line,
     profile_option,
     say,
+    types_option,
     warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError
@@ -69,6 +70,7 @@ _TUNE_FILES = ("tune.html", "tuning.json", "recommended.yaml")
     type=click.Path(path_type=Path, file_okay=False),
     help="Write tune.html, tuning.json and recommended.yaml into this directory.",
 )
+@types_option()
 def tune(
     corpus: tuple[Path, ...],
     truths: tuple[Path, ...],
@@ -77,6 +79,7 @@ def tune(
     sweeps: tuple[str, ...],
     objective: str | None,
     out_dir: Path,
+    types_paths: tuple[Path, ...],
 ) -> None:
     """Tune detector windows and supervisor thresholds on a CORPUS of labelled recordings."""
     from safety_audit.profile import parse_override  # noqa: PLC0415 - keeps --help light
@@ -105,6 +108,7 @@ def tune(
                 overrides=overrides,
                 sweeps=sweeps,
                 objective=goal,
+                types=list(types_paths) or None,
             )
     except SafetyAuditError as err:
         raise error_exit(err) from None

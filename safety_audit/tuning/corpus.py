@@ -19,6 +19,7 @@ not guessed at): missing labels are not "no fault".
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -28,7 +29,13 @@ from pathlib import Path
 
 from safety_audit.errors import ConfigError, LogReadError, TimelineError
 from safety_audit.profile import Profile
-from safety_audit.readers import RECORDING_SUFFIXES, Signals, extract_signals, is_recording
+from safety_audit.readers import (
+    RECORDING_SUFFIXES,
+    Signals,
+    UserTypes,
+    extract_signals,
+    is_recording,
+)
 
 __all__ = [
     "CSV_COLUMNS",
@@ -488,17 +495,21 @@ def load_truths(paths: Iterable[Path], profile: Profile) -> TruthSet:
 # --- reading ----------------------------------------------------------------------------------
 
 
-def read_corpus(recordings: Sequence[Path], truths: TruthSet, profile: Profile) -> Corpus:
+def read_corpus(
+    recordings: Sequence[Path], truths: TruthSet, profile: Profile, types: UserTypes | None = None
+) -> Corpus:
     """Read every recording once with the profile's signal map.
 
     A recording that cannot be read, or whose simulator truth starts elsewhere than the
-    recording, is skipped with the reason; the rest of the corpus is read.
+    recording, is skipped with the reason; the rest of the corpus is read. ``types``: the
+    message definitions in force (the profile's ``types:`` with ``--types``), read once.
     """
+    reading = dataclasses.replace(profile, types=()) if types is not None else profile
     missions: list[Mission] = []
     skipped: list[Skipped] = []
     for path in recordings:
         try:
-            signals = extract_signals(path, profile, progress=False)
+            signals = extract_signals(path, reading, progress=False, types=types)
         except (LogReadError, TimelineError, OSError) as err:
             skipped.append(Skipped(path, _reason(err)))
             continue

@@ -28,6 +28,7 @@ from safety_audit.domains import Occurrence
 from safety_audit.errors import ConfigError, LogReadError
 from safety_audit.model.occurrence import level_of_rate, observed_occurrence
 from safety_audit.profile import Profile, load_profile
+from safety_audit.readers import TypesArg, resolve_types
 from safety_audit.tuning.corpus import Corpus, TruthSet, find_recordings, load_truths, read_corpus
 from safety_audit.tuning.metrics import METRICS
 from safety_audit.tuning.sweep import (
@@ -289,6 +290,7 @@ def tune(
     overrides: Mapping[str, object] | None = None,
     sweeps: Sequence[str] = (),
     objective: Sequence[str] = DEFAULT_OBJECTIVE,
+    types: TypesArg = None,
 ) -> TuningResult:
     """Tune a profile on a labelled corpus.
 
@@ -300,6 +302,8 @@ def tune(
         sweeps: ``KEY=V1,V2,...`` grids to sweep instead of the default grid
             (:data:`~safety_audit.tuning.sweep.DEFAULT_GRID`); a key given twice keeps the last.
         objective: The metrics to minimise, in order.
+        types: Message definitions for the types the recordings carry none of (``--types``),
+            with the profile's ``types:``.
 
     Returns:
         The result.
@@ -323,7 +327,8 @@ def tune(
     order: dict[Stage, int] = {"detect": 0, "score": 1, "replay": 2}
     parameters = tuple(sorted(chosen.values(), key=lambda p: (order[p.stage], p.key)))
     truths: TruthSet = load_truths(truth_paths, profile)
-    corpus = read_corpus(find_recordings(paths), truths, profile)
+    user = resolve_types(profile.types, types)
+    corpus = read_corpus(find_recordings(paths), truths, profile, user)
     if not corpus.missions and corpus.skipped:
         first = corpus.skipped[0]
         msg = (

@@ -728,3 +728,17 @@ def test_an_open_source_must_have_the_same_definitions(
         assert "thrust_cmd" in signals.frames
         with pytest.raises(ConfigError, match="open_log"):
             extract_signals(source, profile, progress=False)
+
+
+def test_a_tuning_corpus_reads_with_the_definitions(
+    bag: Path, msgs: Path, custom_profile: Path
+) -> None:
+    from safety_audit.tuning.corpus import TruthSet, read_corpus  # noqa: PLC0415
+
+    profile = load_profile(custom_profile)
+    read = read_corpus([bag], TruthSet({}, {}), profile, load_types([msgs]))
+    assert len(read.missions) == 1
+    assert not read.skipped
+    unread = read_corpus([bag], TruthSet({}, {}), profile)
+    assert not unread.missions
+    assert CUSTOM in unread.skipped[0].reason
