@@ -329,9 +329,12 @@ def _layout(
         store = registry.store_for(msgtype, fmt, text)
     except MessageDecodeError:
         return None
-    return MessageLayout.compile(
-        store, msgtype, request.paths, stamp=request.stamp, encoding=encoding
-    )
+    try:
+        return MessageLayout.compile(
+            store, msgtype, request.paths, stamp=request.stamp, encoding=encoding
+        )
+    except RecursionError:  # a definition that contains itself: the library reports it
+        return None
 
 
 def _mcap_topic(

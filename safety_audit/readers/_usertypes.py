@@ -362,28 +362,65 @@ def _load_one(origin: str, root: Path) -> tuple[dict[str, Any], dict[str, str]]:
     return definitions, where
 
 
+_STANDARD_STORES = (Stores.ROS2_HUMBLE, Stores.LATEST, Stores.ROS1_NOETIC)
+"""Where a type a given definition uses may be defined (Humble first: a Humble bag loads it
+anyway; each store takes about 0.2 s to load, so the others only when Humble lacks a type)."""
+
+
 @cache
-def _standard_names() -> frozenset[str]:
-    """Every type name rosbags' ROS 2 stores know (what a given definition may use)."""
-    names: set[str] = set()
-    for store in (Stores.ROS2_HUMBLE, Stores.LATEST, Stores.ROS1_NOETIC):
-        names.update(get_typestore(store).fielddefs)
-    return frozenset(names)
+def _store_names(store: Stores) -> frozenset[str]:
+    return frozenset(get_typestore(store).fielddefs)
+
+
+def _standard(name: str) -> bool:
+    """Whether ``name`` is a type of a rosbags standard store."""
+    return any(name in _store_names(store) for store in _STANDARD_STORES)
 
 
 def _check_references(
     origin: str, definitions: Mapping[str, Any], files: Mapping[str, str]
 ) -> None:
-    known = _standard_names()
     for typename, definition in definitions.items():
         for used in references(definition):
-            if used not in definitions and used not in known:
+            if used not in definitions and not _standard(used):
                 raise _fail(
                     origin,
                     files[typename],
                     f"{typename} uses {used}, which is neither defined in the files given nor "
                     "a standard ROS message type (a misspelt type?)",
                 )
+    cycle = _cycle(definitions)
+    if cycle:
+        path = " -> ".join(cycle)
+        raise _fail(origin, files[cycle[0]], f"{cycle[0]} contains itself ({path}); ROS refuses it")
+
+
+def _cycle(definitions: Mapping[str, Any]) -> list[str]:
+    """A chain of types that contains its own first type (empty: none does)."""
+    done: set[str] = set()
+    for start in definitions:
+        if start in done:
+            continue
+        chain: list[str] = []
+        on_chain: set[str] = set()
+        stack: list[tuple[str, Iterator[str]]] = [(start, references(definitions[start]))]
+        chain.append(start)
+        on_chain.add(start)
+        while stack:
+            name, uses = stack[-1]
+            step = next((u for u in uses if u in definitions and u not in done), None)
+            if step is None:
+                stack.pop()
+                chain.pop()
+                on_chain.discard(name)
+                done.add(name)
+                continue
+            if step in on_chain:
+                return [*chain[chain.index(step) :], step]
+            stack.append((step, references(definitions[step])))
+            chain.append(step)
+            on_chain.add(step)
+    return []
 
 
 def load_types(paths: Iterable[Path | str], *, origin: str = "--types") -> UserTypes | None:

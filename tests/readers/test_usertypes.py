@@ -559,6 +559,12 @@ BAD_FILES: dict[str, tuple[str, bytes, str]] = {
     ),
     "blank idl": ("zarco_msgs/msg/Blank.idl", b"// nothing\n", "cannot parse"),
     "two definitions": ("zarco_msgs/Thruster.msg", b"float32 effort\n", "unlike"),
+    "contains itself": ("zarco_msgs/msg/Tree.msg", b"float64 x\nTree[] children\n", "itself"),
+    "contains itself through another": (
+        "zarco_msgs/msg/Thruster.msg",
+        b"float64 effort\nThrusterState[<=2] nested\n",
+        "contains itself",
+    ),
 }
 
 
