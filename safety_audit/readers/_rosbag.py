@@ -48,6 +48,7 @@ from safety_audit.readers._decode import (
     cdr_decoder,
     failing_decoder,
     ros1_decoder,
+    ros2_msgtype,
     store_by_distro,
 )
 from safety_audit.readers._ros1_recover import BagFile, Ros1Reader, Ros1Scan, ros1_index_problem
@@ -119,7 +120,9 @@ class BagSource(LogSource):
         )
         topics: dict[str, tuple[str, int]] = {}
         for conn in self._connections:
-            msgtype, count = topics.get(conn.topic, (conn.msgtype, 0))
+            # Bags before Foxy spell types pkg/Type: kept in ROS 2 spelling, as profiles and the
+            # type stores name them.
+            msgtype, count = topics.get(conn.topic, (ros2_msgtype(conn.msgtype), 0))
             topics[conn.topic] = (msgtype, count + conn.msgcount)
         self._topics = dict(sorted(topics.items()))
 
@@ -408,7 +411,7 @@ class BagSource(LogSource):
                 for conn, log_ns, data in self._raw_messages(topics, start_ns, stop_ns, stack):
                     last_ns = log_ns
                     read += 1
-                    yield RawMessage(conn.topic, conn.msgtype, log_ns, bytes(data))
+                    yield RawMessage(conn.topic, ros2_msgtype(conn.msgtype), log_ns, bytes(data))
             except Exception as err:  # rosbags raises assorted errors on damaged chunks
                 detail = (
                     f"reading stopped after {read} messages ({one_line(err, CAUSE_CHARS)}); "
@@ -424,7 +427,9 @@ class BagSource(LogSource):
 
     def _make_decoder(self, key: tuple[str, str]) -> Decoder:
         topic, msgtype = key
-        conn = next((c for c in self._connections if (c.topic, c.msgtype) == key), None)
+        conn = next(
+            (c for c in self._connections if (c.topic, ros2_msgtype(c.msgtype)) == key), None
+        )
         if conn is None:
             return failing_decoder(f"no connection {topic!r} of type {msgtype!r} in this bag")
         fmt = _DEFINITION_FORMATS.get(conn.msgdef.format, "none")

@@ -748,3 +748,33 @@ def test_a_tuning_corpus_reads_with_the_definitions(
     unread = read_corpus([bag], TruthSet({}, {}), profile)
     assert not unread.missions
     assert CUSTOM in unread.skipped[0].reason
+
+
+# --- a real bag without definitions -----------------------------------------------------------
+
+REAL_2019 = ROOT.parent / "shared" / "realdata" / "ros2" / "rosbag2" / "cdr_test_2019_v1"
+PRIMITIVES = (
+    "bool bool_value\nbyte byte_value\nchar char_value\nfloat32 float32_value\n"
+    "float64 float64_value\nint8 int8_value\nuint8 uint8_value\nint16 int16_value\n"
+    "uint16 uint16_value\nint32 int32_value\nuint32 uint32_value\nint64 int64_value\n"
+    "uint64 uint64_value\nstring string_value\n"
+)
+
+
+@pytest.mark.skipif(not REAL_2019.is_dir(), reason="needs ../shared/realdata")
+def test_a_real_2019_rosbag2_bag_decodes_its_custom_type_with_types(tmp_path: Path) -> None:
+    """rosbag2's own test bag of 2019 (metadata v1): test_msgs types, spelt pkg/Type, no
+    definitions; with test_msgs' Primitives.msg its payloads decode whole."""
+    folder = tmp_path / "test_msgs" / "msg"
+    folder.mkdir(parents=True)
+    (folder / "Primitives.msg").write_text(PRIMITIVES, "utf-8")
+    with open_log(REAL_2019) as bare:
+        assert bare.topics["/test_topic"] == ("test_msgs/msg/Primitives", 3)
+        problem = bare.missing_definition("/test_topic", "test_msgs/msg/Primitives")
+        assert problem is not None
+        assert "--types" in problem
+    with open_log(REAL_2019, types=[tmp_path]) as source:
+        assert source.missing_definition("/test_topic", "test_msgs/msg/Primitives") is None
+        messages = [source.deserialize(raw) for raw in source.iter_messages(["/test_topic"])]
+    assert len(messages) == 3
+    assert all(m.string_value == "test" for m in messages)  # type: ignore[attr-defined]
