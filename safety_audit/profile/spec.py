@@ -320,7 +320,8 @@ class Profile:
         source: Where the profile was read from.
         resources: Resources (redundant units) primitives depend on.
         types: Folders and files of message definitions (``.msg``/``.idl``) for the types a
-            recording carries none of, each resolved against the profile file's folder.
+            recording carries none of: ``load_profile`` resolves each against the profile
+            file's folder (``parse_profile`` keeps them as written).
     """
 
     name: str
