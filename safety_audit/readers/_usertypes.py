@@ -11,9 +11,10 @@ prefix all work. An ``.idl`` beside a ``.msg`` of the same name (``share/`` hold
 same type generated again, and is not read.
 
 The files are untrusted input, read within bounds: at most :data:`MAX_FILES` definition files
-of at most :data:`MAX_FILE_BYTES` each, :data:`MAX_ENTRIES` directory entries visited, folders
-no deeper than :data:`MAX_DEPTH`, and no symbolic link followed out of the folder given (a
-linked folder is never followed). A file that does not parse, a type used but defined nowhere,
+of at most :data:`MAX_FILE_BYTES` each and :data:`MAX_TOTAL_BYTES` in all, types of at most
+:data:`MAX_FIELDS` fields, :data:`MAX_ENTRIES` directory entries visited, folders no deeper
+than :data:`MAX_DEPTH`, and no symbolic link followed out of the folder given (a linked folder
+is never followed). A file that does not parse, a type used but defined nowhere,
 two files of one folder defining one type differently: each is one
 :class:`~safety_audit.errors.ConfigError` line naming the file and the cause. Across the paths
 given, a later path's definition of a type wins (as a ROS overlay does).
@@ -21,6 +22,7 @@ given, a later path's definition of a type wins (as a ROS overlay does).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -41,8 +43,10 @@ if TYPE_CHECKING:
 __all__ = [
     "MAX_DEPTH",
     "MAX_ENTRIES",
+    "MAX_FIELDS",
     "MAX_FILES",
     "MAX_FILE_BYTES",
+    "MAX_TOTAL_BYTES",
     "TypesArg",
     "UserTypes",
     "field_difference",
@@ -55,8 +59,15 @@ __all__ = [
 MAX_FILES = 5000
 """The most ``.msg``/``.idl`` files read under one path (a whole ROS distribution's ``share/``
 holds about 3,000; a robot's own packages a few dozen)."""
-MAX_FILE_BYTES = 1 << 20
-"""The largest definition file read (1 MiB; a real one is a few KiB)."""
+MAX_FILE_BYTES = 256 << 10
+"""The largest definition file read (256 KiB; a real one is a few KiB, rosbags parses about
+5 s a MiB)."""
+MAX_TOTAL_BYTES = 16 << 20
+"""The most bytes of definitions read under one path (16 MiB; a whole distribution's
+``share/`` holds a few)."""
+MAX_FIELDS = 1000
+"""The most fields of one message type (a real one has tens; rosbags takes about a second to
+generate the code of a thousand, a minute for sixty thousand)."""
 MAX_ENTRIES = 200_000
 """The most directory entries (files and folders) visited under one path."""
 MAX_DEPTH = 16
@@ -271,7 +282,7 @@ def _read(origin: str, path: Path) -> str:
             raise _fail(origin, path, "not a regular file")
         data = fh.read(MAX_FILE_BYTES + 1)
     if len(data) > MAX_FILE_BYTES:
-        raise _fail(origin, path, f"over {MAX_FILE_BYTES >> 20} MiB, not a message definition file")
+        raise _fail(origin, path, f"over {MAX_FILE_BYTES >> 10} KiB, not a message definition file")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as err:
@@ -319,10 +330,17 @@ def _parse_file(origin: str, path: Path) -> Typesdict:
         raise _fail(origin, path, f"cannot parse: {one_line(err, _CAUSE_CHARS)}") from None
     if not types:
         raise _fail(origin, path, "defines no message type")
-    for typename in types:
+    for typename, definition in types.items():
         parts = typename.split("/")
         if len(parts) != 3 or not all(_NAME.match(p) for p in parts):
             raise _fail(origin, path, f"defines {typename[:80]!r}, not a pkg/msg/Name type name")
+        if len(definition[1]) > MAX_FIELDS:
+            raise _fail(
+                origin,
+                path,
+                f"{typename} has {len(definition[1])} fields, over the {MAX_FIELDS} of any real "
+                "message",
+            )
     return types
 
 
@@ -344,7 +362,17 @@ def _load_one(origin: str, root: Path) -> tuple[dict[str, Any], dict[str, str]]:
         raise _fail(origin, root, f"no .msg or .idl file found{extra}")
     definitions: dict[str, Any] = {}
     where: dict[str, str] = {}
+    total = 0
     for path in files:
+        with contextlib.suppress(OSError):  # _read says why it cannot be read
+            total += path.stat().st_size
+        if total > MAX_TOTAL_BYTES:
+            raise _fail(
+                origin,
+                root,
+                f"over {MAX_TOTAL_BYTES >> 20} MiB of .msg/.idl files; give the share/ folders "
+                "of your own message packages (the standard types are built in)",
+            )
         for typename, definition in _parse_file(origin, path).items():
             if typename in definitions:
                 differs = field_difference(

@@ -551,7 +551,12 @@ BAD_FILES: dict[str, tuple[str, bytes, str]] = {
     "not utf-8": ("zarco_msgs/msg/Bad.msg", b"float64 \xff\xfe\n", "not UTF-8"),
     "bad name": ("zarco_msgs/msg/my-type.msg", b"float64 x\n", "not a ROS package"),
     "bad package": ("zarco msgs/msg/T.msg", b"float64 x\n", "not a ROS package"),
-    "too large": ("zarco_msgs/msg/Big.msg", b"# " + b"x" * (1 << 20) + b"\n", "over 1 MiB"),
+    "too large": ("zarco_msgs/msg/Big.msg", b"# " + b"x" * (256 << 10) + b"\n", "over 256 KiB"),
+    "too many fields": (
+        "zarco_msgs/msg/Wide.msg",
+        b"".join(b"float64 f%d\n" % i for i in range(1001)),
+        "1001 fields, over the 1000",
+    ),
     "empty idl": (
         "zarco_msgs/msg/Empty.idl",
         b"module zarco_msgs { module msg { module E_Constants { const uint8 A = 1; }; }; };",
@@ -612,6 +617,13 @@ def test_too_many_files_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     monkeypatch.setattr(usertypes, "MAX_FILES", 5)
     write_msgs(tmp_path, {f"T{i}": "float64 x\n" for i in range(6)})
     with pytest.raises(ConfigError, match=r"more than 5 \.msg/\.idl files"):
+        load_types([tmp_path])
+
+
+def test_too_many_bytes_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(usertypes, "MAX_TOTAL_BYTES", 100)
+    write_msgs(tmp_path, {f"T{i}": "float64 x  # padding to 40 bytes.....\n" for i in range(3)})
+    with pytest.raises(ConfigError, match="over 0 MiB of"):
         load_types([tmp_path])
 
 
