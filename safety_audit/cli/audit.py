@@ -27,6 +27,7 @@ from safety_audit.cli._common import (
     profile_option,
     read_overrides,
     say,
+    types_option,
     warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError
@@ -76,6 +77,7 @@ __all__ = ["audit"]
 )
 @fail_on_option("the audit")
 @max_memory_option()
+@types_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
@@ -88,6 +90,7 @@ def audit(
     mcap_path: Path | None,
     export_dir: Path | None,
     fail_on: frozenset[str] | None,
+    types_paths: tuple[Path, ...],
     quiet: bool,
 ) -> None:
     """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
@@ -103,7 +106,12 @@ def audit(
         profile = load_overridden_profile(profile_path, overrides)
         run_at = _run_at()  # when the audit ran, one time for every output
         with warnings_to_stderr():
-            result = run_audit(recording, profile, progress=False if quiet else None)
+            result = run_audit(
+                recording,
+                profile,
+                progress=False if quiet else None,
+                types=list(types_paths) or None,
+            )
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:

@@ -21,6 +21,7 @@ from safety_audit.cli._common import (
     max_memory_option,
     name,
     printable,
+    types_option,
     warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError, one_line
@@ -93,7 +94,14 @@ def _short(text: str, limit: int) -> str:
     "a progress bar on a terminal; always done, on the mapped topics, with --profile.",
 )
 @max_memory_option()
-def info(recording: Path, profile_path: Path | None, fmt: str, clocks: bool) -> None:
+@types_option()
+def info(
+    recording: Path,
+    profile_path: Path | None,
+    fmt: str,
+    clocks: bool,
+    types_paths: tuple[Path, ...],
+) -> None:
     """Show what RECORDING holds: format, duration, topics, rates, gaps and integrity.
 
     Log times come from the recording's index where it has one (MCAP summary, ROS 1 bag
@@ -107,16 +115,17 @@ def info(recording: Path, profile_path: Path | None, fmt: str, clocks: bool) -> 
     try:
         with warnings_to_stderr():
             profile = None
+            types = list(types_paths) or None
             if profile_path is not None:
                 from safety_audit.profile import load_profile  # noqa: PLC0415
 
                 profile = load_profile(profile_path)
             if recording.is_dir() and not is_recording(recording):
-                listed = _folder(recording, profile, fmt, checks)
+                listed = _folder(recording, profile, fmt, checks, types)
                 if listed:
                     return
-            summary = _describe(recording, profile, checks)
-            clock = _clocks(recording, profile) if clocks or profile is not None else None
+            summary = _describe(recording, profile, checks, types)
+            clock = _clocks(recording, profile, types) if clocks or profile is not None else None
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:
@@ -138,10 +147,12 @@ def info(recording: Path, profile_path: Path | None, fmt: str, clocks: bool) -> 
 # --- clocks (info --clocks; with --profile always) ----------------------------------------------
 
 
-def _clocks(recording: Path, profile: Profile | None) -> tuple[IntegrityIssue, ...]:
+def _clocks(
+    recording: Path, profile: Profile | None, types: list[Path] | None
+) -> tuple[IntegrityIssue, ...]:
     from safety_audit.readers import check_clocks  # noqa: PLC0415
 
-    return check_clocks(recording, profile)
+    return check_clocks(recording, profile, types=types)
 
 
 def _clock_json(issue: IntegrityIssue, start: int) -> dict[str, object]:
@@ -159,10 +170,12 @@ def _echo_clocks(found: tuple[IntegrityIssue, ...], start: int) -> None:
         click.echo(f"  {issue.kind.value} {topic} [{span}]: {detail}")
 
 
-def _describe(recording: Path, profile: Profile | None, checks: list[Check]) -> RecordingInfo:
+def _describe(
+    recording: Path, profile: Profile | None, checks: list[Check], types: list[Path] | None
+) -> RecordingInfo:
     from safety_audit.readers import describe  # noqa: PLC0415
 
-    return describe(recording, profile, checks=checks)
+    return describe(recording, profile, checks=checks, types=types)
 
 
 def _seconds(ns: int, start: int) -> float:
@@ -285,7 +298,13 @@ def _findings_text(summary: RecordingInfo) -> str:
     return f"{len(summary.integrity)} ({parts})"
 
 
-def _folder(folder: Path, profile: Profile | None, fmt: str, checks: list[Check]) -> bool:
+def _folder(
+    folder: Path,
+    profile: Profile | None,
+    fmt: str,
+    checks: list[Check],
+    types: list[Path] | None = None,
+) -> bool:
     """List each recording of a folder on one line; False when it holds none.
 
     Raises:
@@ -305,7 +324,7 @@ def _folder(folder: Path, profile: Profile | None, fmt: str, checks: list[Check]
         except ValueError:  # reached through a symlink out of the folder
             shown = str(path)
         try:
-            described.append((shown, _describe(path, profile, checks)))
+            described.append((shown, _describe(path, profile, checks, types)))
         except SafetyAuditError as err:
             described.append((shown, one_line(str(err))))
         except OSError as err:

@@ -4,8 +4,10 @@
 ``extract_signals`` turns a recording and a profile into ``Signals`` (frames plus integrity
 findings); ``is_recording`` says what a recording is (for the folder searches of ``batch`` and
 ``tune``); ``check_clocks`` reconciles each topic's header stamps with its log times (for
-``info``). Every decompression is bounded by a memory budget (``memory_budget``,
-``--max-memory``; 1 GiB by default): one chunk or message may take an eighth of it.
+``info``); ``load_types`` reads the message definitions a user gives (``--types``, a profile's
+``types:``) for the types a recording carries none of. Every decompression is bounded by a
+memory budget (``memory_budget``, ``--max-memory``; 1 GiB by default): one chunk or message may
+take an eighth of it.
 
 Each name is imported on first use (PEP 562): ``safety-audit info`` reads a summary without
 loading pandas or the decoders of the extraction.
@@ -37,9 +39,25 @@ if TYPE_CHECKING:  # what mypy sees; at run time __getattr__ imports each on fir
     from safety_audit.readers._types import IntegrityKind as IntegrityKind
     from safety_audit.readers._types import RawMessage as RawMessage
     from safety_audit.readers._types import Signals as Signals
+    from safety_audit.readers._usertypes import MAX_DEPTH as MAX_DEPTH
+    from safety_audit.readers._usertypes import MAX_ENTRIES as MAX_ENTRIES
+    from safety_audit.readers._usertypes import MAX_FIELDS as MAX_FIELDS
+    from safety_audit.readers._usertypes import MAX_FILE_BYTES as MAX_FILE_BYTES
+    from safety_audit.readers._usertypes import MAX_FILES as MAX_FILES
+    from safety_audit.readers._usertypes import MAX_TOTAL_BYTES as MAX_TOTAL_BYTES
+    from safety_audit.readers._usertypes import TypesArg as TypesArg
+    from safety_audit.readers._usertypes import UserTypes as UserTypes
+    from safety_audit.readers._usertypes import load_types as load_types
+    from safety_audit.readers._usertypes import resolve_types as resolve_types
 
 __all__ = [
     "DEFAULT_MAX_MEMORY_BYTES",
+    "MAX_DEPTH",
+    "MAX_ENTRIES",
+    "MAX_FIELDS",
+    "MAX_FILES",
+    "MAX_FILE_BYTES",
+    "MAX_TOTAL_BYTES",
     "RECORDING_SUFFIXES",
     "IntegrityIssue",
     "IntegrityKind",
@@ -50,18 +68,32 @@ __all__ = [
     "RecordingInfo",
     "Signals",
     "TopicInfo",
+    "TypesArg",
+    "UserTypes",
     "check_budget",
     "check_clocks",
     "describe",
     "extract_signals",
     "is_recording",
+    "load_types",
     "max_memory",
     "memory_budget",
     "open_log",
     "parse_size",
+    "resolve_types",
 ]
 
 _LAZY = {
+    "MAX_DEPTH": "safety_audit.readers._usertypes",
+    "MAX_ENTRIES": "safety_audit.readers._usertypes",
+    "MAX_FIELDS": "safety_audit.readers._usertypes",
+    "MAX_FILE_BYTES": "safety_audit.readers._usertypes",
+    "MAX_FILES": "safety_audit.readers._usertypes",
+    "MAX_TOTAL_BYTES": "safety_audit.readers._usertypes",
+    "TypesArg": "safety_audit.readers._usertypes",
+    "UserTypes": "safety_audit.readers._usertypes",
+    "load_types": "safety_audit.readers._usertypes",
+    "resolve_types": "safety_audit.readers._usertypes",
     "check_clocks": "safety_audit.readers._clock",
     "DEFAULT_MAX_MEMORY_BYTES": "safety_audit.readers._decode",
     "IntegrityIssue": "safety_audit.readers._types",

@@ -39,6 +39,7 @@ from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 if TYPE_CHECKING:
     from safety_audit.profile import Profile
     from safety_audit.readers._source import LogSource
+    from safety_audit.readers._usertypes import TypesArg
 
 __all__ = [
     "CLOCK_KINDS",
@@ -452,7 +453,11 @@ def _drift(
 
 
 def check_clocks(
-    path: Path | str, profile: Profile | None = None, *, progress: bool | None = None
+    path: Path | str,
+    profile: Profile | None = None,
+    *,
+    progress: bool | None = None,
+    types: TypesArg = None,
 ) -> tuple[IntegrityIssue, ...]:
     """Reconcile the clocks of a recording's topics.
 
@@ -462,21 +467,25 @@ def check_clocks(
             set the offset limits, and the details say which clock each signal uses); without,
             every topic, each against its own median period.
         progress: Draw a progress bar on stderr: True, False, or None (when it is a terminal).
+        types: Message definitions for the types the recording carries none of (``--types``;
+            see :func:`safety_audit.readers.extract_signals`).
 
     Returns:
         The clock findings (:data:`CLOCK_KINDS`), sorted by (start, topic).
 
     Raises:
         LogReadError: The recording cannot be opened.
+        ConfigError: A message definition given cannot be read.
     """
     from safety_audit.readers._open import open_log  # noqa: PLC0415
+    from safety_audit.readers._usertypes import resolve_types  # noqa: PLC0415
 
     if profile is not None:
         from safety_audit.readers._extract import extract_signals  # noqa: PLC0415
 
-        found = extract_signals(path, profile, progress=progress).integrity
+        found = extract_signals(path, profile, progress=progress, types=types).integrity
     else:
-        with open_log(path) as source:
+        with open_log(path, types=resolve_types((), types)) as source:
             found = tuple(_scan(source, progress))
     clock = [issue for issue in found if issue.kind in CLOCK_KINDS]
     return tuple(sorted(clock, key=lambda i: (i.start_ns, i.topic, i.kind.value)))

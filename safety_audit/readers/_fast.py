@@ -50,7 +50,7 @@ from safety_audit.readers._ros1_scan import Bag1Error, iter_groups, open_bag1
 from safety_audit.readers._rosbag import BagSource
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._sqlite_scan import Bag2Error, iter_rows, open_bag2
-from safety_audit.readers._types import RawMessage
+from safety_audit.readers._types import IntegrityKind, RawMessage
 
 __all__ = ["Request", "TopicRows", "file_log_times", "read_fast"]
 
@@ -300,7 +300,7 @@ def read_fast(
         The topics read, each exactly as the library path would have read it; the others are
         left to the library path.
     """
-    if source.integrity:
+    if any(i.kind is not IntegrityKind.TYPE_CONFLICT for i in source.integrity):
         return {}  # damage found on opening: the library path reads and reports it
     if isinstance(source, McapSource):
         return _read_mcap(source, requests, progress)
@@ -414,12 +414,17 @@ def _layout(
     except MessageDecodeError:
         return None
     stamp = request.stamp or request.clock
-    layout = MessageLayout.compile(store, msgtype, request.paths, stamp=stamp, encoding=encoding)
-    if layout is None and stamp and not request.stamp:
-        # No header stamp to reconcile (or one the layout does not gather): the fields only.
+    try:
         layout = MessageLayout.compile(
-            store, msgtype, request.paths, stamp=False, encoding=encoding
+            store, msgtype, request.paths, stamp=stamp, encoding=encoding
         )
+        if layout is None and stamp and not request.stamp:
+            # No header stamp to reconcile (or one the layout does not gather): the fields only.
+            layout = MessageLayout.compile(
+                store, msgtype, request.paths, stamp=False, encoding=encoding
+            )
+    except RecursionError:  # a definition that contains itself: the library reports it
+        return None
     return layout
 
 
@@ -473,7 +478,7 @@ def _read_mcap(
             channel = summary.channels[cid]
             if channel.topic in requests:
                 by_topic.setdefault(channel.topic, []).append(channel)
-        registry = TypeRegistry()
+        registry = TypeRegistry(user=source.user_types)
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
         limit = _row_limit(path)
         topics: dict[str, _Topic] = {}
@@ -535,7 +540,7 @@ def _read_ros2(
         bag = open_bag2(folder)
     except Bag2Error:
         return {}
-    registry = TypeRegistry(fallback=store_by_distro(bag.distro))
+    registry = TypeRegistry(fallback=store_by_distro(bag.distro), user=source.user_types)
     limit = _row_limit(folder)
     topics: dict[str, _Topic] = {}
     for topic, request in requests.items():
@@ -616,7 +621,7 @@ def _read_ros1(
         types: dict[str, set[str]] = {c.topic: set() for c in bag.connections}
         for conn in bag.connections:
             types[conn.topic].add(conn.msgtype)
-        registry = TypeRegistry()
+        registry = TypeRegistry(user=source.user_types)
         limit = _row_limit(source.path)
         topics: dict[str, _Topic] = {}
         for topic, conns in by_topic.items():

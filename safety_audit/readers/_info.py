@@ -12,7 +12,9 @@ publishers.
 
 Other producers add findings through ``checks``: callables given the open recording and the
 per-topic log times, whose integrity records join the list (``info``'s command line passes
-them; see :data:`Check`).
+them; see :data:`Check`). A mapped topic's type definition is looked up (no message is
+decoded): one defined nowhere is a finding, as is a user definition that differs from the
+recording's.
 """
 
 from __future__ import annotations
@@ -25,12 +27,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from safety_audit.readers._decode import ros2_msgtype
 from safety_audit.readers._gaps import time_topic
 from safety_audit.readers._open import open_log
 from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import LogSource
 from safety_audit.readers._summary import indexed_times
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
+from safety_audit.readers._usertypes import TypesArg, resolve_types
 
 if TYPE_CHECKING:  # without --profile, info never loads the profile package
     from safety_audit.profile import Profile, SignalSpec
@@ -146,6 +150,7 @@ def describe(
     gap_factor: float = 5.0,
     progress: bool | None = None,
     checks: Sequence[Check] = (),
+    types: TypesArg = None,
 ) -> RecordingInfo:
     """Summarise a recording without deserialising its messages.
 
@@ -157,39 +162,46 @@ def describe(
         progress: When every message must be read: True to draw a progress bar on stderr,
             False never, None only on a terminal.
         checks: Extra checks run on the open recording (see :data:`Check`).
+        types: Message definitions for the types the recording carries none of (with the
+            profile's ``types:``): a mapped topic whose type is defined nowhere is a
+            DECODE_ERROR finding, one whose given definition differs from the recording's a
+            TYPE_CONFLICT.
 
     Raises:
         LogReadError: The recording cannot be read at all.
+        ConfigError: A message definition given cannot be read.
     """
     file = Path(path)
     mapped: dict[str, SignalSpec] = {}
     if profile is not None:
         mapped = {spec.topic: spec for spec in profile.signals.values()}
-    with open_log(file) as source:
+    user = resolve_types(profile.types if profile is not None else (), types)
+    with open_log(file, types=user) as source:
+        undefined = _undefined(source, mapped)  # before the integrity: it adds TYPE_CONFLICTs
         indexed = indexed_times(source)
         if indexed is not None:
             times, how = dict(indexed.times), indexed.source
         else:
             times, how = _scan(source, progress), SCANNED
-        types = {topic: t for topic, (t, _) in source.topics.items()}
+        msgtypes = {topic: t for topic, (t, _) in source.topics.items()}
         extra = [issue for check in checks for issue in check(source, times)]
-        issues = list(source.integrity) + extra
+        issues = [*source.integrity, *undefined, *extra]
         fmt = source.format
     nonempty = [ts for ts in times.values() if len(ts)]
     start = min(int(ts[0]) for ts in nonempty) if nonempty else 0
     end = max(int(ts[-1]) for ts in nonempty) if nonempty else 0
     empty = np.zeros(0, dtype=np.int64)
     topics: list[TopicInfo] = []
-    for topic in sorted(set(types) | set(times)):
+    for topic in sorted(set(msgtypes) | set(times)):
         stamps = times.get(topic, empty)
         spec = mapped.get(topic)
-        timing = time_topic(topic, types.get(topic, ""), stamps, start, end, spec, gap_factor)
+        timing = time_topic(topic, msgtypes.get(topic, ""), stamps, start, end, spec, gap_factor)
         issues.extend(timing.findings)
         count = len(stamps)
         topics.append(
             TopicInfo(
                 topic=topic,
-                msgtype=types.get(topic, ""),
+                msgtype=msgtypes.get(topic, ""),
                 count=count,
                 first_ns=int(stamps[0]) if count else 0,
                 last_ns=int(stamps[-1]) if count else 0,
@@ -226,3 +238,23 @@ def describe(
         integrity=tuple(issues),
         timing_source=how,
     )
+
+
+def _undefined(source: LogSource, mapped: Mapping[str, SignalSpec]) -> list[IntegrityIssue]:
+    """A DECODE_ERROR for each mapped topic whose type has no definition anywhere.
+
+    Building the decoders also records each TYPE_CONFLICT in the source's integrity.
+    """
+    out: list[IntegrityIssue] = []
+    for topic, spec in mapped.items():
+        found = source.topics.get(topic)
+        if found is None or found[0] != ros2_msgtype(spec.msgtype):
+            continue
+        problem = source.missing_definition(topic, found[0])
+        if problem is not None:
+            detail = f"signal {spec.name!r}: {problem}"
+            issue = IntegrityIssue(
+                IntegrityKind.DECODE_ERROR, topic, source.start_ns, source.end_ns, detail
+            )
+            out.append(issue)
+    return out

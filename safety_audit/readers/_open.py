@@ -12,6 +12,7 @@ from safety_audit.readers._bounded import ROS1_MAGIC
 from safety_audit.readers._mcap import MCAP_MAGIC, McapSource
 from safety_audit.readers._recording import is_recording, storage_files
 from safety_audit.readers._source import CAUSE_CHARS, Format, LogSource, read_error
+from safety_audit.readers._usertypes import TypesArg, UserTypes, resolve_types
 
 if TYPE_CHECKING:
     from safety_audit.readers._rosbag import BagSource
@@ -25,7 +26,7 @@ _SIGNATURE_BYTES = 16
 _NAMED_FILES = 5
 
 
-def open_log(path: Path | str) -> LogSource:
+def open_log(path: Path | str, *, types: TypesArg = None) -> LogSource:
     """Open a recording, detecting its format from its content rather than its name.
 
     MCAP files are recognised by their magic bytes, ROS 1 bags by ``#ROSBAG V2.0``, ROS 2 bags
@@ -40,6 +41,11 @@ def open_log(path: Path | str) -> LogSource:
 
     Args:
         path: File or bag directory.
+        types: Message definitions for the types the recording carries none of (a ROS 2
+            sqlite3 bag from Humble or earlier): parsed ``UserTypes``, or folders and files of
+            ``.msg``/``.idl`` definitions (see :func:`safety_audit.readers.load_types`). A
+            definition the recording carries wins; one that differs from it is a
+            TYPE_CONFLICT finding.
 
     Returns:
         The open recording.
@@ -49,15 +55,18 @@ def open_log(path: Path | str) -> LogSource:
             recording (a directory with neither ``metadata.yaml`` nor storage files, or one
             holding several MCAP recordings that are not one bag's splits). The message is one
             line naming the file and the cause.
+        ConfigError: ``types`` names a definition that cannot be read (one line naming the
+            file and the cause).
 
     Warns:
         SafetyAuditWarning: A bag directory without ``metadata.yaml`` was read from its
             storage files (one line, naming them).
     """
     file = Path(path)
+    user = resolve_types((), types)
     try:
         if file.is_dir():
-            return _open_directory(file)
+            return _open_directory(file, user)
         if not file.exists():
             raise read_error(file, "no such file or directory")
         with file.open("rb") as stream:
@@ -80,15 +89,15 @@ def open_log(path: Path | str) -> LogSource:
             raise read_error(file, cause)
     try:
         if head.startswith(MCAP_MAGIC):
-            return McapSource(file)
+            return McapSource(file, user)
         if head.startswith(ROS1_MAGIC):
-            return _bag(file, "ros1")
+            return _bag(file, "ros1", user)
         if head.startswith(_ROSBAG_PREFIX):
             version = head[len(_ROSBAG_PREFIX) :].split(b"\n", 1)[0].decode("ascii", "replace")
             raise read_error(file, f"ROS bag format version {version} is not supported (2.0 is)")
         if head.startswith(_SQLITE_MAGIC):
             if file.suffix == ".db3":
-                return _bag(file, "ros2")
+                return _bag(file, "ros2", user)
             raise read_error(
                 file, "an SQLite file not named .db3; if it is rosbag2 storage, open its bag"
             )
@@ -107,18 +116,18 @@ def open_log(path: Path | str) -> LogSource:
     raise read_error(file, "not a recording: no MCAP or ROS bag signature")
 
 
-def _bag(path: Path, fmt: Format) -> BagSource:
+def _bag(path: Path, fmt: Format, user: UserTypes | None) -> BagSource:
     """A ROS bag, through rosbags (imported on first use: an MCAP file never needs it)."""
     from safety_audit.readers._rosbag import BagSource  # noqa: PLC0415
 
-    return BagSource(path, fmt)
+    return BagSource(path, fmt, user)
 
 
-def _open_directory(folder: Path) -> LogSource:
+def _open_directory(folder: Path, user: UserTypes | None) -> LogSource:
     if (folder / "metadata.yaml").is_file():
         if not os.access(folder / "metadata.yaml", os.R_OK):
             raise read_error(folder, "permission denied on metadata.yaml")
-        return _bag(folder, "ros2")
+        return _bag(folder, "ros2", user)
     files = storage_files(folder)
     if not files:
         raise read_error(
@@ -132,7 +141,7 @@ def _open_directory(folder: Path) -> LogSource:
             "open one file, or list them all with `safety-audit info` or audit them with "
             "`safety-audit batch`",
         )
-    source = _bag(folder, "ros2")
+    source = _bag(folder, "ros2", user)
     try:
         warnings.warn(_read_without_metadata(folder, source), SafetyAuditWarning, stacklevel=3)
     except BaseException:  # warnings turned into errors: do not leak the open files

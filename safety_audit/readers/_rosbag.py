@@ -48,6 +48,7 @@ from safety_audit.readers._decode import (
     cdr_decoder,
     failing_decoder,
     ros1_decoder,
+    ros2_msgtype,
     store_by_distro,
 )
 from safety_audit.readers._ros1_recover import BagFile, Ros1Reader, Ros1Scan, ros1_index_problem
@@ -74,6 +75,7 @@ from safety_audit.readers._source import (
 )
 from safety_audit.readers._sqlite_scan import sqlite_storage_problem
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
+from safety_audit.readers._usertypes import UserTypes
 
 __all__ = ["BagSource"]
 
@@ -93,14 +95,15 @@ class BagSource(LogSource):
     Args:
         path: The bag.
         fmt: ``ros1`` or ``ros2``.
+        types: The user's message definitions, for types the bag carries none of.
 
     Raises:
         LogReadError: The bag cannot be opened (an unreadable ROS 1 bag header, unsupported
             serialisation, unreadable metadata, an sqlite file sqlite refuses...).
     """
 
-    def __init__(self, path: Path, fmt: Format) -> None:
-        super().__init__(path, fmt)
+    def __init__(self, path: Path, fmt: Format, types: UserTypes | None = None) -> None:
+        super().__init__(path, fmt, types)
         self._reader: Ros1Reader | Ros2Reader | None = None
         self._scan: Ros1Scan | None = None
         self._bad_chunks: set[int] = set()
@@ -113,11 +116,13 @@ class BagSource(LogSource):
         else:
             self._open_ros2()
         self._types = TypeRegistry(
-            fallback=store_by_distro(self._distro()) if fmt == "ros2" else None
+            fallback=store_by_distro(self._distro()) if fmt == "ros2" else None, user=types
         )
         topics: dict[str, tuple[str, int]] = {}
         for conn in self._connections:
-            msgtype, count = topics.get(conn.topic, (conn.msgtype, 0))
+            # Bags before Foxy spell types pkg/Type: kept in ROS 2 spelling, as profiles and the
+            # type stores name them.
+            msgtype, count = topics.get(conn.topic, (ros2_msgtype(conn.msgtype), 0))
             topics[conn.topic] = (msgtype, count + conn.msgcount)
         self._topics = dict(sorted(topics.items()))
 
@@ -406,7 +411,7 @@ class BagSource(LogSource):
                 for conn, log_ns, data in self._raw_messages(topics, start_ns, stop_ns, stack):
                     last_ns = log_ns
                     read += 1
-                    yield RawMessage(conn.topic, conn.msgtype, log_ns, bytes(data))
+                    yield RawMessage(conn.topic, ros2_msgtype(conn.msgtype), log_ns, bytes(data))
             except Exception as err:  # rosbags raises assorted errors on damaged chunks
                 detail = (
                     f"reading stopped after {read} messages ({one_line(err, CAUSE_CHARS)}); "
@@ -422,14 +427,18 @@ class BagSource(LogSource):
 
     def _make_decoder(self, key: tuple[str, str]) -> Decoder:
         topic, msgtype = key
-        conn = next((c for c in self._connections if (c.topic, c.msgtype) == key), None)
+        conn = next(
+            (c for c in self._connections if (c.topic, ros2_msgtype(c.msgtype)) == key), None
+        )
         if conn is None:
             return failing_decoder(f"no connection {topic!r} of type {msgtype!r} in this bag")
         fmt = _DEFINITION_FORMATS.get(conn.msgdef.format, "none")
         try:
             store = self._types.store_for(msgtype, fmt, conn.msgdef.data)
         except MessageDecodeError as err:
+            self._definition_failed(key, err)
             return failing_decoder(str(err))
+        self._note_conflicts(topic, self._types.conflicts(msgtype, fmt, conn.msgdef.data))
         make = ros1_decoder if self._format == "ros1" else cdr_decoder
         return make(store, msgtype)
 

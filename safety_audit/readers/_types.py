@@ -37,6 +37,9 @@ class IntegrityKind(Enum):
     """A step in header stamp minus log time: one of the two clocks jumped."""
     ZERO_STAMP = "zero_stamp"
     """Header stamps of zero, or in 1970 while log time is not (an unset clock)."""
+    TYPE_CONFLICT = "type_conflict"
+    """A message definition given by the user differs from the one the recording carries
+    (the recording's is used)."""
 
 
 class RawMessage(NamedTuple):
