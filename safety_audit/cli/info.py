@@ -142,6 +142,8 @@ def info(
     _echo_info(summary)
     if clock is not None:
         _echo_clocks(clock, summary.start_ns)
+    else:
+        click.echo("clocks: not checked (--clocks reconciles header stamps with log times)")
 
 
 # --- clocks (info --clocks; with --profile always) ----------------------------------------------
