@@ -153,10 +153,14 @@ def _integrity(flow: Flow, data: ReportData) -> None:
         )
     if data.clocks:
         flow.heading("Clocks", 3)
+        stamps = {c.stamp for c in data.clocks}
+        clock = "header stamp" if "header" in stamps else "log time"
+        uniform = f" Here every signal is timed by its {clock}." if len(stamps) == 1 else ""
         flow.para(
             "The clock each signal's samples are timed by: the recording's log time or the "
-            "message's header stamp (the profile's stamp chooses)."
+            f"message's header stamp (the profile's stamp chooses).{uniform}"
         )
+    if data.clocks and len({c.stamp for c in data.clocks}) > 1:
         flow.table(
             [Col("Signal", 2.0, mono=True), Col("Topic", 3.4, mono=True), Col("Clock", 1.6)],
             [
