@@ -135,12 +135,17 @@ def info(
         import json  # noqa: PLC0415
 
         doc = _doc(summary)
-        if clock is not None:
+        if isinstance(clock, str):
+            doc["clocks_not_checked"] = clock
+        elif clock is not None:
             doc["clocks"] = [_clock_json(i, summary.start_ns) for i in clock]
         click.echo(json.dumps(doc, indent=2))
         return
     _echo_info(summary)
-    if clock is not None:
+    if isinstance(clock, str):
+        # The reason is a finding above already (an undefined type); the JSON keeps it whole.
+        click.echo("clocks: not checked: the audit could not read the mapped signals (above)")
+    elif clock is not None:
         _echo_clocks(clock, summary.start_ns)
     else:
         click.echo("clocks: not checked (--clocks reconciles header stamps with log times)")
@@ -151,10 +156,19 @@ def info(
 
 def _clocks(
     recording: Path, profile: Profile | None, types: list[Path] | None
-) -> tuple[IntegrityIssue, ...]:
+) -> tuple[IntegrityIssue, ...] | str:
+    """The clock findings, or why the clocks could not be checked (the rest of info stands).
+
+    With a profile the check reads the mapped signals as the audit does, and so refuses what
+    the audit refuses (a required signal whose type is defined nowhere, already a finding).
+    """
+    from safety_audit.errors import LogReadError  # noqa: PLC0415
     from safety_audit.readers import check_clocks  # noqa: PLC0415
 
-    return check_clocks(recording, profile, types=types)
+    try:
+        return check_clocks(recording, profile, types=types)
+    except LogReadError as err:
+        return one_line(str(err), _DETAIL_CHARS)
 
 
 def _clock_json(issue: IntegrityIssue, start: int) -> dict[str, object]:

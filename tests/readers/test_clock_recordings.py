@@ -146,7 +146,7 @@ def test_info_shows_the_lag_and_the_reordering(recordings) -> None:
     runner = CliRunner()
     plain = runner.invoke(cli, ["info", path])
     assert plain.exit_code == 0, plain.output
-    assert "clocks:" not in plain.output  # opt-in without a profile
+    assert "clocks: not checked" in plain.output  # opt-in without a profile, and said so
     for args in (["--clocks"], ["--profile", "zarco"]):
         result = runner.invoke(cli, ["info", path, *args])
         assert result.exit_code == 0, result.output
