@@ -61,6 +61,7 @@ from safety_audit.readers._fields import (
     header_stamp_ns,
     leaf,
 )
+from safety_audit.readers._gaps import profile_gaps
 from safety_audit.readers._open import open_log
 from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError, read_error
@@ -604,29 +605,10 @@ def _reconcile(topic: str, state: _Topic, clock: _Clock) -> list[IntegrityIssue]
 
 
 def _gaps(source: LogSource, topic: str, buf: _Buffer, gap_factor: float) -> list[IntegrityIssue]:
-    period_s = buf.plan.spec.period_s
-    assert period_s is not None  # only periodic signals come here
+    """The GAP records of a periodic signal: the rule ``info --profile`` applies too."""
+    assert buf.plan.spec.period_s is not None  # only periodic signals come here
     log_ns = buf.rows().log_ns
-    start = min(source.start_ns, int(log_ns[0]))
-    end = max(source.end_ns, int(log_ns[-1]))
-    edges = np.concatenate(([start], log_ns, [end]))
-    limit_ns = gap_factor * period_s * _NS_PER_S
-    silent = np.diff(edges)
-    out: list[IntegrityIssue] = []
-    for i in np.flatnonzero(silent > limit_ns):
-        begin, finish = int(edges[i]), int(edges[i + 1])
-        if i == 0:
-            where = "before its first message"
-        elif i == len(silent) - 1:
-            where = "after its last message"
-        else:
-            where = "between two messages"
-        detail = (
-            f"signal {buf.plan.spec.name!r} silent for {(finish - begin) / _NS_PER_S:.6g} s "
-            f"{where} (period {period_s:g} s, gap limit {gap_factor * period_s:g} s)"
-        )
-        out.append(IntegrityIssue(IntegrityKind.GAP, topic, begin, finish, detail))
-    return out
+    return profile_gaps(topic, buf.plan.spec, log_ns, source.start_ns, source.end_ns, gap_factor)
 
 
 def _sorted_unique(issues: list[IntegrityIssue]) -> tuple[IntegrityIssue, ...]:
