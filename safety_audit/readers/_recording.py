@@ -52,15 +52,20 @@ def _one_bags_splits(files: list[Path]) -> bool:
     """Whether storage files are one bag's: sqlite or compressed storage, or ``<stem>_<n>.mcap``.
 
     Only rosbag2 writes ``.db3`` and ``.zstd`` storage. Plain ``.mcap`` files are one bag's only
-    when they are named as its splits: one stem, every file numbered, the first split (``_0``)
-    among them; a folder of MCAP files named otherwise holds one recording per file.
+    when they are named as its splits: one stem, every file numbered as rosbag2 numbers them
+    (``_0``, ``_1``... ``_10``, never zero-padded), the first split (``_0``) among them. A folder
+    of MCAP files named otherwise holds one recording per file: ``run_000.mcap``,
+    ``run_001.mcap``... is a fleet's numbering of its missions, not one bag's splits.
     """
     if any(not p.name.endswith(".mcap") for p in files):
         return True
     names = [_STORAGE_NAME.fullmatch(p.name) for p in files]
     stems = {m.group("stem") for m in names if m is not None}
     indices = {m.group("index") for m in names if m is not None}
-    return len(stems) == 1 and None not in indices and any(int(i) == 0 for i in indices)
+    if len(stems) != 1 or None in indices:
+        return False
+    numbered = {i for i in indices if i is not None}
+    return all(i == str(int(i)) for i in numbered) and "0" in numbered
 
 
 def is_recording(path: Path | str) -> bool:

@@ -64,6 +64,9 @@ def test_a_bag_directory_is_one(tmp_path: Path, names: tuple[str, ...]) -> None:
         ("run_1.mcap", "run_2.mcap"),  # numbered, but no first split
         ("a_0.mcap", "b_0.mcap"),  # two stems: two bags' first splits, not one bag
         ("a_0.mcap", "a.mcap"),
+        ("run_000.mcap", "run_001.mcap", "run_002.mcap"),  # a fleet's zero-padded numbering
+        ("m_00.mcap", "m_01.mcap"),
+        ("m_0.mcap", "m_01.mcap"),  # one of them is not a split's name
     ],
 )
 def test_a_folder_that_holds_no_single_bag_is_not_one(
@@ -96,6 +99,8 @@ def _tree(root: Path) -> dict[str, bool]:
         "flat/notes.txt": False,
         "mcaps/x.mcap": True,  # a folder of MCAP files: each is one
         "mcaps/y.mcap": True,
+        "fleet/run_000.mcap": True,  # a fleet's numbering: a mission each, not one bag's splits
+        "fleet/run_001.mcap": True,
         "bags/with_meta/metadata.yaml": False,
         "bags/with_meta/with_meta_0.mcap": False,
         "bags/no_meta_sqlite/no_meta_sqlite_0.db3": False,
