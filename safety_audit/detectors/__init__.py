@@ -24,7 +24,7 @@ from safety_audit.detectors._records import (
     Unknown,
 )
 from safety_audit.detectors.generic import monitor_faults, resource_chi
-from safety_audit.detectors.goto import FaultDraft, goto_faults, to_record
+from safety_audit.detectors.goto import FaultDraft, GotoRules, to_record
 from safety_audit.domains import Availability, FaultSource
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import SKILL_PARAM_KEYS, Profile
@@ -41,11 +41,11 @@ __all__ = [
     "skill_runs",
 ]
 
-Rule = Callable[
-    [SkillRun, int, dict[str, pd.DataFrame], Profile], tuple[list[FaultDraft], list[Unknown]]
-]
-_RULES: Mapping[str, Rule] = {"goto": goto_faults}
-"""Detector rules per skill. A skill without rules is UNKNOWN whenever it runs."""
+Rule = Callable[[SkillRun, int, Profile], tuple[list[FaultDraft], list[Unknown]]]
+"""A skill's rules bound to one recording's frames, for each of its runs."""
+_RULES: Mapping[str, Callable[[dict[str, pd.DataFrame]], Rule]] = {"goto": GotoRules}
+"""Detector rules per skill, bound to a recording's frames once (the work that does not
+depend on the run done once). A skill without rules is UNKNOWN whenever it runs."""
 
 
 def skill_runs(signals: Signals, profile: Profile) -> tuple[SkillRun, ...]:
@@ -183,10 +183,13 @@ def detect(signals: Signals, profile: Profile) -> Detection:
     runs = (*runs, *_always_runs(signals, profile, len(runs)))
     found: list[FaultRecord] = []
     unknown: list[Unknown] = []
+    bound: dict[str, Rule] = {}
     for run in runs:
         stop_ns = run.end_ns if run.end_ns is not None else signals.end_ns
         skill = profile.skills[run.skill]
-        rule = _RULES.get(run.skill)
+        rule = bound.get(run.skill)
+        if rule is None and run.skill in _RULES:
+            rule = bound[run.skill] = _RULES[run.skill](frames)
         monitored = {p.name for p in skill.primitives if p.monitors}
         if monitored:
             records, gaps = monitor_faults(
@@ -207,7 +210,7 @@ def detect(signals: Signals, profile: Profile) -> Detection:
                 reason = "skill parameters missing: " + ", ".join(missing)
                 unknown.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, reason))
             continue
-        drafts, gaps = rule(run, stop_ns, frames, profile)
+        drafts, gaps = rule(run, stop_ns, profile)
         unknown.extend(gaps)
         unknown.extend(_unknown_from_integrity(signals, profile, run, stop_ns))
         found.extend(to_record(d, "", run.skill) for d in drafts)

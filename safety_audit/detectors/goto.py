@@ -19,6 +19,7 @@ missing.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,18 +27,25 @@ import pandas as pd
 
 from safety_audit.detectors._records import FaultRecord, SkillRun, Unknown
 from safety_audit.detectors._signal_ops import (
+    Bools,
     Floats,
     Ints,
     episodes,
     lagged,
-    time_above,
     trailing_mean,
     wrap_deg,
 )
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.profile import DetectorParams, Profile
 
-__all__ = ["ACC_SMOOTHING_S", "FaultDraft", "goto_faults", "sort_key", "to_record"]
+__all__ = [
+    "ACC_SMOOTHING_S",
+    "FaultDraft",
+    "GotoRules",
+    "goto_faults",
+    "sort_key",
+    "to_record",
+]
 
 ACC_SMOOTHING_S = 0.2
 """Trailing mean over the IMU's horizontal acceleration, so one noisy sample is not a fault. [s]"""
@@ -75,17 +83,42 @@ def _yaw_deg(qz: Floats, qw: Floats) -> Floats:
     return np.asarray(np.degrees(2.0 * np.arctan2(qz, qw)), dtype=np.float64)
 
 
-def _window(frame: pd.DataFrame, start_ns: int, stop_ns: int) -> pd.DataFrame:
-    index = frame.index.to_numpy(dtype=np.int64)
-    lo, hi = np.searchsorted(index, [start_ns, stop_ns], side="left")
-    return frame.iloc[int(lo) : int(hi)]
+class _Track:
+    """A frame's log times and the float columns GoTo reads, as numpy arrays, taken once.
+
+    A run's window is a slice of these (the same samples `DataFrame.iloc` would give), so the
+    rules of each run cost no pandas indexing.
+    """
+
+    def __init__(self, t_ns: Ints, columns: dict[str, Floats]) -> None:
+        self.t_ns = t_ns
+        self.columns = columns
+
+    @staticmethod
+    def of(frame: pd.DataFrame | None, columns: tuple[str, ...]) -> _Track | None:
+        """The track of a frame (None for none), with those of ``columns`` it has."""
+        if frame is None:
+            return None
+        t_ns = frame.index.to_numpy(dtype=np.int64)
+        values = {c: frame[c].to_numpy(dtype=np.float64) for c in columns if c in frame.columns}
+        return _Track(t_ns, values)
+
+    def window(self, start_ns: int, stop_ns: int) -> _Track:
+        """The samples logged in [start, stop)."""
+        lo, hi = (int(i) for i in np.searchsorted(self.t_ns, [start_ns, stop_ns], side="left"))
+        return _Track(self.t_ns[lo:hi], {c: v[lo:hi] for c, v in self.columns.items()})
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+    def __getitem__(self, column: str) -> Floats:
+        return self.columns[column]
 
 
-class _Source:
-    """Decides hardware or software from thruster command against feedback."""
+class _Thrust:
+    """Thruster feedback against the command in force: computed once per recording."""
 
-    def __init__(self, frames: dict[str, pd.DataFrame], params: DetectorParams) -> None:
-        self.params = params
+    def __init__(self, frames: Mapping[str, pd.DataFrame]) -> None:
         cmd, fb = frames.get("thrust_cmd"), frames.get("thrust_fb")
         self.available = (
             cmd is not None
@@ -95,9 +128,11 @@ class _Source:
             and not _lacks(cmd, _THRUST, "thrust_cmd.")
             and not _lacks(fb, _THRUST, "thrust_fb.")
         )
+        self.t_ns: Ints = np.zeros(0, dtype=np.int64)
+        self.dev: Floats = np.zeros(0)
+        self.widths: Ints = np.zeros(0, dtype=np.int64)
+        self.sorted = True
         if cmd is None or fb is None or not self.available:
-            self.t_ns: Ints = np.zeros(0, dtype=np.int64)
-            self.dev: Floats = np.zeros(0)
             return
         t_cmd = cmd.index.to_numpy(dtype=np.int64)
         t_fb = fb.index.to_numpy(dtype=np.int64)
@@ -109,18 +144,40 @@ class _Source:
             f = fb[side].to_numpy(dtype=np.float64)
             dev = np.fmax(dev, np.abs(f - c))
         self.t_ns, self.dev = t_fb, dev
+        self.sorted = bool(np.all(t_fb[1:] >= t_fb[:-1]))
+        self.widths = np.diff(t_fb, append=t_fb[-1])  # sample-and-hold, as `time_above`
+
+    def span(self, start_ns: int, stop_ns: int) -> slice | Bools:
+        """The feedback samples logged in [start, stop]: a slice when the times are sorted."""
+        if self.sorted:
+            lo = int(np.searchsorted(self.t_ns, start_ns, side="left"))
+            hi = int(np.searchsorted(self.t_ns, stop_ns, side="right"))
+            return slice(lo, max(lo, hi))
+        return (self.t_ns >= start_ns) & (self.t_ns <= stop_ns)
+
+
+class _Source:
+    """Decides hardware or software from thruster command against feedback."""
+
+    def __init__(self, thrust: _Thrust, params: DetectorParams) -> None:
+        self.params = params
+        self.thrust = thrust
+        self.available = thrust.available
 
     def decide(self, start_ns: int, stop_ns: int) -> tuple[FaultSource, dict[str, float | str]]:
         """Source of a fault raised at ``stop_ns`` whose window began at ``start_ns``."""
         if not self.available:
             return FaultSource.UNKNOWN, {"source_reason": "no thruster command and feedback"}
-        inside = (self.t_ns >= start_ns) & (self.t_ns <= stop_ns)
-        if inside.sum() < 2:
+        thrust = self.thrust
+        inside = thrust.span(start_ns, stop_ns)
+        dev = thrust.dev[inside]
+        if len(dev) < 2:
             return FaultSource.UNKNOWN, {"source_reason": "thruster data missing in the window"}
-        departed = self.dev > self.params.thrust_tolerance
-        seconds = time_above(self.t_ns, departed, start_ns, stop_ns)
+        departed = dev > self.params.thrust_tolerance
+        # `time_above` over the window: the held widths of the samples inside it. [ns]
+        seconds = float(thrust.widths[inside][departed].sum()) / 1e9
         evidence: dict[str, float | str] = {
-            "thrust_max_deviation": float(self.dev[inside].max()),
+            "thrust_max_deviation": float(dev.max()),
             "thrust_departed_s": seconds,
         }
         if seconds >= self.params.thrust_min_s:
@@ -204,77 +261,100 @@ def goto_faults(
     Returns:
         Fault drafts (ids are assigned by the caller) and UNKNOWN intervals.
     """
-    params = profile.detectors.get(run.skill, DetectorParams())
-    p = run.params
-    tol_m, tol_deg = p["tolerance_m"], p["tolerance_deg"]
-    p1_ns, p2_ns = int(p["p1_s"] * _NS), int(p["p2_s"] * _NS)
-    source = _Source(frames, params)
-    drafts: list[FaultDraft] = []
-    unknown: list[Unknown] = []
-
-    odom = frames.get("odom")
-    goal_frame = frames.get("goal")
-    goal = None
-    gaps = _lacks(odom, _POSE, "odom.") + _lacks(goal_frame, _POSE, "goal.")
-    if not gaps:
-        goal = _goal(goal_frame, run.start_ns, run_stop_ns)
-    if gaps:
-        reason = "the profile maps no column " + ", ".join(gaps) + " that GoTo's rules read"
-        for prim in ("line", "rotation"):
-            unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
-    elif odom is not None and goal is not None:
-        drafts += _motion_faults(
-            _window(odom, run.start_ns, run_stop_ns + 1),
-            goal,
-            tol_m,
-            tol_deg,
-            p1_ns,
-            params,
-            source,
-        )
-    else:
-        missing = "odom data" if odom is None else "goal for this run"
-        for prim in ("line", "rotation"):
-            reason = f"no {missing}"
-            unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
-
-    imu = frames.get("imu")
-    imu_gaps = _lacks(imu, _ACCEL, "imu.")
-    if imu_gaps:
-        reason = "the profile maps no column " + ", ".join(imu_gaps) + " that GoTo's rules read"
-        unknown.append(
-            Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, reason)
-        )
-    elif imu is not None:
-        drafts += _acceleration_faults(
-            _window(imu, run.start_ns, run_stop_ns + 1), p["a_max_mps2"], p2_ns, run_stop_ns, source
-        )
-    else:
-        unknown.append(
-            Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, "no imu data")
-        )
-
-    drafts += _timeout_faults(run, run_stop_ns, drafts, profile)
-    return drafts, unknown
+    return GotoRules(frames)(run, run_stop_ns, profile)
 
 
-def _goal(
-    goal: pd.DataFrame | None, start_ns: int, stop_ns: int
-) -> tuple[float, float, float] | None:
+class GotoRules:
+    """GoTo's rules bound to one recording's frames (`goto_faults` for each of its runs).
+
+    What does not depend on the run is taken once: the thruster deviation over the whole
+    recording and the arrays of the frames the rules read. Each run then reads slices of them.
+    """
+
+    def __init__(self, frames: Mapping[str, pd.DataFrame]) -> None:
+        self.thrust = _Thrust(frames)
+        odom, goal, imu = frames.get("odom"), frames.get("goal"), frames.get("imu")
+        self.pose_gaps = _lacks(odom, _POSE, "odom.") + _lacks(goal, _POSE, "goal.")
+        self.imu_gaps = _lacks(imu, _ACCEL, "imu.")
+        self.odom = _Track.of(odom, _POSE)
+        self.goal = _Track.of(goal, _POSE)
+        self.imu = _Track.of(imu, _ACCEL)
+
+    def __call__(
+        self, run: SkillRun, run_stop_ns: int, profile: Profile
+    ) -> tuple[list[FaultDraft], list[Unknown]]:
+        """Rebuild the faults of one GoTo execution (see `goto_faults`)."""
+        params = profile.detectors.get(run.skill, DetectorParams())
+        p = run.params
+        tol_m, tol_deg = p["tolerance_m"], p["tolerance_deg"]
+        p1_ns, p2_ns = int(p["p1_s"] * _NS), int(p["p2_s"] * _NS)
+        source = _Source(self.thrust, params)
+        drafts: list[FaultDraft] = []
+        unknown: list[Unknown] = []
+
+        odom = self.odom
+        goal = None
+        gaps = self.pose_gaps
+        if not gaps:
+            goal = _goal(self.goal, run.start_ns, run_stop_ns)
+        if gaps:
+            reason = "the profile maps no column " + ", ".join(gaps) + " that GoTo's rules read"
+            for prim in ("line", "rotation"):
+                unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
+        elif odom is not None and goal is not None:
+            drafts += _motion_faults(
+                odom.window(run.start_ns, run_stop_ns + 1),
+                goal,
+                tol_m,
+                tol_deg,
+                p1_ns,
+                params,
+                source,
+            )
+        else:
+            missing = "odom data" if odom is None else "goal for this run"
+            for prim in ("line", "rotation"):
+                reason = f"no {missing}"
+                unknown.append(Unknown(run.skill, prim, run.start_ns, run_stop_ns, reason))
+
+        imu = self.imu
+        imu_gaps = self.imu_gaps
+        if imu_gaps:
+            reason = "the profile maps no column " + ", ".join(imu_gaps) + " that GoTo's rules read"
+            unknown.append(
+                Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, reason)
+            )
+        elif imu is not None:
+            drafts += _acceleration_faults(
+                imu.window(run.start_ns, run_stop_ns + 1),
+                p["a_max_mps2"],
+                p2_ns,
+                run_stop_ns,
+                source,
+            )
+        else:
+            unknown.append(
+                Unknown(run.skill, "acceleration_control", run.start_ns, run_stop_ns, "no imu data")
+            )
+
+        drafts += _timeout_faults(run, run_stop_ns, drafts, profile)
+        return drafts, unknown
+
+
+def _goal(goal: _Track | None, start_ns: int, stop_ns: int) -> tuple[float, float, float] | None:
     """The goal in force for a run: the last one published up to one second after its start."""
     if goal is None or len(goal) == 0:
         return None
-    index = goal.index.to_numpy(dtype=np.int64)
-    candidates = np.flatnonzero(index <= min(start_ns + _NS, stop_ns))
+    candidates = np.flatnonzero(goal.t_ns <= min(start_ns + _NS, stop_ns))
     if len(candidates) == 0:
         return None
-    row = goal.iloc[int(candidates[-1])]
-    theta = float(_yaw_deg(np.asarray([row["qz"]]), np.asarray([row["qw"]]))[0])
-    return float(row["x_m"]), float(row["y_m"]), theta
+    i = int(candidates[-1])
+    theta = float(_yaw_deg(goal["qz"][i : i + 1], goal["qw"][i : i + 1])[0])
+    return float(goal["x_m"][i]), float(goal["y_m"][i]), theta
 
 
 def _motion_faults(
-    odom: pd.DataFrame,
+    odom: _Track,
     goal: tuple[float, float, float],
     tol_m: float,
     tol_deg: float,
@@ -284,9 +364,9 @@ def _motion_faults(
 ) -> list[FaultDraft]:
     if len(odom) < 2:
         return []
-    t = odom.index.to_numpy(dtype=np.int64)
-    x, y = odom["x_m"].to_numpy(np.float64), odom["y_m"].to_numpy(np.float64)
-    yaw = _yaw_deg(odom["qz"].to_numpy(np.float64), odom["qw"].to_numpy(np.float64))
+    t = odom.t_ns
+    x, y = odom["x_m"], odom["y_m"]
+    yaw = _yaw_deg(odom["qz"], odom["qw"])
     gx, gy, gtheta = goal
     distance = np.hypot(gx - x, gy - y)
     bearing = np.degrees(np.arctan2(gy - y, gx - x))
@@ -348,12 +428,12 @@ def _motion_faults(
 
 
 def _acceleration_faults(
-    imu: pd.DataFrame, a_max: float, p2_ns: int, run_stop_ns: int, source: _Source
+    imu: _Track, a_max: float, p2_ns: int, run_stop_ns: int, source: _Source
 ) -> list[FaultDraft]:
     if len(imu) < 2:
         return []
-    t = imu.index.to_numpy(dtype=np.int64)
-    horizontal = np.hypot(imu["ax_mps2"].to_numpy(np.float64), imu["ay_mps2"].to_numpy(np.float64))
+    t = imu.t_ns
+    horizontal = np.hypot(imu["ax_mps2"], imu["ay_mps2"])
     smooth = trailing_mean(t, horizontal, int(ACC_SMOOTHING_S * _NS))
     drafts = []
     for a, b in episodes(smooth > a_max):

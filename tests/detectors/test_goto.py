@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from safety_audit.detectors import detect, skill_runs
-from safety_audit.detectors.goto import _healed
+from safety_audit.detectors.goto import _healed, _Source, _Thrust
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.profile import load_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
@@ -250,3 +250,50 @@ def test_a_run_without_vn_is_still_assessed() -> None:
     detection = detect(dataclasses.replace(signals, frames=frames), profile)
     assert detection.unknown == ()
     assert "vn_mps" not in detection.runs[0].params
+
+
+def _reference_decide(
+    t_fb: np.ndarray, dev: np.ndarray, tolerance: float, start: int, stop: int
+) -> tuple[int, float, float] | None:
+    """The source window as the rule first read it: masks over the whole recording."""
+    inside = (t_fb >= start) & (t_fb <= stop)
+    if inside.sum() < 2:
+        return None
+    widths = np.diff(t_fb, append=t_fb[-1])
+    seconds = float(widths[inside & (dev > tolerance)].sum()) / 1e9
+    return int(inside.sum()), float(dev[inside].max()), seconds
+
+
+@pytest.mark.parametrize("shuffled", [False, True])
+def test_source_window_matches_the_whole_recording_masks(shuffled: bool) -> None:
+    """The source decision read from one precomputed deviation equals the per-fault masks.
+
+    Sorted times (with repeats) take the slice path, unsorted ones the mask path; windows
+    start and stop on samples, between them and outside the recording.
+    """
+    params = PROFILE.detectors["goto"]
+    rng = np.random.default_rng(17)
+    for _ in range(40):
+        n = int(rng.integers(2, 60))
+        t_cmd = np.sort(rng.integers(0, 20 * NS, n))
+        t_fb = np.sort(rng.integers(0, 20 * NS, n))
+        t_fb[rng.random(n) < 0.2] = t_fb[0]  # repeated times
+        t_fb.sort()
+        if shuffled:
+            rng.shuffle(t_fb)
+        cmd = pd.DataFrame({"left": rng.random(n), "right": rng.random(n)}, index=pd.Index(t_cmd))
+        fb = pd.DataFrame({"left": rng.random(n), "right": rng.random(n)}, index=pd.Index(t_fb))
+        thrust = _Thrust({"thrust_cmd": cmd, "thrust_fb": fb})
+        source = _Source(thrust, params)
+        for _ in range(10):
+            a, b = sorted(int(x) for x in rng.choice(np.concatenate([t_fb, [-NS, 30 * NS]]), 2))
+            b += int(rng.integers(0, 2)) * int(rng.integers(1, NS))
+            ref = _reference_decide(thrust.t_ns, thrust.dev, params.thrust_tolerance, a, b)
+            got, evidence = source.decide(a, b)
+            if ref is None:
+                assert got is FaultSource.UNKNOWN
+                continue
+            assert evidence["thrust_max_deviation"] == ref[1]
+            assert evidence["thrust_departed_s"] == ref[2]
+            hardware = ref[2] >= params.thrust_min_s
+            assert got is (FaultSource.HARDWARE if hardware else FaultSource.SOFTWARE)
