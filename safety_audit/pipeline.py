@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
@@ -131,8 +133,9 @@ class AuditResult:
         return dumps(result_to_dict(self))
 
 
+@functools.cache
 def tool_version() -> str:
-    """Return the installed safety-audit version."""
+    """Return the installed safety-audit version (looked up once per process)."""
     try:
         return version("safety-audit")
     except PackageNotFoundError:  # running from a source tree without installing
@@ -152,7 +155,7 @@ def fingerprint(path: Path | str) -> tuple[str, int]:
     return _fingerprint(Path(path))
 
 
-def _fingerprint(path: Path) -> tuple[str, int]:
+def _fingerprint(path: Path, stop: threading.Event | None = None) -> tuple[str, int]:
     digest = hashlib.sha256()
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     size = 0
@@ -161,9 +164,50 @@ def _fingerprint(path: Path) -> tuple[str, int]:
             digest.update(file.relative_to(path).as_posix().encode())
         with file.open("rb") as fh:
             while chunk := fh.read(1 << 20):
+                if stop is not None and stop.is_set():
+                    return "", 0  # abandoned: nobody reads this
                 digest.update(chunk)
                 size += len(chunk)
     return digest.hexdigest(), size
+
+
+class _Fingerprinting:
+    """`_fingerprint` on a second thread while the recording is read and its faults detected.
+
+    Reading a file and SHA-256 release the GIL, so the hash costs no time on a free core.
+    `result` gives the fingerprint or raises what `_fingerprint` raised; leaving the ``with``
+    block (an error while reading) stops the hash at its next MiB and waits for it.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._path = path
+        self._stop = threading.Event()
+        self._out: tuple[str, int] | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="safety-audit-sha256", daemon=True)
+
+    def _run(self) -> None:
+        try:
+            self._out = _fingerprint(self._path, self._stop)
+        except BaseException as err:  # handed over to the caller's thread, raised there
+            self._error = err
+
+    def __enter__(self) -> _Fingerprinting:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if exc[0] is not None:
+            self._stop.set()
+        self._thread.join()
+
+    def result(self) -> tuple[str, int]:
+        """The (hex SHA-256, size [B]) of the recording, once the ``with`` block is left."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        assert self._out is not None
+        return self._out
 
 
 def audit(
@@ -202,11 +246,12 @@ def audit(
     """
     profile = resolve_profile(profile, overrides)
     file = Path(path)
-    signals = extract_signals(
-        file, profile, progress=progress, max_memory_bytes=max_memory_bytes, types=types
-    )
-    detection = detect(signals, profile)
-    sha, size = _fingerprint(file)
+    with _Fingerprinting(file) as fingerprinting:
+        signals = extract_signals(
+            file, profile, progress=progress, max_memory_bytes=max_memory_bytes, types=types
+        )
+        detection = detect(signals, profile)
+    sha, size = fingerprinting.result()
     return assess(file, sha, size, signals, detection, profile)
 
 
