@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -133,13 +131,11 @@ class AuditResult:
         return dumps(result_to_dict(self))
 
 
-@functools.cache
 def tool_version() -> str:
-    """Return the installed safety-audit version (looked up once per process)."""
-    try:
-        return version("safety-audit")
-    except PackageNotFoundError:  # running from a source tree without installing
-        return "0+unknown"
+    """Return the installed safety-audit version (read once per process)."""
+    import safety_audit  # noqa: PLC0415 - the package's own lookup, without importlib.metadata
+
+    return safety_audit.__version__
 
 
 def fingerprint(path: Path | str) -> tuple[str, int]:

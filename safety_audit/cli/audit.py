@@ -192,31 +192,38 @@ def _run_at() -> RunTime:
 
 
 def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> bool:
-    """Write every output asked for; return False when the export lacked Parquet."""
-    from safety_audit.reports import (  # noqa: PLC0415
-        build_report,
-        export_tables,
-        render_html,
-        render_pdf,
-        write_json,
-        write_overlay,
-    )
+    """Write every output asked for; return False when the export lacked Parquet.
 
+    Each writer is imported only when its output is asked for (``--json`` alone loads neither
+    the HTML nor the PDF renderer).
+    """
     if outputs.json_stdout or any(o is not None for o in (outputs.json, outputs.html, outputs.pdf)):
+        from safety_audit.reports import build_report  # noqa: PLC0415
+
         data = build_report(result)
         if outputs.json_stdout:
             from safety_audit.reports import dumps, report_to_dict  # noqa: PLC0415
 
             click.echo(dumps(report_to_dict(data, run_at=run_at)), nl=False)
         if outputs.json is not None:
+            from safety_audit.reports import write_json  # noqa: PLC0415
+
             write_json(data, outputs.json, run_at=run_at)
         if outputs.html is not None:
+            from safety_audit.reports import render_html  # noqa: PLC0415
+
             render_html(data, outputs.html, generated_at=run_at)
         if outputs.pdf is not None:
+            from safety_audit.reports import render_pdf  # noqa: PLC0415
+
             render_pdf(data, outputs.pdf, generated_at=run_at)
     if outputs.mcap is not None:
+        from safety_audit.reports import write_overlay  # noqa: PLC0415
+
         write_overlay(result, outputs.mcap)
     if outputs.export is not None:
+        from safety_audit.reports import export_tables  # noqa: PLC0415
+
         return export_tables(result, outputs.export).parquet
     return True
 

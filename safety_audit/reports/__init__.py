@@ -9,136 +9,85 @@ tuning report (:func:`write_tuning_outputs`) and ``profile explain``'s text and 
 Jinja2 environment and the stylesheet.
 
 Importing this package loads neither matplotlib nor Jinja2; the renderers import them when
-called (STYLE habit 3).
+called (STYLE habit 3). Each public name is imported on first use (PEP 562), with only the
+module it comes from: the audit's ``--json`` loads the report data and the JSON writer, not the
+HTML, PDF, fleet, tuning or replay pages.
 """
 
-from importlib import resources
+from __future__ import annotations
 
-from safety_audit.reports._data import (
-    AdvisoryRow as AdvisoryRow,
-)
-from safety_audit.reports._data import (
-    AnomalyRow as AnomalyRow,
-)
-from safety_audit.reports._data import (
-    Decomposition as Decomposition,
-)
-from safety_audit.reports._data import (
-    FactorRow as FactorRow,
-)
-from safety_audit.reports._data import (
-    FaultRow as FaultRow,
-)
-from safety_audit.reports._data import (
-    IntegrityRow as IntegrityRow,
-)
-from safety_audit.reports._data import (
-    LevelBand as LevelBand,
-)
-from safety_audit.reports._data import (
-    MapMarker as MapMarker,
-)
-from safety_audit.reports._data import (
-    MissionSummary as MissionSummary,
-)
-from safety_audit.reports._data import (
-    ModeInterval as ModeInterval,
-)
-from safety_audit.reports._data import (
-    OutcomeRow as OutcomeRow,
-)
-from safety_audit.reports._data import (
-    PolicyView as PolicyView,
-)
-from safety_audit.reports._data import (
-    Provenance as Provenance,
-)
-from safety_audit.reports._data import (
-    ReportData as ReportData,
-)
-from safety_audit.reports._data import (
-    RequestRow as RequestRow,
-)
-from safety_audit.reports._data import (
-    RunRow as RunRow,
-)
-from safety_audit.reports._data import (
-    RunTime as RunTime,
-)
-from safety_audit.reports._data import (
-    SkillView as SkillView,
-)
-from safety_audit.reports._data import (
-    TaskView as TaskView,
-)
-from safety_audit.reports._data import (
-    ThresholdsView as ThresholdsView,
-)
-from safety_audit.reports._data import (
-    TimelineStep as TimelineStep,
-)
-from safety_audit.reports._data import (
-    TopicRow as TopicRow,
-)
-from safety_audit.reports._data import (
-    TrackView as TrackView,
-)
-from safety_audit.reports._data import (
-    TrajectoryView as TrajectoryView,
-)
-from safety_audit.reports._data import (
-    TransitionRow as TransitionRow,
-)
-from safety_audit.reports._data import (
-    UnknownRow as UnknownRow,
-)
-from safety_audit.reports._data import (
-    VerdictView as VerdictView,
-)
-from safety_audit.reports._data import (
-    build_report as build_report,
-)
-from safety_audit.reports._data import (
-    run_time as run_time,
-)
-from safety_audit.reports._explain import explanation_to_dict as explanation_to_dict
-from safety_audit.reports._explain import format_explanation as format_explanation
-from safety_audit.reports._export import PARQUET_HINT as PARQUET_HINT
-from safety_audit.reports._export import Exported as Exported
-from safety_audit.reports._export import csv_cell as csv_cell
-from safety_audit.reports._export import export_tables as export_tables
-from safety_audit.reports._fleet import FLEET_TEMPLATE as FLEET_TEMPLATE
-from safety_audit.reports._fleet import render_fleet_html as render_fleet_html
-from safety_audit.reports._format import fmt as fmt
-from safety_audit.reports._gallery import GalleryEntry as GalleryEntry
-from safety_audit.reports._gallery import gallery_entry as gallery_entry
-from safety_audit.reports._gallery import render_index as render_index
-from safety_audit.reports._html import render_html as render_html
-from safety_audit.reports._html import render_html_text as render_html_text
-from safety_audit.reports._json import SCHEMA as SCHEMA
-from safety_audit.reports._json import SCHEMA_VERSION as SCHEMA_VERSION
-from safety_audit.reports._json import dumps as dumps
-from safety_audit.reports._json import report_to_dict as report_to_dict
-from safety_audit.reports._json import result_to_dict as result_to_dict
-from safety_audit.reports._json import write_json as write_json
-from safety_audit.reports._overlay import write_overlay as write_overlay
-from safety_audit.reports._pdf import render_pdf as render_pdf
-from safety_audit.reports._replay import REPLAY_SCHEMA as REPLAY_SCHEMA
-from safety_audit.reports._replay import REPLAY_SCHEMA_VERSION as REPLAY_SCHEMA_VERSION
-from safety_audit.reports._replay import REPLAY_TEMPLATE as REPLAY_TEMPLATE
-from safety_audit.reports._replay import render_replay_html as render_replay_html
-from safety_audit.reports._replay import replay_text as replay_text
-from safety_audit.reports._replay import replay_to_dict as replay_to_dict
-from safety_audit.reports._tuning import METRIC_LABELS as METRIC_LABELS
-from safety_audit.reports._tuning import TUNING_SCHEMA as TUNING_SCHEMA
-from safety_audit.reports._tuning import TUNING_SCHEMA_VERSION as TUNING_SCHEMA_VERSION
-from safety_audit.reports._tuning import TUNING_TEMPLATE as TUNING_TEMPLATE
-from safety_audit.reports._tuning import TuningReport as TuningReport
-from safety_audit.reports._tuning import build_tuning_report as build_tuning_report
-from safety_audit.reports._tuning import render_tuning_html as render_tuning_html
-from safety_audit.reports._tuning import sweep_figure as sweep_figure
-from safety_audit.reports._tuning import tuning_document as tuning_document
-from safety_audit.reports._tuning import write_tuning_outputs as write_tuning_outputs
+import importlib
+from importlib import resources
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports each on first use
+    from safety_audit.reports._data import AdvisoryRow as AdvisoryRow
+    from safety_audit.reports._data import AnomalyRow as AnomalyRow
+    from safety_audit.reports._data import Decomposition as Decomposition
+    from safety_audit.reports._data import FactorRow as FactorRow
+    from safety_audit.reports._data import FaultRow as FaultRow
+    from safety_audit.reports._data import IntegrityRow as IntegrityRow
+    from safety_audit.reports._data import LevelBand as LevelBand
+    from safety_audit.reports._data import MapMarker as MapMarker
+    from safety_audit.reports._data import MissionSummary as MissionSummary
+    from safety_audit.reports._data import ModeInterval as ModeInterval
+    from safety_audit.reports._data import OutcomeRow as OutcomeRow
+    from safety_audit.reports._data import PolicyView as PolicyView
+    from safety_audit.reports._data import Provenance as Provenance
+    from safety_audit.reports._data import ReportData as ReportData
+    from safety_audit.reports._data import RequestRow as RequestRow
+    from safety_audit.reports._data import RunRow as RunRow
+    from safety_audit.reports._data import RunTime as RunTime
+    from safety_audit.reports._data import SkillView as SkillView
+    from safety_audit.reports._data import TaskView as TaskView
+    from safety_audit.reports._data import ThresholdsView as ThresholdsView
+    from safety_audit.reports._data import TimelineStep as TimelineStep
+    from safety_audit.reports._data import TopicRow as TopicRow
+    from safety_audit.reports._data import TrackView as TrackView
+    from safety_audit.reports._data import TrajectoryView as TrajectoryView
+    from safety_audit.reports._data import TransitionRow as TransitionRow
+    from safety_audit.reports._data import UnknownRow as UnknownRow
+    from safety_audit.reports._data import VerdictView as VerdictView
+    from safety_audit.reports._data import build_report as build_report
+    from safety_audit.reports._data import run_time as run_time
+    from safety_audit.reports._explain import explanation_to_dict as explanation_to_dict
+    from safety_audit.reports._explain import format_explanation as format_explanation
+    from safety_audit.reports._export import PARQUET_HINT as PARQUET_HINT
+    from safety_audit.reports._export import Exported as Exported
+    from safety_audit.reports._export import csv_cell as csv_cell
+    from safety_audit.reports._export import export_tables as export_tables
+    from safety_audit.reports._fleet import FLEET_TEMPLATE as FLEET_TEMPLATE
+    from safety_audit.reports._fleet import render_fleet_html as render_fleet_html
+    from safety_audit.reports._format import fmt as fmt
+    from safety_audit.reports._gallery import GalleryEntry as GalleryEntry
+    from safety_audit.reports._gallery import gallery_entry as gallery_entry
+    from safety_audit.reports._gallery import render_index as render_index
+    from safety_audit.reports._html import render_html as render_html
+    from safety_audit.reports._html import render_html_text as render_html_text
+    from safety_audit.reports._json import SCHEMA as SCHEMA
+    from safety_audit.reports._json import SCHEMA_VERSION as SCHEMA_VERSION
+    from safety_audit.reports._json import dumps as dumps
+    from safety_audit.reports._json import report_to_dict as report_to_dict
+    from safety_audit.reports._json import result_to_dict as result_to_dict
+    from safety_audit.reports._json import write_json as write_json
+    from safety_audit.reports._overlay import write_overlay as write_overlay
+    from safety_audit.reports._pdf import render_pdf as render_pdf
+    from safety_audit.reports._replay import REPLAY_SCHEMA as REPLAY_SCHEMA
+    from safety_audit.reports._replay import REPLAY_SCHEMA_VERSION as REPLAY_SCHEMA_VERSION
+    from safety_audit.reports._replay import REPLAY_TEMPLATE as REPLAY_TEMPLATE
+    from safety_audit.reports._replay import render_replay_html as render_replay_html
+    from safety_audit.reports._replay import replay_text as replay_text
+    from safety_audit.reports._replay import replay_to_dict as replay_to_dict
+    from safety_audit.reports._tuning import METRIC_LABELS as METRIC_LABELS
+    from safety_audit.reports._tuning import TUNING_SCHEMA as TUNING_SCHEMA
+    from safety_audit.reports._tuning import TUNING_SCHEMA_VERSION as TUNING_SCHEMA_VERSION
+    from safety_audit.reports._tuning import TUNING_TEMPLATE as TUNING_TEMPLATE
+    from safety_audit.reports._tuning import TuningReport as TuningReport
+    from safety_audit.reports._tuning import build_tuning_report as build_tuning_report
+    from safety_audit.reports._tuning import render_tuning_html as render_tuning_html
+    from safety_audit.reports._tuning import sweep_figure as sweep_figure
+    from safety_audit.reports._tuning import tuning_document as tuning_document
+    from safety_audit.reports._tuning import write_tuning_outputs as write_tuning_outputs
 
 __all__ = [
     "FLEET_TEMPLATE",
@@ -215,3 +164,93 @@ __all__ = [
 def schema_path() -> str:
     """Return the path of the shipped JSON Schema of the result (``result.schema.json``)."""
     return str(resources.files("safety_audit.reports") / "result.schema.json")
+
+
+_LAZY = {
+    "AdvisoryRow": "safety_audit.reports._data",
+    "AnomalyRow": "safety_audit.reports._data",
+    "Decomposition": "safety_audit.reports._data",
+    "Exported": "safety_audit.reports._export",
+    "FLEET_TEMPLATE": "safety_audit.reports._fleet",
+    "FactorRow": "safety_audit.reports._data",
+    "FaultRow": "safety_audit.reports._data",
+    "GalleryEntry": "safety_audit.reports._gallery",
+    "IntegrityRow": "safety_audit.reports._data",
+    "LevelBand": "safety_audit.reports._data",
+    "METRIC_LABELS": "safety_audit.reports._tuning",
+    "MapMarker": "safety_audit.reports._data",
+    "MissionSummary": "safety_audit.reports._data",
+    "ModeInterval": "safety_audit.reports._data",
+    "OutcomeRow": "safety_audit.reports._data",
+    "PARQUET_HINT": "safety_audit.reports._export",
+    "PolicyView": "safety_audit.reports._data",
+    "Provenance": "safety_audit.reports._data",
+    "REPLAY_SCHEMA": "safety_audit.reports._replay",
+    "REPLAY_SCHEMA_VERSION": "safety_audit.reports._replay",
+    "REPLAY_TEMPLATE": "safety_audit.reports._replay",
+    "ReportData": "safety_audit.reports._data",
+    "RequestRow": "safety_audit.reports._data",
+    "RunRow": "safety_audit.reports._data",
+    "RunTime": "safety_audit.reports._data",
+    "SCHEMA": "safety_audit.reports._json",
+    "SCHEMA_VERSION": "safety_audit.reports._json",
+    "SkillView": "safety_audit.reports._data",
+    "TUNING_SCHEMA": "safety_audit.reports._tuning",
+    "TUNING_SCHEMA_VERSION": "safety_audit.reports._tuning",
+    "TUNING_TEMPLATE": "safety_audit.reports._tuning",
+    "TaskView": "safety_audit.reports._data",
+    "ThresholdsView": "safety_audit.reports._data",
+    "TimelineStep": "safety_audit.reports._data",
+    "TopicRow": "safety_audit.reports._data",
+    "TrackView": "safety_audit.reports._data",
+    "TrajectoryView": "safety_audit.reports._data",
+    "TransitionRow": "safety_audit.reports._data",
+    "TuningReport": "safety_audit.reports._tuning",
+    "UnknownRow": "safety_audit.reports._data",
+    "VerdictView": "safety_audit.reports._data",
+    "build_report": "safety_audit.reports._data",
+    "build_tuning_report": "safety_audit.reports._tuning",
+    "csv_cell": "safety_audit.reports._export",
+    "dumps": "safety_audit.reports._json",
+    "explanation_to_dict": "safety_audit.reports._explain",
+    "export_tables": "safety_audit.reports._export",
+    "fmt": "safety_audit.reports._format",
+    "format_explanation": "safety_audit.reports._explain",
+    "gallery_entry": "safety_audit.reports._gallery",
+    "render_fleet_html": "safety_audit.reports._fleet",
+    "render_html": "safety_audit.reports._html",
+    "render_html_text": "safety_audit.reports._html",
+    "render_index": "safety_audit.reports._gallery",
+    "render_pdf": "safety_audit.reports._pdf",
+    "render_replay_html": "safety_audit.reports._replay",
+    "render_tuning_html": "safety_audit.reports._tuning",
+    "replay_text": "safety_audit.reports._replay",
+    "replay_to_dict": "safety_audit.reports._replay",
+    "report_to_dict": "safety_audit.reports._json",
+    "result_to_dict": "safety_audit.reports._json",
+    "run_time": "safety_audit.reports._data",
+    "sweep_figure": "safety_audit.reports._tuning",
+    "tuning_document": "safety_audit.reports._tuning",
+    "write_json": "safety_audit.reports._json",
+    "write_overlay": "safety_audit.reports._overlay",
+    "write_tuning_outputs": "safety_audit.reports._tuning",
+}
+"""Each public name imported on first use, and the module of this package it comes from."""
+
+
+if not TYPE_CHECKING:  # hidden from mypy, which would otherwise accept any name of the package
+
+    def __getattr__(name: str) -> object:
+        """Import a public name on first use (PEP 562), and keep it for the next."""
+        module = _LAZY.get(name)
+        if module is None:
+            msg = f"module {__name__!r} has no attribute {name!r}"
+            raise AttributeError(msg)
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value  # the next access is a plain attribute
+        return value
+
+
+def __dir__() -> list[str]:
+    """The public names, the not yet imported ones too (for completion in a notebook)."""
+    return sorted({*globals(), *__all__})
