@@ -213,9 +213,9 @@ def _task_floor_ros1(path: Path) -> int:
 def _task_noop(path: Path) -> int:
     """The interpreter with the audit's imports, for the baseline of peak RSS."""
     import safety_audit.pipeline
-    import safety_audit.reports
+    from safety_audit.reports import build_report, write_json  # the package imports them lazily
 
-    del safety_audit
+    del safety_audit, build_report, write_json
 
     return 0
 
