@@ -187,9 +187,7 @@ def detect(signals: Signals, profile: Profile) -> Detection:
     for run in runs:
         stop_ns = run.end_ns if run.end_ns is not None else signals.end_ns
         skill = profile.skills[run.skill]
-        rule = bound.get(run.skill)
-        if rule is None and run.skill in _RULES:
-            rule = bound[run.skill] = _RULES[run.skill](frames)
+        bind = _RULES.get(run.skill)
         monitored = {p.name for p in skill.primitives if p.monitors}
         if monitored:
             records, gaps = monitor_faults(
@@ -197,7 +195,7 @@ def detect(signals: Signals, profile: Profile) -> Detection:
             )
             found.extend(records)
             unknown.extend(gaps)
-        if rule is None:
+        if bind is None:
             for prim in skill.primitives:
                 if prim.name not in monitored:
                     reason = f"no detector rules for {run.skill}.{prim.name}"
@@ -210,6 +208,9 @@ def detect(signals: Signals, profile: Profile) -> Detection:
                 reason = "skill parameters missing: " + ", ".join(missing)
                 unknown.append(Unknown(run.skill, prim.name, run.start_ns, stop_ns, reason))
             continue
+        rule = bound.get(run.skill)
+        if rule is None:
+            rule = bound[run.skill] = bind(frames)
         drafts, gaps = rule(run, stop_ns, profile)
         unknown.extend(gaps)
         unknown.extend(_unknown_from_integrity(signals, profile, run, stop_ns))

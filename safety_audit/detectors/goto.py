@@ -276,9 +276,10 @@ class GotoRules:
         odom, goal, imu = frames.get("odom"), frames.get("goal"), frames.get("imu")
         self.pose_gaps = _lacks(odom, _POSE, "odom.") + _lacks(goal, _POSE, "goal.")
         self.imu_gaps = _lacks(imu, _ACCEL, "imu.")
-        self.odom = _Track.of(odom, _POSE)
-        self.goal = _Track.of(goal, _POSE)
-        self.imu = _Track.of(imu, _ACCEL)
+        # Taken only where the rules will read them (a frame lacking a column is UNKNOWN).
+        self.odom = _Track.of(odom, _POSE) if not self.pose_gaps else None
+        self.goal = _Track.of(goal, _POSE) if not self.pose_gaps else None
+        self.imu = _Track.of(imu, _ACCEL) if not self.imu_gaps else None
 
     def __call__(
         self, run: SkillRun, run_stop_ns: int, profile: Profile
