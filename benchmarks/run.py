@@ -333,9 +333,37 @@ TASKS = {
 }
 
 
+_OURS_IMPORTS = (
+    "safety_audit.pipeline",
+    "safety_audit.profile",
+    "safety_audit.readers._extract",
+    "safety_audit.reports._json",
+)
+PRELOAD = {
+    "mcap_bare": ("mcap.reader",),
+    "mcap_ros2": ("mcap.reader", "mcap_ros2.decoder"),
+    "rosbags": ("rosbags.highlevel",),
+    "rosbags_df": ("rosbags.highlevel", "rosbags.dataframe"),
+    "floor_mcap": ("lz4.frame", "zstandard"),
+    "floor_ros1": ("lz4.frame",),
+    "floor_ros2": ("sqlite3", "yaml", "zstandard"),
+    "extract": _OURS_IMPORTS,
+    "library": _OURS_IMPORTS,
+    "audit": _OURS_IMPORTS,
+    "audit_html": (*_OURS_IMPORTS, "safety_audit.reports._html", "safety_audit.reports._figures"),
+    "audit_pdf": (*_OURS_IMPORTS, "safety_audit.reports._pdf", "safety_audit.reports._figures"),
+}
+"""What each task imports, done before its clock starts: a row times the operation, not the
+imports (the whole-process row and the ``noop`` task show those)."""
+
+
 def child(task: str, path: str) -> None:
     """Run one task on one file; print its time and result as one JSON line."""
+    import importlib
+
     function = TASKS[task]
+    for module in PRELOAD.get(task, ()):
+        importlib.import_module(module)
     started = time.perf_counter()
     count = function(Path(path))
     seconds = time.perf_counter() - started
