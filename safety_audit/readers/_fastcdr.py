@@ -28,9 +28,10 @@ from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
+from numpy.lib.stride_tricks import sliding_window_view
 from rosbags.typesys.store import Typestore
 
-__all__ = ["Decoded", "Encoding", "MessageLayout"]
+__all__ = ["Decoded", "Encoding", "MessageLayout", "gather_rows"]
 
 Encoding = Literal["cdr", "ros1"]
 _Desc = tuple[Any, Any]
@@ -734,7 +735,7 @@ class MessageLayout:
                         break
                     end = max(end, stop)
                     j += 1
-                rows = buf[(base + first)[:, None] + np.arange(end - first)]
+                rows = gather_rows(buf, base + first, end - first)
                 for k, slot in items[i:j]:
                     spec = self._slots[slot]
                     part = np.ascontiguousarray(rows[:, k - first : k - first + spec.size])
@@ -760,6 +761,20 @@ def _all_found(ops: Sequence[_Op], count: int) -> bool:
     return all(s in seen for s in range(count))
 
 
+def gather_rows(buf: U8Array, starts: Int64Array, width: int) -> U8Array:
+    """The rows ``buf[s : s + width]`` for every ``s`` of ``starts``, as one (n, width) array.
+
+    Gathered through a sliding-window view of ``buf`` (one row copy per start, no index array
+    of ``n * width``), with the bounds of ``buf[starts[:, None] + np.arange(width)]``: an
+    ``IndexError`` when a row would run past the buffer.
+    """
+    if width <= 0 or width > len(buf):
+        rows: U8Array = buf[starts[:, None] + np.arange(width)]
+        return rows
+    window: U8Array = sliding_window_view(buf, width)[starts]
+    return window
+
+
 def _pos(rel: Int64Array | None, k: int, n: int) -> Int64Array:
     if rel is None:
         return np.full(n, k, dtype=np.int64)
@@ -773,7 +788,7 @@ def _read_u32(
     if bool((pos + 4 > avail).any()):
         raise _RejectedError
     at = origin + pos
-    raw = buf[at[:, None] + np.arange(4)]
+    raw = gather_rows(buf, at, 4)
     return np.ascontiguousarray(raw).view(dtype).reshape(-1).astype(np.int64)
 
 
@@ -785,7 +800,7 @@ def _dtype(spec: _Slot, little: bool) -> np.dtype[np.generic]:
 
 
 def _take(buf: U8Array, pos: Int64Array, spec: _Slot, little: bool) -> np.ndarray:
-    raw = buf[pos[:, None] + np.arange(spec.size)]
+    raw = gather_rows(buf, pos, spec.size)
     return np.ascontiguousarray(raw).view(_dtype(spec, little)).reshape(-1)
 
 
@@ -815,7 +830,7 @@ def _strings(
                 if target is not None:
                     target[which[index[chosen]]] = ""
                 continue
-            rows = buf[start[chosen][:, None] + np.arange(size)]
+            rows = gather_rows(buf, start[chosen], size)
             if target is None and int(rows.max()) < 0x80:
                 continue  # ASCII: valid UTF-8, and nobody needs the text
             if len(chosen) < _DEDUPE_MIN:

@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Generator, Iterator, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import closing
+from contextvars import copy_context
 from dataclasses import dataclass, field
 from io import BytesIO
 from typing import BinaryIO
@@ -30,6 +33,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Schema
 
 from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
+from safety_audit.readers._fastcdr import gather_rows
 
 __all__ = ["ChannelRows", "ChunkGroup", "ScanError", "scan_chunks"]
 
@@ -202,7 +206,7 @@ def _index_chunk(
     if int(raw_offsets.max()) > size - _RECORD_HEAD - _MESSAGE_FIXED:
         raise ScanError("message index offset past the chunk")
     off = raw_offsets.astype(np.int64)
-    head = u8[off[:, None] + np.arange(_RECORD_HEAD + _MESSAGE_FIXED)]
+    head = gather_rows(u8, off, _RECORD_HEAD + _MESSAGE_FIXED)
     if (head[:, 0] != _OP_MESSAGE).any():
         raise ScanError("message index points at a non-message record")
     declared = np.ascontiguousarray(head[:, 1:9]).view(_U64_LE).reshape(-1)
@@ -245,7 +249,8 @@ def scan_chunks(
     """Yield the wanted channels' messages, a group of decompressed chunks at a time.
 
     Reads the chunks whose index lists a wanted channel (the ones the library reads), in file
-    order, so each channel's rows come out in file order too.
+    order, so each channel's rows come out in file order too. The next chunk decompresses on a
+    second thread while this one is indexed (see :func:`_chunks`).
 
     Raises:
         ScanError: Some chunk cannot be scanned safely (raised before its group is yielded).
@@ -260,31 +265,75 @@ def scan_chunks(
                 raise ScanError("a chunk declares a size over the decompression limit")
             chosen.append(index)
     chosen.sort(key=lambda c: c.chunk_start_offset)
+    groups: list[tuple[list[ChunkIndex], int]] = []
     planned: list[ChunkIndex] = []
     planned_bytes = 0
     for index in chosen:
         planned.append(index)
         planned_bytes += index.uncompressed_size
         if planned_bytes >= group_bytes:
-            yield _read_group(stream, planned, planned_bytes, wanted)
+            groups.append((planned, planned_bytes))
             planned, planned_bytes = [], 0
     if planned:
-        yield _read_group(stream, planned, planned_bytes, wanted)
+        groups.append((planned, planned_bytes))
+    with closing(_chunks(stream, chosen)) as chunks:
+        for indexes, size in groups:
+            yield _read_group(chunks, indexes, size, wanted)
+
+
+def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
+    """The chunk record and the message index records after it, as the file holds them."""
+    stream.seek(index.chunk_start_offset)
+    raw = stream.read(index.chunk_length + index.message_index_length)
+    if len(raw) < index.chunk_length:
+        raise ScanError("chunk past the end of the file")
+    return raw
+
+
+def _chunks(
+    stream: BinaryIO, indexes: Sequence[ChunkIndex]
+) -> Generator[tuple[ChunkIndex, bytes, bytes], None, None]:
+    """Each chunk's (index, raw records, decompressed data), in order, one chunk ahead.
+
+    The file is read here, on the caller's thread; the decompression and the CRC of the next
+    chunk (zstd, lz4 and zlib release the GIL) run on one worker thread while the caller
+    indexes and decodes this one. So at most two chunks are held at once: the one yielded and
+    the one decompressing, each within :func:`decompression_limit` of the budget in force (the
+    worker runs in a copy of the caller's context, where that budget is set).
+    """
+    if not indexes:
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk") as pool:
+
+        def start(index: ChunkIndex) -> tuple[ChunkIndex, bytes, Future[tuple[bytes, int]]]:
+            raw = _read_raw(stream, index)
+            return index, raw, pool.submit(copy_context().run, _parse_chunk, raw, index)
+
+        pending = start(indexes[0])
+        try:
+            for following in [*indexes[1:], None]:
+                index, raw, future = pending
+                data, _ = future.result()
+                if following is not None:
+                    pending = start(following)
+                yield index, raw, data
+        finally:
+            pending[2].cancel()
 
 
 def _read_group(
-    stream: BinaryIO, indexes: list[ChunkIndex], size: int, wanted: frozenset[int]
+    chunks: Iterator[tuple[ChunkIndex, bytes, bytes]],
+    indexes: list[ChunkIndex],
+    size: int,
+    wanted: frozenset[int],
 ) -> ChunkGroup:
-    """Decompress the chunks into one buffer; find the wanted channels' messages in it."""
+    """Take the next chunks into one buffer; find the wanted channels' messages in it."""
     buffer = np.empty(size, dtype=np.uint8)
     parts: dict[int, list[tuple[Int64Array, ...]]] = {}
     base = 0
-    for index in indexes:
-        stream.seek(index.chunk_start_offset)
-        raw = stream.read(index.chunk_length + index.message_index_length)
-        if len(raw) < index.chunk_length:
-            raise ScanError("chunk past the end of the file")
-        data, _ = _parse_chunk(raw, index)
+    for expected in indexes:
+        index, raw, data = next(chunks)
+        assert index is expected
         if base + len(data) > size:
             raise ScanError("chunk larger than its index says")
         rows = _index_chunk(data, _message_indexes(raw, index), wanted)

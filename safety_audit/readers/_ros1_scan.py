@@ -41,6 +41,7 @@ from safety_audit.readers._bounded import (
     read_at,
 )
 from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
+from safety_audit.readers._fastcdr import gather_rows
 
 __all__ = [
     "NO_MESSAGES_START",
@@ -325,8 +326,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 
 
 def _gather(u8: npt.NDArray[np.uint8], positions: Int64Array, width: int) -> npt.NDArray[np.uint8]:
-    rows: npt.NDArray[np.uint8] = u8[positions[:, None] + np.arange(width)]
-    return rows
+    return gather_rows(u8, positions, width)
 
 
 def _u32(u8: npt.NDArray[np.uint8], positions: Int64Array) -> Int64Array:
