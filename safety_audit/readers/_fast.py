@@ -39,7 +39,6 @@ from safety_audit.readers._decode import (
     DefinitionFormat,
     TypeRegistry,
     ros2_msgtype,
-    store_by_distro,
 )
 from safety_audit.readers._fastcdr import Encoding, MessageLayout
 from safety_audit.readers._fields import compile_path, header_stamp_ns, leaf
@@ -478,7 +477,7 @@ def _read_mcap(
             channel = summary.channels[cid]
             if channel.topic in requests:
                 by_topic.setdefault(channel.topic, []).append(channel)
-        registry = TypeRegistry(user=source.user_types)
+        registry = source.type_registry
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
         limit = _row_limit(path)
         topics: dict[str, _Topic] = {}
@@ -540,7 +539,7 @@ def _read_ros2(
         bag = open_bag2(folder)
     except Bag2Error:
         return {}
-    registry = TypeRegistry(fallback=store_by_distro(bag.distro), user=source.user_types)
+    registry = source.type_registry
     limit = _row_limit(folder)
     topics: dict[str, _Topic] = {}
     for topic, request in requests.items():
@@ -621,7 +620,7 @@ def _read_ros1(
         types: dict[str, set[str]] = {c.topic: set() for c in bag.connections}
         for conn in bag.connections:
             types[conn.topic].add(conn.msgtype)
-        registry = TypeRegistry(user=source.user_types)
+        registry = source.type_registry
         limit = _row_limit(source.path)
         topics: dict[str, _Topic] = {}
         for topic, conns in by_topic.items():

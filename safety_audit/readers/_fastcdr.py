@@ -764,15 +764,25 @@ def _all_found(ops: Sequence[_Op], count: int) -> bool:
 def gather_rows(buf: U8Array, starts: Int64Array, width: int) -> U8Array:
     """The rows ``buf[s : s + width]`` for every ``s`` of ``starts``, as one (n, width) array.
 
-    Gathered through a sliding-window view of ``buf`` (one row copy per start, no index array
-    of ``n * width``), with the bounds of ``buf[starts[:, None] + np.arange(width)]``: an
+    Gathered as one element per start from a view of ``buf`` as overlapping ``width``-byte
+    elements, one byte apart (a copy of ``width`` bytes per start, and no index array of
+    ``n * width``), with the bounds of ``buf[starts[:, None] + np.arange(width)]``: an
     ``IndexError`` when a row would run past the buffer.
     """
     if width <= 0 or width > len(buf):
         rows: U8Array = buf[starts[:, None] + np.arange(width)]
         return rows
-    window: U8Array = sliding_window_view(buf, width)[starts]
-    return window
+    if not buf.flags.c_contiguous:
+        window: U8Array = sliding_window_view(buf, width)[starts]
+        return window
+    elements = np.ndarray(
+        shape=(len(buf) - width + 1,),
+        dtype=np.dtype((np.void, width)),
+        buffer=buf,
+        strides=(1,),
+    )
+    gathered: U8Array = elements[starts].view(np.uint8).reshape(len(starts), width)
+    return gathered
 
 
 def _pos(rel: Int64Array | None, k: int, n: int) -> Int64Array:

@@ -219,6 +219,11 @@ class McapSource(LogSource):
             raise
 
     @property
+    def type_registry(self) -> TypeRegistry:
+        """The registry this source decodes with (the fast path compiles its layouts from it)."""
+        return self._types
+
+    @property
     def indexed(self) -> bool:
         """Whether the file is read through its summary and chunk indexes."""
         return self._summary is not None

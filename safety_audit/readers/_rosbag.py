@@ -127,6 +127,11 @@ class BagSource(LogSource):
         self._topics = dict(sorted(topics.items()))
 
     @property
+    def type_registry(self) -> TypeRegistry:
+        """The registry this source decodes with (the fast path compiles its layouts from it)."""
+        return self._types
+
+    @property
     def storage_files(self) -> tuple[Path, ...]:
         """The storage files a ROS 2 bag directory without ``metadata.yaml`` was read from.
 
