@@ -24,6 +24,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import closing
 from contextvars import copy_context
 from dataclasses import dataclass, field
+from functools import lru_cache
 from io import BytesIO
 from typing import BinaryIO
 
@@ -51,8 +52,15 @@ _GROUP_BYTES = 8 << 20
 _EMPTY_RUN = 1024
 """Consecutive empty records past which a chunk is taken as damage (zeroed or forged data)."""
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
-_U64_LE = np.dtype("<u8")
-_U16_LE = np.dtype("<u2")
+_MESSAGE_HEAD = np.dtype(
+    {
+        "names": ["opcode", "length", "channel", "log_time"],
+        "formats": ["u1", "<u8", "<u2", "<u8"],
+        "offsets": [0, 1, 9, 15],
+        "itemsize": _RECORD_HEAD + _MESSAGE_FIXED,
+    }
+)
+"""A message record's opcode, length, channel id and log time, as one record is laid out."""
 
 
 class ScanError(Exception):
@@ -140,7 +148,29 @@ def _message_indexes(raw: bytes, index: ChunkIndex) -> dict[int, npt.NDArray[np.
     return out
 
 
-def _walk(data: bytes, start: int, stop: int) -> None:
+@lru_cache(maxsize=256)
+def _check_record(opcode: int, body: bytes) -> None:
+    """Parse a schema or channel record of a chunk (the same bytes, once: chunks repeat them).
+
+    Parsed the way readers that follow the fields and readers that follow the record's length
+    both accept: the fields must fill the record exactly.
+
+    Raises:
+        ScanError: The library could not parse it, or it has bytes left over.
+    """
+    stream = ReadDataStream(BytesIO(body))
+    try:
+        if opcode == _OP_SCHEMA:
+            Schema.read(stream)
+        else:
+            Channel.read(stream)
+    except Exception as err:  # mcap raises assorted errors on bad records
+        raise ScanError(f"unreadable record in a chunk: {err}") from None
+    if stream.count != len(body):
+        raise ScanError("a schema or channel record with bytes left over")
+
+
+def _walk(data: bytes | memoryview, start: int, stop: int) -> None:
     """Walk the non-message records in ``data[start:stop]`` as the library's chunk walk would.
 
     Raises:
@@ -165,25 +195,14 @@ def _walk(data: bytes, start: int, stop: int) -> None:
         if body + length > stop:
             raise ScanError("record runs past the next message")
         if opcode in (_OP_SCHEMA, _OP_CHANNEL):
-            # Parsed the way readers that follow the fields and readers that follow the
-            # record's length both accept: the fields must fill the record exactly.
-            stream = ReadDataStream(BytesIO(data[body : body + length]))
-            try:
-                if opcode == _OP_SCHEMA:
-                    Schema.read(stream)
-                else:
-                    Channel.read(stream)
-            except Exception as err:  # mcap raises assorted errors on bad records
-                raise ScanError(f"unreadable record in a chunk: {err}") from None
-            if stream.count != length:
-                raise ScanError("a schema or channel record with bytes left over")
+            _check_record(opcode, bytes(data[body : body + length]))
         pos = body + length
     if pos != stop:
         raise ScanError("chunk records do not line up with the message index")
 
 
 def _index_chunk(
-    data: bytes, entries: Mapping[int, npt.NDArray[np.void]], wanted: frozenset[int]
+    data: bytes | memoryview, entries: Mapping[int, npt.NDArray[np.void]], wanted: frozenset[int]
 ) -> dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]]:
     """Check the message index tiles the chunk; return the wanted channels' rows.
 
@@ -206,15 +225,15 @@ def _index_chunk(
     if int(raw_offsets.max()) > size - _RECORD_HEAD - _MESSAGE_FIXED:
         raise ScanError("message index offset past the chunk")
     off = raw_offsets.astype(np.int64)
-    head = gather_rows(u8, off, _RECORD_HEAD + _MESSAGE_FIXED)
-    if (head[:, 0] != _OP_MESSAGE).any():
+    head = gather_rows(u8, off, _RECORD_HEAD + _MESSAGE_FIXED).reshape(-1).view(_MESSAGE_HEAD)
+    if (head["opcode"] != _OP_MESSAGE).any():
         raise ScanError("message index points at a non-message record")
-    declared = np.ascontiguousarray(head[:, 1:9]).view(_U64_LE).reshape(-1)
+    declared = head["length"]
     if (declared < _MESSAGE_FIXED).any() or (declared > (size - _RECORD_HEAD) - off).any():
         raise ScanError("message record of impossible length")
     length: Int64Array = declared.astype(np.int64)
-    channel = np.ascontiguousarray(head[:, 9:11]).view(_U16_LE).reshape(-1)
-    log_raw = np.ascontiguousarray(head[:, 15:23]).view(_U64_LE).reshape(-1)
+    channel = head["channel"]
+    log_raw = head["log_time"]
     rows: dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]] = {}
     for cid, first, stop in spans:
         if (channel[first:stop] != cid).any():
@@ -228,9 +247,10 @@ def _index_chunk(
                 length[first:stop] - _MESSAGE_FIXED,
                 log_raw[first:stop].astype(np.int64),
             )
-    order = np.argsort(off, kind="stable")
-    every = off[order]
-    ends = every + _RECORD_HEAD + length[order]
+    # Starts and ends sorted on their own: each end is at most the next start exactly when the
+    # records are disjoint, and then the i-th end is the i-th record's.
+    every = np.sort(off, kind="stable")
+    ends = np.sort(off + _RECORD_HEAD + length, kind="stable")
     if (ends[:-1] > every[1:]).any():
         raise ScanError("message records overlap")
     _walk(data, 0, int(every[0]))
@@ -269,6 +289,9 @@ def scan_chunks(
     planned: list[ChunkIndex] = []
     planned_bytes = 0
     for index in chosen:
+        if index.uncompressed_size >= group_bytes and planned:
+            groups.append((planned, planned_bytes))  # a big chunk is a group of its own
+            planned, planned_bytes = [], 0
         planned.append(index)
         planned_bytes += index.uncompressed_size
         if planned_bytes >= group_bytes:
@@ -276,9 +299,9 @@ def scan_chunks(
             planned, planned_bytes = [], 0
     if planned:
         groups.append((planned, planned_bytes))
-    with closing(_chunks(stream, chosen)) as chunks:
-        for indexes, size in groups:
-            yield _read_group(chunks, indexes, size, wanted)
+    with closing(_loaded(stream, groups)) as loaded:
+        for indexes, raws, buffer, lengths in loaded:
+            yield _read_group(indexes, raws, buffer, lengths, wanted)
 
 
 def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
@@ -290,59 +313,95 @@ def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
     return raw
 
 
-def _chunks(
-    stream: BinaryIO, indexes: Sequence[ChunkIndex]
-) -> Generator[tuple[ChunkIndex, bytes, bytes], None, None]:
-    """Each chunk's (index, raw records, decompressed data), in order, one chunk ahead.
+_Loaded = tuple[list[ChunkIndex], list[bytes], U8Array, list[int]]
+"""A group's chunk indexes, raw records, decompressed buffer and each chunk's size in it."""
 
-    The file is read here, on the caller's thread; the decompression and the CRC of the next
-    chunk (zstd, lz4 and zlib release the GIL) run on one worker thread while the caller
-    indexes and decodes this one. So at most two chunks are held at once: the one yielded and
-    the one decompressing, each within :func:`decompression_limit` of the budget in force (the
-    worker runs in a copy of the caller's context, where that budget is set).
+
+def _loaded(
+    stream: BinaryIO, groups: Sequence[tuple[list[ChunkIndex], int]]
+) -> Generator[_Loaded, None, None]:
+    """Each group of chunks read and decompressed, in order, one group ahead.
+
+    The file is read here, on the caller's thread; the decompression and the CRCs of the next
+    group (zstd, lz4 and zlib release the GIL) run on one worker thread while the caller
+    indexes and decodes this one, as long as both groups together fit in one unit of
+    :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
+    budget is set); larger groups are read one after the other, as without the worker.
     """
-    if not indexes:
+    if not groups:
         return
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunk") as pool:
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks") as pool:
 
-        def start(index: ChunkIndex) -> tuple[ChunkIndex, bytes, Future[tuple[bytes, int]]]:
-            raw = _read_raw(stream, index)
-            return index, raw, pool.submit(copy_context().run, _parse_chunk, raw, index)
+        def start(
+            indexes: list[ChunkIndex], size: int
+        ) -> tuple[list[ChunkIndex], list[bytes], Future[tuple[U8Array, list[int]]]]:
+            raws = [_read_raw(stream, index) for index in indexes]
+            job = pool.submit(copy_context().run, _decompress_group, raws, indexes, size)
+            return indexes, raws, job
 
-        pending = start(indexes[0])
+        limit = decompression_limit()
+        pending = start(*groups[0])
         try:
-            for following in [*indexes[1:], None]:
-                index, raw, future = pending
-                data, _ = future.result()
-                if following is not None:
-                    pending = start(following)
-                yield index, raw, data
+            for at, (_, size) in enumerate(groups):
+                indexes, raws, job = pending
+                buffer, lengths = job.result()
+                following = groups[at + 1] if at + 1 < len(groups) else None
+                ahead = following is not None and size + following[1] <= limit
+                if following is not None and ahead:
+                    pending = start(*following)
+                yield indexes, raws, buffer, lengths
+                del buffer
+                if following is not None and not ahead:
+                    pending = start(*following)
         finally:
             pending[2].cancel()
 
 
-def _read_group(
-    chunks: Iterator[tuple[ChunkIndex, bytes, bytes]],
-    indexes: list[ChunkIndex],
-    size: int,
-    wanted: frozenset[int],
-) -> ChunkGroup:
-    """Take the next chunks into one buffer; find the wanted channels' messages in it."""
+def _decompress_group(
+    raws: list[bytes], indexes: list[ChunkIndex], size: int
+) -> tuple[U8Array, list[int]]:
+    """Decompress the chunks one after the other into one buffer of ``size`` bytes.
+
+    A group of one chunk is that chunk's own bytes, not copied: a chunk as large as the
+    decompression limit takes that much memory once.
+    """
+    if len(raws) == 1:
+        data, _ = _parse_chunk(raws[0], indexes[0])
+        if len(data) > size:
+            raise ScanError("chunk larger than its index says")
+        return np.frombuffer(data, dtype=np.uint8), [len(data)]
     buffer = np.empty(size, dtype=np.uint8)
-    parts: dict[int, list[tuple[Int64Array, ...]]] = {}
+    lengths: list[int] = []
     base = 0
-    for expected in indexes:
-        index, raw, data = next(chunks)
-        assert index is expected
+    for raw, index in zip(raws, indexes, strict=True):
+        data, _ = _parse_chunk(raw, index)
         if base + len(data) > size:
             raise ScanError("chunk larger than its index says")
-        rows = _index_chunk(data, _message_indexes(raw, index), wanted)
         buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
-        for cid, (off, start, length, log_ns) in rows.items():
-            chunk_offsets = np.full(len(off), index.chunk_start_offset, dtype=np.int64)
-            parts.setdefault(cid, []).append((start + base, length, log_ns, chunk_offsets, off))
+        lengths.append(len(data))
         base += len(data)
-    group = ChunkGroup(buffer[:base])
+    return buffer[:base], lengths
+
+
+def _read_group(
+    indexes: list[ChunkIndex],
+    raws: list[bytes],
+    buffer: U8Array,
+    lengths: list[int],
+    wanted: frozenset[int],
+) -> ChunkGroup:
+    """Find the wanted channels' messages in a group's decompressed chunks."""
+    view = buffer.data
+    parts: dict[int, list[tuple[Int64Array, ...]]] = {}
+    base = 0
+    for index, raw, length in zip(indexes, raws, lengths, strict=True):
+        data = view[base : base + length]
+        rows = _index_chunk(data, _message_indexes(raw, index), wanted)
+        for cid, (off, start, size, log_ns) in rows.items():
+            chunk_offsets = np.full(len(off), index.chunk_start_offset, dtype=np.int64)
+            parts.setdefault(cid, []).append((start + base, size, log_ns, chunk_offsets, off))
+        base += length
+    group = ChunkGroup(buffer)
     for cid, pieces in parts.items():
         columns = [np.concatenate(c) if len(c) > 1 else c[0] for c in zip(*pieces, strict=True)]
         group.rows[cid] = ChannelRows(*columns)

@@ -24,7 +24,10 @@ through rosbags as before.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import closing
+from contextvars import copy_context
 from dataclasses import dataclass, field
 from typing import BinaryIO
 
@@ -335,7 +338,7 @@ def _u32(u8: npt.NDArray[np.uint8], positions: Int64Array) -> Int64Array:
 
 
 def _locate(
-    data: bytes, indexed: list[tuple[int, npt.NDArray[np.void]]]
+    data: bytes | memoryview, indexed: list[tuple[int, npt.NDArray[np.void]]]
 ) -> dict[int, tuple[Int64Array, Int64Array, Int64Array]]:
     """(payload offsets, sizes, log times) of each connection's entries in one chunk."""
     u8 = np.frombuffer(data, dtype=np.uint8)
@@ -353,7 +356,7 @@ def _locate(
     for length in lengths:
         chosen = np.flatnonzero(header_len == length) if len(lengths) > 1 else None
         first = int(off[0] if chosen is None else off[chosen[0]])
-        fields = header_fields(data[first + 4 : first + 4 + length])
+        fields = header_fields(bytes(data[first + 4 : first + 4 + length]))
         if field_int(fields, "op", 1) != Op.MESSAGE:
             raise Bag1Error("index entry not at a message record")
         if len(fields.get("conn", b"")) != 4 or len(fields.get("time", b"")) != 8:
@@ -387,7 +390,7 @@ def _locate(
     return out
 
 
-def _value_at(data: bytes, record: int, length: int, name: str) -> int:
+def _value_at(data: bytes | memoryview, record: int, length: int, name: str) -> int:
     """Offset, inside a record's header, of field ``name``'s value."""
     pos = record + 4
     end = pos + length
@@ -445,43 +448,127 @@ def iter_groups(
     """Yield the wanted connections' messages, a group of decompressed chunks at a time.
 
     Chunks come in the order of the bag's chunk infos, and each chunk's entries in the order
-    of its index records: the order in which rosbags collects them.
+    of its index records: the order in which rosbags collects them. The next group
+    decompresses on a second thread while this one is located (see :func:`_loaded`).
 
     Raises:
         Bag1Error: Some chunk cannot be scanned safely (raised before its group is yielded).
     """
     file = _File(stream)
     try:
-        planned: list[_Planned] = []
-        planned_bytes = 0
-        for info in bag.chunks:
-            chunk = _plan(file, info, wanted)
-            if chunk is None:
-                continue
-            planned.append(chunk)
-            planned_bytes += chunk.size
-            if planned_bytes >= group_bytes:
-                yield _read_group(file, planned, planned_bytes)
-                planned, planned_bytes = [], 0
-        if planned:
-            yield _read_group(file, planned, planned_bytes)
+        with closing(_loaded(file, _groups(file, bag, wanted, group_bytes))) as loaded:
+            for chunks, buffer, lengths in loaded:
+                yield _read_group(chunks, buffer, lengths)
     except (KeyError, UnicodeDecodeError, ValueError, struct.error, OSError) as err:
         raise Bag1Error(str(err)) from None
 
 
-def _read_group(file: _File, chunks: list[_Planned], size: int) -> Group1:
-    """Decompress the chunks into one buffer; find the wanted messages in it."""
+def _groups(
+    file: _File, bag: Bag1, wanted: frozenset[int], group_bytes: int
+) -> Iterator[tuple[list[_Planned], int]]:
+    """The chunks holding wanted messages, planned a group of about ``group_bytes`` at a time."""
+    planned: list[_Planned] = []
+    planned_bytes = 0
+    for info in bag.chunks:
+        chunk = _plan(file, info, wanted)
+        if chunk is None:
+            continue
+        if chunk.size >= group_bytes and planned:
+            yield planned, planned_bytes  # a big chunk is a group of its own
+            planned, planned_bytes = [], 0
+        planned.append(chunk)
+        planned_bytes += chunk.size
+        if planned_bytes >= group_bytes:
+            yield planned, planned_bytes
+            planned, planned_bytes = [], 0
+    if planned:
+        yield planned, planned_bytes
+
+
+_Loaded = tuple[list[_Planned], npt.NDArray[np.uint8], list[int]]
+"""A group's chunks, its decompressed buffer, and each chunk's size in it."""
+
+
+def _loaded(
+    file: _File, groups: Iterator[tuple[list[_Planned], int]]
+) -> Generator[_Loaded, None, None]:
+    """Each group of chunks read and decompressed, in order, one group ahead.
+
+    The file is read here, on the caller's thread; the decompression of the next group (bz2
+    and lz4 release the GIL) runs on one worker thread while the caller locates the messages
+    of this one, as long as both groups together fit in one unit of
+    :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
+    budget is set); larger groups are read one after the other, as without the worker.
+    """
+    first = next(groups, None)
+    if first is None:
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bag1-chunks") as pool:
+
+        def start(
+            group: tuple[list[_Planned], int],
+        ) -> tuple[list[_Planned], int, Future[tuple[npt.NDArray[np.uint8], list[int]]]]:
+            chunks, size = group
+            raws = [file.read(chunk.data_at, chunk.data_len) for chunk in chunks]
+            job = pool.submit(copy_context().run, _decompress_group, chunks, raws, size)
+            return chunks, size, job
+
+        limit = decompression_limit()
+        pending = start(first)
+        try:
+            while True:
+                chunks, size, job = pending
+                buffer, lengths = job.result()
+                following = next(groups, None)
+                ahead = following is not None and size + following[1] <= limit
+                if following is not None and ahead:
+                    pending = start(following)
+                yield chunks, buffer, lengths
+                del buffer
+                if following is None:
+                    return
+                if not ahead:
+                    pending = start(following)
+        finally:
+            pending[2].cancel()
+
+
+def _decompress_group(
+    chunks: list[_Planned], raws: list[bytes], size: int
+) -> tuple[npt.NDArray[np.uint8], list[int]]:
+    """Decompress the chunks one after the other into one buffer of ``size`` bytes.
+
+    A group of one chunk is that chunk's own bytes, not copied: a chunk as large as the
+    decompression limit takes that much memory once.
+    """
+    if len(chunks) == 1:
+        data = _decompress(chunks[0].compression, raws[0], chunks[0].size)
+        return np.frombuffer(data, dtype=np.uint8), [len(data)]
     buffer = np.empty(size, dtype=np.uint8)
+    lengths: list[int] = []
+    base = 0
+    for chunk, raw in zip(chunks, raws, strict=True):
+        data = _decompress(chunk.compression, raw, chunk.size)
+        buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
+        lengths.append(len(data))
+        base += len(data)
+    return buffer[:base], lengths
+
+
+def _read_group(
+    chunks: list[_Planned], buffer: npt.NDArray[np.uint8], lengths: list[int]
+) -> Group1:
+    """Find the wanted messages in a group's decompressed chunks."""
+    view = buffer.data
     parts: dict[int, list[tuple[Int64Array, Int64Array, Int64Array]]] = {}
     base = 0
-    for chunk in chunks:
-        data = _decompress(chunk.compression, file.read(chunk.data_at, chunk.data_len), chunk.size)
-        for conn, (start, length, log_ns) in _locate(data, chunk.entries).items():
-            parts.setdefault(conn, []).append((start + base, length, log_ns))
-        buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
-        base += len(data)
+    for chunk, length in zip(chunks, lengths, strict=True):
+        found = _locate(view[base : base + length], chunk.entries)
+        for conn, (start, size, log_ns) in found.items():
+            parts.setdefault(conn, []).append((start + base, size, log_ns))
+        base += length
     group = Group1(buffer)
     for conn, pieces in parts.items():
-        starts, lengths, times = zip(*pieces, strict=True)
-        group.rows[conn] = (np.concatenate(starts), np.concatenate(lengths), np.concatenate(times))
+        starts, sizes, times = zip(*pieces, strict=True)
+        group.rows[conn] = (np.concatenate(starts), np.concatenate(sizes), np.concatenate(times))
     return group

@@ -1,0 +1,214 @@
+"""The fast path's byte gathering and its chunk scans (MCAP, ROS 1), one group ahead on a thread.
+
+``gather_rows`` must be exactly ``buf[starts[:, None] + np.arange(width)]`` (values, shape and
+bounds), and the scan must give the same groups with its worker thread as without, read under
+the caller's memory budget (the worker runs in a copy of the caller's context), and leave no
+thread behind when its reader stops early.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.reader import SeekingReader
+
+from safety_audit.readers import _mcap_scan, _ros1_scan
+from safety_audit.readers._decode import decompression_limit, memory_budget
+from safety_audit.readers._fastcdr import gather_rows
+from safety_audit.readers._mcap_scan import scan_chunks
+from safety_audit.readers._ros1_scan import iter_groups, open_bag1
+
+SAMPLE = Path(__file__).resolve().parents[2] / "sample_logs" / "zarco_nominal.mcap"
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    data=st.binary(max_size=64),
+    cut=st.booleans(),
+    width=st.integers(0, 12),
+    starts=st.lists(st.integers(0, 70), max_size=6),
+)
+def test_gather_rows_is_the_fancy_index(
+    data: bytes, cut: bool, width: int, starts: list[int]
+) -> None:
+    buf = np.frombuffer(data, dtype=np.uint8)
+    if cut and len(buf) > 2:
+        buf = buf[1:-1]  # a view into a bigger buffer, as the group buffers are
+    at = np.array(starts, dtype=np.int64)
+    try:
+        expected = buf[at[:, None] + np.arange(width)]
+    except IndexError:
+        with pytest.raises(IndexError):
+            gather_rows(buf, at, width)
+        return
+    got = gather_rows(buf, at, width)
+    assert got.dtype == np.uint8
+    assert got.shape == expected.shape
+    assert np.array_equal(got, expected)
+
+
+def _summary(path: Path):  # type: ignore[no-untyped-def]
+    with path.open("rb") as stream:
+        summary = SeekingReader(stream).get_summary()
+    assert summary is not None
+    assert len(summary.chunk_indexes) > 2
+    return summary
+
+
+def _scan(path: Path, group_bytes: int) -> list[dict[int, tuple[np.ndarray, ...]]]:
+    summary = _summary(path)
+    wanted = frozenset(summary.channels)
+    out = []
+    with path.open("rb") as stream:
+        for group in scan_chunks(stream, summary.chunk_indexes, wanted, group_bytes=group_bytes):
+            payloads = {
+                cid: (
+                    np.array(
+                        [
+                            group.buffer[s : s + n].tobytes()
+                            for s, n in zip(r.starts, r.sizes, strict=True)
+                        ]
+                    ),
+                    r.log_ns,
+                    r.chunk_offsets,
+                    r.record_offsets,
+                )
+                for cid, r in group.rows.items()
+            }
+            out.append(payloads)
+    return out
+
+
+def _joined(groups: list[dict[int, tuple[np.ndarray, ...]]]) -> dict[int, list[np.ndarray]]:
+    channels = sorted({cid for g in groups for cid in g})
+    return {
+        cid: [np.concatenate([g[cid][i] for g in groups if cid in g]) for i in range(4)]
+        for cid in channels
+    }
+
+
+def test_groups_of_one_chunk_and_of_all_give_the_same_messages() -> None:
+    one = _scan(SAMPLE, group_bytes=1)
+    whole = _scan(SAMPLE, group_bytes=1 << 40)
+    assert len(one) == len(_summary(SAMPLE).chunk_indexes)
+    assert len(whole) == 1
+    a, b = _joined(one), _joined(whole)
+    assert a.keys() == b.keys()
+    for cid in a:
+        for x, y in zip(a[cid], b[cid], strict=True):
+            assert np.array_equal(x, y)
+
+
+def test_the_worker_decompresses_under_the_callers_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: list[tuple[int, str]] = []
+    parse = _mcap_scan._parse_chunk
+
+    def spy(raw: bytes, index):  # type: ignore[no-untyped-def]
+        seen.append((decompression_limit(), threading.current_thread().name))
+        return parse(raw, index)
+
+    monkeypatch.setattr(_mcap_scan, "_parse_chunk", spy)
+    with memory_budget(32 << 20):
+        expected = decompression_limit()
+        assert len(_scan(SAMPLE, group_bytes=1)) > 2
+    assert expected < decompression_limit()  # the default budget is larger
+    assert seen
+    assert all(limit == expected for limit, _ in seen)
+    assert all(name.startswith("mcap-chunks") for _, name in seen)
+
+
+def test_a_reader_that_stops_early_leaves_no_thread() -> None:
+    summary = _summary(SAMPLE)
+    with SAMPLE.open("rb") as stream:
+        groups = scan_chunks(stream, summary.chunk_indexes, frozenset(summary.channels), 1)
+        next(groups)
+        assert any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
+        groups.close()
+    assert not any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
+
+
+def test_a_damaged_chunk_past_the_first_group_is_a_scan_error(tmp_path: Path) -> None:
+    summary = _summary(SAMPLE)
+    data = bytearray(SAMPLE.read_bytes())
+    last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    middle = last.chunk_start_offset + last.chunk_length // 2
+    data[middle : middle + 16] = bytes(16)
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    with pytest.raises(_mcap_scan.ScanError):
+        _scan(damaged, group_bytes=1)
+
+
+# --- ROS 1 ---------------------------------------------------------------------------------------
+
+BAG = SAMPLE.parent / "zarco_gps_jumps_ros1.bag"
+
+
+def _scan_bag(path: Path, group_bytes: int) -> list[dict[int, tuple[np.ndarray, ...]]]:
+    out = []
+    with path.open("rb") as stream:
+        bag = open_bag1(stream)
+        wanted = frozenset(c.id for c in bag.connections)
+        for group in iter_groups(stream, bag, wanted, group_bytes=group_bytes):
+            out.append(
+                {
+                    cid: (
+                        np.array(
+                            [
+                                group.buffer[s : s + n].tobytes()
+                                for s, n in zip(starts, sizes, strict=True)
+                            ]
+                        ),
+                        log_ns,
+                    )
+                    for cid, (starts, sizes, log_ns) in group.rows.items()
+                }
+            )
+    return out
+
+
+def test_ros1_groups_of_one_chunk_and_of_all_give_the_same_messages() -> None:
+    one = _scan_bag(BAG, group_bytes=1)
+    whole = _scan_bag(BAG, group_bytes=1 << 40)
+    assert len(one) > 2
+    assert len(whole) == 1
+    channels = sorted({cid for g in one for cid in g})
+    assert channels == sorted(whole[0])
+    for cid in channels:
+        for i in range(2):
+            joined = np.concatenate([g[cid][i] for g in one if cid in g])
+            assert np.array_equal(joined, whole[0][cid][i])
+
+
+def test_ros1_worker_decompresses_under_the_callers_budget(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    seen: list[tuple[int, str]] = []
+    decompress = _ros1_scan._decompress
+
+    def spy(compression: str, data: bytes, size: int) -> bytes:
+        seen.append((decompression_limit(), threading.current_thread().name))
+        return decompress(compression, data, size)
+
+    monkeypatch.setattr(_ros1_scan, "_decompress", spy)
+    with memory_budget(32 << 20):
+        expected = decompression_limit()
+        assert len(_scan_bag(BAG, group_bytes=1)) > 2
+    assert seen
+    assert all(limit == expected for limit, _ in seen)
+    assert all(name.startswith("bag1-chunks") for _, name in seen)
+
+
+def test_ros1_reader_that_stops_early_leaves_no_thread() -> None:
+    with BAG.open("rb") as stream:
+        bag = open_bag1(stream)
+        groups = iter_groups(stream, bag, frozenset(c.id for c in bag.connections), 1)
+        next(groups)
+        assert any(t.name.startswith("bag1-chunks") for t in threading.enumerate())
+        groups.close()
+    assert not any(t.name.startswith("bag1-chunks") for t in threading.enumerate())
