@@ -59,6 +59,10 @@ Column = npt.NDArray[Any]
 
 _RECORD_SIZE_LIMIT = 1 << 31
 _SAMPLES_PER_BATCH = 2
+_SMALL_BATCH = 256
+"""Batches of fewer messages than this are decoded together with the next ones."""
+_SMALL_BATCH_BYTES = 1 << 20
+"""...as long as they (and those set aside) hold at most this many bytes."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,6 +148,9 @@ class _Topic:
         self.columns: list[Column | None] = [None] * len(request.paths)
         self.samples: list[_Sample] = []
         self.rows = 0
+        self.pending: list[tuple[npt.NDArray[np.uint8], Int64Array, Int64Array, int]] = []
+        self.pending_rows = 0
+        self.pending_bytes = 0
         self.failed = False
         self.file_known = file_known and not ranked
 
@@ -158,11 +165,50 @@ class _Topic:
         """Decode one batch; return how many messages it held (0 once the topic failed).
 
         ``rank`` orders the batches of several sources (connections) of one topic: at equal log
-        times the library yields the lower rank first.
+        times the library yields the lower rank first. A small batch (a topic with few messages
+        in this group) is copied aside and decoded with the next ones, in the same order: one
+        numpy pass for many small batches instead of one each.
         """
         n = len(starts)
         if self.failed or n == 0:
             return 0
+        if n < _SMALL_BATCH and int(sizes.sum()) <= _SMALL_BATCH_BYTES:
+            spans = zip(starts.tolist(), sizes.tolist(), strict=True)
+            payloads = [buf[a : a + z] for a, z in spans]
+            self.pending.append((np.concatenate(payloads), sizes, log_ns, rank))
+            self.pending_rows += n
+            self.pending_bytes += len(self.pending[-1][0])
+            if self.pending_rows >= _SMALL_BATCH or self.pending_bytes > _SMALL_BATCH_BYTES:
+                self._flush()
+            return 0 if self.failed else n
+        self._flush()
+        return self._decode(buf, starts, sizes, log_ns, rank)
+
+    def _flush(self) -> None:
+        """Decode the small batches set aside, as one batch."""
+        if not self.pending:
+            return
+        pieces, self.pending = self.pending, []
+        self.pending_rows = self.pending_bytes = 0
+        buf = np.concatenate([p[0] for p in pieces])
+        sizes = np.concatenate([p[1] for p in pieces]).astype(np.int64)
+        starts = np.zeros(len(sizes), dtype=np.int64)
+        np.cumsum(sizes[:-1], out=starts[1:])
+        log_ns = np.concatenate([p[2] for p in pieces])
+        ranks = np.concatenate([np.full(len(p[1]), p[3], dtype=np.int64) for p in pieces])
+        self._decode(buf, starts, sizes, log_ns, ranks)
+
+    def _decode(
+        self,
+        buf: npt.NDArray[np.uint8],
+        starts: Int64Array,
+        sizes: Int64Array,
+        log_ns: Int64Array,
+        rank: int | Int64Array,
+    ) -> int:
+        if self.failed:
+            return 0
+        n = len(starts)
         decoded = self.layout.decode(buf, starts, sizes)
         if decoded is None:
             self.fail()
@@ -208,9 +254,11 @@ class _Topic:
         self.failed = True
         self.columns = []
         self.samples.clear()
+        self.pending.clear()
 
     def finish(self, source: LogSource) -> TopicRows | None:
         """The rows in the library's order, after checking the samples; None to fall back."""
+        self._flush()
         if self.failed:
             return None
         n = self.rows

@@ -17,11 +17,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import SeekingReader
 
-from safety_audit.readers import _mcap_scan, _ros1_scan
+from safety_audit.readers import _fast, _mcap_scan, _ros1_scan, open_log
 from safety_audit.readers._decode import decompression_limit, memory_budget
 from safety_audit.readers._fastcdr import gather_rows
 from safety_audit.readers._mcap_scan import scan_chunks
 from safety_audit.readers._ros1_scan import iter_groups, open_bag1
+
+from .test_fast_path import ZARCO, ZARCO_TOPICS, compare, fast_topics
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_logs" / "zarco_nominal.mcap"
 
@@ -212,3 +214,26 @@ def test_ros1_reader_that_stops_early_leaves_no_thread() -> None:
         assert any(t.name.startswith("bag1-chunks") for t in threading.enumerate())
         groups.close()
     assert not any(t.name.startswith("bag1-chunks") for t in threading.enumerate())
+
+
+# --- small batches decoded together ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("small", [1, 7, 256, 1 << 30])
+@pytest.mark.parametrize("name", [SAMPLE.name, BAG.name])
+def test_small_batches_set_aside_give_the_library_rows(
+    monkeypatch: pytest.MonkeyPatch, small: int, name: str
+) -> None:
+    """Groups of one chunk (batches of every size), small ones decoded together or not."""
+    path = SAMPLE.parent / name
+    monkeypatch.setattr(_fast, "_SMALL_BATCH", small)
+    scan, groups = _fast.scan_chunks, _fast.iter_groups
+    monkeypatch.setattr(_fast, "scan_chunks", lambda s, c, w: scan(s, c, w, group_bytes=1))
+    monkeypatch.setattr(_fast, "iter_groups", lambda s, b, w: groups(s, b, w, group_bytes=1))
+    assert fast_topics(path, ZARCO) == ZARCO_TOPICS & {t for t, _ in _topics(path)}
+    compare(path, ZARCO)
+
+
+def _topics(path: Path) -> list[tuple[str, int]]:
+    with open_log(path) as source:
+        return [(t, n) for t, (_, n) in source.topics.items() if n]
