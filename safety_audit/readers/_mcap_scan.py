@@ -48,7 +48,9 @@ _OP_CHUNK = 0x06
 _OP_MESSAGE_INDEX = 0x07
 _RECORD_HEAD = 9  # opcode and uint64 length
 _MESSAGE_FIXED = 22  # channel id, sequence, log time, publish time
-_GROUP_BYTES = 8 << 20
+_GROUP_BYTES = 4 << 20
+"""Decompressed bytes per group: two groups in flight (one decoding, the next decompressing)
+take what one 8 MiB group took before the worker thread."""
 _EMPTY_RUN = 1024
 """Consecutive empty records past which a chunk is taken as damage (zeroed or forged data)."""
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])

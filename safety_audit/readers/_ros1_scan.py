@@ -59,7 +59,9 @@ __all__ = [
 
 Int64Array = npt.NDArray[np.int64]
 
-_GROUP_BYTES = 8 << 20
+_GROUP_BYTES = 4 << 20
+"""Decompressed bytes per group: two groups in flight (one decoding, the next decompressing)
+take what one 8 MiB group took before the worker thread."""
 _CHUNK_SLACK = 1 << 16  # a compressed stream's overhead over its data [bytes]
 _NS_PER_S = 1_000_000_000
 _ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
