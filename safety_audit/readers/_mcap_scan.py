@@ -19,8 +19,12 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Generator, Iterator, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import closing
+from contextvars import copy_context
 from dataclasses import dataclass, field
+from functools import lru_cache
 from io import BytesIO
 from typing import BinaryIO
 
@@ -30,6 +34,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Schema
 
 from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
+from safety_audit.readers._fastcdr import gather_rows
 
 __all__ = ["ChannelRows", "ChunkGroup", "ScanError", "scan_chunks"]
 
@@ -43,12 +48,21 @@ _OP_CHUNK = 0x06
 _OP_MESSAGE_INDEX = 0x07
 _RECORD_HEAD = 9  # opcode and uint64 length
 _MESSAGE_FIXED = 22  # channel id, sequence, log time, publish time
-_GROUP_BYTES = 8 << 20
+_GROUP_BYTES = 4 << 20
+"""Decompressed bytes per group: two groups in flight (one decoding, the next decompressing)
+take what one 8 MiB group took before the worker thread."""
 _EMPTY_RUN = 1024
 """Consecutive empty records past which a chunk is taken as damage (zeroed or forged data)."""
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
-_U64_LE = np.dtype("<u8")
-_U16_LE = np.dtype("<u2")
+_MESSAGE_HEAD = np.dtype(
+    {
+        "names": ["opcode", "length", "channel", "log_time"],
+        "formats": ["u1", "<u8", "<u2", "<u8"],
+        "offsets": [0, 1, 9, 15],
+        "itemsize": _RECORD_HEAD + _MESSAGE_FIXED,
+    }
+)
+"""A message record's opcode, length, channel id and log time, as one record is laid out."""
 
 
 class ScanError(Exception):
@@ -136,7 +150,29 @@ def _message_indexes(raw: bytes, index: ChunkIndex) -> dict[int, npt.NDArray[np.
     return out
 
 
-def _walk(data: bytes, start: int, stop: int) -> None:
+@lru_cache(maxsize=256)
+def _check_record(opcode: int, body: bytes) -> None:
+    """Parse a schema or channel record of a chunk (the same bytes, once: chunks repeat them).
+
+    Parsed the way readers that follow the fields and readers that follow the record's length
+    both accept: the fields must fill the record exactly.
+
+    Raises:
+        ScanError: The library could not parse it, or it has bytes left over.
+    """
+    stream = ReadDataStream(BytesIO(body))
+    try:
+        if opcode == _OP_SCHEMA:
+            Schema.read(stream)
+        else:
+            Channel.read(stream)
+    except Exception as err:  # mcap raises assorted errors on bad records
+        raise ScanError(f"unreadable record in a chunk: {err}") from None
+    if stream.count != len(body):
+        raise ScanError("a schema or channel record with bytes left over")
+
+
+def _walk(data: bytes | memoryview, start: int, stop: int) -> None:
     """Walk the non-message records in ``data[start:stop]`` as the library's chunk walk would.
 
     Raises:
@@ -161,25 +197,14 @@ def _walk(data: bytes, start: int, stop: int) -> None:
         if body + length > stop:
             raise ScanError("record runs past the next message")
         if opcode in (_OP_SCHEMA, _OP_CHANNEL):
-            # Parsed the way readers that follow the fields and readers that follow the
-            # record's length both accept: the fields must fill the record exactly.
-            stream = ReadDataStream(BytesIO(data[body : body + length]))
-            try:
-                if opcode == _OP_SCHEMA:
-                    Schema.read(stream)
-                else:
-                    Channel.read(stream)
-            except Exception as err:  # mcap raises assorted errors on bad records
-                raise ScanError(f"unreadable record in a chunk: {err}") from None
-            if stream.count != length:
-                raise ScanError("a schema or channel record with bytes left over")
+            _check_record(opcode, bytes(data[body : body + length]))
         pos = body + length
     if pos != stop:
         raise ScanError("chunk records do not line up with the message index")
 
 
 def _index_chunk(
-    data: bytes, entries: Mapping[int, npt.NDArray[np.void]], wanted: frozenset[int]
+    data: bytes | memoryview, entries: Mapping[int, npt.NDArray[np.void]], wanted: frozenset[int]
 ) -> dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]]:
     """Check the message index tiles the chunk; return the wanted channels' rows.
 
@@ -202,15 +227,15 @@ def _index_chunk(
     if int(raw_offsets.max()) > size - _RECORD_HEAD - _MESSAGE_FIXED:
         raise ScanError("message index offset past the chunk")
     off = raw_offsets.astype(np.int64)
-    head = u8[off[:, None] + np.arange(_RECORD_HEAD + _MESSAGE_FIXED)]
-    if (head[:, 0] != _OP_MESSAGE).any():
+    head = gather_rows(u8, off, _RECORD_HEAD + _MESSAGE_FIXED).reshape(-1).view(_MESSAGE_HEAD)
+    if (head["opcode"] != _OP_MESSAGE).any():
         raise ScanError("message index points at a non-message record")
-    declared = np.ascontiguousarray(head[:, 1:9]).view(_U64_LE).reshape(-1)
+    declared = head["length"]
     if (declared < _MESSAGE_FIXED).any() or (declared > (size - _RECORD_HEAD) - off).any():
         raise ScanError("message record of impossible length")
     length: Int64Array = declared.astype(np.int64)
-    channel = np.ascontiguousarray(head[:, 9:11]).view(_U16_LE).reshape(-1)
-    log_raw = np.ascontiguousarray(head[:, 15:23]).view(_U64_LE).reshape(-1)
+    channel = head["channel"]
+    log_raw = head["log_time"]
     rows: dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]] = {}
     for cid, first, stop in spans:
         if (channel[first:stop] != cid).any():
@@ -224,9 +249,10 @@ def _index_chunk(
                 length[first:stop] - _MESSAGE_FIXED,
                 log_raw[first:stop].astype(np.int64),
             )
-    order = np.argsort(off, kind="stable")
-    every = off[order]
-    ends = every + _RECORD_HEAD + length[order]
+    # Starts and ends sorted on their own: each end is at most the next start exactly when the
+    # records are disjoint, and then the i-th end is the i-th record's.
+    every = np.sort(off, kind="stable")
+    ends = np.sort(off + _RECORD_HEAD + length, kind="stable")
     if (ends[:-1] > every[1:]).any():
         raise ScanError("message records overlap")
     _walk(data, 0, int(every[0]))
@@ -245,7 +271,8 @@ def scan_chunks(
     """Yield the wanted channels' messages, a group of decompressed chunks at a time.
 
     Reads the chunks whose index lists a wanted channel (the ones the library reads), in file
-    order, so each channel's rows come out in file order too.
+    order, so each channel's rows come out in file order too. The next chunk decompresses on a
+    second thread while this one is indexed (see :func:`_chunks`).
 
     Raises:
         ScanError: Some chunk cannot be scanned safely (raised before its group is yielded).
@@ -260,40 +287,123 @@ def scan_chunks(
                 raise ScanError("a chunk declares a size over the decompression limit")
             chosen.append(index)
     chosen.sort(key=lambda c: c.chunk_start_offset)
+    groups: list[tuple[list[ChunkIndex], int]] = []
     planned: list[ChunkIndex] = []
     planned_bytes = 0
     for index in chosen:
+        if index.uncompressed_size >= group_bytes and planned:
+            groups.append((planned, planned_bytes))  # a big chunk is a group of its own
+            planned, planned_bytes = [], 0
         planned.append(index)
         planned_bytes += index.uncompressed_size
         if planned_bytes >= group_bytes:
-            yield _read_group(stream, planned, planned_bytes, wanted)
+            groups.append((planned, planned_bytes))
             planned, planned_bytes = [], 0
     if planned:
-        yield _read_group(stream, planned, planned_bytes, wanted)
+        groups.append((planned, planned_bytes))
+    with closing(_loaded(stream, groups)) as loaded:
+        for indexes, raws, buffer, lengths in loaded:
+            yield _read_group(indexes, raws, buffer, lengths, wanted)
 
 
-def _read_group(
-    stream: BinaryIO, indexes: list[ChunkIndex], size: int, wanted: frozenset[int]
-) -> ChunkGroup:
-    """Decompress the chunks into one buffer; find the wanted channels' messages in it."""
+def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
+    """The chunk record and the message index records after it, as the file holds them."""
+    stream.seek(index.chunk_start_offset)
+    raw = stream.read(index.chunk_length + index.message_index_length)
+    if len(raw) < index.chunk_length:
+        raise ScanError("chunk past the end of the file")
+    return raw
+
+
+_Loaded = tuple[list[ChunkIndex], list[bytes], U8Array, list[int]]
+"""A group's chunk indexes, raw records, decompressed buffer and each chunk's size in it."""
+
+
+def _loaded(
+    stream: BinaryIO, groups: Sequence[tuple[list[ChunkIndex], int]]
+) -> Generator[_Loaded, None, None]:
+    """Each group of chunks read and decompressed, in order, one group ahead.
+
+    The file is read here, on the caller's thread; the decompression and the CRCs of the next
+    group (zstd, lz4 and zlib release the GIL) run on one worker thread while the caller
+    indexes and decodes this one, as long as both groups together fit in one unit of
+    :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
+    budget is set); larger groups are read one after the other, as without the worker.
+    """
+    if not groups:
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks") as pool:
+
+        def start(
+            indexes: list[ChunkIndex], size: int
+        ) -> tuple[list[ChunkIndex], list[bytes], Future[tuple[U8Array, list[int]]]]:
+            raws = [_read_raw(stream, index) for index in indexes]
+            job = pool.submit(copy_context().run, _decompress_group, raws, indexes, size)
+            return indexes, raws, job
+
+        limit = decompression_limit()
+        pending = start(*groups[0])
+        try:
+            for at, (_, size) in enumerate(groups):
+                indexes, raws, job = pending
+                buffer, lengths = job.result()
+                following = groups[at + 1] if at + 1 < len(groups) else None
+                ahead = following is not None and size + following[1] <= limit
+                if following is not None and ahead:
+                    pending = start(*following)
+                yield indexes, raws, buffer, lengths
+                del buffer
+                if following is not None and not ahead:
+                    pending = start(*following)
+        finally:
+            pending[2].cancel()
+
+
+def _decompress_group(
+    raws: list[bytes], indexes: list[ChunkIndex], size: int
+) -> tuple[U8Array, list[int]]:
+    """Decompress the chunks one after the other into one buffer of ``size`` bytes.
+
+    A group of one chunk is that chunk's own bytes, not copied: a chunk as large as the
+    decompression limit takes that much memory once.
+    """
+    if len(raws) == 1:
+        data, _ = _parse_chunk(raws[0], indexes[0])
+        if len(data) > size:
+            raise ScanError("chunk larger than its index says")
+        return np.frombuffer(data, dtype=np.uint8), [len(data)]
     buffer = np.empty(size, dtype=np.uint8)
-    parts: dict[int, list[tuple[Int64Array, ...]]] = {}
+    lengths: list[int] = []
     base = 0
-    for index in indexes:
-        stream.seek(index.chunk_start_offset)
-        raw = stream.read(index.chunk_length + index.message_index_length)
-        if len(raw) < index.chunk_length:
-            raise ScanError("chunk past the end of the file")
+    for raw, index in zip(raws, indexes, strict=True):
         data, _ = _parse_chunk(raw, index)
         if base + len(data) > size:
             raise ScanError("chunk larger than its index says")
-        rows = _index_chunk(data, _message_indexes(raw, index), wanted)
         buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
-        for cid, (off, start, length, log_ns) in rows.items():
-            chunk_offsets = np.full(len(off), index.chunk_start_offset, dtype=np.int64)
-            parts.setdefault(cid, []).append((start + base, length, log_ns, chunk_offsets, off))
+        lengths.append(len(data))
         base += len(data)
-    group = ChunkGroup(buffer[:base])
+    return buffer[:base], lengths
+
+
+def _read_group(
+    indexes: list[ChunkIndex],
+    raws: list[bytes],
+    buffer: U8Array,
+    lengths: list[int],
+    wanted: frozenset[int],
+) -> ChunkGroup:
+    """Find the wanted channels' messages in a group's decompressed chunks."""
+    view = buffer.data
+    parts: dict[int, list[tuple[Int64Array, ...]]] = {}
+    base = 0
+    for index, raw, length in zip(indexes, raws, lengths, strict=True):
+        data = view[base : base + length]
+        rows = _index_chunk(data, _message_indexes(raw, index), wanted)
+        for cid, (off, start, size, log_ns) in rows.items():
+            chunk_offsets = np.full(len(off), index.chunk_start_offset, dtype=np.int64)
+            parts.setdefault(cid, []).append((start + base, size, log_ns, chunk_offsets, off))
+        base += length
+    group = ChunkGroup(buffer)
     for cid, pieces in parts.items():
         columns = [np.concatenate(c) if len(c) > 1 else c[0] for c in zip(*pieces, strict=True)]
         group.rows[cid] = ChannelRows(*columns)
