@@ -1,0 +1,195 @@
+"""Faults injected into a real recording: a new recording in the same format, and its truth.
+
+`inject` reads a recording (MCAP, ROS 2 bag, ROS 1 bag), applies each fault (`FaultSpec`,
+parsed by `parse_fault` from ``SIGNAL[.FIELD]:KIND@START+DURATION[:PARAM...]`` or read from a
+plan by `read_plan`) to the topic of the profile's signal, and writes the result: every other
+message byte-identical, at the same log time, in the same order; the changed messages
+serialised again with the recording's own definitions. Beside it, a label CSV
+(``OUT.truth.csv``, the format ``tune --truth`` reads) names each fault. The same inputs and
+seed give the same bytes. Everything is checked before anything is written: a bad fault is a
+`ConfigError` naming it, and nothing is written.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from safety_audit.errors import ConfigError
+from safety_audit.inject._apply import Codec, Entry, apply_fault
+from safety_audit.inject._formats import read_recording
+from safety_audit.inject._spec import (
+    GRAMMAR,
+    KINDS,
+    FaultSpec,
+    Plan,
+    check_fault,
+    parse_fault,
+    parse_faults,
+    read_plan,
+)
+from safety_audit.outputs import check_not_input, write_text
+from safety_audit.profile import Profile
+
+__all__ = [
+    "GRAMMAR",
+    "KINDS",
+    "FaultSpec",
+    "Injection",
+    "Plan",
+    "fault_targets",
+    "inject",
+    "parse_fault",
+    "parse_faults",
+    "read_plan",
+    "truth_csv",
+    "truth_path",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class Injection:
+    """What `inject` wrote.
+
+    Attributes:
+        output: The new recording.
+        truth: The label CSV beside it.
+        faults: The faults injected, in order.
+        changed: Per fault, the messages it removed or changed.
+        format: ``mcap``, ``ros2`` or ``ros1``.
+    """
+
+    output: Path
+    truth: Path
+    faults: tuple[FaultSpec, ...]
+    changed: tuple[int, ...]
+    format: str
+
+
+def truth_path(output: Path) -> Path:
+    """The truth file beside ``output``: ``x.mcap`` -> ``x.truth.csv``, ``bag/`` -> ``bag.truth.csv``."""
+    name = output.name
+    for suffix in (".mcap", ".bag", ".db3"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+            break
+    return output.with_name(name + ".truth.csv")
+
+
+def fault_targets(profile: Profile, signal: str) -> tuple[str, ...]:
+    """The ``skill.primitive`` labels a fault on ``signal`` should raise.
+
+    A primitive is a target when the signal is one of its ``inputs`` or one of its monitors
+    reads it. An empty tuple: no primitive of the profile reads the signal.
+    """
+    found: list[str] = []
+    for skill_name in profile.skill_order():
+        for prim in profile.skills[skill_name].primitives:
+            reads = signal in prim.inputs or any(
+                ref[0] == signal for mon in prim.monitors for ref in mon.refs.values()
+            )
+            if reads:
+                found.append(f"{skill_name}.{prim.name}")
+    return tuple(found)
+
+
+def truth_csv(recording: str, faults: Sequence[FaultSpec], profile: Profile) -> str:
+    """The label CSV of an injected recording (``docs/tuning.md``'s columns).
+
+    One row per fault and primitive it targets, source hardware; a fault no primitive reads
+    is a ``none`` row (the profile is not expected to raise it), its note saying so.
+    """
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(("recording", "target", "start_s", "end_s", "persistence", "source", "note"))
+    for fault in faults:
+        targets = fault_targets(profile, fault.signal)
+        note = f"injected {fault.text}"
+        if not targets:
+            note += f" (no primitive of profile {profile.name} reads {fault.signal})"
+            writer.writerow((recording, "none", "", "", "", "", note))
+            continue
+        for target in targets:
+            row = (recording, target, f"{fault.start_s:g}", f"{fault.end_s:g}", "", "hardware")
+            writer.writerow((*row, note))
+    return buffer.getvalue()
+
+
+def inject(
+    recording: Path,
+    output: Path,
+    faults: Sequence[FaultSpec],
+    profile: Profile,
+    *,
+    seed: int = 0,
+) -> Injection:
+    """Write ``recording`` with ``faults`` injected to ``output``, and its truth beside it.
+
+    Args:
+        recording: An MCAP file, a ROS 2 bag directory or a ROS 1 bag.
+        output: The new recording (same format); its folder must exist.
+        faults: The faults, applied in order (two on one topic compose).
+        profile: Maps each fault's signal to a topic and fields.
+        seed: Seeds the noise and reorder draws (one generator per fault).
+
+    Raises:
+        ConfigError: A fault the profile or recording cannot take (named); no faults.
+        OutputError: ``output`` or its truth would overwrite the input, or cannot be written.
+        LogReadError: The recording cannot be read.
+    """
+    from safety_audit.readers import open_log
+
+    recording, output = Path(recording), Path(output)
+    if not faults:
+        msg = f"no fault given (--fault {GRAMMAR}, or --plan FILE.yaml)"
+        raise ConfigError(msg)
+    truth = truth_path(output)
+    check_not_input([("-o", output), ("truth", truth)], [recording])
+    with open_log(recording) as source:
+        fmt = source.format
+        span_s = (source.end_ns - source.start_ns) / 1e9
+    for fault in faults:
+        check_fault(fault, profile, span_s)
+    rec = read_recording(recording, fmt)
+    t0 = rec.start_ns
+    by_topic: dict[str, list[Entry]] = {}
+    for item in rec.messages:
+        by_topic.setdefault(rec.topics[item.key], []).append(item)
+    changed: list[int] = []
+    for index, fault in enumerate(faults):
+        signal = profile.signals[fault.signal]
+        items = by_topic.get(signal.topic, [])
+        if not items:
+            raise fault.error(f"the recording has no topic {signal.topic}")
+        keys = {i.key for i in items}
+        types = {rec.types.get(k) for k in keys}
+        codec: Codec | None = rec.codecs.get(next(iter(keys))) if len(types) == 1 else None
+        rng = np.random.default_rng([seed, index])
+        after = apply_fault(fault, signal, items, codec, t0, rng)
+        changed.append(_count_changed(items, after))
+        by_topic[signal.topic] = after
+    out = sorted((i for items in by_topic.values() for i in items), key=_position)
+    rec.write(output, out)
+    write_text(truth, truth_csv(output.name, faults, profile))
+    return Injection(output, truth, tuple(faults), tuple(changed), fmt)
+
+
+def _position(entry: Entry) -> int:
+    return entry.position
+
+
+def _count_changed(before: Sequence[Entry], after: Sequence[Entry]) -> int:
+    kept = {i.position: i for i in after}
+    removed = len(before) - len(after)
+    differ = sum(
+        1
+        for i in before
+        if i.position in kept
+        and (kept[i.position].data, kept[i.position].log_time_ns) != (i.data, i.log_time_ns)
+    )
+    return removed + differ

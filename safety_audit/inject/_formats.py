@@ -1,0 +1,339 @@
+"""Reading a recording whole and writing it back in its own format: MCAP, ROS 2 bag, ROS 1 bag.
+
+Each format gives its messages as `Entry` records in file order, keyed by channel (MCAP) or
+connection (bags), a `Codec` per topic built from the recording's own message definitions
+(rosbags' typestores), and a writer that copies everything else as it was: MCAP schemas,
+channels, metadata and attachments; bag connections with their definitions, digests and QoS.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from safety_audit.errors import LogReadError, OutputError, one_line
+from safety_audit.inject._apply import Codec, Entry
+from safety_audit.outputs import atomic_output
+
+__all__ = ["Recording", "read_recording"]
+
+
+@dataclass(slots=True)
+class Recording:
+    """A recording read whole.
+
+    Attributes:
+        fmt: ``mcap``, ``ros2`` or ``ros1``.
+        topics: Key (channel or connection id) to topic name.
+        types: Key to message type, as the recording names it.
+        messages: Every message in file order.
+        codecs: Key to its codec (absent: the type cannot be decoded).
+        write: Writes the recording with the given messages to a path.
+    """
+
+    fmt: str
+    topics: dict[int, str]
+    types: dict[int, str]
+    messages: list[Entry]
+    codecs: dict[int, Codec] = field(default_factory=dict)
+    write: Callable[[Path, Sequence[Entry]], None] = lambda _p, _m: None
+
+    @property
+    def start_ns(self) -> int:
+        """The first log time (0: no messages). [ns]"""
+        return min((m.log_time_ns for m in self.messages), default=0)
+
+    @property
+    def end_ns(self) -> int:
+        """The last log time (0: no messages). [ns]"""
+        return max((m.log_time_ns for m in self.messages), default=0)
+
+
+def _ros2_name(name: str) -> str:
+    parts = name.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name
+
+
+def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
+    from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+
+    store = get_typestore(Stores.EMPTY)
+    name = _ros2_name(typename)
+    try:
+        types = get_types_from_idl(text) if fmt == "idl" else get_types_from_msg(text, name)
+        store.register(types)
+    except Exception:  # a definition rosbags cannot parse: the topic cannot be changed
+        return None
+
+    def encode(msg: object) -> bytes:
+        return bytes(store.serialize_cdr(msg, name))
+
+    def decode(data: bytes) -> object:
+        return store.deserialize_cdr(data, name)
+
+    return Codec(decode, encode)
+
+
+def _ros1_codec(text: str, typename: str) -> Codec | None:
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    store = get_typestore(Stores.EMPTY)
+    name = _ros2_name(typename)
+    try:
+        store.register(get_types_from_msg(text, name))
+    except Exception:  # a definition rosbags cannot parse
+        return None
+
+    def encode(msg: object) -> bytes:
+        return bytes(store.serialize_ros1(msg, name))
+
+    def decode(data: bytes) -> object:
+        return store.deserialize_ros1(data, name)
+
+    return Codec(decode, encode)
+
+
+def read_recording(path: Path, fmt: str) -> Recording:
+    """Read a recording whole, in the format the readers detected.
+
+    Raises:
+        LogReadError: The recording cannot be read.
+    """
+    try:
+        if fmt == "mcap":
+            return _read_mcap(path)
+        if fmt == "ros2":
+            return _read_ros2(path)
+        return _read_ros1(path)
+    except LogReadError:
+        raise
+    except Exception as err:  # the libraries raise anything on a damaged file
+        raise LogReadError(one_line(f"{path}: cannot read for injection: {err}", 400)) from None
+
+
+# --- MCAP -------------------------------------------------------------------------------------
+
+
+def _read_mcap(path: Path) -> Recording:
+    from mcap.reader import make_reader
+
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        schemas: dict[int, Any] = dict(summary.schemas) if summary else {}
+        channels: dict[int, Any] = dict(summary.channels) if summary else {}
+        compression = ""
+        if summary and summary.chunk_indexes:
+            compression = summary.chunk_indexes[0].compression
+        messages: list[Entry] = []
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if schema is not None:
+                schemas.setdefault(schema.id, schema)
+            channels.setdefault(channel.id, channel)
+            messages.append(
+                Entry(
+                    message.log_time,
+                    message.data,
+                    message.publish_time,
+                    message.sequence,
+                    channel.id,
+                    len(messages),
+                )
+            )
+        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+        attachments = list(reader.iter_attachments())
+    codecs: dict[int, Codec] = {}
+    for cid, channel in channels.items():
+        schema = schemas.get(channel.schema_id)
+        if schema is None:
+            continue
+        text = schema.data.decode("utf-8", "replace")
+        codec: Codec | None = None
+        if channel.message_encoding == "cdr" and schema.encoding in ("ros2msg", "ros2idl"):
+            codec = _cdr_codec(text, "idl" if schema.encoding == "ros2idl" else "msg", schema.name)
+        elif channel.message_encoding == "ros1" and schema.encoding == "ros1msg":
+            codec = _ros1_codec(text, schema.name)
+        if codec is not None:
+            codecs[cid] = codec
+
+    def write(target: Path, out: Sequence[Entry]) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
+        with atomic_output(target) as fh:
+            writer = Writer(fh, compression=kinds.get(compression, CompressionType.NONE))
+            writer.start(profile=header.profile, library=header.library)
+            schema_ids = {
+                sid: writer.register_schema(name=s.name, encoding=s.encoding, data=s.data)
+                for sid, s in sorted(schemas.items())
+            }
+            channel_ids = {
+                cid: writer.register_channel(
+                    topic=c.topic,
+                    message_encoding=c.message_encoding,
+                    schema_id=schema_ids.get(c.schema_id, 0),
+                    metadata=dict(c.metadata),
+                )
+                for cid, c in sorted(channels.items())
+            }
+            for item in out:
+                writer.add_message(
+                    channel_ids[item.key],
+                    log_time=item.log_time_ns,
+                    data=item.data,
+                    publish_time=item.publish_time_ns,
+                    sequence=item.sequence,
+                )
+            for a in attachments:
+                writer.add_attachment(
+                    create_time=a.create_time,
+                    log_time=a.log_time,
+                    name=a.name,
+                    media_type=a.media_type,
+                    data=a.data,
+                )
+            for name, data in metadata:
+                writer.add_metadata(name, data)
+            writer.finish()  # type: ignore[no-untyped-call]
+
+    return Recording(
+        "mcap",
+        {cid: c.topic for cid, c in channels.items()},
+        {cid: schemas[c.schema_id].name for cid, c in channels.items() if c.schema_id in schemas},
+        messages,
+        codecs,
+        write,
+    )
+
+
+# --- bags -------------------------------------------------------------------------------------
+
+
+@contextmanager
+def _beside(target: Path) -> Iterator[Path]:
+    """A path in a fresh temporary folder beside ``target``, renamed onto it when whole.
+
+    A bag writer creates its own file or directory, which must not exist: it writes here, and
+    the result replaces ``target`` only once complete (a directory ``target`` must not exist).
+    """
+    folder = target.parent if str(target.parent) else Path()
+    if target.is_dir():
+        msg = f"{target}: a directory is there already (remove it, or choose another -o)"
+        raise OutputError(msg, usage=True)
+    try:
+        temp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder))
+    except OSError as err:
+        raise OutputError(f"{target}: could not write: {err.strerror or err}") from err
+    try:
+        inner = temp / target.name
+        yield inner
+        os.replace(inner, target)
+    except OSError as err:
+        raise OutputError(f"{target}: could not write: {err.strerror or err}") from err
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def _read_ros2(path: Path) -> Recording:
+    from rosbags.rosbag2 import Reader
+
+    with Reader(path) as reader:
+        connections = {c.id: c for c in reader.connections}
+        messages = [
+            Entry(t, bytes(data), t, 0, conn.id, i)
+            for i, (conn, t, data) in enumerate(reader.messages())
+        ]
+        mode, comp = reader.compression_mode, reader.compression_format
+    mcap_storage = any(p.suffix == ".mcap" for p in Path(path).iterdir())
+    codecs: dict[int, Codec] = {}
+    for cid, conn in connections.items():
+        fmt = "idl" if conn.msgdef.format.name == "IDL" else "msg"
+        if conn.msgdef.data and conn.ext.serialization_format == "cdr":
+            codec = _cdr_codec(conn.msgdef.data, fmt, conn.msgtype)
+            if codec is not None:
+                codecs[cid] = codec
+
+    def write(target: Path, out: Sequence[Entry]) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        plugin = StoragePlugin.MCAP if mcap_storage else StoragePlugin.SQLITE3
+        with _beside(target) as inner:
+            bag = Writer(inner, version=9, storage_plugin=plugin)
+            if mode and comp:
+                bag.set_compression(
+                    Writer.CompressionMode[mode.upper()], Writer.CompressionFormat[comp.upper()]
+                )
+            with bag as writer:
+                added = {
+                    cid: writer.add_connection(
+                        c.topic,
+                        c.msgtype,
+                        msgdef=c.msgdef.data or None,
+                        rihs01=c.digest or None,
+                        serialization_format=c.ext.serialization_format,
+                        offered_qos_profiles=c.ext.offered_qos_profiles,
+                    )
+                    for cid, c in sorted(connections.items())
+                }
+                for item in out:
+                    writer.write(added[item.key], item.log_time_ns, item.data)
+
+    return Recording(
+        "ros2",
+        {cid: c.topic for cid, c in connections.items()},
+        {cid: c.msgtype for cid, c in connections.items()},
+        messages,
+        codecs,
+        write,
+    )
+
+
+def _read_ros1(path: Path) -> Recording:
+    from rosbags.rosbag1 import Reader
+
+    with Reader(path) as reader:
+        connections = {c.id: c for c in reader.connections}
+        messages = [
+            Entry(t, bytes(data), t, 0, conn.id, i)
+            for i, (conn, t, data) in enumerate(reader.messages())
+        ]
+    codecs: dict[int, Codec] = {}
+    for cid, conn in connections.items():
+        if conn.msgdef.data:
+            codec = _ros1_codec(conn.msgdef.data, conn.msgtype)
+            if codec is not None:
+                codecs[cid] = codec
+
+    def write(target: Path, out: Sequence[Entry]) -> None:
+        from rosbags.rosbag1 import Writer
+
+        with _beside(target) as inner, Writer(inner) as writer:
+            added = {
+                cid: writer.add_connection(
+                    c.topic,
+                    c.msgtype,
+                    msgdef=c.msgdef.data or None,
+                    md5sum=c.digest or None,
+                    callerid=c.ext.callerid,
+                    latching=c.ext.latching,
+                )
+                for cid, c in sorted(connections.items())
+            }
+            for item in out:
+                writer.write(added[item.key], item.log_time_ns, item.data)
+
+    return Recording(
+        "ros1",
+        {cid: c.topic for cid, c in connections.items()},
+        {cid: c.msgtype for cid, c in connections.items()},
+        messages,
+        codecs,
+        write,
+    )
