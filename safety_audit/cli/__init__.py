@@ -124,6 +124,10 @@ COMMANDS: dict[str, LazyCommand] = {
         "safety_audit.cli.info:info",
         "Show what RECORDING holds: format, duration, topics, rates, gaps and integrity.",
     ),
+    "inject": LazyCommand(
+        "safety_audit.cli.inject:inject",
+        "Inject known faults into RECORDING and write it as a new recording, with its truth.",
+    ),
     "profile": LazyCommand(
         "safety_audit.cli.profile:profile",
         "Check a robot profile, and explain what its scores and thresholds can do.",
