@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from safety_audit.errors import ConfigError
+from safety_audit.errors import ConfigError, OutputError, SafetyAuditError, one_line
 from safety_audit.inject._apply import Codec, Entry, apply_fault
 from safety_audit.inject._formats import read_recording
 from safety_audit.inject._spec import (
@@ -174,7 +174,12 @@ def inject(
         changed.append(_count_changed(items, after))
         by_topic[signal.topic] = after
     out = sorted((i for items in by_topic.values() for i in items), key=_position)
-    rec.write(output, out)
+    try:
+        rec.write(output, out)
+    except SafetyAuditError:
+        raise
+    except Exception as err:  # the writers raise anything on a value they cannot store
+        raise OutputError(one_line(f"{output}: could not write: {err}", 400)) from None
     write_text(truth, truth_csv(output.name, faults, profile))
     return Injection(output, truth, tuple(faults), tuple(changed), fmt)
 

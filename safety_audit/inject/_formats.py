@@ -262,13 +262,14 @@ def _read_ros2(path: Path) -> Recording:
 
     def write(target: Path, out: Sequence[Entry]) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
         plugin = StoragePlugin.MCAP if mcap_storage else StoragePlugin.SQLITE3
         with _beside(target) as inner:
             bag = Writer(inner, version=9, storage_plugin=plugin)
             if mode and comp:
                 bag.set_compression(
-                    Writer.CompressionMode[mode.upper()], Writer.CompressionFormat[comp.upper()]
+                    CompressionMode[mode.upper()], CompressionFormat[comp.upper()]
                 )
             with bag as writer:
                 added = {
@@ -304,6 +305,11 @@ def _read_ros1(path: Path) -> Recording:
             Entry(t, bytes(data), t, 0, conn.id, i)
             for i, (conn, t, data) in enumerate(reader.messages())
         ]
+        compressors = {
+            getattr(chunk.decompressor, "__module__", "") or "" for chunk in reader.chunks.values()
+        }
+    lz4 = any("lz4" in c for c in compressors)
+    bz2 = any("bz2" in c for c in compressors)
     codecs: dict[int, Codec] = {}
     for cid, conn in connections.items():
         if conn.msgdef.data:
@@ -314,20 +320,14 @@ def _read_ros1(path: Path) -> Recording:
     def write(target: Path, out: Sequence[Entry]) -> None:
         from rosbags.rosbag1 import Writer
 
-        with _beside(target) as inner, Writer(inner) as writer:
-            added = {
-                cid: writer.add_connection(
-                    c.topic,
-                    c.msgtype,
-                    msgdef=c.msgdef.data or None,
-                    md5sum=c.digest or None,
-                    callerid=c.ext.callerid,
-                    latching=c.ext.latching,
+        with _beside(target) as inner:
+            bag = Writer(inner)
+            if lz4 or bz2:
+                bag.set_compression(
+                    Writer.CompressionFormat.LZ4 if lz4 else Writer.CompressionFormat.BZ2
                 )
-                for cid, c in sorted(connections.items())
-            }
-            for item in out:
-                writer.write(added[item.key], item.log_time_ns, item.data)
+            with bag as writer:
+                _write_ros1(writer, connections, out)
 
     return Recording(
         "ros1",
@@ -337,3 +337,19 @@ def _read_ros1(path: Path) -> Recording:
         codecs,
         write,
     )
+
+
+def _write_ros1(writer: Any, connections: dict[int, Any], out: Sequence[Entry]) -> None:
+    added = {
+        cid: writer.add_connection(
+            c.topic,
+            c.msgtype,
+            msgdef=c.msgdef.data or None,
+            md5sum=c.digest or None,
+            callerid=c.ext.callerid,
+            latching=c.ext.latching,
+        )
+        for cid, c in sorted(connections.items())
+    }
+    for item in out:
+        writer.write(added[item.key], item.log_time_ns, item.data)

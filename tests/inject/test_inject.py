@@ -1,0 +1,490 @@
+"""``safety-audit inject``: faults written into real recordings, and everything else untouched.
+
+The issue's reproduction on the shipped MCAP sample and on its ROS 2 and ROS 1 siblings: the
+output decodes with the libraries users read recordings with (mcap-ros2-support, rosbags),
+every message the faults do not touch is byte-identical at the same log time, the audit finds
+what was injected where it was not before, and the truth loads as ``tune --truth`` reads it.
+Every fault kind is checked on the values it should change; every malformed spec or plan is one
+line, exit 2, and nothing written.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import safety_audit
+from safety_audit.cli import main
+from safety_audit.inject import (
+    KINDS,
+    fault_targets,
+    inject,
+    parse_fault,
+    truth_csv,
+    truth_path,
+)
+from safety_audit.profile import default_profile_path, load_profile
+from safety_audit.tuning import load_truths
+
+ROOT = Path(__file__).resolve().parents[2]
+SAMPLES = ROOT / "sample_logs"
+NOMINAL = SAMPLES / "zarco_nominal.mcap"
+ROS2 = SAMPLES / "zarco_gps_jumps_ros2"
+ROS1 = SAMPLES / "zarco_gps_jumps_ros1.bag"
+T0 = 1780308000000000000
+NS = 1_000_000_000
+GPS1 = "/zarco/gps1/fix"
+FB = "/zarco/thrusters/feedback"
+REPRO = ["--fault", "gps1:dropout@30+20", "--fault", "thrust_fb.right:scale@50+40:0.45"]
+
+# The shipped Zarco profile reads neither gps1 nor the thruster feedback with a monitor (its
+# GoTo rules read odometry; the feedback only decides a fault's source). This one adds the
+# localisation and propulsion monitors a user would write, so that the audit can find them.
+MONITORED = """
+  localization:
+    essential: false
+    active: always
+    primitives:
+      fix:
+        severity: 2
+        extent: 2
+        occurrence: 1
+        chi_by_source: {hardware: 2, software: 2}
+        monitors:
+          - {rule: watchdog, name: gps1_silent, signal: gps1}
+  propulsion:
+    essential: false
+    active: always
+    primitives:
+      thrusters:
+        severity: 2
+        extent: 2
+        occurrence: 1
+        chi_by_source: {hardware: 2, software: 2}
+        monitors:
+          - {rule: tracking, name: right_departs, command: thrust_cmd.right,
+             feedback: thrust_fb.right, tolerance: 0.2, confirm_s: 1.0, heal_s: 1.0}
+"""
+
+
+@pytest.fixture(scope="module")
+def monitored(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    text = default_profile_path().read_text(encoding="utf-8")
+    text = text.replace("\nskills:\n", "\nskills:\n" + MONITORED.lstrip("\n"), 1)
+    path = tmp_path_factory.mktemp("profile") / "zarco_monitored.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def nominal_bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The nominal mission as a ROS 2 bag and a ROS 1 bag (the simulator's, seed 0)."""
+    folder = tmp_path_factory.mktemp("nominal")
+    bags = {"ros2": folder / "nominal_ros2", "ros1": folder / "nominal.bag"}
+    for fmt, path in bags.items():
+        args = ["simulate", "nominal", "--format", fmt, "--no-truth", "-o", str(path)]
+        assert main(args) == 0
+    return bags
+
+
+def _mcap_messages(path: Path) -> list[tuple[str, int, bytes, int, int]]:
+    from mcap.reader import make_reader
+
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        return [
+            (channel.topic, m.log_time, m.data, m.publish_time, m.sequence)
+            for _, channel, m in reader.iter_messages(log_time_order=False)
+        ]
+
+
+def _bag_messages(path: Path) -> list[tuple[str, int, bytes]]:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        return [(c.topic, t, bytes(d)) for c, t, d in reader.messages()]
+
+
+def _decoded(path: Path, topic: str) -> Iterator[tuple[int, object]]:
+    """Every message of ``topic`` decoded with rosbags' own reader (its recorded definitions)."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, t, data in reader.messages(connections=conns):
+            yield t, reader.deserialize(data, conn.msgtype)
+
+
+def _in(t_ns: int, lo: float, hi: float, t0: int = T0) -> bool:
+    return lo * NS <= t_ns - t0 < hi * NS
+
+
+# --- the issue's reproduction --------------------------------------------------------------------
+
+
+def test_mcap_reproduction_decodes_and_leaves_the_rest_byte_identical(tmp_path: Path) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out = tmp_path / "x.mcap"
+    assert main(["inject", str(NOMINAL), "-o", str(out), *REPRO]) == 0
+    with out.open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        decoded = list(reader.iter_decoded_messages())
+    assert decoded, "no message decoded"
+    before, after = _mcap_messages(NOMINAL), _mcap_messages(out)
+    untouched = {GPS1, FB}
+    assert [m for m in before if m[0] not in untouched] == [
+        m for m in after if m[0] not in untouched
+    ]
+    gps_before = [m for m in before if m[0] == GPS1]
+    gps_after = [m for m in after if m[0] == GPS1]
+    assert gps_after == [m for m in gps_before if not _in(m[1], 30, 50)]
+    assert len(gps_after) < len(gps_before)
+    # The feedback: right scaled to 45 % inside 50-90 s, left and the rest as they were.
+    fb_before = {m[1]: m for m in before if m[0] == FB}
+    fb_after = [m for m in after if m[0] == FB]
+    assert [m[1] for m in fb_after] == sorted(fb_before)
+    old = dict(_decoded(NOMINAL, FB))
+    new = dict(_decoded(out, FB))
+    scaled = 0
+    for _, t, data, _, _ in fb_after:
+        if not _in(t, 50, 90):
+            assert data == fb_before[t][2]
+            continue
+        assert new[t].data[0] == old[t].data[0]  # type: ignore[attr-defined]
+        assert new[t].data[1] == pytest.approx(0.45 * old[t].data[1])  # type: ignore[attr-defined]
+        scaled += 1
+    assert scaled > 700  # 20 Hz over 40 s
+
+
+def _faults(profile: Path, path: Path) -> set[tuple[str, str, float, float]]:
+    """(rule, source, raised, cleared) of every fault the audit raises, from the start. [s]"""
+    with safety_audit.readers.open_log(path) as src:
+        t0 = src.start_ns
+    result = safety_audit.audit(path, profile=profile)
+    return {
+        (
+            f.rule,
+            f.source.value,
+            round((f.raised_ns - t0) / NS, 2),
+            math.inf if f.cleared_ns is None else round((f.cleared_ns - t0) / NS, 2),
+        )
+        for f in result.detection.faults
+    }
+
+
+def _new_faults(profile: Path, before: Path, after: Path) -> set[tuple[str, str, float, float]]:
+    return _faults(profile, after) - _faults(profile, before)
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "ros2", "ros1"])
+def test_the_audit_finds_both_injected_faults(
+    fmt: str, tmp_path: Path, monitored: Path, nominal_bags: dict[str, Path]
+) -> None:
+    recording = NOMINAL if fmt == "mcap" else nominal_bags[fmt]
+    out = tmp_path / ("x" + (recording.suffix or ""))
+    assert main(["inject", str(recording), "-o", str(out), *REPRO]) == 0
+    # The shipped profile: the dropout is a gap of gps1 over the window, absent before.
+    gaps = [
+        i
+        for i in safety_audit.audit(out).signals.integrity
+        if i.kind.value == "gap" and i.topic == GPS1
+    ]
+    assert not [
+        i
+        for i in safety_audit.audit(recording).signals.integrity
+        if i.kind.value == "gap" and i.topic == GPS1
+    ]
+    with safety_audit.readers.open_log(out) as src:
+        t0 = src.start_ns
+    assert any(g.start_ns - t0 <= 30.2 * NS and g.end_ns - t0 >= 49.8 * NS for g in gaps), gaps
+    # With monitors on gps1 and the feedback, each is a fault over its window.
+    found = _new_faults(monitored, recording, out)
+    assert any(r == "gps1_silent" and src == "hardware" and 30 <= s <= 32 for r, src, s, _ in found), found
+    assert any(
+        r == "right_departs" and src == "hardware" and 50 <= s <= 53 and e <= 92
+        for r, src, s, e in found
+    ), found
+
+
+@pytest.mark.parametrize("recording", [ROS2, ROS1], ids=["ros2", "ros1"])
+def test_bags_keep_every_other_message_and_decode(recording: Path, tmp_path: Path) -> None:
+    out = tmp_path / ("x" + recording.suffix)
+    faults = ["--fault", "gps1:dropout@30+20", "--fault", "thrust_fb.right:scale@50+20:0.45"]
+    assert main(["inject", str(recording), "-o", str(out), *faults]) == 0
+    before, after = _bag_messages(recording), _bag_messages(out)
+    assert [m for m in before if m[0] not in (GPS1, FB)] == [
+        m for m in after if m[0] not in (GPS1, FB)
+    ]
+    t0 = min(m[1] for m in before)
+    assert [m for m in after if m[0] == GPS1] == [
+        m for m in before if m[0] == GPS1 and not _in(m[1], 30, 50, t0)
+    ]
+    old = dict(_decoded(recording, FB))
+    new = dict(_decoded(out, FB))
+    assert sorted(old) == sorted(new)
+    for t, msg in new.items():
+        factor = 0.45 if _in(t, 50, 70, t0) else 1.0
+        assert msg.data[1] == pytest.approx(factor * old[t].data[1])  # type: ignore[attr-defined]
+    assert truth_path(out).is_file()
+
+
+# --- every kind ----------------------------------------------------------------------------------
+
+PROFILE = load_profile()
+
+
+def _inject_one(tmp_path: Path, spec: str, seed: int = 0, name: str = "k.mcap") -> Path:
+    out = tmp_path / name
+    inject(NOMINAL, out, [parse_fault(spec)], PROFILE, seed=seed)
+    return out
+
+
+def _fields(path: Path, topic: str, get: str) -> dict[int, float]:
+    out = {}
+    for t, msg in _decoded(path, topic):
+        value: object = msg
+        for part in get.split("."):
+            value = value[int(part)] if part.isdigit() else getattr(value, part)  # type: ignore[index]
+        out[t] = float(value)  # type: ignore[arg-type]
+    return out
+
+
+COMPASS = "/zarco/compass/heading"
+KIND_CASES = {
+    "stuck": ("compass.heading_deg:stuck@20+10:123.5", lambda o, n, t: n == 123.5),
+    "bias": ("compass.heading_deg:bias@20+10:5", lambda o, n, t: n == pytest.approx(o + 5)),
+    "scale": ("compass.heading_deg:scale@20+10:0.5", lambda o, n, t: n == pytest.approx(o / 2)),
+    "jump": ("compass.heading_deg:jump@20+10:-30", lambda o, n, t: n == pytest.approx(o - 30)),
+    "invalid": ("compass.heading_deg:invalid@20+10", lambda o, n, t: math.isnan(n)),
+    "noise": ("compass.heading_deg:noise@20+10:2", lambda o, n, t: abs(n - o) < 20),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(KIND_CASES))
+def test_each_value_kind_changes_the_field_in_the_window_only(kind: str, tmp_path: Path) -> None:
+    spec, holds = KIND_CASES[kind]
+    out = _inject_one(tmp_path, spec)
+    old, new = _fields(NOMINAL, COMPASS, "data"), _fields(out, COMPASS, "data")
+    assert sorted(old) == sorted(new)
+    inside = [t for t in old if _in(t, 20, 30)]
+    assert len(inside) > 150
+    for t in old:
+        if _in(t, 20, 30):
+            assert holds(old[t], new[t], t), (t, old[t], new[t])
+        else:
+            assert new[t] == old[t]
+    if kind == "noise":
+        assert np.std([new[t] - old[t] for t in inside]) == pytest.approx(2, rel=0.2)
+
+
+def test_bias_ramp_rises_over_the_window(tmp_path: Path) -> None:
+    out = _inject_one(tmp_path, "compass.heading_deg:bias@20+10:10:ramp")
+    old, new = _fields(NOMINAL, COMPASS, "data"), _fields(out, COMPASS, "data")
+    for t in old:
+        if _in(t, 20, 30):
+            assert new[t] - old[t] == pytest.approx(10 * ((t - T0) / NS - 20) / 10, abs=1e-6)
+
+
+def test_stuck_default_and_stale_hold_the_value_before_start(tmp_path: Path) -> None:
+    old = _fields(NOMINAL, COMPASS, "data")
+    before = max(t for t in old if (t - T0) < 20 * NS)
+    for spec in ("compass:stale@20+10", "compass.heading_deg:stale@20+10"):
+        new = _fields(_inject_one(tmp_path, spec), COMPASS, "data")
+        assert {new[t] for t in new if _in(t, 20, 30)} == {old[before]}, spec
+    stuck = _fields(_inject_one(tmp_path, "compass.heading_deg:stuck@20+10"), COMPASS, "data")
+    assert {stuck[t] for t in stuck if _in(t, 20, 30)} == {old[before]}
+
+
+def test_whole_message_stale_repeats_the_payload_with_log_times_kept(tmp_path: Path) -> None:
+    out = _inject_one(tmp_path, "gps1:stale@20+10")
+    before = [m for m in _mcap_messages(NOMINAL) if m[0] == GPS1]
+    after = [m for m in _mcap_messages(out) if m[0] == GPS1]
+    assert [m[1] for m in before] == [m[1] for m in after]
+    last = max((m for m in before if (m[1] - T0) < 20 * NS), key=lambda m: m[1])
+    assert {m[2] for m in after if _in(m[1], 20, 30)} == {last[2]}
+
+
+def test_invalid_status_is_no_fix_and_coordinates_nan(tmp_path: Path) -> None:
+    out = _inject_one(tmp_path, "gps1.status:invalid@20+10")
+    status = _fields(out, GPS1, "status.status")
+    assert {status[t] for t in status if _in(t, 20, 30)} == {-1}
+    assert {status[t] for t in status if not _in(t, 20, 30)} == {0}
+    whole = _inject_one(tmp_path, "gps1:invalid@20+10", name="w.mcap")
+    lat = _fields(whole, GPS1, "latitude")
+    assert all(math.isnan(lat[t]) for t in lat if _in(t, 20, 30))
+
+
+@pytest.mark.parametrize(("kind", "shift"), [("delay", -0.5), ("clock_jump", 3.0)])
+def test_header_kinds_shift_the_stamps_in_the_window(
+    kind: str, shift: float, tmp_path: Path
+) -> None:
+    out = _inject_one(tmp_path, f"gps1:{kind}@20+10:{abs(shift) if kind == 'delay' else shift}")
+
+    def stamps(path: Path) -> dict[int, int]:
+        return {
+            t: m.header.stamp.sec * NS + m.header.stamp.nanosec  # type: ignore[attr-defined]
+            for t, m in _decoded(path, GPS1)
+        }
+
+    old, new = stamps(NOMINAL), stamps(out)
+    for t in old:
+        expected = round(shift * NS) if _in(t, 20, 30) else 0
+        assert new[t] - old[t] == expected
+
+
+def test_reorder_permutes_log_times_within_the_bound(tmp_path: Path) -> None:
+    out = _inject_one(tmp_path, "gps1:reorder@20+10:0.5", seed=4)
+    before = [m for m in _mcap_messages(NOMINAL) if m[0] == GPS1]
+    after = [m for m in _mcap_messages(out) if m[0] == GPS1]
+    assert [m[2] for m in before] == [m[2] for m in after]  # file order and payloads kept
+    assert sorted(m[1] for m in before) == sorted(m[1] for m in after)
+    moved = [(a[1], b[1]) for a, b in zip(before, after, strict=True) if a[1] != b[1]]
+    assert moved
+    assert all(_in(a, 20, 30) and abs(a - b) < 0.5 * NS for a, b in moved)
+
+
+def test_every_kind_is_tested() -> None:
+    tested = set(KIND_CASES) | {"dropout", "stale", "delay", "clock_jump", "reorder"}
+    assert tested == set(KINDS)
+
+
+def test_same_inputs_and_seed_give_the_same_bytes(tmp_path: Path) -> None:
+    specs = ["compass.heading_deg:noise@20+10:2", "gps1:reorder@40+10:0.3", *REPRO[1::2]]
+    faults = [parse_fault(s) for s in specs]
+    paths = [tmp_path / f"{n}.mcap" for n in ("a", "b", "c")]
+    for path, seed in zip(paths, (7, 7, 8), strict=True):
+        inject(NOMINAL, path, faults, PROFILE, seed=seed)
+    a, b, c = (p.read_bytes() for p in paths)
+    assert a == b
+    assert a != c
+
+
+# --- the truth -----------------------------------------------------------------------------------
+
+
+def test_truth_loads_as_tune_reads_it(tmp_path: Path, monitored: Path) -> None:
+    out = tmp_path / "x.mcap"
+    assert main(["inject", str(NOMINAL), "-o", str(out), *REPRO]) == 0
+    # The shipped profile reads neither signal with a primitive: labelled, no fault expected.
+    truths = load_truths([truth_path(out)], PROFILE)
+    found = truths.find(out)
+    assert found is not None
+    assert found.labels == ()
+    assert "no primitive of profile zarco reads gps1" in truth_path(out).read_text()
+    profile = load_profile(monitored)
+    assert fault_targets(profile, "thrust_fb") == ("propulsion.thrusters",)
+    csv_path = tmp_path / "m.truth.csv"
+    csv_path.write_text(truth_csv("x.mcap", [parse_fault(s) for s in REPRO[1::2]], profile))
+    labels = load_truths([csv_path], profile).by_name["x.mcap"].labels
+    assert {(lb.skill, lb.primitive, lb.start_s, lb.end_s, lb.source) for lb in labels} == {
+        ("localization", "fix", 30.0, 50.0, "hardware"),
+        ("propulsion", "thrusters", 50.0, 90.0, "hardware"),
+    }
+
+
+# --- bad input -----------------------------------------------------------------------------------
+
+BAD_SPECS = [
+    "gps9:dropout@30+20",  # a signal the profile does not map
+    "gps1.speed:bias@30+20:1",  # a field the signal does not map
+    "gps1:dropout@99+20",  # outside the recording
+    "gps1:dropout@120+1",
+    "gps1:melt@30+20",  # an unknown kind
+    "gps1.lat_deg:bias@30+20",  # PARAM missing
+    "gps1.lat_deg:bias@30+20:x",  # a bad PARAM
+    "gps1.lat_deg:bias@30+20:nan",
+    "gps1.lat_deg:bias@30+20:inf",
+    "gps1.lat_deg:scale@30+20:1:2",
+    "gps1:noise@30+20:-1",
+    "gps1:reorder@30+20:0",
+    "gps1:dropout@30+20:1",
+    "gps1:dropout@30+0",
+    "gps1:dropout@-5+10",
+    "gps1.status:dropout@30+20",  # a whole-signal kind on a field
+    "compass:delay@30+20:1",  # no header
+    "events.text:bias@30+20:1",  # not a number
+    "gps1:dropout",  # malformed
+    "gps1:dropout@30",
+    "gps1@30+20",
+    ":dropout@30+20",
+    "gps1:dropout@30+20x",
+    "gps1:dropout@thirty+20",
+    "",
+    "gps1:dropout@30+20\n; rm -rf /",
+    "g" * 300 + ":dropout@1+1",
+]
+
+
+def _listing(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+@pytest.mark.parametrize("spec", BAD_SPECS)
+def test_a_bad_fault_is_one_line_exit_2_and_nothing_written(
+    spec: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out.mcap"
+    args = ["inject", str(NOMINAL), "-o", str(out), "--fault", "gps2:dropout@1+2"]
+    assert main([*args, "--fault", spec]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "fault " in err
+    assert spec.strip()[:20].replace("\n", "\\n") in err or not spec.strip()
+    assert _listing(tmp_path) == []
+
+
+BAD_PLANS = [
+    "faults: [gps1:melt@30+20]",
+    "faults: []",
+    "faults: gps1:dropout@30+20",
+    "seed: 3",
+    "faults: [gps1:dropout@30+20]\nseed: -1",
+    "faults: [gps1:dropout@30+20]\nseed: 1.5",
+    "faults: [gps1:dropout@30+20]\nspeed: 3",
+    "faults: [{signal: gps1}]",
+    "- gps1:dropout@30+20",
+    "faults: [gps1:dropout@30+20",
+    "",
+]
+
+
+@pytest.mark.parametrize("plan", BAD_PLANS)
+def test_a_bad_plan_is_one_line_exit_2_and_nothing_written(
+    plan: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = tmp_path / "w"
+    folder.mkdir()
+    plan_path = tmp_path / "plan.yaml"
+    plan_path.write_text(plan, encoding="utf-8")
+    out = folder / "out.mcap"
+    assert main(["inject", str(NOMINAL), "-o", str(out), "--plan", str(plan_path)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert _listing(folder) == []
+
+
+def test_a_plan_injects_with_its_seed(tmp_path: Path) -> None:
+    plan = tmp_path / "plan.yaml"
+    plan.write_text("seed: 5\nfaults:\n  - compass.heading_deg:noise@20+10:1\n", "utf-8")
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    assert main(["inject", str(NOMINAL), "-o", str(a), "--plan", str(plan)]) == 0
+    fault = "compass.heading_deg:noise@20+10:1"
+    args = ["inject", str(NOMINAL), "-o", str(b), "--fault", fault, "--seed", "5"]
+    assert main(args) == 0
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_no_fault_and_the_input_as_output_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["inject", str(NOMINAL), "-o", str(tmp_path / "x.mcap")]) == 2
+    assert main(["inject", str(NOMINAL), "-o", str(NOMINAL), *REPRO]) == 2
+    assert main(["inject", str(ROS2), "-o", str(ROS2 / "x"), *REPRO]) == 2
+    assert "overwrite the input" in capsys.readouterr().err
+    assert _listing(tmp_path) == []
