@@ -42,6 +42,15 @@ FORBIDDEN = {
     ),
     "model": ("safety_audit.supervisor", "safety_audit.reports", "safety_audit.pipeline"),
     "supervisor": ("safety_audit.reports", "safety_audit.pipeline"),
+    # Injection writes recordings: it reads them and the profile, never scores or draws.
+    "inject": (
+        "safety_audit.detectors",
+        "safety_audit.model",
+        "safety_audit.supervisor",
+        "safety_audit.reports",
+        "safety_audit.pipeline",
+        "safety_audit.cli",
+    ),
 }
 
 

@@ -89,7 +89,9 @@ def inject(
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:
-        raise fail(f"{err.filename or recording}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
+        raise fail(
+            f"{err.filename or recording}: {err.strerror or err}", EXIT_UNASSESSABLE
+        ) from None
     changed = sum(result.changed)
     say(
         f"injected {len(result.faults)} fault(s) into {name(recording)} ({result.format}, "

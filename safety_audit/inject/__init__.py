@@ -35,6 +35,7 @@ from safety_audit.inject._spec import (
 )
 from safety_audit.outputs import check_not_input, write_text
 from safety_audit.profile import Profile
+from safety_audit.readers import open_log
 
 __all__ = [
     "GRAMMAR",
@@ -72,7 +73,7 @@ class Injection:
 
 
 def truth_path(output: Path) -> Path:
-    """The truth file beside ``output``: ``x.mcap`` -> ``x.truth.csv``, ``bag/`` -> ``bag.truth.csv``."""
+    """The truth file beside ``output``: ``x.truth.csv`` for ``x.mcap`` or a bag folder ``x``."""
     name = output.name
     for suffix in (".mcap", ".bag", ".db3"):
         if name.endswith(suffix):
@@ -142,8 +143,6 @@ def inject(
         OutputError: ``output`` or its truth would overwrite the input, or cannot be written.
         LogReadError: The recording cannot be read.
     """
-    from safety_audit.readers import open_log
-
     recording, output = Path(recording), Path(output)
     if not faults:
         msg = f"no fault given (--fault {GRAMMAR}, or --plan FILE.yaml)"

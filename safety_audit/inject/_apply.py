@@ -243,9 +243,15 @@ def _apply_field(
         if _is_int(value):
             if not math.isfinite(new):
                 raise fault.error(f"field {name} is an integer and cannot hold {new}")
-            _set(msg, steps, type(value)(round(new)))
+            _set(msg, steps, _same_type(value, round(new)))
         else:
-            _set(msg, steps, type(value)(new))
+            _set(msg, steps, _same_type(value, new))
+
+
+def _same_type(like: object, value: float) -> object:
+    """``value`` as the type of ``like`` (numpy's float32 stays float32)."""
+    kind: Callable[[float], object] = type(like)
+    return kind(value)
 
 
 def _shift_stamp(fault: FaultSpec, msg: object, shift_ns: int) -> None:

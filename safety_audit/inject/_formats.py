@@ -17,6 +17,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mcap.reader import make_reader
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from rosbags.rosbag1 import Reader as Ros1Reader
+from rosbags.rosbag1 import Writer as Ros1Writer
+from rosbags.rosbag2 import Reader as Ros2Reader
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Ros2Writer
+from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+
 from safety_audit.errors import LogReadError, OutputError, one_line
 from safety_audit.inject._apply import Codec, Entry
 from safety_audit.outputs import atomic_output
@@ -46,12 +57,12 @@ class Recording:
 
     @property
     def start_ns(self) -> int:
-        """The first log time (0: no messages). [ns]"""
+        """The first log time in ns (0: no messages)."""
         return min((m.log_time_ns for m in self.messages), default=0)
 
     @property
     def end_ns(self) -> int:
-        """The last log time (0: no messages). [ns]"""
+        """The last log time in ns (0: no messages)."""
         return max((m.log_time_ns for m in self.messages), default=0)
 
 
@@ -61,8 +72,6 @@ def _ros2_name(name: str) -> str:
 
 
 def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
-    from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
-
     store = get_typestore(Stores.EMPTY)
     name = _ros2_name(typename)
     try:
@@ -81,8 +90,6 @@ def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
 
 
 def _ros1_codec(text: str, typename: str) -> Codec | None:
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
-
     store = get_typestore(Stores.EMPTY)
     name = _ros2_name(typename)
     try:
@@ -121,8 +128,6 @@ def read_recording(path: Path, fmt: str) -> Recording:
 
 
 def _read_mcap(path: Path) -> Recording:
-    from mcap.reader import make_reader
-
     with path.open("rb") as stream:
         reader = make_reader(stream)
         header = reader.get_header()
@@ -164,11 +169,9 @@ def _read_mcap(path: Path) -> Recording:
             codecs[cid] = codec
 
     def write(target: Path, out: Sequence[Entry]) -> None:
-        from mcap.writer import CompressionType, Writer
-
         kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
         with atomic_output(target) as fh:
-            writer = Writer(fh, compression=kinds.get(compression, CompressionType.NONE))
+            writer = McapWriter(fh, compression=kinds.get(compression, CompressionType.NONE))
             writer.start(profile=header.profile, library=header.library)
             schema_ids = {
                 sid: writer.register_schema(name=s.name, encoding=s.encoding, data=s.data)
@@ -242,9 +245,7 @@ def _beside(target: Path) -> Iterator[Path]:
 
 
 def _read_ros2(path: Path) -> Recording:
-    from rosbags.rosbag2 import Reader
-
-    with Reader(path) as reader:
+    with Ros2Reader(path) as reader:
         connections = {c.id: c for c in reader.connections}
         messages = [
             Entry(t, bytes(data), t, 0, conn.id, i)
@@ -253,24 +254,20 @@ def _read_ros2(path: Path) -> Recording:
         mode, comp = reader.compression_mode, reader.compression_format
     mcap_storage = any(p.suffix == ".mcap" for p in Path(path).iterdir())
     codecs: dict[int, Codec] = {}
+    exts: dict[int, Any] = {cid: c.ext for cid, c in connections.items()}
     for cid, conn in connections.items():
         fmt = "idl" if conn.msgdef.format.name == "IDL" else "msg"
-        if conn.msgdef.data and conn.ext.serialization_format == "cdr":
+        if conn.msgdef.data and exts[cid].serialization_format == "cdr":
             codec = _cdr_codec(conn.msgdef.data, fmt, conn.msgtype)
             if codec is not None:
                 codecs[cid] = codec
 
     def write(target: Path, out: Sequence[Entry]) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-
         plugin = StoragePlugin.MCAP if mcap_storage else StoragePlugin.SQLITE3
         with _beside(target) as inner:
-            bag = Writer(inner, version=9, storage_plugin=plugin)
+            bag = Ros2Writer(inner, version=9, storage_plugin=plugin)
             if mode and comp:
-                bag.set_compression(
-                    CompressionMode[mode.upper()], CompressionFormat[comp.upper()]
-                )
+                bag.set_compression(CompressionMode[mode.upper()], CompressionFormat[comp.upper()])
             with bag as writer:
                 added = {
                     cid: writer.add_connection(
@@ -278,8 +275,8 @@ def _read_ros2(path: Path) -> Recording:
                         c.msgtype,
                         msgdef=c.msgdef.data or None,
                         rihs01=c.digest or None,
-                        serialization_format=c.ext.serialization_format,
-                        offered_qos_profiles=c.ext.offered_qos_profiles,
+                        serialization_format=exts[cid].serialization_format,
+                        offered_qos_profiles=exts[cid].offered_qos_profiles,
                     )
                     for cid, c in sorted(connections.items())
                 }
@@ -297,9 +294,7 @@ def _read_ros2(path: Path) -> Recording:
 
 
 def _read_ros1(path: Path) -> Recording:
-    from rosbags.rosbag1 import Reader
-
-    with Reader(path) as reader:
+    with Ros1Reader(path) as reader:
         connections = {c.id: c for c in reader.connections}
         messages = [
             Entry(t, bytes(data), t, 0, conn.id, i)
@@ -318,14 +313,11 @@ def _read_ros1(path: Path) -> Recording:
                 codecs[cid] = codec
 
     def write(target: Path, out: Sequence[Entry]) -> None:
-        from rosbags.rosbag1 import Writer
-
         with _beside(target) as inner:
-            bag = Writer(inner)
+            bag = Ros1Writer(inner)
             if lz4 or bz2:
-                bag.set_compression(
-                    Writer.CompressionFormat.LZ4 if lz4 else Writer.CompressionFormat.BZ2
-                )
+                formats = Ros1Writer.CompressionFormat
+                bag.set_compression(formats.LZ4 if lz4 else formats.BZ2)
             with bag as writer:
                 _write_ros1(writer, connections, out)
 

@@ -107,7 +107,7 @@ class FaultSpec:
 
     @property
     def end_s(self) -> float:
-        """Window end. [s]"""
+        """Window end in seconds from the recording's first message."""
         return self.start_s + self.duration_s
 
     def error(self, problem: str) -> ConfigError:

@@ -16,6 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
 
 import safety_audit
 from safety_audit.cli import main
@@ -27,7 +30,7 @@ from safety_audit.inject import (
     truth_csv,
     truth_path,
 )
-from safety_audit.profile import default_profile_path, load_profile
+from safety_audit.profile import load_profile
 from safety_audit.tuning import load_truths
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,43 +44,9 @@ GPS1 = "/zarco/gps1/fix"
 FB = "/zarco/thrusters/feedback"
 REPRO = ["--fault", "gps1:dropout@30+20", "--fault", "thrust_fb.right:scale@50+40:0.45"]
 
-# The shipped Zarco profile reads neither gps1 nor the thruster feedback with a monitor (its
-# GoTo rules read odometry; the feedback only decides a fault's source). This one adds the
-# localisation and propulsion monitors a user would write, so that the audit can find them.
-MONITORED = """
-  localization:
-    essential: false
-    active: always
-    primitives:
-      fix:
-        severity: 2
-        extent: 2
-        occurrence: 1
-        chi_by_source: {hardware: 2, software: 2}
-        monitors:
-          - {rule: watchdog, name: gps1_silent, signal: gps1}
-  propulsion:
-    essential: false
-    active: always
-    primitives:
-      thrusters:
-        severity: 2
-        extent: 2
-        occurrence: 1
-        chi_by_source: {hardware: 2, software: 2}
-        monitors:
-          - {rule: tracking, name: right_departs, command: thrust_cmd.right,
-             feedback: thrust_fb.right, tolerance: 0.2, confirm_s: 1.0, heal_s: 1.0}
-"""
-
-
-@pytest.fixture(scope="module")
-def monitored(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    text = default_profile_path().read_text(encoding="utf-8")
-    text = text.replace("\nskills:\n", "\nskills:\n" + MONITORED.lstrip("\n"), 1)
-    path = tmp_path_factory.mktemp("profile") / "zarco_monitored.yaml"
-    path.write_text(text, encoding="utf-8")
-    return path
+# The shipped Zarco profile (the paper's GoTo) reads neither gps1 nor the thruster feedback with
+# a monitor (the feedback only decides a GoTo fault's source); the whole mission's does.
+MISSION = "zarco_mission"
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +61,6 @@ def nominal_bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def _mcap_messages(path: Path) -> list[tuple[str, int, bytes, int, int]]:
-    from mcap.reader import make_reader
-
     with path.open("rb") as stream:
         reader = make_reader(stream)
         return [
@@ -103,16 +70,12 @@ def _mcap_messages(path: Path) -> list[tuple[str, int, bytes, int, int]]:
 
 
 def _bag_messages(path: Path) -> list[tuple[str, int, bytes]]:
-    from rosbags.highlevel import AnyReader
-
     with AnyReader([path]) as reader:
         return [(c.topic, t, bytes(d)) for c, t, d in reader.messages()]
 
 
 def _decoded(path: Path, topic: str) -> Iterator[tuple[int, object]]:
     """Every message of ``topic`` decoded with rosbags' own reader (its recorded definitions)."""
-    from rosbags.highlevel import AnyReader
-
     with AnyReader([path]) as reader:
         conns = [c for c in reader.connections if c.topic == topic]
         for conn, t, data in reader.messages(connections=conns):
@@ -127,15 +90,27 @@ def _in(t_ns: int, lo: float, hi: float, t0: int = T0) -> bool:
 
 
 def test_mcap_reproduction_decodes_and_leaves_the_rest_byte_identical(tmp_path: Path) -> None:
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-
     out = tmp_path / "x.mcap"
     assert main(["inject", str(NOMINAL), "-o", str(out), *REPRO]) == 0
     with out.open("rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         decoded = list(reader.iter_decoded_messages())
     assert decoded, "no message decoded"
+
+    def layout(path: Path) -> tuple[object, ...]:
+        with path.open("rb") as stream:
+            reader = make_reader(stream)
+            summary = reader.get_summary()
+            assert summary is not None
+            return (
+                reader.get_header(),
+                sorted(summary.schemas.values(), key=lambda s: s.id),
+                sorted(summary.channels.values(), key=lambda c: c.id),
+                list(reader.iter_metadata()),
+                list(reader.iter_attachments()),
+            )
+
+    assert layout(out) == layout(NOMINAL)
     before, after = _mcap_messages(NOMINAL), _mcap_messages(out)
     untouched = {GPS1, FB}
     assert [m for m in before if m[0] not in untouched] == [
@@ -162,14 +137,15 @@ def test_mcap_reproduction_decodes_and_leaves_the_rest_byte_identical(tmp_path: 
     assert scaled > 700  # 20 Hz over 40 s
 
 
-def _faults(profile: Path, path: Path) -> set[tuple[str, str, float, float]]:
-    """(rule, source, raised, cleared) of every fault the audit raises, from the start. [s]"""
+def _faults(profile: str, path: Path) -> set[tuple[str, str | None, str, float, float]]:
+    """(rule, unit, source, raised, cleared) of every fault the audit raises, from the start."""
     with safety_audit.readers.open_log(path) as src:
         t0 = src.start_ns
     result = safety_audit.audit(path, profile=profile)
     return {
         (
             f.rule,
+            f.unit,
             f.source.value,
             round((f.raised_ns - t0) / NS, 2),
             math.inf if f.cleared_ns is None else round((f.cleared_ns - t0) / NS, 2),
@@ -178,13 +154,15 @@ def _faults(profile: Path, path: Path) -> set[tuple[str, str, float, float]]:
     }
 
 
-def _new_faults(profile: Path, before: Path, after: Path) -> set[tuple[str, str, float, float]]:
+def _new_faults(
+    profile: str, before: Path, after: Path
+) -> set[tuple[str, str | None, str, float, float]]:
     return _faults(profile, after) - _faults(profile, before)
 
 
 @pytest.mark.parametrize("fmt", ["mcap", "ros2", "ros1"])
 def test_the_audit_finds_both_injected_faults(
-    fmt: str, tmp_path: Path, monitored: Path, nominal_bags: dict[str, Path]
+    fmt: str, tmp_path: Path, nominal_bags: dict[str, Path]
 ) -> None:
     recording = NOMINAL if fmt == "mcap" else nominal_bags[fmt]
     out = tmp_path / ("x" + (recording.suffix or ""))
@@ -203,13 +181,18 @@ def test_the_audit_finds_both_injected_faults(
     with safety_audit.readers.open_log(out) as src:
         t0 = src.start_ns
     assert any(g.start_ns - t0 <= 30.2 * NS and g.end_ns - t0 >= 49.8 * NS for g in gaps), gaps
-    # With monitors on gps1 and the feedback, each is a fault over its window.
-    found = _new_faults(monitored, recording, out)
-    assert any(r == "gps1_silent" and src == "hardware" and 30 <= s <= 32 for r, src, s, _ in found), found
-    assert any(
-        r == "right_departs" and src == "hardware" and 50 <= s <= 53 and e <= 92
-        for r, src, s, e in found
-    ), found
+    # The mission profile: each is a hardware fault of its unit over its window, new.
+    found = _new_faults(MISSION, recording, out)
+    gps = {f for f in found if f[0] == "gps1_silent"}
+    assert gps, found
+    assert all(u == "gnss.gps1" and src == "hardware" and 30 <= s <= 31 for _, u, src, s, _ in gps)
+    drive = {f for f in found if f[0] in ("right_departs", "right_weak")}
+    assert drive, found
+    assert all(
+        u == "drives.right" and src == "hardware" and 50 <= s <= 52 and e <= 92
+        for _, u, src, s, e in drive
+    )
+    assert {f[1] for f in found} == {"gnss.gps1", "drives.right"}, found
 
 
 @pytest.mark.parametrize("recording", [ROS2, ROS1], ids=["ros2", "ros1"])
@@ -368,24 +351,27 @@ def test_same_inputs_and_seed_give_the_same_bytes(tmp_path: Path) -> None:
 # --- the truth -----------------------------------------------------------------------------------
 
 
-def test_truth_loads_as_tune_reads_it(tmp_path: Path, monitored: Path) -> None:
+def test_truth_loads_as_tune_reads_it(tmp_path: Path) -> None:
     out = tmp_path / "x.mcap"
     assert main(["inject", str(NOMINAL), "-o", str(out), *REPRO]) == 0
-    # The shipped profile reads neither signal with a primitive: labelled, no fault expected.
+    # The paper's profile reads neither signal with a primitive: labelled, no fault expected.
     truths = load_truths([truth_path(out)], PROFILE)
     found = truths.find(out)
     assert found is not None
     assert found.labels == ()
     assert "no primitive of profile zarco reads gps1" in truth_path(out).read_text()
-    profile = load_profile(monitored)
-    assert fault_targets(profile, "thrust_fb") == ("propulsion.thrusters",)
-    csv_path = tmp_path / "m.truth.csv"
-    csv_path.write_text(truth_csv("x.mcap", [parse_fault(s) for s in REPRO[1::2]], profile))
-    labels = load_truths([csv_path], profile).by_name["x.mcap"].labels
+    # The mission profile's primitives read both: one label each, over the window.
+    mission = tmp_path / "m.mcap"
+    assert main(["inject", str(NOMINAL), "-o", str(mission), "--profile", MISSION, *REPRO]) == 0
+    profile = load_profile(MISSION)
+    assert fault_targets(profile, "thrust_fb") == ("energy.drives",)
+    labels = load_truths([truth_path(mission)], profile).by_name["m.mcap"].labels
     assert {(lb.skill, lb.primitive, lb.start_s, lb.end_s, lb.source) for lb in labels} == {
-        ("localization", "fix", 30.0, 50.0, "hardware"),
-        ("propulsion", "thrusters", 50.0, 90.0, "hardware"),
+        ("localization", "gnss", 30.0, 50.0, "hardware"),
+        ("energy", "drives", 50.0, 90.0, "hardware"),
     }
+    faults = [parse_fault(s) for s in REPRO[1::2]]
+    assert truth_csv("m.mcap", faults, profile) == truth_path(mission).read_text()
 
 
 # --- bad input -----------------------------------------------------------------------------------
