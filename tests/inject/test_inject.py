@@ -11,6 +11,7 @@ line, exit 2, and nothing written.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -474,3 +475,34 @@ def test_no_fault_and_the_input_as_output_are_refused(
     assert main(["inject", str(ROS2), "-o", str(ROS2 / "x"), *REPRO]) == 2
     assert "overwrite the input" in capsys.readouterr().err
     assert _listing(tmp_path) == []
+
+
+# --- the page ------------------------------------------------------------------------------------
+
+PAGE = (ROOT / "docs" / "inject.md").read_text(encoding="utf-8")
+
+
+def test_the_page_documents_every_kind() -> None:
+    table = re.findall(r"^\| `(\w+)` \|", PAGE, flags=re.MULTILINE)
+    assert table == list(KINDS)
+
+
+def _page_examples() -> list[str]:
+    line = next(ln for ln in PAGE.splitlines() if ln.startswith("Examples:"))
+    index = PAGE.index(line)
+    paragraph = PAGE[index : PAGE.index("\n\n", index)]
+    return re.findall(r"`([^`]+@[^`]+)`", paragraph)
+
+
+@pytest.mark.parametrize("spec", _page_examples())
+def test_the_page_examples_inject(spec: str, tmp_path: Path) -> None:
+    result = inject(NOMINAL, tmp_path / "e.mcap", [parse_fault(spec)], PROFILE)
+    assert result.changed[0] > 0
+
+
+def test_the_page_plan_injects(tmp_path: Path) -> None:
+    plan = PAGE.split("```yaml\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "plan.yaml").write_text(plan, encoding="utf-8")
+    args = ["inject", str(NOMINAL), "-o", str(tmp_path / "p.mcap")]
+    assert main([*args, "--plan", str(tmp_path / "plan.yaml"), "--profile", MISSION]) == 0
+    assert len(truth_path(tmp_path / "p.mcap").read_text().splitlines()) == 4
