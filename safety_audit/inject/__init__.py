@@ -152,6 +152,7 @@ def inject(
     with open_log(recording) as source:
         fmt = source.format
         span_s = (source.end_ns - source.start_ns) / 1e9
+    _check_output_name(output, fmt)
     for fault in faults:
         check_fault(fault, profile, span_s)
     rec = read_recording(recording, fmt)
@@ -181,6 +182,27 @@ def inject(
         raise OutputError(one_line(f"{output}: could not write: {err}", 400)) from None
     write_text(truth, truth_csv(output.name, faults, profile))
     return Injection(output, truth, tuple(faults), tuple(changed), fmt)
+
+
+_SUFFIXES = {"mcap": (".mcap",), "ros1": (".bag",), "ros2": ()}
+"""The output suffixes each format takes (a ROS 2 bag is a directory: any name but these)."""
+
+
+def _check_output_name(output: Path, fmt: str) -> None:
+    """Refuse an output named as another format, and a bag directory that exists already.
+
+    Raises:
+        OutputError: With ``usage``: the name says another format, or the directory exists.
+    """
+    suffix = output.suffix.lower()
+    taken = {s for suffixes in _SUFFIXES.values() for s in suffixes}
+    if suffix in taken and suffix not in _SUFFIXES[fmt]:
+        what = {"mcap": "an MCAP file", "ros1": "a ROS 1 bag", "ros2": "a ROS 2 bag directory"}
+        msg = f"-o {output}: the output is {what[fmt]}, as the recording; {suffix} says otherwise"
+        raise OutputError(msg, usage=True)
+    if output.is_dir():
+        msg = f"-o {output}: a directory is there already (remove it, or choose another -o)"
+        raise OutputError(msg, usage=True)
 
 
 def _position(entry: Entry) -> int:

@@ -506,3 +506,19 @@ def test_the_page_plan_injects(tmp_path: Path) -> None:
     args = ["inject", str(NOMINAL), "-o", str(tmp_path / "p.mcap")]
     assert main([*args, "--plan", str(tmp_path / "plan.yaml"), "--profile", MISSION]) == 0
     assert len(truth_path(tmp_path / "p.mcap").read_text().splitlines()) == 4
+
+
+@pytest.mark.parametrize(
+    ("recording", "name"),
+    [(NOMINAL, "x.bag"), (ROS1, "x.mcap"), (ROS2, "x.mcap"), (ROS2, "x.bag"), (NOMINAL, "d")],
+)
+def test_an_output_named_as_another_format_or_an_existing_folder_is_refused(
+    recording: Path, name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "d").mkdir()
+    out = tmp_path / name
+    faults = ["--fault", "gps1:dropout@30+20"]
+    assert main(["inject", str(recording), "-o", str(out), *faults]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert _listing(tmp_path) == ["d"]
+    assert _listing(tmp_path / "d") == []
