@@ -17,12 +17,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 import safety_audit
 from safety_audit.cli import main
+from safety_audit.errors import ConfigError
 from safety_audit.inject import (
     KINDS,
     fault_targets,
@@ -31,6 +34,9 @@ from safety_audit.inject import (
     truth_csv,
     truth_path,
 )
+from safety_audit.inject._apply import Entry, apply_fault
+from safety_audit.inject._formats import read_recording
+from safety_audit.inject._spec import check_fault
 from safety_audit.profile import load_profile
 from safety_audit.tuning import load_truths
 
@@ -522,3 +528,63 @@ def test_an_output_named_as_another_format_or_an_existing_folder_is_refused(
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert _listing(tmp_path) == ["d"]
     assert _listing(tmp_path / "d") == []
+
+
+# --- every signal, field and kind: a result or one named error, never a traceback ----------------
+
+
+def _outcome(text: str) -> str:
+    """``ok`` or the error's line."""
+    try:
+        parse_fault(text)
+    except ConfigError as err:
+        return str(err)
+    return "ok"
+
+
+@given(st.text(max_size=60))
+@settings(max_examples=300, deadline=None)
+def test_any_text_parses_or_is_one_named_error(text: str) -> None:
+    outcome = _outcome(text)
+    assert outcome == "ok" or (outcome.startswith("fault ") and "\n" not in outcome)
+
+
+def _specs(profile_name: str) -> list[str]:
+    profile = load_profile(profile_name)
+    params = {"bias": ":1", "scale": ":0.5", "noise": ":1", "jump": ":2", "delay": ":0.5"}
+    params |= {"clock_jump": ":3", "reorder": ":0.5"}
+    specs = []
+    for signal, spec in sorted(profile.signals.items()):
+        for kind in KINDS:
+            specs.append(f"{signal}:{kind}@40+2{params.get(kind, '')}")
+            specs += [f"{signal}.{f}:{kind}@40+2{params.get(kind, '')}" for f in spec.fields]
+    return specs
+
+
+def test_every_signal_field_and_kind_applies_or_is_one_named_error() -> None:
+    rec = read_recording(NOMINAL, "mcap")
+    by_topic: dict[str, list[Entry]] = {}
+    for m in rec.messages:
+        by_topic.setdefault(rec.topics[m.key], []).append(m)
+    profile = load_profile(MISSION)
+    applied, bad = 0, []
+    for text in _specs(MISSION):
+        fault = parse_fault(text)
+        signal = profile.signals[fault.signal]
+        entries = by_topic.get(signal.topic, [])
+        codec = rec.codecs.get(entries[0].key) if entries else None
+        try:
+            check_fault(fault, profile, 99.1)
+            out = apply_fault(fault, signal, entries, codec, T0, np.random.default_rng(0))
+        except ConfigError as err:
+            if "\n" in str(err) or text not in str(err):
+                bad.append(str(err))
+            continue
+        applied += 1
+        assert [e.position for e in out] == sorted(e.position for e in out)
+        if codec is not None:
+            changed = [e for e, o in zip(out, entries, strict=False) if e.data != o.data]
+            for e in changed[:3]:
+                codec.decode(e.data)
+    assert bad == []
+    assert applied > 200, applied
