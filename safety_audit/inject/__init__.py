@@ -34,7 +34,7 @@ from safety_audit.inject._spec import (
     read_plan,
 )
 from safety_audit.outputs import check_not_input, write_text
-from safety_audit.profile import Profile
+from safety_audit.profile import DERIVED_COLUMNS, Profile
 from safety_audit.readers import open_log
 
 __all__ = [
@@ -82,17 +82,26 @@ def truth_path(output: Path) -> Path:
     return output.with_name(name + ".truth.csv")
 
 
-def fault_targets(profile: Profile, signal: str) -> tuple[str, ...]:
-    """The ``skill.primitive`` labels a fault on ``signal`` should raise.
+def fault_targets(profile: Profile, signal: str, field: str | None = None) -> tuple[str, ...]:
+    """The ``skill.primitive`` labels a fault on ``signal`` (or its ``field``) should raise.
 
-    A primitive is a target when the signal is one of its ``inputs`` or one of its monitors
-    reads it. An empty tuple: no primitive of the profile reads the signal.
+    A primitive is a target when the signal is one of its ``inputs``, or one of its monitors
+    reads it: the whole signal (a watchdog, a distance check), or, for a fault on ``field``,
+    that column or a column derived from it (``east_m`` from ``lat_deg``). An empty tuple: no
+    primitive of the profile reads it.
     """
     found: list[str] = []
     for skill_name in profile.skill_order():
         for prim in profile.skills[skill_name].primitives:
+            refs = [ref for mon in prim.monitors for ref in mon.refs.values()]
             reads = signal in prim.inputs or any(
-                ref[0] == signal for mon in prim.monitors for ref in mon.refs.values()
+                name == signal
+                and (
+                    field is None
+                    or column in ("", field)
+                    or field in DERIVED_COLUMNS.get(column, ())
+                )
+                for name, column in refs
             )
             if reads:
                 found.append(f"{skill_name}.{prim.name}")
@@ -109,7 +118,7 @@ def truth_csv(recording: str, faults: Sequence[FaultSpec], profile: Profile) -> 
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(("recording", "target", "start_s", "end_s", "persistence", "source", "note"))
     for fault in faults:
-        targets = fault_targets(profile, fault.signal)
+        targets = fault_targets(profile, fault.signal, fault.field)
         note = f"injected {fault.text}"
         if not targets:
             note += f" (no primitive of profile {profile.name} reads {fault.signal})"

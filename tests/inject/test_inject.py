@@ -588,3 +588,33 @@ def test_every_signal_field_and_kind_applies_or_is_one_named_error() -> None:
                 codec.decode(e.data)
     assert bad == []
     assert applied > 200, applied
+
+
+def test_a_field_fault_targets_the_primitives_that_read_that_field() -> None:
+    husky = load_profile("husky")
+    assert fault_targets(husky, "odom", "vx_mps") == ("drive.speed",)
+    assert fault_targets(husky, "odom", "wz_radps") == ("localization.heading_rate",)
+    assert fault_targets(husky, "odom") == ("drive.speed", "localization.heading_rate")
+    # east_m and north_m are derived from the fix's latitude and longitude.
+    assert fault_targets(husky, "gps", "lat_deg") == ("localization.gnss",)
+    mission = load_profile(MISSION)
+    assert fault_targets(mission, "thrust_fb", "right") == ("energy.drives",)
+    assert fault_targets(PROFILE, "gps1") == ()
+
+
+HUSKY_BAG = ROOT.parent / "shared" / "realdata" / "ros1" / "robot_localization" / "test1.bag"
+
+
+@pytest.mark.skipif(not HUSKY_BAG.is_file(), reason="needs ../shared/realdata")
+def test_a_real_husky_bag_takes_a_gnss_dropout_the_profile_finds(tmp_path: Path) -> None:
+    out = tmp_path / "h.bag"
+    assert main(["inject", str(HUSKY_BAG), "-o", str(out), "--profile", "husky",
+                 "--fault", "gps:dropout@30+10"]) == 0  # fmt: skip
+    before, after = _bag_messages(HUSKY_BAG), _bag_messages(out)
+    assert [m for m in before if m[0] != "/fix"] == [m for m in after if m[0] != "/fix"]
+    found = _new_faults("husky", HUSKY_BAG, out)
+    assert any(f[0] == "fix_silent" and f[2] == "hardware" and 30 <= f[3] <= 32 for f in found)
+    labels = load_truths([truth_path(out)], load_profile("husky")).by_name["h.bag"].labels
+    assert [(lb.skill, lb.primitive, lb.start_s, lb.end_s) for lb in labels] == [
+        ("localization", "gnss", 30.0, 40.0)
+    ]
