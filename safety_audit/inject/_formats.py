@@ -89,6 +89,22 @@ def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
     return Codec(decode, encode)
 
 
+def _store_codec(typename: str) -> Codec | None:
+    """A codec from rosbags' Humble store, as the readers fall back to (None: not in it)."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    name = _ros2_name(typename)
+    if name not in store.fielddefs:
+        return None
+
+    def encode(msg: object) -> bytes:
+        return bytes(store.serialize_cdr(msg, name))
+
+    def decode(data: bytes) -> object:
+        return store.deserialize_cdr(data, name)
+
+    return Codec(decode, encode)
+
+
 def _ros1_codec(text: str, typename: str) -> Codec | None:
     store = get_typestore(Stores.EMPTY)
     name = _ros2_name(typename)
@@ -257,10 +273,14 @@ def _read_ros2(path: Path) -> Recording:
     exts: dict[int, Any] = {cid: c.ext for cid, c in connections.items()}
     for cid, conn in connections.items():
         fmt = "idl" if conn.msgdef.format.name == "IDL" else "msg"
-        if conn.msgdef.data and exts[cid].serialization_format == "cdr":
+        if exts[cid].serialization_format != "cdr":
+            continue
+        if conn.msgdef.data:
             codec = _cdr_codec(conn.msgdef.data, fmt, conn.msgtype)
-            if codec is not None:
-                codecs[cid] = codec
+        else:  # an older bag carries no definitions: the readers' fallback store
+            codec = _store_codec(conn.msgtype)
+        if codec is not None:
+            codecs[cid] = codec
 
     def write(target: Path, out: Sequence[Entry]) -> None:
         plugin = StoragePlugin.MCAP if mcap_storage else StoragePlugin.SQLITE3
@@ -273,8 +293,7 @@ def _read_ros2(path: Path) -> Recording:
                     cid: writer.add_connection(
                         c.topic,
                         c.msgtype,
-                        msgdef=c.msgdef.data or None,
-                        rihs01=c.digest or None,
+                        **_definition(c.topic, c.msgtype, c.msgdef.data, c.digest),
                         serialization_format=exts[cid].serialization_format,
                         offered_qos_profiles=exts[cid].offered_qos_profiles,
                     )
@@ -291,6 +310,24 @@ def _read_ros2(path: Path) -> Recording:
         codecs,
         write,
     )
+
+
+def _definition(topic: str, msgtype: str, msgdef: str, digest: str) -> dict[str, Any]:
+    """How a ROS 2 connection's definition is written: as recorded, else from rosbags' store.
+
+    A bag older than recorded definitions (rosbag2 before Iron) carries none; the writer then
+    takes the definition of rosbags' Humble store, as the readers decode it.
+
+    Raises:
+        LogReadError: Neither the bag nor the store has the type's definition.
+    """
+    if msgdef and digest:
+        return {"msgdef": msgdef, "rihs01": digest}
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    if msgtype not in store.fielddefs:
+        msg = f"topic {topic}: the bag records no definition of {msgtype}, and rosbags has none"
+        raise LogReadError(one_line(msg, 400))
+    return {"typestore": store}
 
 
 def _read_ros1(path: Path) -> Recording:

@@ -22,10 +22,11 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader as Ros2Reader
 
 import safety_audit
 from safety_audit.cli import main
-from safety_audit.errors import ConfigError
+from safety_audit.errors import ConfigError, LogReadError
 from safety_audit.inject import (
     KINDS,
     fault_targets,
@@ -618,3 +619,51 @@ def test_a_real_husky_bag_takes_a_gnss_dropout_the_profile_finds(tmp_path: Path)
     assert [(lb.skill, lb.primitive, lb.start_s, lb.end_s) for lb in labels] == [
         ("localization", "gnss", 30.0, 40.0)
     ]
+
+
+REALDATA = ROOT.parent / "shared" / "realdata"
+REAL_COPIES = [
+    "mcap/solvcon/vehicle_lz4.mcap",
+    "mcap/solvcon/vehicle_unchunked.mcap",
+    "mcap/evo/nav2_turtlebot.mcap",
+    "mcap/lichtblick/example-2.mcap",
+    "ros2/geocam_rosbags_rs/test_bag_mcap/test_bag_mcap.mcap",
+    "ros2/plotjuggler/rosbag2_test",
+    "ros2/bagel/mcap_file_zstd",
+    "ros2/bagel/db3_file_zstd",
+    "ros2/rosbag2/talker_sqlite3",
+    "ros1/imu_tools/sparkfun_razor.bag",
+    "ros1/rviz_satellite/sample.bag",
+]
+
+
+def _every_message(path: Path) -> list[tuple[str, int, bytes]]:
+    if path.suffix == ".mcap":
+        return [m[:3] for m in _mcap_messages(path)]
+    if path.suffix == ".bag":
+        return _bag_messages(path)
+    with Ros2Reader(path) as reader:
+        return [(c.topic, t, bytes(d)) for c, t, d in reader.messages()]
+
+
+@pytest.mark.parametrize("name", REAL_COPIES)
+def test_real_recordings_copy_byte_for_byte(name: str, tmp_path: Path) -> None:
+    path = REALDATA / name
+    if not path.exists():
+        pytest.skip("needs ../shared/realdata")
+    with safety_audit.readers.open_log(path) as src:
+        fmt = src.format
+    rec = read_recording(path, fmt)
+    out = tmp_path / ("copy" + (path.suffix if path.is_file() else ""))
+    rec.write(out, rec.messages)
+    assert _every_message(out) == _every_message(path)
+
+
+def test_a_bag_without_the_definition_of_its_type_is_refused_by_name(tmp_path: Path) -> None:
+    path = REALDATA / "ros2" / "rosbag2" / "cdr_test_sqlite3"
+    if not path.exists():
+        pytest.skip("needs ../shared/realdata")
+    rec = read_recording(path, "ros2")
+    with pytest.raises(LogReadError, match="no definition of test_msgs/msg/Arrays"):
+        rec.write(tmp_path / "copy", rec.messages)
+    assert _listing(tmp_path) == []
