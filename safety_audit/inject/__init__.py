@@ -14,13 +14,22 @@ from __future__ import annotations
 
 import csv
 import io
+import warnings
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from safety_audit.errors import ConfigError, OutputError, SafetyAuditError, one_line
+from safety_audit.errors import (
+    ConfigError,
+    LogReadError,
+    OutputError,
+    SafetyAuditError,
+    SafetyAuditWarning,
+    one_line,
+)
 from safety_audit.inject._apply import Codec, Entry, apply_fault
 from safety_audit.inject._formats import read_recording
 from safety_audit.inject._spec import (
@@ -35,7 +44,7 @@ from safety_audit.inject._spec import (
 )
 from safety_audit.outputs import check_not_input, write_text
 from safety_audit.profile import DERIVED_COLUMNS, Profile
-from safety_audit.readers import open_log
+from safety_audit.readers import IntegrityKind, open_log
 
 __all__ = [
     "GRAMMAR",
@@ -161,10 +170,25 @@ def inject(
     with open_log(recording) as source:
         fmt = source.format
         span_s = (source.end_ns - source.start_ns) / 1e9
+        damage = [i for i in source.integrity if i.kind in _DAMAGE]
+        counts = {topic: count for topic, (_, count) in source.topics.items()}
+    if damage:
+        # A copy would be whole where the recording is not: the damage would be hidden.
+        first = damage[0]
+        msg = f"{recording}: damaged ({first.kind.value}: {first.detail}); inject needs it whole"
+        raise LogReadError(one_line(msg, 400))
     _check_output_name(output, fmt)
     for fault in faults:
         check_fault(fault, profile, span_s)
     rec = read_recording(recording, fmt)
+    read = Counter(rec.topics[m.key] for m in rec.messages)
+    differ = sorted(t for t in counts.keys() | read.keys() if counts.get(t, 0) != read.get(t, 0))
+    if differ:
+        msg = (
+            f"{recording}: the messages read for the copy differ from the recording's index on "
+            f"{len(differ)} topic(s) ({', '.join(differ[:3])[:200]}); the copy holds those read"
+        )
+        warnings.warn(one_line(msg, 400), SafetyAuditWarning, stacklevel=2)
     t0 = rec.start_ns
     by_topic: dict[str, list[Entry]] = {}
     for item in rec.messages:
@@ -192,6 +216,9 @@ def inject(
     write_text(truth, truth_csv(output.name, faults, profile))
     return Injection(output, truth, tuple(faults), tuple(changed), fmt)
 
+
+_DAMAGE = frozenset({IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED})
+"""Integrity findings that make a recording unfit to copy."""
 
 _SUFFIXES = {"mcap": (".mcap",), "ros1": (".bag",), "ros2": ()}
 """The output suffixes each format takes (a ROS 2 bag is a directory: any name but these)."""

@@ -667,3 +667,15 @@ def test_a_bag_without_the_definition_of_its_type_is_refused_by_name(tmp_path: P
     with pytest.raises(LogReadError, match="no definition of test_msgs/msg/Arrays"):
         rec.write(tmp_path / "copy", rec.messages)
     assert _listing(tmp_path) == []
+
+
+def test_a_damaged_recording_is_refused_not_copied_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    truncated = SAMPLES / "zarco_thruster_fault_truncated.mcap"
+    out = tmp_path / "t.mcap"
+    assert main(["inject", str(truncated), "-o", str(out), "--fault", "gps1:dropout@3+2"]) == 3
+    err = capsys.readouterr().err
+    assert "damaged (truncated" in err
+    assert len(err.strip().splitlines()) == 1
+    assert _listing(tmp_path) == []
