@@ -37,7 +37,8 @@ _SPEC_HELP = (
     required=True,
     type=click.Path(path_type=Path),
     help="The new recording, in RECORDING's format (a ROS 2 bag: a directory that must not "
-    "exist); its truth goes beside it as OUT.truth.csv (the label CSV tune --truth reads).",
+    "exist); its truth goes beside it (x.truth.csv for x.mcap), the label CSV tune --truth "
+    "reads.",
 )
 @click.option("--fault", "faults", multiple=True, metavar="SPEC", help=_SPEC_HELP)
 @click.option(
