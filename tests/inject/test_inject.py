@@ -679,3 +679,40 @@ def test_a_damaged_recording_is_refused_not_copied_whole(
     assert "damaged (truncated" in err
     assert len(err.strip().splitlines()) == 1
     assert _listing(tmp_path) == []
+
+
+@pytest.mark.parametrize("fmt", ["ros2", "ros1"])
+def test_bags_take_the_header_and_reorder_kinds(
+    fmt: str, tmp_path: Path, nominal_bags: dict[str, Path]
+) -> None:
+    recording = nominal_bags[fmt]
+    out = tmp_path / ("x.bag" if fmt == "ros1" else "x")
+    faults = ["--fault", "gps2:clock_jump@10+5:-2", "--fault", "gps1:reorder@20+10:0.5"]
+    assert main(["inject", str(recording), "-o", str(out), *faults]) == 0
+
+    def stamps(path: Path) -> dict[int, int]:
+        return {
+            t: m.header.stamp.sec * NS + m.header.stamp.nanosec  # type: ignore[attr-defined]
+            for t, m in _decoded(path, "/zarco/gps2/fix")
+        }
+
+    old, new = stamps(recording), stamps(out)
+    assert sorted(old) == sorted(new)
+    assert all(new[t] - old[t] == (-2 * NS if _in(t, 10, 15) else 0) for t in old)
+    before = [m for m in _bag_messages(recording) if m[0] == GPS1]
+    after = [m for m in _bag_messages(out) if m[0] == GPS1]
+    assert sorted(m[1] for m in before) == sorted(m[1] for m in after)
+    assert {m[2] for m in before} == {m[2] for m in after}
+    moved = {m[2]: m[1] for m in after}
+    shifted = [m for m in before if moved[m[2]] != m[1]]
+    assert shifted
+    assert all(_in(m[1], 20, 30) and abs(moved[m[2]] - m[1]) < 0.5 * NS for m in shifted)
+
+
+def test_two_faults_on_one_signal_compose(tmp_path: Path) -> None:
+    faults = [parse_fault(s) for s in ("compass.heading_deg:bias@20+10:5", "compass:dropout@25+2")]
+    out = tmp_path / "c.mcap"
+    inject(NOMINAL, out, faults, PROFILE)
+    old, new = _fields(NOMINAL, COMPASS, "data"), _fields(out, COMPASS, "data")
+    assert set(new) == {t for t in old if not _in(t, 25, 27)}
+    assert all(new[t] == pytest.approx(old[t] + (5 if _in(t, 20, 30) else 0)) for t in new)
