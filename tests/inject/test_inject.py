@@ -10,6 +10,7 @@ line, exit 2, and nothing written.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Iterator
@@ -716,3 +717,16 @@ def test_two_faults_on_one_signal_compose(tmp_path: Path) -> None:
     old, new = _fields(NOMINAL, COMPASS, "data"), _fields(out, COMPASS, "data")
     assert set(new) == {t for t in old if not _in(t, 25, 27)}
     assert all(new[t] == pytest.approx(old[t] + (5 if _in(t, 20, 30) else 0)) for t in new)
+
+
+def test_tune_takes_an_injected_recording_and_its_truth(tmp_path: Path) -> None:
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    out = corpus / "x.mcap"
+    assert main(["inject", str(NOMINAL), "-o", str(out), "--profile", MISSION, *REPRO]) == 0
+    args = ["tune", str(corpus), "--truth", str(truth_path(out)), "--profile", MISSION]
+    assert main([*args, "--sweep", "supervisor.xcrit=20", "-o", str(tmp_path / "t")]) == 0
+    doc = json.loads((tmp_path / "t" / "tuning.json").read_text(encoding="utf-8"))
+    assert doc["corpus"]["labelled"] == 1
+    (mission,) = doc["missions"]
+    assert (mission["labels"], mission["found"], mission["false_alarms"]) == (2, 2, 0)
