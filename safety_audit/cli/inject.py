@@ -13,6 +13,7 @@ from safety_audit.cli._common import (
     name,
     profile_option,
     say,
+    types_option,
     warnings_to_stderr,
 )
 from safety_audit.errors import SafetyAuditError
@@ -54,6 +55,7 @@ _SPEC_HELP = (
     default=None,
     help="Seed of noise and reorder draws [default: the plan's seed, else 0].",
 )
+@types_option()
 def inject(
     recording: Path,
     output: Path,
@@ -61,9 +63,13 @@ def inject(
     plan_path: Path | None,
     profile_path: Path | None,
     seed: int | None,
+    types_paths: tuple[Path, ...],
 ) -> None:
     """Inject known faults into RECORDING and write it as a new recording, with its truth."""
-    from safety_audit.cli._common import check_outputs  # noqa: PLC0415 - keeps --help light
+    from safety_audit.cli._common import (  # noqa: PLC0415 - keeps --help light
+        check_outputs,
+        load_types_option,
+    )
     from safety_audit.inject import inject as run_inject  # noqa: PLC0415
     from safety_audit.inject import parse_faults, read_plan, truth_path  # noqa: PLC0415
     from safety_audit.profile import load_profile  # noqa: PLC0415
@@ -80,12 +86,14 @@ def inject(
         check_outputs([("-o/--output", output), ("truth", truth_path(output))], inputs)
         with warnings_to_stderr():
             profile = load_profile(profile_path)
+            types = load_types_option(types_paths, profile)
             result = run_inject(
                 recording,
                 output,
                 specs,
                 profile,
                 seed=seed if seed is not None else (plan_seed or 0),
+                types=types,
             )
     except SafetyAuditError as err:
         raise error_exit(err) from None

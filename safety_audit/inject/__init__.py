@@ -44,7 +44,7 @@ from safety_audit.inject._spec import (
 )
 from safety_audit.outputs import check_not_input, write_text
 from safety_audit.profile import DERIVED_COLUMNS, Profile
-from safety_audit.readers import IntegrityKind, open_log
+from safety_audit.readers import IntegrityKind, UserTypes, open_log
 
 __all__ = [
     "GRAMMAR",
@@ -146,6 +146,7 @@ def inject(
     profile: Profile,
     *,
     seed: int = 0,
+    types: UserTypes | None = None,
 ) -> Injection:
     """Write ``recording`` with ``faults`` injected to ``output``, and its truth beside it.
 
@@ -155,6 +156,7 @@ def inject(
         faults: The faults, applied in order (two on one topic compose).
         profile: Maps each fault's signal to a topic and fields.
         seed: Seeds the noise and reorder draws (one generator per fault).
+        types: The user's definitions (``--types``) for types the recording carries none of.
 
     Raises:
         ConfigError: A fault the profile or recording cannot take (named); no faults.
@@ -167,7 +169,7 @@ def inject(
         raise ConfigError(msg)
     truth = truth_path(output)
     check_not_input([("-o", output), ("truth", truth)], [recording])
-    with open_log(recording) as source:
+    with open_log(recording, types=types) as source:
         fmt = source.format
         span_s = (source.end_ns - source.start_ns) / 1e9
         damage = [i for i in source.integrity if i.kind in _DAMAGE]
@@ -180,7 +182,7 @@ def inject(
     _check_output_name(output, fmt)
     for fault in faults:
         check_fault(fault, profile, span_s)
-    rec = read_recording(recording, fmt)
+    rec = read_recording(recording, fmt, types)
     read = Counter(rec.topics[m.key] for m in rec.messages)
     differ = sorted(t for t in counts.keys() | read.keys() if counts.get(t, 0) != read.get(t, 0))
     if differ:
@@ -200,8 +202,8 @@ def inject(
         if not items:
             raise fault.error(f"the recording has no topic {signal.topic}")
         keys = {i.key for i in items}
-        types = {rec.types.get(k) for k in keys}
-        codec: Codec | None = rec.codecs.get(next(iter(keys))) if len(types) == 1 else None
+        msgtypes = {rec.types.get(k) for k in keys}
+        codec: Codec | None = rec.codecs.get(next(iter(keys))) if len(msgtypes) == 1 else None
         rng = np.random.default_rng([seed, index])
         after = apply_fault(fault, signal, items, codec, t0, rng)
         changed.append(_count_changed(items, after))

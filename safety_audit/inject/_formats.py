@@ -27,10 +27,12 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
 
 from safety_audit.errors import LogReadError, OutputError, one_line
 from safety_audit.inject._apply import Codec, Entry
 from safety_audit.outputs import atomic_output
+from safety_audit.readers import UserTypes
 
 __all__ = ["Recording", "read_recording"]
 
@@ -89,9 +91,16 @@ def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
     return Codec(decode, encode)
 
 
-def _store_codec(typename: str) -> Codec | None:
-    """A codec from rosbags' Humble store, as the readers fall back to (None: not in it)."""
+def _fallback_store(types: UserTypes | None) -> Typestore:
+    """Rosbags' Humble store, as the readers fall back to, with the user's definitions."""
     store = get_typestore(Stores.ROS2_HUMBLE)
+    if types is not None:
+        store.register(dict(types.definitions))
+    return store
+
+
+def _store_codec(store: Typestore, typename: str) -> Codec | None:
+    """A codec from the fallback store (None: the type is not in it)."""
     name = _ros2_name(typename)
     if name not in store.fielddefs:
         return None
@@ -122,17 +131,24 @@ def _ros1_codec(text: str, typename: str) -> Codec | None:
     return Codec(decode, encode)
 
 
-def read_recording(path: Path, fmt: str) -> Recording:
+def read_recording(path: Path, fmt: str, types: UserTypes | None = None) -> Recording:
     """Read a recording whole, in the format the readers detected.
+
+    Args:
+        path: The recording.
+        fmt: ``mcap``, ``ros2`` or ``ros1``, as `safety_audit.readers.open_log` tells.
+        types: The user's definitions (``--types``), for the types the recording carries no
+            definition of; the recording's own always win.
 
     Raises:
         LogReadError: The recording cannot be read.
     """
+    fallback = _fallback_store(types)
     try:
         if fmt == "mcap":
             return _read_mcap(path)
         if fmt == "ros2":
-            return _read_ros2(path)
+            return _read_ros2(path, fallback)
         return _read_ros1(path)
     except LogReadError:
         raise
@@ -260,7 +276,7 @@ def _beside(target: Path) -> Iterator[Path]:
         shutil.rmtree(temp, ignore_errors=True)
 
 
-def _read_ros2(path: Path) -> Recording:
+def _read_ros2(path: Path, fallback: Typestore) -> Recording:
     with Ros2Reader(path) as reader:
         connections = {c.id: c for c in reader.connections}
         messages = [
@@ -278,7 +294,7 @@ def _read_ros2(path: Path) -> Recording:
         if conn.msgdef.data:
             codec = _cdr_codec(conn.msgdef.data, fmt, conn.msgtype)
         else:  # an older bag carries no definitions: the readers' fallback store
-            codec = _store_codec(conn.msgtype)
+            codec = _store_codec(fallback, conn.msgtype)
         if codec is not None:
             codecs[cid] = codec
 
@@ -293,7 +309,7 @@ def _read_ros2(path: Path) -> Recording:
                     cid: writer.add_connection(
                         c.topic,
                         c.msgtype,
-                        **_definition(c.topic, c.msgtype, c.msgdef.data, c.digest),
+                        **_definition(c.topic, c.msgtype, c.msgdef.data, c.digest, fallback),
                         serialization_format=exts[cid].serialization_format,
                         offered_qos_profiles=exts[cid].offered_qos_profiles,
                     )
@@ -312,22 +328,27 @@ def _read_ros2(path: Path) -> Recording:
     )
 
 
-def _definition(topic: str, msgtype: str, msgdef: str, digest: str) -> dict[str, Any]:
-    """How a ROS 2 connection's definition is written: as recorded, else from rosbags' store.
+def _definition(
+    topic: str, msgtype: str, msgdef: str, digest: str, fallback: Typestore
+) -> dict[str, Any]:
+    """How a ROS 2 connection's definition is written: as recorded, else from the fallback.
 
     A bag older than recorded definitions (rosbag2 before Iron) carries none; the writer then
-    takes the definition of rosbags' Humble store, as the readers decode it.
+    takes the definition of the user's ``--types`` or rosbags' Humble store, as the readers
+    decode it.
 
     Raises:
-        LogReadError: Neither the bag nor the store has the type's definition.
+        LogReadError: Neither the bag, the user nor the store has the type's definition.
     """
     if msgdef and digest:
         return {"msgdef": msgdef, "rihs01": digest}
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    if msgtype not in store.fielddefs:
-        msg = f"topic {topic}: the bag records no definition of {msgtype}, and rosbags has none"
+    if msgtype not in fallback.fielddefs:
+        msg = (
+            f"topic {topic}: the bag records no definition of {msgtype}, and neither --types "
+            "nor rosbags has one"
+        )
         raise LogReadError(one_line(msg, 400))
-    return {"typestore": store}
+    return {"typestore": fallback}
 
 
 def _read_ros1(path: Path) -> Recording:

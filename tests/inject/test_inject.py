@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import sqlite3
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,6 +25,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as Ros2Reader
+from rosbags.rosbag2 import Writer as Ros2Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 import safety_audit
 from safety_audit.cli import main
@@ -39,7 +42,7 @@ from safety_audit.inject import (
 from safety_audit.inject._apply import Entry, apply_fault
 from safety_audit.inject._formats import read_recording
 from safety_audit.inject._spec import check_fault
-from safety_audit.profile import load_profile
+from safety_audit.profile import default_profile_path, load_profile
 from safety_audit.tuning import load_truths
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -730,3 +733,72 @@ def test_tune_takes_an_injected_recording_and_its_truth(tmp_path: Path) -> None:
     assert doc["corpus"]["labelled"] == 1
     (mission,) = doc["missions"]
     assert (mission["labels"], mission["found"], mission["false_alarms"]) == (2, 2, 0)
+
+
+# --- a bag that carries no definitions: --types --------------------------------------------------
+
+VAL_MSG = "float64 x\nint32 n\n"
+
+
+@pytest.fixture(scope="module")
+def bare_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
+    """A ROS 2 bag of a custom type whose definition it does not record, its .msg, a profile."""
+    folder = tmp_path_factory.mktemp("bare")
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg(VAL_MSG, "my_pkg/msg/Val"))
+    val = store.types["my_pkg/msg/Val"]
+    bag = folder / "bare"
+    with Ros2Writer(bag, version=8) as writer:
+        conn = writer.add_connection("/val", "my_pkg/msg/Val", typestore=store)
+        for i in range(100):
+            data = store.serialize_cdr(val(x=float(i), n=i), "my_pkg/msg/Val")
+            writer.write(conn, NS + i * NS // 10, data)
+    with sqlite3.connect(bag / "bare.db3") as db:  # as rosbag2 before Iron: no definitions
+        db.execute("DELETE FROM message_definitions")
+        db.execute("UPDATE topics SET type_description_hash = ''")
+    meta = (bag / "metadata.yaml").read_text(encoding="utf-8")
+    meta = re.sub(r"type_description_hash:\s*\n?\s*RIHS01_\w+", "type_description_hash: ''", meta)
+    (bag / "metadata.yaml").write_text(meta, encoding="utf-8")
+    (folder / "types" / "my_pkg" / "msg").mkdir(parents=True)
+    (folder / "types" / "my_pkg" / "msg" / "Val.msg").write_text(VAL_MSG, encoding="utf-8")
+    text = (
+        default_profile_path()
+        .read_text(encoding="utf-8")
+        .replace(
+            "\nsignals:\n",
+            "\nsignals:\n  val:\n    topic: /val\n    type: my_pkg/msg/Val\n    required: false\n"
+            "    fields: {x: x, n: n}\n",
+            1,
+        )
+    )
+    profile = folder / "val.yaml"
+    profile.write_text(text, encoding="utf-8")
+    return bag, folder / "types", profile
+
+
+def test_a_bag_without_definitions_takes_them_from_types(
+    bare_bag: tuple[Path, Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bag, types, profile = bare_bag
+    with Ros2Reader(bag) as reader:
+        assert reader.connections[0].msgdef.data == ""  # the bag really carries none
+    out = tmp_path / "o"
+    args = ["inject", str(bag), "-o", str(out), "--profile", str(profile)]
+    # Without the definition: the value cannot be changed, nor the topic written.
+    assert main([*args, "--fault", "val.x:scale@2+3:10"]) == 2
+    assert "cannot be decoded" in capsys.readouterr().err
+    assert main([*args, "--fault", "val:dropout@2+3"]) == 3
+    assert "no definition of my_pkg/msg/Val" in capsys.readouterr().err
+    assert _listing(tmp_path) == []
+    assert main([*args, "--fault", "val.x:scale@2+3:10", "--types", str(types)]) == 0
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg(VAL_MSG, "my_pkg/msg/Val"))
+    with Ros2Reader(out) as reader:
+        got = {
+            t: store.deserialize_cdr(d, "my_pkg/msg/Val").x  # type: ignore[attr-defined]
+            for _, t, d in reader.messages()
+        }
+    assert len(got) == 100
+    assert all(
+        x == (10 if 3 * NS <= t < 6 * NS else 1) * (t - NS) / (NS / 10) for t, x in got.items()
+    )
