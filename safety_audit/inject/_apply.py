@@ -239,7 +239,8 @@ def _apply_field(
             new = x + float(rng.normal(0.0, fault.params[0]))
         else:  # invalid
             assert kind in FIELD_KINDS
-            new = math.nan if not _is_int(value) else (fault.params or (-1.0,))[0]
+            default = -1.0 if _is_int(value) else math.nan
+            new = fault.params[0] if fault.params else default  # a sentinel a driver sends
         if _is_int(value):
             if not math.isfinite(new):
                 raise fault.error(f"field {name} is an integer and cannot hold {new}")

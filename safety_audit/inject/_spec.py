@@ -36,7 +36,7 @@ KINDS: Mapping[str, str] = {
     "scale": "FIELD multiplied by PARAM (thruster feedback at 45 %: scale:0.45)",
     "noise": "gaussian noise of sigma PARAM added to FIELD (drawn with --seed)",
     "jump": "FIELD stepped by PARAM for the duration",
-    "invalid": "FIELD set to NaN; an integer field (NavSatFix status) to PARAM, default -1",
+    "invalid": "FIELD set to PARAM, default NaN (an integer field, NavSatFix status: -1)",
     "delay": "header stamps lag log time by PARAM seconds",
     "clock_jump": "header stamps stepped by PARAM seconds",
     "reorder": "log times shuffled within bins of PARAM seconds (drawn with --seed)",

@@ -310,6 +310,8 @@ def test_invalid_status_is_no_fix_and_coordinates_nan(tmp_path: Path) -> None:
     status = _fields(out, GPS1, "status.status")
     assert {status[t] for t in status if _in(t, 20, 30)} == {-1}
     assert {status[t] for t in status if not _in(t, 20, 30)} == {0}
+    zero = _fields(_inject_one(tmp_path, "compass:invalid@20+10:0", name="z.mcap"), COMPASS, "data")
+    assert {zero[t] for t in zero if _in(t, 20, 30)} == {0.0}
     whole = _inject_one(tmp_path, "gps1:invalid@20+10", name="w.mcap")
     lat = _fields(whole, GPS1, "latitude")
     assert all(math.isnan(lat[t]) for t in lat if _in(t, 20, 30))
@@ -802,3 +804,20 @@ def test_a_bag_without_definitions_takes_them_from_types(
     assert all(
         x == (10 if 3 * NS <= t < 6 * NS else 1) * (t - NS) / (NS / 10) for t, x in got.items()
     )
+
+
+@pytest.mark.parametrize("recording", [ROS2, ROS1], ids=["ros2", "ros1"])
+def test_bags_are_deterministic_too(recording: Path, tmp_path: Path) -> None:
+    """The same name in two folders: the same bytes in every file (a bag names itself)."""
+    spec = ["--fault", "compass.heading_deg:noise@10+5:1", "--seed", "3"]
+    outs = [tmp_path / d / ("x" + recording.suffix) for d in ("a", "b")]
+    for out in outs:
+        out.parent.mkdir()
+        assert main(["inject", str(recording), "-o", str(out), *spec]) == 0
+
+    def files(out: Path) -> dict[str, bytes]:
+        if out.is_file():
+            return {out.name: out.read_bytes()}
+        return {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+
+    assert files(outs[0]) == files(outs[1])
