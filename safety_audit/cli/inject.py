@@ -107,3 +107,10 @@ def inject(
         f"{changed} message(s) changed or removed): {name(result.output)}, "
         f"truth {name(result.truth)}"
     )
+    if result.unseen:
+        say(
+            f"safety-audit: note: no primitive of profile {profile.name} reads "
+            f"{', '.join(result.unseen)}: the truth labels those faults none (not expected to "
+            "be raised)",
+            err=True,
+        )

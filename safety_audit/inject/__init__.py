@@ -72,6 +72,7 @@ class Injection:
         faults: The faults injected, in order.
         changed: Per fault, the messages it removed or changed.
         format: ``mcap``, ``ros2`` or ``ros1``.
+        unseen: The signals of faults no primitive of the profile reads (``none`` in the truth).
     """
 
     output: Path
@@ -79,6 +80,7 @@ class Injection:
     faults: tuple[FaultSpec, ...]
     changed: tuple[int, ...]
     format: str
+    unseen: tuple[str, ...] = ()
 
 
 def truth_path(output: Path) -> Path:
@@ -216,7 +218,10 @@ def inject(
     except Exception as err:  # the writers raise anything on a value they cannot store
         raise OutputError(one_line(f"{output}: could not write: {err}", 400)) from None
     write_text(truth, truth_csv(output.name, faults, profile))
-    return Injection(output, truth, tuple(faults), tuple(changed), fmt)
+    unseen = tuple(
+        sorted({f.signal for f in faults if not fault_targets(profile, f.signal, f.field)})
+    )
+    return Injection(output, truth, tuple(faults), tuple(changed), fmt, unseen)
 
 
 _DAMAGE = frozenset({IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED})

@@ -71,7 +71,8 @@ _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _NUMBER = r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
 _SPEC = re.compile(
     rf"(?P<signal>{_NAME})(?:\.(?P<field>{_NAME}))?:(?P<kind>{_NAME})"
-    rf"@(?P<start>{_NUMBER})\+(?P<duration>{_NUMBER})(?P<params>(?::[^:]*)*)"
+    rf"@(?P<start>{_NUMBER})\+(?P<duration>{_NUMBER})(?P<params>(?::[^:]*)*)",
+    flags=re.ASCII,
 )
 MAX_SPEC_CHARS = 200
 """The longest spec read."""

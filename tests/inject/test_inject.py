@@ -365,7 +365,7 @@ def test_same_inputs_and_seed_give_the_same_bytes(tmp_path: Path) -> None:
 # --- the truth -----------------------------------------------------------------------------------
 
 
-def test_truth_loads_as_tune_reads_it(tmp_path: Path) -> None:
+def test_truth_loads_as_tune_reads_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "x.mcap"
     assert main(["inject", str(NOMINAL), "-o", str(out), *REPRO]) == 0
     # The paper's profile reads neither signal with a primitive: labelled, no fault expected.
@@ -374,9 +374,12 @@ def test_truth_loads_as_tune_reads_it(tmp_path: Path) -> None:
     assert found is not None
     assert found.labels == ()
     assert "no primitive of profile zarco reads gps1" in truth_path(out).read_text()
+    note = capsys.readouterr().err
+    assert "no primitive of profile zarco reads gps1, thrust_fb" in note
     # The mission profile's primitives read both: one label each, over the window.
     mission = tmp_path / "m.mcap"
     assert main(["inject", str(NOMINAL), "-o", str(mission), "--profile", MISSION, *REPRO]) == 0
+    assert "note" not in capsys.readouterr().err
     profile = load_profile(MISSION)
     assert fault_targets(profile, "thrust_fb") == ("energy.drives",)
     labels = load_truths([truth_path(mission)], profile).by_name["m.mcap"].labels
@@ -418,6 +421,7 @@ BAD_SPECS = [
     "",
     "gps1:dropout@30+20\n; rm -rf /",
     "g" * 300 + ":dropout@1+1",
+    "gps1:dropout@\u0663\u0660+20",  # digits, but not ASCII ones
 ]
 
 
