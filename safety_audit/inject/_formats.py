@@ -73,6 +73,19 @@ def _ros2_name(name: str) -> str:
     return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name
 
 
+def _codec(store: Typestore, name: str, encoding: str) -> Codec:
+    """Serialise and deserialise one type with a store: CDR (ROS 2) or ROS 1."""
+    if encoding == "ros1":
+        return Codec(
+            lambda data: store.deserialize_ros1(data, name),
+            lambda msg: bytes(store.serialize_ros1(msg, name)),
+        )
+    return Codec(
+        lambda data: store.deserialize_cdr(data, name),
+        lambda msg: bytes(store.serialize_cdr(msg, name)),
+    )
+
+
 def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
     store = get_typestore(Stores.EMPTY)
     name = _ros2_name(typename)
@@ -81,14 +94,7 @@ def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
         store.register(types)
     except Exception:  # a definition rosbags cannot parse: the topic cannot be changed
         return None
-
-    def encode(msg: object) -> bytes:
-        return bytes(store.serialize_cdr(msg, name))
-
-    def decode(data: bytes) -> object:
-        return store.deserialize_cdr(data, name)
-
-    return Codec(decode, encode)
+    return _codec(store, name, "cdr")
 
 
 def _fallback_store(types: UserTypes | None) -> Typestore:
@@ -104,14 +110,7 @@ def _store_codec(store: Typestore, typename: str) -> Codec | None:
     name = _ros2_name(typename)
     if name not in store.fielddefs:
         return None
-
-    def encode(msg: object) -> bytes:
-        return bytes(store.serialize_cdr(msg, name))
-
-    def decode(data: bytes) -> object:
-        return store.deserialize_cdr(data, name)
-
-    return Codec(decode, encode)
+    return _codec(store, name, "cdr")
 
 
 def _ros1_codec(text: str, typename: str) -> Codec | None:
@@ -121,14 +120,7 @@ def _ros1_codec(text: str, typename: str) -> Codec | None:
         store.register(get_types_from_msg(text, name))
     except Exception:  # a definition rosbags cannot parse
         return None
-
-    def encode(msg: object) -> bytes:
-        return bytes(store.serialize_ros1(msg, name))
-
-    def decode(data: bytes) -> object:
-        return store.deserialize_ros1(data, name)
-
-    return Codec(decode, encode)
+    return _codec(store, name, "ros1")
 
 
 def read_recording(path: Path, fmt: str, types: UserTypes | None = None) -> Recording:
