@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from safety_audit.detectors import Detection, detect
-from safety_audit.errors import ConfigError
+from safety_audit.errors import ConfigError, LogReadError
 from safety_audit.model.score import Level
 from safety_audit.model.timeline import ScoreTimeline, assessed_skills, ran_skills, score
 from safety_audit.profile import Profile, load_profile, read_overrides
@@ -156,6 +156,8 @@ def _fingerprint(path: Path, stop: threading.Event | None = None) -> tuple[str, 
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     size = 0
     for file in files:
+        if file.exists() and not file.is_file():  # a FIFO would block the open for ever
+            raise LogReadError(f"{file}: not a regular file (a pipe, socket or device)")
         if path.is_dir():
             digest.update(file.relative_to(path).as_posix().encode())
         with file.open("rb") as fh:

@@ -51,9 +51,10 @@ def open_log(path: Path | str, *, types: TypesArg = None) -> LogSource:
         The open recording.
 
     Raises:
-        LogReadError: The path does not exist, cannot be read, is empty, or is not a
-            recording (a directory with neither ``metadata.yaml`` nor storage files, or one
-            holding several MCAP recordings that are not one bag's splits). The message is one
+        LogReadError: The path does not exist, cannot be read, is empty, is not a regular
+            file or directory (a FIFO would block), or is not a recording (a directory with
+            neither ``metadata.yaml`` nor storage files, or one holding several MCAP
+            recordings that are not one bag's splits). The message is one
             line naming the file and the cause.
         ConfigError: ``types`` names a definition that cannot be read (one line naming the
             file and the cause).
@@ -69,6 +70,8 @@ def open_log(path: Path | str, *, types: TypesArg = None) -> LogSource:
             return _open_directory(file, user)
         if not file.exists():
             raise read_error(file, "no such file or directory")
+        if not file.is_file():  # a FIFO, socket or device: reading it could wait for ever
+            raise read_error(file, "not a regular file (a pipe, socket or device)")
         with file.open("rb") as stream:
             head = stream.read(_SIGNATURE_BYTES)
     except PermissionError:

@@ -265,3 +265,24 @@ def test_permission_denied_as_reported_by_the_os(rec, monkeypatch: pytest.Monkey
         open_log(path)
     monkeypatch.undo()
     _assert_one_line(err, path, "permission denied")
+
+
+@pytest.mark.parametrize("command", ["audit", "info"])
+def test_a_fifo_is_refused_at_once_not_waited_on(tmp_path: Path, command: str) -> None:
+    import subprocess  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+
+    fifo = tmp_path / "recording.mcap"
+    os.mkfifo(fifo)  # nobody writes: opening it for reading would block for ever
+    with pytest.raises(LogReadError, match="not a regular file"):
+        open_log(fifo)
+    done = subprocess.run(
+        [sys.executable, "-m", "safety_audit", command, str(fifo)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 3
+    assert done.stderr.count("\n") == 1
+    assert "not a regular file" in done.stderr
