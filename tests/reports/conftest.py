@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import sys
 import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -29,6 +30,10 @@ from safety_audit.pipeline import AuditedRecording, AuditResult, judge
 from safety_audit.profile import Profile, default_profile_path, load_profile, parse_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.supervisor.replay import replay
+
+# Helpers beside this file (chromium_layout); pytest runs in importlib mode, so put them on the
+# path for the test modules here.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 START_NS = 1_700_000_000_123_456_789
 """A large, non-round recording start, so absolute times leaking into t_s would show."""

@@ -3,23 +3,20 @@
 from __future__ import annotations
 
 import itertools
-import json
 import re
-import shutil
-import subprocess
 from datetime import UTC, datetime
 from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
 
 import pytest
+from chromium_layout import CHROMIUM, measure_with
 
 from safety_audit.batch import MissionRow, PrimitiveRow
 from safety_audit.profile import load_profile
 from safety_audit.reports import render_fleet_html
 from safety_audit.reports._fleet import NAME_CHARS, PATH_CHARS, middle, nice_scale, short_path
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ELLIPSIS = "\N{HORIZONTAL ELLIPSIS}"
 HOSTILE = '<img src=x onerror=alert(1)>"&'
 
@@ -245,31 +242,7 @@ document.getElementById("f").addEventListener("load", function () {{
 
 def measure(page: Path, width: int) -> dict[str, Any]:
     """The fleet page laid out by headless Chromium at ``width`` px: widths [px]."""
-    assert CHROMIUM is not None
-    harness = page.with_name(f"{page.stem}.{width}.html")
-    harness.write_text(_HARNESS.format(src=page.name, width=width), encoding="utf-8")
-    run = subprocess.run(
-        [
-            CHROMIUM,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--allow-file-access-from-files",
-            "--host-resolver-rules=MAP * ~NOTFOUND",
-            f"--user-data-dir={page.parent / 'chromium-profile'}",
-            "--virtual-time-budget=5000",
-            "--dump-dom",
-            harness.resolve().as_uri(),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
-    found = re.search(r'<pre id="out">([^<]*)</pre>', run.stdout)
-    assert found, run.stderr[-2000:]
-    measured: dict[str, Any] = json.loads(found.group(1))
-    return measured
+    return measure_with(page, _HARNESS.format(src=page.name, width=width), str(width))
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -14,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from chromium_layout import CHROMIUM, measure_with
 
 from safety_audit.detectors._records import Unknown
 from safety_audit.errors import ConfigError
@@ -346,8 +346,6 @@ def test_nothing_assessed(tmp_path: Path, cases: Any) -> None:
 
 # --- long missions: the runs table folds past 20 rows, so the plots stay near the top ---------
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
 _HARNESS = """<!DOCTYPE html><html><body style="margin:0">
 <iframe id="f" src="{src}" style="width:{width}px;height:900px;border:0"></iframe>
 <pre id="out"></pre>
@@ -368,34 +366,8 @@ def measure(page: Path, ids: list[str], width: int = 1300) -> dict[str, Any]:
     """Lay a page out in headless Chromium at ``width`` px; return its scroll width and the
     top of each element by id [px]. The page is framed by a harness whose script measures it
     (the report itself runs no script)."""
-    assert CHROMIUM is not None
-    harness = page.with_name(f"{page.stem}.measure.html")
-    harness.write_text(
-        _HARNESS.format(src=page.name, width=width, ids=json.dumps(ids)), encoding="utf-8"
-    )
-    run = subprocess.run(
-        [
-            CHROMIUM,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--allow-file-access-from-files",
-            "--host-resolver-rules=MAP * ~NOTFOUND",
-            f"--user-data-dir={page.parent / 'chromium-profile'}",
-            "--virtual-time-budget=5000",
-            "--dump-dom",
-            harness.resolve().as_uri(),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
-    found = re.search(r'<pre id="out">([^<]*)</pre>', run.stdout)
-    assert found, run.stderr[-2000:]
-    assert found.group(1), run.stderr[-2000:]
-    result: dict[str, Any] = json.loads(found.group(1).replace("&quot;", '"'))
-    return result
+    harness = _HARNESS.format(src=page.name, width=width, ids=json.dumps(ids))
+    return measure_with(page, harness, "measure")
 
 
 def long_mission(cases: Any, count: int) -> AuditResult:
