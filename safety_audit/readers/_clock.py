@@ -192,17 +192,24 @@ def in_file_order(
 # --- order ------------------------------------------------------------------------------------
 
 
-def _log_order(topic: str, log_ns: Int64Array) -> list[IntegrityIssue]:
-    step = np.diff(log_ns)
+def _steps_back(
+    topic: str, series: Int64Array, log_ns: Int64Array, what: str
+) -> list[IntegrityIssue]:
+    """One OUT_OF_ORDER record for the places where ``series`` steps back, if any.
+
+    Args:
+        topic: The topic the series is of.
+        series: The times stepped through, in the order ``what`` names [ns].
+        log_ns: The log times of the same messages, in the same order [ns]: where it happened.
+        what: The detail's opening, e.g. "log time steps back ... in file order".
+    """
+    step = np.diff(series)
     back = np.flatnonzero(step < 0) + 1
     if not back.size:
         return []
     worst_s = float(-step.min()) / _NS_PER_S
     when = log_ns[back]
-    detail = (
-        f"log time steps back {_times(back.size)} in file order (of {len(log_ns)} messages), "
-        f"by up to {_ms(worst_s)}; the frames are sorted by time before detection"
-    )
+    detail = what.format(times=_times(back.size), n=len(series), by=_ms(worst_s))
     return [
         IntegrityIssue(
             IntegrityKind.OUT_OF_ORDER,
@@ -214,6 +221,16 @@ def _log_order(topic: str, log_ns: Int64Array) -> list[IntegrityIssue]:
             unit="s",
         )
     ]
+
+
+def _log_order(topic: str, log_ns: Int64Array) -> list[IntegrityIssue]:
+    return _steps_back(
+        topic,
+        log_ns,
+        log_ns,
+        "log time steps back {times} in file order (of {n} messages), by up to {by}; "
+        "the frames are sorted by time before detection",
+    )
 
 
 def _stamp_order(
@@ -224,28 +241,13 @@ def _stamp_order(
     if not file_order:
         order = np.argsort(log_ns, kind="stable")
         log_ns, stamps = log_ns[order], stamps[order]
-    step = np.diff(stamps)
-    back = np.flatnonzero(step < 0) + 1
-    if not back.size:
-        return []
-    worst_s = float(-step.min()) / _NS_PER_S
     which = "file" if file_order else "log-time"
-    detail = (
-        f"header stamps step back {_times(back.size)} in {which} order (of {len(stamps)} "
-        f"messages), by up to {_ms(worst_s)}"
+    return _steps_back(
+        topic,
+        stamps,
+        log_ns,
+        f"header stamps step back {{times}} in {which} order (of {{n}} messages), by up to {{by}}",
     )
-    when = log_ns[back]
-    return [
-        IntegrityIssue(
-            IntegrityKind.OUT_OF_ORDER,
-            topic,
-            int(when.min()),
-            int(when.max()),
-            detail,
-            size=worst_s,
-            unit="s",
-        )
-    ]
 
 
 # --- zero and 1970 stamps -----------------------------------------------------------------------
