@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -34,7 +35,7 @@ from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
     from safety_audit.pipeline import AuditResult
-    from safety_audit.reports import RunTime
+    from safety_audit.reports import CiSuite, ReportData, RunTime
 
 __all__ = ["audit"]
 
@@ -75,6 +76,28 @@ __all__ = ["audit"]
     type=click.Path(path_type=Path, file_okay=False),
     help="Write the timelines as CSV into this directory (and as Parquet with pyarrow).",
 )
+@click.option(
+    "--foxglove-layout",
+    "layout_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write a Foxglove layout JSON here: plots of each skill's R and each task's S, the "
+    "modes, the log and the faults' raw signals, for the recording opened with --mcap-out's "
+    "overlay.",
+)
+@click.option(
+    "--junit",
+    "junit_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write JUnit XML here for a CI system: a test case per skill, per task's supervisor "
+    "gate and for the recording; failures where --fail-on is reached, UNKNOWN never a pass.",
+)
+@click.option(
+    "--summary-md",
+    "summary_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write a Markdown summary here for a CI job page ($GITHUB_STEP_SUMMARY): the verdict, "
+    "the skills and tasks, a link to the HTML report.",
+)
 @fail_on_option("the audit")
 @max_memory_option()
 @types_option()
@@ -89,6 +112,9 @@ def audit(
     json_path: Path | None,
     mcap_path: Path | None,
     export_dir: Path | None,
+    layout_path: Path | None,
+    junit_path: Path | None,
+    summary_path: Path | None,
     fail_on: frozenset[str] | None,
     types_paths: tuple[Path, ...],
     quiet: bool,
@@ -98,7 +124,13 @@ def audit(
 
     to_stdout = json_path is not None and str(json_path) == "-"
     outputs = _Outputs(
-        html_path, None if to_stdout else json_path, mcap_path, export_dir, pdf_path, to_stdout
+        html_path,
+        None if to_stdout else json_path,
+        mcap_path,
+        export_dir,
+        pdf_path,
+        to_stdout,
+        _CiOutputs(junit_path, summary_path, layout_path, fail_on or frozenset()),
     )
     try:
         check_outputs(outputs.named(), (recording, _profile_file(profile_path), overrides_path))
@@ -113,9 +145,11 @@ def audit(
                 types=list(types_paths) or None,
             )
     except SafetyAuditError as err:
+        _unreadable_ci(outputs.ci, recording, err)
         raise error_exit(err) from None
     except OSError as err:
         where = err.filename or recording
+        _unreadable_ci(outputs.ci, recording, err)
         raise fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
     try:
         parquet = _write_outputs(result, outputs, run_at)
@@ -156,6 +190,16 @@ _EXPORT_TABLES = ("skills", "primitives", "tasks", "modes", "faults", "unknown")
 
 
 @dataclass(frozen=True, slots=True)
+class _CiOutputs:
+    """The CI files (each None when not asked for) and the gate they report."""
+
+    junit: Path | None = None
+    summary: Path | None = None
+    layout: Path | None = None
+    fail_on: frozenset[str] = frozenset()
+
+
+@dataclass(frozen=True, slots=True)
 class _Outputs:
     """Where the audit command writes: each None when not asked for."""
 
@@ -165,6 +209,7 @@ class _Outputs:
     export: Path | None
     pdf: Path | None = None
     json_stdout: bool = False
+    ci: _CiOutputs = _CiOutputs()
 
     def named(self) -> list[tuple[str, Path | None]]:
         """Each output file with its option, for `check_outputs` (the export's tables too)."""
@@ -174,6 +219,9 @@ class _Outputs:
             ("--json", self.json),
             ("--mcap-out", self.mcap),
             ("--export", self.export),
+            ("--junit", self.ci.junit),
+            ("--summary-md", self.ci.summary),
+            ("--foxglove-layout", self.ci.layout),
         ]
         if self.export is not None:
             pairs += [
@@ -197,7 +245,9 @@ def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> b
     Each writer is imported only when its output is asked for (``--json`` alone loads neither
     the HTML nor the PDF renderer).
     """
-    if outputs.json_stdout or any(o is not None for o in (outputs.json, outputs.html, outputs.pdf)):
+    ci = outputs.ci
+    reports = (outputs.json, outputs.html, outputs.pdf, ci.junit, ci.summary, ci.layout)
+    if outputs.json_stdout or any(o is not None for o in reports):
         from safety_audit.reports import build_report  # noqa: PLC0415
 
         data = build_report(result)
@@ -217,6 +267,7 @@ def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> b
             from safety_audit.reports import render_pdf  # noqa: PLC0415
 
             render_pdf(data, outputs.pdf, generated_at=run_at)
+        _write_ci(result, data, outputs, run_at)
     if outputs.mcap is not None:
         from safety_audit.reports import write_overlay  # noqa: PLC0415
 
@@ -226,6 +277,62 @@ def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> b
 
         return export_tables(result, outputs.export).parquet
     return True
+
+
+def _write_ci(result: AuditResult, data: ReportData, outputs: _Outputs, run_at: RunTime) -> None:
+    """The CI files asked for: JUnit XML, the Markdown summary, the Foxglove layout."""
+    ci = outputs.ci
+    if ci.layout is not None:
+        from safety_audit.reports import write_foxglove_layout  # noqa: PLC0415
+
+        write_foxglove_layout(result, ci.layout, data)
+    if ci.junit is None and ci.summary is None:
+        return
+    from safety_audit.reports import ci_suite, report_to_dict  # noqa: PLC0415
+
+    html = None if outputs.html is None else str(outputs.html)
+    suite = ci_suite(
+        report_to_dict(data, run_at=run_at), name=_suite_name(result.recording.path), html=html
+    )
+    _write_suites([suite], ci)
+
+
+def _suite_name(recording: Path) -> str:
+    """The recording's test suite name: its file (or bag directory) name."""
+    return Path(recording).name or str(recording)
+
+
+def _write_suites(suites: list[CiSuite], ci: _CiOutputs) -> None:
+    if ci.junit is not None:
+        from safety_audit.reports import write_junit  # noqa: PLC0415
+
+        write_junit(suites, ci.junit, ci.fail_on)
+    if ci.summary is not None:
+        from safety_audit.reports import write_summary_md  # noqa: PLC0415
+
+        write_summary_md(suites, ci.summary, ci.fail_on)
+
+
+def _unreadable_ci(ci: _CiOutputs, recording: Path, err: Exception) -> None:
+    """A recording that could not be read is an error in the CI files, never a missing file.
+
+    Only for an input's error: a profile or usage error (exit 2) or an output that cannot be
+    written writes nothing. A CI file that cannot be written either is left to the one line.
+    """
+    from safety_audit.errors import ConfigError, OutputError  # noqa: PLC0415
+
+    if isinstance(err, ConfigError | OutputError) or (ci.junit is None and ci.summary is None):
+        return
+    from safety_audit.reports import ci_error_suite, run_time  # noqa: PLC0415
+
+    try:
+        when = run_time().iso
+    except ConfigError:
+        when = ""
+    message = one_line(str(err.strerror or err) if isinstance(err, OSError) else str(err))
+    suite = ci_error_suite(_suite_name(recording), str(recording), message, run_at=when)
+    with contextlib.suppress(SafetyAuditError):
+        _write_suites([suite], ci)
 
 
 def _summarise(result: AuditResult, outputs: _Outputs, *, err: bool = False) -> None:
@@ -257,6 +364,9 @@ def _summarise(result: AuditResult, outputs: _Outputs, *, err: bool = False) -> 
         ("json", outputs.json),
         ("mcap", outputs.mcap),
         ("tables", outputs.export),
+        ("junit", outputs.ci.junit),
+        ("summary", outputs.ci.summary),
+        ("layout", outputs.ci.layout),
     )
     for label, path in labelled:
         if path is not None:

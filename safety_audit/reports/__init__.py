@@ -70,6 +70,14 @@ if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports eac
     from safety_audit.reports._json import report_to_dict as report_to_dict
     from safety_audit.reports._json import result_to_dict as result_to_dict
     from safety_audit.reports._json import write_json as write_json
+    from safety_audit.reports._junit import CiCase as CiCase
+    from safety_audit.reports._junit import CiSuite as CiSuite
+    from safety_audit.reports._junit import ci_error_suite as ci_error_suite
+    from safety_audit.reports._junit import ci_suite as ci_suite
+    from safety_audit.reports._junit import junit_xml as junit_xml
+    from safety_audit.reports._junit import write_junit as write_junit
+    from safety_audit.reports._layout import foxglove_layout as foxglove_layout
+    from safety_audit.reports._layout import write_foxglove_layout as write_foxglove_layout
     from safety_audit.reports._overlay import write_overlay as write_overlay
     from safety_audit.reports._pdf import render_pdf as render_pdf
     from safety_audit.reports._replay import REPLAY_SCHEMA as REPLAY_SCHEMA
@@ -78,6 +86,8 @@ if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports eac
     from safety_audit.reports._replay import render_replay_html as render_replay_html
     from safety_audit.reports._replay import replay_text as replay_text
     from safety_audit.reports._replay import replay_to_dict as replay_to_dict
+    from safety_audit.reports._summary_md import summary_markdown as summary_markdown
+    from safety_audit.reports._summary_md import write_summary_md as write_summary_md
     from safety_audit.reports._tuning import METRIC_LABELS as METRIC_LABELS
     from safety_audit.reports._tuning import TUNING_SCHEMA as TUNING_SCHEMA
     from safety_audit.reports._tuning import TUNING_SCHEMA_VERSION as TUNING_SCHEMA_VERSION
@@ -103,6 +113,8 @@ __all__ = [
     "TUNING_TEMPLATE",
     "AdvisoryRow",
     "AnomalyRow",
+    "CiCase",
+    "CiSuite",
     "Decomposition",
     "Exported",
     "FactorRow",
@@ -133,13 +145,17 @@ __all__ = [
     "VerdictView",
     "build_report",
     "build_tuning_report",
+    "ci_error_suite",
+    "ci_suite",
     "csv_cell",
     "dumps",
     "explanation_to_dict",
     "export_tables",
     "fmt",
     "format_explanation",
+    "foxglove_layout",
     "gallery_entry",
+    "junit_xml",
     "render_fleet_html",
     "render_html",
     "render_html_text",
@@ -153,10 +169,14 @@ __all__ = [
     "result_to_dict",
     "run_time",
     "schema_path",
+    "summary_markdown",
     "sweep_figure",
     "tuning_document",
+    "write_foxglove_layout",
     "write_json",
+    "write_junit",
     "write_overlay",
+    "write_summary_md",
     "write_tuning_outputs",
 ]
 
@@ -169,6 +189,8 @@ def schema_path() -> str:
 _LAZY = {
     "AdvisoryRow": "safety_audit.reports._data",
     "AnomalyRow": "safety_audit.reports._data",
+    "CiCase": "safety_audit.reports._junit",
+    "CiSuite": "safety_audit.reports._junit",
     "Decomposition": "safety_audit.reports._data",
     "Exported": "safety_audit.reports._export",
     "FLEET_TEMPLATE": "safety_audit.reports._fleet",
@@ -210,13 +232,17 @@ _LAZY = {
     "VerdictView": "safety_audit.reports._data",
     "build_report": "safety_audit.reports._data",
     "build_tuning_report": "safety_audit.reports._tuning",
+    "ci_error_suite": "safety_audit.reports._junit",
+    "ci_suite": "safety_audit.reports._junit",
     "csv_cell": "safety_audit.reports._export",
     "dumps": "safety_audit.reports._json",
     "explanation_to_dict": "safety_audit.reports._explain",
     "export_tables": "safety_audit.reports._export",
     "fmt": "safety_audit.reports._format",
     "format_explanation": "safety_audit.reports._explain",
+    "foxglove_layout": "safety_audit.reports._layout",
     "gallery_entry": "safety_audit.reports._gallery",
+    "junit_xml": "safety_audit.reports._junit",
     "render_fleet_html": "safety_audit.reports._fleet",
     "render_html": "safety_audit.reports._html",
     "render_html_text": "safety_audit.reports._html",
@@ -229,10 +255,14 @@ _LAZY = {
     "report_to_dict": "safety_audit.reports._json",
     "result_to_dict": "safety_audit.reports._json",
     "run_time": "safety_audit.reports._data",
+    "summary_markdown": "safety_audit.reports._summary_md",
     "sweep_figure": "safety_audit.reports._tuning",
     "tuning_document": "safety_audit.reports._tuning",
+    "write_foxglove_layout": "safety_audit.reports._layout",
     "write_json": "safety_audit.reports._json",
+    "write_junit": "safety_audit.reports._junit",
     "write_overlay": "safety_audit.reports._overlay",
+    "write_summary_md": "safety_audit.reports._summary_md",
     "write_tuning_outputs": "safety_audit.reports._tuning",
 }
 """Each public name imported on first use, and the module of this package it comes from."""

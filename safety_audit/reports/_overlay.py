@@ -46,7 +46,16 @@ from safety_audit.supervisor.machine import Guard, Mode
 if TYPE_CHECKING:
     from safety_audit.pipeline import AuditResult
 
-__all__ = ["OVERLAY_SCHEMA", "OVERLAY_VERSION", "SCHEMAS", "write_overlay"]
+__all__ = [
+    "LOG_TOPIC",
+    "OVERLAY_SCHEMA",
+    "OVERLAY_VERSION",
+    "SCHEMAS",
+    "mode_topic",
+    "skill_topic",
+    "task_topic",
+    "write_overlay",
+]
 
 OVERLAY_SCHEMA = "safety-audit/overlay"
 """The value of the ``schema`` key of the overlay's ``safety_audit`` metadata record."""
@@ -56,6 +65,25 @@ OVERLAY_VERSION = 1
 
 PREFIX = "/safety_audit"
 """Every overlay topic starts with this."""
+
+LOG_TOPIC = f"{PREFIX}/log"
+"""The overlay's ``foxglove.Log`` channel."""
+
+
+def skill_topic(skill: str) -> str:
+    """The channel of a skill's R (``safety_audit.SkillScore``)."""
+    return f"{PREFIX}/skills/{skill}/score"
+
+
+def task_topic(task: str) -> str:
+    """The channel of a task's S (``safety_audit.TaskScore``)."""
+    return f"{PREFIX}/tasks/{task}/S"
+
+
+def mode_topic(task: str) -> str:
+    """The channel of a task's supervisor transitions (``safety_audit.SupervisorTransition``)."""
+    return f"{PREFIX}/supervisor/{task}/mode"
+
 
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
 _LEVELS = [level.name for level in Level] + [UNKNOWN, NOT_RUN]
@@ -288,7 +316,7 @@ def _collect(data: ReportData) -> _Overlay:
 
     end = data.provenance.end_ns
     for skill in data.skills:
-        channel = out.channel(f"{PREFIX}/skills/{skill.name}/score", "safety_audit.SkillScore")
+        channel = out.channel(skill_topic(skill.name), "safety_audit.SkillScore")
         points: list[tuple[float, dict[str, object]]] = []
         for step in skill.steps:
             message: dict[str, object] = {"t_s": step.t_s, "skill": skill.name}
@@ -314,16 +342,14 @@ def _collect(data: ReportData) -> _Overlay:
             "the mission's safety",
         )
     for task in data.tasks:
-        channel = out.channel(f"{PREFIX}/tasks/{task.name}/S", "safety_audit.TaskScore")
+        channel = out.channel(task_topic(task.name), "safety_audit.TaskScore")
         out.steps(
             channel,
             [(t_s, {"t_s": t_s, "task": task.name, "S": v}) for t_s, v in task.s_steps],
             end,
         )
     for task in data.tasks:
-        channel = out.channel(
-            f"{PREFIX}/supervisor/{task.name}/mode", "safety_audit.SupervisorTransition"
-        )
+        channel = out.channel(mode_topic(task.name), "safety_audit.SupervisorTransition")
         for tr in (t for t in data.transitions if t.task == task.name):
             out.add(
                 channel,
@@ -379,7 +405,7 @@ def _collect(data: ReportData) -> _Overlay:
         out.add(unknown, u.end_t_s, {"t_s": u.end_t_s, "event": "end", **body})
         say(u.start_t_s, _WARNING, f"{u.skill}.{u.primitive} UNKNOWN: {u.reason}")
         say(u.end_t_s, _INFO, f"{u.skill}.{u.primitive} assessable again")
-    log = out.channel(f"{PREFIX}/log", "foxglove.Log")
+    log = out.channel(LOG_TOPIC, "foxglove.Log")
     for t_s, level, text in lines:
         t_ns = out.log_time(t_s)
         stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
