@@ -75,6 +75,7 @@ from safety_audit.outputs import check_not_input, write_bytes
 from safety_audit.pipeline import fingerprint, tool_version
 from safety_audit.profile import Profile
 from safety_audit.readers import TypesArg, UserTypes, check_budget, max_memory, resolve_types
+from safety_audit.reports import CiSuite, ci_error_suite, ci_suite, run_time
 
 __all__ = [
     "CONNECT_TIMEOUT_S",
@@ -100,6 +101,8 @@ class BatchResult:
         resumed: Missions skipped because their outputs were up to date.
         files: The summary files written.
         parquet: Whether the Parquet copies were written (False without pyarrow).
+        suites: Each mission's CI test suite, in path order (``--junit``, ``--summary-md``),
+            read from its JSON result as the rows are.
     """
 
     directory: Path
@@ -107,6 +110,7 @@ class BatchResult:
     resumed: tuple[str, ...]
     files: tuple[Path, ...]
     parquet: bool
+    suites: tuple[CiSuite, ...] = ()
 
     @property
     def failed(self) -> tuple[MissionRow, ...]:
@@ -335,7 +339,8 @@ def run_batch(
             again: a result does not record the definitions it was decoded with.
 
     Raises:
-        ConfigError: The Dask scheduler cannot be reached within `CONNECT_TIMEOUT_S`.
+        ConfigError: The Dask scheduler cannot be reached within `CONNECT_TIMEOUT_S`, or
+            ``SOURCE_DATE_EPOCH`` is malformed.
         SafetyAuditError: dask.distributed is not installed.
         OSError: The output folder cannot be written.
     """
@@ -356,6 +361,8 @@ def run_batch(
         msg = f"{out}: could not create the output folder: {err.strerror or err}"
         raise OutputError(msg) from err
     rows: dict[str, MissionRow] = {}
+    suites: dict[str, CiSuite] = {}
+    when = run_time().iso
     resumed: list[str] = []
     todo: list[Mission] = []
     for mission in missions:
@@ -365,6 +372,9 @@ def run_batch(
             continue
         resumed.append(mission.name)
         rows[mission.name] = _row_from_doc(mission, doc)
+        suites[mission.name] = ci_suite(
+            doc, name=mission.name, html=str(out / f"{mission.name}.html")
+        )
     total = len(missions)
     counter = [len(resumed)]
     if progress is not None and resumed:
@@ -378,9 +388,14 @@ def run_batch(
             # escapes it, not the end of the batch.
             data = output.json_text.encode("utf-8", "backslashreplace")
             write_bytes(out / f"{mission.name}.json", data)
-            rows[mission.name] = _row_from_doc(mission, json.loads(output.json_text))
+            doc = json.loads(output.json_text)
+            rows[mission.name] = _row_from_doc(mission, doc)
+            html = str(out / f"{mission.name}.html")
+            suites[mission.name] = ci_suite(doc, name=mission.name, html=html)
         else:
             rows[mission.name] = MissionRow(mission.name, mission.path, "error", output.error)
+            error = output.error or "not assessed"
+            suites[mission.name] = ci_error_suite(mission.name, mission.path, error, run_at=when)
         counter[0] += 1
         if progress is not None:
             if output.status == "error":
@@ -409,7 +424,8 @@ def run_batch(
             _run_local(todo, work, max(1, min(jobs or _cpus(), len(todo))), done)
     ordered = tuple(rows[m.name] for m in missions)
     files, parquet = _write_summary(ordered, out, profile)
-    return BatchResult(out, ordered, tuple(resumed), files, parquet)
+    ci = tuple(suites[m.name] for m in missions)
+    return BatchResult(out, ordered, tuple(resumed), files, parquet, ci)
 
 
 def _size(path: str) -> int:

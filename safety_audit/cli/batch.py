@@ -36,6 +36,7 @@ from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
     from safety_audit.batch import Mission, MissionRow
+    from safety_audit.reports import CiSuite
 
 __all__ = ["batch"]
 
@@ -70,6 +71,21 @@ __all__ = ["batch"]
     "its workers need safety-audit and the recordings at the same paths.",
 )
 @overrides_options()
+@click.option(
+    "--junit",
+    "junit_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write JUnit XML here for a CI system: a test suite per mission (a case per skill, per "
+    "task's supervisor gate and for the recording); a mission that could not be read or "
+    "assessed is an error, never a pass.",
+)
+@click.option(
+    "--summary-md",
+    "summary_path",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write a Markdown summary here for a CI job page ($GITHUB_STEP_SUMMARY): the verdict, "
+    "the missions, their skills and tasks, links to their HTML reports.",
+)
 @fail_on_option("any mission (one that could not be read reaches unknown)")
 @max_memory_option()
 @types_option()
@@ -81,6 +97,8 @@ def batch(
     profile_path: Path | None,
     assignments: tuple[str, ...],
     overrides_path: Path | None,
+    junit_path: Path | None,
+    summary_path: Path | None,
     fail_on: frozenset[str] | None,
     resume: bool,
     scheduler: str | None,
@@ -111,7 +129,8 @@ def batch(
     try:
         profile_file = profile_path if profile_path is not None and profile_path.is_file() else None
         inputs = (*(Path(m.path) for m in missions), profile_file, overrides_path)
-        check_outputs(_batch_outputs(out_dir, missions), inputs)
+        ci_files = [("--junit", junit_path), ("--summary-md", summary_path)]
+        check_outputs([*_batch_outputs(out_dir, missions), *ci_files], inputs)
         overrides = read_overrides(assignments, overrides_path)
         profile = load_overridden_profile(profile_path, overrides)
         from safety_audit.reports import run_time  # noqa: PLC0415 - keeps --help light
@@ -129,6 +148,7 @@ def batch(
             max_memory_bytes=max_memory(),  # --max-memory: workers are other processes
             types=user_types,
         )
+        _write_ci(result.suites, junit_path, summary_path, fail_on or frozenset())
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:  # the output folder could not be made or written
@@ -143,6 +163,9 @@ def batch(
     for row in result.failed:
         say(f"  {row.status}: {one_line(row.error or '')}")
     say(f"  summary: {name(out_dir / 'index.html')}")
+    for label, path in (("junit", junit_path), ("summary-md", summary_path)):
+        if path is not None:
+            say(f"  {label}: {name(path)}")
     if not result.parquet:
         from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415
 
@@ -174,6 +197,23 @@ def _batch_outputs(out_dir: Path, missions: Sequence[Mission]) -> list[tuple[str
     for mission in missions:
         pairs += [("-o/--output", out_dir / f"{mission.name}.{ext}") for ext in ("json", "html")]
     return pairs
+
+
+def _write_ci(
+    suites: Sequence[CiSuite],
+    junit_path: Path | None,
+    summary_path: Path | None,
+    fail_on: frozenset[str],
+) -> None:
+    """The CI files asked for: a suite per mission in JUnit XML, the Markdown summary."""
+    if junit_path is not None:
+        from safety_audit.reports import write_junit  # noqa: PLC0415
+
+        write_junit(suites, junit_path, fail_on)
+    if summary_path is not None:
+        from safety_audit.reports import write_summary_md  # noqa: PLC0415
+
+        write_summary_md(suites, summary_path, fail_on, title="safety-audit batch")
 
 
 def _row_reached(row: MissionRow, tokens: frozenset[str] | tuple[()]) -> frozenset[str]:
