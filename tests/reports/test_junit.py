@@ -9,6 +9,7 @@ come out bounded, without the characters XML 1.0 forbids, and parse back.
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -23,15 +24,19 @@ from safety_audit.cli._common import FAIL_ON_TOKENS, reached_by
 from safety_audit.detectors._records import Unknown
 from safety_audit.pipeline import AuditResult, audit
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
-from safety_audit.reports import build_report, ci_error_suite, ci_suite, junit_xml, report_to_dict
+from safety_audit.reports import (
+    build_report,
+    ci_error_suite,
+    ci_suite,
+    junit_xml,
+    report_to_dict,
+)
 from safety_audit.reports._junit import LEVEL_NAMES, MAX_TEXT, case_outcome, xml_safe
-
-from .conftest import at, make_result
 
 DATA = Path(__file__).resolve().parent / "data"
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 SCHEMA = xmlschema.XMLSchema(DATA / "junit.xsd")
-GATES = (
+GATES: tuple[frozenset[str], ...] = (
     frozenset(),
     frozenset({"abort"}),
     frozenset({"abort", "unknown"}),
@@ -53,6 +58,12 @@ def _cases(xml: bytes) -> dict[str, tuple[str, ET.Element]]:
         status = children[0] if children else "passed"
         out[case.get("name", "")] = (status, case)
     return out
+
+
+@pytest.fixture(scope="module")
+def ok_doc(ok_result: AuditResult) -> dict[str, Any]:
+    """The JSON result of a clean mission (a template for generated ones)."""
+    return _suite_doc(ok_result)
 
 
 @pytest.fixture(scope="module")
@@ -118,9 +129,10 @@ def test_unknown_is_never_a_pass(no_imu: AuditResult) -> None:
             assert cases["skill goto"][0] == "error"
 
 
-def test_partial_unknown_and_lossy_are_never_a_pass() -> None:
-    partial = make_result(unknown=[Unknown("goto", "line", at(10.0), at(20.0), "no odom")])
-    lossy = make_result(
+def test_partial_unknown_and_lossy_are_never_a_pass(cases: Any) -> None:
+    at = cases.at
+    partial = cases.make_result(unknown=[Unknown("goto", "line", at(10.0), at(20.0), "no odom")])
+    lossy = cases.make_result(
         integrity=[IntegrityIssue(IntegrityKind.TRUNCATED, "", at(50.0), at(60.0), "cut")]
     )
     for result in (partial, lossy):
@@ -273,8 +285,10 @@ _HOSTILE = st.text(
 
 @settings(max_examples=120, deadline=None)
 @given(name=_HOSTILE, topic=_HOSTILE, reason=_HOSTILE)
-def test_hostile_strings_are_bounded_and_parse_back(name: str, topic: str, reason: str) -> None:
-    doc = report_to_dict(build_report(make_result()))
+def test_hostile_strings_are_bounded_and_parse_back(
+    ok_doc: dict[str, Any], name: str, topic: str, reason: str
+) -> None:
+    doc = copy.deepcopy(ok_doc)
     doc["skills"][0]["name"] = name
     doc["tasks"][0]["abort_reason"] = reason
     doc["tasks"][0]["abort_t_s"] = 12.5
@@ -298,8 +312,8 @@ def test_hostile_strings_are_bounded_and_parse_back(name: str, topic: str, reaso
     assert skill_case.get("name") == (f"skill {expected}" if expected.strip() else "skill -")
 
 
-def test_outcome_of_a_not_run_skill_is_skipped() -> None:
-    doc = report_to_dict(build_report(make_result()))
+def test_outcome_of_a_not_run_skill_is_skipped(ok_doc: dict[str, Any]) -> None:
+    doc = copy.deepcopy(ok_doc)
     doc["skills"][0]["ran"] = False
     suite = ci_suite(doc, name="m")
     outcome = case_outcome(suite.cases[0], {"abort", "unknown", "high"}, suite)
