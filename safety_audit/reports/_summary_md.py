@@ -66,8 +66,8 @@ def md_text(text: object, limit: int = MAX_TEXT) -> str:
     out: list[str] = []
     for ch in bounded(text, limit):
         category = unicodedata.category(ch)
-        if ch in "\t\n\r\x0b\x0c\u2028\u2029" or category in {"Zl", "Zp"}:
-            out.append(" ")
+        if ch.isspace() or category.startswith("Z"):
+            out.append(" ")  # a line break, a tab, a no-break or other-width space
         elif category in ("Cc", "Cf", "Cs", "Co", "Cn"):
             continue  # controls, bidirectional overrides, lone surrogates: dropped
         elif ch in _ENTITIES:
