@@ -42,6 +42,11 @@ def _split_path(value: str) -> tuple[str, str]:
     return topic, field
 
 
+def _doc(result: AuditResult) -> dict[str, Any]:
+    """The layout document, typed for the checks."""
+    return foxglove_layout(result)
+
+
 def _leaves(node: object) -> list[str]:
     if isinstance(node, str):
         return [node]
@@ -79,7 +84,7 @@ def test_layout_matches_the_documented_panel_configuration(
     thruster: AuditResult, ok_result: AuditResult, unknown_result: AuditResult
 ) -> None:
     for result in (thruster, ok_result, unknown_result):
-        _check_document(foxglove_layout(result))
+        _check_document(_doc(result))
 
 
 def test_every_overlay_series_reads_a_channel_and_field_of_the_overlay(
@@ -88,7 +93,7 @@ def test_every_overlay_series_reads_a_channel_and_field_of_the_overlay(
     overlay = tmp_path / "overlay.mcap"
     write_overlay(thruster, overlay)
     channels = _channels(overlay)
-    doc = foxglove_layout(thruster)
+    doc = _doc(thruster)
     seen = 0
     for config in doc["configById"].values():
         for series in config.get("paths", []):
@@ -106,7 +111,7 @@ def test_every_overlay_series_reads_a_channel_and_field_of_the_overlay(
 
 def test_raw_series_are_the_faults_signals_in_the_recording(thruster: AuditResult) -> None:
     recording = _channels(THRUSTER)
-    doc = foxglove_layout(thruster)
+    doc = _doc(thruster)
     raw = [c for k, c in doc["configById"].items() if k.startswith("Plot!safety_audit_raw_")]
     assert raw, "the thruster mission raised faults: their signals are plotted"
     inputs = {
@@ -126,13 +131,13 @@ def test_raw_series_are_the_faults_signals_in_the_recording(thruster: AuditResul
 
 
 def test_no_fault_no_raw_panel(ok_result: AuditResult) -> None:
-    doc = foxglove_layout(ok_result)
+    doc = _doc(ok_result)
     assert not [k for k in doc["configById"] if "raw" in k]
 
 
 def test_layout_is_deterministic(thruster: AuditResult) -> None:
-    first = json.dumps(foxglove_layout(thruster), sort_keys=False)
-    assert json.dumps(foxglove_layout(thruster), sort_keys=False) == first
+    first = json.dumps(_doc(thruster), sort_keys=False)
+    assert json.dumps(_doc(thruster), sort_keys=False) == first
 
 
 @settings(max_examples=300, deadline=None)
@@ -160,7 +165,7 @@ def test_hostile_topics_are_quoted_in_the_layout(cases: Any) -> None:
     import dataclasses  # noqa: PLC0415
 
     result = dataclasses.replace(result, profile=dataclasses.replace(profile, signals=signals))
-    doc = foxglove_layout(result)
+    doc = _doc(result)
     _check_document(doc)
     values = [s["value"] for c in doc["configById"].values() for s in c.get("paths", [])]
     odd_paths = [v for v in values if _split_path(v)[0] == odd]
