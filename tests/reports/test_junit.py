@@ -10,6 +10,7 @@ come out bounded, without the characters XML 1.0 forbids, and parse back.
 from __future__ import annotations
 
 import copy
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -381,3 +382,20 @@ def test_batch_one_suite_per_mission_and_an_unreadable_one_is_an_error(tmp_path:
     assert suites["broken"].get("errors") == "1"
     assert suites["good"].get("errors") == "0"
     assert suites["good"].get("failures") == "0"
+
+
+def test_a_resumed_batch_reports_as_a_fresh_one(tmp_path: Path) -> None:
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "jumps.mcap").write_bytes((SAMPLES / "zarco_gps_jumps.mcap").read_bytes())
+    out = tmp_path / "out"
+    written = []
+    for i, extra in enumerate(([], ["--resume"])):
+        junit = tmp_path / f"junit{i}.xml"
+        args = ["batch", str(folder), "-o", str(out), "-j", "1", "-q", "--junit", str(junit)]
+        assert main([*args, "--fail-on", "medium", *extra]) == EXIT_FINDING
+        SCHEMA.validate(str(junit))
+        written.append(junit.read_text(encoding="utf-8"))
+    fresh, resumed = (re.sub(r'timestamp="[^"]*"', "", text) for text in written)
+    assert resumed == fresh
+    assert 'failures="2"' in fresh  # the skill's level WEAK and the recording's gate
