@@ -20,7 +20,7 @@ import xmlschema
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from safety_audit.cli import EXIT_FINDING, EXIT_UNASSESSABLE, EXIT_WRITE, main
+from safety_audit.cli import EXIT_FINDING, EXIT_UNASSESSABLE, EXIT_USAGE, EXIT_WRITE, main
 from safety_audit.cli._common import FAIL_ON_TOKENS, reached_by
 from safety_audit.detectors._records import Unknown
 from safety_audit.pipeline import AuditResult, audit
@@ -371,10 +371,14 @@ def test_batch_one_suite_per_mission_and_an_unreadable_one_is_an_error(tmp_path:
     (folder / "good.mcap").write_bytes((SAMPLES / "zarco_nominal.mcap").read_bytes())
     (folder / "broken.mcap").write_bytes(b"\x89MCAP0\r\n not really")
     junit = tmp_path / "junit.xml"
-    code = main(
-        ["batch", str(folder), "-o", str(tmp_path / "out"), "-j", "1", "-q", "--junit", str(junit)]
-    )
-    assert code == EXIT_UNASSESSABLE
+    summary = tmp_path / "summary.md"
+    out = tmp_path / "out"
+    args = ["batch", str(folder), "-o", str(out), "-j", "1", "-q", "--junit", str(junit)]
+    assert main([*args, "--summary-md", str(summary)]) == EXIT_UNASSESSABLE
+    text = summary.read_text(encoding="utf-8")
+    assert "[report](out/good.html)" in text  # relative to the summary's folder
+    broken_row = next(line for line in text.splitlines() if line.startswith("| broken |"))
+    assert "error" in broken_row
     SCHEMA.validate(str(junit))
     root = ET.fromstring(junit.read_bytes())
     suites = {s.get("name"): s for s in root.iter("testsuite")}
@@ -399,3 +403,11 @@ def test_a_resumed_batch_reports_as_a_fresh_one(tmp_path: Path) -> None:
     fresh, resumed = (re.sub(r'timestamp="[^"]*"', "", text) for text in written)
     assert resumed == fresh
     assert 'failures="2"' in fresh  # the skill's level WEAK and the recording's gate
+
+
+def test_a_junit_over_the_recording_is_refused(tmp_path: Path) -> None:
+    recording = tmp_path / "m.mcap"
+    recording.write_bytes((SAMPLES / "zarco_nominal.mcap").read_bytes())
+    before = recording.read_bytes()
+    assert main(["audit", str(recording), "-q", "--junit", str(recording)]) == EXIT_USAGE
+    assert recording.read_bytes() == before
