@@ -1,7 +1,10 @@
 """Reports of an audit: plain report data first, then HTML, PDF, JSON, MCAP and CSV/Parquet.
 
 The outputs: the HTML report, the same report as a paginated PDF, the versioned JSON result,
-an MCAP overlay to open beside the recording, and the timelines as tables. Every other page is
+an MCAP overlay to open beside the recording (and a Foxglove layout to view it with,
+:func:`write_foxglove_layout`), the timelines as tables, and the CI files: JUnit XML
+(:func:`write_junit`) and a Markdown job summary (:func:`write_summary_md`), both read from the
+JSON result (:func:`ci_suite`). Every other page is
 rendered here too, from the data its analysis returns: the counterfactual replay's page, JSON
 and summary (:func:`render_replay_html`), a batch's fleet page (:func:`render_fleet_html`), the
 tuning report (:func:`write_tuning_outputs`) and ``profile explain``'s text and JSON
