@@ -411,3 +411,10 @@ def test_a_junit_over_the_recording_is_refused(tmp_path: Path) -> None:
     before = recording.read_bytes()
     assert main(["audit", str(recording), "-q", "--junit", str(recording)]) == EXIT_USAGE
     assert recording.read_bytes() == before
+
+
+def test_a_profile_error_writes_no_junit(tmp_path: Path) -> None:
+    junit = tmp_path / "junit.xml"
+    args = ["audit", str(SAMPLES / "zarco_nominal.mcap"), "-q", "--junit", str(junit)]
+    assert main([*args, "--set", "supervisor.nope=1"]) == EXIT_USAGE
+    assert not junit.exists()  # a usage error is the command's, not the recording's
