@@ -309,6 +309,7 @@ def run_batch(
     progress: Callable[[str], None] | None = None,
     max_memory_bytes: int | None = None,
     types: TypesArg = None,
+    on_result: Callable[[Mapping[str, Any]], None] | None = None,
 ) -> BatchResult:
     """Audit many recordings in parallel and write each mission's outputs and the summary.
 
@@ -333,6 +334,9 @@ def run_batch(
             with the profile's ``types:``: read here once and sent to the workers parsed (a
             Dask worker need not see the files). With them, ``resume`` audits every mission
             again: a result does not record the definitions it was decoded with.
+        on_result: Called here, in the driver, with each mission's JSON result as it is
+            written (and each resumed mission's): ``--db`` records them, one writer for the
+            whole batch, however many workers ran the audits.
 
     Raises:
         ConfigError: The Dask scheduler cannot be reached within `CONNECT_TIMEOUT_S`.
@@ -365,6 +369,8 @@ def run_batch(
             continue
         resumed.append(mission.name)
         rows[mission.name] = _row_from_doc(mission, doc)
+        if on_result is not None:
+            on_result(doc)
     total = len(missions)
     counter = [len(resumed)]
     if progress is not None and resumed:
@@ -378,7 +384,10 @@ def run_batch(
             # escapes it, not the end of the batch.
             data = output.json_text.encode("utf-8", "backslashreplace")
             write_bytes(out / f"{mission.name}.json", data)
-            rows[mission.name] = _row_from_doc(mission, json.loads(output.json_text))
+            doc = json.loads(output.json_text)
+            rows[mission.name] = _row_from_doc(mission, doc)
+            if on_result is not None:
+                on_result(doc)
         else:
             rows[mission.name] = MissionRow(mission.name, mission.path, "error", output.error)
         counter[0] += 1

@@ -120,6 +120,10 @@ COMMANDS: dict[str, LazyCommand] = {
         "safety_audit.cli.batch:batch",
         "Audit every recording in PATHS (files, bag directories, or folders to search).",
     ),
+    "fleet": LazyCommand(
+        "safety_audit.cli.fleet:fleet",
+        "Read the fleet database that audit --db and batch --db write: trends and occurrence.",
+    ),
     "info": LazyCommand(
         "safety_audit.cli.info:info",
         "Show what RECORDING holds: format, duration, topics, rates, gaps and integrity.",

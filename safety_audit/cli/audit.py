@@ -30,6 +30,7 @@ from safety_audit.cli._common import (
     types_option,
     warnings_to_stderr,
 )
+from safety_audit.cli.fleet import check_db_option, db_options, record_doc
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -78,6 +79,7 @@ __all__ = ["audit"]
 @fail_on_option("the audit")
 @max_memory_option()
 @types_option()
+@db_options()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
@@ -91,6 +93,8 @@ def audit(
     export_dir: Path | None,
     fail_on: frozenset[str] | None,
     types_paths: tuple[Path, ...],
+    db_path: Path | None,
+    robot: str | None,
     quiet: bool,
 ) -> None:
     """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
@@ -101,8 +105,12 @@ def audit(
         html_path, None if to_stdout else json_path, mcap_path, export_dir, pdf_path, to_stdout
     )
     try:
-        check_outputs(outputs.named(), (recording, _profile_file(profile_path), overrides_path))
+        check_outputs(
+            [*outputs.named(), ("--db", db_path)],
+            (recording, _profile_file(profile_path), overrides_path),
+        )
         overrides = read_overrides(assignments, overrides_path)
+        check_db_option(db_path, robot)  # before the audit: a refused database fails at once
         profile = load_overridden_profile(profile_path, overrides)
         run_at = _run_at()  # when the audit ran, one time for every output
         with warnings_to_stderr():
@@ -124,6 +132,10 @@ def audit(
     except OSError as err:  # a folder that could not be made: the output's fault, not the input's
         where = err.filename or "an output"
         raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
+    if db_path is not None:
+        from safety_audit.reports import build_report, report_to_dict  # noqa: PLC0415
+
+        record_doc(db_path, [report_to_dict(build_report(result), run_at=run_at)], robot, overrides)
     _summarise(result, outputs, err=to_stdout)
     if not parquet:
         from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415

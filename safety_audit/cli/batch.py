@@ -32,6 +32,7 @@ from safety_audit.cli._common import (
     say,
     types_option,
 )
+from safety_audit.cli.fleet import check_db_option, db_options, record_doc
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -73,6 +74,7 @@ __all__ = ["batch"]
 @fail_on_option("any mission (one that could not be read reaches unknown)")
 @max_memory_option()
 @types_option()
+@db_options()
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
 def batch(
     paths: tuple[Path, ...],
@@ -85,6 +87,8 @@ def batch(
     resume: bool,
     scheduler: str | None,
     types_paths: tuple[Path, ...],
+    db_path: Path | None,
+    robot: str | None,
     quiet: bool,
 ) -> None:
     """Audit every recording in PATHS (files, bag directories, or folders to search).
@@ -111,8 +115,9 @@ def batch(
     try:
         profile_file = profile_path if profile_path is not None and profile_path.is_file() else None
         inputs = (*(Path(m.path) for m in missions), profile_file, overrides_path)
-        check_outputs(_batch_outputs(out_dir, missions), inputs)
+        check_outputs([*_batch_outputs(out_dir, missions), ("--db", db_path)], inputs)
         overrides = read_overrides(assignments, overrides_path)
+        check_db_option(db_path, robot)  # before any audit: a refused database fails at once
         profile = load_overridden_profile(profile_path, overrides)
         from safety_audit.reports import run_time  # noqa: PLC0415 - keeps --help light
 
@@ -128,6 +133,11 @@ def batch(
             progress=progress,
             max_memory_bytes=max_memory(),  # --max-memory: workers are other processes
             types=user_types,
+            on_result=(
+                None
+                if db_path is None
+                else lambda doc: record_doc(db_path, [doc], robot, overrides)
+            ),
         )
     except SafetyAuditError as err:
         raise error_exit(err) from None

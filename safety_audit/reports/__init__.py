@@ -58,6 +58,15 @@ if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports eac
     from safety_audit.reports._export import export_tables as export_tables
     from safety_audit.reports._fleet import FLEET_TEMPLATE as FLEET_TEMPLATE
     from safety_audit.reports._fleet import render_fleet_html as render_fleet_html
+    from safety_audit.reports._fleet_history import (
+        FLEET_HISTORY_TEMPLATE as FLEET_HISTORY_TEMPLATE,
+    )
+    from safety_audit.reports._fleet_history import (
+        fleet_history_to_dict as fleet_history_to_dict,
+    )
+    from safety_audit.reports._fleet_history import (
+        render_fleet_history_html as render_fleet_history_html,
+    )
     from safety_audit.reports._format import fmt as fmt
     from safety_audit.reports._gallery import GalleryEntry as GalleryEntry
     from safety_audit.reports._gallery import gallery_entry as gallery_entry
@@ -90,6 +99,7 @@ if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports eac
     from safety_audit.reports._tuning import write_tuning_outputs as write_tuning_outputs
 
 __all__ = [
+    "FLEET_HISTORY_TEMPLATE",
     "FLEET_TEMPLATE",
     "METRIC_LABELS",
     "PARQUET_HINT",
@@ -137,9 +147,11 @@ __all__ = [
     "dumps",
     "explanation_to_dict",
     "export_tables",
+    "fleet_history_to_dict",
     "fmt",
     "format_explanation",
     "gallery_entry",
+    "render_fleet_history_html",
     "render_fleet_html",
     "render_html",
     "render_html_text",
@@ -171,6 +183,7 @@ _LAZY = {
     "AnomalyRow": "safety_audit.reports._data",
     "Decomposition": "safety_audit.reports._data",
     "Exported": "safety_audit.reports._export",
+    "FLEET_HISTORY_TEMPLATE": "safety_audit.reports._fleet_history",
     "FLEET_TEMPLATE": "safety_audit.reports._fleet",
     "FactorRow": "safety_audit.reports._data",
     "FaultRow": "safety_audit.reports._data",
@@ -214,9 +227,11 @@ _LAZY = {
     "dumps": "safety_audit.reports._json",
     "explanation_to_dict": "safety_audit.reports._explain",
     "export_tables": "safety_audit.reports._export",
+    "fleet_history_to_dict": "safety_audit.reports._fleet_history",
     "fmt": "safety_audit.reports._format",
     "format_explanation": "safety_audit.reports._explain",
     "gallery_entry": "safety_audit.reports._gallery",
+    "render_fleet_history_html": "safety_audit.reports._fleet_history",
     "render_fleet_html": "safety_audit.reports._fleet",
     "render_html": "safety_audit.reports._html",
     "render_html_text": "safety_audit.reports._html",
