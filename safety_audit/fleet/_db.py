@@ -153,8 +153,8 @@ def connect_read(path: Path | str) -> sqlite3.Connection:
 def check_db(path: Path | str) -> None:
     """Check, before any audit runs, that ``path`` can take the fleet's records.
 
-    The file, if it exists, must be a fleet database of this or an older schema, and its folder
-    must be writable. Nothing is written.
+    The file, if it exists, must be a fleet database of this or an older schema whose pages
+    pass SQLite's ``quick_check``, and its folder must be writable. Nothing is written.
 
     Raises:
         FleetDBError: It cannot (the message says why).
@@ -176,8 +176,20 @@ def check_db(path: Path | str) -> None:
                 raise _sqlite_error(p, err, "open it") from None
             try:
                 _version(p, conn)
+                _quick_check(p, conn)
             finally:
                 conn.close()
+
+
+def _quick_check(path: Path, conn: sqlite3.Connection) -> None:
+    """Refuse a database whose pages are damaged (SQLite's ``quick_check``), before a write."""
+    try:
+        rows = conn.execute("PRAGMA quick_check(5)").fetchall()
+    except sqlite3.DatabaseError as err:
+        raise FleetDBRefusedError(f"{_where(path)}: corrupt: {err}") from None
+    found = [str(r[0]) for r in rows]
+    if found != ["ok"]:
+        raise FleetDBRefusedError(f"{_where(path)}: corrupt: {'; '.join(found)[:300]}")
 
 
 @contextlib.contextmanager

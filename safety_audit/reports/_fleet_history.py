@@ -146,6 +146,12 @@ def fleet_history_to_dict(h: FleetHistory) -> dict[str, object]:
     }
 
 
+def _printable(text: str) -> str:
+    """One line of printable text: whitespace runs as one space, controls as ``\\xNN``."""
+    flat = " ".join(text.split())
+    return "".join(ch if ch.isprintable() else f"\\x{ord(ch):02x}" for ch in flat)
+
+
 def _short(text: str, limit: int = _TEXT) -> str:
     from safety_audit.reports._text import clean  # noqa: PLC0415
 
@@ -213,8 +219,8 @@ def render_fleet_history_html(h: FleetHistory, path: Path | str) -> None:
     from safety_audit.reports._templates import environment, stylesheet  # noqa: PLC0415
 
     env = environment()
-    env.filters["short"] = lambda text, n=60: middle(" ".join(str(text).split()), n)
-    env.filters["file"] = lambda path: short_path(str(path))
+    env.filters["short"] = lambda text, n=60: middle(_printable(str(text)), n)
+    env.filters["file"] = lambda path: short_path(_printable(str(path)))
     changes = [c for c in h.config_changes if c.test.flagged]
     recent = [p for p in h.primitives if p.recent is not None and p.recent.flagged]
     text = env.get_template(FLEET_HISTORY_TEMPLATE).render(
