@@ -74,15 +74,15 @@ def _check_file(path: Path, *, must_exist: bool) -> bool:
         st = path.stat()
     except FileNotFoundError:
         if must_exist:
-            raise FleetDBRefusedError(f"{_where(path)}: no such file") from None
+            raise FleetDBError(f"{_where(path)}: no such file") from None
         return False
     except OSError as err:
         raise FleetDBError(f"{_where(path)}: {err.strerror or err}") from None
     if not stat.S_ISREG(st.st_mode):
-        raise FleetDBError(f"{_where(path)}: not a regular file")
+        raise FleetDBRefusedError(f"{_where(path)}: not a regular file")
     if st.st_size == 0:
         if must_exist:
-            raise FleetDBRefusedError(f"{_where(path)}: the file is empty (no audit recorded yet)")
+            raise FleetDBError(f"{_where(path)}: the file is empty (no audit recorded yet)")
         return True
     try:
         with path.open("rb") as fh:
@@ -91,7 +91,7 @@ def _check_file(path: Path, *, must_exist: bool) -> bool:
         raise FleetDBError(f"{_where(path)}: {err.strerror or err}") from None
     if head != _HEADER:
         msg = f"{_where(path)}: not a SQLite database (corrupt, or another kind of file)"
-        raise FleetDBError(msg)
+        raise FleetDBRefusedError(msg)
     return True
 
 

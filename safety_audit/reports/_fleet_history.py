@@ -147,7 +147,7 @@ def fleet_history_to_dict(h: FleetHistory) -> dict[str, object]:
 
 
 def _printable(text: str) -> str:
-    """One line of printable text: whitespace runs as one space, controls as ``\\xNN``."""
+    """One line of printable text: whitespace runs as one space, a control as its escape."""
     flat = " ".join(text.split())
     return "".join(ch if ch.isprintable() else f"\\x{ord(ch):02x}" for ch in flat)
 

@@ -68,8 +68,6 @@ def make_fleet(
 
     def build(names: Sequence[str]) -> list[dict[str, Any]]:
         start = sim_audits["nominal"].doc["recording"]["start_ns"]
-        return [
-            mission(sim_audits[n].doc, i, start + i * WEEK_NS) for i, n in enumerate(names)
-        ]
+        return [mission(sim_audits[n].doc, i, start + i * WEEK_NS) for i, n in enumerate(names)]
 
     return build
