@@ -86,7 +86,7 @@ def record_result(
     *,
     robot: str | None = None,
     overrides: Mapping[str, object] | None = None,
-    timeout_s: float = LOCK_TIMEOUT_S,
+    timeout_s: float | None = None,
 ) -> AuditRecord:
     """Record one audit's JSON result in the fleet database; return what was recorded.
 
@@ -95,7 +95,7 @@ def record_result(
         doc: The audit's JSON result.
         robot: The robot's name; None takes the profile's name.
         overrides: The overrides the audit ran with.
-        timeout_s: How long to wait for another writer's lock. [s]
+        timeout_s: How long to wait for another writer's lock (None: `LOCK_TIMEOUT_S`). [s]
 
     Raises:
         FleetDBError: The database is refused, stays locked, or cannot be written.

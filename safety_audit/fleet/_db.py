@@ -311,16 +311,18 @@ def _storable(text: str) -> str:
 
 
 def record_audits(
-    path: Path | str, records: Sequence[AuditRecord], *, timeout_s: float = LOCK_TIMEOUT_S
+    path: Path | str, records: Sequence[AuditRecord], *, timeout_s: float | None = None
 ) -> None:
     """Record audits, one transaction each: the same recording, profile and tool replace.
+
+    ``timeout_s`` is how long to wait for another writer's lock (None: `LOCK_TIMEOUT_S`). [s]
 
     Raises:
         FleetDBError: The database is refused (not a fleet database, a newer schema, corrupt),
             stays locked past ``timeout_s``, or cannot be written.
     """
     p = Path(path)
-    with _writer(p, timeout_s) as conn:
+    with _writer(p, LOCK_TIMEOUT_S if timeout_s is None else timeout_s) as conn:
         for rec in records:
             try:
                 conn.execute("BEGIN IMMEDIATE")
@@ -334,9 +336,7 @@ def record_audits(
                 raise _sqlite_error(p, err, "record an audit") from None
 
 
-def record_audit(
-    path: Path | str, record: AuditRecord, *, timeout_s: float = LOCK_TIMEOUT_S
-) -> None:
+def record_audit(path: Path | str, record: AuditRecord, *, timeout_s: float | None = None) -> None:
     """Record one audit (see `record_audits`)."""
     record_audits(path, [record], timeout_s=timeout_s)
 
