@@ -452,3 +452,27 @@ def load_types_option(
 
     own = profile.types if profile is not None else ()
     return resolve_types(own, list(types_paths) or None)
+
+
+# --- --db, --robot -------------------------------------------------------------------------------
+
+
+def db_options() -> Callable[[_F], _F]:
+    """``--db FILE`` and ``--robot NAME``, for ``audit`` and ``batch``."""
+
+    def decorate(func: _F) -> _F:
+        func = click.option(
+            "--robot",
+            metavar="NAME",
+            help="The robot or vehicle the recordings are of, in the fleet database "
+            "[default: the profile's name].",
+        )(func)
+        return click.option(
+            "--db",
+            "db_path",
+            type=click.Path(path_type=Path, dir_okay=False),
+            help="Record each audit in this fleet database (SQLite, created if missing; "
+            "see 'safety-audit fleet').",
+        )(func)
+
+    return decorate

@@ -13,6 +13,7 @@ from safety_audit.cli._common import (
     EXIT_UNASSESSABLE,
     EXIT_WRITE,
     check_outputs,
+    db_options,
     error_exit,
     exit_code,
     fail,
@@ -30,7 +31,6 @@ from safety_audit.cli._common import (
     types_option,
     warnings_to_stderr,
 )
-from safety_audit.cli.fleet import check_db_option, db_options, record_doc
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -110,7 +110,10 @@ def audit(
             (recording, _profile_file(profile_path), overrides_path),
         )
         overrides = read_overrides(assignments, overrides_path)
-        check_db_option(db_path, robot)  # before the audit: a refused database fails at once
+        if db_path is not None or robot is not None:  # before the audit: a refused database
+            from safety_audit.cli.fleet import check_db_option  # noqa: PLC0415 - fails at once
+
+            check_db_option(db_path, robot)
         profile = load_overridden_profile(profile_path, overrides)
         run_at = _run_at()  # when the audit ran, one time for every output
         with warnings_to_stderr():
@@ -133,6 +136,7 @@ def audit(
         where = err.filename or "an output"
         raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
     if db_path is not None:
+        from safety_audit.cli.fleet import record_doc  # noqa: PLC0415
         from safety_audit.reports import build_report, report_to_dict  # noqa: PLC0415
 
         record_doc(db_path, [report_to_dict(build_report(result), run_at=run_at)], robot, overrides)

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -15,6 +15,7 @@ from safety_audit.cli._common import (
     EXIT_USAGE,
     EXIT_WRITE,
     check_outputs,
+    db_options,
     error_exit,
     fail,
     fail_on_option,
@@ -32,7 +33,6 @@ from safety_audit.cli._common import (
     say,
     types_option,
 )
-from safety_audit.cli.fleet import check_db_option, db_options, record_doc
 from safety_audit.errors import SafetyAuditError
 
 if TYPE_CHECKING:
@@ -117,7 +117,12 @@ def batch(
         inputs = (*(Path(m.path) for m in missions), profile_file, overrides_path)
         check_outputs([*_batch_outputs(out_dir, missions), ("--db", db_path)], inputs)
         overrides = read_overrides(assignments, overrides_path)
-        check_db_option(db_path, robot)  # before any audit: a refused database fails at once
+        record: Callable[[Mapping[str, Any]], None] | None = None
+        if db_path is not None or robot is not None:  # before any audit: a refused database
+            from safety_audit.cli.fleet import check_db_option, recorder  # noqa: PLC0415
+
+            check_db_option(db_path, robot)  # fails at once
+            record = recorder(db_path, robot, overrides)
         profile = load_overridden_profile(profile_path, overrides)
         from safety_audit.reports import run_time  # noqa: PLC0415 - keeps --help light
 
@@ -133,11 +138,7 @@ def batch(
             progress=progress,
             max_memory_bytes=max_memory(),  # --max-memory: workers are other processes
             types=user_types,
-            on_result=(
-                None
-                if db_path is None
-                else lambda doc: record_doc(db_path, [doc], robot, overrides)
-            ),
+            on_result=record,
         )
     except SafetyAuditError as err:
         raise error_exit(err) from None

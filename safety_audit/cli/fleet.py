@@ -1,8 +1,8 @@
 """``safety-audit fleet``: the fleet database's history (``report``) and occurrence levels.
 
-Also the ``--db``/``--robot`` options that ``audit`` and ``batch`` take to record each audit in
-the database (`db_options`, `check_db_option`, `record_doc`): this module stays light (click
-only at import), so those commands' start pays nothing for it.
+Also what ``audit --db`` and ``batch --db`` (the options are ``_common.db_options``) call to
+record each audit in the database: `check_db_option` before any audit, `record_doc` (or a
+batch's `recorder`) after each; those commands import this module only when ``--db`` is given.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -31,33 +31,10 @@ from safety_audit.errors import SafetyAuditError
 if TYPE_CHECKING:
     from safety_audit.fleet import FleetOccurrence
 
-__all__ = ["check_db_option", "db_options", "fleet", "record_doc"]
-
-_F = TypeVar("_F", bound=Callable[..., Any])
+__all__ = ["check_db_option", "fleet", "record_doc", "recorder"]
 
 ROBOT_CHARS = 200
 """Most characters of ``--robot``."""
-
-
-def db_options() -> Callable[[_F], _F]:
-    """``--db FILE`` and ``--robot NAME``, for ``audit`` and ``batch``."""
-
-    def decorate(func: _F) -> _F:
-        func = click.option(
-            "--robot",
-            metavar="NAME",
-            help="The robot or vehicle the recordings are of, in the fleet database "
-            "[default: the profile's name].",
-        )(func)
-        return click.option(
-            "--db",
-            "db_path",
-            type=click.Path(path_type=Path, dir_okay=False),
-            help="Record each audit in this fleet database (SQLite, created if missing; "
-            "see 'safety-audit fleet').",
-        )(func)
-
-    return decorate
 
 
 def check_db_option(db_path: Path | None, robot: str | None) -> None:
@@ -98,6 +75,19 @@ def record_doc(
         record_audits(db_path, records)
     except SafetyAuditError as err:
         raise error_exit(err) from None
+
+
+def recorder(
+    db_path: Path | None, robot: str | None, overrides: Mapping[str, object]
+) -> Callable[[Mapping[str, Any]], None] | None:
+    """What ``batch --db`` calls with each mission's result, in the driver (None: no --db)."""
+    if db_path is None:
+        return None
+
+    def record(doc: Mapping[str, Any]) -> None:
+        record_doc(db_path, [doc], robot, overrides)
+
+    return record
 
 
 @click.group()

@@ -175,3 +175,15 @@ def test_no_such_database_or_folder(
     assert code == EXIT_UNASSESSABLE
     _one_line(capsys.readouterr().err)
     assert not db.exists()
+
+
+def test_the_fleet_command_loads_no_plotting_until_it_draws() -> None:
+    import subprocess  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+
+    code = (
+        "import sys, safety_audit.cli.fleet, safety_audit.fleet; "
+        "print(','.join(m for m in ('matplotlib', 'jinja2', 'pandas') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
