@@ -17,11 +17,13 @@ import re
 import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from safety_audit.domains import Occurrence
 from safety_audit.fleet._db import FleetDBRefusedError, connect_read
-from safety_audit.model.occurrence import level_of_rate
-from safety_audit.profile import Profile
+
+if TYPE_CHECKING:
+    from safety_audit.profile import Profile
 
 __all__ = ["FleetOccurrence", "OccurrenceRow", "fleet_occurrence", "overlay_yaml"]
 
@@ -120,6 +122,8 @@ def fleet_occurrence(
     Raises:
         FleetDBError: The database cannot be read.
     """
+    from safety_audit.model.occurrence import level_of_rate  # noqa: PLC0415 - loads pandas
+
     conn = connect_read(path)
     try:
         ids = [r[0] for r in conn.execute(_LATEST, {"robot": robot, "sha": profile.sha256})]
