@@ -183,13 +183,16 @@ def report(
         f"{len(flags)} change flag(s)",
         err=on_err,
     )
-    for test in flags[:10]:
+    for robot_name, primitive, test in flags[:10]:
         say(
-            f"  changed: {printable(test.baseline)} -> {printable(test.recent)}: "
+            f"  changed: {printable(robot_name)} {printable(primitive)}: "
+            f"{printable(test.baseline)} -> {printable(test.recent)}: "
             f"{test.baseline_episodes} in {test.baseline_h:.3f} h -> {test.recent_episodes} in "
             f"{test.recent_h:.3f} h (p = {test.p_value:.2g})",
             err=on_err,
         )
+    if len(flags) > 10:
+        say(f"  ... and {len(flags) - 10} more (see the report)", err=on_err)
     if not to_stdout:
         assert out_path is not None
         say(f"  report: {name(out_path)}", err=on_err)

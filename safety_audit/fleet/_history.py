@@ -258,10 +258,22 @@ class FleetHistory:
     worst: tuple[MissionView, ...]
 
     @property
-    def flags(self) -> tuple[ChangeTest, ...]:
-        """Every flagged change test, the recent windows' and the configurations'."""
-        recent = [p.recent for p in self.primitives if p.recent is not None and p.recent.flagged]
-        return (*recent, *(c.test for c in self.config_changes if c.test.flagged))
+    def flags(self) -> tuple[tuple[str, str, ChangeTest], ...]:
+        """Every flagged change test as (robot, ``skill.primitive``, test).
+
+        The recent windows' first, then the configurations'.
+        """
+        recent = [
+            (p.robot, f"{p.skill}.{p.primitive}", p.recent)
+            for p in self.primitives
+            if p.recent is not None and p.recent.flagged
+        ]
+        changed = [
+            (c.robot, f"{c.skill}.{c.primitive}", c.test)
+            for c in self.config_changes
+            if c.test.flagged
+        ]
+        return (*recent, *changed)
 
 
 def iso_week(start_ns: int | None) -> str:

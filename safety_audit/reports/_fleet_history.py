@@ -196,7 +196,7 @@ def _figures(h: FleetHistory) -> list[tuple[str, str, str]]:
     for p in h.primitives:
         groups.setdefault((p.robot, p.config), []).append(p)
     out = []
-    for i, ((robot, config), items) in enumerate(sorted(groups.items())):
+    for i, ((robot, config), items) in enumerate(groups.items()):  # configuration order
 
         def draw(fig: Figure, items: Sequence[PrimitiveHistory] = items) -> None:
             _draw_rates(fig, items, h.by)
