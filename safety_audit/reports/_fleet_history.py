@@ -11,6 +11,7 @@ profile names are untrusted text: autoescaped, and shortened where shown.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -176,11 +177,14 @@ def _draw_rates(fig: Figure, items: Sequence[PrimitiveHistory], by: str) -> None
         ax.plot(xs, ys, marker="o", ms=3.5, lw=2.2 if flagged else 1.2, label=label)
     ax.set_ylabel("episodes per assessed hour [1/h]")
     ax.set_xlabel("ISO week of the recording's start" if by == "week" else "mission, by start")
-    step = max(1, len(periods) // 12)
+    step = max(1, math.ceil(len(periods) / 14))  # at most 14 labels, each readable
     ticks = list(range(0, len(periods), step))
     ax.set_xticks(ticks)
+    tilt = len(ticks) > 1
     ax.set_xticklabels(
-        [_short(periods[i], 24) for i in ticks], rotation=30 if by == "mission" else 0, ha="right"
+        [_short(periods[i], 24) for i in ticks],
+        rotation=30 if tilt else 0,
+        ha="right" if tilt else "center",
     )
     ax.set_ylim(bottom=0)
     ax.grid(color="#dddddd", lw=0.6)

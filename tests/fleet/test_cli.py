@@ -187,3 +187,22 @@ def test_the_fleet_command_loads_no_plotting_until_it_draws() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_a_dask_batch_records_through_the_driver(tmp_path: Path) -> None:
+    from distributed import LocalCluster  # noqa: PLC0415
+
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    (corpus / "gps.mcap").write_bytes(GPS.read_bytes())
+    (corpus / "cut.mcap").write_bytes(b"#ROSBAG V2.0\n" + bytes(64))  # not read: no row
+    db = tmp_path / "fleet.sqlite"
+    with LocalCluster(  # type: ignore[no-untyped-call]
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0"
+    ) as cluster:
+        argv = ["batch", str(corpus), "-o", str(tmp_path / "out"), "--db", str(db), "-q"]
+        code = main([*argv, "--scheduler", cluster.scheduler_address, "--robot", "boat"])
+    assert code == EXIT_UNASSESSABLE  # the cut file
+    with sqlite3.connect(db) as conn:
+        rows = conn.execute("SELECT robot, path FROM audits").fetchall()
+    assert rows == [("boat", str(corpus / "gps.mcap"))]
