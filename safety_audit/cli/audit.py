@@ -14,6 +14,7 @@ from safety_audit.cli._common import (
     EXIT_UNASSESSABLE,
     EXIT_WRITE,
     check_outputs,
+    db_options,
     error_exit,
     exit_code,
     fail,
@@ -101,6 +102,7 @@ __all__ = ["audit"]
 @fail_on_option("the audit")
 @max_memory_option()
 @types_option()
+@db_options()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar while reading.")
 def audit(
     recording: Path,
@@ -117,6 +119,8 @@ def audit(
     summary_path: Path | None,
     fail_on: frozenset[str] | None,
     types_paths: tuple[Path, ...],
+    db_path: Path | None,
+    robot: str | None,
     quiet: bool,
 ) -> None:
     """Audit RECORDING (an MCAP file, a ROS 2 bag directory or a ROS 1 bag)."""
@@ -133,8 +137,15 @@ def audit(
         _CiOutputs(junit_path, summary_path, layout_path, fail_on or frozenset()),
     )
     try:
-        check_outputs(outputs.named(), (recording, _profile_file(profile_path), overrides_path))
+        check_outputs(
+            [*outputs.named(), ("--db", db_path)],
+            (recording, _profile_file(profile_path), overrides_path),
+        )
         overrides = read_overrides(assignments, overrides_path)
+        if db_path is not None or robot is not None:  # before the audit: a refused database
+            from safety_audit.cli.fleet import check_db_option  # noqa: PLC0415 - fails at once
+
+            check_db_option(db_path, robot)
         profile = load_overridden_profile(profile_path, overrides)
         run_at = _run_at()  # when the audit ran, one time for every output
         with warnings_to_stderr():
@@ -158,6 +169,11 @@ def audit(
     except OSError as err:  # a folder that could not be made: the output's fault, not the input's
         where = err.filename or "an output"
         raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
+    if db_path is not None:
+        from safety_audit.cli.fleet import record_doc  # noqa: PLC0415
+        from safety_audit.reports import build_report, report_to_dict  # noqa: PLC0415
+
+        record_doc(db_path, [report_to_dict(build_report(result), run_at=run_at)], robot, overrides)
     _summarise(result, outputs, err=to_stdout)
     if not parquet:
         from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -15,6 +15,7 @@ from safety_audit.cli._common import (
     EXIT_USAGE,
     EXIT_WRITE,
     check_outputs,
+    db_options,
     error_exit,
     fail,
     fail_on_option,
@@ -89,6 +90,7 @@ __all__ = ["batch"]
 @fail_on_option("any mission (one that could not be read reaches unknown)")
 @max_memory_option()
 @types_option()
+@db_options()
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
 def batch(
     paths: tuple[Path, ...],
@@ -103,6 +105,8 @@ def batch(
     resume: bool,
     scheduler: str | None,
     types_paths: tuple[Path, ...],
+    db_path: Path | None,
+    robot: str | None,
     quiet: bool,
 ) -> None:
     """Audit every recording in PATHS (files, bag directories, or folders to search).
@@ -129,9 +133,15 @@ def batch(
     try:
         profile_file = profile_path if profile_path is not None and profile_path.is_file() else None
         inputs = (*(Path(m.path) for m in missions), profile_file, overrides_path)
-        ci_files = [("--junit", junit_path), ("--summary-md", summary_path)]
+        ci_files = [("--junit", junit_path), ("--summary-md", summary_path), ("--db", db_path)]
         check_outputs([*_batch_outputs(out_dir, missions), *ci_files], inputs)
         overrides = read_overrides(assignments, overrides_path)
+        record: Callable[[Mapping[str, Any]], None] | None = None
+        if db_path is not None or robot is not None:  # before any audit: a refused database
+            from safety_audit.cli.fleet import check_db_option, recorder  # noqa: PLC0415
+
+            check_db_option(db_path, robot)  # fails at once
+            record = recorder(db_path, robot, overrides)
         profile = load_overridden_profile(profile_path, overrides)
         from safety_audit.reports import run_time  # noqa: PLC0415 - keeps --help light
 
@@ -147,6 +157,7 @@ def batch(
             progress=progress,
             max_memory_bytes=max_memory(),  # --max-memory: workers are other processes
             types=user_types,
+            on_result=record,
         )
         _write_ci(result.suites, junit_path, summary_path, fail_on or frozenset())
     except SafetyAuditError as err:
