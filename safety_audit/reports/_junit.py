@@ -324,10 +324,14 @@ def _suite(doc: Mapping[str, Any], name: str, html: str | None) -> CiSuite:
             f"{_t(t.get('t_s'))}: {t.get('from')} -> {t.get('to')} by {t.get('guard')} "
             f"(S {_score(t.get('S'))}, max R {_score(t.get('max_R'))}, skill {t.get('skill')})"
         )
-    cases += [_task_case(t, transitions.get(str(t.get("name")), []), lossy) for t in doc["tasks"]]
+    nothing = verdict.get("nothing_assessed") is True
+    complete = verdict.get("assessable") is True and not nothing
+    cases += [
+        _task_case(t, transitions.get(str(t.get("name")), []), lossy, complete)
+        for t in doc["tasks"]
+    ]
     worst = verdict.get("worst_level")
     level = worst if worst in LEVEL_NAMES else None
-    nothing = verdict.get("nothing_assessed") is True
     aborted = verdict.get("aborted") is True
     reasons = [bounded(r) for r in _get(verdict, "not_assessed", list, [])]
     if aborted:
@@ -339,7 +343,6 @@ def _suite(doc: Mapping[str, Any], name: str, html: str | None) -> CiSuite:
     summary = f"{head}; worst level {worst}"
     if reasons and not nothing:
         summary += f"; not assessed: {reasons[0]}"
-    complete = verdict.get("assessable") is True and not nothing
     verdict_case = CiCase(
         "recording",
         name,
@@ -400,10 +403,24 @@ def _skill_case(skill: Mapping[str, Any], unknown: list[str], lossy: bool) -> Ci
     return CiCase("skill", name, level, complete=complete, summary=summary, details=details)
 
 
-def _task_case(task: Mapping[str, Any], transitions: list[str], lossy: bool) -> CiCase:
+def _task_case(
+    task: Mapping[str, Any], transitions: list[str], lossy: bool, recording_complete: bool
+) -> CiCase:
     name = str(task["name"])
     assessed = task.get("assessed") is not False
     gaps = bool(_get(task, "unknown_intervals", list, []))
+    if not assessed and recording_complete and not gaps:
+        # Nothing of the recording is UNKNOWN, so none of the task's skills ran: not run
+        # (skipped), as a skill that never ran is, and as the exit code counts it.
+        return CiCase(
+            "task",
+            name,
+            None,
+            complete=False,
+            ran=False,
+            summary="none of its skills ran: no abort found on no data",
+            details=_listed(transitions),
+        )
     aborted = _num(task.get("abort_t_s")) is not None
     if aborted:
         summary = f"ABORT at {_t(task.get('abort_t_s'))}: {bounded(task.get('abort_reason'))}"
