@@ -1,7 +1,7 @@
 """The generic safety rules of a profile, run over a skill's executions.
 
 A primitive declares ``monitors`` in the profile (limit, floor, rate, trend, watchdog,
-cross_check, distance_check, tracking); this module reads each monitor's inputs from the
+cross_check, distance_check, tracking, frozen); this module reads each monitor's inputs from the
 signals, runs its rule from :mod:`safety_audit.detectors.rules` over the execution, and turns
 every episode into a fault: raised when the rule confirmed it, cleared when it healed, with the
 monitor's source, permanent once it has lasted ``permanent_after_s``, and the unit of a
@@ -160,7 +160,10 @@ def _run_rule(
             blind.append((start_ns, stop_ns, f"no {sig} data for {mon.name}"))
             return np.zeros(0, dtype=np.int64), np.zeros(0)
         t, x = _series(frame, column, origin)
-        blind.extend(_blind(t, x, signals[sig], start_ns, stop_ns, mon.name))
+        seen = set(blind)  # two columns of one signal (frozen's x and y) are unusable once
+        blind.extend(
+            b for b in _blind(t, x, signals[sig], start_ns, stop_ns, mon.name) if b not in seen
+        )
         return t, x
 
     if mon.rule in ("limit", "floor", "rate", "trend"):
@@ -187,6 +190,25 @@ def _run_rule(
             )
         return found, blind
     max_age = p.get("max_age_s", _MAX_AGE_S)
+    if mon.rule == "frozen":
+        t, x = series("x")
+        y = series("y")[1] if "y" in mon.refs else None
+        tr, ref = series("reference")
+        found = rules.frozen(
+            t,
+            x,
+            tr,
+            ref,
+            window_s=p["window_s"],
+            tolerance=p["tolerance"],
+            min_motion=p["min_motion"],
+            max_age_s=max_age,
+            y=y,
+            wrap=p.get("wrap"),
+            max_gap_s=_gap_s(signals[mon.refs["x"][0]]),
+            **timing,
+        )
+        return found, blind
     if mon.rule == "distance_check":
         names = [mon.refs["a"][0], mon.refs["b"][0]]
         ta, xa, ya = _planar(cut["a"], origin) if len(cut["a"]) else _empty3()

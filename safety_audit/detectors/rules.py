@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from safety_audit.detectors._signal_ops import Bools, Floats, Ints
+from safety_audit.detectors._signal_ops import Bools, Floats, Ints, unwrap, window_extrema
 
 __all__ = [
     "Episode",
@@ -29,6 +29,7 @@ __all__ = [
     "distance_check",
     "episodes",
     "floor",
+    "frozen",
     "hold",
     "latlon_to_local",
     "limit",
@@ -654,6 +655,114 @@ def _exceeds(
         heal_s=heal_s,
         max_gap_s=max_gap_s,
     )
+
+
+def frozen(
+    t_ns: Ints,
+    x: Floats,
+    t_ref: Ints,
+    ref: Floats,
+    *,
+    window_s: float,
+    tolerance: float,
+    min_motion: float,
+    confirm_s: float,
+    heal_s: float,
+    max_age_s: float,
+    y: Floats | None = None,
+    wrap: float | None = None,
+    max_gap_s: float | None = None,
+) -> list[Episode]:
+    """Episodes of a value that keeps publishing but stops changing while a reference moves.
+
+    At each sample time t the *window* is the samples from the latest one at or before
+    ``t - window_s`` up to t, and the *spread* is ``max - min`` of ``x`` over it (with ``y``,
+    the diagonal ``hypot`` of both spreads: a position's bounding box; with ``wrap``, of the
+    unwrapped angle). The reference moves over the window when every reference sample from the
+    latest at or before ``t - window_s`` to the latest at or before t has ``|ref| >=
+    min_motion``. A sample is bad when the spread is ``<= tolerance`` and the reference moved,
+    good when the spread is ``> tolerance`` (the value changed), and invalid otherwise: without
+    a full window of history, with a NaN or (with ``max_gap_s``) a gap in the window, or, unless
+    the value changed, with the reference still, NaN, older than ``max_age_s`` at t or with a
+    gap longer than ``max_age_s`` in the window. A still or missing reference neither raises nor
+    heals: it is never taken for "not moving, so all is well".
+
+    Raise time: a value frozen from its sample at ``s`` is bad from the first sample at or
+    after ``s + window_s`` (the window then lies inside the freeze), and raised ``confirm_s``
+    later; so the delay from the freeze is ``window_s + confirm_s`` plus at most one period of
+    ``x``. ``onset_ns`` is the start of the first bad sample's window: when the value froze.
+
+    Args:
+        t_ns: Sample times of the watched value. [ns]
+        x: The watched value (a coordinate, an angle...).
+        t_ref: Sample times of the reference. [ns]
+        ref: The reference: a speed or a rate whose magnitude says the value should change.
+        window_s: How long the value must stay within ``tolerance``. [s]
+        tolerance: Largest spread of a frozen value, in the unit of ``x``.
+        min_motion: Smallest ``|ref|`` that counts as moving, in the unit of ``ref``.
+        confirm_s: Debounce, after the window. [s]
+        heal_s: Hysteresis. [s]
+        max_age_s: Oldest usable reference sample, and longest gap between two. [s]
+        y: A second coordinate sampled with ``x`` (a position's north beside its east).
+        wrap: Period of an angle (``2π`` or ``360``) for ``x`` and ``y``.
+        max_gap_s: Longest gap in ``x`` inside one window or streak; None for no limit. [s]
+
+    Returns:
+        Episodes; ``peak`` is the largest ``min |ref|`` over a bad sample's window, in the unit
+        of ``ref``: how fast the reference moved while the value stood still.
+    """
+    window_ns, age_ns = _ns(window_s, "window_s"), _ns(max_age_s, "max_age_s")
+    if window_ns == 0 or not tolerance > 0 or not min_motion > 0:
+        raise ValueError("window_s, tolerance and min_motion must be > 0")
+    t, tr = _times(t_ns), _times(t_ref, "t_ref")
+    cols = [_values(x, len(t), "x")] + ([] if y is None else [_values(y, len(t), "y")])
+    cols = [c if wrap is None else unwrap(c, _period(wrap)) for c in cols]
+    here = np.arange(len(t))
+    first = np.searchsorted(t, t - window_ns, side="right") - 1
+    lo = np.clip(first, 0, None)
+    finite = np.logical_and.reduce([np.isfinite(c) for c in cols])
+    covered = (first >= 0) & ~_any_in(~finite, lo, here)
+    gap_ns = _gap_ns(max_gap_s)
+    if gap_ns is not None:
+        covered &= ~_any_in(np.append(False, np.diff(t) > gap_ns), lo + 1, here)
+    spreads = [np.subtract(*window_extrema(np.where(finite, c, 0.0), lo, here)[::-1]) for c in cols]
+    spread = np.hypot.reduce(spreads) if len(spreads) > 1 else spreads[0]
+    r = np.abs(_values(ref, len(tr), "ref"))
+    r_hi = np.searchsorted(tr, t, side="right") - 1
+    r_lo = np.clip(np.searchsorted(tr, t - window_ns, side="right") - 1, 0, None)
+    ref_ok = np.zeros(len(t), dtype=np.bool_)
+    motion = np.full(len(t), np.nan)
+    if len(tr):
+        known = (r_hi >= 0) & (np.searchsorted(tr, t - window_ns, side="right") > 0)
+        r_hi = np.clip(r_hi, 0, None)
+        r_lo = np.minimum(r_lo, r_hi)
+        ref_ok = known & ((t - tr[r_hi]) <= age_ns) & ~_any_in(~np.isfinite(r), r_lo, r_hi)
+        ref_ok &= ~_any_in(np.append(False, np.diff(tr) > age_ns), r_lo + 1, r_hi)
+        lowest, _ = window_extrema(np.where(np.isfinite(r), r, 0.0), r_lo, r_hi)
+        motion = np.where(ref_ok, lowest, np.nan)
+    bad = covered & ref_ok & (motion >= min_motion) & (spread <= tolerance)
+    valid = bad | (covered & (spread > tolerance))
+    found = _debounced(
+        t, bad, valid, motion, confirm_s=confirm_s, heal_s=heal_s, max_gap_s=max_gap_s
+    )
+    onsets = np.array([ep.onset_ns for ep in found], dtype=np.int64)
+    froze = t[lo[np.searchsorted(t, onsets, side="left")]]
+    return [
+        Episode(ep.start_ns, ep.end_ns, int(at), ep.peak)
+        for ep, at in zip(found, froze, strict=True)
+    ]
+
+
+def _period(wrap: float) -> float:
+    if not wrap > 0:
+        raise ValueError(f"wrap must be a period > 0, got {wrap!r}")
+    return wrap
+
+
+def _any_in(flag: Bools, lo: Ints, hi: Ints) -> Bools:
+    """Whether ``flag`` holds anywhere in ``[lo[i], hi[i]]`` (empty where ``lo > hi``)."""
+    counts = np.concatenate([[0], np.cumsum(flag, dtype=np.int64)])
+    return np.asarray(counts[np.maximum(hi + 1, lo)] - counts[lo] > 0, dtype=np.bool_)
 
 
 def latlon_to_local(

@@ -34,6 +34,7 @@ from safety_audit.profile.overrides import (
 from safety_audit.profile.spec import (
     DERIVED_COLUMNS,
     MONITOR_RULES,
+    OPTIONAL_ROLES,
     SKILL_PARAM_KEYS,
     DetectorParams,
     ModelParams,
@@ -51,6 +52,7 @@ from safety_audit.profile.spec import (
 __all__ = [
     "DERIVED_COLUMNS",
     "MONITOR_RULES",
+    "OPTIONAL_ROLES",
     "SKILL_PARAM_KEYS",
     "DetectorParams",
     "ModelParams",

@@ -27,6 +27,7 @@ from safety_audit.profile.overrides import pin_parameters
 from safety_audit.profile.spec import (
     DERIVED_COLUMNS,
     MONITOR_RULES,
+    OPTIONAL_ROLES,
     SIGNAL_ROLES,
     SIGNED_PARAMS,
     SKILL_PARAM_KEYS,
@@ -226,10 +227,11 @@ def _monitor(
         raise node.fail("a mapping with a rule")
     rule = node.child("rule").choice(*MONITOR_RULES)
     roles, required, optional = MONITOR_RULES[rule]
+    more = OPTIONAL_ROLES.get(rule, ())
     mark = len(node.sink)
-    keys = node.mapping(required=(*roles, *required), optional=(*_MONITOR_COMMON, *optional))
+    keys = node.mapping(required=(*roles, *required), optional=(*_MONITOR_COMMON, *more, *optional))
     refs: dict[str, tuple[str, str]] = {}
-    for role in roles:
+    for role in (*roles, *(r for r in more if r in keys)):
         ref = _collect(node.sink, _ref, keys[role], signal_only=role in SIGNAL_ROLES.get(rule, ()))
         if ref is not None:
             refs[role] = ref
@@ -518,6 +520,8 @@ def _check_refs(
                 )
                 msg = f"{path}: signal {sig} has no column {shorten(column)} (it has {known})"
                 out.append(ProfileIssue(path, msg))
+        if mon.rule == "frozen":
+            out.extend(_check_frozen(mon, role, signals[sig], path))
         if mon.rule == "watchdog" and signals[sig].period_s is None:
             out.append(ProfileIssue(path, f"{path}: a watchdog needs signals.{sig}.period_s"))
         if not column and mon.rule == "distance_check":
@@ -526,6 +530,28 @@ def _check_refs(
                 msg = f"{path}: signal {sig} has neither lat_deg/lon_deg nor x_m/y_m"
                 out.append(ProfileIssue(path, msg))
     return out
+
+
+def _check_frozen(mon: MonitorSpec, role: str, spec: SignalSpec, path: str) -> list[ProfileIssue]:
+    """A frozen monitor's inputs: ``y`` beside ``x``, a reference of another signal.
+
+    And a window of at least 3 periods of ``x``, or it cannot tell frozen from slow.
+    """
+    x_sig = mon.refs["x"][0]
+    if role == "y" and spec.name != x_sig:
+        return [ProfileIssue(path, f"{path} must be a column of x's signal {shorten(x_sig)}")]
+    if role == "reference" and spec.name == x_sig:
+        msg = f"{path} must be another signal than x's: a frozen message freezes its reference"
+        return [ProfileIssue(path, msg)]
+    window = mon.params.get("window_s")
+    if role == "x" and spec.period_s and window is not None and window < 3 * spec.period_s:
+        where = path.rpartition(".")[0] + ".window_s"
+        msg = (
+            f"{where} ({window:g} s) must be at least 3 periods of {shorten(spec.name)} "
+            f"({3 * spec.period_s:g} s): a shorter window cannot tell frozen from slow"
+        )
+        return [ProfileIssue(where, msg)]
+    return []
 
 
 _SUPERVISOR_KEYS = (

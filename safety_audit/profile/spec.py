@@ -34,8 +34,12 @@ MONITOR_RULES: Mapping[str, tuple[tuple[str, ...], tuple[str, ...], tuple[str, .
     "cross_check": (("a", "b"), ("tolerance",), ("max_age_s", "wrap")),
     "distance_check": (("a", "b"), ("tolerance_m",), ("max_age_s",)),
     "tracking": (("command", "feedback"), ("tolerance",), ("max_age_s", "min_command")),
+    "frozen": (("x", "reference"), ("window_s", "tolerance", "min_motion"), ("max_age_s", "wrap")),
 }
 """Per generic rule: its input roles, required and optional numeric parameters."""
+
+OPTIONAL_ROLES: Mapping[str, tuple[str, ...]] = {"frozen": ("y",)}
+"""Per generic rule: input roles it may be given (``signal.column``), beside its required ones."""
 
 SIGNAL_ROLES = {"watchdog": ("signal",), "distance_check": ("a", "b")}
 """Roles that name a whole signal rather than ``signal.column``."""

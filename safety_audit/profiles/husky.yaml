@@ -4,8 +4,9 @@
 # (section 3.2), each choice justified beside it; every threshold has its physical reason. The
 # task's Fault Supervision runs Figure 5 over the sum S of the two skills (MODEL.md, multi-skill).
 #
-# A silence is not taken for safety: the GNSS watchdog turns a fix that stops into a fault, and
-# every other rule marks its primitive UNKNOWN wherever an input is more than three periods
+# A silence is not taken for safety: the GNSS watchdog turns a fix that stops into a fault, a
+# fix that keeps coming but stops moving while the wheels drive is a fault too, and every
+# other rule marks its primitive UNKNOWN wherever an input is more than three periods
 # old. A topic the recording never had is missing data (UNKNOWN), not a silence.
 name: husky
 description: >-
@@ -83,6 +84,15 @@ skills:
           # above this receiver's epoch-to-epoch noise (at most 2.8 m/s north in test1.bag).
           - {rule: rate, name: north_jump, x: gps.north_m, max_rate: 5.0, heal_s: 5.0}
           - {rule: rate, name: east_jump, x: gps.east_m, max_rate: 5.0, heal_s: 5.0}
+          # A fix that keeps coming but stands still while the wheels drive (a receiver or a
+          # driver repeating its last solution) is seen by none of the rules above until it
+          # jumps back. Wheels at 0.3 m/s or more for 5 s carry the robot at least 1.5 m; on
+          # test1.bag the fix spans at least 1.87 m over any such window, so one that stays
+          # within 0.5 m (its bounding box's diagonal) is frozen. A gap in the odometry
+          # (over 0.3 s, three periods) or a robot standing still judges nothing.
+          - {rule: frozen, name: fix_frozen, x: gps.east_m, y: gps.north_m,
+             reference: odom.vx_mps, min_motion: 0.3, window_s: 5.0, tolerance: 0.5,
+             max_age_s: 0.3, heal_s: 1.0, permanent_after_s: 30}
       # The yaw rate: the gyro against the wheels. A wrong yaw rate turns the fused heading,
       # which every later position inherits (external, 2); the heading drifts rather than
       # jumps, so Minor (2). Skid-steer wheels slip in turns, but on this drive the two agree

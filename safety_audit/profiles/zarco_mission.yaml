@@ -168,6 +168,17 @@ skills:
              unit: gnss.gps2}
           - {rule: rate, name: gps2_jump_north, x: gps2.north_m, max_rate: 5.0, heal_s: 5.0,
              unit: gnss.gps2}
+          # A fix that keeps coming but stands still while the boat makes way (a receiver
+          # repeating its last solution): the odometry at 0.3 m/s or more for 5 s carries the
+          # boat at least 1.5 m, and a nominal fix spans at least 2.9 m over any such window
+          # (zarco_nominal), so one that stays within 0.5 m is frozen. A gap in the odometry
+          # (over 0.06 s, three periods) or a boat at rest judges nothing.
+          - {rule: frozen, name: gps1_frozen, x: gps1.east_m, y: gps1.north_m,
+             reference: odom.vx_mps, min_motion: 0.3, window_s: 5.0, tolerance: 0.5,
+             max_age_s: 0.06, heal_s: 1.0, unit: gnss.gps1, permanent_after_s: 30}
+          - {rule: frozen, name: gps2_frozen, x: gps2.east_m, y: gps2.north_m,
+             reference: odom.vx_mps, min_motion: 0.3, window_s: 5.0, tolerance: 0.5,
+             max_age_s: 0.06, heal_s: 1.0, unit: gnss.gps2, permanent_after_s: 30}
           # Two receivers 1 m apart on one boat: more than 3 m between them is a bad fix,
           # and which one is wrong is not known (one of the two is lost).
           - {rule: distance_check, name: gps_disagree, a: gps1, b: gps2, tolerance_m: 3.0,
@@ -186,6 +197,14 @@ skills:
              permanent_after_s: 30}
           - {rule: watchdog, name: imu_silent, signal: imu, unit: heading.imu,
              permanent_after_s: 30}
+          # A compass that keeps publishing one heading while the gyro says the boat turns:
+          # 0.05 rad/s (2.9°/s) for 2 s is at least 5.7° of turn, and a nominal compass spans
+          # at least 12° over any such window (zarco_nominal), so one within 1° is frozen.
+          # The gyro, not the odometry, is the reference: the odometry's yaw is fused from
+          # this compass. A gap in the gyro (over 0.03 s) or a boat not turning judges nothing.
+          - {rule: frozen, name: compass_frozen, x: compass.heading_deg, wrap: 360,
+             reference: imu.wz_radps, min_motion: 0.05, window_s: 2.0, tolerance: 1.0,
+             max_age_s: 0.03, heal_s: 1.0, unit: heading.compass, permanent_after_s: 30}
           # The fusion blends the compass with the gyro's yaw: when the two disagree it cannot
           # tell which is wrong, so the yaw it gives is wrong either way. The episode takes the
           # whole heading resource out (Singular), and Rotation, which reads that yaw, with it.

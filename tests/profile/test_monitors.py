@@ -250,6 +250,13 @@ def test_every_rule_accepted_with_its_required_keys(rule: str) -> None:
         "cross_check": {"a": "odom.yaw_rad", "b": "compass.yaw_from_heading_rad", "tolerance": 1},
         "distance_check": {"a": "gps1", "b": "odom", "tolerance_m": 3},
         "tracking": {"command": "odom.vx_mps", "feedback": "odom.x_m", "tolerance": 0.2},
+        "frozen": {
+            "x": "gps1.east_m",
+            "reference": "odom.vx_mps",
+            "window_s": 5,
+            "tolerance": 0.5,
+            "min_motion": 0.3,
+        },
     }
     mon = only_monitor(parse(build(monitor={"rule": rule, **minimal[rule]})))
     roles, _, _ = MONITOR_RULES[rule]

@@ -230,6 +230,15 @@ def test_each_rule_branch_lists_exactly_the_keys_the_parser_allows(schema: Doc, 
             "feedback": "thrust_fb.left",
             "tolerance": 0.2,
         },
+        "frozen": {
+            "rule": "frozen",
+            "x": "gps1.east_m",
+            "y": "gps1.north_m",
+            "reference": "odom.vx_mps",
+            "window_s": 5,
+            "tolerance": 0.5,
+            "min_motion": 0.3,
+        },
     }[rule]
     doc["skills"]["energy"]["primitives"]["drives"]["monitors"] = [example]
     assert parser_errors(doc) == []
