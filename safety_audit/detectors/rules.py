@@ -690,7 +690,9 @@ def frozen(
     Raise time: a value frozen from its sample at ``s`` is bad from the first sample at or
     after ``s + window_s`` (the window then lies inside the freeze), and raised ``confirm_s``
     later; so the delay from the freeze is ``window_s + confirm_s`` plus at most one period of
-    ``x``. ``onset_ns`` is the start of the first bad sample's window: when the value froze.
+    ``x`` (two with ``confirm_s > 0``). ``onset_ns`` is the start of the first bad sample's
+    window: within a period of when the value froze (or earlier, for a value that froze within
+    ``tolerance`` of its last samples).
 
     Args:
         t_ns: Sample times of the watched value. [ns]

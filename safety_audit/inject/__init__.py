@@ -98,13 +98,14 @@ def fault_targets(profile: Profile, signal: str, field: str | None = None) -> tu
 
     A primitive is a target when the signal is one of its ``inputs``, or one of its monitors
     reads it: the whole signal (a watchdog, a distance check), or, for a fault on ``field``,
-    that column or a column derived from it (``east_m`` from ``lat_deg``). An empty tuple: no
-    primitive of the profile reads it.
+    that column or a column derived from it (``east_m`` from ``lat_deg``). A frozen monitor's
+    ``reference`` is a gate, not a reading: a fault on it leaves the rule blind (UNKNOWN), it
+    does not raise it. An empty tuple: no primitive of the profile reads it.
     """
     found: list[str] = []
     for skill_name in profile.skill_order():
         for prim in profile.skills[skill_name].primitives:
-            refs = [ref for mon in prim.monitors for ref in mon.refs.values()]
+            refs = [r for m in prim.monitors for role, r in m.refs.items() if role != "reference"]
             reads = signal in prim.inputs or any(
                 name == signal
                 and (

@@ -202,6 +202,8 @@ skills:
           # at least 12° over any such window (zarco_nominal), so one within 1° is frozen.
           # The gyro, not the odometry, is the reference: the odometry's yaw is fused from
           # this compass. A gap in the gyro (over 0.03 s) or a boat not turning judges nothing.
+          # A reading stuck with noise on top (the simulator's compass_stuck spans 2.4° over
+          # 2 s) is not frozen by this tolerance: compass_vs_imu finds it.
           - {rule: frozen, name: compass_frozen, x: compass.heading_deg, wrap: 360,
              reference: imu.wz_radps, min_motion: 0.05, window_s: 2.0, tolerance: 1.0,
              max_age_s: 0.03, heal_s: 1.0, unit: heading.compass, permanent_after_s: 30}
