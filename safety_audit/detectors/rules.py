@@ -7,8 +7,8 @@ condition and hands it to :func:`episodes`, which applies debounce (``confirm``)
 profiles; the callers map episodes to faults and :func:`unknown_intervals` to UNKNOWN intervals.
 
 Inputs at different rates are aligned by the caller with :func:`hold` (zero-order hold with a
-maximum age), except in :func:`cross_check`, :func:`distance_check` and :func:`tracking`, which
-do it themselves.
+maximum age), except in :func:`cross_check`, :func:`distance_check`, :func:`tracking` and
+:func:`frozen`, which do it themselves.
 
 Samples are only ever looped over in numpy; the Python loops run over runs of the condition or
 over episodes.
@@ -710,7 +710,7 @@ def frozen(
         max_gap_s: Longest gap in ``x`` inside one window or streak; None for no limit. [s]
 
     Returns:
-        Episodes; ``peak`` is the largest ``min |ref|`` over a bad sample's window, in the unit
+        Episodes; ``peak`` is the largest mean ``|ref|`` over a bad sample's window, in the unit
         of ``ref``: how fast the reference moved while the value stood still.
     """
     window_ns, age_ns = _ns(window_s, "window_s"), _ns(max_age_s, "max_age_s")
@@ -730,19 +730,20 @@ def frozen(
     spreads = [np.subtract(*window_extrema(np.where(finite, c, 0.0), lo, here)[::-1]) for c in cols]
     spread = np.hypot.reduce(spreads) if len(spreads) > 1 else spreads[0]
     r = np.abs(_values(ref, len(tr), "ref"))
-    r_hi = np.searchsorted(tr, t, side="right") - 1
-    r_lo = np.clip(np.searchsorted(tr, t - window_ns, side="right") - 1, 0, None)
-    ref_ok = np.zeros(len(t), dtype=np.bool_)
+    r_hi = np.clip(np.searchsorted(tr, t, side="right") - 1, 0, None)
+    r_lo = np.searchsorted(tr, t - window_ns, side="right") - 1
+    moved = r_lo >= 0  # a reference sample at or before the window's start
+    r_lo = np.clip(r_lo, 0, None)
     motion = np.full(len(t), np.nan)
-    if len(tr):
-        known = (r_hi >= 0) & (np.searchsorted(tr, t - window_ns, side="right") > 0)
-        r_hi = np.clip(r_hi, 0, None)
-        r_lo = np.minimum(r_lo, r_hi)
-        ref_ok = known & ((t - tr[r_hi]) <= age_ns) & ~_any_in(~np.isfinite(r), r_lo, r_hi)
-        ref_ok &= ~_any_in(np.append(False, np.diff(tr) > age_ns), r_lo + 1, r_hi)
-        lowest, _ = window_extrema(np.where(np.isfinite(r), r, 0.0), r_lo, r_hi)
-        motion = np.where(ref_ok, lowest, np.nan)
-    bad = covered & ref_ok & (motion >= min_motion) & (spread <= tolerance)
+    if len(tr):  # every reference sample of the window fresh, finite and moving, no gap
+        still = ~(r >= min_motion)
+        moved &= (t - tr[r_hi]) <= age_ns
+        moved &= ~_any_in(still, r_lo, r_hi)
+        moved &= ~_any_in(np.append(False, np.diff(tr) > age_ns), r_lo + 1, r_hi)
+        sums = np.concatenate([[0.0], np.cumsum(np.where(still, 0.0, r))])
+        mean = (sums[r_hi + 1] - sums[r_lo]) / (r_hi - r_lo + 1)
+        motion = np.where(moved, mean, np.nan)
+    bad = covered & moved & (spread <= tolerance)
     valid = bad | (covered & (spread > tolerance))
     found = _debounced(
         t, bad, valid, motion, confirm_s=confirm_s, heal_s=heal_s, max_gap_s=max_gap_s

@@ -92,9 +92,9 @@ def oracle_masks(
                 and all(math.isfinite(ref[k]) for k in ks)
                 and all(tr[k] - tr[k - 1] <= age for k in range(lo + 1, hi + 1))
             )
-            if ref_ok:
-                motion[i] = min(abs(ref[k]) for k in ks)
-        bad[i] = covered and ref_ok and motion[i] >= min_motion and spread <= tolerance
+            if ref_ok and all(abs(ref[k]) >= min_motion for k in ks):
+                motion[i] = sum(abs(ref[k]) for k in ks) / len(ks)
+        bad[i] = covered and bool(np.isfinite(motion[i])) and spread <= tolerance
         valid[i] = bad[i] or (covered and spread > tolerance)
     return bad, valid, motion, firsts
 
@@ -145,7 +145,7 @@ def same(a: list[rules.Episode], b: list[rules.Episode]) -> bool:
     for x, y in zip(a, b, strict=True):
         if (x.start_ns, x.end_ns, x.onset_ns) != (y.start_ns, y.end_ns, y.onset_ns):
             return False
-        if not (x.peak == y.peak or (math.isnan(x.peak) and math.isnan(y.peak))):
+        if not (x.peak == pytest.approx(y.peak) or (math.isnan(x.peak) and math.isnan(y.peak))):
             return False
     return True
 
