@@ -58,7 +58,10 @@ Column = npt.NDArray[Any]
 """float64 values, or an object array of ``str``."""
 
 _RECORD_SIZE_LIMIT = 1 << 31
-_SAMPLES_PER_BATCH = 2
+_SAMPLED_BATCHES = frozenset(2**i for i in range(64)) | {0}
+"""Batches whose first and last messages are checked against the library (0, 1, 2, 4, 8...):
+the layout is one per topic, so a few samples over the whole recording check it as well as
+two a batch did, at a fiftieth of the library decodes on an hour."""
 _SMALL_BATCH = 256
 """Batches of fewer messages than this are decoded together with the next ones."""
 _SMALL_BATCH_BYTES = 1 << 20
@@ -147,6 +150,8 @@ class _Topic:
         self.ranks = np.empty(self.capacity, dtype=np.int64) if ranked else None
         self.columns: list[Column | None] = [None] * len(request.paths)
         self.samples: list[_Sample] = []
+        self.last: _Sample | None = None
+        self.batches = 0
         self.rows = 0
         self.pending: list[tuple[npt.NDArray[np.uint8], Int64Array, Int64Array, int]] = []
         self.pending_rows = 0
@@ -228,9 +233,15 @@ class _Topic:
                 column = np.empty(self.capacity, dtype=values.dtype)
                 self.columns[j] = column
             column[at : at + n] = values
-        for i in sorted({0, n - 1}):
+        chosen = sorted({0, n - 1}) if self.batches in _SAMPLED_BATCHES else [n - 1]
+        for i in chosen:
             s, size = int(starts[i]), int(sizes[i])
-            self.samples.append(_Sample(at + i, int(log_ns[i]), buf[s : s + size].tobytes()))
+            sample = _Sample(at + i, int(log_ns[i]), buf[s : s + size].tobytes())
+            if self.batches in _SAMPLED_BATCHES:
+                self.samples.append(sample)
+            else:
+                self.last = sample  # the topic's last message is checked too
+        self.batches += 1
         self.rows = at + n
         return n
 
@@ -254,6 +265,7 @@ class _Topic:
         self.failed = True
         self.columns = []
         self.samples.clear()
+        self.last = None
         self.pending.clear()
 
     def finish(self, source: LogSource) -> TopicRows | None:
@@ -293,7 +305,8 @@ class _Topic:
     def _samples_agree(self, source: LogSource, rows: TopicRows, where: Int64Array | None) -> bool:
         """Decode the samples with the library; compare with the fast rows."""
         getters = [compile_path(p) for p in self.request.paths]
-        for sample in self.samples:
+        samples = self.samples if self.last is None else [*self.samples, self.last]
+        for sample in samples:
             row = sample.row if where is None else int(where[sample.row])
             if int(rows.log_ns[row]) != sample.log_ns:
                 return False

@@ -19,7 +19,10 @@ from __future__ import annotations
 import contextlib
 import gc
 import itertools
+import queue
+import threading
 from collections.abc import Iterator, Sequence
+from contextvars import copy_context
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -207,9 +210,54 @@ def _no_gc() -> Iterator[None]:
 def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     """The rows of these topic ids, in the order of rosbags' own query (log time).
 
+    The next batch is fetched on a second thread while the caller decodes this one: apsw
+    releases the GIL while sqlite reads its pages, so the reading overlaps the decoding. At most
+    two batches are in flight (the caller's and the one fetched ahead).
+
     Raises:
         Bag2Error: sqlite fails while reading.
     """
+    ahead: queue.Queue[RowBatch | BaseException | None] = queue.Queue(maxsize=1)
+    stop = threading.Event()
+
+    def hand(item: RowBatch | BaseException | None) -> bool:
+        while not stop.is_set():
+            try:
+                ahead.put(item, timeout=0.05)
+            except queue.Full:
+                continue
+            return True
+        return False
+
+    def fetch() -> None:
+        try:
+            with contextlib.closing(_fetch_rows(storage, topic_ids)) as batches:
+                for batch in batches:
+                    if not hand(batch):
+                        return  # the caller stopped: the connection closes here
+            hand(None)
+        except BaseException as err:  # handed over to the caller's thread, raised there
+            hand(err)
+
+    worker = threading.Thread(
+        target=copy_context().run, args=(fetch,), name="safety-audit-sqlite", daemon=True
+    )
+    worker.start()
+    try:
+        while True:
+            item = ahead.get()
+            if item is None:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join()
+
+
+def _fetch_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
+    """The batches of `iter_rows`, read on the calling thread."""
     query = (
         "SELECT topics.id,messages.timestamp,messages.data "
         "FROM messages JOIN topics ON messages.topic_id=topics.id "
