@@ -735,11 +735,21 @@ class MessageLayout:
                         break
                     end = max(end, stop)
                     j += 1
-                rows = gather_rows(buf, base + first, end - first)
-                for k, slot in items[i:j]:
-                    spec = self._slots[slot]
-                    part = np.ascontiguousarray(rows[:, k - first : k - first + spec.size])
-                    out[slot] = part.view(_dtype(spec, little)).reshape(-1)
+                rows = np.ascontiguousarray(gather_rows(buf, base + first, end - first))
+                block = items[i:j]
+                # The block's bytes viewed as one record per message, a field per mark: the
+                # values are read in place, not copied out field by field.
+                record = np.dtype(
+                    {
+                        "names": [f"s{slot}" for _, slot in block],
+                        "formats": [_dtype(self._slots[slot], little) for _, slot in block],
+                        "offsets": [k - first for k, _ in block],
+                        "itemsize": end - first,
+                    }
+                )
+                records = rows.view(record).reshape(-1)
+                for _, slot in block:
+                    out[slot] = records[f"s{slot}"]
                 i = j
         return out
 

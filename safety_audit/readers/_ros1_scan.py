@@ -23,6 +23,7 @@ through rosbags as before.
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Generator, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -37,6 +38,7 @@ from rosbags.typesys.msg import normalize_msgtype
 
 from safety_audit.readers._bounded import (
     ROS1_MAGIC,
+    CutError,
     FormatError,
     Op,
     field_int,
@@ -158,9 +160,35 @@ class _File:
         self.stream = stream
         stream.seek(0, 2)
         self.size = stream.tell()
+        self.fd: int | None = None
+        if hasattr(os, "pread"):
+            try:
+                self.fd = stream.fileno()
+            except (OSError, ValueError, AttributeError):  # a stream of no file: read in place
+                self.fd = None
 
     def read(self, pos: int, n: int) -> bytes:
         return read_at(self.stream, self.size, pos, n)
+
+    def read_apart(self, pos: int, n: int) -> bytes:
+        """`read` without the stream's position (``pread``): safe on a thread beside `read`.
+
+        Raises:
+            CutError: As `read_at` raises it.
+        """
+        if self.fd is None:
+            return self.read(pos, n)
+        if n < 0 or pos < 0 or pos + n > self.size:
+            raise CutError(f"{n} bytes at byte {pos} run past the end of the file")
+        parts: list[bytes] = []
+        got = 0
+        while got < n:
+            part = os.pread(self.fd, n - got, pos + got)
+            if not part:
+                raise CutError(f"the file ends {n - got} bytes early at byte {pos + got}")
+            parts.append(part)
+            got += len(part)
+        return parts[0] if len(parts) == 1 else b"".join(parts)
 
     def record(self, pos: int, op: int) -> tuple[dict[str, bytes], int, int]:
         """(header fields, data offset, data length) of the record at ``pos``."""
@@ -496,8 +524,9 @@ def _loaded(
 ) -> Generator[_Loaded, None, None]:
     """Each group of chunks read and decompressed, in order, one group ahead.
 
-    The file is read here, on the caller's thread; the decompression of the next group (bz2
-    and lz4 release the GIL) runs on one worker thread while the caller locates the messages
+    The next group is read (``pread``, apart from the caller's reads of the index records; on
+    the caller's thread when the stream has no file descriptor) and decompressed (bz2 and lz4
+    release the GIL) on one worker thread while the caller locates the messages
     of this one, as long as both groups together fit in one unit of
     :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
     budget is set); larger groups are read one after the other, as without the worker.
@@ -511,8 +540,11 @@ def _loaded(
             group: tuple[list[_Planned], int],
         ) -> tuple[list[_Planned], int, Future[tuple[npt.NDArray[np.uint8], list[int]]]]:
             chunks, size = group
-            raws = [file.read(chunk.data_at, chunk.data_len) for chunk in chunks]
-            job = pool.submit(copy_context().run, _decompress_group, chunks, raws, size)
+            if file.fd is None:  # no file descriptor to read apart from the caller: read here
+                raws = [file.read(chunk.data_at, chunk.data_len) for chunk in chunks]
+                job = pool.submit(copy_context().run, _decompress_group, chunks, raws, size)
+            else:
+                job = pool.submit(copy_context().run, _read_and_decompress, file, chunks, size)
             return chunks, size, job
 
         limit = decompression_limit()
@@ -533,6 +565,14 @@ def _loaded(
                     pending = start(following)
         finally:
             pending[2].cancel()
+
+
+def _read_and_decompress(
+    file: _File, chunks: list[_Planned], size: int
+) -> tuple[npt.NDArray[np.uint8], list[int]]:
+    """Read a group's chunks with `_File.read_apart` (on the worker), then decompress them."""
+    raws = [file.read_apart(chunk.data_at, chunk.data_len) for chunk in chunks]
+    return _decompress_group(chunks, raws, size)
 
 
 def _decompress_group(

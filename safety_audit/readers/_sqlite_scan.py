@@ -21,7 +21,7 @@ import gc
 import itertools
 import queue
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Iterator, Sequence
 from contextvars import copy_context
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -256,7 +256,7 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
         worker.join()
 
 
-def _fetch_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
+def _fetch_rows(storage: Storage, topic_ids: Sequence[int]) -> Generator[RowBatch, None, None]:
     """The batches of `iter_rows`, read on the calling thread."""
     query = (
         "SELECT topics.id,messages.timestamp,messages.data "

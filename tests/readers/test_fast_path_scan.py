@@ -9,6 +9,7 @@ thread behind when its reader stops early.
 from __future__ import annotations
 
 import contextlib
+import io
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -190,6 +191,59 @@ def test_ros1_groups_of_one_chunk_and_of_all_give_the_same_messages() -> None:
             assert np.array_equal(joined, whole[0][cid][i])
 
 
+def test_ros1_chunks_read_apart_on_the_worker_are_the_chunks_read_in_place(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The worker reads with ``pread`` beside the caller's index reads; a stream of no file is
+    read on the caller's thread: both give the same groups."""
+    apart: list[str] = []
+    read_apart = _ros1_scan._File.read_apart
+
+    def spy(self: _ros1_scan._File, pos: int, n: int) -> bytes:
+        apart.append(threading.current_thread().name)
+        return read_apart(self, pos, n)
+
+    monkeypatch.setattr(_ros1_scan._File, "read_apart", spy)
+    on_file = _scan_bag(BAG, group_bytes=1)
+    assert apart
+    assert all(name.startswith("bag1-chunks") for name in apart)
+    apart.clear()
+    in_memory = io.BytesIO(BAG.read_bytes())
+    in_memory.fileno = _no_fileno  # type: ignore[method-assign]
+    bag = open_bag1(in_memory)
+    wanted = frozenset(c.id for c in bag.connections)
+    groups = list(iter_groups(in_memory, bag, wanted, group_bytes=1))
+    assert not apart
+    assert len(groups) == len(on_file) > 2
+    for group, expected in zip(groups, on_file, strict=True):
+        assert sorted(group.rows) == sorted(expected)
+        for cid, (starts, sizes, log_ns) in group.rows.items():
+            spans = zip(starts, sizes, strict=True)
+            payloads = np.array([group.buffer[a : a + z].tobytes() for a, z in spans])
+            assert np.array_equal(payloads, expected[cid][0])
+            assert np.array_equal(log_ns, expected[cid][1])
+
+
+def test_ros1_file_cut_under_the_worker_is_a_scan_error(tmp_path: Path) -> None:
+    """A chunk past the end of a file that shrank after it was opened: the worker's Bag1Error."""
+    path = tmp_path / "cut.bag"
+    path.write_bytes(BAG.read_bytes())
+    with path.open("rb") as stream:
+        bag = open_bag1(stream)
+        wanted = frozenset(c.id for c in bag.connections)
+        groups = iter_groups(stream, bag, wanted, group_bytes=1)
+        next(groups)
+        with path.open("r+b") as cut:
+            cut.truncate(bag.chunks[len(bag.chunks) // 2].pos + 64)
+        with pytest.raises(_ros1_scan.Bag1Error):
+            list(groups)
+    assert not any(t.name.startswith("bag1-chunks") for t in threading.enumerate())
+
+
+def _no_fileno() -> int:
+    raise io.UnsupportedOperation("fileno")
+
+
 def test_ros1_worker_decompresses_under_the_callers_budget(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -242,7 +296,8 @@ def _topics(path: Path) -> list[tuple[str, int]]:
         return [(t, n) for t, (_, n) in source.topics.items() if n]
 
 
-# --- rosbag2 sqlite3 rows, one batch ahead on a thread ---------------------------------------------
+# --- rosbag2 sqlite3 rows, one batch ahead on a thread -------------------------------------------
+
 
 @pytest.fixture
 def bag2(rec: Recorder) -> Path:
