@@ -15,6 +15,7 @@ import io
 import json
 import re
 from collections.abc import Callable, Iterator
+from functools import lru_cache
 from typing import TYPE_CHECKING, Literal, Protocol, cast
 
 import lz4.frame  # type: ignore[import-untyped]
@@ -352,7 +353,23 @@ def store_by_distro(distro: str | None) -> Stores:
     return Stores.ROS2_HUMBLE
 
 
+_PARSED_CHARS = 1 << 16
+"""Definitions up to this long are parsed once per process (a fleet's recordings share them)."""
+
+
 def _parse_definition(msgtype: str, fmt: DefinitionFormat, text: str) -> Typesdict:
+    """The types a definition text defines, as rosbags parses them (a fresh dict each call)."""
+    if len(text) > _PARSED_CHARS:
+        return _parse_uncached(msgtype, fmt, text)
+    return dict(_parse_cached(msgtype, fmt, text))
+
+
+@lru_cache(maxsize=128)
+def _parse_cached(msgtype: str, fmt: DefinitionFormat, text: str) -> Typesdict:
+    return _parse_uncached(msgtype, fmt, text)
+
+
+def _parse_uncached(msgtype: str, fmt: DefinitionFormat, text: str) -> Typesdict:
     if fmt == "msg":
         return get_types_from_msg(text, msgtype)
     types: Typesdict = {}

@@ -249,10 +249,16 @@ def _index_chunk(
                 length[first:stop] - _MESSAGE_FIXED,
                 log_raw[first:stop].astype(np.int64),
             )
-    # Starts and ends sorted on their own: each end is at most the next start exactly when the
-    # records are disjoint, and then the i-th end is the i-th record's.
-    every = np.sort(off, kind="stable")
-    ends = np.sort(off + _RECORD_HEAD + length, kind="stable")
+    # The records in the order of their starts: they are disjoint exactly when each ends at
+    # most where the next starts (every length is positive, so a start listed twice overlaps).
+    # One sort, and none when the index lists the records in file order (the usual case).
+    if len(off) > 1 and bool((off[1:] < off[:-1]).any()):
+        order = np.argsort(off, kind="stable")
+        every = off[order]
+        ends = every + _RECORD_HEAD + length[order]
+    else:
+        every = off
+        ends = off + _RECORD_HEAD + length
     if (ends[:-1] > every[1:]).any():
         raise ScanError("message records overlap")
     _walk(data, 0, int(every[0]))
