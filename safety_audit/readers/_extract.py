@@ -130,18 +130,33 @@ class _Rows:
 
 
 class _Buffer:
-    """Rows of one signal, in preallocated lists that double when full (library path)."""
+    """Rows of one signal, in lists that double when full (library path).
 
-    __slots__ = ("capacity", "columns", "done", "header", "log_ns", "n", "plan", "stamp_ns")
+    The lists are made for the expected count on the first row the library path adds, not
+    before: a topic the fast path reads never holds them (8 bytes a row and a column).
+    """
+
+    __slots__ = (
+        "capacity",
+        "columns",
+        "done",
+        "expected",
+        "header",
+        "log_ns",
+        "n",
+        "plan",
+        "stamp_ns",
+    )
 
     def __init__(self, plan: _Plan, expected: int) -> None:
         self.plan = plan
         self.header = plan.spec.stamp == "header"
-        self.capacity = max(expected, _INITIAL_CAPACITY)
+        self.expected = max(expected, _INITIAL_CAPACITY)
+        self.capacity = 0
         self.n = 0
-        self.log_ns: list[int] = [0] * self.capacity
-        self.stamp_ns: list[int] = [0] * self.capacity if self.header else self.log_ns
-        self.columns: list[list[float | str]] = [[math.nan] * self.capacity for _ in plan.getters]
+        self.log_ns: list[int] = []
+        self.stamp_ns: list[int] = [] if self.header else self.log_ns
+        self.columns: list[list[float | str]] = [[] for _ in plan.getters]
         self.done: _Rows | None = None
 
     def rows(self) -> _Rows:
@@ -163,7 +178,7 @@ class _Buffer:
         self.n = topic.read
 
     def _grow(self) -> None:
-        extra = self.capacity
+        extra = self.capacity or self.expected
         self.log_ns.extend([0] * extra)
         if self.header:
             self.stamp_ns.extend([0] * extra)
