@@ -212,32 +212,31 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
 
     The next batch is fetched on a second thread while the caller decodes this one: apsw
     releases the GIL while sqlite reads its pages, so the reading overlaps the decoding. At most
-    two batches are in flight (the caller's and the one fetched ahead).
+    two batches are in memory: the caller's, and the next one, read only once the caller has
+    taken the one before.
 
     Raises:
         Bag2Error: sqlite fails while reading.
     """
-    ahead: queue.Queue[RowBatch | BaseException | None] = queue.Queue(maxsize=1)
+    ahead: queue.SimpleQueue[RowBatch | BaseException | None] = queue.SimpleQueue()
+    credit = threading.Semaphore(1)  # the worker reads a batch only once the last is taken
     stop = threading.Event()
-
-    def hand(item: RowBatch | BaseException | None) -> bool:
-        while not stop.is_set():
-            try:
-                ahead.put(item, timeout=0.05)
-            except queue.Full:
-                continue
-            return True
-        return False
 
     def fetch() -> None:
         try:
             with contextlib.closing(_fetch_rows(storage, topic_ids)) as batches:
-                for batch in batches:
-                    if not hand(batch):
-                        return  # the caller stopped: the connection closes here
-            hand(None)
+                while True:
+                    while not credit.acquire(timeout=0.05):
+                        if stop.is_set():
+                            return  # the caller stopped: the connection closes here
+                    if stop.is_set():
+                        return
+                    batch = next(batches, None)
+                    ahead.put(batch)
+                    if batch is None:
+                        return
         except BaseException as err:  # handed over to the caller's thread, raised there
-            hand(err)
+            ahead.put(err)
 
     worker = threading.Thread(
         target=copy_context().run, args=(fetch,), name="safety-audit-sqlite", daemon=True
@@ -246,6 +245,7 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     try:
         while True:
             item = ahead.get()
+            credit.release()  # the caller is done with the batch before: read the next
             if item is None:
                 return
             if isinstance(item, BaseException):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -372,3 +373,27 @@ def test_sqlite_fast_path_with_small_batches_gives_the_library_rows(
     monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", 7)
     assert fast_topics(bag2, ZARCO) == ZARCO_TOPICS & {t for t, _ in _topics(bag2)}
     compare(bag2, ZARCO)
+
+
+def test_sqlite_reads_at_most_one_batch_ahead(monkeypatch: pytest.MonkeyPatch, bag2: Path) -> None:
+    """Two batches in memory at most: the next is read only once the caller took the last."""
+    monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", 3)
+    storage, ids = _bag2_ids(bag2)
+    real = _sqlite_scan._fetch_rows
+    made: list[int] = []
+
+    def counted(
+        storage: _sqlite_scan.Storage, topic_ids: list[int]
+    ) -> Iterator[_sqlite_scan.RowBatch]:
+        with contextlib.closing(real(storage, topic_ids)) as batches:
+            for batch in batches:
+                made.append(1)
+                yield batch
+
+    monkeypatch.setattr(_sqlite_scan, "_fetch_rows", counted)
+    taken = 0
+    for _ in _sqlite_scan.iter_rows(storage, ids):
+        taken += 1
+        time.sleep(0.02)  # time for a worker that ran ahead to read more
+        assert len(made) <= taken + 1
+    assert taken == len(made) > 3
