@@ -19,10 +19,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import itertools
-import queue
-import threading
-from collections.abc import Generator, Iterator, Sequence
-from contextvars import copy_context
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -210,54 +207,14 @@ def _no_gc() -> Iterator[None]:
 def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     """The rows of these topic ids, in the order of rosbags' own query (log time).
 
-    The next batch is fetched on a second thread while the caller decodes this one: apsw
-    releases the GIL while sqlite reads its pages, so the reading overlaps the decoding. At most
-    two batches are in memory: the caller's, and the next one, read only once the caller has
-    taken the one before.
+    Read on the caller's thread. Not one batch ahead on a second thread, as the MCAP and ROS 1
+    chunks are: apsw releases and retakes the GIL for every row, so a reader thread beside the
+    decoding one hands the GIL back and forth 835 000 times an hour; measured, that took more
+    CPU time (3.20 s against 2.91 s for the 1-hour bag) and more wall time than reading here.
 
     Raises:
         Bag2Error: sqlite fails while reading.
     """
-    ahead: queue.SimpleQueue[RowBatch | BaseException | None] = queue.SimpleQueue()
-    credit = threading.Semaphore(1)  # the worker reads a batch only once the last is taken
-    stop = threading.Event()
-
-    def fetch() -> None:
-        try:
-            with contextlib.closing(_fetch_rows(storage, topic_ids)) as batches:
-                while True:
-                    while not credit.acquire(timeout=0.05):
-                        if stop.is_set():
-                            return  # the caller stopped: the connection closes here
-                    if stop.is_set():
-                        return
-                    batch = next(batches, None)
-                    ahead.put(batch)
-                    if batch is None:
-                        return
-        except BaseException as err:  # handed over to the caller's thread, raised there
-            ahead.put(err)
-
-    worker = threading.Thread(
-        target=copy_context().run, args=(fetch,), name="safety-audit-sqlite", daemon=True
-    )
-    worker.start()
-    try:
-        while True:
-            item = ahead.get()
-            credit.release()  # the caller is done with the batch before: read the next
-            if item is None:
-                return
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()
-        worker.join()
-
-
-def _fetch_rows(storage: Storage, topic_ids: Sequence[int]) -> Generator[RowBatch, None, None]:
-    """The batches of `iter_rows`, read on the calling thread."""
     query = (
         "SELECT topics.id,messages.timestamp,messages.data "
         "FROM messages JOIN topics ON messages.topic_id=topics.id "

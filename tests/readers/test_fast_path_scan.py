@@ -8,11 +8,8 @@ thread behind when its reader stops early.
 
 from __future__ import annotations
 
-import contextlib
 import io
 import threading
-import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -297,7 +294,7 @@ def _topics(path: Path) -> list[tuple[str, int]]:
         return [(t, n) for t, (_, n) in source.topics.items() if n]
 
 
-# --- rosbag2 sqlite3 rows, one batch ahead on a thread -------------------------------------------
+# --- rosbag2 sqlite3 rows in batches -----------------------------------------------------------
 
 
 @pytest.fixture
@@ -306,94 +303,9 @@ def bag2(rec: Recorder) -> Path:
     return rec.ros2(rec.zarco(1.0))
 
 
-def _bag2_ids(bag2: Path) -> tuple[_sqlite_scan.Storage, list[int]]:
-    (storage,) = _sqlite_scan.open_bag2(bag2).storages
-    return storage, sorted(storage.topics)
-
-
-def _flat(batches: list[_sqlite_scan.RowBatch]) -> list[tuple[int, int, bytes]]:
-    return [
-        (int(b.topic_ids[i]), int(b.log_ns[i]), b.buffer[s : s + z].tobytes())
-        for b in batches
-        for i, (s, z) in enumerate(zip(b.starts.tolist(), b.sizes.tolist(), strict=True))
-    ]
-
-
-@pytest.mark.parametrize("rows", [1, 7, 1 << 14])
-def test_sqlite_rows_ahead_are_the_rows_read_in_place(
-    monkeypatch: pytest.MonkeyPatch, rows: int, bag2: Path
-) -> None:
-    monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", rows)
-    storage, ids = _bag2_ids(bag2)
-    ahead = list(_sqlite_scan.iter_rows(storage, ids))
-    in_place = list(_sqlite_scan._fetch_rows(storage, ids))
-    assert len(ahead) == len(in_place) > (1 if rows < 1 << 14 else 0)
-    assert _flat(ahead) == _flat(in_place)
-    assert not any(t.name == "safety-audit-sqlite" for t in threading.enumerate())
-
-
-def test_sqlite_reader_that_stops_early_leaves_no_thread(
-    monkeypatch: pytest.MonkeyPatch, bag2: Path
-) -> None:
-    monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", 3)
-    storage, ids = _bag2_ids(bag2)
-    batches = _sqlite_scan.iter_rows(storage, ids)
-    next(batches)
-    assert any(t.name == "safety-audit-sqlite" for t in threading.enumerate())
-    batches.close()
-    assert not any(t.name == "safety-audit-sqlite" for t in threading.enumerate())
-
-
-def test_a_sqlite_error_on_the_thread_is_raised_to_the_caller(
-    monkeypatch: pytest.MonkeyPatch, bag2: Path
-) -> None:
-    """A row of another type met ahead is the caller's Bag2Error (the library path reads it)."""
-    monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", 5)
-    storage, ids = _bag2_ids(bag2)
-    real = _sqlite_scan._fetch_rows
-
-    def failing(
-        storage: _sqlite_scan.Storage, topic_ids: list[int]
-    ) -> Iterator[_sqlite_scan.RowBatch]:
-        with contextlib.closing(real(storage, topic_ids)) as batches:
-            yield next(batches)
-        raise _sqlite_scan.Bag2Error("a row holds a log time or payload of another type")
-
-    monkeypatch.setattr(_sqlite_scan, "_fetch_rows", failing)
-    got = _sqlite_scan.iter_rows(storage, ids)
-    next(got)
-    with pytest.raises(_sqlite_scan.Bag2Error, match="another type"):
-        next(got)
-    assert not any(t.name == "safety-audit-sqlite" for t in threading.enumerate())
-
-
 def test_sqlite_fast_path_with_small_batches_gives_the_library_rows(
     monkeypatch: pytest.MonkeyPatch, bag2: Path
 ) -> None:
     monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", 7)
     assert fast_topics(bag2, ZARCO) == ZARCO_TOPICS & {t for t, _ in _topics(bag2)}
     compare(bag2, ZARCO)
-
-
-def test_sqlite_reads_at_most_one_batch_ahead(monkeypatch: pytest.MonkeyPatch, bag2: Path) -> None:
-    """Two batches in memory at most: the next is read only once the caller took the last."""
-    monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", 3)
-    storage, ids = _bag2_ids(bag2)
-    real = _sqlite_scan._fetch_rows
-    made: list[int] = []
-
-    def counted(
-        storage: _sqlite_scan.Storage, topic_ids: list[int]
-    ) -> Iterator[_sqlite_scan.RowBatch]:
-        with contextlib.closing(real(storage, topic_ids)) as batches:
-            for batch in batches:
-                made.append(1)
-                yield batch
-
-    monkeypatch.setattr(_sqlite_scan, "_fetch_rows", counted)
-    taken = 0
-    for _ in _sqlite_scan.iter_rows(storage, ids):
-        taken += 1
-        time.sleep(0.02)  # time for a worker that ran ahead to read more
-        assert len(made) <= taken + 1
-    assert taken == len(made) > 3
