@@ -207,6 +207,11 @@ def _no_gc() -> Iterator[None]:
 def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     """The rows of these topic ids, in the order of rosbags' own query (log time).
 
+    Read on the caller's thread. Not one batch ahead on a second thread, as the MCAP and ROS 1
+    chunks are: apsw releases and retakes the GIL for every row, so a reader thread beside the
+    decoding one hands the GIL back and forth 835 000 times an hour; measured, that took more
+    CPU time (3.20 s against 2.91 s for the 1-hour bag) and more wall time than reading here.
+
     Raises:
         Bag2Error: sqlite fails while reading.
     """

@@ -8,6 +8,7 @@ thread behind when its reader stops early.
 
 from __future__ import annotations
 
+import io
 import threading
 from pathlib import Path
 
@@ -17,12 +18,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import SeekingReader
 
-from safety_audit.readers import _fast, _mcap_scan, _ros1_scan, open_log
+from safety_audit.readers import _fast, _mcap_scan, _ros1_scan, _sqlite_scan, open_log
 from safety_audit.readers._decode import decompression_limit, memory_budget
 from safety_audit.readers._fastcdr import gather_rows
 from safety_audit.readers._mcap_scan import scan_chunks
 from safety_audit.readers._ros1_scan import iter_groups, open_bag1
 
+from .conftest import Recorder
 from .test_fast_path import ZARCO, ZARCO_TOPICS, compare, fast_topics
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_logs" / "zarco_nominal.mcap"
@@ -187,6 +189,59 @@ def test_ros1_groups_of_one_chunk_and_of_all_give_the_same_messages() -> None:
             assert np.array_equal(joined, whole[0][cid][i])
 
 
+def test_ros1_chunks_read_apart_on_the_worker_are_the_chunks_read_in_place(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The worker reads with ``pread`` beside the caller's index reads; a stream of no file is
+    read on the caller's thread: both give the same groups."""
+    apart: list[str] = []
+    read_apart = _ros1_scan._File.read_apart
+
+    def spy(self: _ros1_scan._File, pos: int, n: int) -> bytes:
+        apart.append(threading.current_thread().name)
+        return read_apart(self, pos, n)
+
+    monkeypatch.setattr(_ros1_scan._File, "read_apart", spy)
+    on_file = _scan_bag(BAG, group_bytes=1)
+    assert apart
+    assert all(name.startswith("bag1-chunks") for name in apart)
+    apart.clear()
+    in_memory = io.BytesIO(BAG.read_bytes())
+    in_memory.fileno = _no_fileno  # type: ignore[method-assign]
+    bag = open_bag1(in_memory)
+    wanted = frozenset(c.id for c in bag.connections)
+    groups = list(iter_groups(in_memory, bag, wanted, group_bytes=1))
+    assert not apart
+    assert len(groups) == len(on_file) > 2
+    for group, expected in zip(groups, on_file, strict=True):
+        assert sorted(group.rows) == sorted(expected)
+        for cid, (starts, sizes, log_ns) in group.rows.items():
+            spans = zip(starts, sizes, strict=True)
+            payloads = np.array([group.buffer[a : a + z].tobytes() for a, z in spans])
+            assert np.array_equal(payloads, expected[cid][0])
+            assert np.array_equal(log_ns, expected[cid][1])
+
+
+def test_ros1_file_cut_under_the_worker_is_a_scan_error(tmp_path: Path) -> None:
+    """A chunk past the end of a file that shrank after it was opened: the worker's Bag1Error."""
+    path = tmp_path / "cut.bag"
+    path.write_bytes(BAG.read_bytes())
+    with path.open("rb") as stream:
+        bag = open_bag1(stream)
+        wanted = frozenset(c.id for c in bag.connections)
+        groups = iter_groups(stream, bag, wanted, group_bytes=1)
+        next(groups)
+        with path.open("r+b") as cut:
+            cut.truncate(bag.chunks[len(bag.chunks) // 2].pos + 64)
+        with pytest.raises(_ros1_scan.Bag1Error):
+            list(groups)
+    assert not any(t.name.startswith("bag1-chunks") for t in threading.enumerate())
+
+
+def _no_fileno() -> int:
+    raise io.UnsupportedOperation("fileno")
+
+
 def test_ros1_worker_decompresses_under_the_callers_budget(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -237,3 +292,20 @@ def test_small_batches_set_aside_give_the_library_rows(
 def _topics(path: Path) -> list[tuple[str, int]]:
     with open_log(path) as source:
         return [(t, n) for t, (_, n) in source.topics.items() if n]
+
+
+# --- rosbag2 sqlite3 rows in batches -----------------------------------------------------------
+
+
+@pytest.fixture
+def bag2(rec: Recorder) -> Path:
+    """An uncompressed sqlite3 bag of every Zarco topic (the shipped sample is compressed)."""
+    return rec.ros2(rec.zarco(1.0))
+
+
+def test_sqlite_fast_path_with_small_batches_gives_the_library_rows(
+    monkeypatch: pytest.MonkeyPatch, bag2: Path
+) -> None:
+    monkeypatch.setattr(_sqlite_scan, "_BATCH_ROWS", 7)
+    assert fast_topics(bag2, ZARCO) == ZARCO_TOPICS & {t for t, _ in _topics(bag2)}
+    compare(bag2, ZARCO)
