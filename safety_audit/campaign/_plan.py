@@ -1,0 +1,309 @@
+"""Planning a campaign: for every primitive and monitor, the faults that should raise it.
+
+Each monitor's rule gives the role a fault goes on and the kinds that should raise it
+(`_expect.EXPECTATIONS`); each kind is planned at a few times inside the span the primitive's
+skill runs, for a window its rule can see (the rule's own window and a few seconds more). One
+probe is one injected copy: a probe several monitors should see is planned once, and expects
+each. Signals no primitive reads, monitors of a rule key the table does not know, and kinds
+whose size cannot be put in the field's unit are listed with the reason instead.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from safety_audit.campaign._expect import (
+    CONTROL_KINDS,
+    EXPECTATIONS,
+    GOTO_EXPECTATIONS,
+    expectation,
+    period_of,
+    to_field_units,
+)
+from safety_audit.inject import FaultSpec, fault_targets, parse_fault
+from safety_audit.profile import DERIVED_COLUMNS, Profile
+
+__all__ = ["Expected", "Probe", "Unplanned", "Unseen", "plan_probes"]
+
+_MARGIN_S = 3.0
+"""Seconds a fault lasts past its rule's window. [s]"""
+_MIN_DURATION_S = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class Expected:
+    """One monitor (or GoTo rule) a probe should raise.
+
+    Attributes:
+        skill: The skill.
+        primitive: The primitive.
+        monitor: The monitor's name (the fault records' ``rule``), or the GoTo rule's window
+            parameter for a primitive without monitors (``p1_s``).
+        rule: The rule key (``watchdog``), or ``goto``.
+        window_s: The rule's own window: how long it may take to raise. [s]
+        permanent_after_s: When an episode this long is permanent; None: never. [s]
+    """
+
+    skill: str
+    primitive: str
+    monitor: str
+    rule: str
+    window_s: float
+    permanent_after_s: float | None = None
+
+    @property
+    def target(self) -> str:
+        """``skill.primitive``."""
+        return f"{self.skill}.{self.primitive}"
+
+
+@dataclass(frozen=True, slots=True)
+class Probe:
+    """One injected copy: a fault, and what should raise it.
+
+    Attributes:
+        name: A file-name-safe id, unique in the campaign.
+        fault: The fault.
+        expected: The monitors that should raise it (empty: a control).
+        recording: Index of the background recording in the campaign.
+    """
+
+    name: str
+    fault: FaultSpec
+    expected: tuple[Expected, ...]
+    recording: int = 0
+
+    @property
+    def control(self) -> bool:
+        """A fault no monitor is expected to raise."""
+        return not self.expected
+
+
+@dataclass(frozen=True, slots=True)
+class Unseen:
+    """A signal (or field) the profile cannot see: no primitive reads it.
+
+    Attributes:
+        signal: ``signal`` or ``signal.field``.
+        reason: Why.
+    """
+
+    signal: str
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class Unplanned:
+    """A monitor, or one of its kinds, that no probe tests, and why.
+
+    Attributes:
+        skill: The skill.
+        primitive: The primitive.
+        monitor: The monitor's name.
+        rule: Its rule key.
+        kind: The fault kind, or ``""`` for the whole monitor.
+        reason: Why (``no expectation`` for a rule key the table does not know).
+    """
+
+    skill: str
+    primitive: str
+    monitor: str
+    rule: str
+    kind: str
+    reason: str
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_")[:80]
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.9g}"
+
+
+def _times(span: tuple[float, float], count: int, duration_s: float, at_start: bool) -> list[float]:
+    """``count`` start times spread over ``span``, each leaving ``duration_s`` inside it. [s]"""
+    lo, hi = span
+    room = hi - lo - duration_s
+    if room <= 0:
+        return []
+    if at_start:
+        return [lo + 0.5] if room > 0.5 else []
+    return [round(lo + room * (i + 1) / (count + 1), 1) for i in range(count)]
+
+
+def _field_of(profile: Profile, signal: str, column: str) -> list[str]:
+    """The mapped fields a fault must change for ``column`` to change."""
+    fields = profile.signals[signal].fields
+    if column in fields:
+        return [column]
+    sources = [f for f in DERIVED_COLUMNS.get(column, ()) if f in fields]
+    if column == "east_m" and "lon_deg" in sources:
+        return ["lon_deg"]  # east moves with the longitude, north with the latitude
+    return sources[:1]
+
+
+def plan_probes(
+    profile: Profile,
+    spans: Sequence[tuple[float, float]],
+    skill_spans: Sequence[dict[str, tuple[float, float]]],
+    times: int = 2,
+) -> tuple[tuple[Probe, ...], tuple[Unplanned, ...], tuple[Unseen, ...]]:
+    """Plan every probe of a campaign over its background recordings.
+
+    Args:
+        profile: The profile whose primitives are probed.
+        spans: Per recording, its span, first to last message. [s]
+        skill_spans: Per recording, the span each skill runs in (its first run; a skill that
+            never runs there is absent). [s]
+        times: Start times per kind, spread over the span.
+
+    Returns:
+        The probes, the monitors or kinds no probe tests (with the reason), and the signals
+        no primitive reads.
+    """
+    by_spec: dict[tuple[int, str], list[Expected]] = {}
+    specs: dict[tuple[int, str], FaultSpec] = {}
+    unplanned: list[Unplanned] = []
+
+    def add(index: int, text: str, expected: Expected | None) -> None:
+        key = (index, text)
+        if key not in specs:
+            specs[key] = parse_fault(text)
+            by_spec[key] = []
+        if expected is not None and expected not in by_spec[key]:
+            by_spec[key].append(expected)
+
+    for skill_name in profile.skill_order():
+        skill = profile.skills[skill_name]
+        for prim in skill.primitives:
+            if not prim.monitors and prim.name in GOTO_EXPECTATIONS:
+                goto = GOTO_EXPECTATIONS[prim.name]
+                window = float(skill.params.get(goto.window_param, 5.0))
+                duration = max(_MIN_DURATION_S, window + _MARGIN_S + 2.0)
+                param = ""
+                if goto.param is not None:
+                    param = ":" + _fmt(3.0 * float(skill.params.get(goto.param, 1.0)))
+                where = goto.signal + (f".{goto.field}" if goto.field else "")
+                exp = Expected(skill_name, prim.name, goto.window_param, "goto", window)
+                planned = False
+                for index, spans_of in enumerate(skill_spans):
+                    span = spans_of.get(skill_name)
+                    if span is None or goto.signal not in profile.signals:
+                        continue
+                    for t in _times(span, times, duration, goto.at_start):
+                        add(index, f"{where}:{goto.kind}@{_fmt(t)}+{_fmt(duration)}{param}", exp)
+                        planned = True
+                if not planned:
+                    unplanned.append(
+                        Unplanned(
+                            skill_name,
+                            prim.name,
+                            "",
+                            "goto",
+                            goto.kind,
+                            "the skill never runs long enough in the recordings",
+                        )
+                    )
+                continue
+            if not prim.monitors:
+                reason = "no monitor, and no GoTo rule of that name: nothing to inject against"
+                unplanned.append(Unplanned(skill_name, prim.name, "", "", "", reason))
+                continue
+            for mon in prim.monitors:
+                row = expectation(mon.rule)
+                if row is None:
+                    reason = f"no expectation: the table has no row for rule {mon.rule!r}"
+                    unplanned.append(
+                        Unplanned(skill_name, prim.name, mon.name, mon.rule, "", reason)
+                    )
+                    continue
+                role = row.role if row.role in mon.refs else next(iter(mon.refs))
+                signal, column = mon.refs[role]
+                period = period_of(profile, signal)
+                window = row.window(mon, period)
+                duration = max(_MIN_DURATION_S, window + _MARGIN_S)
+                exp = Expected(
+                    skill_name, prim.name, mon.name, mon.rule, window, mon.permanent_after_s
+                )
+                for kind, params_of in row.kinds.items():
+                    if kind in ("dropout", "stale") and not column:
+                        fields: list[str | None] = [None]
+                    elif not column:
+                        fields = [
+                            f
+                            for f in _field_of(profile, signal, "north_m")
+                            or _field_of(profile, signal, "lat_deg")
+                        ] or [None]
+                    else:
+                        fields = list(_field_of(profile, signal, column))
+                    if kind == "dropout":
+                        fields = [None]
+                    params = params_of(mon, column or "north_m")
+                    if params is None or not fields:
+                        why = f"no {kind} of this size can be put on {signal}.{column or '*'}"
+                        unplanned.append(
+                            Unplanned(skill_name, prim.name, mon.name, mon.rule, kind, why)
+                        )
+                        continue
+                    field = fields[0]
+                    if field is not None and params and kind in ("jump", "bias"):
+                        converted = to_field_units(column or "north_m", field, params[0])
+                        if converted is None:
+                            why = f"{column} is derived from {field}: a {kind} cannot be sized in its unit"
+                            unplanned.append(
+                                Unplanned(skill_name, prim.name, mon.name, mon.rule, kind, why)
+                            )
+                            continue
+                        params = (converted, *params[1:])
+                    if kind == "jump" and mon.rule == "rate":
+                        params = (params[0] * period,)  # one sample's step at ten times the rate
+                    where = signal + (f".{field}" if field else "")
+                    extra = "".join(":" + _fmt(p) for p in params)
+                    planned = False
+                    for index, spans_of in enumerate(skill_spans):
+                        span = spans_of.get(skill_name)
+                        if span is None:
+                            continue
+                        for t in _times(span, times, duration, False):
+                            add(index, f"{where}:{kind}@{_fmt(t)}+{_fmt(duration)}{extra}", exp)
+                            planned = True
+                    if not planned:
+                        why = "no recording is long enough for the fault's window"
+                        unplanned.append(
+                            Unplanned(skill_name, prim.name, mon.name, mon.rule, kind, why)
+                        )
+    # Controls: per signal some monitor reads, a kind none of its readers expects.
+    read: dict[str, set[str]] = {}
+    for skill_name in profile.skill_order():
+        for prim in profile.skills[skill_name].primitives:
+            for mon in prim.monitors:
+                row = EXPECTATIONS.get(mon.rule)
+                kinds = set(row.kinds) if row is not None else set()
+                for sig, _ in mon.refs.values():
+                    read.setdefault(sig, set()).update(kinds)
+    for index, span in enumerate(spans):
+        for sig in sorted(read):
+            kind = next((k for k in CONTROL_KINDS if k not in read[sig]), None)
+            if kind is None or span[1] - span[0] < 3 * _MIN_DURATION_S:
+                continue
+            start = round(span[0] + (span[1] - span[0]) * 0.4, 1)
+            param = ":0.05" if kind == "delay" else ""
+            add(index, f"{sig}:{kind}@{_fmt(start)}+{_fmt(_MIN_DURATION_S)}{param}", None)
+    probes = []
+    for n, (key, spec) in enumerate(specs.items()):
+        index, text = key
+        name = f"r{index}_{n:03d}_{_slug(text)}"
+        probes.append(Probe(name, spec, tuple(by_spec[key]), index))
+    unseen = []
+    for sig_name, sig in sorted(profile.signals.items()):
+        if not fault_targets(profile, sig_name):
+            unseen.append(Unseen(sig_name, "no primitive reads the signal (no input, no monitor)"))
+            continue
+        for field in sig.fields:
+            if not fault_targets(profile, sig_name, field):
+                reason = "no monitor reads the field or a column derived from it"
+                unseen.append(Unseen(f"{sig_name}.{field}", reason))
+    return tuple(probes), tuple(unplanned), tuple(unseen)
