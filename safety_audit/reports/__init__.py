@@ -21,6 +21,12 @@ from importlib import resources
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports each on first use
+    from safety_audit.reports._coverage import COVERAGE_SCHEMA as COVERAGE_SCHEMA
+    from safety_audit.reports._coverage import COVERAGE_SCHEMA_VERSION as COVERAGE_SCHEMA_VERSION
+    from safety_audit.reports._coverage import coverage_document as coverage_document
+    from safety_audit.reports._coverage import coverage_markdown as coverage_markdown
+    from safety_audit.reports._coverage import render_coverage_html as render_coverage_html
+    from safety_audit.reports._coverage import write_coverage_outputs as write_coverage_outputs
     from safety_audit.reports._data import AdvisoryRow as AdvisoryRow
     from safety_audit.reports._data import AnomalyRow as AnomalyRow
     from safety_audit.reports._data import Decomposition as Decomposition
@@ -90,6 +96,12 @@ if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports eac
     from safety_audit.reports._tuning import write_tuning_outputs as write_tuning_outputs
 
 __all__ = [
+    "COVERAGE_SCHEMA",
+    "COVERAGE_SCHEMA_VERSION",
+    "coverage_document",
+    "coverage_markdown",
+    "render_coverage_html",
+    "write_coverage_outputs",
     "FLEET_TEMPLATE",
     "METRIC_LABELS",
     "PARQUET_HINT",
@@ -167,6 +179,12 @@ def schema_path() -> str:
 
 
 _LAZY = {
+    "COVERAGE_SCHEMA": "safety_audit.reports._coverage",
+    "COVERAGE_SCHEMA_VERSION": "safety_audit.reports._coverage",
+    "coverage_document": "safety_audit.reports._coverage",
+    "coverage_markdown": "safety_audit.reports._coverage",
+    "render_coverage_html": "safety_audit.reports._coverage",
+    "write_coverage_outputs": "safety_audit.reports._coverage",
     "AdvisoryRow": "safety_audit.reports._data",
     "AnomalyRow": "safety_audit.reports._data",
     "Decomposition": "safety_audit.reports._data",

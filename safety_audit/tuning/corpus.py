@@ -429,7 +429,10 @@ def _truth_files(paths: Iterable[Path]) -> list[Path]:
             msg = f"--truth {path}: no such file or folder"
             raise ConfigError(msg)
         if path.is_dir():
-            out.extend(sorted(path.rglob("*.truth.json")))
+            # Simulator truths, and the label CSVs inject and profile check write beside
+            # each copy (a campaign's recordings/ folder is a labelled corpus).
+            found = [*path.rglob("*.truth.json"), *path.rglob("*.truth.csv")]
+            out.extend(sorted(found))
         else:
             out.append(path)
     return out
