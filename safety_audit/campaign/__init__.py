@@ -13,6 +13,7 @@ or a Dask cluster (``DIR/audits``), and judges each against its probe (`_judge`)
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import time
@@ -29,7 +30,7 @@ from safety_audit.campaign._expect import (
     expectation,
     known_rules,
 )
-from safety_audit.campaign._judge import SLACK_S, Outcome, faults_of, judge
+from safety_audit.campaign._judge import SLACK_S, Outcome, judge
 from safety_audit.campaign._plan import Expected, Probe, Unplanned, Unseen, plan_probes
 from safety_audit.detectors import FaultRecord
 from safety_audit.errors import ConfigError, SafetyAuditError, one_line
@@ -293,7 +294,8 @@ def run_campaign(
         spans.append((0.0, end_s))
         skill_spans.append(_spans(runs, end_s))
         say(f"background {Path(path).name}: {end_s:.1f} s, {len(alarms)} false alarm(s)")
-    probes, unplanned, unseen = plan_probes(profile, spans, skill_spans, times)
+    planned, unplanned, unseen = plan_probes(profile, spans, skill_spans, times)
+    probes = list(planned)
     if len(probes) > MAX_PROBES:
         msg = f"the campaign plans {len(probes)} probes, more than {MAX_PROBES}; give fewer --times"
         raise ConfigError(msg)
@@ -305,15 +307,25 @@ def run_campaign(
     for n, probe in enumerate(probes, start=1):
         src = backgrounds[probe.recording]
         copy = copies_dir / (probe.name + _suffix(src.path, src.format))
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                inject(src.path, copy, [probe.fault], profile, seed=seed, types=user)
-        except SafetyAuditError as err:
-            errors[probe.name] = one_line(str(err), 300)
+        tried: list[str] = []
+        chosen = probe
+        for fault in (probe.fault, *probe.fallbacks):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    inject(src.path, copy, [fault], profile, seed=seed, types=user)
+            except SafetyAuditError as err:
+                tried.append(one_line(str(err), 300))
+                continue
+            if fault is not probe.fault:  # a control's fallback: the probe is the one injected
+                chosen = dataclasses.replace(probe, fault=fault, fallbacks=())
+                probes[n - 1] = chosen
+            break
+        else:
+            errors[probe.name] = "; ".join(tried)[:400]
             continue
-        write_text(truth_path(copy), _truth_text(copy, probe))
-        copies[probe.name] = copy
+        write_text(truth_path(copy), _truth_text(copy, chosen))
+        copies[chosen.name] = copy
         if n % 10 == 0 or n == len(probes):
             say(f"injected {n}/{len(probes)}")
     docs: dict[str, dict[str, object]] = {}

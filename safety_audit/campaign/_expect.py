@@ -245,5 +245,5 @@ def known_rules() -> tuple[str, ...]:
 
 
 def period_of(profile: Profile, signal: str) -> float:
-    """A signal's period, or 1 s for an event topic. [s]"""
+    """A signal's period in seconds, or 1 s for an event topic."""
     return profile.signals[signal].period_s or 1.0

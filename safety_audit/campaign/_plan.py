@@ -30,6 +30,8 @@ __all__ = ["Expected", "Probe", "Unplanned", "Unseen", "plan_probes"]
 _MARGIN_S = 3.0
 """Seconds a fault lasts past its rule's window. [s]"""
 _MIN_DURATION_S = 5.0
+_GOTO_MARGIN_S = 2.0
+"""Seconds a GoTo fault lasts past P1 (or P2): a rule whose window is longer misses it. [s]"""
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,12 +70,15 @@ class Probe:
         fault: The fault.
         expected: The monitors that should raise it (empty: a control).
         recording: Index of the background recording in the campaign.
+        fallbacks: Faults to try instead, in order, when this one cannot be injected (a
+            control's ``delay`` on a message without a header).
     """
 
     name: str
     fault: FaultSpec
     expected: tuple[Expected, ...]
     recording: int = 0
+    fallbacks: tuple[FaultSpec, ...] = ()
 
     @property
     def control(self) -> bool:
@@ -124,7 +129,7 @@ def _fmt(value: float) -> str:
 
 
 def _times(span: tuple[float, float], count: int, duration_s: float, at_start: bool) -> list[float]:
-    """``count`` start times spread over ``span``, each leaving ``duration_s`` inside it. [s]"""
+    """``count`` start times in seconds spread over ``span``, each leaving ``duration_s``."""
     lo, hi = span
     room = hi - lo - duration_s
     if room <= 0:
@@ -167,6 +172,7 @@ def plan_probes(
     by_spec: dict[tuple[int, str], list[Expected]] = {}
     specs: dict[tuple[int, str], FaultSpec] = {}
     unplanned: list[Unplanned] = []
+    fallbacks: dict[tuple[int, str], tuple[FaultSpec, ...]] = {}
 
     def add(index: int, text: str, expected: Expected | None) -> None:
         key = (index, text)
@@ -182,7 +188,7 @@ def plan_probes(
             if not prim.monitors and prim.name in GOTO_EXPECTATIONS:
                 goto = GOTO_EXPECTATIONS[prim.name]
                 window = float(skill.params.get(goto.window_param, 5.0))
-                duration = max(_MIN_DURATION_S, window + _MARGIN_S + 2.0)
+                duration = max(_MIN_DURATION_S, window + _GOTO_MARGIN_S)
                 param = ""
                 if goto.param is not None:
                     param = ":" + _fmt(3.0 * float(skill.params.get(goto.param, 1.0)))
@@ -232,11 +238,8 @@ def plan_probes(
                     if kind in ("dropout", "stale") and not column:
                         fields: list[str | None] = [None]
                     elif not column:
-                        fields = [
-                            f
-                            for f in _field_of(profile, signal, "north_m")
-                            or _field_of(profile, signal, "lat_deg")
-                        ] or [None]
+                        # A whole fix: move its latitude (north).
+                        fields = list(_field_of(profile, signal, "north_m")) or [None]
                     else:
                         fields = list(_field_of(profile, signal, column))
                     if kind == "dropout":
@@ -252,7 +255,7 @@ def plan_probes(
                     if field is not None and params and kind in ("jump", "bias"):
                         converted = to_field_units(column or "north_m", field, params[0])
                         if converted is None:
-                            why = f"{column} is derived from {field}: a {kind} cannot be sized in its unit"
+                            why = f"{column} comes from {field}: a {kind} cannot be sized in it"
                             unplanned.append(
                                 Unplanned(skill_name, prim.name, mon.name, mon.rule, kind, why)
                             )
@@ -286,23 +289,28 @@ def plan_probes(
                     read.setdefault(sig, set()).update(kinds)
     for index, span in enumerate(spans):
         for sig in sorted(read):
-            kind = next((k for k in CONTROL_KINDS if k not in read[sig]), None)
-            if kind is None or span[1] - span[0] < 3 * _MIN_DURATION_S:
+            controls = [k for k in CONTROL_KINDS if k not in read[sig]]
+            if not controls or span[1] - span[0] < 3 * _MIN_DURATION_S:
                 continue
             start = round(span[0] + (span[1] - span[0]) * 0.4, 1)
-            param = ":0.05" if kind == "delay" else ""
-            add(index, f"{sig}:{kind}@{_fmt(start)}+{_fmt(_MIN_DURATION_S)}{param}", None)
+            texts = [
+                f"{sig}:{k}@{_fmt(start)}+{_fmt(_MIN_DURATION_S)}"
+                + (":0.05" if k == "delay" else "")
+                for k in controls
+            ]
+            add(index, texts[0], None)
+            fallbacks[(index, texts[0])] = tuple(parse_fault(t) for t in texts[1:])
     probes = []
     for n, (key, spec) in enumerate(specs.items()):
         index, text = key
         name = f"r{index}_{n:03d}_{_slug(text)}"
-        probes.append(Probe(name, spec, tuple(by_spec[key]), index))
+        probes.append(Probe(name, spec, tuple(by_spec[key]), index, fallbacks.get(key, ())))
     unseen = []
-    for sig_name, sig in sorted(profile.signals.items()):
+    for sig_name, mapped in sorted(profile.signals.items()):
         if not fault_targets(profile, sig_name):
             unseen.append(Unseen(sig_name, "no primitive reads the signal (no input, no monitor)"))
             continue
-        for field in sig.fields:
+        for field in mapped.fields:
             if not fault_targets(profile, sig_name, field):
                 reason = "no monitor reads the field or a column derived from it"
                 unseen.append(Unseen(f"{sig_name}.{field}", reason))
