@@ -115,6 +115,7 @@ class Cell:
         unknown: Marked UNKNOWN instead.
         max_delay_s: The largest delay of a detection, or None. [s]
         window_s: The largest rule window of the monitors probed. [s]
+        sources: The sources the detections gave.
         source_ok: Every detection gave the injected source (hardware).
         persistence_ok: Every detection gave the truth's persistence.
         reasons: Why the misses (and late or UNKNOWN ones) were, distinct.
@@ -129,6 +130,7 @@ class Cell:
     unknown: int
     max_delay_s: float | None
     window_s: float
+    sources: tuple[str, ...]
     source_ok: bool
     persistence_ok: bool
     reasons: tuple[str, ...]
@@ -398,6 +400,7 @@ def _cells(results: Sequence[ProbeResult], primitives: Sequence[str]) -> tuple[C
                 unknown=sum(o.status == "unknown" for o in outs),
                 max_delay_s=max(delays) if delays else None,
                 window_s=max(o.expected.window_s for o in outs),
+                sources=tuple(sorted({s for o in hits for s in o.sources})),
                 source_ok=all(o.source_ok for o in hits),
                 persistence_ok=all(o.persistence_ok for o in hits),
                 reasons=tuple(dict.fromkeys(o.reason for o in outs if o.reason)),

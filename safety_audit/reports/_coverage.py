@@ -74,6 +74,7 @@ def coverage_document(coverage: Coverage) -> dict[str, Any]:
                 "unknown": c.unknown,
                 "max_delay_s": _round(c.max_delay_s),
                 "window_s": _round(c.window_s),
+                "sources": list(c.sources),
                 "source_ok": c.source_ok,
                 "persistence_ok": c.persistence_ok,
                 "reasons": [_text(r) for r in c.reasons],
@@ -87,7 +88,7 @@ def coverage_document(coverage: Coverage) -> dict[str, Any]:
                 "kind": r.probe.fault.kind,
                 "recording": r.probe.recording,
                 "control": r.probe.control,
-                "copy": None if r.copy is None else _text(r.copy.name),
+                "injected": None if r.copy is None else _text(r.copy.name),
                 "error": None if r.error is None else _text(r.error),
                 "unexpected": [_text(u) for u in r.unexpected],
                 "outcomes": [
