@@ -153,7 +153,9 @@ cannot be read, 4 when an output cannot be written. See docs/coverage.md.
 """
 
 
-@profile.command(help=_CHECK_HELP, short_help="Inject faults into recordings: what a profile catches.")
+@profile.command(
+    help=_CHECK_HELP, short_help="Inject faults into recordings: what a profile catches."
+)
 @click.argument("recordings", nargs=-1, required=True, type=click.Path(path_type=Path))
 @profile_option("The profile to check")
 @click.option(
@@ -180,9 +182,7 @@ cannot be read, 4 when an output cannot be written. See docs/coverage.md.
     metavar="ADDRESS",
     help="Audit the copies on a Dask distributed cluster (tcp://host:8786) instead.",
 )
-@click.option(
-    "--strict", is_flag=True, help="Exit 1 when a primitive has no fault kind detected."
-)
+@click.option("--strict", is_flag=True, help="Exit 1 when a primitive has no fault kind detected.")
 @types_option()
 @click.option("-q", "--quiet", is_flag=True, help="No progress lines on stderr.")
 def check(
