@@ -33,12 +33,12 @@ from safety_audit.campaign._expect import (
 from safety_audit.campaign._judge import SLACK_S, Outcome, judge
 from safety_audit.campaign._plan import Expected, Probe, Unplanned, Unseen, plan_probes
 from safety_audit.detectors import FaultRecord
-from safety_audit.errors import ConfigError, SafetyAuditError, one_line
+from safety_audit.errors import ConfigError, LogReadError, SafetyAuditError, one_line
 from safety_audit.inject import inject, truth_path
 from safety_audit.outputs import write_text
 from safety_audit.pipeline import audit
 from safety_audit.profile import Profile
-from safety_audit.readers import TypesArg, resolve_types
+from safety_audit.readers import IntegrityKind, TypesArg, open_log, resolve_types
 
 __all__ = [
     "EXPECTATIONS",
@@ -62,6 +62,9 @@ __all__ = [
 
 MAX_PROBES = 2000
 """The most probes one campaign runs."""
+
+_DAMAGE = frozenset({IntegrityKind.UNREADABLE, IntegrityKind.TRUNCATED})
+"""Integrity findings that make a recording unfit to copy (as for ``inject``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,6 +270,12 @@ def run_campaign(
     spans: list[tuple[float, float]] = []
     skill_spans: list[dict[str, tuple[float, float]]] = []
     for path in recordings:
+        with open_log(Path(path), types=user) as source:
+            damage = [i for i in source.integrity if i.kind in _DAMAGE]
+        if damage:  # the copies would be whole where the recording is not
+            first = damage[0]
+            msg = f"{path}: damaged ({first.kind.value}: {first.detail}); a campaign needs it whole"
+            raise LogReadError(one_line(msg, 400))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = audit(Path(path), profile, progress=False, types=user)
