@@ -45,6 +45,7 @@ __all__ = [
     "GOTO_EXPECTATIONS",
     "SLACK_S",
     "Background",
+    "CampaignPlan",
     "Cell",
     "Coverage",
     "Expectation",
@@ -56,6 +57,7 @@ __all__ = [
     "Unseen",
     "expectation",
     "known_rules",
+    "plan_campaign",
     "plan_probes",
     "run_campaign",
 ]
@@ -224,39 +226,40 @@ def _spans(
     return spans
 
 
-def run_campaign(
+@dataclass(frozen=True, slots=True)
+class CampaignPlan:
+    """The campaign before anything is injected: its backgrounds and its probes.
+
+    Attributes:
+        backgrounds: The untouched recordings.
+        baselines: Per background, its audit's faults, times since its start (no /timeout).
+        probes: Every probe, in plan order.
+        unplanned: Monitors or kinds no probe tests, with the reason.
+        unseen: Signals and fields no primitive reads.
+    """
+
+    backgrounds: tuple[Background, ...]
+    baselines: tuple[tuple[FaultRecord, ...], ...]
+    probes: tuple[Probe, ...]
+    unplanned: tuple[Unplanned, ...]
+    unseen: tuple[Unseen, ...]
+
+
+def plan_campaign(
     recordings: Sequence[Path],
     profile: Profile,
-    out_dir: Path,
     *,
     times: int = 2,
-    seed: int = 0,
-    jobs: int | None = None,
-    scheduler: str | None = None,
-    progress: Callable[[str], None] | None = None,
     types: TypesArg = None,
-) -> Coverage:
-    """Run an injection campaign over nominal recordings and judge every probe.
-
-    Args:
-        recordings: The user's nominal recordings (MCAP files, ROS 2 or ROS 1 bags).
-        profile: The profile whose primitives are probed.
-        out_dir: The campaign's folder: ``recordings/`` (the copies and their truths) and
-            ``audits/`` (the batch's results) are made in it.
-        times: Start times per kind and monitor (1 to 10).
-        seed: Seed of the injections' draws.
-        jobs: Local workers of the batch (None: the CPUs available).
-        scheduler: A Dask scheduler's address to audit the copies on instead.
-        progress: Called with one line per step (for stderr).
-        types: Message definitions for types the recordings carry none of.
+    progress: Callable[[str], None] | None = None,
+) -> CampaignPlan:
+    """Audit each untouched recording and plan the campaign's probes over them.
 
     Raises:
-        ConfigError: No recording, ``times`` out of range, a recording the profile cannot
-            audit, or too many probes.
-        LogReadError: A recording cannot be read.
-        OutputError: The folder cannot be written.
+        ConfigError: No recording, or ``times`` out of range (1 to 10).
+        LogReadError: A recording cannot be read, or is damaged (truncated, unreadable parts):
+            the copies would be whole where it is not.
     """
-    began = time.perf_counter()
     if not recordings:
         raise ConfigError("profile check needs at least one recording")
     if not 1 <= times <= 10:
@@ -264,7 +267,6 @@ def run_campaign(
         raise ConfigError(msg)
     say = progress or (lambda _line: None)
     user = resolve_types(profile.types, types)
-    out_dir = Path(out_dir)
     backgrounds: list[Background] = []
     baselines: list[list[FaultRecord]] = []
     spans: list[tuple[float, float]] = []
@@ -305,7 +307,51 @@ def run_campaign(
         spans.append((0.0, end_s))
         skill_spans.append(_spans(runs, end_s))
         say(f"background {Path(path).name}: {end_s:.1f} s, {len(alarms)} false alarm(s)")
-    planned, unplanned, unseen = plan_probes(profile, spans, skill_spans, times)
+    probes, unplanned, unseen = plan_probes(profile, spans, skill_spans, times)
+    return CampaignPlan(
+        tuple(backgrounds), tuple(tuple(b) for b in baselines), probes, unplanned, unseen
+    )
+
+
+def run_campaign(
+    recordings: Sequence[Path],
+    profile: Profile,
+    out_dir: Path,
+    *,
+    times: int = 2,
+    seed: int = 0,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: Callable[[str], None] | None = None,
+    types: TypesArg = None,
+) -> Coverage:
+    """Run an injection campaign over nominal recordings and judge every probe.
+
+    Args:
+        recordings: The user's nominal recordings (MCAP files, ROS 2 or ROS 1 bags).
+        profile: The profile whose primitives are probed.
+        out_dir: The campaign's folder: ``recordings/`` (the copies and their truths) and
+            ``audits/`` (the batch's results) are made in it.
+        times: Start times per kind and monitor (1 to 10).
+        seed: Seed of the injections' draws.
+        jobs: Local workers of the batch (None: the CPUs available).
+        scheduler: A Dask scheduler's address to audit the copies on instead.
+        progress: Called with one line per step (for stderr).
+        types: Message definitions for types the recordings carry none of.
+
+    Raises:
+        ConfigError: No recording, ``times`` out of range, a recording the profile cannot
+            audit, or too many probes.
+        LogReadError: A recording cannot be read.
+        OutputError: The folder cannot be written.
+    """
+    began = time.perf_counter()
+    say = progress or (lambda _line: None)
+    user = resolve_types(profile.types, types)
+    out_dir = Path(out_dir)
+    plan = plan_campaign(recordings, profile, times=times, types=user, progress=say)
+    backgrounds, baselines = plan.backgrounds, plan.baselines
+    planned, unplanned, unseen = plan.probes, plan.unplanned, plan.unseen
     probes = list(planned)
     if len(probes) > MAX_PROBES:
         msg = f"the campaign plans {len(probes)} probes, more than {MAX_PROBES}; give fewer --times"
