@@ -54,7 +54,8 @@ def test_the_copies_and_their_truth_are_a_labelled_corpus(campaign: Path) -> Non
     for copy in copies:
         truth = copy.with_name(copy.name.removesuffix(".mcap") + ".truth.csv")
         rows = list(csv.DictReader(truth.read_text(encoding="utf-8").splitlines()))
-        assert rows and all(r["recording"] == copy.name for r in rows)
+        assert rows
+        assert all(r["recording"] == copy.name for r in rows)
         assert all(r["target"].startswith("goto.") and r["source"] == "hardware" for r in rows)
         assert (campaign / "audits" / (copy.stem + ".json")).is_file()
 
@@ -63,8 +64,10 @@ def test_the_html_page(campaign: Path) -> None:
     html = (campaign / "coverage.html").read_text(encoding="ascii")
     assert "Coverage of profile <code>zarco</code>" in html
     assert "Every primitive of the profile has at least one fault kind detected." in html
-    assert "goto.rotation" in html and "method" not in html
-    assert "http://" not in html and "https://" not in html
+    assert "goto.rotation" in html
+    assert "method" not in html
+    assert "http://" not in html
+    assert "https://" not in html
 
 
 @pytest.mark.parametrize(

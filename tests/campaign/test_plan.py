@@ -18,7 +18,7 @@ from safety_audit.campaign import (
     known_rules,
     plan_probes,
 )
-from safety_audit.campaign._judge import judge
+from safety_audit.campaign._judge import faults_of, judge
 from safety_audit.inject import KINDS, parse_fault
 from safety_audit.profile import MONITOR_RULES, load_profile
 
@@ -40,7 +40,7 @@ def test_every_rule_key_of_the_profile_has_a_row_and_frozen_is_ready() -> None:
 
 def _spans(profile_name: str, end_s: float = 100.0) -> dict[str, tuple[float, float]]:
     profile = load_profile(profile_name)
-    spans = {s: (0.0, end_s) for s in profile.skill_order()}
+    spans = dict.fromkeys(profile.skill_order(), (0.0, end_s))
     if "goto" in spans:
         spans["goto"] = (2.0, 96.0)
     return spans
@@ -58,7 +58,9 @@ def test_every_monitor_is_probed_times_per_kind(name: str, times: int) -> None:
         for p in profile.skills[s].primitives
         for m in p.monitors
     }
-    expected = [(e.skill, e.primitive, e.monitor, pr.fault.kind) for pr in probes for e in pr.expected]
+    expected = [
+        (e.skill, e.primitive, e.monitor, pr.fault.kind) for pr in probes for e in pr.expected
+    ]
     probed = {(s, p, m) for s, p, m, _ in expected}
     assert monitors <= probed
     for s, p, m in monitors:
@@ -69,7 +71,8 @@ def test_every_monitor_is_probed_times_per_kind(name: str, times: int) -> None:
     names = [pr.name for pr in probes]
     assert len(names) == len(set(names))
     for pr in probes:  # every window inside the recording, every spec parses again
-        assert 0 <= pr.fault.start_s and pr.fault.end_s <= 100.0
+        assert pr.fault.start_s >= 0
+        assert pr.fault.end_s <= 100.0
         assert parse_fault(pr.fault.text) == pr.fault
 
 
@@ -92,7 +95,8 @@ def test_goto_rotation_is_probed_at_the_skill_start_and_controls_expect_nothing(
     rotation = [p for p in probes if any(e.primitive == "rotation" for e in p.expected)]
     assert [p.fault.start_s for p in rotation] == [2.5]
     controls = [p for p in probes if p.control]
-    assert controls and all(p.fault.kind in ("delay", "stale") for p in controls)
+    assert controls
+    assert all(p.fault.kind in ("delay", "stale") for p in controls)
     for p in controls:
         assert all(f.kind == "stale" for f in p.fallbacks)
 
@@ -101,7 +105,8 @@ def test_what_the_profile_cannot_see() -> None:
     _, _, unseen = plan_probes(MISSION, [(0.0, 100.0)], [_spans("zarco_mission")], 1)
     names = {u.signal for u in unseen}
     assert {"events", "supervisor_mode", "battery.current_a"} <= names
-    assert "gps1" not in names and "gps1.lat_deg" not in names
+    assert "gps1" not in names
+    assert "gps1.lat_deg" not in names
 
 
 def test_a_skill_that_never_runs_is_unplanned_with_its_reason() -> None:
@@ -142,7 +147,12 @@ PROBE = Probe(
 
 @pytest.mark.parametrize(
     ("raised", "status"),
-    [(31.0, "detected"), (30.0 + 1.6 + 2.0, "detected"), (36.0 + 1.6 + 2.5, "missed"), (29.0, "missed")],
+    [
+        (31.0, "detected"),
+        (30.0 + 1.6 + 2.0, "detected"),
+        (36.0 + 1.6 + 2.5, "missed"),
+        (29.0, "missed"),
+    ],
 )
 def test_judge_window(raised: float, status: str) -> None:
     doc = _doc(("localization", "gnss", "fix_silent", raised, raised + 1, "hardware"))
@@ -156,19 +166,24 @@ def test_judge_window(raised: float, status: str) -> None:
 def test_judge_late_unknown_background_and_other_faults() -> None:
     late = _doc(("localization", "gnss", "fix_silent", 35.0, 36.0, "software"))
     (o,), _ = judge(PROBE, late, [])
-    assert o.status == "late" and not o.source_ok and "past its window" in o.reason
-    unknown = {"faults": [], "unknown": [
-        {"skill": "localization", "primitive": "gnss", "start_t_s": 31.0, "end_t_s": 40.0}
-    ]}
+    assert o.status == "late"
+    assert not o.source_ok
+    assert "past its window" in o.reason
+    unknown = {
+        "faults": [],
+        "unknown": [
+            {"skill": "localization", "primitive": "gnss", "start_t_s": 31.0, "end_t_s": 40.0}
+        ],
+    }
     (o,), _ = judge(PROBE, unknown, [])
-    assert o.status == "unknown" and o.seen
+    assert o.status == "unknown"
+    assert o.seen
     other = _doc(("drive", "speed", "over_speed", 31.0, 32.0, "hardware"))
     (o,), unexpected = judge(PROBE, other, [])
-    assert o.status == "missed" and "drive.speed/over_speed" in o.reason
+    assert o.status == "missed"
+    assert "drive.speed/over_speed" in o.reason
     assert unexpected == ("drive.speed/over_speed",)
     # The same fault on the untouched recording is the background's, not the probe's.
-    from safety_audit.campaign._judge import faults_of
-
     hit = _doc(("localization", "gnss", "fix_silent", 31.0, 32.0, "hardware"))
     (o,), _ = judge(PROBE, hit, faults_of(hit))
     assert o.status == "missed"

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 
 from safety_audit.cli import main
+from safety_audit.profile import load_profile
+from safety_audit.tuning import find_recordings, load_truths
 
 NOMINAL = Path(__file__).resolve().parents[2] / "sample_logs" / "zarco_nominal.mcap"
 
@@ -27,9 +29,7 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out / "c" / "recordings"
 
 
-def test_tune_recovers_a_mis_set_p1_from_the_injected_corpus(
-    corpus: Path, tmp_path: Path
-) -> None:
+def test_tune_recovers_a_mis_set_p1_from_the_injected_corpus(corpus: Path, tmp_path: Path) -> None:
     out = tmp_path / "tuning"
     args = ["tune", str(corpus), "--truth", str(corpus), "--profile", "zarco", "-o", str(out)]
     assert main([*args, "--set", "goto.p1_s=8", "--sweep", "goto.p1_s=3,5,8"]) == 0
@@ -44,9 +44,7 @@ def test_tune_recovers_a_mis_set_p1_from_the_injected_corpus(
 
 
 def test_a_folder_of_truth_csvs_labels_its_recordings(corpus: Path) -> None:
-    from safety_audit.profile import load_profile
-    from safety_audit.tuning import find_recordings, load_truths
-
     truths = load_truths([corpus], load_profile("zarco"))
     names = {p.name for p in find_recordings([corpus])}
-    assert names and names == set(truths.by_name)
+    assert names
+    assert names == set(truths.by_name)
