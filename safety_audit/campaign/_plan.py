@@ -235,7 +235,7 @@ def plan_probes(
                     skill_name, prim.name, mon.name, mon.rule, window, mon.permanent_after_s
                 )
                 for kind, params_of in row.kinds.items():
-                    if kind in ("dropout", "stale") and not column:
+                    if kind in ("dropout", "stale", "stuck") and not column:
                         fields: list[str | None] = [None]
                     elif not column:
                         # A whole fix: move its latitude (north).
