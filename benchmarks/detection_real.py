@@ -3,8 +3,9 @@
 ``python benchmarks/detection_real.py [--times 1] [--out docs/detection_real.md]``
 
 Runs the injection campaign of ``safety-audit profile check`` (``safety_audit.campaign``) with
-the shipped Husky profile on robot_localization's real ``test1.bag`` and ``test2.bag`` (from
-``../shared/realdata``) and with the shipped ``zarco_mission`` profile on the nominal Zarco
+the shipped Husky profile on robot_localization's real ``test1.bag`` (from
+``../shared/realdata``; the other robot_localization bags are of other robots: no ``/fix``, no
+Husky odometry) and with the shipped ``zarco_mission`` profile on the nominal Zarco
 sample, and writes every primitive x fault kind the campaign probes, its outcome, and every miss
 with its reason (``safety_audit.reports.coverage_markdown``). The page holds no wall-clock
 time: the same code gives the same bytes. ``tests/campaign/test_detection_real.py`` holds it
@@ -28,7 +29,7 @@ from safety_audit.reports import coverage_markdown
 ROOT = Path(__file__).resolve().parents[1]
 REALDATA = ROOT.parent / "shared" / "realdata" / "ros1" / "robot_localization"
 CAMPAIGNS = (
-    ("husky", (REALDATA / "test1.bag", REALDATA / "test2.bag")),
+    ("husky", (REALDATA / "test1.bag",)),
     ("zarco_mission", (ROOT / "sample_logs" / "zarco_nominal.mcap",)),
 )
 """Each profile and its backgrounds."""
@@ -49,9 +50,9 @@ to the first raise; **window**: the rule's own (confirm_s, max_age_s and a perio
 factor + 1 periods; P1 or P2 for GoTo); **source** and **persistence**: whether the detections
 gave the injected fault's (hardware; intermittent unless it lasts `permanent_after_s`).
 
-The Husky backgrounds are robot_localization's `test1.bag` and `test2.bag`
-(`../shared/realdata/SOURCES.md`), a real outdoor drive; the Zarco background is the
-simulated nominal sample.
+The Husky background is robot_localization's `test1.bag` (`../shared/realdata/SOURCES.md`), a
+real outdoor drive of a Clearpath Husky (the other robot_localization bags are of other robots:
+no `/fix`, no Husky odometry); the Zarco background is the simulated nominal sample.
 
 """
 

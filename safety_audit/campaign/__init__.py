@@ -271,9 +271,12 @@ def plan_campaign(
     baselines: list[list[FaultRecord]] = []
     spans: list[tuple[float, float]] = []
     skill_spans: list[dict[str, tuple[float, float]]] = []
+    present: list[frozenset[str]] = []
     for path in recordings:
         with open_log(Path(path), types=user) as source:
             damage = [i for i in source.integrity if i.kind in _DAMAGE]
+            topics = set(source.topics)
+        present.append(frozenset(n for n, sig in profile.signals.items() if sig.topic in topics))
         if damage:  # the copies would be whole where the recording is not
             first = damage[0]
             msg = f"{path}: damaged ({first.kind.value}: {first.detail}); a campaign needs it whole"
@@ -307,7 +310,7 @@ def plan_campaign(
         spans.append((0.0, end_s))
         skill_spans.append(_spans(runs, end_s))
         say(f"background {Path(path).name}: {end_s:.1f} s, {len(alarms)} false alarm(s)")
-    probes, unplanned, unseen = plan_probes(profile, spans, skill_spans, times)
+    probes, unplanned, unseen = plan_probes(profile, spans, skill_spans, times, present)
     return CampaignPlan(
         tuple(backgrounds), tuple(tuple(b) for b in baselines), probes, unplanned, unseen
     )

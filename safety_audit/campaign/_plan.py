@@ -155,6 +155,7 @@ def plan_probes(
     spans: Sequence[tuple[float, float]],
     skill_spans: Sequence[dict[str, tuple[float, float]]],
     times: int = 2,
+    present: Sequence[frozenset[str]] | None = None,
 ) -> tuple[tuple[Probe, ...], tuple[Unplanned, ...], tuple[Unseen, ...]]:
     """Plan every probe of a campaign over its background recordings.
 
@@ -164,6 +165,8 @@ def plan_probes(
         skill_spans: Per recording, the span each skill runs in (its first run; a skill that
             never runs there is absent). [s]
         times: Start times per kind, spread over the span.
+        present: Per recording, the signals whose topic it has (None: every one); a fault
+            is planned only on a recording that has its signal.
 
     Returns:
         The probes, the monitors or kinds no probe tests (with the reason), and the signals
@@ -173,6 +176,9 @@ def plan_probes(
     specs: dict[tuple[int, str], FaultSpec] = {}
     unplanned: list[Unplanned] = []
     fallbacks: dict[tuple[int, str], tuple[FaultSpec, ...]] = {}
+
+    def has(index: int, signal: str) -> bool:
+        return present is None or signal in present[index]
 
     def add(index: int, text: str, expected: Expected | None) -> None:
         key = (index, text)
@@ -197,7 +203,7 @@ def plan_probes(
                 planned = False
                 for index, spans_of in enumerate(skill_spans):
                     span = spans_of.get(skill_name)
-                    if span is None or goto.signal not in profile.signals:
+                    if span is None or not has(index, goto.signal):
                         continue
                     for t in _times(span, times, duration, goto.at_start):
                         add(index, f"{where}:{goto.kind}@{_fmt(t)}+{_fmt(duration)}{param}", exp)
@@ -210,7 +216,8 @@ def plan_probes(
                             "",
                             "goto",
                             goto.kind,
-                            "the skill never runs long enough in the recordings",
+                            "the skill never runs long enough in the recordings, or none has "
+                            f"the topic of {goto.signal}",
                         )
                     )
                 continue
@@ -268,13 +275,16 @@ def plan_probes(
                     planned = False
                     for index, spans_of in enumerate(skill_spans):
                         span = spans_of.get(skill_name)
-                        if span is None:
+                        if span is None or not has(index, signal):
                             continue
                         for t in _times(span, times, duration, False):
                             add(index, f"{where}:{kind}@{_fmt(t)}+{_fmt(duration)}{extra}", exp)
                             planned = True
                     if not planned:
                         why = "no recording is long enough for the fault's window"
+                        if not any(has(i, signal) for i in range(len(skill_spans))):
+                            topic = profile.signals[signal].topic
+                            why = f"no recording has the topic of {signal} ({topic})"
                         unplanned.append(
                             Unplanned(skill_name, prim.name, mon.name, mon.rule, kind, why)
                         )
@@ -289,6 +299,8 @@ def plan_probes(
                     read.setdefault(sig, set()).update(kinds)
     for index, span in enumerate(spans):
         for sig in sorted(read):
+            if not has(index, sig):
+                continue
             controls = [k for k in CONTROL_KINDS if k not in read[sig]]
             if not controls or span[1] - span[0] < 3 * _MIN_DURATION_S:
                 continue
