@@ -187,3 +187,44 @@ def test_judge_late_unknown_background_and_other_faults() -> None:
     hit = _doc(("localization", "gnss", "fix_silent", 31.0, 32.0, "hardware"))
     (o,), _ = judge(PROBE, hit, faults_of(hit))
     assert o.status == "missed"
+
+
+def test_a_frozen_monitor_lights_up_with_stuck_and_stale() -> None:
+    skill = HUSKY.skills["localization"]
+    prim = skill.primitive("gnss")
+    frozen = dataclasses.replace(
+        prim.monitors[0],
+        rule="frozen",
+        name="fix_frozen",
+        refs={"x": ("gps", "north_m"), "reference": ("odom", "vx_mps")},
+        params={"window_s": 3.0, "tolerance": 0.05},
+    )
+    prim2 = dataclasses.replace(prim, monitors=(*prim.monitors, frozen))
+    skill2 = dataclasses.replace(
+        skill, primitives=tuple(prim2 if p.name == "gnss" else p for p in skill.primitives)
+    )
+    profile = dataclasses.replace(HUSKY, skills={**HUSKY.skills, "localization": skill2})
+    probes, unplanned, _ = plan_probes(profile, [(0.0, 100.0)], [_spans("husky")], 1)
+    assert unplanned == ()
+    kinds = {p.fault.kind for p in probes for e in p.expected if e.monitor == "fix_frozen"}
+    assert kinds == {"stuck", "stale"}
+    stuck = next(
+        p
+        for p in probes
+        if p.fault.kind == "stuck" and any(e.monitor == "fix_frozen" for e in p.expected)
+    )
+    assert stuck.fault.field == "lat_deg"  # north moves with the latitude
+    assert stuck.fault.duration_s >= 3.0 + 3.0
+
+
+def test_a_background_without_the_signal_gets_no_probe_on_it() -> None:
+    spans = [(0.0, 100.0), (0.0, 60.0)]
+    present = [frozenset(HUSKY.signals), frozenset({"imu"})]
+    probes, unplanned, _ = plan_probes(
+        HUSKY, spans, [_spans("husky"), _spans("husky", 60.0)], 1, present
+    )
+    assert unplanned == ()
+    assert {p.fault.signal for p in probes if p.recording == 1} == {"imu"}
+    only_imu = [frozenset({"imu"})]
+    _, unplanned, _ = plan_probes(HUSKY, spans[1:], [_spans("husky", 60.0)], 1, only_imu)
+    assert any("no recording has the topic of gps (/fix)" in u.reason for u in unplanned)
