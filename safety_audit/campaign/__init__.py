@@ -33,7 +33,13 @@ from safety_audit.campaign._expect import (
 from safety_audit.campaign._judge import SLACK_S, Outcome, judge
 from safety_audit.campaign._plan import Expected, Probe, Unplanned, Unseen, plan_probes
 from safety_audit.detectors import FaultRecord
-from safety_audit.errors import ConfigError, LogReadError, SafetyAuditError, one_line
+from safety_audit.errors import (
+    ConfigError,
+    LogReadError,
+    OutputError,
+    SafetyAuditError,
+    one_line,
+)
 from safety_audit.inject import inject, truth_path
 from safety_audit.outputs import write_text
 from safety_audit.pipeline import audit
@@ -346,12 +352,21 @@ def run_campaign(
         ConfigError: No recording, ``times`` out of range, a recording the profile cannot
             audit, or too many probes.
         LogReadError: A recording cannot be read.
-        OutputError: The folder cannot be written.
+        OutputError: The folder cannot be written, or holds a campaign already.
     """
     began = time.perf_counter()
     say = progress or (lambda _line: None)
     user = resolve_types(profile.types, types)
     out_dir = Path(out_dir)
+    copies_dir = out_dir / "recordings"
+    audits_dir = out_dir / "audits"
+    for folder in (copies_dir, audits_dir):
+        if folder.is_dir() and any(folder.iterdir()):
+            # Old copies would stay in the corpus tune reads, beside the new ones.
+            msg = (
+                f"-o {out_dir}: {folder.name}/ holds a campaign already (remove it, or another -o)"
+            )
+            raise OutputError(msg, usage=True)
     plan = plan_campaign(recordings, profile, times=times, types=user, progress=say)
     backgrounds, baselines = plan.backgrounds, plan.baselines
     planned, unplanned, unseen = plan.probes, plan.unplanned, plan.unseen
@@ -359,9 +374,11 @@ def run_campaign(
     if len(probes) > MAX_PROBES:
         msg = f"the campaign plans {len(probes)} probes, more than {MAX_PROBES}; give fewer --times"
         raise ConfigError(msg)
-    copies_dir = out_dir / "recordings"
-    audits_dir = out_dir / "audits"
-    copies_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        copies_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f"{copies_dir}: could not create the folder: {err.strerror or err}"
+        raise OutputError(msg) from err
     copies: dict[str, Path] = {}
     errors: dict[str, str] = {}
     for n, probe in enumerate(probes, start=1):

@@ -96,3 +96,13 @@ def test_missing_and_damaged_recordings(tmp_path: Path, capsys: pytest.CaptureFi
     assert "damaged" in err
     assert len(err.strip().splitlines()) == 1
     assert not (out / "coverage.json").exists()
+
+
+def test_a_folder_that_holds_a_campaign_is_refused(
+    campaign: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    before = sorted(p.name for p in (campaign / "recordings").iterdir())
+    args = ["profile", "check", str(NOMINAL), "--profile", "zarco", "--times", "1", "-q"]
+    assert main([*args, "-o", str(campaign)]) == 2
+    assert "holds a campaign already" in capsys.readouterr().err
+    assert sorted(p.name for p in (campaign / "recordings").iterdir()) == before
