@@ -106,3 +106,18 @@ def test_a_folder_that_holds_a_campaign_is_refused(
     assert main([*args, "-o", str(campaign)]) == 2
     assert "holds a campaign already" in capsys.readouterr().err
     assert sorted(p.name for p in (campaign / "recordings").iterdir()) == before
+
+
+def test_on_a_dask_cluster_the_coverage_is_the_local_pools(campaign: Path, tmp_path: Path) -> None:
+    from distributed import LocalCluster  # noqa: PLC0415 - only this test needs it
+
+    with LocalCluster(  # type: ignore[no-untyped-call]
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0"
+    ) as cluster:
+        out = tmp_path / "dask"
+        args = ["profile", "check", str(NOMINAL), "--profile", "zarco", "--times", "1", "-q"]
+        assert main([*args, "-o", str(out), "--scheduler", cluster.scheduler_address]) == 0
+    local = json.loads((campaign / "coverage.json").read_text(encoding="utf-8"))
+    dask = json.loads((out / "coverage.json").read_text(encoding="utf-8"))
+    assert dask["cells"] == local["cells"]
+    assert [p["outcomes"] for p in dask["probes"]] == [p["outcomes"] for p in local["probes"]]
