@@ -1,4 +1,4 @@
-"""``safety-audit profile``: check a robot profile, and explain what its numbers can do."""
+"""``safety-audit profile``: check a profile, explain its numbers, and what it catches (check)."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def _read(path: str) -> tuple[str, str]:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 def profile() -> None:
-    """Check a robot profile, and explain what its scores and thresholds can do."""
+    """Check a robot profile, explain what its thresholds can do, and what it catches."""
 
 
 _VALIDATE_HELP = f"""Check the profile PATH and report every problem at once.
