@@ -24,6 +24,12 @@ from importlib import resources
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports each on first use
+    from safety_audit.reports._coverage import COVERAGE_SCHEMA as COVERAGE_SCHEMA
+    from safety_audit.reports._coverage import COVERAGE_SCHEMA_VERSION as COVERAGE_SCHEMA_VERSION
+    from safety_audit.reports._coverage import coverage_document as coverage_document
+    from safety_audit.reports._coverage import coverage_markdown as coverage_markdown
+    from safety_audit.reports._coverage import render_coverage_html as render_coverage_html
+    from safety_audit.reports._coverage import write_coverage_outputs as write_coverage_outputs
     from safety_audit.reports._data import AdvisoryRow as AdvisoryRow
     from safety_audit.reports._data import AnomalyRow as AnomalyRow
     from safety_audit.reports._data import Decomposition as Decomposition
@@ -112,6 +118,8 @@ if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports eac
     from safety_audit.reports._tuning import write_tuning_outputs as write_tuning_outputs
 
 __all__ = [
+    "COVERAGE_SCHEMA",
+    "COVERAGE_SCHEMA_VERSION",
     "FLEET_HISTORY_TEMPLATE",
     "FLEET_TEMPLATE",
     "METRIC_LABELS",
@@ -160,6 +168,8 @@ __all__ = [
     "build_tuning_report",
     "ci_error_suite",
     "ci_suite",
+    "coverage_document",
+    "coverage_markdown",
     "csv_cell",
     "dumps",
     "explanation_to_dict",
@@ -170,6 +180,7 @@ __all__ = [
     "foxglove_layout",
     "gallery_entry",
     "junit_xml",
+    "render_coverage_html",
     "render_fleet_history_html",
     "render_fleet_html",
     "render_html",
@@ -187,6 +198,7 @@ __all__ = [
     "summary_markdown",
     "sweep_figure",
     "tuning_document",
+    "write_coverage_outputs",
     "write_foxglove_layout",
     "write_json",
     "write_junit",
@@ -202,6 +214,12 @@ def schema_path() -> str:
 
 
 _LAZY = {
+    "COVERAGE_SCHEMA": "safety_audit.reports._coverage",
+    "COVERAGE_SCHEMA_VERSION": "safety_audit.reports._coverage",
+    "coverage_document": "safety_audit.reports._coverage",
+    "coverage_markdown": "safety_audit.reports._coverage",
+    "render_coverage_html": "safety_audit.reports._coverage",
+    "write_coverage_outputs": "safety_audit.reports._coverage",
     "AdvisoryRow": "safety_audit.reports._data",
     "AnomalyRow": "safety_audit.reports._data",
     "CiCase": "safety_audit.reports._junit",
