@@ -201,3 +201,141 @@ def test_the_version_is_the_installed_distributions() -> None:
     shown = CliRunner().invoke(cli, ["--version"], prog_name="safety-audit")
     assert shown.exit_code == 0
     assert shown.output == f"safety-audit, version {tool_version()}\n"  # as click's own says it
+
+
+AUDIT_JSON_NEVER = (
+    "matplotlib",
+    "jinja2",
+    "pyarrow",
+    "dask",
+    "distributed",
+    "safety_audit.frames",
+    "safety_audit.batch",
+    "safety_audit.counterfactual",
+    "safety_audit.tuning",
+    "safety_audit.sim",
+    "safety_audit.inject",
+    "safety_audit.reports._html",
+    "safety_audit.reports._figures",
+    "safety_audit.reports._pdf",
+    "safety_audit.reports._overlay",
+    "safety_audit.reports._export",
+    "safety_audit.reports._fleet",
+    "safety_audit.reports._tuning",
+    "safety_audit.reports._replay",
+    "safety_audit.reports._templates",
+    "safety_audit.reports._gallery",
+    "safety_audit.reports._explain",
+)
+"""What ``safety-audit audit X --json OUT`` never loads: no figure is drawn and no page is
+rendered (matplotlib, jinja2), no DataFrame is built for a notebook (``frames``), no table is
+exported (pyarrow), and no other command's library is needed."""
+
+_AUDIT_PROBE = """
+import json, sys
+from safety_audit.cli import main
+code = main(sys.argv[1:])
+never = {never!r}
+loaded = sorted(m for m in never if m in sys.modules)
+print(json.dumps([code, loaded, "safety_audit.reports._json" in sys.modules]), file=sys.stderr)
+"""
+
+
+@pytest.mark.parametrize("extra", [[], ["--fail-on", "abort"]])
+def test_audit_json_loads_only_what_it_uses(tmp_path: Path, extra: list[str]) -> None:
+    """``audit X --json OUT``, in a fresh interpreter: the JSON is written, and none of the
+    renderers, plotting or templating stacks or other commands' libraries is loaded."""
+    recording = PACKAGE.parents[1] / "sample_logs" / "zarco_nominal.mcap"
+    out = tmp_path / "out.json"
+    code = _AUDIT_PROBE.format(never=AUDIT_JSON_NEVER)
+    args = ["audit", str(recording), "--json", str(out), "-q", *extra]
+    run = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
+    exit_code, loaded, json_writer = json.loads(run.stderr.strip().splitlines()[-1])
+    assert exit_code == 0, run.stderr
+    assert json.loads(out.read_text(encoding="utf-8"))["verdict"]
+    assert json_writer  # the probe sees what was loaded
+    assert loaded == []
+
+
+@pytest.mark.xfail(
+    reason="readers/_fast.py imports readers/_rosbag (rosbags.rosbag2, sqlite3, apsw, "
+    "importlib.metadata: about 0.1 s) at its top; an MCAP file never needs them",
+    strict=True,
+)
+def test_an_mcap_audit_loads_no_rosbag_reader(tmp_path: Path) -> None:
+    """The rosbag readers are the ROS bags' alone: an MCAP audit should not load them."""
+    recording = PACKAGE.parents[1] / "sample_logs" / "zarco_nominal.mcap"
+    bags = ("rosbags.rosbag2", "rosbags.rosbag1", "apsw", "sqlite3", "importlib.metadata")
+    code = _AUDIT_PROBE.format(never=bags)
+    args = ["audit", str(recording), "--json", str(tmp_path / "o.json"), "-q"]
+    run = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
+    assert json.loads(run.stderr.strip().splitlines()[-1])[1] == []
+
+
+def test_the_audit_probe_sees_a_renderer(tmp_path: Path) -> None:
+    """The same probe with ``-o`` too: the HTML renderer and jinja2 are loaded, and seen."""
+    recording = PACKAGE.parents[1] / "sample_logs" / "zarco_nominal.mcap"
+    code = _AUDIT_PROBE.format(never=AUDIT_JSON_NEVER)
+    args = ["audit", str(recording), "--json", str(tmp_path / "o.json"), "-q"]
+    args += ["-o", str(tmp_path / "o.html")]
+    run = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
+    _, loaded, _ = json.loads(run.stderr.strip().splitlines()[-1])
+    assert {"jinja2", "safety_audit.reports._html"} <= set(loaded)
+
+
+_TEARDOWN = """
+import atexit, sys
+class Teardown:
+    def __del__(self):
+        sys.__stderr__.write("teardown ran\\n")
+keep = Teardown()  # freed only when the interpreter tears __main__ down
+atexit.register(lambda: sys.__stderr__.write("exit handler ran\\n"))
+from safety_audit.cli import main
+print("before main", flush=True)
+main()
+print("after main: never")
+"""
+
+
+@pytest.mark.parametrize(
+    ("args", "code"),
+    [
+        (["--version"], 0),
+        (["audit", "{sample}", "--json", "-", "-q"], 0),
+        (["audit", "{missing}", "--json", "-", "-q"], 3),
+        (["audit", "--nosuch"], 2),
+    ],
+)
+def test_the_program_ends_without_the_interpreters_teardown(
+    tmp_path: Path, args: list[str], code: int
+) -> None:
+    """``main()`` without arguments ends the process itself once the command is done: its
+    output flushed, the exit handlers run, the exit code kept, the teardown skipped."""
+    sample = PACKAGE.parents[1] / "sample_logs" / "zarco_nominal.mcap"
+    argv = [a.format(sample=sample, missing=tmp_path / "missing.mcap") for a in args]
+    run = subprocess.run(
+        [sys.executable, "-c", _TEARDOWN, *argv],
+        capture_output=True,
+        text=True,
+        check=False,
+        env={**os.environ, "SOURCE_DATE_EPOCH": "1780000000"},
+    )
+    assert run.returncode == code, run.stderr
+    assert run.stdout.startswith("before main\n")
+    assert "after main" not in run.stdout
+    assert "exit handler ran" in run.stderr
+    assert "teardown ran" not in run.stderr
+    if "--json" in argv and code == 0:
+        assert json.loads(run.stdout.removeprefix("before main\n"))["verdict"]  # all of it
+
+
+def test_main_with_arguments_returns_the_code() -> None:
+    from safety_audit.cli import main  # noqa: PLC0415
+
+    assert main(["--version"]) == 0

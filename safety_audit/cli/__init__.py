@@ -177,7 +177,19 @@ def cli() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit code instead of exiting when ``argv`` is given."""
+    """Run the command line; return the exit code instead of exiting when ``argv`` is given.
+
+    Without ``argv`` (the ``safety-audit`` program, ``python -m safety_audit``) the process
+    ends here once the command is done (see `_exit_now`).
+    """
+    code = _run(argv)
+    if argv is None:
+        _exit_now(code)
+    return code
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    """Run the command line and return its exit code."""
     try:
         # Without standalone mode click returns an Exit's code instead of raising it.
         code = cli.main(args=list(argv) if argv is not None else None, standalone_mode=False)
@@ -191,3 +203,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         click.echo("Aborted!", err=True)
         return 1
     return code if isinstance(code, int) else EXIT_OK
+
+
+def _exit_now(code: int) -> None:
+    """End the process with ``code`` at once, without the interpreter's teardown.
+
+    After an audit the interpreter would spend longer freeing the recording's arrays and
+    unloading pandas and numpy one object at a time than some commands take to run (0.3 s of
+    ``audit --json`` on a 1-hour mission). Every output is written, renamed into place and
+    closed by then; the standard streams are flushed and the exit handlers run (temporary
+    folders, multiprocessing's helpers) before the process ends. Returns, for the normal exit,
+    when a stream cannot be flushed (a closed pipe: the interpreter reports it as it always
+    does) or a thread that is not a daemon still runs.
+    """
+    import atexit  # noqa: PLC0415 - only on the way out
+    import os  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+    import threading  # noqa: PLC0415
+
+    main_thread = threading.main_thread()
+    if any(t is not main_thread and not t.daemon for t in threading.enumerate()):
+        return
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):
+        return
+    atexit._run_exitfuncs()  # what the interpreter's own exit runs first
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):
+        return
+    os._exit(code if 0 <= code <= 255 else 1)
