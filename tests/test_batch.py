@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import importlib
 import json
 import os
 import shutil
+import subprocess
+import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -276,3 +279,82 @@ def test_workers_start_with_one_blas_thread_unless_the_user_says(
         assert os.environ["OMP_NUM_THREADS"] == "3"  # the user's own setting stands
     assert "OPENBLAS_NUM_THREADS" not in os.environ
     assert os.environ["OMP_NUM_THREADS"] == "3"
+
+
+_HEAP_PROBE = """
+import contextlib, json, resource
+import numpy as np
+from safety_audit.batch._missions import _mission_heap
+
+def faults(heap):
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    with heap():  # one mission
+        for _ in range(400):
+            np.ones(1 << 17)  # 1 MiB, freed at once
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+print(json.dumps([faults(contextlib.nullcontext), faults(_mission_heap)]))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
+def test_a_mission_reuses_its_arrays_where_the_environment_pinned_malloc(tmp_path: Path) -> None:
+    """Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``: without the mission's
+    heap settings every 1 MiB array is mapped and page-faulted anew (256 faults each)."""
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    run = subprocess.run(
+        [sys.executable, "-c", _HEAP_PROBE], capture_output=True, text=True, check=True, env=env
+    )
+    outside, inside = json.loads(run.stdout)
+    assert outside > 400 * 200  # the probe sees the pinned behaviour: 256 faults per MiB
+    assert inside < outside / 20
+
+
+class _Libc:
+    """What `_mission_heap` asks of the C library, recorded."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, int, int]] = []
+
+    def mallopt(self, param: int, value: int) -> int:
+        self.calls.append(("mallopt", param, value))
+        return 1
+
+    def malloc_trim(self, pad: int) -> int:
+        self.calls.append(("malloc_trim", pad, 0))
+        return 1
+
+
+@pytest.mark.parametrize(
+    ("env", "restored"),
+    [
+        ({"MALLOC_TRIM_THRESHOLD_": "65536"}, (128 << 10, 65536)),
+        ({"MALLOC_MMAP_THRESHOLD_": "1048576"}, (1 << 20, 128 << 10)),
+        ({"MALLOC_TRIM_THRESHOLD_": "lots"}, (128 << 10, 128 << 10)),
+        ({}, None),
+    ],
+)
+def test_the_mission_heap_is_set_back_after_the_mission(
+    monkeypatch: pytest.MonkeyPatch, env: dict[str, str], restored: tuple[int, int] | None
+) -> None:
+    _missions = importlib.import_module("safety_audit.batch._missions")  # the module itself
+
+    for name in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_"):
+        monkeypatch.delenv(name, raising=False)
+    for name, value in env.items():
+        monkeypatch.setenv(name, value)
+    libc = _Libc()
+    monkeypatch.setattr(_missions, "_libc", lambda: libc)
+    with pytest.raises(RuntimeError), _missions._mission_heap():
+        raise RuntimeError  # set back however the mission ends
+    if restored is None:
+        assert libc.calls == []  # nothing pinned: malloc left as it is
+        return
+    mmap, trim = -3, -1
+    assert libc.calls == [
+        ("mallopt", mmap, 4 << 20),
+        ("mallopt", trim, 8 << 20),
+        ("mallopt", mmap, restored[0]),
+        ("mallopt", trim, restored[1]),
+        ("malloc_trim", 0, 0),
+    ]

@@ -8,17 +8,21 @@ one-line error.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import re
 import stat
+import sys
 import threading
 import time
 import unicodedata
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from safety_audit.errors import SafetyAuditError, one_line
 from safety_audit.profile import Profile
@@ -260,6 +264,78 @@ def _failed(mission: Mission, error: str) -> MissionOutput:
     return MissionOutput(mission, "error", one_line(error))
 
 
+_PINNED = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")
+"""glibc's malloc settings that, set in the environment, fix its thresholds for the process."""
+
+_M_TRIM_THRESHOLD = -1
+"""glibc ``mallopt`` parameter: free memory at the heap's top kept above this (``malloc.h``)."""
+_M_MMAP_THRESHOLD = -3
+"""glibc ``mallopt`` parameter: blocks this large or larger are mapped (``malloc.h``)."""
+
+_MISSION_MMAP_BYTES = 4 << 20
+"""Largest block malloc takes from the heap (and reuses) during a mission, the rest mapped
+fresh; twice this stays in the heap when freed. [bytes]"""
+
+_GLIBC_BYTES = 128 << 10
+"""glibc's default for either threshold, the mmap threshold's when it is fixed. [bytes]"""
+
+
+@functools.cache
+def _libc() -> Any:
+    """The C library where it is glibc on Linux (``mallopt``, ``malloc_trim``), else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes  # noqa: PLC0415 - Linux only
+    import platform  # noqa: PLC0415
+
+    if platform.libc_ver()[0] != "glibc":
+        return None
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        mallopt = libc.mallopt
+        libc.malloc_trim.argtypes = [ctypes.c_size_t]
+    except (OSError, AttributeError):
+        return None
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    return libc
+
+
+@contextmanager
+def _mission_heap() -> Iterator[None]:
+    """Let malloc reuse the mission's arrays where the worker's environment pinned it not to.
+
+    A Dask worker's nanny starts it with ``MALLOC_TRIM_THRESHOLD_=65536``, which fixes glibc's
+    thresholds: every block over 128 KiB is mapped fresh and unmapped when freed, so each
+    temporary numpy array of an audit is page-faulted anew (20 times the page faults, 1.5
+    times the CPU of a mission: Dask was 1.5x slower than the local pool). During the mission
+    the thresholds are those glibc would have reached by itself; after it they are set back
+    to the environment's and the free memory is given back to the system (what the setting is
+    for). Nothing is changed where the environment pins nothing, or off glibc.
+    """
+    given = {name: os.environ.get(name) for name in _PINNED}
+    libc = _libc() if any(v is not None for v in given.values()) else None
+    if libc is None:
+        yield
+        return
+    libc.mallopt(_M_MMAP_THRESHOLD, _MISSION_MMAP_BYTES)
+    libc.mallopt(_M_TRIM_THRESHOLD, 2 * _MISSION_MMAP_BYTES)
+    try:
+        yield
+    finally:
+        libc.mallopt(_M_MMAP_THRESHOLD, _given_bytes(given["MALLOC_MMAP_THRESHOLD_"], _GLIBC_BYTES))
+        libc.mallopt(_M_TRIM_THRESHOLD, _given_bytes(given["MALLOC_TRIM_THRESHOLD_"], _GLIBC_BYTES))
+        libc.malloc_trim(0)
+
+
+def _given_bytes(text: str | None, default: int) -> int:
+    """A threshold from the environment as glibc reads it [bytes], or ``default``."""
+    try:
+        value = int(text) if text is not None else default
+    except ValueError:
+        return default
+    return value if 0 <= value < 1 << 31 else default
+
+
 def audit_mission(
     mission: Mission,
     profile: Profile,
@@ -289,7 +365,7 @@ def audit_mission(
     if _recording_kind(mission.path) is False:
         # A FIFO or a device would block the worker, or never end: not a recording.
         return _failed(mission, f"{mission.path}: not a recording: not a regular file")
-    with _MISSION_LOCK, warnings.catch_warnings(record=True) as caught:
+    with _MISSION_LOCK, _mission_heap(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             run_at = run_time()  # when this mission's audit ran: SOURCE_DATE_EPOCH or the clock
