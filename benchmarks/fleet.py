@@ -10,7 +10,10 @@
    ``dask scheduler`` and ``dask worker --nworkers 2 --nthreads 1`` as separate processes, the
    batch given ``--scheduler``. The cluster's start-up is not timed; the batch's own is.
 3. Checks that the three batches wrote the same bytes, and prints the speed-ups (targets: 2
-   workers at least 1.9x faster than 1; Dask within 10 % of the local pool of 2).
+   workers at least 1.9x faster than 1; Dask within 10 % of the local pool of 2) and the
+   CPU-seconds each batch spent per mission: every process of the batch (the batch itself, the
+   fork server and the pool's workers) or of the Dask cluster (scheduler, nannies, workers),
+   sampled from ``/proc`` every 50 ms (Linux only; the machine's load does not count).
 """
 
 from __future__ import annotations
@@ -25,8 +28,9 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -75,17 +79,90 @@ def _digest(folder: Path) -> str:
     return digest.hexdigest()
 
 
-def run_batch(fleet: Path, extra: list[str]) -> tuple[float, str]:
-    """(wall seconds, digest of the outputs) of one ``safety-audit batch`` process."""
+_TICK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _cpu_of(pid: int) -> tuple[int, float] | None:
+    """(parent pid, CPU seconds of every thread so far) of a live process, from /proc."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2 :].split()
+    return int(fields[1]), (int(fields[11]) + int(fields[12])) / _TICK
+
+
+@dataclass
+class CpuMeter:
+    """CPU seconds of some processes and all their descendants, sampled every 50 ms.
+
+    A process's CPU counts from the first sample that sees it (or from ``start`` for the roots
+    already running) to the last sample before it ends: a worker's last 50 ms are missed.
+    """
+
+    roots: list[int]
+    seen: dict[int, float] = field(default_factory=dict)
+    base: dict[int, float] = field(default_factory=dict)
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _thread: threading.Thread | None = None
+
+    def _sample(self) -> None:
+        parents: dict[int, tuple[int, float]] = {}
+        for entry in os.listdir("/proc"):
+            if entry.isdigit() and (got := _cpu_of(int(entry))) is not None:
+                parents[int(entry)] = got
+        wanted = {pid for pid in self.roots if pid in parents}
+        grew = True
+        while grew:
+            more = {pid for pid, (ppid, _) in parents.items() if ppid in wanted} - wanted
+            wanted |= more
+            grew = bool(more)
+        for pid in wanted:
+            self.seen[pid] = parents[pid][1]
+
+    def start(self) -> None:
+        self._sample()
+        self.base = dict(self.seen)
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.05):
+            self._sample()
+
+    def add_root(self, pid: int) -> None:
+        self.roots.append(pid)
+
+    def stop(self) -> float:
+        """CPU seconds spent since `start`."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        return sum(cpu - self.base.get(pid, 0.0) for pid, cpu in self.seen.items())
+
+
+def run_batch(fleet: Path, extra: list[str], roots: list[int]) -> tuple[float, float, str]:
+    """(wall seconds, CPU seconds, digest of the outputs) of one ``safety-audit batch``.
+
+    The CPU is the batch process's and its descendants', and that of ``roots`` (a Dask
+    cluster's processes) and theirs, over the batch.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
         command = [*_command(), "batch", str(fleet), "-o", str(out), *extra]
+        meter = CpuMeter(list(roots))
+        meter.start()
         started = time.perf_counter()
-        proc = subprocess.run(command, capture_output=True, text=True, check=False, env=ENV)
+        proc = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV
+        )
+        meter.add_root(proc.pid)
+        _, stderr = proc.communicate()
         seconds = time.perf_counter() - started
+        cpu = meter.stop()
         if proc.returncode not in (0, 1):
-            raise SystemExit(f"{' '.join(command)} failed ({proc.returncode}):\n{proc.stderr}")
-        return seconds, _digest(out)
+            raise SystemExit(f"{' '.join(command)} failed ({proc.returncode}):\n{stderr}")
+        return seconds, cpu, _digest(out)
 
 
 @dataclass
@@ -139,10 +216,24 @@ def start_cluster(workers: int, folder: Path) -> Cluster:
     return cluster
 
 
-def run_fleet(source: Path, missions: int = MISSIONS, runs: int = 1) -> dict[str, list[float]]:
-    """Time the three batches ``runs`` times each, interleaved; check they agree."""
+LABELS = ("1 local worker", "2 local workers", "Dask, 2")
+
+
+def run_fleet(
+    source: Path,
+    missions: int = MISSIONS,
+    runs: int = 1,
+    cpus: dict[str, list[float]] | None = None,
+) -> dict[str, list[float]]:
+    """Time the three batches ``runs`` times each, interleaved; check they agree.
+
+    Returns the wall seconds of each batch by label, one per run; ``cpus``, when given, gets
+    their CPU seconds the same way.
+    """
     fleet = ensure_fleet(source, missions)
-    times: dict[str, list[float]] = {"1 local worker": [], "2 local workers": [], "Dask, 2": []}
+    times: dict[str, list[float]] = {label: [] for label in LABELS}
+    cpus = {} if cpus is None else cpus
+    cpus.update({label: [] for label in LABELS})
     digests: set[str] = set()
     with tempfile.TemporaryDirectory() as tmp:
         cluster = start_cluster(2, Path(tmp))
@@ -153,11 +244,15 @@ def run_fleet(source: Path, missions: int = MISSIONS, runs: int = 1) -> dict[str
                     ("2 local workers", ["--jobs", "2"]),
                     ("Dask, 2", ["--scheduler", cluster.address]),
                 ):
-                    seconds, digest = run_batch(fleet, extra)
+                    dask = label.startswith("Dask")
+                    roots = [cluster.scheduler.pid, cluster.worker.pid] if dask else []
+                    seconds, cpu, digest = run_batch(fleet, extra, roots)
                     times[label].append(seconds)
+                    cpus[label].append(cpu)
                     digests.add(digest)
                     print(f"run {run + 1}/{runs}  fleet of {missions}, {label:16s} "
-                          f"{seconds:8.1f} s", flush=True)  # fmt: skip
+                          f"{seconds:8.1f} s  {cpu / missions:5.2f} CPU s/mission",
+                          flush=True)  # fmt: skip
         finally:
             cluster.stop()
     if len(digests) != 1:
@@ -195,10 +290,12 @@ def main() -> None:
     import run as bench  # benchmarks/run.py, beside this script
 
     source = bench.ensure_mission(1)["mcap"]
-    times = run_fleet(source, args.missions, args.runs)
+    cpus: dict[str, list[float]] = {}
+    times = run_fleet(source, args.missions, args.runs, cpus)
     print(f"\n{os.cpu_count()} cores; load average {os.getloadavg()}")
     for label, seconds in times.items():
-        print(f"| {label} | {statistics.median(seconds):.1f} s |")
+        per = statistics.median(cpus[label]) / args.missions
+        print(f"| {label} | {statistics.median(seconds):.1f} s | {per:.2f} CPU s/mission |")
     for target, measured, holds in fleet_targets(times, args.missions):
         print(f"{target}: {measured}: {'holds' if holds else 'does NOT hold'}")
 
