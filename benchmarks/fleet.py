@@ -184,6 +184,16 @@ class Cluster:
                 proc.kill()
 
 
+_WARM = """
+import importlib
+from safety_audit.batch import _PRELOAD
+for module in _PRELOAD:
+    importlib.import_module(module)
+"""
+"""What the local pool's fork server imports before it forks a worker, run in a Dask worker
+(as source: a function of this module would not unpickle where it is not importable)."""
+
+
 def start_cluster(workers: int, folder: Path) -> Cluster:
     """``dask scheduler`` and ``dask worker --nworkers WORKERS --nthreads 1``, ready."""
     dask = Path(sys.executable).with_name("dask")
@@ -211,8 +221,9 @@ def start_cluster(workers: int, folder: Path) -> Cluster:
 
     with Client(address, timeout="30s") as client:
         client.wait_for_workers(workers, timeout=120)
-        # Each worker process imports the audit once; a user's long-lived cluster has.
-        client.run(lambda: __import__("safety_audit.batch") and None)
+        # Each worker process imports the audit and the report's renderers once, as the local
+        # pool's fork server does before it forks a worker; a user's long-lived cluster has.
+        client.run(exec, _WARM)
     return cluster
 
 
