@@ -478,6 +478,8 @@ FLOOR_LABEL = {
 }
 NOOP_LABEL = "interpreter + the audit's imports, no work"
 CLI_LABEL = "whole `safety-audit audit --json` process"
+ANCHOR_TASKS = ("mcap_bare", "mcap_ros2", "rosbags", "rosbags_df")
+"""The other libraries' rows (``--no-anchors``, ``--anchor-hours``)."""
 OURS = ("extract", "audit", "audit_html", "audit_pdf", "library", "cli_audit")
 FLOOR_LIMIT = 3.0
 """In-process audit to JSON: at most this many times its format's floor."""
@@ -785,6 +787,13 @@ def main() -> None:
         action="store_true",
         help="skip the other libraries' rows (minutes each): floors and ours only",
     )
+    parser.add_argument(
+        "--anchor-hours",
+        type=int,
+        nargs="+",
+        help="the missions the other libraries' rows run on (default: every mission; they take "
+        "minutes per hour of mission, and their ratios do not change with its length)",
+    )
     parser.add_argument("--no-write", action="store_true", help="do not write results.md")
     parser.add_argument(
         "--no-fleet", action="store_true", help="skip the fleet batches (fleet.py; many minutes)"
@@ -802,10 +811,8 @@ def main() -> None:
     missions = {h: ensure_mission(h) for h in hours}
     loads = (" ".join(f"{x:.2f}" for x in os.getloadavg()), "")
     jobs = jobs_for(hours, baseline=not args.no_baseline)
-    if args.no_anchors:
-        jobs = [
-            j for j in jobs if j.task not in ("mcap_bare", "mcap_ros2", "rosbags", "rosbags_df")
-        ]
+    anchor_hours = set() if args.no_anchors else set(args.anchor_hours or hours)
+    jobs = [j for j in jobs if j.task not in ANCHOR_TASKS or j.hours in anchor_hours]
     timings: dict[Job, Timing] = {}
     counts: dict[int, int] = {}
     for run in range(args.runs):
