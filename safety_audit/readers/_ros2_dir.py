@@ -55,7 +55,7 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._recording import storage_files
 from safety_audit.readers._source import CAUSE_CHARS
-from safety_audit.readers._sqlite_scan import sqlite_storage_problem
+from safety_audit.readers._sqlite_scan import CountingSqlite3Reader, sqlite_storage_problem
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 
 if TYPE_CHECKING:
@@ -360,7 +360,7 @@ class Directory:
             if problem is not None:
                 msg = f"storage file {file.name}: {problem}"
                 raise Ros2ReaderError(msg)
-        storage = Sqlite3Reader(path) if path.suffix == ".db3" else McapReader(path)
+        storage = CountingSqlite3Reader(path) if path.suffix == ".db3" else McapReader(path)
         storage.open()
         stack.callback(storage.close)
         self.storages.append(storage)

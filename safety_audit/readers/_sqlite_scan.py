@@ -26,12 +26,22 @@ from pathlib import Path
 import apsw
 import numpy as np
 import numpy.typing as npt
+from rosbags.interfaces import (
+    Connection,
+    ConnectionExtRosbag2,
+    MessageDefinition,
+    MessageDefinitionFormat,
+)
+from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+from rosbags.rosbag2.metadata import ReaderMetadata, parse_qos
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from safety_audit.readers._bag2_metadata import MetadataError, parse_bounded, read_metadata
 
 __all__ = [
     "Bag2",
     "Bag2Error",
+    "CountingSqlite3Reader",
     "RowBatch",
     "Storage",
     "iter_rows",
@@ -363,3 +373,99 @@ def _qos_problem(text: str) -> str | None:
     if value is not None and not isinstance(value, list):
         return "is not a list of QoS profiles"
     return None
+
+
+_COUNTED = (
+    "FROM topics LEFT JOIN (SELECT topic_id, count(id) AS n FROM messages GROUP BY topic_id) "
+    "AS counted ON topics.id == counted.topic_id GROUP BY topics.id ORDER BY topics.id"
+)
+"""rosbags' per-topic counts, the messages grouped once instead of joined to each topic.
+
+rosbags joins ``topics`` to ``messages`` on ``topic_id``, which no index covers: sqlite builds
+an automatic index over the whole table first (0.6 s of CPU for the 1-hour benchmark bag, the
+largest cost of opening it). Grouping the messages by topic id and joining the few groups
+counts the same rows (``count(id)``, grouped and compared as rosbags' join compares them) in
+half the time.
+"""
+
+
+class CountingSqlite3Reader(Sqlite3Reader):
+    """rosbags' sqlite3 storage reader, its per-topic message counts found in one pass.
+
+    Its connections and metadata are those of :class:`rosbags.rosbag2.storage_sqlite3.
+    Sqlite3Reader` field for field (tests/readers/test_sqlite_counts.py compares them); only the
+    query that counts each topic's messages differs (see ``_COUNTED``). The schema detection,
+    message definitions, QoS parsing and time span are rosbags' own steps, in its order.
+    """
+
+    def _open(self) -> None:
+        conn = apsw.Connection(
+            f"file:{self.path}?immutable=1",
+            flags=apsw.SQLITE_OPEN_READONLY | apsw.SQLITE_OPEN_URI,
+        )
+        try:
+            self._read(conn)
+        finally:
+            conn.close()
+
+    def _read(self, conn: apsw.Connection) -> None:
+        row = conn.execute(
+            "SELECT count(*) FROM sqlite_master "
+            "WHERE type='table' AND name IN ('messages', 'topics')"
+        ).fetchone()
+        if row is None or row[0] != 2:
+            msg = f"Cannot open database {self.path} or database missing tables."
+            raise Ros2ReaderError(msg)
+        if conn.execute("PRAGMA table_info(schema)").fetchall():
+            found = conn.execute("SELECT schema_version FROM schema").fetchone()
+            schema = found[0] if found is not None else -1
+        elif any(x[1] == "offered_qos_profiles" for x in conn.execute("PRAGMA table_info(topics)")):
+            schema = 2
+        else:
+            schema = 1
+        msgtypes: list[dict[str, str]] = []
+        if schema >= 4:
+            msgtypes = [
+                {"name": x[0], "encoding": x[1], "msgdef": x[2], "digest": x[3]}
+                for x in conn.execute(
+                    "SELECT topic_type, encoding, encoded_message_definition,"
+                    " type_description_hash FROM message_definitions ORDER BY id"
+                )
+            ]
+        formats = {"ros2msg": MessageDefinitionFormat.MSG, "ros2idl": MessageDefinitionFormat.IDL}
+
+        def msgdef(name: str) -> MessageDefinition:
+            if found := next((x for x in msgtypes if x["name"] == name), None):
+                return MessageDefinition(formats[found["encoding"]], found["msgdef"])
+            return MessageDefinition(MessageDefinitionFormat.NONE, "")
+
+        columns = "serialization_format"
+        if schema >= 2:
+            columns += ", offered_qos_profiles"
+        if schema >= 4:
+            columns += ", type_description_hash"
+        query = f"SELECT topics.id, name, type, coalesce(sum(counted.n), 0), {columns} {_COUNTED}"
+        connections = []
+        for cid, topic, msgtype, msgcount, fmt, *rest in conn.execute(query):
+            qos = parse_qos(rest[0]) if schema >= 2 else []
+            digest = rest[1] if schema >= 4 else ""
+            ext = ConnectionExtRosbag2(fmt, qos)
+            connections.append(
+                Connection(cid, topic, msgtype, msgdef(msgtype), digest, msgcount, ext, self)
+            )
+        ((start, end, count),) = conn.execute(
+            "SELECT MIN(timestamp), MAX(timestamp) + 1, COUNT(*) FROM messages"
+        )
+        self.schema = schema
+        self.msgtypes = msgtypes
+        self.connections = connections
+        self.metadata = ReaderMetadata(
+            end - start if start is not None and end is not None else 0,
+            start if start is not None else 2**63 - 1,
+            end if end is not None else 0,
+            count,
+            None,
+            None,
+            None,
+            None,
+        )
