@@ -31,6 +31,7 @@ from pathlib import Path
 from tempfile import TemporaryDirectory
 from typing import TYPE_CHECKING
 
+import apsw
 import zstandard
 from rosbags.interfaces import (
     Connection,
@@ -338,9 +339,13 @@ class Directory:
         raise NotImplementedError
 
     def _open_storage(
-        self, file: Path, stack: ExitStack, *, compressed: bool
+        self, file: Path, stack: ExitStack, *, compressed: bool, per_topic: bool = True
     ) -> Sqlite3Reader | McapReader:
-        """Open one storage file (decompressing it first when ``compressed``)."""
+        """Open one storage file (decompressing it first when ``compressed``).
+
+        An sqlite file's messages are counted per topic only when ``per_topic`` (see
+        :class:`~._sqlite_scan.CountingSqlite3Reader`).
+        """
         path = file
         if compressed:
             if self._unpacked is None:
@@ -360,7 +365,11 @@ class Directory:
             if problem is not None:
                 msg = f"storage file {file.name}: {problem}"
                 raise Ros2ReaderError(msg)
-        storage = CountingSqlite3Reader(path) if path.suffix == ".db3" else McapReader(path)
+        storage: Sqlite3Reader | McapReader = (
+            CountingSqlite3Reader(path, per_topic=per_topic)
+            if path.suffix == ".db3"
+            else McapReader(path)
+        )
         storage.open()
         stack.callback(storage.close)
         self.storages.append(storage)
@@ -449,8 +458,13 @@ class _MetadataDirectory(Directory):
             )
             msg = f"storage files listed in metadata.yaml are missing: {shown}"
             raise Ros2ReaderError(msg)
+        # Each topic's count in metadata.yaml is the one used (and checked against what is read),
+        # so sqlite counts them only for a topic without one (a pass over every message).
+        per_topic = any(topic.message_count is None for topic in meta.topics)
         for file in self.paths:
-            storage = self._open_storage(file, stack, compressed=meta.compression_mode == "file")
+            storage = self._open_storage(
+                file, stack, compressed=meta.compression_mode == "file", per_topic=per_topic
+            )
             self._compressed.append(meta.compression_mode == "message")
             if meta.storage_identifier == "sqlite3" and not isinstance(storage, Sqlite3Reader):
                 msg = f"storage file {file.name} is not sqlite3, as metadata.yaml says"
@@ -507,14 +521,20 @@ class _MetadataDirectory(Directory):
         for path, storage in zip(self.paths, self.storages, strict=True):
             if not isinstance(storage, Sqlite3Reader) or storage.dbconn is None:
                 continue
-            joined = sum(c.msgcount for c in storage.connections)
             total = storage.metadata.message_count
-            if type(total) is not int or total <= joined:
+            if type(total) is not int or not total:
+                continue
+            counted = not isinstance(storage, CountingSqlite3Reader) or storage.counted
+            if counted and total <= sum(c.msgcount for c in storage.connections):
                 continue  # the usual case, known without another pass over the table
-            row = storage.dbconn.execute(
-                "SELECT count(*) FROM messages WHERE topic_id NOT IN (SELECT id FROM topics) "
-                "OR topic_id IS NULL"
-            ).fetchone()
+            try:
+                row = storage.dbconn.execute(
+                    "SELECT count(*) FROM messages WHERE topic_id NOT IN (SELECT id FROM topics) "
+                    "OR topic_id IS NULL"
+                ).fetchone()
+            except apsw.Error as err:  # as counting the rows at opening would have failed
+                msg = f"Cannot open database {storage.path}: {err}"
+                raise Ros2ReaderError(msg) from err
             foreign = int(row[0]) if row else 0
             if foreign:
                 rows = "message names" if foreign == 1 else "messages name"

@@ -390,13 +390,24 @@ half the time.
 
 
 class CountingSqlite3Reader(Sqlite3Reader):
-    """rosbags' sqlite3 storage reader, its per-topic message counts found in one pass.
+    """rosbags' sqlite3 storage reader, its per-topic message counts found in one pass, or none.
 
     Its connections and metadata are those of :class:`rosbags.rosbag2.storage_sqlite3.
     Sqlite3Reader` field for field (tests/readers/test_sqlite_counts.py compares them); only the
     query that counts each topic's messages differs (see ``_COUNTED``). The schema detection,
     message definitions, QoS parsing and time span are rosbags' own steps, in its order.
+
+    Args:
+        path: The ``.db3`` file.
+        per_topic: Count each topic's messages (a pass over the whole table). False when
+            ``metadata.yaml`` gives every topic's count: each connection's ``msgcount`` is then
+            0 and :attr:`counted` False, and nothing may read them; the file's total (its
+            ``metadata.message_count``, through the timestamp index) is still counted.
     """
+
+    def __init__(self, path: Path, *, per_topic: bool = True) -> None:
+        super().__init__(path)
+        self.counted = per_topic
 
     def _open(self) -> None:
         conn = apsw.Connection(
@@ -445,6 +456,9 @@ class CountingSqlite3Reader(Sqlite3Reader):
         if schema >= 4:
             columns += ", type_description_hash"
         query = f"SELECT topics.id, name, type, coalesce(sum(counted.n), 0), {columns} {_COUNTED}"
+        if not self.counted:  # the same rows, their columns checked as counting them would
+            conn.execute("SELECT id, topic_id FROM messages LIMIT 0").fetchall()
+            query = f"SELECT id, name, type, 0, {columns} FROM topics GROUP BY id ORDER BY id"
         connections = []
         for cid, topic, msgtype, msgcount, fmt, *rest in conn.execute(query):
             qos = parse_qos(rest[0]) if schema >= 2 else []

@@ -19,11 +19,15 @@ import pytest
 from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
+from safety_audit.readers import open_log
+from safety_audit.readers._bag2_metadata import read_metadata
 from safety_audit.readers._sqlite_scan import CountingSqlite3Reader
 
+from .conftest import write_ros2, zarco_recs
 
-def _opened(cls: type[Sqlite3Reader], path: Path) -> tuple[Any, ...]:
-    reader = cls(path)
+
+def _opened(cls: type[Sqlite3Reader], path: Path, **kwargs: bool) -> tuple[Any, ...]:
+    reader = cls(path, **kwargs)
     try:
         reader.open()
     except ReaderError as err:
@@ -39,7 +43,15 @@ def _opened(cls: type[Sqlite3Reader], path: Path) -> tuple[Any, ...]:
 
 def _assert_same(path: Path) -> tuple[Any, ...]:
     ours = _opened(CountingSqlite3Reader, path)
-    assert ours == _opened(Sqlite3Reader, path)
+    theirs = _opened(Sqlite3Reader, path)
+    assert ours == theirs
+    # Without per-topic counts: the same connections with a count of 0, the same metadata.
+    uncounted = _opened(CountingSqlite3Reader, path, per_topic=False)
+    if theirs[0] == "ok":
+        conns = [c._replace(msgcount=0) for c in theirs[3]]
+        assert uncounted == (*theirs[:3], conns, theirs[4])
+    else:
+        assert uncounted[0] != "ok"
     return ours
 
 
@@ -124,3 +136,49 @@ def test_counts_match_rosbags_on_damaged_copies(tmp_path: Path, realdata: Path) 
         path = tmp_path / f"cut{share}.db3"
         path.write_bytes(data[: int(len(data) * share)])
         _assert_same(path)
+
+
+def _counts_in_metadata(bag: Path) -> dict[str, int]:
+    with open_log(bag) as source:
+        return {topic: count for topic, (_, count) in source.topics.items()}
+
+
+def test_a_bag_with_metadata_counts_opens_without_counting_and_keeps_its_records(
+    tmp_path: Path,
+) -> None:
+    """metadata.yaml gives every count: none is counted, foreign rows are still noted."""
+    bag = write_ros2(tmp_path / "bag", zarco_recs(1.0))
+    db3 = next(bag.glob("*.db3"))
+    declared = _counts_in_metadata(bag)
+    opened: list[bool] = []
+    original = CountingSqlite3Reader.__init__
+
+    def spy(self: CountingSqlite3Reader, path: Path, *, per_topic: bool = True) -> None:
+        opened.append(per_topic)
+        original(self, path, per_topic=per_topic)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(CountingSqlite3Reader, "__init__", spy)
+        assert _counts_in_metadata(bag) == declared
+    assert opened == [False]
+    db = sqlite3.connect(db3)
+    db.execute("UPDATE messages SET topic_id = 999 WHERE rowid % 7 = 0")
+    foreign = db.execute("SELECT count(*) FROM messages WHERE topic_id = 999").fetchone()[0]
+    db.commit()
+    db.close()
+    with open_log(bag) as source:
+        assert {t: c for t, (_, c) in source.topics.items()} == declared  # metadata's counts
+        details = " | ".join(i.detail for i in source.integrity)
+    assert f"{foreign} messages name a topic id its topics table does not hold" in details
+
+
+def test_a_topic_without_a_count_in_metadata_is_counted_in_the_storage(tmp_path: Path) -> None:
+    bag = write_ros2(tmp_path / "bag", zarco_recs(1.0))
+    declared = _counts_in_metadata(bag)
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    first = text.index("- message_count: ")
+    end = text.index("\n", first)
+    meta.write_text(text[:first] + "- " + text[end:].lstrip("\n").lstrip())
+    assert [t.message_count is None for t in read_metadata(bag).topics].count(True) == 1
+    assert _counts_in_metadata(bag) == declared  # counted by sqlite instead
