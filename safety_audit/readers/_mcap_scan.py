@@ -236,19 +236,23 @@ def _index_chunk(
     length: Int64Array = declared.astype(np.int64)
     channel = head["channel"]
     log_raw = head["log_time"]
-    rows: dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]] = {}
-    for cid, first, stop in spans:
-        if (channel[first:stop] != cid).any():
-            raise ScanError("message record of another channel")
-        if cid in wanted:
-            if (log_raw[first:stop] >= np.uint64(1 << 63)).any():
-                raise ScanError("log time beyond int64")
-            rows[cid] = (
-                off[first:stop],
-                off[first:stop] + _RECORD_HEAD + _MESSAGE_FIXED,
-                length[first:stop] - _MESSAGE_FIXED,
-                log_raw[first:stop].astype(np.int64),
-            )
+    # Each record's channel against the one its index entry lists, and the wanted channels'
+    # log times, each in one pass over the chunk rather than one per channel.
+    counts = [stop - first for _, first, stop in spans]
+    listed = np.repeat(np.array([cid for cid, _, _ in spans], dtype=np.int64), counts)
+    if (channel != listed).any():
+        raise ScanError("message record of another channel")
+    kept = np.repeat(np.array([cid in wanted for cid, _, _ in spans], dtype=np.bool_), counts)
+    if ((log_raw >= np.uint64(1 << 63)) & kept).any():
+        raise ScanError("log time beyond int64")
+    payload = off + (_RECORD_HEAD + _MESSAGE_FIXED)
+    sizes = length - _MESSAGE_FIXED
+    log_ns = log_raw.astype(np.int64)  # wrapped only on channels not kept, never returned
+    rows = {
+        cid: (off[first:stop], payload[first:stop], sizes[first:stop], log_ns[first:stop])
+        for cid, first, stop in spans
+        if cid in wanted
+    }
     # The records in the order of their starts: they are disjoint exactly when each ends at
     # most where the next starts (every length is positive, so a start listed twice overlaps).
     # One sort, and none when the index lists the records in file order (the usual case).
