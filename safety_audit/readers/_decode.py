@@ -14,6 +14,8 @@ import contextvars
 import io
 import json
 import re
+import struct
+import weakref
 from collections.abc import Callable, Iterator
 from functools import lru_cache
 from typing import TYPE_CHECKING, Literal, Protocol, cast
@@ -25,6 +27,8 @@ try:  # the standard library's zstd (Python 3.14), or its backport (a dependency
     from compression import zstd as _zstd  # type: ignore[import-not-found,unused-ignore]
 except ImportError:  # pragma: no cover - depends on the Python version
     from backports import zstd as _zstd  # type: ignore[no-redef,unused-ignore]
+from rosbags.serde import SerdeError
+from rosbags.serde.cdr import generate_deserialize_cdr
 from rosbags.typesys import (
     Stores,
     TypesysError,
@@ -32,6 +36,7 @@ from rosbags.typesys import (
     get_types_from_msg,
     get_typestore,
 )
+from rosbags.typesys.base import normalize_fieldname
 from rosbags.typesys.store import Typestore
 
 from safety_audit.errors import ConfigError, one_line
@@ -550,11 +555,91 @@ class TypeRegistry:
         return self._shared
 
 
+class _CdrMsgdef:
+    """What rosbags' generated CDR deserialisers read of a type's ``Msgdef``, made on demand."""
+
+    __slots__ = ("_be", "_le", "_store", "cls", "fields")
+
+    def __init__(self, store: _CdrStore, msgtype: str) -> None:
+        self._store = store
+        self.fields = [
+            (normalize_fieldname(name), desc) for name, desc in store.fielddefs[msgtype][1]
+        ]
+        self.cls = store.types[msgtype]
+        self._le: Callable[..., tuple[object, int]] | None = None
+        self._be: Callable[..., tuple[object, int]] | None = None
+
+    @property
+    def deserialize_cdr_le(self) -> Callable[..., tuple[object, int]]:
+        if self._le is None:
+            self._le = generate_deserialize_cdr(self.fields, self._store, "le")  # type: ignore[arg-type]
+        return self._le
+
+    @property
+    def deserialize_cdr_be(self) -> Callable[..., tuple[object, int]]:
+        if self._be is None:
+            self._be = generate_deserialize_cdr(self.fields, self._store, "be")  # type: ignore[arg-type]
+        return self._be
+
+
+class _CdrStore:
+    """A typestore's CDR deserialisers alone, generated per type as a message needs them.
+
+    ``Typestore.deserialize_cdr`` builds a type's whole ``Msgdef`` on first use: seventeen
+    generated functions (CDR and ROS 1 sizes, serialisers both ways, conversions), each for the
+    type and every type it nests, where decoding needs one; that was a fifth of a 1-hour MCAP
+    audit's decoding thread (the fast path's spot-check decodes a few messages of every
+    type). The deserialiser generated here is rosbags' own (``generate_deserialize_cdr``, the
+    same code for the same fields) and :meth:`deserialize` is ``Typestore.deserialize_cdr``
+    step for step, its errors included (tests/readers/test_cdr_decoder.py compares them).
+    """
+
+    def __init__(self, store: Typestore) -> None:
+        self.fielddefs = store.fielddefs
+        self.types = store.types
+        self.max_sequence_length = store.max_sequence_length
+        self._defs: dict[str, _CdrMsgdef] = {}
+
+    def get_msgdef(self, msgtype: str) -> _CdrMsgdef:
+        found = self._defs.get(msgtype)
+        if found is None:
+            found = self._defs[msgtype] = _CdrMsgdef(self, msgtype)
+        return found
+
+    def deserialize(self, rawdata: bytes | memoryview, typename: str) -> object:
+        if len(rawdata) < 4 or bytes(rawdata[:2]) not in {b"\x00\x00", b"\x00\x01"}:
+            msg = "Invalid or unsupported CDR encapsulation."
+            raise SerdeError(msg)
+        little_endian = bool(rawdata[1])
+        msgdef = self.get_msgdef(typename)
+        func = msgdef.deserialize_cdr_le if little_endian else msgdef.deserialize_cdr_be
+        try:
+            message, pos = func(rawdata[4:], 0, msgdef.cls, self)
+        except (struct.error, UnicodeDecodeError, ValueError) as exc:
+            msg = f"Could not deserialize {typename!r}: {exc}"
+            raise SerdeError(msg) from exc
+        if pos + 4 + 3 < len(rawdata):
+            msg = f"CDR message size mismatch for {typename!r}."
+            raise SerdeError(msg)
+        return message
+
+
+_CDR_STORES: weakref.WeakKeyDictionary[Typestore, _CdrStore] = weakref.WeakKeyDictionary()
+
+
 def cdr_decoder(store: Typestore, msgtype: str) -> Decoder:
-    """Return a decoder of CDR payloads (ROS 2)."""
+    """Return a decoder of CDR payloads (ROS 2): ``store.deserialize_cdr``, generating less.
+
+    The deserialisers of one store are shared by every decoder made from it (see
+    :class:`_CdrStore`).
+    """
+    lean = _CDR_STORES.get(store)
+    if lean is None:
+        lean = _CDR_STORES[store] = _CdrStore(store)
+    deserialize = lean.deserialize
 
     def decode(data: bytes) -> object:
-        return store.deserialize_cdr(data, msgtype)
+        return deserialize(data, msgtype)
 
     return decode
 

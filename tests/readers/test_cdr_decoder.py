@@ -1,0 +1,180 @@
+"""The library path's CDR decoder is rosbags' ``Typestore.deserialize_cdr``, message for message.
+
+``cdr_decoder`` generates only the deserialisers a message needs (see ``_CdrStore``); what it
+returns, and what it raises, must be what ``deserialize_cdr`` of the same store returns and
+raises: compared field for field on every ROS 2 MCAP of ../shared/realdata (the conformance
+suite's included), on the Zarco types in both byte orders, and on damaged payloads of each
+(cut, a byte changed, bytes appended, another encapsulation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rosbags.typesys.store import Typestore
+
+from safety_audit.readers import _fast, extract_signals
+from safety_audit.readers._decode import TypeRegistry, cdr_decoder
+from safety_audit.readers._fastcdr import MessageLayout
+
+from .conftest import ZARCO, write_mcap, write_ros2, zarco_recs
+from .test_fast_path import assert_same
+
+_PER_CHANNEL = 5
+
+
+def _same(a: object, b: object) -> bool:
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray)
+        return a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+    if isinstance(a, float):
+        assert isinstance(b, float)
+        return a == b or (math.isnan(a) and math.isnan(b))
+    if isinstance(a, list | tuple):
+        assert isinstance(b, list | tuple)
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        return all(_same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+    return a == b
+
+
+def _outcome(decode: object, data: bytes) -> tuple[str, object]:
+    assert callable(decode)
+    try:
+        return ("ok", decode(data))
+    except Exception as err:
+        return (type(err).__name__, str(err))
+
+
+def _assert_same_outcome(store: Typestore, msgtype: str, data: bytes) -> None:
+    ours = _outcome(cdr_decoder(store, msgtype), data)
+    theirs = _outcome(lambda d: store.deserialize_cdr(d, msgtype), data)
+    assert ours[0] == theirs[0], (msgtype, ours, theirs)
+    assert _same(ours[1], theirs[1]), (msgtype, ours, theirs)
+
+
+def _damaged(rng: random.Random, data: bytes) -> Iterator[bytes]:
+    yield data[: rng.randrange(len(data) + 1)]
+    if data:
+        at = rng.randrange(len(data))
+        yield data[:at] + bytes([data[at] ^ (1 << rng.randrange(8))]) + data[at + 1 :]
+    yield data + bytes(rng.randrange(256) for _ in range(rng.randint(1, 12)))
+    yield b"\x00\x00" + data[2:]
+    yield b"\x00\x02" + data[2:]
+
+
+def _samples(path: Path) -> list[tuple[str, str, str, bytes]]:
+    """(type, format, definition, payload) of up to ``_PER_CHANNEL`` CDR messages a channel."""
+    out: list[tuple[str, str, str, bytes]] = []
+    seen: dict[int, int] = {}
+    with path.open("rb") as stream:
+        try:
+            for schema, channel, message in make_reader(stream).iter_messages():
+                if schema is None or channel.message_encoding != "cdr":
+                    continue
+                fmt = {"ros2msg": "msg", "ros2idl": "idl"}.get(schema.encoding)
+                if fmt is None or seen.get(channel.id, 0) >= _PER_CHANNEL:
+                    continue
+                seen[channel.id] = seen.get(channel.id, 0) + 1
+                text = schema.data.decode(errors="replace")
+                out.append((schema.name, fmt, text, bytes(message.data)))
+        except Exception:  # a damaged file of the suite: what was read before it is enough
+            pass
+    return out
+
+
+def _check_file(path: Path, rng: random.Random) -> int:
+    registry = TypeRegistry()
+    checked = 0
+    for msgtype, fmt, text, data in _samples(path):
+        try:
+            store = registry.store_for(msgtype, fmt, text)  # type: ignore[arg-type]
+        except Exception:
+            continue  # not a definition rosbags reads: neither decoder is made
+        _assert_same_outcome(store, msgtype, data)
+        for bad in _damaged(rng, data):
+            _assert_same_outcome(store, msgtype, bad)
+        checked += 1
+    return checked
+
+
+def test_realdata_mcap_payloads_decode_as_rosbags_decodes_them(realdata: Path) -> None:
+    rng = random.Random(17)
+    paths = sorted(realdata.glob("**/*.mcap"))
+    assert paths
+    assert sum(_check_file(path, rng) for path in paths) > 100
+
+
+def test_zarco_payloads_in_both_byte_orders(tmp_path: Path) -> None:
+    rng = random.Random(3)
+    path = write_mcap(tmp_path / "z.mcap", zarco_recs(2.0))
+    assert _check_file(path, rng) > 0
+    registry = TypeRegistry()
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        for schema, _, message in reader.iter_messages():
+            assert schema is not None
+            store = registry.store_for(schema.name, "msg", schema.data.decode())
+            decoded = store.deserialize_cdr(bytes(message.data), schema.name)
+            big = bytes(store.serialize_cdr(decoded, schema.name, little_endian=False))
+            _assert_same_outcome(store, schema.name, big)
+            for bad in _damaged(rng, big):
+                _assert_same_outcome(store, schema.name, bad)
+
+
+def test_a_store_shares_its_deserialisers_between_decoders(tmp_path: Path) -> None:
+    path = write_mcap(tmp_path / "z.mcap", zarco_recs(0.5))
+    registry = TypeRegistry()
+    with path.open("rb") as stream:
+        schema, _, message = next(iter(make_reader(stream).iter_messages()))
+    assert schema is not None
+    store = registry.store_for(schema.name, "msg", schema.data.decode())
+    first, second = cdr_decoder(store, schema.name), cdr_decoder(store, schema.name)
+    assert _same(first(bytes(message.data)), second(bytes(message.data)))
+    assert not store.cache  # rosbags' own Msgdef (every serialiser) was never built
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "ros2"])
+def test_the_spot_check_still_catches_a_fast_decoder_that_disagrees(
+    tmp_path: Path, fmt: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A fast decoding off by one in a field: the library path's rows, as if never fast."""
+    recs = zarco_recs(3.0)
+    path = (
+        write_mcap(tmp_path / "z.mcap", recs)
+        if fmt == "mcap"
+        else write_ros2(tmp_path / "bag", recs)
+    )
+    slow = extract_signals(path, ZARCO, fast=False, progress=False)
+    assert_same(extract_signals(path, ZARCO, progress=False), slow)
+    decode = MessageLayout.decode
+    rejected: list[str] = []
+
+    def off_by_one(self: MessageLayout, buf: Any, starts: Any, sizes: Any) -> Any:
+        decoded = decode(self, buf, starts, sizes)
+        if decoded is not None and decoded.columns and decoded.columns[0].dtype == np.float64:
+            decoded.columns[0][-1] += 1.0  # the batch's last row: the one the check samples
+        return decoded
+
+    finish = _fast._Topic.finish
+
+    def spy(self: Any, source: Any) -> Any:
+        rows = finish(self, source)
+        if rows is None:
+            rejected.append(self.topic)
+        return rows
+
+    monkeypatch.setattr(MessageLayout, "decode", off_by_one)
+    monkeypatch.setattr(_fast._Topic, "finish", spy)
+    assert_same(extract_signals(path, ZARCO, progress=False), slow)
+    assert rejected  # each topic with a float column fell back to the library
