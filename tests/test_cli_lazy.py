@@ -259,11 +259,6 @@ def test_audit_json_loads_only_what_it_uses(tmp_path: Path, extra: list[str]) ->
     assert loaded == []
 
 
-@pytest.mark.xfail(
-    reason="readers/_fast.py imports readers/_rosbag (rosbags.rosbag2, sqlite3, apsw, "
-    "importlib.metadata: about 0.1 s) at its top; an MCAP file never needs them",
-    strict=True,
-)
 def test_an_mcap_audit_loads_no_rosbag_reader(tmp_path: Path) -> None:
     """The rosbag readers are the ROS bags' alone: an MCAP audit should not load them."""
     recording = PACKAGE.parents[1] / "sample_logs" / "zarco_nominal.mcap"

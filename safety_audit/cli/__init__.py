@@ -134,7 +134,7 @@ COMMANDS: dict[str, LazyCommand] = {
     ),
     "profile": LazyCommand(
         "safety_audit.cli.profile:profile",
-        "Check a robot profile, and explain what its scores and thresholds can do.",
+        "Check a robot profile, explain what its thresholds can do, and what it catches.",
     ),
     "replay": LazyCommand(
         "safety_audit.cli.replay:replay",

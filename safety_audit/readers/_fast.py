@@ -28,7 +28,7 @@ import struct
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -46,10 +46,11 @@ from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._mcap_scan import ScanError, scan_chunks
 from safety_audit.readers._progress import Progress
 from safety_audit.readers._ros1_scan import Bag1Error, iter_groups, open_bag1
-from safety_audit.readers._rosbag import BagSource
 from safety_audit.readers._source import LogSource, MessageDecodeError
-from safety_audit.readers._sqlite_scan import Bag2Error, iter_rows, open_bag2
 from safety_audit.readers._types import IntegrityKind, RawMessage
+
+if TYPE_CHECKING:  # the bag readers (rosbags.rosbag2, apsw) load only for a bag
+    from safety_audit.readers._rosbag import BagSource
 
 __all__ = ["Request", "TopicRows", "file_log_times", "read_fast"]
 
@@ -364,11 +365,21 @@ def read_fast(
         return {}  # damage found on opening: the library path reads and reports it
     if isinstance(source, McapSource):
         return _read_mcap(source, requests, progress)
-    if isinstance(source, BagSource) and source.format == "ros2":
-        return _read_ros2(source, requests, progress)
-    if isinstance(source, BagSource) and source.format == "ros1":
-        return _read_ros1(source, requests, progress)
+    bag = _bag_source(source)
+    if bag is not None and bag.format == "ros2":
+        return _read_ros2(bag, requests, progress)
+    if bag is not None and bag.format == "ros1":
+        return _read_ros1(bag, requests, progress)
     return {}
+
+
+def _bag_source(source: LogSource) -> BagSource | None:
+    """``source`` as a ROS bag's, or None; an MCAP file never loads the bag readers."""
+    if isinstance(source, McapSource):
+        return None
+    from safety_audit.readers._rosbag import BagSource  # noqa: PLC0415
+
+    return source if isinstance(source, BagSource) else None
 
 
 def file_log_times(source: LogSource, topics: Collection[str]) -> dict[str, Int64Array]:
@@ -386,8 +397,9 @@ def file_log_times(source: LogSource, topics: Collection[str]) -> dict[str, Int6
     try:
         if isinstance(source, McapSource):
             return _mcap_file_order(source, wanted_topics)
-        if isinstance(source, BagSource) and source.format == "ros1":
-            return _ros1_file_order(source, wanted_topics)
+        bag = _bag_source(source)
+        if bag is not None and bag.format == "ros1":
+            return _ros1_file_order(bag, wanted_topics)
     except (ScanError, Bag1Error, OSError):
         return {}
     return {}
@@ -591,6 +603,8 @@ def _read_mcap(
 def _read_ros2(
     source: BagSource, requests: Mapping[str, Request], progress: Progress
 ) -> dict[str, TopicRows]:
+    from safety_audit.readers._sqlite_scan import Bag2Error, iter_rows, open_bag2  # noqa: PLC0415
+
     folder = source.path
     if not (folder / "metadata.yaml").is_file():
         # A lone storage file, or a directory without metadata.yaml that the library path
