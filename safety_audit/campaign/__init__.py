@@ -22,6 +22,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
 from safety_audit.batch import run_batch
 from safety_audit.campaign._expect import (
     EXPECTATIONS,
@@ -31,7 +35,16 @@ from safety_audit.campaign._expect import (
     known_rules,
 )
 from safety_audit.campaign._judge import SLACK_S, Outcome, judge
-from safety_audit.campaign._plan import Expected, Probe, Unplanned, Unseen, plan_probes
+from safety_audit.campaign._plan import (
+    Expected,
+    Gate,
+    Motion,
+    Probe,
+    Unplanned,
+    Unseen,
+    moving_spans,
+    plan_probes,
+)
 from safety_audit.detectors import FaultRecord
 from safety_audit.errors import (
     ConfigError,
@@ -42,7 +55,7 @@ from safety_audit.errors import (
 )
 from safety_audit.inject import inject, truth_path
 from safety_audit.outputs import write_text
-from safety_audit.pipeline import audit
+from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import Profile
 from safety_audit.readers import IntegrityKind, TypesArg, open_log, resolve_types
 
@@ -56,6 +69,8 @@ __all__ = [
     "Coverage",
     "Expectation",
     "Expected",
+    "Gate",
+    "Motion",
     "Outcome",
     "Probe",
     "ProbeResult",
@@ -63,6 +78,7 @@ __all__ = [
     "Unseen",
     "expectation",
     "known_rules",
+    "moving_spans",
     "plan_campaign",
     "plan_probes",
     "run_campaign",
@@ -242,6 +258,8 @@ class CampaignPlan:
         probes: Every probe, in plan order.
         unplanned: Monitors or kinds no probe tests, with the reason.
         unseen: Signals and fields no primitive reads.
+        motion: Per background, the references of the gated monitors as it has them (times
+            since its start). [s]
     """
 
     backgrounds: tuple[Background, ...]
@@ -249,6 +267,33 @@ class CampaignPlan:
     probes: tuple[Probe, ...]
     unplanned: tuple[Unplanned, ...]
     unseen: tuple[Unseen, ...]
+    motion: tuple[Motion, ...] = ()
+
+
+def _references(profile: Profile) -> tuple[tuple[str, str], ...]:
+    """``(signal, column)`` of every gated monitor's reference, in the profile's order."""
+    refs: dict[tuple[str, str], None] = {}
+    for skill_name in profile.skill_order():
+        for prim in profile.skills[skill_name].primitives:
+            for mon in prim.monitors:
+                if "reference" in mon.refs and "min_motion" in mon.params:
+                    refs[mon.refs["reference"]] = None
+    return tuple(refs)
+
+
+def _motion(result: AuditResult, refs: Sequence[tuple[str, str]]) -> Motion:
+    """The references as the recording has them; a derived column (not a field) is left out."""
+    out: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]] = {}
+    t0 = result.recording.start_ns
+    for signal, column in refs:
+        frame = result.signals.frames.get(signal)
+        if frame is None:  # no topic: no motion to judge under
+            out[f"{signal}.{column}"] = (np.zeros(0), np.zeros(0))
+        elif column in frame:
+            t = (frame.index.to_numpy(dtype=np.int64) - t0) / 1e9
+            v = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=np.float64)
+            out[f"{signal}.{column}"] = (np.asarray(t, dtype=np.float64), v)
+    return out
 
 
 def plan_campaign(
@@ -278,6 +323,8 @@ def plan_campaign(
     spans: list[tuple[float, float]] = []
     skill_spans: list[dict[str, tuple[float, float]]] = []
     present: list[frozenset[str]] = []
+    motion: list[Motion] = []
+    refs = _references(profile)
     for path in recordings:
         with open_log(Path(path), types=user) as source:
             damage = [i for i in source.integrity if i.kind in _DAMAGE]
@@ -315,10 +362,16 @@ def plan_campaign(
         baselines.append(base)
         spans.append((0.0, end_s))
         skill_spans.append(_spans(runs, end_s))
+        motion.append(_motion(result, refs))
         say(f"background {Path(path).name}: {end_s:.1f} s, {len(alarms)} false alarm(s)")
-    probes, unplanned, unseen = plan_probes(profile, spans, skill_spans, times, present)
+    probes, unplanned, unseen = plan_probes(profile, spans, skill_spans, times, present, motion)
     return CampaignPlan(
-        tuple(backgrounds), tuple(tuple(b) for b in baselines), probes, unplanned, unseen
+        tuple(backgrounds),
+        tuple(tuple(b) for b in baselines),
+        probes,
+        unplanned,
+        unseen,
+        tuple(motion),
     )
 
 
@@ -433,7 +486,9 @@ def run_campaign(
             )
             results.append(ProbeResult(probe, None, outcomes, (), why))
             continue
-        outcomes, unexpected = judge(probe, doc, baselines[probe.recording])
+        outcomes, unexpected = judge(
+            probe, doc, baselines[probe.recording], plan.motion[probe.recording]
+        )
         results.append(ProbeResult(probe, copies[probe.name], outcomes, unexpected))
     primitives = tuple(
         f"{s}.{p.name}" for s in profile.skill_order() for p in profile.skills[s].primitives

@@ -4,7 +4,8 @@ The audit comes back as the batch's JSON result; its fault records are matched w
 matcher (`safety_audit.sim.compare.window_hits`): a fault on the expected primitive raised from
 the fault's start to its end plus the rule's window and a slack, and not cleared before it
 began. A fault the untouched recording raises too (same rule, raised within half a second) is
-the background's, not the probe's.
+the background's, not the probe's. A gated rule (``frozen``) that did not raise while its
+reference stood still over the fault is said to have judged nothing, not to have missed.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from safety_audit.campaign._plan import Expected, Probe
+from safety_audit.campaign._plan import Expected, Motion, Probe, moving_spans
 from safety_audit.detectors import FaultRecord
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.sim.compare import window_hits
@@ -111,10 +112,40 @@ def _unknown_over(doc: Mapping[str, Any], skill: str, primitive: str, lo: float,
     )
 
 
+def _still(exp: Expected, lo_s: float, hi_s: float, motion: Motion | None) -> str:
+    """Why a gated monitor judged nothing over ``[lo_s, hi_s]``, or ``""`` when it could.
+
+    It could where its reference moved for its window at a stretch somewhere in the fault;
+    ``""`` too when the gate or the reference is not known.
+    """
+    gate = exp.gate
+    if gate is None or motion is None or gate.reference not in motion:
+        return ""
+    t, v = motion[gate.reference]
+    for a, b in moving_spans(t, v, gate):
+        if min(b, hi_s) - max(a, lo_s) >= exp.window_s:
+            return ""
+    return (
+        f"its reference {gate.reference} was still over the fault (|value| under "
+        f"{gate.min_motion:g}, or a gap, within every {exp.window_s:.2f} s): {exp.monitor} "
+        f"({exp.rule}) judges nothing while it is still"
+    )
+
+
 def judge(
-    probe: Probe, doc: Mapping[str, Any], baseline: Sequence[FaultRecord]
+    probe: Probe,
+    doc: Mapping[str, Any],
+    baseline: Sequence[FaultRecord],
+    motion: Motion | None = None,
 ) -> tuple[tuple[Outcome, ...], tuple[str, ...]]:
     """Each expected monitor's outcome, and the faults a control (or nobody) expected.
+
+    Args:
+        probe: The probe.
+        doc: The copy's JSON result.
+        baseline: The untouched recording's faults.
+        motion: The untouched recording's references of gated monitors (times since its
+            start [s]), or None: not known.
 
     Returns:
         The outcomes in the probe's order, and ``skill.primitive/rule`` of every fault in the
@@ -152,6 +183,8 @@ def judge(
                 reason = (reason + "; " if reason else "") + (
                     f"raised by {', '.join(rules)}, not by {exp.monitor}"
                 )
+                still = _still(exp, fault.start_s, fault.end_s, motion)
+                reason += f" ({still})" if still else ""
             outcomes.append(
                 Outcome(exp, status, delay, rules, sources, persistences, truth_persistence, reason)
             )
@@ -168,7 +201,12 @@ def judge(
                 if start_ns <= d.raised_ns <= round(hi * _NS)
             }
         )
-        if elsewhere:
+        still = _still(exp, fault.start_s, fault.end_s, motion)
+        if still:
+            reason = still
+            if elsewhere:
+                reason += f"; raised only elsewhere: {', '.join(elsewhere)[:200]}"
+        elif elsewhere:
             reason = f"raised only elsewhere: {', '.join(elsewhere)[:200]}"
         elif exp.rule == "goto":
             reason = (

@@ -6,13 +6,22 @@ skill runs, for a window its rule can see (the rule's own window and a few secon
 probe is one injected copy: a probe several monitors should see is planned once, and expects
 each. Signals no primitive reads, monitors of a rule key the table does not know, and kinds
 whose size cannot be put in the field's unit are listed with the reason instead.
+
+A gated rule (``frozen``) judges only while its reference moves: its probes are planned where
+the untouched recording's reference moves for the whole fault (`moving_spans`), and listed as
+not planned where it never does for that long.
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
 
 from safety_audit.campaign._expect import (
     CONTROL_KINDS,
@@ -25,13 +34,82 @@ from safety_audit.campaign._expect import (
 from safety_audit.inject import FaultSpec, fault_targets, parse_fault
 from safety_audit.profile import DERIVED_COLUMNS, Profile
 
-__all__ = ["Expected", "Probe", "Unplanned", "Unseen", "plan_probes"]
+__all__ = [
+    "Expected",
+    "Gate",
+    "Motion",
+    "Probe",
+    "Unplanned",
+    "Unseen",
+    "moving_spans",
+    "plan_probes",
+]
 
 _MARGIN_S = 3.0
 """Seconds a fault lasts past its rule's window. [s]"""
 _MIN_DURATION_S = 5.0
 _GOTO_MARGIN_S = 2.0
 """Seconds a GoTo fault lasts past P1 (or P2): a rule whose window is longer misses it. [s]"""
+_GATED_MARGIN_S = 2.0
+"""Seconds a gated rule's fault lasts past its window: the reference must move all along. [s]"""
+_GATED_PAD_S = 0.5
+"""Seconds of motion a gated probe keeps from either end of a moving stretch. [s]"""
+
+_NONE = (np.zeros(0), np.zeros(0))
+
+Motion = Mapping[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]
+"""Per reference (``signal.column``): its sample times since the recording's start [s] and its
+values, as the untouched recording has them."""
+
+
+@dataclass(frozen=True, slots=True)
+class Gate:
+    """The reference a gated rule (``frozen``) judges under: it judges only while it moves.
+
+    Attributes:
+        reference: ``signal.column``.
+        min_motion: Smallest ``|reference|`` that counts as moving, in its unit.
+        max_age_s: Longest gap between two reference samples that still counts as moving;
+            None: no limit. [s]
+    """
+
+    reference: str
+    min_motion: float
+    max_age_s: float | None = None
+
+
+def moving_spans(
+    t_s: npt.NDArray[np.float64], values: npt.NDArray[np.float64], gate: Gate
+) -> list[tuple[float, float]]:
+    """The stretches where the reference moves as the gated rule needs it to.
+
+    A stretch runs from one sample to a later one, every sample from it to the later one with
+    ``|value| >= min_motion`` (a NaN is still) and no gap between two over ``max_age_s``.
+
+    Args:
+        t_s: Sample times, sorted. [s]
+        values: The reference's values.
+        gate: The rule's gate.
+
+    Returns:
+        ``(first, last)`` sample times of each stretch, in order. [s]
+    """
+    t = np.asarray(t_s, dtype=np.float64)
+    moving = np.abs(np.asarray(values, dtype=np.float64)) >= gate.min_motion
+    if not len(t):
+        return []
+    # A gap too long starts a new stretch: mark the sample after it as a break.
+    brk = np.zeros(len(t), dtype=np.bool_)
+    if gate.max_age_s is not None:
+        brk[1:] = np.diff(t) > gate.max_age_s
+    spans: list[tuple[float, float]] = []
+    # Loops over the change points only.
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(np.int8), [0]])) != 0)
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        cuts = [int(a), *(int(i) for i in np.flatnonzero(brk[a + 1 : b]) + a + 1), int(b)]
+        for lo, hi in itertools.pairwise(cuts):
+            spans.append((float(t[lo]), float(t[hi - 1])))
+    return spans
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +124,7 @@ class Expected:
         rule: The rule key (``watchdog``), or ``goto``.
         window_s: The rule's own window: how long it may take to raise. [s]
         permanent_after_s: When an episode this long is permanent; None: never. [s]
+        gate: The reference a gated rule judges under, or None (it always judges).
     """
 
     skill: str
@@ -54,6 +133,7 @@ class Expected:
     rule: str
     window_s: float
     permanent_after_s: float | None = None
+    gate: Gate | None = None
 
     @property
     def target(self) -> str:
@@ -139,6 +219,43 @@ def _times(span: tuple[float, float], count: int, duration_s: float, at_start: b
     return [round(lo + room * (i + 1) / (count + 1), 1) for i in range(count)]
 
 
+def _gated_times(
+    span: tuple[float, float], moving: Sequence[tuple[float, float]], count: int, duration_s: float
+) -> list[float]:
+    """Start times for a gated rule's fault: only where its reference moves all along.
+
+    ``count`` times spread over the parts of ``span`` where a fault of ``duration_s`` lies
+    inside a moving stretch, `_GATED_PAD_S` from its ends; none where no part is long enough.
+    """
+    lo, hi = span
+    pieces = []
+    for a, b in moving:
+        first = max(a, lo) + _GATED_PAD_S
+        last = min(b, hi) - _GATED_PAD_S - duration_s
+        if last >= first + 0.1:  # room for the start's rounding
+            pieces.append((first + 0.05, last - 0.05))
+    total = sum(b - a for a, b in pieces)
+    out = []
+    for i in range(count if pieces else 0):
+        q = total * (i + 1) / (count + 1)
+        for a, b in pieces:
+            if q <= b - a:
+                out.append(round(a + q, 1))
+                break
+            q -= b - a
+    return sorted(set(out))
+
+
+def _gate_of(mon_refs: Mapping[str, tuple[str, str]], params: Mapping[str, float]) -> Gate | None:
+    """The gate of a monitor with a ``reference`` and ``min_motion``, else None."""
+    ref = mon_refs.get("reference")
+    min_motion = params.get("min_motion")
+    if ref is None or min_motion is None:
+        return None
+    max_age = params.get("max_age_s")
+    return Gate(f"{ref[0]}.{ref[1]}", float(min_motion), None if max_age is None else max_age)
+
+
 def _field_of(profile: Profile, signal: str, column: str) -> list[str]:
     """The mapped fields a fault must change for ``column`` to change."""
     fields = profile.signals[signal].fields
@@ -156,6 +273,7 @@ def plan_probes(
     skill_spans: Sequence[dict[str, tuple[float, float]]],
     times: int = 2,
     present: Sequence[frozenset[str]] | None = None,
+    motion: Sequence[Motion] | None = None,
 ) -> tuple[tuple[Probe, ...], tuple[Unplanned, ...], tuple[Unseen, ...]]:
     """Plan every probe of a campaign over its background recordings.
 
@@ -167,6 +285,10 @@ def plan_probes(
         times: Start times per kind, spread over the span.
         present: Per recording, the signals whose topic it has (None: every one); a fault
             is planned only on a recording that has its signal.
+        motion: Per recording, the references of its gated monitors as it has them; a gated
+            monitor's probes go only where its reference moves for the whole fault (a
+            recording with no samples of it gets none). None, or a reference absent from the
+            mapping (a derived column): not known, spread like every other probe.
 
     Returns:
         The probes, the monitors or kinds no probe tests (with the reason), and the signals
@@ -237,13 +359,28 @@ def plan_probes(
                 signal, column = mon.refs[role]
                 period = period_of(profile, signal)
                 window = row.window(mon, period)
+                gate = _gate_of(mon.refs, mon.params)
                 duration = max(_MIN_DURATION_S, window + _MARGIN_S)
+                if gate is not None:  # as short as it may be: the reference moves all along
+                    duration = math.ceil((window + _GATED_MARGIN_S) * 10.0) / 10.0
                 exp = Expected(
-                    skill_name, prim.name, mon.name, mon.rule, window, mon.permanent_after_s
+                    skill_name, prim.name, mon.name, mon.rule, window, mon.permanent_after_s, gate
                 )
+                partner = mon.refs.get("y") if role == "x" else None
                 for kind, params_of in row.kinds.items():
+                    if gate is not None and partner is not None and kind == "stuck":
+                        why = (
+                            f"a stuck holds one field; {partner[0]}.{partner[1]} (y) still "
+                            "moves, so the value is not frozen: the stale probe freezes it whole"
+                        )
+                        unplanned.append(
+                            Unplanned(skill_name, prim.name, mon.name, mon.rule, kind, why)
+                        )
+                        continue
                     if kind in ("dropout", "stale", "stuck") and not column:
                         fields: list[str | None] = [None]
+                    elif kind == "stale" and partner is not None:
+                        fields = [None]  # the whole message repeated: x and y stand still
                     elif not column:
                         # A whole fix: move its latitude (north).
                         fields = list(_field_of(profile, signal, "north_m")) or [None]
@@ -277,11 +414,31 @@ def plan_probes(
                         span = spans_of.get(skill_name)
                         if span is None or not has(index, signal):
                             continue
-                        for t in _times(span, times, duration, False):
+                        ref = motion[index] if motion is not None else {}
+                        if gate is not None and gate.reference in ref:
+                            t_ref, v_ref = ref[gate.reference]
+                            moving = moving_spans(t_ref, v_ref, gate)
+                            starts = _gated_times(span, moving, times, duration)
+                        else:
+                            starts = _times(span, times, duration, False)
+                        for t in starts:
                             add(index, f"{where}:{kind}@{_fmt(t)}+{_fmt(duration)}{extra}", exp)
                             planned = True
                     if not planned:
                         why = "no recording is long enough for the fault's window"
+                        if (
+                            gate is not None
+                            and motion is not None
+                            and any(gate.reference in m for m in motion)
+                        ):
+                            where_ = "this recording" if len(skill_spans) == 1 else "any recording"
+                            why = (
+                                f"the reference {gate.reference} never exceeds "
+                                f"{_fmt(gate.min_motion)} for {_fmt(duration + 2 * _GATED_PAD_S)}"
+                                f" s in {where_}: the rule judges nothing while it is still"
+                            )
+                            if not any(len(m.get(gate.reference, _NONE)[0]) for m in motion):
+                                why = f"no recording has samples of the reference {gate.reference}"
                         if not any(has(i, signal) for i in range(len(skill_spans))):
                             topic = profile.signals[signal].topic
                             why = f"no recording has the topic of {signal} ({topic})"
