@@ -358,3 +358,46 @@ def test_the_mission_heap_is_set_back_after_the_mission(
         ("mallopt", trim, restored[1]),
         ("malloc_trim", 0, 0),
     ]
+
+
+def _links(html: str) -> list[str]:
+    class Links(HTMLParser):
+        def __init__(self) -> None:
+            super().__init__()
+            self.refs: list[str] = []
+
+        def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+            self.refs += [v or "" for k, v in attrs if k == "href"]
+
+    page = Links()
+    page.feed(html)
+    return [r for r in page.refs if not r.startswith("#")]
+
+
+def test_a_batch_without_html_writes_and_links_no_report(tmp_path: Path) -> None:
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    for name in ("a.mcap", "b.mcap"):
+        shutil.copyfile(SAMPLES / "zarco_nominal.mcap", corpus / name)
+    out = tmp_path / "out"
+    first = run_batch([corpus], out, load_profile(), jobs=1, html=False)
+    assert sorted(p.name for p in out.glob("*.html")) == ["index.html"]
+    assert [r.html for r in first.rows] == [None, None]
+    assert [r.json for r in first.rows] == ["a.json", "b.json"]
+    assert all(s.html is None for s in first.suites)
+    links = _links((out / "index.html").read_text(encoding="ascii"))
+    assert "a.json" in links
+    for ref in links:  # the fleet page points at nothing that was not written
+        assert (out / ref).is_file(), ref
+    # Resuming without HTML needs only the JSON results.
+    again = run_batch([corpus], out, load_profile(), jobs=1, resume=True, html=False)
+    assert again.resumed == ("a", "b")
+    assert [r.html for r in again.rows] == [None, None]
+    # The batch's own (with HTML) does not take them as up to date: it writes the reports.
+    full = run_batch([corpus], out, load_profile(), jobs=1, resume=True)
+    assert full.resumed == ()
+    assert [r.html for r in full.rows] == ["a.html", "b.html"]
+    assert (out / "a.html").is_file()
+    # Audited again without HTML, a report of the earlier audit is no longer left beside it.
+    run_batch([corpus], out, load_profile(), jobs=1, html=False)
+    assert sorted(p.name for p in out.glob("*.html")) == ["index.html"]

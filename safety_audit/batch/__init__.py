@@ -129,15 +129,28 @@ class _Work:
         profile: The robot profile (its ``types:`` already read into ``types``).
         budget: Memory budget for reading. [bytes]
         types: The message definitions given, parsed (None: none).
+        html: Render each mission's HTML report.
     """
 
     profile: Profile
     budget: int | None
     types: UserTypes | None
+    html: bool = True
 
     @property
-    def args(self) -> tuple[Profile, int | None] | tuple[Profile, int | None, UserTypes]:
-        """`audit_mission`'s arguments after the mission (the definitions only when given)."""
+    def args(
+        self,
+    ) -> (
+        tuple[Profile, int | None]
+        | tuple[Profile, int | None, UserTypes]
+        | tuple[Profile, int | None, UserTypes | None, bool]
+    ):
+        """`audit_mission`'s arguments after the mission.
+
+        The definitions only when given, ``html`` only when False.
+        """
+        if not self.html:
+            return (self.profile, self.budget, self.types, False)
         if self.types is None:
             return (self.profile, self.budget)
         return (self.profile, self.budget, self.types)
@@ -251,15 +264,18 @@ def _read_own(path: Path) -> bytes:
         return fh.read()
 
 
-def _up_to_date(mission: Mission, out: Path, profile: Profile) -> Mapping[str, Any] | None:
+def _up_to_date(
+    mission: Mission, out: Path, profile: Profile, html: bool = True
+) -> Mapping[str, Any] | None:
     """The mission's existing JSON result, if it and the report match recording and profile.
 
     The JSON must name this mission's own resolved path: an output with the mission's name
     written for another recording (one that had the name in an earlier batch, or another copy
-    of the same bytes) is never taken for it.
+    of the same bytes) is never taken for it. With ``html`` the HTML report must be there too
+    (a batch without HTML wrote none).
     """
     json_path, html_path = out / f"{mission.name}.json", out / f"{mission.name}.html"
-    if not (_regular(json_path) and _regular(html_path)):
+    if not (_regular(json_path) and (_regular(html_path) or not html)):
         return None
     if not _recording_kind(mission.path):  # a FIFO would block the fingerprint
         return None
@@ -314,6 +330,7 @@ def run_batch(
     max_memory_bytes: int | None = None,
     types: TypesArg = None,
     on_result: Callable[[Mapping[str, Any]], None] | None = None,
+    html: bool = True,
 ) -> BatchResult:
     """Audit many recordings in parallel and write each mission's outputs and the summary.
 
@@ -341,6 +358,9 @@ def run_batch(
         on_result: Called here, in the driver, with each mission's JSON result as it is
             written (and each resumed mission's): ``--db`` records them, one writer for the
             whole batch, however many workers ran the audits.
+        html: Write each mission's HTML report (``<mission>.html``). False (an injection
+            campaign's copies): none is written, and neither the fleet page, the rows nor
+            the CI suites link to one; ``resume`` then needs only the JSON result.
 
     Raises:
         ConfigError: The Dask scheduler cannot be reached within `CONNECT_TIMEOUT_S`, or
@@ -354,7 +374,7 @@ def run_batch(
     user = resolve_types(profile.types, types)
     if profile.types:  # read here; the workers get them parsed
         profile = dataclasses.replace(profile, types=())
-    work = _Work(profile, budget, user)
+    work = _Work(profile, budget, user, html)
     out = Path(out_dir)
     found = _found(paths)
     missions = _missions(found)
@@ -370,15 +390,15 @@ def run_batch(
     resumed: list[str] = []
     todo: list[Mission] = []
     for mission in missions:
-        doc = _up_to_date(mission, out, profile) if resume and user is None else None
+        doc = _up_to_date(mission, out, profile, html) if resume and user is None else None
         if doc is None:
             todo.append(mission)
             continue
         resumed.append(mission.name)
-        rows[mission.name] = _row_from_doc(mission, doc)
-        suites[mission.name] = ci_suite(
-            doc, name=mission.name, html=str(out / f"{mission.name}.html")
-        )
+        page = out / f"{mission.name}.html"
+        linked = _regular(page)  # one an earlier batch wrote is still there to link to
+        rows[mission.name] = _row_from_doc(mission, doc, linked)
+        suites[mission.name] = ci_suite(doc, name=mission.name, html=str(page) if linked else None)
         if on_result is not None:
             on_result(doc)
     total = len(missions)
@@ -388,16 +408,26 @@ def run_batch(
 
     def done(output: MissionOutput) -> None:
         mission = output.mission
-        if output.json_text is not None and output.html is not None:
-            write_bytes(out / f"{mission.name}.html", output.html)
+        if output.json_text is not None and (output.html is not None or not html):
+            page = out / f"{mission.name}.html"
+            if output.html is not None:
+                write_bytes(page, output.html)
+            elif _regular(page):  # an earlier batch's report of it: stale now
+                try:
+                    page.unlink()
+                except OSError as err:
+                    msg = f"{page}: could not remove the stale report: {err.strerror or err}"
+                    raise OutputError(msg) from err
             # A file name that is not UTF-8 (a lone surrogate in the path) is escaped as JSON
             # escapes it, not the end of the batch.
             data = output.json_text.encode("utf-8", "backslashreplace")
             write_bytes(out / f"{mission.name}.json", data)
             doc = json.loads(output.json_text)
-            rows[mission.name] = _row_from_doc(mission, doc)
-            html = str(out / f"{mission.name}.html")
-            suites[mission.name] = ci_suite(doc, name=mission.name, html=html)
+            linked = output.html is not None
+            rows[mission.name] = _row_from_doc(mission, doc, linked)
+            suites[mission.name] = ci_suite(
+                doc, name=mission.name, html=str(page) if linked else None
+            )
             if on_result is not None:
                 on_result(doc)
         else:

@@ -2,8 +2,8 @@
 
 :func:`find_missions` resolves every path so that one file is one mission however it was named,
 and gives each mission an output stem no other mission of the batch (nor the summary) takes.
-:func:`audit_mission` is the unit of work a worker runs: one mission's JSON and HTML, or its
-one-line error.
+:func:`audit_mission` is the unit of work a worker runs: one mission's JSON and HTML (the HTML
+only when asked), or its one-line error.
 """
 
 from __future__ import annotations
@@ -238,7 +238,7 @@ class MissionOutput:
         error: The one-line error, for ``error`` and ``unassessable``.
         warnings: Warnings the audit gave, one line each.
         json_text: The JSON result, as ``audit --json`` writes it; None on error.
-        html: The HTML report, as ``audit -o`` writes it; None on error.
+        html: The HTML report, as ``audit -o`` writes it; None on error, or when not asked.
         seconds: Wall time the audit took (progress only; never in an output). [s]
     """
 
@@ -341,6 +341,7 @@ def audit_mission(
     profile: Profile,
     budget: int | None = None,
     types: UserTypes | None = None,
+    html: bool = True,
 ) -> MissionOutput:
     """Audit one mission and render its JSON result and HTML report (a batch's unit of work).
 
@@ -351,6 +352,8 @@ def audit_mission(
         profile: The robot profile.
         budget: Memory budget for reading (None: the default). [bytes]
         types: The message definitions given (``--types``), parsed.
+        html: Render the HTML report (most of a short mission's time); False: the output's
+            ``html`` is None.
     """
     from safety_audit.pipeline import audit  # noqa: PLC0415 - workers import on first use
     from safety_audit.reports import (  # noqa: PLC0415
@@ -374,7 +377,11 @@ def audit_mission(
             )
             data = build_report(result)
             json_text = dumps(report_to_dict(data, run_at=run_at))
-            html = render_html_text(data, generated_at=run_at).encode("ascii", "xmlcharrefreplace")
+            page = (
+                render_html_text(data, generated_at=run_at).encode("ascii", "xmlcharrefreplace")
+                if html
+                else None
+            )
         except SafetyAuditError as err:
             return _failed(mission, str(err))
         except OSError as err:
@@ -388,5 +395,5 @@ def audit_mission(
         reason = verdict.not_assessed[0] if verdict.not_assessed else "no data"
         status, error = "unassessable", one_line(f"{mission.path}: could not be assessed: {reason}")
     return MissionOutput(
-        mission, status, error, notes, json_text, html, time.perf_counter() - started
+        mission, status, error, notes, json_text, page, time.perf_counter() - started
     )

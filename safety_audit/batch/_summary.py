@@ -168,8 +168,11 @@ def _utc(t_ns: int) -> str:
     return stamp.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
-def _row_from_doc(mission: Mission, doc: Mapping[str, Any]) -> MissionRow:
-    """The summary row of a mission, from its JSON result alone (so resuming changes nothing)."""
+def _row_from_doc(mission: Mission, doc: Mapping[str, Any], html: bool = True) -> MissionRow:
+    """The summary row of a mission, from its JSON result alone (so resuming changes nothing).
+
+    ``html``: whether its HTML report is there to link to.
+    """
     rec, verdict = doc["recording"], doc["verdict"]
     per_prim: dict[tuple[str, str], int] = {}
     for f in doc["faults"]:
@@ -228,7 +231,7 @@ def _row_from_doc(mission: Mission, doc: Mapping[str, Any]) -> MissionRow:
         onboard_disagreements=len(onboard["disagreements"]) if onboard["recorded"] else None,
         profile_sha256=doc["profile"]["sha256"],
         json=f"{mission.name}.json",
-        html=f"{mission.name}.html",
+        html=f"{mission.name}.html" if html else None,
         primitives=primitives,
     )
 

@@ -467,6 +467,7 @@ def run_campaign(
             jobs=jobs,
             scheduler=scheduler,
             types=user,
+            html=False,  # nobody reads a copy's report: the JSON is judged
         )
         by_path = {Path(r.path).resolve(): r for r in batch.rows}
         for name, copy in copies.items():

@@ -11,6 +11,7 @@ the middle past :data:`PATH_CHARS` characters), its full path in the cell's ``ti
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import posixpath
@@ -193,6 +194,11 @@ def render_fleet_html(
     for r in rows:
         if r.worst_level is not None:
             levels[r.worst_level] = levels.get(r.worst_level, 0) + 1
+    # A mission whose HTML report was not written (a campaign's copy) links to its JSON.
+    rows = [
+        r if r.html is not None or r.json is None else dataclasses.replace(r, html=r.json)
+        for r in rows
+    ]
     timed, points, top, axes = _trend(rows)
     text = env.get_template(FLEET_TEMPLATE).render(
         rows=rows,
