@@ -435,7 +435,8 @@ def plan_probes(
                             why = (
                                 f"the reference {gate.reference} never exceeds "
                                 f"{_fmt(gate.min_motion)} for {_fmt(duration + 2 * _GATED_PAD_S)}"
-                                f" s in {where_}: the rule judges nothing while it is still"
+                                f" s in {where_} while {skill_name} runs: the rule judges "
+                                "nothing while it is still"
                             )
                             if not any(len(m.get(gate.reference, _NONE)[0]) for m in motion):
                                 why = f"no recording has samples of the reference {gate.reference}"
