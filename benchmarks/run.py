@@ -71,6 +71,16 @@ def _write_ros1(hours: int, tmp: Path) -> None:
     write_ros1(plan_mission(hours * 3600.0), mission_paths(hours, tmp)["ros1"])
 
 
+def message_count(path: Path) -> int:
+    """The messages of an MCAP file, from its summary's statistics (0 when it has none)."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    stats = summary.statistics if summary is not None else None
+    return stats.message_count if stats is not None else 0
+
+
 def ensure_mission(hours: int) -> dict[str, Path]:
     """Generate the mission unless it is cached with the current generator."""
     paths = mission_paths(hours)
@@ -840,6 +850,8 @@ def main() -> None:
 
         fleet = fleet_bench.run_fleet(missions[1]["mcap"], args.fleet_missions, args.fleet_runs)
     loads = (loads[0], " ".join(f"{x:.2f}" for x in os.getloadavg()))
+    for h in hours:  # no anchor ran on this mission (--anchor-hours): count from the file
+        counts.setdefault(h, message_count(missions[h]["mcap"]))
     text = report(timings, hours, args.runs, loads, counts, fleet, args.fleet_missions)
     print()
     print(text)
