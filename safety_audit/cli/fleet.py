@@ -180,7 +180,10 @@ def report(
     on_err = to_stdout
     say(
         f"{history.audits} audit(s), {len(history.configs)} configuration(s), "
-        f"{len(flags)} change flag(s)",
+        f"{len(flags)} change flag(s)"
+        + (
+            "" if history.tests_made else " (no change test could be made: the history cannot tell)"
+        ),
         err=on_err,
     )
     for robot_name, primitive, test in flags[:10]:

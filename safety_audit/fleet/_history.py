@@ -258,6 +258,11 @@ class FleetHistory:
     worst: tuple[MissionView, ...]
 
     @property
+    def tests_made(self) -> int:
+        """How many change tests could be made (0: the history cannot tell of any change)."""
+        return sum(p.recent is not None for p in self.primitives) + len(self.config_changes)
+
+    @property
     def flags(self) -> tuple[tuple[str, str, ChangeTest], ...]:
         """Every flagged change test as (robot, ``skill.primitive``, test).
 

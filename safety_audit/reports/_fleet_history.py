@@ -64,6 +64,7 @@ def fleet_history_to_dict(h: FleetHistory) -> dict[str, object]:
         "recent": h.recent,
         "audits": h.audits,
         "flags": len(h.flags),
+        "tests_made": h.tests_made,
         "configs": [
             {
                 "label": c.label,

@@ -82,6 +82,22 @@ def test_recordings_of_one_start_time_have_no_recent_window(
         d["recording"]["end_ns"] = d["recording"]["start_ns"] + span
     history = fleet_history(_db(tmp_path, docs))
     assert all(p.recent is None for p in history.primitives)  # path order is no history
+    # Nothing could be tested, so the page must not read as "no change".
+    assert history.tests_made == 0
+    render_fleet_history_html(history, tmp_path / "h.html")
+    page = (tmp_path / "h.html").read_text(encoding="utf-8")
+    assert "No change could be tested" in page
+    assert "No rate departed" not in page
+    assert fleet_history_to_dict(history)["tests_made"] == 0
+
+
+def test_a_steady_ordered_fleet_says_no_rate_departed(tmp_path: Path, make_fleet: Fleet) -> None:
+    history = fleet_history(_db(tmp_path, make_fleet(_steady(8))))
+    assert history.tests_made == len(history.primitives)
+    render_fleet_history_html(history, tmp_path / "h.html")
+    page = (tmp_path / "h.html").read_text(encoding="utf-8")
+    assert "No rate departed from its history" in page
+    assert "No change could be tested" not in page
 
 
 def test_a_profile_change_is_flagged_between_configurations(
