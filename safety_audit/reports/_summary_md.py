@@ -94,7 +94,18 @@ def md_link(label: object, target: str | os.PathLike[str], base: Path | None) ->
     return f"[{md_text(label)}]({encoded})"
 
 
-def _status(outcome: Outcome) -> str:
+_NO_GATE = "\N{HEAVY MINUS SIGN} no gate"
+_ABORT_NO_GATE = "\N{DOUBLE EXCLAMATION MARK}\N{VARIATION SELECTOR-16} would abort (no gate)"
+
+
+def _status(outcome: Outcome, tokens: frozenset[str], aborted: bool) -> str:
+    """The gate column of a case.
+
+    Without ``--fail-on`` nothing passes a gate: a green tick beside an abort would read as
+    safe, so an abort says so, and the rest says there was no gate.
+    """
+    if outcome.status == "passed" and not tokens:
+        return _ABORT_NO_GATE if aborted else _NO_GATE
     return _STATUS[outcome.status]
 
 
@@ -108,8 +119,14 @@ def _headline(suites: Sequence[CiSuite], tokens: frozenset[str]) -> str:
         head = "\N{CROSS MARK} **FAIL**"
     elif any(o.status == "error" for o in outcomes):
         head = "\N{NO ENTRY} **NOT ASSESSED**"
+    elif not tokens and aborted:
+        head = "\N{DOUBLE EXCLAMATION MARK}\N{VARIATION SELECTOR-16} **WOULD ABORT, NO GATE**"
     elif any(o.status == "skipped" for o in outcomes):
         head = "\N{WARNING SIGN}\N{VARIATION SELECTOR-16} **PASS, NOT FULLY ASSESSED**"
+        if not tokens:
+            head = "\N{WARNING SIGN}\N{VARIATION SELECTOR-16} **NOT FULLY ASSESSED, NO GATE**"
+    elif not tokens:
+        head = "\N{HEAVY MINUS SIGN} **NO GATE**"
     else:
         head = "\N{WHITE HEAVY CHECK MARK} **PASS**"
     gate = (
@@ -153,7 +170,8 @@ def summary_markdown(
         report = md_link("report", suite.html, base) if suite.html else "\N{EM DASH}"
         verdict = suite.verdict.summary.split("; worst level", 1)[0]
         lines.append(
-            f"| {md_text(suite.name)} | {md_text(verdict)} | {level} | {_status(outcome)} | "
+            f"| {md_text(suite.name)} | {md_text(verdict)} | {level} | "
+            f"{_status(outcome, tokens, suite.verdict.aborted)} | "
             f"{report} |"
         )
     if len(suites) > MAX_ROWS:
@@ -166,7 +184,8 @@ def summary_markdown(
         for case in suite.cases:
             outcome = case_outcome(case, tokens, suite)
             label = f"{case.kind} {md_text(case.name)}"
-            lines.append(f"| {label} | {md_text(case.summary, 300)} | {_status(outcome)} |")
+            gate = _status(outcome, tokens, case.aborted)
+            lines.append(f"| {label} | {md_text(case.summary, 300)} | {gate} |")
     if len(suites) > MAX_SUITES_DETAILED:
         more = len(suites) - MAX_SUITES_DETAILED
         lines += ["", f"\N{HORIZONTAL ELLIPSIS} {more} more recording(s): see the fleet page."]

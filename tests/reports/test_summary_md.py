@@ -141,7 +141,14 @@ def test_verdict_table_and_links_for_the_samples(tmp_path: Path) -> None:
     ungated = summary_markdown(suites[1:], ())
     assert "**PASS**" not in ungated
     assert "not assessed" in ungated
-    assert "**PASS, NOT FULLY ASSESSED**" in ungated
+    assert "**NOT FULLY ASSESSED, NO GATE**" in ungated
+    # Without a gate an abort is never shown as a pass (no green tick beside it).
+    aborted = summary_markdown(suites[:1], ())
+    assert "**WOULD ABORT, NO GATE**" in aborted
+    assert "\N{WHITE HEAVY CHECK MARK}" not in aborted
+    thruster_row = next(r for r in _table_rows(aborted) if r.startswith("| thruster |"))
+    assert "would abort (no gate)" in thruster_row
+    assert "pass" not in thruster_row
 
 
 def test_an_unreadable_recording_is_not_a_pass() -> None:
