@@ -163,17 +163,16 @@ def audit(
         _unreadable_ci(outputs.ci, recording, err)
         raise fail(f"{where}: {err.strerror or err}", EXIT_UNASSESSABLE) from None
     try:
-        parquet = _write_outputs(result, outputs, run_at)
+        parquet, doc = _write_outputs(result, outputs, run_at, want_doc=db_path is not None)
     except SafetyAuditError as err:
         raise error_exit(err) from None
     except OSError as err:  # a folder that could not be made: the output's fault, not the input's
         where = err.filename or "an output"
         raise fail(f"{where}: could not write: {err.strerror or err}", EXIT_WRITE) from None
-    if db_path is not None:
+    if db_path is not None and doc is not None:
         from safety_audit.cli.fleet import record_doc  # noqa: PLC0415
-        from safety_audit.reports import build_report, report_to_dict  # noqa: PLC0415
 
-        record_doc(db_path, [report_to_dict(build_report(result), run_at=run_at)], robot, overrides)
+        record_doc(db_path, [doc], robot, overrides)
     _summarise(result, outputs, err=to_stdout)
     if not parquet:
         from safety_audit.reports import PARQUET_HINT  # noqa: PLC0415
@@ -255,22 +254,31 @@ def _run_at() -> RunTime:
     return run_time()
 
 
-def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> bool:
-    """Write every output asked for; return False when the export lacked Parquet.
+def _write_outputs(
+    result: AuditResult, outputs: _Outputs, run_at: RunTime, *, want_doc: bool = False
+) -> tuple[bool, dict[str, object] | None]:
+    """Write every output asked for.
 
     Each writer is imported only when its output is asked for (``--json`` alone loads neither
-    the HTML nor the PDF renderer).
+    the HTML nor the PDF renderer). The JSON document is built once, for every output that
+    reads it (``--json -``, the CI files, ``--db`` when ``want_doc``).
+
+    Returns:
+        False when the export lacked Parquet; the JSON document, when one was built.
     """
     ci = outputs.ci
     reports = (outputs.json, outputs.html, outputs.pdf, ci.junit, ci.summary, ci.layout)
-    if outputs.json_stdout or any(o is not None for o in reports):
-        from safety_audit.reports import build_report  # noqa: PLC0415
+    doc: dict[str, object] | None = None
+    if want_doc or outputs.json_stdout or any(o is not None for o in reports):
+        from safety_audit.reports import build_report, report_to_dict  # noqa: PLC0415
 
         data = build_report(result)
-        if outputs.json_stdout:
-            from safety_audit.reports import dumps, report_to_dict  # noqa: PLC0415
+        if want_doc or outputs.json_stdout or ci.junit is not None or ci.summary is not None:
+            doc = report_to_dict(data, run_at=run_at)
+        if outputs.json_stdout and doc is not None:
+            from safety_audit.reports import dumps  # noqa: PLC0415
 
-            click.echo(dumps(report_to_dict(data, run_at=run_at)), nl=False)
+            click.echo(dumps(doc), nl=False)
         if outputs.json is not None:
             from safety_audit.reports import write_json  # noqa: PLC0415
 
@@ -283,7 +291,7 @@ def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> b
             from safety_audit.reports import render_pdf  # noqa: PLC0415
 
             render_pdf(data, outputs.pdf, generated_at=run_at)
-        _write_ci(result, data, outputs, run_at)
+        _write_ci(result, data, outputs, doc)
     if outputs.mcap is not None:
         from safety_audit.reports import write_overlay  # noqa: PLC0415
 
@@ -291,25 +299,28 @@ def _write_outputs(result: AuditResult, outputs: _Outputs, run_at: RunTime) -> b
     if outputs.export is not None:
         from safety_audit.reports import export_tables  # noqa: PLC0415
 
-        return export_tables(result, outputs.export).parquet
-    return True
+        return export_tables(result, outputs.export).parquet, doc
+    return True, doc
 
 
-def _write_ci(result: AuditResult, data: ReportData, outputs: _Outputs, run_at: RunTime) -> None:
-    """The CI files asked for: JUnit XML, the Markdown summary, the Foxglove layout."""
+def _write_ci(
+    result: AuditResult, data: ReportData, outputs: _Outputs, doc: dict[str, object] | None
+) -> None:
+    """The CI files asked for: JUnit XML, the Markdown summary, the Foxglove layout.
+
+    ``doc`` is the JSON document, built when JUnit or the summary is asked for.
+    """
     ci = outputs.ci
     if ci.layout is not None:
         from safety_audit.reports import write_foxglove_layout  # noqa: PLC0415
 
         write_foxglove_layout(result, ci.layout, data)
-    if ci.junit is None and ci.summary is None:
+    if doc is None or (ci.junit is None and ci.summary is None):
         return
-    from safety_audit.reports import ci_suite, report_to_dict  # noqa: PLC0415
+    from safety_audit.reports import ci_suite  # noqa: PLC0415
 
     html = None if outputs.html is None else str(outputs.html)
-    suite = ci_suite(
-        report_to_dict(data, run_at=run_at), name=_suite_name(result.recording.path), html=html
-    )
+    suite = ci_suite(doc, name=_suite_name(result.recording.path), html=html)
     _write_suites([suite], ci)
 
 
