@@ -48,9 +48,11 @@ _OP_CHUNK = 0x06
 _OP_MESSAGE_INDEX = 0x07
 _RECORD_HEAD = 9  # opcode and uint64 length
 _MESSAGE_FIXED = 22  # channel id, sequence, log time, publish time
-_GROUP_BYTES = 4 << 20
-"""Decompressed bytes per group: two groups in flight (one decoding, the next decompressing)
-take what one 8 MiB group took before the worker thread."""
+_GROUP_BYTES = 8 << 20
+"""Decompressed bytes per group; two are in flight (one decoding, the next decompressing).
+Each group costs every wanted topic one vectorised decode: 8 MiB takes the 1-hour benchmark
+mission's main thread from 0.54 s to 0.37 s of CPU (against 4 MiB), for 20 MB more peak memory
+(16 MiB: 0.30 s, for 35 MB more)."""
 _EMPTY_RUN = 1024
 """Consecutive empty records past which a chunk is taken as damage (zeroed or forged data)."""
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
@@ -281,8 +283,8 @@ def scan_chunks(
     """Yield the wanted channels' messages, a group of decompressed chunks at a time.
 
     Reads the chunks whose index lists a wanted channel (the ones the library reads), in file
-    order, so each channel's rows come out in file order too. The next chunk decompresses on a
-    second thread while this one is indexed (see :func:`_chunks`).
+    order, so each channel's rows come out in file order too. The next group is decompressed
+    and indexed on a second thread while this one is decoded (see :func:`_loaded`).
 
     Raises:
         ScanError: Some chunk cannot be scanned safely (raised before its group is yielded).
@@ -311,9 +313,8 @@ def scan_chunks(
             planned, planned_bytes = [], 0
     if planned:
         groups.append((planned, planned_bytes))
-    with closing(_loaded(stream, groups)) as loaded:
-        for indexes, raws, buffer, lengths in loaded:
-            yield _read_group(indexes, raws, buffer, lengths, wanted)
+    with closing(_loaded(stream, groups, wanted)) as loaded:
+        yield from loaded
 
 
 def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
@@ -325,18 +326,16 @@ def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
     return raw
 
 
-_Loaded = tuple[list[ChunkIndex], list[bytes], U8Array, list[int]]
-"""A group's chunk indexes, raw records, decompressed buffer and each chunk's size in it."""
-
-
 def _loaded(
-    stream: BinaryIO, groups: Sequence[tuple[list[ChunkIndex], int]]
-) -> Generator[_Loaded, None, None]:
+    stream: BinaryIO, groups: Sequence[tuple[list[ChunkIndex], int]], wanted: frozenset[int]
+) -> Generator[ChunkGroup, None, None]:
     """Each group of chunks read and decompressed, in order, one group ahead.
 
-    The file is read here, on the caller's thread; the decompression and the CRCs of the next
-    group (zstd, lz4 and zlib release the GIL) run on one worker thread while the caller
-    indexes and decodes this one, as long as both groups together fit in one unit of
+    The file is read here, on the caller's thread; the decompression, the CRCs and the
+    message-index checks of the next group (:func:`_prepared`; zstd, lz4, zlib and numpy's
+    gathers release the GIL, and the chunk is indexed while it is still in cache) run on one
+    worker thread while the caller decodes this one, as long as both groups together fit in
+    one unit of
     :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
     budget is set); larger groups are read one after the other, as without the worker.
     """
@@ -344,29 +343,33 @@ def _loaded(
         return
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks") as pool:
 
-        def start(
-            indexes: list[ChunkIndex], size: int
-        ) -> tuple[list[ChunkIndex], list[bytes], Future[tuple[U8Array, list[int]]]]:
+        def start(indexes: list[ChunkIndex], size: int) -> Future[ChunkGroup]:
             raws = [_read_raw(stream, index) for index in indexes]
-            job = pool.submit(copy_context().run, _decompress_group, raws, indexes, size)
-            return indexes, raws, job
+            return pool.submit(copy_context().run, _prepared, raws, indexes, size, wanted)
 
         limit = decompression_limit()
         pending = start(*groups[0])
         try:
             for at, (_, size) in enumerate(groups):
-                indexes, raws, job = pending
-                buffer, lengths = job.result()
+                group = pending.result()
                 following = groups[at + 1] if at + 1 < len(groups) else None
                 ahead = following is not None and size + following[1] <= limit
                 if following is not None and ahead:
                     pending = start(*following)
-                yield indexes, raws, buffer, lengths
-                del buffer
+                yield group
+                del group
                 if following is not None and not ahead:
                     pending = start(*following)
         finally:
-            pending[2].cancel()
+            pending.cancel()
+
+
+def _prepared(
+    raws: list[bytes], indexes: list[ChunkIndex], size: int, wanted: frozenset[int]
+) -> ChunkGroup:
+    """A group decompressed, and its wanted channels' messages found (on the worker)."""
+    buffer, lengths = _decompress_group(raws, indexes, size)
+    return _read_group(indexes, raws, buffer, lengths, wanted)
 
 
 def _decompress_group(
