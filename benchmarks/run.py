@@ -22,6 +22,7 @@ audit to JSON (and HTML) in-process, and the whole ``safety-audit audit --json``
 from __future__ import annotations
 
 import argparse
+import compileall
 import hashlib
 import json
 import os
@@ -567,7 +568,8 @@ def report(
     out(
         f"Medians of {runs} runs, each task in its own subprocess, runs interleaved. Time is the "
         "operation only (imports excluded); peak RSS is the whole child process's (interpreter and "
-        "imports, about 80 MB for ours, included). The machine is shared with other work "
+        "imports, about 80 MB for ours, included). The package is byte-compiled first, as Python "
+        "caches it on a user's first run. The machine is shared with other work "
         f"(load average {loads[0]} at the start, {loads[1]} at the end), so single runs vary; "
         "ratios are taken within this run."
     )
@@ -781,6 +783,18 @@ def targets(timings: dict[Job, Timing], hours: list[int]) -> list[tuple[str, str
     return rows
 
 
+def compile_package() -> None:
+    """Byte-compile the package, as Python caches it on a user's first run.
+
+    Where ``PYTHONDONTWRITEBYTECODE`` is set (this machine sets it), an editable install is
+    otherwise compiled anew by every process, which adds its compile time (about 0.2 s) to
+    every row that starts an interpreter; a user's second run never pays it.
+    """
+    package = HERE.parent / "safety_audit"
+    if not compileall.compile_dir(package, quiet=1):
+        raise SystemExit(f"could not byte-compile {package}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -817,6 +831,7 @@ def main() -> None:
     if args.task:
         child(*args.task)
         return
+    compile_package()
     hours = sorted(set(args.hours))
     missions = {h: ensure_mission(h) for h in hours}
     loads = (" ".join(f"{x:.2f}" for x in os.getloadavg()), "")
