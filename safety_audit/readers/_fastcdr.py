@@ -844,8 +844,9 @@ def _strings(
         target = texts.get(slot) if slot >= 0 else None
         if len(start) == 0:
             continue
-        for size in np.unique(length).tolist():
-            chosen = np.flatnonzero(length == size)
+        single = bool((length == length[0]).all())  # one length: no sort, no selection
+        for size in [int(length[0])] if single else np.unique(length).tolist():
+            chosen = np.arange(len(length)) if single else np.flatnonzero(length == size)
             if size == 0:
                 if target is not None:
                     target[which[index[chosen]]] = ""
