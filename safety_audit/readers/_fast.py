@@ -32,7 +32,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from mcap.reader import SeekingReader
 from mcap.records import Channel, Schema
 
 from safety_audit.readers._decode import (
@@ -58,7 +57,6 @@ Int64Array = npt.NDArray[np.int64]
 Column = npt.NDArray[Any]
 """float64 values, or an object array of ``str``."""
 
-_RECORD_SIZE_LIMIT = 1 << 31
 _SAMPLED_BATCHES = frozenset(2**i for i in range(64)) | {0}
 """Batches whose first and last messages are checked against the library (0, 1, 2, 4, 8...):
 the layout is one per topic, so a few samples over the whole recording check it as well as
@@ -408,13 +406,10 @@ def file_log_times(source: LogSource, topics: Collection[str]) -> dict[str, Int6
 def _mcap_file_order(source: McapSource, topics: frozenset[str]) -> dict[str, Int64Array]:
     if not source.indexed:
         return {}
+    summary = source.summary
+    if summary is None or not summary.chunk_indexes:
+        return {}
     with source.path.open("rb") as stream:
-        try:
-            summary = SeekingReader(stream, record_size_limit=_RECORD_SIZE_LIMIT).get_summary()
-        except Exception:
-            return {}
-        if summary is None or not summary.chunk_indexes:
-            return {}
         by_topic: dict[str, list[int]] = {}
         for cid in sorted(summary.channels):
             if summary.channels[cid].topic in topics:
@@ -539,10 +534,7 @@ def _read_mcap(
     except OSError:
         return {}
     with stream:
-        try:
-            summary = SeekingReader(stream, record_size_limit=_RECORD_SIZE_LIMIT).get_summary()
-        except Exception:
-            return {}
+        summary = source.summary  # parsed and checked once, when the file was opened
         if summary is None or not summary.chunk_indexes:
             return {}
         by_topic: dict[str, list[Channel]] = {}
