@@ -222,6 +222,41 @@ def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = F
     return out
 
 
+def decompress_into(method: str, data: bytes, out: memoryview) -> memoryview:
+    """Decompress one chunk into ``out``, which it must fill exactly (the size it declares).
+
+    `decompress_bounded` for a caller that holds the buffer already (a group of chunks read
+    as one): a zstd chunk decompresses in place, with no copy of its output; the others are
+    decompressed by `decompress_bounded` and copied in.
+
+    Raises:
+        CorruptChunkError: As `decompress_bounded`: unknown method, a size over the limit, a
+            corrupt stream, or output of another size than ``len(out)``.
+    """
+    size = len(out)
+    if method != "zstd":
+        out[:] = decompress_bounded(method, data, size)
+        return out
+    if size > decompression_limit():
+        raise limit_error(size, declared=True)
+    reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
+    got = 0
+    try:
+        while got < size:
+            filled = reader.readinto(out[got:])
+            if not filled:
+                break
+            got += filled
+        extra = reader.read(1)
+    except zstandard.ZstdError as err:
+        raise CorruptChunkError(f"zstd: {one_line(err, CAUSE_CHARS)}") from None
+    if got != size or extra:
+        more = "more than " if extra else ""
+        msg = f"decompresses to {more}{got} bytes, not the {size} its record declares"
+        raise CorruptChunkError(msg)
+    return out
+
+
 def decompress_unit(method: str, data: bytes) -> bytes:
     """Decompress one unit whose size is not declared (a compressed message), within the limit.
 

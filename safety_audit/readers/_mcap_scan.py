@@ -33,7 +33,12 @@ import numpy.typing as npt
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Schema
 
-from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
+from safety_audit.readers._decode import (
+    CorruptChunkError,
+    decompress_bounded,
+    decompress_into,
+    decompression_limit,
+)
 from safety_audit.readers._fastcdr import gather_rows
 
 __all__ = ["ChannelRows", "ChunkGroup", "ScanError", "scan_chunks"]
@@ -98,11 +103,14 @@ class ChunkGroup:
     rows: dict[int, ChannelRows] = field(default_factory=dict)
 
 
-def _parse_chunk(raw: bytes, index: ChunkIndex) -> tuple[bytes, int]:
+def _parse_chunk(
+    raw: bytes, index: ChunkIndex, out: memoryview | None = None
+) -> tuple[bytes | memoryview, int]:
     """Decompress the chunk record at the start of ``raw``; check its size and CRC.
 
     Only what every reader of the library path reads the same way is accepted: stored, zstd
-    and lz4 chunks that decompress to exactly the size they declare.
+    and lz4 chunks that decompress to exactly the size they declare. With ``out``, the chunk
+    decompresses into the start of it (a group's buffer), and the part it filled is returned.
     """
     try:
         if raw[0] != _OP_CHUNK:
@@ -126,7 +134,13 @@ def _parse_chunk(raw: bytes, index: ChunkIndex) -> tuple[bytes, int]:
         if compression not in ("", "none", "zstd", "lz4"):
             raise ScanError(f"chunk compression {compression!r}")
         # Bounded: a damaged size (or a zstd frame without one) must not reserve memory.
-        data = decompress_bounded(compression, records, uncompressed)
+        data: bytes | memoryview
+        if out is None:
+            data = decompress_bounded(compression, records, uncompressed)
+        elif uncompressed > len(out):
+            raise ScanError("chunk larger than its index says")
+        else:
+            data = decompress_into(compression, records, out[:uncompressed])
     except ScanError:
         raise
     except CorruptChunkError as err:
@@ -386,13 +400,11 @@ def _decompress_group(
             raise ScanError("chunk larger than its index says")
         return np.frombuffer(data, dtype=np.uint8), [len(data)]
     buffer = np.empty(size, dtype=np.uint8)
+    view = buffer.data
     lengths: list[int] = []
     base = 0
     for raw, index in zip(raws, indexes, strict=True):
-        data, _ = _parse_chunk(raw, index)
-        if base + len(data) > size:
-            raise ScanError("chunk larger than its index says")
-        buffer[base : base + len(data)] = np.frombuffer(data, dtype=np.uint8)
+        data, _ = _parse_chunk(raw, index, view[base:])
         lengths.append(len(data))
         base += len(data)
     return buffer[:base], lengths

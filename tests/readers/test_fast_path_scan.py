@@ -112,9 +112,9 @@ def test_the_worker_decompresses_under_the_callers_budget(monkeypatch: pytest.Mo
     seen: list[tuple[int, str]] = []
     parse = _mcap_scan._parse_chunk
 
-    def spy(raw: bytes, index):  # type: ignore[no-untyped-def]
+    def spy(raw: bytes, index, out=None):  # type: ignore[no-untyped-def]
         seen.append((decompression_limit(), threading.current_thread().name))
-        return parse(raw, index)
+        return parse(raw, index, out)
 
     monkeypatch.setattr(_mcap_scan, "_parse_chunk", spy)
     with memory_budget(32 << 20):
