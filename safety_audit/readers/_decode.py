@@ -29,6 +29,7 @@ except ImportError:  # pragma: no cover - depends on the Python version
     from backports import zstd as _zstd  # type: ignore[no-redef,unused-ignore]
 from rosbags.serde import SerdeError
 from rosbags.serde.cdr import generate_deserialize_cdr
+from rosbags.serde.ros1 import generate_deserialize_ros1
 from rosbags.typesys import (
     Stores,
     TypesysError,
@@ -590,12 +591,12 @@ class TypeRegistry:
         return self._shared
 
 
-class _CdrMsgdef:
-    """What rosbags' generated CDR deserialisers read of a type's ``Msgdef``, made on demand."""
+class _LeanMsgdef:
+    """What rosbags' generated deserialisers read of a type's ``Msgdef``, made on demand."""
 
-    __slots__ = ("_be", "_le", "_store", "cls", "fields")
+    __slots__ = ("_be", "_le", "_ros1", "_store", "cls", "fields")
 
-    def __init__(self, store: _CdrStore, msgtype: str) -> None:
+    def __init__(self, store: _LeanStore, msgtype: str) -> None:
         self._store = store
         self.fields = [
             (normalize_fieldname(name), desc) for name, desc in store.fielddefs[msgtype][1]
@@ -603,6 +604,7 @@ class _CdrMsgdef:
         self.cls = store.types[msgtype]
         self._le: Callable[..., tuple[object, int]] | None = None
         self._be: Callable[..., tuple[object, int]] | None = None
+        self._ros1: Callable[..., tuple[object, int]] | None = None
 
     @property
     def deserialize_cdr_le(self) -> Callable[..., tuple[object, int]]:
@@ -616,30 +618,50 @@ class _CdrMsgdef:
             self._be = generate_deserialize_cdr(self.fields, self._store, "be")  # type: ignore[arg-type]
         return self._be
 
+    @property
+    def deserialize_ros1(self) -> Callable[..., tuple[object, int]]:
+        if self._ros1 is None:
+            self._ros1 = generate_deserialize_ros1(self.fields, self._store)  # type: ignore[arg-type]
+        return self._ros1
 
-class _CdrStore:
-    """A typestore's CDR deserialisers alone, generated per type as a message needs them.
 
-    ``Typestore.deserialize_cdr`` builds a type's whole ``Msgdef`` on first use: seventeen
-    generated functions (CDR and ROS 1 sizes, serialisers both ways, conversions), each for the
-    type and every type it nests, where decoding needs one; that was a fifth of a 1-hour MCAP
-    audit's decoding thread (the fast path's spot-check decodes a few messages of every
-    type). The deserialiser generated here is rosbags' own (``generate_deserialize_cdr``, the
-    same code for the same fields) and :meth:`deserialize` is ``Typestore.deserialize_cdr``
-    step for step, its errors included (tests/readers/test_cdr_decoder.py compares them).
+class _LeanStore:
+    """A typestore's deserialisers alone, generated per type as a message needs them.
+
+    ``Typestore.deserialize_cdr`` and ``deserialize_ros1`` build a type's whole ``Msgdef`` on
+    first use: seventeen generated functions (CDR and ROS 1 sizes, serialisers both ways,
+    conversions), each for the type and every type it nests, where decoding needs one; that
+    was a fifth of a 1-hour MCAP audit's decoding thread, and 0.06 s of a 1-hour ROS 1 bag's
+    (the fast path's spot-check decodes a few messages of every type). The deserialisers
+    generated here are rosbags' own (``generate_deserialize_cdr``, ``generate_deserialize_ros1``:
+    the same code for the same fields), and :meth:`deserialize` and :meth:`deserialize_ros1`
+    are ``Typestore.deserialize_cdr`` and ``deserialize_ros1`` step for step, their errors
+    included (tests/readers/test_cdr_decoder.py compares them).
     """
 
     def __init__(self, store: Typestore) -> None:
         self.fielddefs = store.fielddefs
         self.types = store.types
         self.max_sequence_length = store.max_sequence_length
-        self._defs: dict[str, _CdrMsgdef] = {}
+        self._defs: dict[str, _LeanMsgdef] = {}
 
-    def get_msgdef(self, msgtype: str) -> _CdrMsgdef:
+    def get_msgdef(self, msgtype: str) -> _LeanMsgdef:
         found = self._defs.get(msgtype)
         if found is None:
-            found = self._defs[msgtype] = _CdrMsgdef(self, msgtype)
+            found = self._defs[msgtype] = _LeanMsgdef(self, msgtype)
         return found
+
+    def deserialize_ros1(self, rawdata: bytes | memoryview, typename: str) -> object:
+        msgdef = self.get_msgdef(typename)
+        try:
+            message, pos = msgdef.deserialize_ros1(rawdata, 0, msgdef.cls, self)
+        except (struct.error, UnicodeDecodeError, ValueError) as exc:
+            msg = f"Could not deserialize {typename!r}: {exc}"
+            raise SerdeError(msg) from exc
+        if pos != len(rawdata):
+            msg = f"ROS1 message size mismatch for {typename!r}."
+            raise SerdeError(msg)
+        return message
 
     def deserialize(self, rawdata: bytes | memoryview, typename: str) -> object:
         if len(rawdata) < 4 or bytes(rawdata[:2]) not in {b"\x00\x00", b"\x00\x01"}:
@@ -659,19 +681,24 @@ class _CdrStore:
         return message
 
 
-_CDR_STORES: weakref.WeakKeyDictionary[Typestore, _CdrStore] = weakref.WeakKeyDictionary()
+_LEAN_STORES: weakref.WeakKeyDictionary[Typestore, _LeanStore] = weakref.WeakKeyDictionary()
+
+
+def _lean(store: Typestore) -> _LeanStore:
+    """The store's deserialisers, shared by every decoder made from it."""
+    lean = _LEAN_STORES.get(store)
+    if lean is None:
+        lean = _LEAN_STORES[store] = _LeanStore(store)
+    return lean
 
 
 def cdr_decoder(store: Typestore, msgtype: str) -> Decoder:
     """Return a decoder of CDR payloads (ROS 2): ``store.deserialize_cdr``, generating less.
 
     The deserialisers of one store are shared by every decoder made from it (see
-    :class:`_CdrStore`).
+    :class:`_LeanStore`).
     """
-    lean = _CDR_STORES.get(store)
-    if lean is None:
-        lean = _CDR_STORES[store] = _CdrStore(store)
-    deserialize = lean.deserialize
+    deserialize = _lean(store).deserialize
 
     def decode(data: bytes) -> object:
         return deserialize(data, msgtype)
@@ -680,10 +707,11 @@ def cdr_decoder(store: Typestore, msgtype: str) -> Decoder:
 
 
 def ros1_decoder(store: Typestore, msgtype: str) -> Decoder:
-    """Return a decoder of ROS 1 serialised payloads."""
+    """Return a decoder of ROS 1 payloads: ``store.deserialize_ros1``, generating less."""
+    deserialize = _lean(store).deserialize_ros1
 
     def decode(data: bytes) -> object:
-        return store.deserialize_ros1(data, msgtype)
+        return deserialize(data, msgtype)
 
     return decode
 

@@ -1,10 +1,11 @@
-"""The library path's CDR decoder is rosbags' ``Typestore.deserialize_cdr``, message for message.
+"""The library path's decoders are rosbags' ``deserialize_cdr`` and ``deserialize_ros1``, exactly.
 
-``cdr_decoder`` generates only the deserialisers a message needs (see ``_CdrStore``); what it
-returns, and what it raises, must be what ``deserialize_cdr`` of the same store returns and
-raises: compared field for field on every ROS 2 MCAP of ../shared/realdata (the conformance
-suite's included), on the Zarco types in both byte orders, and on damaged payloads of each
-(cut, a byte changed, bytes appended, another encapsulation).
+``cdr_decoder`` and ``ros1_decoder`` generate only the deserialisers a message needs (see
+``_LeanStore``); what they return, and what they raise, must be what ``deserialize_cdr`` and
+``deserialize_ros1`` of the same store return and raise: compared field for field on every
+ROS 2 MCAP and every ROS 1 bag of ../shared/realdata (the conformance suite's included), on the
+Zarco types (CDR in both byte orders), and on damaged payloads of each (cut, a byte changed, a
+huge length, bytes appended, another encapsulation).
 """
 
 from __future__ import annotations
@@ -19,13 +20,14 @@ from typing import Any
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.typesys.store import Typestore
 
 from safety_audit.readers import _fast, extract_signals
-from safety_audit.readers._decode import TypeRegistry, cdr_decoder
+from safety_audit.readers._decode import TypeRegistry, cdr_decoder, ros1_decoder, ros2_msgtype
 from safety_audit.readers._fastcdr import MessageLayout
 
-from .conftest import ZARCO, write_mcap, write_ros2, zarco_recs
+from .conftest import ZARCO, write_mcap, write_ros1, write_ros2, zarco_recs
 from .test_fast_path import assert_same
 
 _PER_CHANNEL = 5
@@ -178,3 +180,78 @@ def test_the_spot_check_still_catches_a_fast_decoder_that_disagrees(
     monkeypatch.setattr(_fast._Topic, "finish", spy)
     assert_same(extract_signals(path, ZARCO, progress=False), slow)
     assert rejected  # each topic with a float column fell back to the library
+
+
+# --- ROS 1: the same lean store, rosbags' deserialize_ros1 --------------------------------------
+
+
+def _assert_same_ros1(store: Typestore, msgtype: str, data: bytes) -> None:
+    ours = _outcome(ros1_decoder(store, msgtype), data)
+    theirs = _outcome(lambda d: store.deserialize_ros1(d, msgtype), data)
+    assert ours[0] == theirs[0], (msgtype, ours, theirs)
+    assert _same(ours[1], theirs[1]), (msgtype, ours, theirs)
+
+
+def _ros1_damaged(rng: random.Random, data: bytes) -> Iterator[bytes]:
+    yield data[: rng.randrange(len(data) + 1)]
+    if data:
+        at = rng.randrange(len(data))
+        yield data[:at] + bytes([data[at] ^ (1 << rng.randrange(8))]) + data[at + 1 :]
+        yield data[:at] + b"\xff\xff\xff\x7f" + data[at + 4 :]  # a huge length or count
+    yield data + bytes(rng.randrange(256) for _ in range(rng.randint(1, 12)))
+
+
+def _check_bag(path: Path, rng: random.Random) -> int:
+    registry = TypeRegistry()
+    checked = 0
+    seen: dict[int, int] = {}
+    with Ros1Reader(path) as reader:
+        for conn, _, data in reader.messages():
+            if seen.get(conn.id, 0) >= _PER_CHANNEL:
+                continue
+            seen[conn.id] = seen.get(conn.id, 0) + 1
+            msgtype = ros2_msgtype(conn.msgtype)
+            try:
+                store = registry.store_for(msgtype, "msg", conn.msgdef.data)
+            except Exception:
+                continue  # not a definition rosbags reads: neither decoder is made
+            _assert_same_ros1(store, msgtype, data)
+            for bad in _ros1_damaged(rng, data):
+                _assert_same_ros1(store, msgtype, bad)
+            checked += 1
+    return checked
+
+
+def test_realdata_ros1_payloads_decode_as_rosbags_decodes_them(realdata: Path) -> None:
+    rng = random.Random(23)
+    paths = sorted((realdata / "ros1").glob("**/*.bag"))
+    assert paths
+    checked = 0
+    for path in paths:
+        try:
+            checked += _check_bag(path, rng)
+        except Exception as err:  # a bag rosbags cannot open: neither path reads it
+            if "rosbags" not in type(err).__module__:
+                raise
+    assert checked > 50
+
+
+def test_zarco_ros1_payloads_decode_as_rosbags_decodes_them(tmp_path: Path) -> None:
+    path = write_ros1(tmp_path / "z.bag", zarco_recs(2.0))
+    assert _check_bag(path, random.Random(5)) > 0
+
+
+def test_the_ros1_decoder_never_builds_the_whole_msgdef(tmp_path: Path) -> None:
+    path = write_ros1(tmp_path / "z.bag", zarco_recs(0.5))
+    registry = TypeRegistry()
+    with Ros1Reader(path) as reader:
+        conn, _, data = next(iter(reader.messages()))
+    msgtype = ros2_msgtype(conn.msgtype)
+    store = registry.store_for(msgtype, "msg", conn.msgdef.data)
+    first, second = ros1_decoder(store, msgtype), ros1_decoder(store, msgtype)
+    assert _same(first(data), second(data))
+    assert _same(first(data), store.deserialize_ros1(data, msgtype))
+    assert store.cache
+    fresh = TypeRegistry().store_for(msgtype, "msg", conn.msgdef.data)
+    ros1_decoder(fresh, msgtype)(data)
+    assert not fresh.cache  # rosbags' own Msgdef (every serialiser) was never built
