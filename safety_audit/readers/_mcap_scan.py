@@ -345,13 +345,13 @@ def _loaded(
 ) -> Generator[ChunkGroup, None, None]:
     """Each group of chunks read and decompressed, in order, one group ahead.
 
-    The file is read here, on the caller's thread; the decompression, the CRCs and the
-    message-index checks of the next group (:func:`_prepared`; zstd, lz4, zlib and numpy's
-    gathers release the GIL, and the chunk is indexed while it is still in cache) run on one
-    worker thread while the caller decodes this one, as long as both groups together fit in
-    one unit of
-    :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
-    budget is set); larger groups are read one after the other, as without the worker.
+    The file is read here, on the caller's thread. The decompression, the CRCs and the
+    message-index checks of the next group (:func:`_prepared`) run on one worker thread while
+    the caller decodes this one: zstd, lz4 and zlib release the GIL, numpy does in its larger
+    copies, and each chunk is indexed while it is still in cache. That holds as long as both
+    groups together fit in one unit of :func:`decompression_limit` (the worker runs in a copy
+    of the caller's context, where that budget is set); larger groups are read one after the
+    other, as without the worker.
     """
     if not groups:
         return
