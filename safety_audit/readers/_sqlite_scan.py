@@ -20,6 +20,7 @@ import contextlib
 import gc
 import itertools
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -215,15 +216,20 @@ def _no_gc() -> Iterator[None]:
 
 
 def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
-    """The rows of these topic ids, in the order of rosbags' own query (log time).
+    """The rows of these topic ids, each topic's in the order of rosbags' own query.
 
-    Read on the caller's thread. Not one batch ahead on a second thread, as the MCAP and ROS 1
-    chunks are: apsw releases and retakes the GIL for every row, so a reader thread beside the
-    decoding one hands the GIL back and forth 835 000 times an hour; measured, that took more
-    CPU time (3.20 s against 2.91 s for the 1-hour bag) and more wall time than reading here.
+    rosbags asks for the rows ``ORDER BY timestamp``. When sqlite answers that through an
+    index on the log time alone (as it does for every bag rosbag2 writes), rows of equal log
+    times come in row id order, so each topic's rows in row id order, stably sorted by log time
+    (as :class:`~._fast._Topic` sorts them), are rosbags' order: they are then read in row id
+    ranges, each range in one sqlite statement (:func:`_ranges`), the next range on a second
+    thread while this one is decoded. Otherwise they are read through rosbags' query itself,
+    row by row (:func:`_queried`), in its order.
 
     Raises:
-        Bag2Error: sqlite fails while reading.
+        Bag2Error: sqlite fails while reading, or a row holds a log time or payload of a type
+            rosbag2 does not write, or a negative log time (the library path skips and
+            records those rows).
     """
     query = (
         "SELECT topics.id,messages.timestamp,messages.data "
@@ -234,35 +240,182 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     try:
         # Rows come in index order, each looked up in the table: keep its inner pages cached.
         connection.execute(f"PRAGMA cache_size = -{_CACHE_KIB}")
-        cursor = connection.execute(query, tuple(topic_ids))
-        while True:
-            with _no_gc():
-                rows = list(itertools.islice(cursor, _BATCH_ROWS))
-                if not rows:
-                    break
-                ids, stamps, payloads = zip(*rows, strict=True)
-                # The library path skips (and records) rows of other types: leave them to it.
-                if set(map(type, stamps)) != {int} or set(map(type, payloads)) != {bytes}:
-                    raise Bag2Error("a row holds a log time or payload of another type")
-            sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
-            starts = np.zeros(len(sizes), dtype=np.int64)
-            np.cumsum(sizes[:-1], out=starts[1:])
-            buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
-            del rows, payloads
-            log_ns = np.fromiter(stamps, dtype=np.int64, count=len(stamps))
-            if log_ns.min() < 0:
-                raise Bag2Error("a row holds a negative log time")
-            yield RowBatch(
-                buffer,
-                starts,
-                sizes,
-                np.fromiter(ids, dtype=np.int64, count=len(ids)),
-                log_ns,
-            )
+        span = _rowid_span(connection, query, topic_ids)
+        if span is None:
+            yield from _queried(connection, query, topic_ids)
+        else:
+            yield from _ranges(connection, topic_ids, *span)
     except apsw.Error as err:
         raise Bag2Error(str(err)) from None
     finally:
         connection.close()
+
+
+def _queried(
+    connection: apsw.Connection, query: str, topic_ids: Sequence[int]
+) -> Iterator[RowBatch]:
+    """The rows through rosbags' query, fetched a batch of row tuples at a time.
+
+    Read on the caller's thread: apsw releases and retakes the GIL for every row, so a reader
+    thread beside the decoding one would hand the GIL back and forth 835 000 times an hour
+    (measured: more CPU time, 3.20 s against 2.91 s for the 1-hour bag, and more wall time).
+    """
+    cursor = connection.execute(query, tuple(topic_ids))
+    while True:
+        with _no_gc():
+            rows = list(itertools.islice(cursor, _BATCH_ROWS))
+            if not rows:
+                break
+            ids, stamps, payloads = zip(*rows, strict=True)
+            # The library path skips (and records) rows of other types: leave them to it.
+            if set(map(type, stamps)) != {int} or set(map(type, payloads)) != {bytes}:
+                raise Bag2Error("a row holds a log time or payload of another type")
+        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+        starts = np.zeros(len(sizes), dtype=np.int64)
+        np.cumsum(sizes[:-1], out=starts[1:])
+        buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+        del rows, payloads
+        log_ns = np.fromiter(stamps, dtype=np.int64, count=len(stamps))
+        if log_ns.min() < 0:
+            raise Bag2Error("a row holds a negative log time")
+        yield RowBatch(
+            buffer,
+            starts,
+            sizes,
+            np.fromiter(ids, dtype=np.int64, count=len(ids)),
+            log_ns,
+        )
+
+
+_SPARSE = 16
+"""Row ids are read in ranges only when they span at most this many times the row count."""
+
+
+def _rowid_span(
+    connection: apsw.Connection, query: str, topic_ids: Sequence[int]
+) -> tuple[int, int] | None:
+    """(first, last) row id when each topic's rows may be read in row id order; else None.
+
+    That is when sqlite answers rosbags' query by walking one ascending index on ``timestamp``
+    alone, the topics looked up by their integer primary key, nothing sorted apart: the
+    index's entries are (log time, row id), so rows of equal log times come by row id. The
+    batch query must also mean what rosbags' does: ``messages`` an ordinary table whose
+    ``rowid`` is its own, its ``topic_id`` of integer affinity (compared with the topic ids as
+    rosbags' join compares it), a UTF-8 database (its payloads concatenated as they are), and
+    row ids dense enough that their ranges are not mostly empty.
+    """
+    if not topic_ids:
+        return None
+    if connection.execute("PRAGMA encoding").fetchone() != ("UTF-8",):
+        return None
+    columns = {
+        str(name).lower(): (str(kind).upper(), int(pk))
+        for _, name, kind, _, _, pk in connection.execute("PRAGMA table_info(messages)")
+    }
+    if {"rowid", "oid", "_rowid_"} & set(columns) or "INT" not in columns.get("topic_id", ("", 0))[
+        0
+    ]:
+        return None
+    indexes = {
+        str(name): (str(origin), bool(partial))
+        for _, name, _, origin, partial in connection.execute("PRAGMA index_list(messages)")
+    }
+    if any(origin == "pk" for origin, _ in indexes.values()):
+        return None  # WITHOUT ROWID, or a primary key that is not the row id
+    plan = [
+        str(row[3]) for row in connection.execute(f"EXPLAIN QUERY PLAN {query}", tuple(topic_ids))
+    ]
+    lookup = "SEARCH topics USING INTEGER PRIMARY KEY (rowid=?)"
+    if len(plan) == 2 and plan[0] == lookup and len(set(topic_ids)) == 1:
+        plan.reverse()  # one topic id: its one topic looked up first, then the index walked
+    if len(plan) != 2 or plan[1] != lookup:
+        return None
+    prefix = "SCAN messages USING INDEX "
+    if not plan[0].startswith(prefix):
+        return None
+    index = plan[0][len(prefix) :]
+    if index not in indexes or indexes[index][1]:
+        return None
+    keys = [
+        (str(name), int(desc))
+        for _, _, name, desc, _, key in connection.execute(
+            "SELECT seqno, cid, name, desc, coll, key FROM pragma_index_xinfo(?)", (index,)
+        )
+        if key
+    ]
+    if keys != [("timestamp", 0)]:
+        return None
+    ((first,),) = connection.execute("SELECT min(rowid) FROM messages")
+    ((last,),) = connection.execute("SELECT max(rowid) FROM messages")
+    ((count,),) = connection.execute("SELECT count(*) FROM messages")
+    if type(first) is not int or type(last) is not int:
+        return None  # no rows
+    if last - first >= _SPARSE * count + _BATCH_ROWS:
+        return None
+    return first, last
+
+
+def _range_query(topic_ids: Sequence[int]) -> str:
+    wanted = ",".join("?" for _ in topic_ids)
+    return (
+        "SELECT count(*), "
+        "count(*) FILTER (WHERE typeof(timestamp) <> 'integer' OR timestamp < 0 "
+        "OR typeof(data) <> 'blob'), "
+        "group_concat(topic_id), group_concat(timestamp), group_concat(length(data)), "
+        "CAST(group_concat(data, '') AS BLOB) "
+        f"FROM messages WHERE rowid >= ? AND rowid <= ? AND topic_id IN ({wanted})"
+    )
+
+
+def _ranges(
+    connection: apsw.Connection, topic_ids: Sequence[int], first: int, last: int
+) -> Iterator[RowBatch]:
+    """The rows in ranges of ``_BATCH_ROWS`` row ids, the next range read on a worker thread.
+
+    Each range is one sqlite statement (which releases the GIL while it runs): the count of
+    rows, of rows of a type rosbag2 does not write, each column's values as text and the
+    payloads concatenated. The worker reads the next range while the caller decodes this one.
+    """
+    query = _range_query(topic_ids)
+    ids = tuple(topic_ids)
+    plan = [str(row[3]) for row in connection.execute(f"EXPLAIN QUERY PLAN {query}", (0, 0, *ids))]
+    if plan != ["SEARCH messages USING INTEGER PRIMARY KEY (rowid>? AND rowid<?)"]:
+        raise Bag2Error(f"an unexpected plan for the row id ranges: {plan}")
+    bounds = range(first, last + 1, _BATCH_ROWS)
+
+    def read(low: int) -> RowBatch | None:
+        return _range_batch(connection, query, (low, min(low + _BATCH_ROWS - 1, last), *ids))
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sqlite-rows") as pool:
+        pending = pool.submit(read, bounds[0]) if bounds else None
+        try:
+            for at in range(len(bounds)):
+                assert pending is not None
+                batch = pending.result()
+                pending = pool.submit(read, bounds[at + 1]) if at + 1 < len(bounds) else None
+                if batch is not None:
+                    yield batch
+        finally:
+            if pending is not None:
+                pending.cancel()
+
+
+def _range_batch(connection: apsw.Connection, query: str, args: tuple[int, ...]) -> RowBatch | None:
+    """One row id range's rows as a batch (None when it holds none of the topics)."""
+    ((count, other, ids, stamps, sizes_text, payloads),) = connection.execute(query, args)
+    if not count:
+        return None
+    if other:
+        raise Bag2Error("a row holds a log time or payload of another type, or a negative time")
+    topic_ids, log_ns, sizes = (
+        np.fromstring(text, dtype=np.int64, sep=",") for text in (ids, stamps, sizes_text)
+    )
+    buffer = np.frombuffer(payloads, dtype=np.uint8)
+    if not len(topic_ids) == len(log_ns) == len(sizes) == count or int(sizes.sum()) != len(buffer):
+        raise Bag2Error("a row id range's columns do not line up")
+    starts = np.zeros(count, dtype=np.int64)
+    np.cumsum(sizes[:-1], out=starts[1:])
+    return RowBatch(buffer, starts, sizes, topic_ids, log_ns)
 
 
 _MAX_QOS_CHARS = 1 << 20
