@@ -547,8 +547,9 @@ class CountingSqlite3Reader(Sqlite3Reader):
 
     Its connections and metadata are those of :class:`rosbags.rosbag2.storage_sqlite3.
     Sqlite3Reader` field for field (tests/readers/test_sqlite_counts.py compares them); only the
-    query that counts each topic's messages differs (see ``_COUNTED``). The schema detection,
-    message definitions, QoS parsing and time span are rosbags' own steps, in its order.
+    query that counts each topic's messages differs (see ``_COUNTED``), and the time span and
+    count are asked in three queries instead of one. The schema detection, message definitions
+    and QoS parsing are rosbags' own steps, in its order.
 
     Args:
         path: The ``.db3`` file.
@@ -620,9 +621,12 @@ class CountingSqlite3Reader(Sqlite3Reader):
             connections.append(
                 Connection(cid, topic, msgtype, msgdef(msgtype), digest, msgcount, ext, self)
             )
-        ((start, end, count),) = conn.execute(
-            "SELECT MIN(timestamp), MAX(timestamp) + 1, COUNT(*) FROM messages"
-        )
+        # rosbags' one query, asked in three: together, sqlite walks the whole timestamp index;
+        # apart, the first and last log times are two index lookups and the count is taken from
+        # the table's pages without reading their rows (0.06 s against 0.01 s an hour).
+        ((start,),) = conn.execute("SELECT MIN(timestamp) FROM messages")
+        ((end,),) = conn.execute("SELECT MAX(timestamp) + 1 FROM messages")
+        ((count,),) = conn.execute("SELECT COUNT(*) FROM messages")
         self.schema = schema
         self.msgtypes = msgtypes
         self.connections = connections
