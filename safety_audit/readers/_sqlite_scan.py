@@ -16,9 +16,11 @@ without one from its storage files.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import gc
 import itertools
+import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -244,7 +246,7 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
         if span is None:
             yield from _queried(connection, query, topic_ids)
         else:
-            yield from _ranges(connection, topic_ids, *span)
+            yield from _ranges(connection, storage.path, topic_ids, *span)
     except apsw.Error as err:
         raise Bag2Error(str(err)) from None
     finally:
@@ -367,14 +369,27 @@ def _range_query(topic_ids: Sequence[int]) -> str:
     )
 
 
+_WORKERS = 2
+"""Threads reading row id ranges at once, each on its own connection, while the caller decodes.
+
+sqlite's scan of a range (its rows' text and payloads gathered) takes about twice as long as
+decoding them: with one worker the caller waits for it, with two the two cores stay busy."""
+
+
 def _ranges(
-    connection: apsw.Connection, topic_ids: Sequence[int], first: int, last: int
+    connection: apsw.Connection,
+    path: Path,
+    topic_ids: Sequence[int],
+    first: int,
+    last: int,
 ) -> Iterator[RowBatch]:
-    """The rows in ranges of ``_BATCH_ROWS`` row ids, the next range read on a worker thread.
+    """The rows in ranges of ``_BATCH_ROWS`` row ids, in order, read ahead on worker threads.
 
     Each range is one sqlite statement (which releases the GIL while it runs): the count of
     rows, of rows of a type rosbag2 does not write, each column's values as text and the
-    payloads concatenated. The worker reads the next range while the caller decodes this one.
+    payloads concatenated. ``_WORKERS`` threads, each with its own connection to ``path``,
+    read the next ranges while the caller decodes this one; at most ``_WORKERS`` ranges are
+    read ahead.
     """
     query = _range_query(topic_ids)
     ids = tuple(topic_ids)
@@ -382,22 +397,37 @@ def _ranges(
     if plan != ["SEARCH messages USING INTEGER PRIMARY KEY (rowid>? AND rowid<?)"]:
         raise Bag2Error(f"an unexpected plan for the row id ranges: {plan}")
     bounds = range(first, last + 1, _BATCH_ROWS)
+    local = threading.local()
+    opened: list[apsw.Connection] = []
+    guard = threading.Lock()
 
     def read(low: int) -> RowBatch | None:
-        return _range_batch(connection, query, (low, min(low + _BATCH_ROWS - 1, last), *ids))
+        own: apsw.Connection | None = getattr(local, "connection", None)
+        if own is None:
+            own = _connect(path)
+            with guard:
+                opened.append(own)
+            local.connection = own
+        return _range_batch(own, query, (low, min(low + _BATCH_ROWS - 1, last), *ids))
 
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sqlite-rows") as pool:
-        pending = pool.submit(read, bounds[0]) if bounds else None
-        try:
-            for at in range(len(bounds)):
-                assert pending is not None
-                batch = pending.result()
-                pending = pool.submit(read, bounds[at + 1]) if at + 1 < len(bounds) else None
-                if batch is not None:
-                    yield batch
-        finally:
-            if pending is not None:
-                pending.cancel()
+    try:
+        with ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="sqlite-rows") as pool:
+            pending = collections.deque(pool.submit(read, low) for low in bounds[:_WORKERS])
+            following = iter(bounds[_WORKERS:])
+            try:
+                while pending:
+                    batch = pending.popleft().result()
+                    low = next(following, None)
+                    if low is not None:
+                        pending.append(pool.submit(read, low))
+                    if batch is not None:
+                        yield batch
+            finally:
+                for job in pending:
+                    job.cancel()
+    finally:
+        for own in opened:
+            own.close()
 
 
 def _range_batch(connection: apsw.Connection, query: str, args: tuple[int, ...]) -> RowBatch | None:
