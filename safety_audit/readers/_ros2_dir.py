@@ -56,7 +56,11 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._recording import storage_files
 from safety_audit.readers._source import CAUSE_CHARS
-from safety_audit.readers._sqlite_scan import CountingSqlite3Reader, sqlite_storage_problem
+from safety_audit.readers._sqlite_scan import (
+    CountingSqlite3Reader,
+    count_foreign_rows,
+    sqlite_storage_problem,
+)
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 
 if TYPE_CHECKING:
@@ -528,14 +532,10 @@ class _MetadataDirectory(Directory):
             if counted and total <= sum(c.msgcount for c in storage.connections):
                 continue  # the usual case, known without another pass over the table
             try:
-                row = storage.dbconn.execute(
-                    "SELECT count(*) FROM messages WHERE topic_id NOT IN (SELECT id FROM topics) "
-                    "OR topic_id IS NULL"
-                ).fetchone()
+                foreign = count_foreign_rows(Path(str(storage.path)))
             except apsw.Error as err:  # as counting the rows at opening would have failed
                 msg = f"Cannot open database {storage.path}: {err}"
                 raise Ros2ReaderError(msg) from err
-            foreign = int(row[0]) if row else 0
             if foreign:
                 rows = "message names" if foreign == 1 else "messages name"
                 self.notes.append(

@@ -47,6 +47,7 @@ __all__ = [
     "CountingSqlite3Reader",
     "RowBatch",
     "Storage",
+    "count_foreign_rows",
     "iter_rows",
     "open_bag2",
     "sqlite_storage_problem",
@@ -310,20 +311,18 @@ def _rowid_span(
         return None
     if connection.execute("PRAGMA encoding").fetchone() != ("UTF-8",):
         return None
-    columns = {
-        str(name).lower(): (str(kind).upper(), int(pk))
-        for _, name, kind, _, _, pk in connection.execute("PRAGMA table_info(messages)")
-    }
-    if {"rowid", "oid", "_rowid_"} & set(columns) or "INT" not in columns.get("topic_id", ("", 0))[
-        0
-    ]:
+    if not _own_rowid(connection):
+        return None
+    affinity = {
+        str(name).lower(): str(kind).upper()
+        for _, name, kind, *_ in connection.execute("PRAGMA table_info(messages)")
+    }.get("topic_id", "")
+    if "INT" not in affinity:
         return None
     indexes = {
-        str(name): (str(origin), bool(partial))
-        for _, name, _, origin, partial in connection.execute("PRAGMA index_list(messages)")
+        str(name): bool(partial)
+        for _, name, _, _, partial in connection.execute("PRAGMA index_list(messages)")
     }
-    if any(origin == "pk" for origin, _ in indexes.values()):
-        return None  # WITHOUT ROWID, or a primary key that is not the row id
     plan = [
         str(row[3]) for row in connection.execute(f"EXPLAIN QUERY PLAN {query}", tuple(topic_ids))
     ]
@@ -336,7 +335,7 @@ def _rowid_span(
     if not plan[0].startswith(prefix):
         return None
     index = plan[0][len(prefix) :]
-    if index not in indexes or indexes[index][1]:
+    if index not in indexes or indexes[index]:
         return None
     keys = [
         (str(name), int(desc))
@@ -347,14 +346,77 @@ def _rowid_span(
     ]
     if keys != [("timestamp", 0)]:
         return None
-    ((first,),) = connection.execute("SELECT min(rowid) FROM messages")
-    ((last,),) = connection.execute("SELECT max(rowid) FROM messages")
-    ((count,),) = connection.execute("SELECT count(*) FROM messages")
-    if type(first) is not int or type(last) is not int:
+    span = _rowids(connection)
+    if span is None:
         return None  # no rows
+    first, last = span
+    ((count,),) = connection.execute("SELECT count(*) FROM messages")
     if last - first >= _SPARSE * count + _BATCH_ROWS:
         return None
     return first, last
+
+
+def _own_rowid(connection: apsw.Connection) -> bool:
+    """Whether ``rowid`` in a query on ``messages`` is its row id.
+
+    Not when a column is named so, nor in a ``WITHOUT ROWID`` table (or one whose primary
+    key is not the row id), which sqlite gives a primary key index.
+    """
+    names = {str(row[1]).lower() for row in connection.execute("PRAGMA table_info(messages)")}
+    if {"rowid", "oid", "_rowid_"} & names:
+        return False
+    origins = [str(row[3]) for row in connection.execute("PRAGMA index_list(messages)")]
+    return "pk" not in origins
+
+
+def _rowids(connection: apsw.Connection) -> tuple[int, int] | None:
+    """(first, last) row id of ``messages`` (two lookups); None without rows."""
+    ((first,),) = connection.execute("SELECT min(rowid) FROM messages")
+    ((last,),) = connection.execute("SELECT max(rowid) FROM messages")
+    if type(first) is not int or type(last) is not int:
+        return None
+    return first, last
+
+
+_FOREIGN = "topic_id NOT IN (SELECT id FROM topics) OR topic_id IS NULL"
+"""A ``messages`` row whose topic id names no topic: rosbags' join drops it unseen."""
+
+
+def count_foreign_rows(path: Path) -> int:
+    """How many rows of a storage name a topic id its ``topics`` table does not hold.
+
+    The rows are counted in two halves of the row ids at once, on two threads with a
+    connection each (sqlite releases the GIL while it counts; one pass over the table takes
+    0.16 s for the 1-hour benchmark bag), or, when ``rowid`` is not the table's own, in one
+    query on this thread.
+
+    Raises:
+        apsw.Error: sqlite cannot read the table.
+    """
+    connection = _connect(path)
+    try:
+        span = _rowids(connection) if _own_rowid(connection) else None
+        if span is None:
+            ((count,),) = connection.execute(f"SELECT count(*) FROM messages WHERE {_FOREIGN}")
+            return int(count)
+        first, last = span
+        middle = first + (last - first) // 2
+        query = f"SELECT count(*) FROM messages WHERE rowid BETWEEN ? AND ? AND ({_FOREIGN})"
+
+        def counted(bounds: tuple[int, int]) -> int:
+            own = _connect(path)
+            try:
+                ((count,),) = own.execute(query, bounds)
+                return int(count)
+            finally:
+                own.close()
+
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sqlite-count") as pool:
+            upper = pool.submit(counted, (middle + 1, last))
+            lower = counted((first, middle))
+            return lower + upper.result()
+    finally:
+        connection.close()
 
 
 def _range_query(topic_ids: Sequence[int]) -> str:

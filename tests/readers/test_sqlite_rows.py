@@ -230,3 +230,43 @@ def test_a_reader_that_stops_early_leaves_no_thread(tmp_path: Path) -> None:
         next(rows)
         rows.close()
     assert threading.active_count() == before
+
+
+_SINGLE = (
+    "SELECT count(*) FROM messages WHERE topic_id NOT IN (SELECT id FROM topics) "
+    "OR topic_id IS NULL"
+)
+
+
+@pytest.mark.parametrize(
+    "table",
+    [
+        "id INTEGER PRIMARY KEY, topic_id INTEGER, timestamp INTEGER, data BLOB",
+        "id INTEGER, topic_id, timestamp INTEGER, data BLOB",  # no affinity, rowid apart
+        "id INTEGER PRIMARY KEY DESC, topic_id TEXT, timestamp INTEGER, data BLOB",
+        "rowid INTEGER, topic_id INTEGER, timestamp INTEGER, data BLOB",  # rowid shadowed
+        "id INTEGER PRIMARY KEY, topic_id INTEGER, timestamp, data) WITHOUT ROWID; --",
+    ],
+)
+def test_foreign_rows_counted_in_halves_are_those_of_one_query(tmp_path: Path, table: str) -> None:
+    rng = random.Random(table)
+    found = 0
+    for i in range(8):
+        path = tmp_path / f"s{i}.db3"
+        db = sqlite3.connect(path)
+        db.execute("CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT)")
+        db.execute(f"CREATE TABLE messages({table})")
+        for tid in rng.sample(range(1, 9), rng.randint(0, 4)):
+            db.execute("INSERT INTO topics VALUES (?, 't')", (tid,))
+        choices: list[object] = [1, 2, 3, 5, 9, None, "1", "x", 2.5, 2.0, b"\x01"]
+        for row in range(rng.randint(0, 80)):
+            key = row * rng.choice([1, 1, 3, 10**12]) - 40 if rng.random() < 0.9 else None
+            db.execute(
+                "INSERT OR IGNORE INTO messages VALUES (?, ?, 0, x'00')", (key, rng.choice(choices))
+            )
+        db.commit()
+        (expected,) = db.execute(_SINGLE).fetchone()
+        db.close()
+        assert _sqlite_scan.count_foreign_rows(path) == expected
+        found += expected
+    assert found > 0
