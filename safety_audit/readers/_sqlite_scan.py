@@ -1,10 +1,14 @@
 """rosbag2 sqlite3 bags read in batches of rows straight into numpy.
 
 The library path reads a rosbag2 directory through rosbags: one sqlite3 storage reader per file
-(apsw, ``immutable=1``), its messages merged by log time. This module runs the query rosbags
-runs, on the same files through the same binding, so rows come in the same order with the same
-pages read; only what happens to each row differs: rows are fetched in batches and turned
-into one buffer of payloads and arrays of topic ids and log times.
+(apsw, ``immutable=1``), its messages merged by log time. This module reads the same files
+through the same binding, and gives each topic's rows in the order rosbags' query gives them.
+When sqlite answers that query by walking an ascending index on the log time (every bag
+rosbag2 writes), each topic's rows are its rows in row id order, stably sorted by log time:
+the table is then read in row id ranges, one sqlite statement a range that returns the range's
+payloads concatenated and its columns as text, on two worker threads while the caller decodes
+(no Python step per row). Otherwise rosbags' own query is run, its rows fetched in batches.
+Either way the result is one buffer of payloads and arrays of topic ids and log times.
 
 It also resolves what the library path needs to decode a topic the way rosbags' reader does:
 the topic's storage ids and type, and the message definition (the first storage connection of
