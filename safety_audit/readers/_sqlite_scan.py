@@ -59,7 +59,9 @@ __all__ = [
 
 Int64Array = npt.NDArray[np.int64]
 
-_BATCH_ROWS = 1 << 14
+_BATCH_ROWS = 1 << 13
+"""Rows a batch holds (row ids a range spans): with two ranges read ahead, 8192 keep the peak
+memory of an hour's extraction below that of reading rows one by one (about 5 MB a batch)."""
 _CACHE_KIB = 16 << 10
 
 
