@@ -26,7 +26,7 @@ import gc
 import itertools
 import threading
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,6 +44,7 @@ from rosbags.rosbag2.metadata import ReaderMetadata, parse_qos
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from safety_audit.readers._bag2_metadata import MetadataError, parse_bounded, read_metadata
+from safety_audit.readers._decode import decompression_limit
 
 __all__ = [
     "Bag2",
@@ -437,11 +438,21 @@ def _range_query(topic_ids: Sequence[int]) -> str:
     )
 
 
+_SQLITE_LENGTH = 1_000_000_000
+"""sqlite's own default length limit (its highest is 2**31 - 1). [B]"""
+
 _WORKERS = 2
 """Threads reading row id ranges at once, each on its own connection, while the caller decodes.
 
 sqlite's scan of a range (its rows' text and payloads gathered) takes about twice as long as
 decoding them: with one worker the caller waits for it, with two the two cores stay busy."""
+
+
+class _TooBig:
+    """A range whose payloads (or one payload) pass the statement's length limit."""
+
+
+_TOO_BIG = _TooBig()
 
 
 def _ranges(
@@ -451,47 +462,71 @@ def _ranges(
     first: int,
     last: int,
 ) -> Iterator[RowBatch]:
-    """The rows in ranges of ``_BATCH_ROWS`` row ids, in order, read ahead on worker threads.
+    """The rows in ranges of at most ``_BATCH_ROWS`` row ids, in order, read ahead on workers.
 
     Each range is one sqlite statement (which releases the GIL while it runs): the count of
     rows, of rows of a type rosbag2 does not write, each column's values as text and the
     payloads concatenated. ``_WORKERS`` threads, each with its own connection to ``path``,
-    read the next ranges while the caller decodes this one; at most ``_WORKERS`` ranges are
-    read ahead.
+    read the next ranges while the caller decodes this one. A statement's result is bounded
+    by one unit of the memory budget (:func:`~._decode.decompression_limit`, sqlite's length
+    limit): a range past it is read again in halves, and the ranges after it are narrower; a
+    single payload past it leaves the storage to the library path.
     """
     query = _range_query(topic_ids)
     ids = tuple(topic_ids)
     plan = [str(row[3]) for row in connection.execute(f"EXPLAIN QUERY PLAN {query}", (0, 0, *ids))]
     if plan != ["SEARCH messages USING INTEGER PRIMARY KEY (rowid>? AND rowid<?)"]:
         raise Bag2Error(f"an unexpected plan for the row id ranges: {plan}")
-    bounds = range(first, last + 1, _BATCH_ROWS)
+    limit = min(decompression_limit(), _SQLITE_LENGTH)
     local = threading.local()
     opened: list[apsw.Connection] = []
     guard = threading.Lock()
 
-    def read(low: int) -> RowBatch | None:
+    def read(low: int, high: int) -> RowBatch | _TooBig | None:
         own: apsw.Connection | None = getattr(local, "connection", None)
         if own is None:
             own = _connect(path)
+            own.limit(apsw.SQLITE_LIMIT_LENGTH, limit)
             with guard:
                 opened.append(own)
             local.connection = own
-        return _range_batch(own, query, (low, min(low + _BATCH_ROWS - 1, last), *ids))
+        try:
+            return _range_batch(own, query, (low, high, *ids))
+        except apsw.TooBigError:
+            return _TOO_BIG
 
+    width = _BATCH_ROWS
+    following = first
     try:
         with ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="sqlite-rows") as pool:
-            pending = collections.deque(pool.submit(read, low) for low in bounds[:_WORKERS])
-            following = iter(bounds[_WORKERS:])
+            pending: collections.deque[tuple[int, int, Future[RowBatch | _TooBig | None]]]
+            pending = collections.deque()
+
+            def submit() -> None:
+                nonlocal following
+                while following <= last and len(pending) < _WORKERS:
+                    high = min(following + width - 1, last)
+                    pending.append((following, high, pool.submit(read, following, high)))
+                    following = high + 1
+
+            submit()
             try:
                 while pending:
-                    batch = pending.popleft().result()
-                    low = next(following, None)
-                    if low is not None:
-                        pending.append(pool.submit(read, low))
+                    low, high, job = pending.popleft()
+                    batch = job.result()
+                    if isinstance(batch, _TooBig):
+                        if low == high:
+                            raise Bag2Error("a payload longer than the memory budget's unit")
+                        width = max(1, (high - low + 1) // 2)
+                        middle = low + (high - low) // 2
+                        pending.appendleft((middle + 1, high, pool.submit(read, middle + 1, high)))
+                        pending.appendleft((low, middle, pool.submit(read, low, middle)))
+                        continue
+                    submit()
                     if batch is not None:
                         yield batch
             finally:
-                for job in pending:
+                for _, _, job in pending:
                     job.cancel()
     finally:
         for own in opened:

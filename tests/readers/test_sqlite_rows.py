@@ -270,3 +270,47 @@ def test_foreign_rows_counted_in_halves_are_those_of_one_query(tmp_path: Path, t
         assert _sqlite_scan.count_foreign_rows(path) == expected
         found += expected
     assert found > 0
+
+
+@pytest.mark.parametrize("limit", [6000, 20_000])
+def test_ranges_past_the_memory_unit_are_read_in_halves(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, limit: int
+) -> None:
+    """A statement's result is bounded by the memory unit: its range is read again narrower."""
+    monkeypatch.setattr(_sqlite_scan, "decompression_limit", lambda: limit)
+    rng = random.Random(limit)
+    split = 0
+    for i in range(10):
+        storage = _storage(tmp_path / f"s{i}.db3", rng)
+        wanted = sorted(storage.topics)
+        expected = _rosbags(storage, wanted)
+        assert _ours(storage, wanted) == expected
+        assert expected is not None
+        split += sum(sum(map(len, payloads)) for _, payloads in expected.values()) > limit
+    assert split  # some storages needed several statements
+
+
+def test_one_payload_past_the_memory_unit_leaves_the_storage_to_the_library(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(_sqlite_scan, "decompression_limit", lambda: 4000)
+    path = tmp_path / "big.db3"
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT)")
+    db.execute(
+        "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, "
+        "timestamp INTEGER NOT NULL, data BLOB NOT NULL)"
+    )
+    db.execute("CREATE INDEX timestamp_idx ON messages (timestamp ASC)")
+    db.execute("INSERT INTO topics VALUES (1, '/a', 'x'), (2, '/b', 'x')")
+    for i in range(20):
+        db.execute("INSERT INTO messages VALUES (?, ?, ?, ?)", (i + 1, 1, i, bytes(100)))
+    db.execute("INSERT INTO messages VALUES (21, 2, 5, ?)", (bytes(5000),))
+    db.commit()
+    db.close()
+    topics = {1: ("/a", "x"), 2: ("/b", "x")}
+    storage = Storage(path, topics, {})
+    assert _ranged(storage, [1, 2])
+    with pytest.raises(Bag2Error):
+        list(iter_rows(storage, [1, 2]))
+    assert sum(len(b.sizes) for b in iter_rows(storage, [1])) == 20  # the big one not wanted
