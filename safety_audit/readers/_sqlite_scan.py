@@ -232,9 +232,9 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     index on the log time alone (as it does for every bag rosbag2 writes), rows of equal log
     times come in row id order, so each topic's rows in row id order, stably sorted by log time
     (as :class:`~._fast._Topic` sorts them), are rosbags' order: they are then read in row id
-    ranges, each range in one sqlite statement (:func:`_ranges`), the next range on a second
-    thread while this one is decoded. Otherwise they are read through rosbags' query itself,
-    row by row (:func:`_queried`), in its order.
+    ranges, each range in one sqlite statement (:func:`_ranges`), the next ranges on two
+    worker threads while this one is decoded. Otherwise they are read through rosbags' query
+    itself, row by row (:func:`_queried`), in its order.
 
     Raises:
         Bag2Error: sqlite fails while reading, or a row holds a log time or payload of a type
