@@ -311,8 +311,9 @@ def _rowid_span(
     index's entries are (log time, row id), so rows of equal log times come by row id. The
     batch query must also mean what rosbags' does: ``messages`` an ordinary table whose
     ``rowid`` is its own, its ``topic_id`` of integer affinity (compared with the topic ids as
-    rosbags' join compares it), a UTF-8 database (its payloads concatenated as they are), and
-    row ids dense enough that their ranges are not mostly empty.
+    rosbags' join compares it), a UTF-8 database (its payloads concatenated as they are), a
+    range read as a search of row ids, and row ids dense enough that their ranges are not
+    mostly empty.
     """
     if not topic_ids:
         return None
@@ -353,6 +354,10 @@ def _rowid_span(
     ]
     if keys != [("timestamp", 0)]:
         return None
+    ranged = f"EXPLAIN QUERY PLAN {_range_query(topic_ids)}"
+    plan = [str(row[3]) for row in connection.execute(ranged, (0, 0, *topic_ids))]
+    if plan != ["SEARCH messages USING INTEGER PRIMARY KEY (rowid>? AND rowid<?)"]:
+        return None  # the ranges would not be read as row id ranges
     span = _rowids(connection)
     if span is None:
         return None  # no rows
@@ -474,9 +479,6 @@ def _ranges(
     """
     query = _range_query(topic_ids)
     ids = tuple(topic_ids)
-    plan = [str(row[3]) for row in connection.execute(f"EXPLAIN QUERY PLAN {query}", (0, 0, *ids))]
-    if plan != ["SEARCH messages USING INTEGER PRIMARY KEY (rowid>? AND rowid<?)"]:
-        raise Bag2Error(f"an unexpected plan for the row id ranges: {plan}")
     limit = min(decompression_limit(), _SQLITE_LENGTH)
     local = threading.local()
     opened: list[apsw.Connection] = []
