@@ -1,10 +1,14 @@
 """rosbag2 sqlite3 bags read in batches of rows straight into numpy.
 
 The library path reads a rosbag2 directory through rosbags: one sqlite3 storage reader per file
-(apsw, ``immutable=1``), its messages merged by log time. This module runs the query rosbags
-runs, on the same files through the same binding, so rows come in the same order with the same
-pages read; only what happens to each row differs: rows are fetched in batches and turned
-into one buffer of payloads and arrays of topic ids and log times.
+(apsw, ``immutable=1``), its messages merged by log time. This module reads the same files
+through the same binding, and gives each topic's rows in the order rosbags' query gives them.
+When sqlite answers that query by walking an ascending index on the log time (every bag
+rosbag2 writes), each topic's rows are its rows in row id order, stably sorted by log time:
+the table is then read in row id ranges, one sqlite statement a range that returns the range's
+payloads concatenated and its columns as text, on two worker threads while the caller decodes
+(no Python step per row). Otherwise rosbags' own query is run, its rows fetched in batches.
+Either way the result is one buffer of payloads and arrays of topic ids and log times.
 
 It also resolves what the library path needs to decode a topic the way rosbags' reader does:
 the topic's storage ids and type, and the message definition (the first storage connection of
@@ -16,10 +20,13 @@ without one from its storage files.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import gc
 import itertools
+import threading
 from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +44,7 @@ from rosbags.rosbag2.metadata import ReaderMetadata, parse_qos
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from safety_audit.readers._bag2_metadata import MetadataError, parse_bounded, read_metadata
+from safety_audit.readers._decode import decompression_limit
 
 __all__ = [
     "Bag2",
@@ -44,6 +52,7 @@ __all__ = [
     "CountingSqlite3Reader",
     "RowBatch",
     "Storage",
+    "count_foreign_rows",
     "iter_rows",
     "open_bag2",
     "sqlite_storage_problem",
@@ -51,7 +60,9 @@ __all__ = [
 
 Int64Array = npt.NDArray[np.int64]
 
-_BATCH_ROWS = 1 << 14
+_BATCH_ROWS = 1 << 13
+"""Rows a batch holds (row ids a range spans): with two ranges read ahead, 8192 keep the peak
+memory of an hour's extraction below that of reading rows one by one (about 5 MB a batch)."""
 _CACHE_KIB = 16 << 10
 
 
@@ -215,15 +226,20 @@ def _no_gc() -> Iterator[None]:
 
 
 def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
-    """The rows of these topic ids, in the order of rosbags' own query (log time).
+    """The rows of these topic ids, each topic's in the order of rosbags' own query.
 
-    Read on the caller's thread. Not one batch ahead on a second thread, as the MCAP and ROS 1
-    chunks are: apsw releases and retakes the GIL for every row, so a reader thread beside the
-    decoding one hands the GIL back and forth 835 000 times an hour; measured, that took more
-    CPU time (3.20 s against 2.91 s for the 1-hour bag) and more wall time than reading here.
+    rosbags asks for the rows ``ORDER BY timestamp``. When sqlite answers that through an
+    index on the log time alone (as it does for every bag rosbag2 writes), rows of equal log
+    times come in row id order, so each topic's rows in row id order, stably sorted by log time
+    (as :class:`~._fast._Topic` sorts them), are rosbags' order: they are then read in row id
+    ranges, each range in one sqlite statement (:func:`_ranges`), the next ranges on two
+    worker threads while this one is decoded. Otherwise they are read through rosbags' query
+    itself, row by row (:func:`_queried`), in its order.
 
     Raises:
-        Bag2Error: sqlite fails while reading.
+        Bag2Error: sqlite fails while reading, or a row holds a log time or payload of a type
+            rosbag2 does not write, or a negative log time (the library path skips and
+            records those rows).
     """
     query = (
         "SELECT topics.id,messages.timestamp,messages.data "
@@ -234,35 +250,307 @@ def iter_rows(storage: Storage, topic_ids: Sequence[int]) -> Iterator[RowBatch]:
     try:
         # Rows come in index order, each looked up in the table: keep its inner pages cached.
         connection.execute(f"PRAGMA cache_size = -{_CACHE_KIB}")
-        cursor = connection.execute(query, tuple(topic_ids))
-        while True:
-            with _no_gc():
-                rows = list(itertools.islice(cursor, _BATCH_ROWS))
-                if not rows:
-                    break
-                ids, stamps, payloads = zip(*rows, strict=True)
-                # The library path skips (and records) rows of other types: leave them to it.
-                if set(map(type, stamps)) != {int} or set(map(type, payloads)) != {bytes}:
-                    raise Bag2Error("a row holds a log time or payload of another type")
-            sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
-            starts = np.zeros(len(sizes), dtype=np.int64)
-            np.cumsum(sizes[:-1], out=starts[1:])
-            buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
-            del rows, payloads
-            log_ns = np.fromiter(stamps, dtype=np.int64, count=len(stamps))
-            if log_ns.min() < 0:
-                raise Bag2Error("a row holds a negative log time")
-            yield RowBatch(
-                buffer,
-                starts,
-                sizes,
-                np.fromiter(ids, dtype=np.int64, count=len(ids)),
-                log_ns,
-            )
+        span = _rowid_span(connection, query, topic_ids)
+        if span is None:
+            yield from _queried(connection, query, topic_ids)
+        else:
+            yield from _ranges(connection, storage.path, topic_ids, *span)
     except apsw.Error as err:
         raise Bag2Error(str(err)) from None
     finally:
         connection.close()
+
+
+def _queried(
+    connection: apsw.Connection, query: str, topic_ids: Sequence[int]
+) -> Iterator[RowBatch]:
+    """The rows through rosbags' query, fetched a batch of row tuples at a time.
+
+    Read on the caller's thread: apsw releases and retakes the GIL for every row, so a reader
+    thread beside the decoding one would hand the GIL back and forth 835 000 times an hour
+    (measured: more CPU time, 3.20 s against 2.91 s for the 1-hour bag, and more wall time).
+    """
+    cursor = connection.execute(query, tuple(topic_ids))
+    while True:
+        with _no_gc():
+            rows = list(itertools.islice(cursor, _BATCH_ROWS))
+            if not rows:
+                break
+            ids, stamps, payloads = zip(*rows, strict=True)
+            # The library path skips (and records) rows of other types: leave them to it.
+            if set(map(type, stamps)) != {int} or set(map(type, payloads)) != {bytes}:
+                raise Bag2Error("a row holds a log time or payload of another type")
+        sizes = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+        starts = np.zeros(len(sizes), dtype=np.int64)
+        np.cumsum(sizes[:-1], out=starts[1:])
+        buffer = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+        del rows, payloads
+        log_ns = np.fromiter(stamps, dtype=np.int64, count=len(stamps))
+        if log_ns.min() < 0:
+            raise Bag2Error("a row holds a negative log time")
+        yield RowBatch(
+            buffer,
+            starts,
+            sizes,
+            np.fromiter(ids, dtype=np.int64, count=len(ids)),
+            log_ns,
+        )
+
+
+_SPARSE = 16
+"""Row ids are read in ranges only when they span at most this many times the row count."""
+
+
+def _rowid_span(
+    connection: apsw.Connection, query: str, topic_ids: Sequence[int]
+) -> tuple[int, int] | None:
+    """(first, last) row id when each topic's rows may be read in row id order; else None.
+
+    That is when sqlite answers rosbags' query by walking one ascending index on ``timestamp``
+    alone, the topics looked up by their integer primary key, nothing sorted apart: the
+    index's entries are (log time, row id), so rows of equal log times come by row id. The
+    batch query must also mean what rosbags' does: ``messages`` an ordinary table whose
+    ``rowid`` is its own, its ``topic_id`` of integer affinity (compared with the topic ids as
+    rosbags' join compares it), a UTF-8 database (its payloads concatenated as they are), a
+    range read as a search of row ids, and row ids dense enough that their ranges are not
+    mostly empty.
+    """
+    if not topic_ids:
+        return None
+    if connection.execute("PRAGMA encoding").fetchone() != ("UTF-8",):
+        return None
+    if not _own_rowid(connection):
+        return None
+    affinity = {
+        str(name).lower(): str(kind).upper()
+        for _, name, kind, *_ in connection.execute("PRAGMA table_info(messages)")
+    }.get("topic_id", "")
+    if "INT" not in affinity:
+        return None
+    indexes = {
+        str(name): bool(partial)
+        for _, name, _, _, partial in connection.execute("PRAGMA index_list(messages)")
+    }
+    plan = [
+        str(row[3]) for row in connection.execute(f"EXPLAIN QUERY PLAN {query}", tuple(topic_ids))
+    ]
+    lookup = "SEARCH topics USING INTEGER PRIMARY KEY (rowid=?)"
+    if len(plan) == 2 and plan[0] == lookup and len(set(topic_ids)) == 1:
+        plan.reverse()  # one topic id: its one topic looked up first, then the index walked
+    if len(plan) != 2 or plan[1] != lookup:
+        return None
+    prefix = "SCAN messages USING INDEX "
+    if not plan[0].startswith(prefix):
+        return None
+    index = plan[0][len(prefix) :]
+    if index not in indexes or indexes[index]:
+        return None
+    keys = [
+        (str(name), int(desc))
+        for _, _, name, desc, _, key in connection.execute(
+            "SELECT seqno, cid, name, desc, coll, key FROM pragma_index_xinfo(?)", (index,)
+        )
+        if key
+    ]
+    if keys != [("timestamp", 0)]:
+        return None
+    ranged = f"EXPLAIN QUERY PLAN {_range_query(topic_ids)}"
+    plan = [str(row[3]) for row in connection.execute(ranged, (0, 0, *topic_ids))]
+    if plan != ["SEARCH messages USING INTEGER PRIMARY KEY (rowid>? AND rowid<?)"]:
+        return None  # the ranges would not be read as row id ranges
+    span = _rowids(connection)
+    if span is None:
+        return None  # no rows
+    first, last = span
+    ((count,),) = connection.execute("SELECT count(*) FROM messages")
+    if last - first >= _SPARSE * count + _BATCH_ROWS:
+        return None
+    return first, last
+
+
+def _own_rowid(connection: apsw.Connection) -> bool:
+    """Whether ``rowid`` in a query on ``messages`` is its row id.
+
+    Not when a column is named so, nor in a ``WITHOUT ROWID`` table (or one whose primary
+    key is not the row id), which sqlite gives a primary key index.
+    """
+    names = {str(row[1]).lower() for row in connection.execute("PRAGMA table_info(messages)")}
+    if {"rowid", "oid", "_rowid_"} & names:
+        return False
+    origins = [str(row[3]) for row in connection.execute("PRAGMA index_list(messages)")]
+    return "pk" not in origins
+
+
+def _rowids(connection: apsw.Connection) -> tuple[int, int] | None:
+    """(first, last) row id of ``messages`` (two lookups); None without rows."""
+    ((first,),) = connection.execute("SELECT min(rowid) FROM messages")
+    ((last,),) = connection.execute("SELECT max(rowid) FROM messages")
+    if type(first) is not int or type(last) is not int:
+        return None
+    return first, last
+
+
+_FOREIGN = "topic_id NOT IN (SELECT id FROM topics) OR topic_id IS NULL"
+"""A ``messages`` row whose topic id names no topic: rosbags' join drops it unseen."""
+
+
+def count_foreign_rows(path: Path) -> int:
+    """How many rows of a storage name a topic id its ``topics`` table does not hold.
+
+    The rows are counted in two halves of the row ids at once, on two threads with a
+    connection each (sqlite releases the GIL while it counts; one pass over the table takes
+    0.16 s for the 1-hour benchmark bag), or, when ``rowid`` is not the table's own, in one
+    query on this thread.
+
+    Raises:
+        apsw.Error: sqlite cannot read the table.
+    """
+    connection = _connect(path)
+    try:
+        span = _rowids(connection) if _own_rowid(connection) else None
+        if span is None:
+            ((count,),) = connection.execute(f"SELECT count(*) FROM messages WHERE {_FOREIGN}")
+            return int(count)
+        first, last = span
+        middle = first + (last - first) // 2
+        query = f"SELECT count(*) FROM messages WHERE rowid BETWEEN ? AND ? AND ({_FOREIGN})"
+
+        def counted(bounds: tuple[int, int]) -> int:
+            own = _connect(path)
+            try:
+                ((count,),) = own.execute(query, bounds)
+                return int(count)
+            finally:
+                own.close()
+
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sqlite-count") as pool:
+            upper = pool.submit(counted, (middle + 1, last))
+            lower = counted((first, middle))
+            return lower + upper.result()
+    finally:
+        connection.close()
+
+
+def _range_query(topic_ids: Sequence[int]) -> str:
+    wanted = ",".join("?" for _ in topic_ids)
+    return (
+        "SELECT count(*), "
+        "count(*) FILTER (WHERE typeof(timestamp) <> 'integer' OR timestamp < 0 "
+        "OR typeof(data) <> 'blob'), "
+        "group_concat(topic_id), group_concat(timestamp), group_concat(length(data)), "
+        "CAST(group_concat(data, '') AS BLOB) "
+        f"FROM messages WHERE rowid >= ? AND rowid <= ? AND topic_id IN ({wanted})"
+    )
+
+
+_SQLITE_LENGTH = 1_000_000_000
+"""sqlite's own default length limit (its highest is 2**31 - 1). [B]"""
+
+_WORKERS = 2
+"""Threads reading row id ranges at once, each on its own connection, while the caller decodes.
+
+sqlite's scan of a range (its rows' text and payloads gathered) takes about twice as long as
+decoding them: with one worker the caller waits for it, with two the two cores stay busy."""
+
+
+class _TooBig:
+    """A range whose payloads (or one payload) pass the statement's length limit."""
+
+
+_TOO_BIG = _TooBig()
+
+
+def _ranges(
+    connection: apsw.Connection,
+    path: Path,
+    topic_ids: Sequence[int],
+    first: int,
+    last: int,
+) -> Iterator[RowBatch]:
+    """The rows in ranges of at most ``_BATCH_ROWS`` row ids, in order, read ahead on workers.
+
+    Each range is one sqlite statement (which releases the GIL while it runs): the count of
+    rows, of rows of a type rosbag2 does not write, each column's values as text and the
+    payloads concatenated. ``_WORKERS`` threads, each with its own connection to ``path``,
+    read the next ranges while the caller decodes this one. A statement's result is bounded
+    by one unit of the memory budget (:func:`~._decode.decompression_limit`, sqlite's length
+    limit): a range past it is read again in halves, and the ranges after it are narrower; a
+    single payload past it leaves the storage to the library path.
+    """
+    query = _range_query(topic_ids)
+    ids = tuple(topic_ids)
+    limit = min(decompression_limit(), _SQLITE_LENGTH)
+    local = threading.local()
+    opened: list[apsw.Connection] = []
+    guard = threading.Lock()
+
+    def read(low: int, high: int) -> RowBatch | _TooBig | None:
+        own: apsw.Connection | None = getattr(local, "connection", None)
+        if own is None:
+            own = _connect(path)
+            own.limit(apsw.SQLITE_LIMIT_LENGTH, limit)
+            with guard:
+                opened.append(own)
+            local.connection = own
+        try:
+            return _range_batch(own, query, (low, high, *ids))
+        except apsw.TooBigError:
+            return _TOO_BIG
+
+    width = _BATCH_ROWS
+    following = first
+    try:
+        with ThreadPoolExecutor(max_workers=_WORKERS, thread_name_prefix="sqlite-rows") as pool:
+            pending: collections.deque[tuple[int, int, Future[RowBatch | _TooBig | None]]]
+            pending = collections.deque()
+
+            def submit() -> None:
+                nonlocal following
+                while following <= last and len(pending) < _WORKERS:
+                    high = min(following + width - 1, last)
+                    pending.append((following, high, pool.submit(read, following, high)))
+                    following = high + 1
+
+            submit()
+            try:
+                while pending:
+                    low, high, job = pending.popleft()
+                    batch = job.result()
+                    if isinstance(batch, _TooBig):
+                        if low == high:
+                            raise Bag2Error("a payload longer than the memory budget's unit")
+                        width = max(1, (high - low + 1) // 2)
+                        middle = low + (high - low) // 2
+                        pending.appendleft((middle + 1, high, pool.submit(read, middle + 1, high)))
+                        pending.appendleft((low, middle, pool.submit(read, low, middle)))
+                        continue
+                    submit()
+                    if batch is not None:
+                        yield batch
+            finally:
+                for _, _, job in pending:
+                    job.cancel()
+    finally:
+        for own in opened:
+            own.close()
+
+
+def _range_batch(connection: apsw.Connection, query: str, args: tuple[int, ...]) -> RowBatch | None:
+    """One row id range's rows as a batch (None when it holds none of the topics)."""
+    ((count, other, ids, stamps, sizes_text, payloads),) = connection.execute(query, args)
+    if not count:
+        return None
+    if other:
+        raise Bag2Error("a row holds a log time or payload of another type, or a negative time")
+    topic_ids, log_ns, sizes = (
+        np.fromstring(text, dtype=np.int64, sep=",") for text in (ids, stamps, sizes_text)
+    )
+    buffer = np.frombuffer(payloads, dtype=np.uint8)
+    if not len(topic_ids) == len(log_ns) == len(sizes) == count or int(sizes.sum()) != len(buffer):
+        raise Bag2Error("a row id range's columns do not line up")
+    starts = np.zeros(count, dtype=np.int64)
+    np.cumsum(sizes[:-1], out=starts[1:])
+    return RowBatch(buffer, starts, sizes, topic_ids, log_ns)
 
 
 _MAX_QOS_CHARS = 1 << 20
@@ -394,8 +682,9 @@ class CountingSqlite3Reader(Sqlite3Reader):
 
     Its connections and metadata are those of :class:`rosbags.rosbag2.storage_sqlite3.
     Sqlite3Reader` field for field (tests/readers/test_sqlite_counts.py compares them); only the
-    query that counts each topic's messages differs (see ``_COUNTED``). The schema detection,
-    message definitions, QoS parsing and time span are rosbags' own steps, in its order.
+    query that counts each topic's messages differs (see ``_COUNTED``), and the time span and
+    count are asked in three queries instead of one. The schema detection, message definitions
+    and QoS parsing are rosbags' own steps, in its order.
 
     Args:
         path: The ``.db3`` file.
@@ -467,9 +756,12 @@ class CountingSqlite3Reader(Sqlite3Reader):
             connections.append(
                 Connection(cid, topic, msgtype, msgdef(msgtype), digest, msgcount, ext, self)
             )
-        ((start, end, count),) = conn.execute(
-            "SELECT MIN(timestamp), MAX(timestamp) + 1, COUNT(*) FROM messages"
-        )
+        # rosbags' one query, asked in three: together, sqlite walks the whole timestamp index;
+        # apart, the first and last log times are two index lookups and the count is taken from
+        # the table's pages without reading their rows (0.06 s against 0.01 s an hour).
+        ((start,),) = conn.execute("SELECT MIN(timestamp) FROM messages")
+        ((end,),) = conn.execute("SELECT MAX(timestamp) + 1 FROM messages")
+        ((count,),) = conn.execute("SELECT COUNT(*) FROM messages")
         self.schema = schema
         self.msgtypes = msgtypes
         self.connections = connections
