@@ -71,6 +71,9 @@ _U32 = np.dtype("<u4")
 _COMPRESSIONS = ("none", "bz2", "lz4")
 _INDEX_HEADER_BYTES = 47  # op, ver, conn and count: the only index record header rosbags reads
 _INDEX_FIELDS = {"op": 1, "ver": 4, "conn": 4, "count": 4}
+_INDEX_RECORD = 4 + _INDEX_HEADER_BYTES + 4  # an index record before its entries [bytes]
+_INDEX_SECTION_LIMIT = 64 << 20  # the most of a bag's end read at once for its index [bytes]
+_HEAD_WINDOW = 256  # bytes read at once for a record header (more when it is longer)
 
 NO_MESSAGES_START = 2**63 - 1
 """rosbags' start time of a chunk (and of a bag) without messages."""
@@ -121,6 +124,43 @@ class _ChunkInfo:
     stop_ns: int = 0
 
 
+@dataclass(frozen=True, slots=True)
+class ChunkPlace:
+    """Where a chunk's data and its index records lie, as :func:`open_plain` checked them.
+
+    Attributes:
+        data_at: Where its (compressed) data starts. [bytes]
+        data_len: Its compressed data's length. [bytes]
+        compression: ``none``, ``bz2`` or ``lz4``.
+        size: Its decompressed size, as declared. [bytes]
+        block_at: Where its index records start (just past its data). [bytes]
+        heads: Every index record's first 55 bytes (header length, header, data length),
+            one after the other: what a second read of them must find again.
+        records: (connection, entry count, offset in the block) of each index record, in
+            file order.
+    """
+
+    data_at: int
+    data_len: int
+    compression: str
+    size: int
+    block_at: int
+    heads: bytes
+    records: tuple[tuple[int, int, int], ...]
+
+    @property
+    def block_len(self) -> int:
+        """The length of its index records, in bytes."""
+        return sum(_INDEX_RECORD + 12 * count for _, count, _ in self.records)
+
+
+@dataclass(frozen=True, slots=True)
+class Layout:
+    """Each chunk's place, in the order of the bag's chunk infos."""
+
+    places: tuple[ChunkPlace, ...]
+
+
 @dataclass(slots=True)
 class Bag1:
     """The index of a ROS 1 bag: its connections and its chunks, in file-index order.
@@ -130,6 +170,8 @@ class Bag1:
 
     connections: list[Connection1] = field(default_factory=list)
     chunks: list[_ChunkInfo] = field(default_factory=list)
+    layout: Layout | None = None
+    """Where each chunk's data and index records lie, when :func:`open_plain` read the bag."""
 
     @property
     def start_ns(self) -> int:
@@ -472,6 +514,26 @@ def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | N
     return _Planned(data_at, data_len, fields["compression"].decode(), size, entries)
 
 
+def _plan_at(file: _File, place: ChunkPlace, wanted: frozenset[int]) -> _Planned | None:
+    """`_plan` from a chunk's place: its index records read again at once, found unchanged."""
+    chosen = [(conn, count, at) for conn, count, at in place.records if conn in wanted and count]
+    if not chosen:
+        return None
+    limit = decompression_limit()
+    if place.size > limit or place.data_len > limit + _CHUNK_SLACK:
+        raise Bag1Error("chunk declares a size over the decompression limit")
+    block = file.read(place.block_at, place.block_len)
+    width = _INDEX_RECORD
+    for k, (_, _, at) in enumerate(place.records):
+        if block[at : at + width] != place.heads[k * width : (k + 1) * width]:
+            raise Bag1Error("an index record changed since the bag was opened")
+    entries = [
+        (conn, np.frombuffer(block, dtype=_ENTRY, count=count, offset=at + width))
+        for conn, count, at in chosen
+    ]
+    return _Planned(place.data_at, place.data_len, place.compression, place.size, entries)
+
+
 def iter_groups(
     stream: BinaryIO, bag: Bag1, wanted: frozenset[int], group_bytes: int = _GROUP_BYTES
 ) -> Iterator[Group1]:
@@ -499,8 +561,9 @@ def _groups(
     """The chunks holding wanted messages, planned a group of about ``group_bytes`` at a time."""
     planned: list[_Planned] = []
     planned_bytes = 0
-    for info in bag.chunks:
-        chunk = _plan(file, info, wanted)
+    places = bag.layout.places if bag.layout is not None else None
+    for k, info in enumerate(bag.chunks):
+        chunk = _plan(file, info, wanted) if places is None else _plan_at(file, places[k], wanted)
         if chunk is None:
             continue
         if chunk.size >= group_bytes and planned:
@@ -600,7 +663,16 @@ def _decompress_group(
 def _read_group(
     chunks: list[_Planned], buffer: npt.NDArray[np.uint8], lengths: list[int]
 ) -> Group1:
-    """Find the wanted messages in a group's decompressed chunks."""
+    """Find the wanted messages in a group's decompressed chunks.
+
+    At once over the whole group (:func:`_locate_group`) when every message record in it has
+    the same header but for its connection and time; else chunk by chunk (:func:`_locate`).
+    """
+    located = _locate_group(buffer, chunks, lengths)
+    if located is not None:
+        group = Group1(buffer)
+        group.rows.update(located)
+        return group
     view = buffer.data
     parts: dict[int, list[tuple[Int64Array, Int64Array, Int64Array]]] = {}
     base = 0
@@ -614,3 +686,95 @@ def _read_group(
         starts, sizes, times = zip(*pieces, strict=True)
         group.rows[conn] = (np.concatenate(starts), np.concatenate(sizes), np.concatenate(times))
     return group
+
+
+def _locate_group(
+    buffer: npt.NDArray[np.uint8], chunks: list[_Planned], lengths: list[int]
+) -> dict[int, tuple[Int64Array, Int64Array, Int64Array]] | None:
+    """:func:`_locate` of every chunk of a group at once; None where it cannot be done at once.
+
+    Every entry's message record must have the header of the group's first one (the header
+    length field included) but for its connection and time, and those must be the entry's
+    (the connection its index record names, the time its entry holds, second and nanosecond
+    alike): so each chunk's records are what :func:`_locate` accepts, located the same way.
+    Anything else (a record that is not so, a header that does not parse) gives None, and the
+    group is located chunk by chunk, which accepts or refuses it as before.
+    """
+    pieces: list[tuple[int, npt.NDArray[np.void], int, int]] = []
+    base = 0
+    for chunk, length in zip(chunks, lengths, strict=True):
+        pieces.extend((conn, e, base, base + length) for conn, e in chunk.entries)
+        base += length
+    if not pieces:
+        return {}
+    sizes = np.array([len(e) for _, e, _, _ in pieces], dtype=np.int64)
+    entries = np.concatenate([e for _, e, _, _ in pieces]) if len(pieces) > 1 else pieces[0][1]
+    off = entries["offset"].astype(np.int64) + np.repeat([b for _, _, b, _ in pieces], sizes)
+    limit = np.repeat([end for _, _, _, end in pieces], sizes)
+    first = int(off[0])
+    if first + 4 > limit[0]:
+        return None
+    (length,) = struct.unpack_from("<I", buffer.data, first)
+    width = 8 + length
+    if bool((off + width > limit).any()):
+        return None
+    try:
+        fields = header_fields(buffer[first + 4 : first + 4 + length].tobytes())
+        if field_int(fields, "op", 1) != Op.MESSAGE:
+            return None
+        if len(fields.get("conn", b"")) != 4 or len(fields.get("time", b"")) != 8:
+            return None
+        conn_at = 4 + _value_at(buffer.data, first, length, "conn")
+        time_at = 4 + _value_at(buffer.data, first, length, "time")
+    except (Bag1Error, struct.error):
+        return None
+    rows = np.ascontiguousarray(_gather(buffer, off, width))
+    records = rows.reshape(-1).view(_header_dtype(width, conn_at, time_at))
+    head = records[0]
+    for name in records.dtype.names or ():
+        if name.startswith("fixed") and bool((records[name] != head[name]).any()):
+            return None
+    conns = np.repeat(np.array([conn for conn, _, _, _ in pieces], dtype=np.uint32), sizes)
+    if bool((records["conn"] != conns).any()):
+        return None
+    if bool((records["sec"] != entries["sec"]).any() | (records["nsec"] != entries["nsec"]).any()):
+        return None
+    data_len = records["data_len"].astype(np.int64)
+    start = off + width
+    if bool((start + data_len > limit).any()):
+        return None
+    log_ns = entries["sec"].astype(np.int64) * _NS_PER_S + entries["nsec"].astype(np.int64)
+    spans: dict[int, list[tuple[int, int]]] = {}
+    at = 0
+    for (conn, _, _, _), n in zip(pieces, sizes.tolist(), strict=True):
+        spans.setdefault(conn, []).append((at, at + n))
+        at += n
+    out: dict[int, tuple[Int64Array, Int64Array, Int64Array]] = {}
+    for conn, parts in spans.items():
+        if len(parts) == 1:
+            ((a, b),) = parts
+            out[conn] = (start[a:b], data_len[a:b], log_ns[a:b])
+        else:
+            pick = np.concatenate([np.arange(a, b) for a, b in parts])
+            out[conn] = (start[pick], data_len[pick], log_ns[pick])
+    return out
+
+
+def _header_dtype(width: int, conn_at: int, time_at: int) -> np.dtype[np.void]:
+    """A message record's first ``width`` bytes: its connection, time, data length, the rest."""
+    named = sorted([(conn_at, "conn", 4), (time_at, "sec", 4), (time_at + 4, "nsec", 4)])
+    named.append((width - 4, "data_len", 4))
+    names: list[str] = []
+    formats: list[str] = []
+    offsets: list[int] = []
+    at = 0
+    for where, name, size in named:
+        if where > at:
+            names.append(f"fixed{len(names)}")
+            formats.append(f"V{where - at}")
+            offsets.append(at)
+        names.append(name)
+        formats.append("<u4")
+        offsets.append(where)
+        at = where + size
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})

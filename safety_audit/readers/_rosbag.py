@@ -51,6 +51,7 @@ from safety_audit.readers._decode import (
     ros2_msgtype,
     store_by_distro,
 )
+from safety_audit.readers._ros1_plain import open_plain
 from safety_audit.readers._ros1_recover import BagFile, Ros1Reader, Ros1Scan, ros1_index_problem
 from safety_audit.readers._ros1_scan import Bag1, count_entries, open_bag1
 from safety_audit.readers._ros2_dir import (
@@ -233,8 +234,8 @@ class BagSource(LogSource):
     def _open_ros1(self) -> None:
         try:
             with self._path.open("rb") as file:
-                problem = ros1_index_problem(BagFile(file))
-                index = _ros1_index(file) if problem is None else None
+                index = _ros1_index(file)
+                problem = None if index is not None else ros1_index_problem(BagFile(file))
         except PermissionError:
             raise read_error(self._path, "permission denied") from None
         if index is not None:
@@ -457,8 +458,16 @@ class BagSource(LogSource):
 def _ros1_index(file: BinaryIO) -> tuple[Bag1, dict[int, int]] | None:
     """A sound ROS 1 bag's index and per-connection counts, read as rosbags reads them.
 
-    None when :mod:`._ros1_scan` does not read it exactly as rosbags would: rosbags opens it.
+    A plain bag's in one pass (:func:`._ros1_plain.open_plain`); any other's only when
+    :func:`ros1_index_problem` finds no problem in it. None when the index cannot be used or
+    :mod:`._ros1_scan` does not read it exactly as rosbags would: rosbags opens it, or its
+    records are scanned.
     """
+    plain = open_plain(file)
+    if plain is not None:
+        return plain
+    if ros1_index_problem(BagFile(file)) is not None:
+        return None
     try:
         bag = open_bag1(file)
         return bag, count_entries(file, bag)
