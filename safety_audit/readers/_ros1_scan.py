@@ -61,6 +61,7 @@ __all__ = [
 
 Int64Array = npt.NDArray[np.int64]
 
+_PREADV = hasattr(os, "preadv")
 _GROUP_BYTES = 4 << 20
 """Decompressed bytes per group: two groups in flight (one decoding, the next decompressing)
 take what one 8 MiB group took before the worker thread."""
@@ -231,6 +232,26 @@ class _File:
             parts.append(part)
             got += len(part)
         return parts[0] if len(parts) == 1 else b"".join(parts)
+
+    def read_apart_into(self, pos: int, out: npt.NDArray[np.uint8]) -> None:
+        """`read_apart` straight into ``out`` (``preadv``): no bytes object, no copy of it.
+
+        Raises:
+            CutError: As `read_at` raises it.
+        """
+        n = len(out)
+        if self.fd is None or not _PREADV:
+            out[:] = np.frombuffer(self.read(pos, n), dtype=np.uint8)
+            return
+        if pos < 0 or pos + n > self.size:
+            raise CutError(f"{n} bytes at byte {pos} run past the end of the file")
+        view = out.data
+        got = 0
+        while got < n:
+            part = os.preadv(self.fd, [view[got:]], pos + got)
+            if not part:
+                raise CutError(f"the file ends {n - got} bytes early at byte {pos + got}")
+            got += part
 
     def record(self, pos: int, op: int) -> tuple[dict[str, bytes], int, int]:
         """(header fields, data offset, data length) of the record at ``pos``."""
@@ -633,9 +654,26 @@ def _loaded(
 def _read_and_decompress(
     file: _File, chunks: list[_Planned], size: int
 ) -> tuple[npt.NDArray[np.uint8], list[int]]:
-    """Read a group's chunks with `_File.read_apart` (on the worker), then decompress them."""
+    """Read a group's chunks with `_File.read_apart` (on the worker), then decompress them.
+
+    A group of stored chunks (compression ``none``, exactly their declared size, within the
+    limit) is read straight into its buffer instead: what decompressing them would give.
+    """
+    limit = decompression_limit()
+    if file.fd is not None and _PREADV and all(_stored(chunk, limit) for chunk in chunks):
+        buffer = np.empty(size, dtype=np.uint8)
+        base = 0
+        for chunk in chunks:
+            file.read_apart_into(chunk.data_at, buffer[base : base + chunk.size])
+            base += chunk.size
+        return buffer[:base], [chunk.size for chunk in chunks]
     raws = [file.read_apart(chunk.data_at, chunk.data_len) for chunk in chunks]
     return _decompress_group(chunks, raws, size)
+
+
+def _stored(chunk: _Planned, limit: int) -> bool:
+    """Whether a chunk's data is its decompressed data: stored, of its size, within ``limit``."""
+    return chunk.compression == "none" and chunk.data_len == chunk.size <= limit
 
 
 def _decompress_group(
@@ -708,8 +746,9 @@ def _locate_group(
     if not pieces:
         return {}
     sizes = np.array([len(e) for _, e, _, _ in pieces], dtype=np.int64)
-    entries = np.concatenate([e for _, e, _, _ in pieces]) if len(pieces) > 1 else pieces[0][1]
-    off = entries["offset"].astype(np.int64) + np.repeat([b for _, _, b, _ in pieces], sizes)
+    words = np.concatenate([np.ascontiguousarray(e).view(_U32) for _, e, _, _ in pieces])
+    entries = words.view(_ENTRY_WORDS)  # (time, offset): the 8 time bytes as one word
+    off = words[2::3].astype(np.int64) + np.repeat([b for _, _, b, _ in pieces], sizes)
     limit = np.repeat([end for _, _, _, end in pieces], sizes)
     first = int(off[0])
     if first + 4 > limit[0]:
@@ -735,46 +774,68 @@ def _locate_group(
         if name.startswith("fixed") and bool((records[name] != head[name]).any()):
             return None
     conns = np.repeat(np.array([conn for conn, _, _, _ in pieces], dtype=np.uint32), sizes)
-    if bool((records["conn"] != conns).any()):
-        return None
-    if bool((records["sec"] != entries["sec"]).any() | (records["nsec"] != entries["nsec"]).any()):
+    if bool((records["conn"] != conns).any()) or bool((records["time"] != entries["time"]).any()):
         return None
     data_len = records["data_len"].astype(np.int64)
     start = off + width
     if bool((start + data_len > limit).any()):
         return None
-    log_ns = entries["sec"].astype(np.int64) * _NS_PER_S + entries["nsec"].astype(np.int64)
+    log_ns = words[0::3].astype(np.int64) * _NS_PER_S + words[1::3].astype(np.int64)
+    return _by_connection(pieces, sizes.tolist(), start, data_len, log_ns)
+
+
+def _by_connection(
+    pieces: list[tuple[int, npt.NDArray[np.void], int, int]],
+    sizes: list[int],
+    start: Int64Array,
+    data_len: Int64Array,
+    log_ns: Int64Array,
+) -> dict[int, tuple[Int64Array, Int64Array, Int64Array]]:
+    """Each connection's rows, chunk after chunk: the pieces' rows brought together at once."""
     spans: dict[int, list[tuple[int, int]]] = {}
     at = 0
-    for (conn, _, _, _), n in zip(pieces, sizes.tolist(), strict=True):
+    for (conn, _, _, _), n in zip(pieces, sizes, strict=True):
         spans.setdefault(conn, []).append((at, at + n))
         at += n
+    if len(spans) == len(pieces):  # one piece each: slices, no copy
+        return {c: (start[a:b], data_len[a:b], log_ns[a:b]) for c, ((a, b),) in spans.items()}
+    order = np.concatenate([np.arange(a, b) for parts in spans.values() for a, b in parts])
+    start, data_len, log_ns = start[order], data_len[order], log_ns[order]
     out: dict[int, tuple[Int64Array, Int64Array, Int64Array]] = {}
+    at = 0
     for conn, parts in spans.items():
-        if len(parts) == 1:
-            ((a, b),) = parts
-            out[conn] = (start[a:b], data_len[a:b], log_ns[a:b])
-        else:
-            pick = np.concatenate([np.arange(a, b) for a, b in parts])
-            out[conn] = (start[pick], data_len[pick], log_ns[pick])
+        n = sum(b - a for a, b in parts)
+        out[conn] = (start[at : at + n], data_len[at : at + n], log_ns[at : at + n])
+        at += n
     return out
 
 
+_ENTRY_WORDS = np.dtype({"names": ["time", "offset"], "formats": ["<u8", "<u4"], "offsets": [0, 8]})
+"""An index entry with its second and nanosecond as one 8-byte word."""
+
+_WORDS = ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1"))
+
+
 def _header_dtype(width: int, conn_at: int, time_at: int) -> np.dtype[np.void]:
-    """A message record's first ``width`` bytes: its connection, time, data length, the rest."""
-    named = sorted([(conn_at, "conn", 4), (time_at, "sec", 4), (time_at + 4, "nsec", 4)])
-    named.append((width - 4, "data_len", 4))
+    """A message record's first ``width`` bytes: its connection, time, data length, the rest.
+
+    The rest (``fixed*``) as words of 8, 4, 2 and 1 bytes, compared as numbers.
+    """
+    named = sorted([(conn_at, "conn", "<u4", 4), (time_at, "time", "<u8", 8)])
+    named.append((width - 4, "data_len", "<u4", 4))
     names: list[str] = []
     formats: list[str] = []
     offsets: list[int] = []
     at = 0
-    for where, name, size in named:
-        if where > at:
+    for where, name, kind, size in named:
+        while at < where:
+            step, word = next((n, k) for n, k in _WORDS if n <= where - at)
             names.append(f"fixed{len(names)}")
-            formats.append(f"V{where - at}")
+            formats.append(word)
             offsets.append(at)
+            at += step
         names.append(name)
-        formats.append("<u4")
+        formats.append(kind)
         offsets.append(where)
         at = where + size
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
