@@ -73,8 +73,40 @@ def open_plain(stream: BinaryIO) -> tuple[Bag1, dict[int, int]] | None:
         return None
 
 
+class _Shapes:
+    """Record headers read by slicing where they have the shape of one parsed before.
+
+    A header whose bytes equal an earlier one's of its length everywhere but in the field
+    values (each field's length, name and ``=`` alike) has that one's fields, at the same
+    places: what :func:`header_fields` would give, without parsing it again.
+    """
+
+    def __init__(self) -> None:
+        self._known: dict[int, tuple[list[tuple[int, int, bytes]], list[tuple[str, int, int]]]] = {}
+
+    def fields(self, raw: bytes) -> dict[str, bytes]:
+        shape = self._known.get(len(raw))
+        if shape is not None:
+            marks, values = shape
+            if all(raw[a:b] == mark for a, b, mark in marks):
+                return {name: raw[a:b] for name, a, b in values}
+        fields = header_fields(raw)
+        marks = []
+        values = []
+        at = 0
+        while at < len(raw):  # header_fields parsed it: every field is whole, with its '='
+            (size,) = struct.unpack_from("<I", raw, at)
+            name = raw[at + 4 : at + 4 + size].partition(b"=")[0]
+            value_at = at + 4 + len(name) + 1
+            marks.append((at, value_at, raw[at:value_at]))
+            values.append((name.decode("utf-8", "replace"), value_at, at + 4 + size))
+            at += 4 + size
+        self._known[len(raw)] = (marks, values)
+        return fields
+
+
 def _record(
-    buf: bytes, at: int, base: int, size: int, op: int, limit: int
+    buf: bytes, at: int, base: int, size: int, op: int, limit: int, shapes: _Shapes
 ) -> tuple[dict[str, bytes], int, int]:
     """(fields, data start, data end) of the whole record at ``buf[at:]`` (file byte base+at).
 
@@ -86,7 +118,7 @@ def _record(
     (header_len,) = struct.unpack_from("<I", buf, at)
     if header_len > size - (base + at) - 8 or at + 8 + header_len > len(buf):
         raise _NotPlainError
-    fields = header_fields(buf[at + 4 : at + 4 + header_len])
+    fields = shapes.fields(buf[at + 4 : at + 4 + header_len])
     (data_len,) = struct.unpack_from("<I", buf, at + 4 + header_len)
     data_at = at + 8 + header_len
     if field_int(fields, "op", 1) != op or base + data_at + data_len > limit:
@@ -94,14 +126,16 @@ def _record(
     return fields, data_at, data_at + data_len
 
 
-def _file_record(file: _File, pos: int, op: int, limit: int) -> tuple[dict[str, bytes], int, int]:
+def _file_record(
+    file: _File, pos: int, op: int, limit: int, shapes: _Shapes
+) -> tuple[dict[str, bytes], int, int]:
     """(fields, data start, data end) of the whole record at file byte ``pos``, in file bytes."""
     window = file.read(pos, min(_HEAD_WINDOW, file.size - pos))
     if len(window) >= 4:
         (header_len,) = struct.unpack_from("<I", window, 0)
         if 8 + header_len > len(window) and header_len <= file.size - pos - 8:
             window = file.read(pos, 8 + header_len)
-    fields, data_at, data_end = _record(window, 0, pos, file.size, op, limit)
+    fields, data_at, data_end = _record(window, 0, pos, file.size, op, limit, shapes)
     return fields, pos + data_at, pos + data_end
 
 
@@ -109,7 +143,8 @@ def _open(file: _File) -> tuple[Bag1, dict[int, int]]:
     size = file.size
     if file.read(0, len(ROS1_MAGIC)) != ROS1_MAGIC:
         raise _NotPlainError
-    header, _, header_end = _file_record(file, len(ROS1_MAGIC), Op.BAG_HEADER, size)
+    shapes = _Shapes()
+    header, _, header_end = _file_record(file, len(ROS1_MAGIC), Op.BAG_HEADER, size, shapes)
     if header.get("encryptor"):
         raise _NotPlainError
     index_pos = field_int(header, "index_pos", 8)
@@ -123,12 +158,16 @@ def _open(file: _File) -> tuple[Bag1, dict[int, int]]:
     bag = Bag1()
     at = 0
     for _ in range(conn_count):
-        fields, data_at, data_end = _record(section, at, index_pos, size, Op.CONNECTION, size)
+        fields, data_at, data_end = _record(
+            section, at, index_pos, size, Op.CONNECTION, size, shapes
+        )
         bag.connections.append(_connection(fields, section[data_at:data_end]))
         at = data_end
     listed: list[npt.NDArray[np.uint32]] = []
     for _ in range(chunk_count):
-        fields, data_at, data_end = _record(section, at, index_pos, size, Op.CHUNK_INFO, size)
+        fields, data_at, data_end = _record(
+            section, at, index_pos, size, Op.CHUNK_INFO, size, shapes
+        )
         count = field_int(fields, "count", 4)
         if field_int(fields, "ver", 4) != 1 or data_end - data_at != 8 * count:
             raise _NotPlainError
@@ -144,13 +183,17 @@ def _open(file: _File) -> tuple[Bag1, dict[int, int]]:
             bag.chunks.append(_ChunkInfo(chunk_pos, conns))
         listed.append(pairs)
         at = data_end
-    places, counts = _places(file, bag, listed, index_pos)
+    places, counts = _places(file, bag, listed, index_pos, shapes)
     bag.layout = Layout(places)
     return bag, counts
 
 
 def _places(
-    file: _File, bag: Bag1, listed: list[npt.NDArray[np.uint32]], index_pos: int
+    file: _File,
+    bag: Bag1,
+    listed: list[npt.NDArray[np.uint32]],
+    index_pos: int,
+    shapes: _Shapes,
 ) -> tuple[tuple[ChunkPlace, ...], dict[int, int]]:
     """Each chunk's record header checked, and its index records read and checked in batches."""
     limit = decompression_limit()
@@ -162,7 +205,7 @@ def _places(
     batch_bytes = 0
     pending: list[tuple[int, int, str, int, int, npt.NDArray[np.uint32]]] = []
     for info, pairs in zip(bag.chunks, listed, strict=True):
-        fields, data_at, data_end = _file_record(file, info.pos, Op.CHUNK, index_pos)
+        fields, data_at, data_end = _file_record(file, info.pos, Op.CHUNK, index_pos, shapes)
         compression = fields["compression"].decode()
         chunk_size = field_int(fields, "size", 4)
         data_len = data_end - data_at
@@ -177,10 +220,10 @@ def _places(
             sized = frame[:4] == _LZ4_MAGIC and frame[4] & _LZ4_CONTENT_SIZE_FLAG
             if sized and int.from_bytes(frame[6:14], "little") != chunk_size:
                 raise _NotPlainError
-        entries = pairs[:, 1].astype(np.int64)
-        if bool((entries * _ENTRY_BYTES >= 1 << 32).any()):
+        entries = pairs[:, 1].tolist()
+        if entries and max(entries) * _ENTRY_BYTES >= 1 << 32:
             raise _NotPlainError
-        block_len = int((_INDEX_RECORD + _ENTRY_BYTES * entries).sum())
+        block_len = _INDEX_RECORD * len(entries) + _ENTRY_BYTES * sum(entries)
         if data_end + block_len > index_pos:
             raise _NotPlainError
         block = file.read(data_end, block_len)
@@ -257,12 +300,15 @@ def _checked(
     places: list[ChunkPlace] = []
     record = 0
     base = 0
+    listed_conns, listed_entries, listed_starts = conns.tolist(), entries.tolist(), starts.tolist()
     for (block, chunk_pairs), chunk in zip(batch, pending, strict=True):
         n = len(chunk_pairs)
-        own = [
-            (int(conns[k]), int(entries[k]), int(starts[k]) - base)
-            for k in range(record, record + n)
-        ]
+        own = zip(
+            listed_conns[record : record + n],
+            listed_entries[record : record + n],
+            [at - base for at in listed_starts[record : record + n]],
+            strict=True,
+        )
         places.append(
             ChunkPlace(
                 *chunk[:5],

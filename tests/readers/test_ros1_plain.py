@@ -24,6 +24,7 @@ from rosbags.rosbag1 import Reader as RosbagsReader
 from rosbags.rosbag1 import Writer as Ros1Writer
 
 from safety_audit.readers import _ros1_plain, _ros1_recover, _ros1_scan
+from safety_audit.readers._bounded import FormatError, header_fields
 from safety_audit.readers._ros1_plain import open_plain
 from safety_audit.readers._ros1_recover import BagFile, ros1_index_problem
 from safety_audit.readers._ros1_scan import Bag1, Bag1Error, count_entries, iter_groups, open_bag1
@@ -563,3 +564,34 @@ def test_an_encrypted_bag_is_left_to_the_older_readers(tmp_path: Path) -> None:
         assert open_plain(stream) is None
         with pytest.raises(Bag1Error, match="encrypted"):
             open_bag1(stream)
+
+
+_NAMES = st.sampled_from([b"op", b"conn", b"time", b"count", b"ver", b"x"])
+
+
+@st.composite
+def _headers(draw: st.DrawFn) -> bytes:
+    """A record header: fields of a few names (repeated at times), values of a few sizes."""
+    fields = draw(st.lists(st.tuples(_NAMES, st.binary(max_size=9)), max_size=5))
+    raw = b"".join(struct.pack("<I", len(n) + 1 + len(v)) + n + b"=" + v for n, v in fields)
+    if raw and draw(st.booleans()):  # now and then one byte changed: a length, a name, an '='
+        at = draw(st.integers(0, len(raw) - 1))
+        raw = raw[:at] + bytes([draw(st.integers(0, 255))]) + raw[at + 1 :]
+    return raw
+
+
+@SETTINGS
+@given(headers=st.lists(_headers(), max_size=8))
+def test_headers_read_by_shape_are_the_headers_parsed(headers: list[bytes]) -> None:
+    shapes = _ros1_plain._Shapes()
+    for raw in headers:
+        try:
+            expected: dict[str, bytes] | str = header_fields(raw)
+        except FormatError:
+            expected = "refused"
+        try:
+            got: dict[str, bytes] | str = shapes.fields(raw)
+        except FormatError:
+            got = "refused"
+        assert got == expected
+        assert list(got) == list(expected)
