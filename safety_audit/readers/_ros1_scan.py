@@ -23,6 +23,7 @@ through rosbags as before.
 
 from __future__ import annotations
 
+import functools
 import os
 import struct
 from collections.abc import Generator, Iterator
@@ -561,8 +562,9 @@ def iter_groups(
     """Yield the wanted connections' messages, a group of decompressed chunks at a time.
 
     Chunks come in the order of the bag's chunk infos, and each chunk's entries in the order
-    of its index records: the order in which rosbags collects them. The next group
-    decompresses on a second thread while this one is located (see :func:`_loaded`).
+    of its index records: the order in which rosbags collects them. The next group is read,
+    decompressed and located on a second thread while the caller reads this one (see
+    :func:`_loaded`).
 
     Raises:
         Bag1Error: Some chunk cannot be scanned safely (raised before its group is yielded).
@@ -570,8 +572,7 @@ def iter_groups(
     file = _File(stream)
     try:
         with closing(_loaded(file, _groups(file, bag, wanted, group_bytes))) as loaded:
-            for chunks, buffer, lengths in loaded:
-                yield _read_group(chunks, buffer, lengths)
+            yield from loaded
     except (KeyError, UnicodeDecodeError, ValueError, struct.error, OSError) as err:
         raise Bag1Error(str(err)) from None
 
@@ -599,18 +600,15 @@ def _groups(
         yield planned, planned_bytes
 
 
-_Loaded = tuple[list[_Planned], npt.NDArray[np.uint8], list[int]]
-"""A group's chunks, its decompressed buffer, and each chunk's size in it."""
-
-
 def _loaded(
     file: _File, groups: Iterator[tuple[list[_Planned], int]]
-) -> Generator[_Loaded, None, None]:
-    """Each group of chunks read and decompressed, in order, one group ahead.
+) -> Generator[Group1, None, None]:
+    """Each group of chunks read, decompressed and located, in order, one group ahead.
 
     The next group is read (``pread``, apart from the caller's reads of the index records; on
-    the caller's thread when the stream has no file descriptor) and decompressed (bz2 and lz4
-    release the GIL) on one worker thread while the caller locates the messages
+    the caller's thread when the stream has no file descriptor), decompressed (bz2 and lz4
+    release the GIL) and its messages located (numpy, mostly without the GIL, while the
+    chunks are still in cache) on one worker thread while the caller decodes the messages
     of this one, as long as both groups together fit in one unit of
     :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
     budget is set); larger groups are read one after the other, as without the worker.
@@ -622,33 +620,43 @@ def _loaded(
 
         def start(
             group: tuple[list[_Planned], int],
-        ) -> tuple[list[_Planned], int, Future[tuple[npt.NDArray[np.uint8], list[int]]]]:
+        ) -> tuple[int, Future[Group1]]:
             chunks, size = group
             if file.fd is None:  # no file descriptor to read apart from the caller: read here
                 raws = [file.read(chunk.data_at, chunk.data_len) for chunk in chunks]
-                job = pool.submit(copy_context().run, _decompress_group, chunks, raws, size)
+                job = pool.submit(copy_context().run, _decompress_and_locate, chunks, raws, size)
             else:
-                job = pool.submit(copy_context().run, _read_and_decompress, file, chunks, size)
-            return chunks, size, job
+                job = pool.submit(copy_context().run, _read_and_locate, file, chunks, size)
+            return size, job
 
         limit = decompression_limit()
         pending = start(first)
         try:
             while True:
-                chunks, size, job = pending
-                buffer, lengths = job.result()
+                size, job = pending
+                group = job.result()
                 following = next(groups, None)
                 ahead = following is not None and size + following[1] <= limit
                 if following is not None and ahead:
                     pending = start(following)
-                yield chunks, buffer, lengths
-                del buffer
+                yield group
+                del group
                 if following is None:
                     return
                 if not ahead:
                     pending = start(following)
         finally:
-            pending[2].cancel()
+            pending[1].cancel()
+
+
+def _read_and_locate(file: _File, chunks: list[_Planned], size: int) -> Group1:
+    """A group read and decompressed (`_read_and_decompress`), and its messages located."""
+    return _read_group(chunks, *_read_and_decompress(file, chunks, size))
+
+
+def _decompress_and_locate(chunks: list[_Planned], raws: list[bytes], size: int) -> Group1:
+    """A group decompressed (`_decompress_group`), and its messages located."""
+    return _read_group(chunks, *_decompress_group(chunks, raws, size))
 
 
 def _read_and_decompress(
@@ -816,6 +824,7 @@ _ENTRY_WORDS = np.dtype({"names": ["time", "offset"], "formats": ["<u8", "<u4"],
 _WORDS = ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1"))
 
 
+@functools.lru_cache(maxsize=64)
 def _header_dtype(width: int, conn_at: int, time_at: int) -> np.dtype[np.void]:
     """A message record's first ``width`` bytes: its connection, time, data length, the rest.
 
