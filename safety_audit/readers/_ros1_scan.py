@@ -24,6 +24,7 @@ through rosbags as before.
 from __future__ import annotations
 
 import functools
+import mmap
 import os
 import struct
 from collections.abc import Generator, Iterator
@@ -562,9 +563,8 @@ def iter_groups(
     """Yield the wanted connections' messages, a group of decompressed chunks at a time.
 
     Chunks come in the order of the bag's chunk infos, and each chunk's entries in the order
-    of its index records: the order in which rosbags collects them. The next group is read,
-    decompressed and located on a second thread while the caller reads this one (see
-    :func:`_loaded`).
+    of its index records: the order in which rosbags collects them. The next group
+    decompresses on a second thread while this one is located (see :func:`_loaded`).
 
     Raises:
         Bag1Error: Some chunk cannot be scanned safely (raised before its group is yielded).
@@ -572,7 +572,8 @@ def iter_groups(
     file = _File(stream)
     try:
         with closing(_loaded(file, _groups(file, bag, wanted, group_bytes))) as loaded:
-            yield from loaded
+            for chunks, buffer, lengths in loaded:
+                yield _read_group(chunks, buffer, lengths)
     except (KeyError, UnicodeDecodeError, ValueError, struct.error, OSError) as err:
         raise Bag1Error(str(err)) from None
 
@@ -600,15 +601,18 @@ def _groups(
         yield planned, planned_bytes
 
 
+_Loaded = tuple[list[_Planned], npt.NDArray[np.uint8], list[int]]
+"""A group's chunks, its decompressed buffer, and each chunk's size in it."""
+
+
 def _loaded(
     file: _File, groups: Iterator[tuple[list[_Planned], int]]
-) -> Generator[Group1, None, None]:
-    """Each group of chunks read, decompressed and located, in order, one group ahead.
+) -> Generator[_Loaded, None, None]:
+    """Each group of chunks read and decompressed, in order, one group ahead.
 
     The next group is read (``pread``, apart from the caller's reads of the index records; on
-    the caller's thread when the stream has no file descriptor), decompressed (bz2 and lz4
-    release the GIL) and its messages located (numpy, mostly without the GIL, while the
-    chunks are still in cache) on one worker thread while the caller decodes the messages
+    the caller's thread when the stream has no file descriptor) and decompressed (bz2 and lz4
+    release the GIL) on one worker thread while the caller locates the messages
     of this one, as long as both groups together fit in one unit of
     :func:`decompression_limit` (the worker runs in a copy of the caller's context, where that
     budget is set); larger groups are read one after the other, as without the worker.
@@ -620,43 +624,33 @@ def _loaded(
 
         def start(
             group: tuple[list[_Planned], int],
-        ) -> tuple[int, Future[Group1]]:
+        ) -> tuple[list[_Planned], int, Future[tuple[npt.NDArray[np.uint8], list[int]]]]:
             chunks, size = group
             if file.fd is None:  # no file descriptor to read apart from the caller: read here
                 raws = [file.read(chunk.data_at, chunk.data_len) for chunk in chunks]
-                job = pool.submit(copy_context().run, _decompress_and_locate, chunks, raws, size)
+                job = pool.submit(copy_context().run, _decompress_group, chunks, raws, size)
             else:
-                job = pool.submit(copy_context().run, _read_and_locate, file, chunks, size)
-            return size, job
+                job = pool.submit(copy_context().run, _read_and_decompress, file, chunks, size)
+            return chunks, size, job
 
         limit = decompression_limit()
         pending = start(first)
         try:
             while True:
-                size, job = pending
-                group = job.result()
+                chunks, size, job = pending
+                buffer, lengths = job.result()
                 following = next(groups, None)
                 ahead = following is not None and size + following[1] <= limit
                 if following is not None and ahead:
                     pending = start(following)
-                yield group
-                del group
+                yield chunks, buffer, lengths
+                del buffer
                 if following is None:
                     return
                 if not ahead:
                     pending = start(following)
         finally:
-            pending[1].cancel()
-
-
-def _read_and_locate(file: _File, chunks: list[_Planned], size: int) -> Group1:
-    """A group read and decompressed (`_read_and_decompress`), and its messages located."""
-    return _read_group(chunks, *_read_and_decompress(file, chunks, size))
-
-
-def _decompress_and_locate(chunks: list[_Planned], raws: list[bytes], size: int) -> Group1:
-    """A group decompressed (`_decompress_group`), and its messages located."""
-    return _read_group(chunks, *_decompress_group(chunks, raws, size))
+            pending[2].cancel()
 
 
 def _read_and_decompress(
@@ -669,7 +663,7 @@ def _read_and_decompress(
     """
     limit = decompression_limit()
     if file.fd is not None and _PREADV and all(_stored(chunk, limit) for chunk in chunks):
-        buffer = np.empty(size, dtype=np.uint8)
+        buffer = _group_buffer(size)
         base = 0
         for chunk in chunks:
             file.read_apart_into(chunk.data_at, buffer[base : base + chunk.size])
@@ -677,6 +671,15 @@ def _read_and_decompress(
         return buffer[:base], [chunk.size for chunk in chunks]
     raws = [file.read_apart(chunk.data_at, chunk.data_len) for chunk in chunks]
     return _decompress_group(chunks, raws, size)
+
+
+def _group_buffer(size: int) -> npt.NDArray[np.uint8]:
+    """A group's buffer of ``size`` bytes, in memory of its own (an anonymous map).
+
+    Given back to the system when the group is dropped, whichever thread made it: not left
+    in the worker thread's malloc arena, where group after group raised the peak RSS.
+    """
+    return np.frombuffer(mmap.mmap(-1, max(size, 1)), dtype=np.uint8)[:size]
 
 
 def _stored(chunk: _Planned, limit: int) -> bool:
@@ -695,7 +698,7 @@ def _decompress_group(
     if len(chunks) == 1:
         data = _decompress(chunks[0].compression, raws[0], chunks[0].size)
         return np.frombuffer(data, dtype=np.uint8), [len(data)]
-    buffer = np.empty(size, dtype=np.uint8)
+    buffer = _group_buffer(size)
     lengths: list[int] = []
     base = 0
     for chunk, raw in zip(chunks, raws, strict=True):
