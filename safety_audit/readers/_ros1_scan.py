@@ -24,7 +24,6 @@ through rosbags as before.
 from __future__ import annotations
 
 import functools
-import mmap
 import os
 import struct
 from collections.abc import Generator, Iterator
@@ -663,7 +662,7 @@ def _read_and_decompress(
     """
     limit = decompression_limit()
     if file.fd is not None and _PREADV and all(_stored(chunk, limit) for chunk in chunks):
-        buffer = _group_buffer(size)
+        buffer = np.empty(size, dtype=np.uint8)
         base = 0
         for chunk in chunks:
             file.read_apart_into(chunk.data_at, buffer[base : base + chunk.size])
@@ -671,15 +670,6 @@ def _read_and_decompress(
         return buffer[:base], [chunk.size for chunk in chunks]
     raws = [file.read_apart(chunk.data_at, chunk.data_len) for chunk in chunks]
     return _decompress_group(chunks, raws, size)
-
-
-def _group_buffer(size: int) -> npt.NDArray[np.uint8]:
-    """A group's buffer of ``size`` bytes, in memory of its own (an anonymous map).
-
-    Given back to the system when the group is dropped, whichever thread made it: not left
-    in the worker thread's malloc arena, where group after group raised the peak RSS.
-    """
-    return np.frombuffer(mmap.mmap(-1, max(size, 1)), dtype=np.uint8)[:size]
 
 
 def _stored(chunk: _Planned, limit: int) -> bool:
@@ -698,7 +688,7 @@ def _decompress_group(
     if len(chunks) == 1:
         data = _decompress(chunks[0].compression, raws[0], chunks[0].size)
         return np.frombuffer(data, dtype=np.uint8), [len(data)]
-    buffer = _group_buffer(size)
+    buffer = np.empty(size, dtype=np.uint8)
     lengths: list[int] = []
     base = 0
     for chunk, raw in zip(chunks, raws, strict=True):
