@@ -54,7 +54,7 @@ __all__ = ["open_plain"]
 _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 _LZ4_CONTENT_SIZE_FLAG = 0x08
 _ENTRY_BYTES = 12
-_BATCH_BYTES = 4 << 20  # index records checked at once [bytes]
+_BATCH_BYTES = 1 << 20  # index records checked at once [bytes]
 
 
 class _NotPlainError(Exception):
