@@ -7,7 +7,9 @@ This scanner reads the same index records and chunks, but takes a chunk's entrie
 arrays and finds every message record at once: its header length, header bytes (which must
 match, byte for byte outside the connection and time values, the first message record of that
 header length in the chunk), connection id and time (which must equal the index entry's, as
-rosbags asserts), and payload.
+rosbags asserts), and payload. A group of chunks is located at once (:func:`_locate_group`)
+when every record in it has its first one's header but for the connection and time; else chunk
+by chunk (:func:`_locate`), as before.
 
 What it does not reproduce exactly (a chunk it cannot decompress, a record that is not where the
 index says, a header of another shape, a payload that runs past its chunk) raises
@@ -18,7 +20,9 @@ opens a bag (connections, per-connection message counts, each chunk's time span)
 holding its index: rosbags keeps one Python tuple per message (some 150 bytes each, 130 MB for
 an hour of a mission at 230 messages a second). They accept only what rosbags would read, and
 read it the same way; anything else raises :class:`Bag1Error`, and the caller opens the bag
-through rosbags as before.
+through rosbags as before. A plain bag's index is read in one pass instead
+(:mod:`._ros1_plain`), which also keeps each chunk's place (:class:`ChunkPlace`), so that the
+scanner plans its reads without parsing the chunk headers and index records again.
 """
 
 from __future__ import annotations

@@ -16,8 +16,9 @@ damaged is read record by record from its start, through :mod:`._ros1_recover`.
 A sound ROS 1 bag is not opened through rosbags until messages are read through it: its
 connections, counts and time span come from :mod:`._ros1_scan`, which reads them as rosbags
 does (what rosbags would read otherwise, it refuses, and the bag is opened through rosbags at
-once, as before). rosbags' reader holds one Python tuple per message of the bag from its
-opening on; the fast path of ``extract_signals`` reads the bag without it.
+once, as before); a plain bag's from :mod:`._ros1_plain`, in one pass over its index.
+rosbags' reader holds one Python tuple per message of the bag from its opening on; the fast
+path of ``extract_signals`` reads the bag without it.
 """
 
 from __future__ import annotations
