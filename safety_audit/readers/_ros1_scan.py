@@ -246,7 +246,7 @@ class _File:
         """
         n = len(out)
         if self.fd is None or not _PREADV:
-            out[:] = np.frombuffer(self.read(pos, n), dtype=np.uint8)
+            out[:] = np.frombuffer(self.read_apart(pos, n), dtype=np.uint8)
             return
         if pos < 0 or pos + n > self.size:
             raise CutError(f"{n} bytes at byte {pos} run past the end of the file")

@@ -11,6 +11,7 @@ is checked field for field against rosbags' own reader.
 
 from __future__ import annotations
 
+import io
 import struct
 import tempfile
 from collections.abc import Iterator
@@ -595,3 +596,32 @@ def test_headers_read_by_shape_are_the_headers_parsed(headers: list[bytes]) -> N
             got = "refused"
         assert got == expected
         assert list(got) == list(expected)
+
+
+def test_stored_chunks_read_straight_into_the_buffer_are_the_chunks_read_in_place(
+    tmp_path: Path,
+) -> None:
+    """Stored chunks go into the group's buffer with ``preadv`` on the worker; a stream of no
+    file is read on the caller's thread: the same groups."""
+    recipe = {**PLAIN, "compression": "none", "chunk": 64}
+    path = _write(tmp_path / "stored.bag", recipe)
+    plain = _plain_as_before(path)
+    assert plain is not None
+    bag = plain[0]
+    wanted = frozenset(c.id for c in bag.connections)
+    with path.open("rb") as stream:
+        on_file = list(iter_groups(stream, bag, wanted, group_bytes=100))
+    in_memory = io.BytesIO(path.read_bytes())
+
+    def no_fileno() -> int:
+        raise io.UnsupportedOperation("fileno")
+
+    in_memory.fileno = no_fileno  # type: ignore[method-assign]
+    in_place = list(iter_groups(in_memory, bag, wanted, group_bytes=100))
+    assert len(on_file) == len(in_place) > 2
+    for a, b in zip(on_file, in_place, strict=True):
+        assert np.array_equal(a.buffer, b.buffer)
+        assert sorted(a.rows) == sorted(b.rows)
+        for cid, rows in a.rows.items():
+            for x, y in zip(rows, b.rows[cid], strict=True):
+                assert np.array_equal(x, y)
