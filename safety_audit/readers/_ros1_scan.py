@@ -7,7 +7,9 @@ This scanner reads the same index records and chunks, but takes a chunk's entrie
 arrays and finds every message record at once: its header length, header bytes (which must
 match, byte for byte outside the connection and time values, the first message record of that
 header length in the chunk), connection id and time (which must equal the index entry's, as
-rosbags asserts), and payload.
+rosbags asserts), and payload. A group of chunks is located at once (:func:`_locate_group`)
+when every record in it has its first one's header but for the connection and time; else chunk
+by chunk (:func:`_locate`), as before.
 
 What it does not reproduce exactly (a chunk it cannot decompress, a record that is not where the
 index says, a header of another shape, a payload that runs past its chunk) raises
@@ -18,11 +20,14 @@ opens a bag (connections, per-connection message counts, each chunk's time span)
 holding its index: rosbags keeps one Python tuple per message (some 150 bytes each, 130 MB for
 an hour of a mission at 230 messages a second). They accept only what rosbags would read, and
 read it the same way; anything else raises :class:`Bag1Error`, and the caller opens the bag
-through rosbags as before.
+through rosbags as before. A plain bag's index is read in one pass instead
+(:mod:`._ros1_plain`), which also keeps each chunk's place (:class:`ChunkPlace`), so that the
+scanner plans its reads without parsing the chunk headers and index records again.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import struct
 from collections.abc import Generator, Iterator
@@ -61,6 +66,7 @@ __all__ = [
 
 Int64Array = npt.NDArray[np.int64]
 
+_PREADV = hasattr(os, "preadv")
 _GROUP_BYTES = 4 << 20
 """Decompressed bytes per group: two groups in flight (one decoding, the next decompressing)
 take what one 8 MiB group took before the worker thread."""
@@ -71,6 +77,9 @@ _U32 = np.dtype("<u4")
 _COMPRESSIONS = ("none", "bz2", "lz4")
 _INDEX_HEADER_BYTES = 47  # op, ver, conn and count: the only index record header rosbags reads
 _INDEX_FIELDS = {"op": 1, "ver": 4, "conn": 4, "count": 4}
+_INDEX_RECORD = 4 + _INDEX_HEADER_BYTES + 4  # an index record before its entries [bytes]
+_INDEX_SECTION_LIMIT = 64 << 20  # the most of a bag's end read at once for its index [bytes]
+_HEAD_WINDOW = 256  # bytes read at once for a record header (more when it is longer)
 
 NO_MESSAGES_START = 2**63 - 1
 """rosbags' start time of a chunk (and of a bag) without messages."""
@@ -121,6 +130,43 @@ class _ChunkInfo:
     stop_ns: int = 0
 
 
+@dataclass(frozen=True, slots=True)
+class ChunkPlace:
+    """Where a chunk's data and its index records lie, as :func:`open_plain` checked them.
+
+    Attributes:
+        data_at: Where its (compressed) data starts. [bytes]
+        data_len: Its compressed data's length. [bytes]
+        compression: ``none``, ``bz2`` or ``lz4``.
+        size: Its decompressed size, as declared. [bytes]
+        block_at: Where its index records start (just past its data). [bytes]
+        heads: Every index record's first 55 bytes (header length, header, data length),
+            one after the other: what a second read of them must find again.
+        records: (connection, entry count, offset in the block) of each index record, in
+            file order.
+    """
+
+    data_at: int
+    data_len: int
+    compression: str
+    size: int
+    block_at: int
+    heads: bytes
+    records: tuple[tuple[int, int, int], ...]
+
+    @property
+    def block_len(self) -> int:
+        """The length of its index records, in bytes."""
+        return sum(_INDEX_RECORD + 12 * count for _, count, _ in self.records)
+
+
+@dataclass(frozen=True, slots=True)
+class Layout:
+    """Each chunk's place, in the order of the bag's chunk infos."""
+
+    places: tuple[ChunkPlace, ...]
+
+
 @dataclass(slots=True)
 class Bag1:
     """The index of a ROS 1 bag: its connections and its chunks, in file-index order.
@@ -130,6 +176,8 @@ class Bag1:
 
     connections: list[Connection1] = field(default_factory=list)
     chunks: list[_ChunkInfo] = field(default_factory=list)
+    layout: Layout | None = None
+    """Where each chunk's data and index records lie, when :func:`open_plain` read the bag."""
 
     @property
     def start_ns(self) -> int:
@@ -189,6 +237,26 @@ class _File:
             parts.append(part)
             got += len(part)
         return parts[0] if len(parts) == 1 else b"".join(parts)
+
+    def read_apart_into(self, pos: int, out: npt.NDArray[np.uint8]) -> None:
+        """`read_apart` straight into ``out`` (``preadv``): no bytes object, no copy of it.
+
+        Raises:
+            CutError: As `read_at` raises it.
+        """
+        n = len(out)
+        if self.fd is None or not _PREADV:
+            out[:] = np.frombuffer(self.read_apart(pos, n), dtype=np.uint8)
+            return
+        if pos < 0 or pos + n > self.size:
+            raise CutError(f"{n} bytes at byte {pos} run past the end of the file")
+        view = out.data
+        got = 0
+        while got < n:
+            part = os.preadv(self.fd, [view[got:]], pos + got)
+            if not part:
+                raise CutError(f"the file ends {n - got} bytes early at byte {pos + got}")
+            got += part
 
     def record(self, pos: int, op: int) -> tuple[dict[str, bytes], int, int]:
         """(header fields, data offset, data length) of the record at ``pos``."""
@@ -472,6 +540,26 @@ def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | N
     return _Planned(data_at, data_len, fields["compression"].decode(), size, entries)
 
 
+def _plan_at(file: _File, place: ChunkPlace, wanted: frozenset[int]) -> _Planned | None:
+    """`_plan` from a chunk's place: its index records read again at once, found unchanged."""
+    chosen = [(conn, count, at) for conn, count, at in place.records if conn in wanted and count]
+    if not chosen:
+        return None
+    limit = decompression_limit()
+    if place.size > limit or place.data_len > limit + _CHUNK_SLACK:
+        raise Bag1Error("chunk declares a size over the decompression limit")
+    block = file.read(place.block_at, place.block_len)
+    width = _INDEX_RECORD
+    for k, (_, _, at) in enumerate(place.records):
+        if block[at : at + width] != place.heads[k * width : (k + 1) * width]:
+            raise Bag1Error("an index record changed since the bag was opened")
+    entries = [
+        (conn, np.frombuffer(block, dtype=_ENTRY, count=count, offset=at + width))
+        for conn, count, at in chosen
+    ]
+    return _Planned(place.data_at, place.data_len, place.compression, place.size, entries)
+
+
 def iter_groups(
     stream: BinaryIO, bag: Bag1, wanted: frozenset[int], group_bytes: int = _GROUP_BYTES
 ) -> Iterator[Group1]:
@@ -499,8 +587,9 @@ def _groups(
     """The chunks holding wanted messages, planned a group of about ``group_bytes`` at a time."""
     planned: list[_Planned] = []
     planned_bytes = 0
-    for info in bag.chunks:
-        chunk = _plan(file, info, wanted)
+    places = bag.layout.places if bag.layout is not None else None
+    for k, info in enumerate(bag.chunks):
+        chunk = _plan(file, info, wanted) if places is None else _plan_at(file, places[k], wanted)
         if chunk is None:
             continue
         if chunk.size >= group_bytes and planned:
@@ -570,9 +659,26 @@ def _loaded(
 def _read_and_decompress(
     file: _File, chunks: list[_Planned], size: int
 ) -> tuple[npt.NDArray[np.uint8], list[int]]:
-    """Read a group's chunks with `_File.read_apart` (on the worker), then decompress them."""
+    """Read a group's chunks with `_File.read_apart` (on the worker), then decompress them.
+
+    A group of stored chunks (compression ``none``, exactly their declared size, within the
+    limit) is read straight into its buffer instead: what decompressing them would give.
+    """
+    limit = decompression_limit()
+    if file.fd is not None and _PREADV and all(_stored(chunk, limit) for chunk in chunks):
+        buffer = np.empty(size, dtype=np.uint8)
+        base = 0
+        for chunk in chunks:
+            file.read_apart_into(chunk.data_at, buffer[base : base + chunk.size])
+            base += chunk.size
+        return buffer[:base], [chunk.size for chunk in chunks]
     raws = [file.read_apart(chunk.data_at, chunk.data_len) for chunk in chunks]
     return _decompress_group(chunks, raws, size)
+
+
+def _stored(chunk: _Planned, limit: int) -> bool:
+    """Whether a chunk's data is its decompressed data: stored, of its size, within ``limit``."""
+    return chunk.compression == "none" and chunk.data_len == chunk.size <= limit
 
 
 def _decompress_group(
@@ -600,7 +706,16 @@ def _decompress_group(
 def _read_group(
     chunks: list[_Planned], buffer: npt.NDArray[np.uint8], lengths: list[int]
 ) -> Group1:
-    """Find the wanted messages in a group's decompressed chunks."""
+    """Find the wanted messages in a group's decompressed chunks.
+
+    At once over the whole group (:func:`_locate_group`) when every message record in it has
+    the same header but for its connection and time; else chunk by chunk (:func:`_locate`).
+    """
+    located = _locate_group(buffer, chunks, lengths)
+    if located is not None:
+        group = Group1(buffer)
+        group.rows.update(located)
+        return group
     view = buffer.data
     parts: dict[int, list[tuple[Int64Array, Int64Array, Int64Array]]] = {}
     base = 0
@@ -614,3 +729,119 @@ def _read_group(
         starts, sizes, times = zip(*pieces, strict=True)
         group.rows[conn] = (np.concatenate(starts), np.concatenate(sizes), np.concatenate(times))
     return group
+
+
+def _locate_group(
+    buffer: npt.NDArray[np.uint8], chunks: list[_Planned], lengths: list[int]
+) -> dict[int, tuple[Int64Array, Int64Array, Int64Array]] | None:
+    """:func:`_locate` of every chunk of a group at once; None where it cannot be done at once.
+
+    Every entry's message record must have the header of the group's first one (the header
+    length field included) but for its connection and time, and those must be the entry's
+    (the connection its index record names, the time its entry holds, second and nanosecond
+    alike): so each chunk's records are what :func:`_locate` accepts, located the same way.
+    Anything else (a record that is not so, a header that does not parse) gives None, and the
+    group is located chunk by chunk, which accepts or refuses it as before.
+    """
+    pieces: list[tuple[int, npt.NDArray[np.void], int, int]] = []
+    base = 0
+    for chunk, length in zip(chunks, lengths, strict=True):
+        pieces.extend((conn, e, base, base + length) for conn, e in chunk.entries)
+        base += length
+    if not pieces:
+        return {}
+    sizes = np.array([len(e) for _, e, _, _ in pieces], dtype=np.int64)
+    words = np.concatenate([np.ascontiguousarray(e).view(_U32) for _, e, _, _ in pieces])
+    entries = words.view(_ENTRY_WORDS)  # (time, offset): the 8 time bytes as one word
+    off = words[2::3].astype(np.int64) + np.repeat([b for _, _, b, _ in pieces], sizes)
+    limit = np.repeat([end for _, _, _, end in pieces], sizes)
+    first = int(off[0])
+    if first + 4 > limit[0]:
+        return None
+    (length,) = struct.unpack_from("<I", buffer.data, first)
+    width = 8 + length
+    if bool((off + width > limit).any()):
+        return None
+    try:
+        fields = header_fields(buffer[first + 4 : first + 4 + length].tobytes())
+        if field_int(fields, "op", 1) != Op.MESSAGE:
+            return None
+        if len(fields.get("conn", b"")) != 4 or len(fields.get("time", b"")) != 8:
+            return None
+        conn_at = 4 + _value_at(buffer.data, first, length, "conn")
+        time_at = 4 + _value_at(buffer.data, first, length, "time")
+    except (Bag1Error, struct.error):
+        return None
+    rows = np.ascontiguousarray(_gather(buffer, off, width))
+    records = rows.reshape(-1).view(_header_dtype(width, conn_at, time_at))
+    head = records[0]
+    for name in records.dtype.names or ():
+        if name.startswith("fixed") and bool((records[name] != head[name]).any()):
+            return None
+    conns = np.repeat(np.array([conn for conn, _, _, _ in pieces], dtype=np.uint32), sizes)
+    if bool((records["conn"] != conns).any()) or bool((records["time"] != entries["time"]).any()):
+        return None
+    data_len = records["data_len"].astype(np.int64)
+    start = off + width
+    if bool((start + data_len > limit).any()):
+        return None
+    log_ns = words[0::3].astype(np.int64) * _NS_PER_S + words[1::3].astype(np.int64)
+    return _by_connection(pieces, sizes.tolist(), start, data_len, log_ns)
+
+
+def _by_connection(
+    pieces: list[tuple[int, npt.NDArray[np.void], int, int]],
+    sizes: list[int],
+    start: Int64Array,
+    data_len: Int64Array,
+    log_ns: Int64Array,
+) -> dict[int, tuple[Int64Array, Int64Array, Int64Array]]:
+    """Each connection's rows, chunk after chunk: the pieces' rows brought together at once."""
+    spans: dict[int, list[tuple[int, int]]] = {}
+    at = 0
+    for (conn, _, _, _), n in zip(pieces, sizes, strict=True):
+        spans.setdefault(conn, []).append((at, at + n))
+        at += n
+    if len(spans) == len(pieces):  # one piece each: slices, no copy
+        return {c: (start[a:b], data_len[a:b], log_ns[a:b]) for c, ((a, b),) in spans.items()}
+    order = np.concatenate([np.arange(a, b) for parts in spans.values() for a, b in parts])
+    start, data_len, log_ns = start[order], data_len[order], log_ns[order]
+    out: dict[int, tuple[Int64Array, Int64Array, Int64Array]] = {}
+    at = 0
+    for conn, parts in spans.items():
+        n = sum(b - a for a, b in parts)
+        out[conn] = (start[at : at + n], data_len[at : at + n], log_ns[at : at + n])
+        at += n
+    return out
+
+
+_ENTRY_WORDS = np.dtype({"names": ["time", "offset"], "formats": ["<u8", "<u4"], "offsets": [0, 8]})
+"""An index entry with its second and nanosecond as one 8-byte word."""
+
+_WORDS = ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1"))
+
+
+@functools.lru_cache(maxsize=64)
+def _header_dtype(width: int, conn_at: int, time_at: int) -> np.dtype[np.void]:
+    """A message record's first ``width`` bytes: its connection, time, data length, the rest.
+
+    The rest (``fixed*``) as words of 8, 4, 2 and 1 bytes, compared as numbers.
+    """
+    named = sorted([(conn_at, "conn", "<u4", 4), (time_at, "time", "<u8", 8)])
+    named.append((width - 4, "data_len", "<u4", 4))
+    names: list[str] = []
+    formats: list[str] = []
+    offsets: list[int] = []
+    at = 0
+    for where, name, kind, size in named:
+        while at < where:
+            step, word = next((n, k) for n, k in _WORDS if n <= where - at)
+            names.append(f"fixed{len(names)}")
+            formats.append(word)
+            offsets.append(at)
+            at += step
+        names.append(name)
+        formats.append(kind)
+        offsets.append(where)
+        at = where + size
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
