@@ -170,11 +170,11 @@ def _fingerprint(path: Path, stop: threading.Event | None = None) -> tuple[str, 
 
 
 class _Fingerprinting:
-    """`_fingerprint` on a second thread while the recording is read and its faults detected.
+    """`_fingerprint` on a second thread while the recording's faults are detected.
 
     Reading a file and SHA-256 release the GIL, so the hash costs no time on a free core.
     `result` gives the fingerprint or raises what `_fingerprint` raised; leaving the ``with``
-    block (an error while reading) stops the hash at its next MiB and waits for it.
+    block (an error while detecting) stops the hash at its next MiB and waits for it.
     """
 
     def __init__(self, path: Path) -> None:
@@ -244,10 +244,12 @@ def audit(
     """
     profile = resolve_profile(profile, overrides)
     file = Path(path)
+    signals = extract_signals(
+        file, profile, progress=progress, max_memory_bytes=max_memory_bytes, types=types
+    )
+    # The hash runs beside the detectors, not beside the read: the read keeps both cores busy
+    # already (decompression on one, decoding on the other), the detectors only one.
     with _Fingerprinting(file) as fingerprinting:
-        signals = extract_signals(
-            file, profile, progress=progress, max_memory_bytes=max_memory_bytes, types=types
-        )
         detection = detect(signals, profile)
     sha, size = fingerprinting.result()
     return assess(file, sha, size, signals, detection, profile)
