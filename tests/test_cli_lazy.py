@@ -271,6 +271,25 @@ def test_an_mcap_audit_loads_no_rosbag_reader(tmp_path: Path) -> None:
     assert json.loads(run.stderr.strip().splitlines()[-1])[1] == []
 
 
+def test_a_ros1_audit_loads_no_ros2_reader(tmp_path: Path) -> None:
+    """The ROS 2 readers (rosbag2, sqlite, the storage directory) are ROS 2 bags' alone."""
+    bag = PACKAGE.parents[1] / "sample_logs" / "zarco_gps_jumps_ros1.bag"
+    ros2 = (
+        "rosbags.rosbag2",
+        "apsw",
+        "sqlite3",
+        "safety_audit.readers._ros2_dir",
+        "safety_audit.readers._sqlite_scan",
+        "safety_audit.readers._bag2_metadata",
+    )
+    code = _AUDIT_PROBE.format(never=ros2)
+    args = ["audit", str(bag), "--json", str(tmp_path / "o.json"), "-q"]
+    run = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
+    assert json.loads(run.stderr.strip().splitlines()[-1])[1] == []
+
+
 def test_the_audit_probe_sees_a_renderer(tmp_path: Path) -> None:
     """The same probe with ``-o`` too: the HTML renderer and jinja2 are loaded, and seen."""
     recording = PACKAGE.parents[1] / "sample_logs" / "zarco_nominal.mcap"

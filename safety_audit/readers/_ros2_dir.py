@@ -55,42 +55,30 @@ from safety_audit.readers._decode import (
 )
 from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._recording import storage_files
-from safety_audit.readers._source import CAUSE_CHARS
+from safety_audit.readers._source import CAUSE_CHARS, NO_MESSAGES_START, RowTally, log_time
 from safety_audit.readers._sqlite_scan import (
     CountingSqlite3Reader,
     count_foreign_rows,
     sqlite_storage_problem,
 )
-from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import RPath
     from rosbags.rosbag2.reader import ReaderProtocol
 
 __all__ = [
-    "NO_MESSAGES_START",
     "Directory",
     "MetadataReader",
-    "RowTally",
     "StorageDirectory",
     "StorageFilesReader",
     "checked",
     "file_decompression_limit",
-    "log_time",
     "mcap_storage_damage",
     "sqlite_shortfalls",
     "storage_span",
 ]
 
-NO_MESSAGES_START = 2**63 - 1
-"""rosbags' start time of a bag without messages. [ns]"""
-
 _PIECE_BYTES = 1 << 20
-
-
-def log_time(item: tuple[Connection, int, bytes]) -> int:
-    """Return the log time [ns] of a (connection, log time, payload) message."""
-    return item[1]
 
 
 _ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
@@ -167,35 +155,6 @@ def _unzstd_message(data: bytes) -> bytes:
         return decompress_unit("zstd", data)
     except CorruptChunkError as err:
         raise _MessageTooLargeError(f"a compressed message: {err}") from None
-
-
-class RowTally:
-    """Messages skipped while reading, by topic and cause, to become integrity records.
-
-    rosbag2 writes an INTEGER log time and a BLOB payload in every row; a row holding anything
-    else (text, a real number, NULL, an integer payload) is skipped, as is a negative log time
-    and a compressed payload that cannot be decompressed within the bound.
-    """
-
-    def __init__(self) -> None:
-        self.skipped: dict[tuple[str, str], int] = {}
-
-    def add(self, topic: str, why: str) -> None:
-        """Count one skipped message of ``topic``."""
-        self.skipped[(topic, why)] = self.skipped.get((topic, why), 0) + 1
-
-    def issues(self, start_ns: int, end_ns: int) -> list[IntegrityIssue]:
-        """One record per topic and cause counted so far, dated by the bag's span."""
-        return [
-            IntegrityIssue(
-                IntegrityKind.UNREADABLE,
-                topic,
-                start_ns,
-                end_ns,
-                f"{count} message{'s' if count != 1 else ''} skipped: {why}",
-            )
-            for (topic, why), count in sorted(self.skipped.items())
-        ]
 
 
 def checked(

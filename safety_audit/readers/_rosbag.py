@@ -18,7 +18,9 @@ connections, counts and time span come from :mod:`._ros1_scan`, which reads them
 does (what rosbags would read otherwise, it refuses, and the bag is opened through rosbags at
 once, as before); a plain bag's from :mod:`._ros1_plain`, in one pass over its index.
 rosbags' reader holds one Python tuple per message of the bag from its opening on; the fast
-path of ``extract_signals`` reads the bag without it.
+path of ``extract_signals`` reads the bag without it. The ROS 2 readers (rosbags' rosbag2,
+sqlite, :mod:`._ros2_dir`) are imported when a ROS 2 bag is opened: a ROS 1 audit never loads
+them.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import itertools
 from collections.abc import Iterator, Mapping
 from contextlib import ExitStack
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 from rosbags.interfaces import (
     Connection,
@@ -36,10 +38,6 @@ from rosbags.interfaces import (
     MessageDefinition,
     MessageDefinitionFormat,
 )
-from rosbags.rosbag2 import Reader as Ros2Reader
-from rosbags.rosbag2 import ReaderError as Ros2ReaderError
-from rosbags.rosbag2.storage_mcap import McapReader
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from safety_audit.errors import LogReadError, one_line
 from safety_audit.readers._decode import (
@@ -55,29 +53,23 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._ros1_plain import open_plain
 from safety_audit.readers._ros1_recover import BagFile, Ros1Reader, Ros1Scan, ros1_index_problem
 from safety_audit.readers._ros1_scan import Bag1, count_entries, open_bag1
-from safety_audit.readers._ros2_dir import (
-    NO_MESSAGES_START,
-    Directory,
-    MetadataReader,
-    RowTally,
-    StorageDirectory,
-    StorageFilesReader,
-    checked,
-    log_time,
-    mcap_storage_damage,
-    sqlite_shortfalls,
-    storage_span,
-)
 from safety_audit.readers._source import (
     CAUSE_CHARS,
+    NO_MESSAGES_START,
     Format,
     LogSource,
     MessageDecodeError,
+    RowTally,
+    log_time,
     read_error,
 )
-from safety_audit.readers._sqlite_scan import sqlite_storage_problem
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
 from safety_audit.readers._usertypes import UserTypes
+
+if TYPE_CHECKING:
+    from rosbags.rosbag2 import Reader as Ros2Reader
+
+    from safety_audit.readers._ros2_dir import Directory
 
 __all__ = ["BagSource"]
 
@@ -139,12 +131,20 @@ class BagSource(LogSource):
 
         In split order; empty for any other bag (one with metadata, a lone storage file, ROS 1).
         """
-        storage = self._reader.storage if isinstance(self._reader, Ros2Reader) else None
+        if self._format == "ros1":
+            return ()
+        from safety_audit.readers._ros2_dir import StorageDirectory  # noqa: PLC0415 - ROS 2 only
+
+        storage = self._reader.storage if isinstance(self._reader, _ros2_reader()) else None
         return tuple(storage.paths) if isinstance(storage, StorageDirectory) else ()
 
     def _directory(self) -> Directory | None:
         """The bag directory's storage reader; None for a lone storage file and ROS 1."""
-        storage = self._reader.storage if isinstance(self._reader, Ros2Reader) else None
+        if self._format == "ros1":
+            return None
+        from safety_audit.readers._ros2_dir import Directory  # noqa: PLC0415 - ROS 2 only
+
+        storage = self._reader.storage if isinstance(self._reader, _ros2_reader()) else None
         return storage if isinstance(storage, Directory) else None
 
     @property
@@ -157,7 +157,9 @@ class BagSource(LogSource):
         return self._index
 
     def _distro(self) -> str | None:
-        return self._reader.ros_distro if isinstance(self._reader, Ros2Reader) else None
+        if self._format == "ros1":
+            return None
+        return self._reader.ros_distro if isinstance(self._reader, _ros2_reader()) else None
 
     # --- opening ------------------------------------------------------------------------------
 
@@ -186,6 +188,13 @@ class BagSource(LogSource):
             self._start_ns, self._end_ns = start, end - 1
 
     def _open_ros2(self) -> None:
+        from safety_audit.readers._ros2_dir import (  # noqa: PLC0415 - ROS 2 only
+            MetadataReader,
+            StorageFilesReader,
+            mcap_storage_damage,
+            sqlite_shortfalls,
+        )
+
         if self._path.is_dir():
             for storage in sorted(self._path.glob("*.mcap")):
                 damage = mcap_storage_damage(storage)
@@ -220,12 +229,19 @@ class BagSource(LogSource):
 
     def _open_lone_storage(self) -> None:
         """Open a lone ``.db3`` storage file, its schema checked first."""
+        from rosbags.rosbag2 import ReaderError as Ros2ReaderError  # noqa: PLC0415 - ROS 2 only
+        from rosbags.rosbag2.storage_mcap import McapReader  # noqa: PLC0415
+        from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader  # noqa: PLC0415
+
+        from safety_audit.readers._ros2_dir import storage_span  # noqa: PLC0415
+        from safety_audit.readers._sqlite_scan import sqlite_storage_problem  # noqa: PLC0415
+
         if self._path.suffix == ".db3":
             problem = sqlite_storage_problem(self._path)
             if problem is not None:
                 msg = f"not readable rosbag2 storage: {problem}"
                 raise Ros2ReaderError(msg)
-        reader = Ros2Reader(self._path)
+        reader = _ros2_reader()(self._path)
         self._open_rosbags(reader)
         storage = reader.storage
         if isinstance(storage, (Sqlite3Reader, McapReader)):
@@ -339,7 +355,9 @@ class BagSource(LogSource):
         conns = [c for c in self._connections if topics is None or c.topic in topics]
         if not conns:
             return iter(())
-        if isinstance(self._reader, Ros2Reader):
+        if self._format != "ros1" and isinstance(self._reader, _ros2_reader()):
+            from safety_audit.readers._ros2_dir import checked  # noqa: PLC0415 - ROS 2 only
+
             stream = self._reader.messages(connections=conns, start=start_ns, stop=stop_ns)
             if self._directory() is not None:
                 return stream  # checked row by row there
@@ -454,6 +472,13 @@ class BagSource(LogSource):
             self._reader.close()
         if self._scan is not None:
             self._scan.close()
+
+
+def _ros2_reader() -> type[Ros2Reader]:
+    """Rosbags' rosbag2 reader, imported when a ROS 2 bag needs it (a ROS 1 audit never does)."""
+    from rosbags.rosbag2 import Reader  # noqa: PLC0415 - ROS 2 only
+
+    return Reader
 
 
 def _ros1_index(file: BinaryIO) -> tuple[Bag1, dict[int, int]] | None:

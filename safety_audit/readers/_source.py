@@ -12,13 +12,18 @@ from safety_audit.errors import LogReadError, SafetyAuditError, one_line
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage
 
 if TYPE_CHECKING:
+    from rosbags.interfaces import Connection
+
     from safety_audit.readers._usertypes import UserTypes
 
 __all__ = [
     "CAUSE_CHARS",
+    "NO_MESSAGES_START",
     "LogSource",
     "MessageDecodeError",
     "MissingDefinitionError",
+    "RowTally",
+    "log_time",
     "read_error",
 ]
 
@@ -26,6 +31,43 @@ Format = Literal["mcap", "ros2", "ros1"]
 
 CAUSE_CHARS = 300
 """The most characters of a library's error the readers quote in a message."""
+
+NO_MESSAGES_START = 2**63 - 1
+"""rosbags' start time of a bag without messages. [ns]"""
+
+
+def log_time(item: tuple[Connection, int, bytes]) -> int:
+    """Return the log time [ns] of a (connection, log time, payload) message."""
+    return item[1]
+
+
+class RowTally:
+    """Messages skipped while reading a bag, by topic and cause, to become integrity records.
+
+    rosbag2 writes an INTEGER log time and a BLOB payload in every row; a row holding anything
+    else (text, a real number, NULL, an integer payload) is skipped, as is a negative log time
+    and a compressed payload that cannot be decompressed within the bound.
+    """
+
+    def __init__(self) -> None:
+        self.skipped: dict[tuple[str, str], int] = {}
+
+    def add(self, topic: str, why: str) -> None:
+        """Count one skipped message of ``topic``."""
+        self.skipped[(topic, why)] = self.skipped.get((topic, why), 0) + 1
+
+    def issues(self, start_ns: int, end_ns: int) -> list[IntegrityIssue]:
+        """One record per topic and cause counted so far, dated by the bag's span."""
+        return [
+            IntegrityIssue(
+                IntegrityKind.UNREADABLE,
+                topic,
+                start_ns,
+                end_ns,
+                f"{count} message{'s' if count != 1 else ''} skipped: {why}",
+            )
+            for (topic, why), count in sorted(self.skipped.items())
+        ]
 
 
 class MessageDecodeError(SafetyAuditError):
