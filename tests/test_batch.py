@@ -286,28 +286,33 @@ import contextlib, json, resource
 import numpy as np
 from safety_audit.batch._missions import _mission_heap
 
-def faults(heap):
+def faults(heap, count, words):
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     with heap():  # one mission
-        for _ in range(400):
-            np.ones(1 << 17)  # 1 MiB, freed at once
+        for _ in range(count):
+            np.ones(words)  # freed at once
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
 
-print(json.dumps([faults(contextlib.nullcontext), faults(_mission_heap)]))
+sizes = [(400, 1 << 17), (40, 9 << 17)]  # 1 MiB arrays; 9 MiB ones, as a group of chunks
+print(json.dumps([[faults(h, n, w) for h in (contextlib.nullcontext, _mission_heap)]
+                  for n, w in sizes]))
 """
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
 def test_a_mission_reuses_its_arrays_where_the_environment_pinned_malloc(tmp_path: Path) -> None:
     """Dask's nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``: without the mission's
-    heap settings every 1 MiB array is mapped and page-faulted anew (256 faults each)."""
+    heap settings every 1 MiB array is mapped and page-faulted anew (256 faults each), and so
+    is every 9 MiB buffer of a group of MCAP chunks."""
     env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
     run = subprocess.run(
         [sys.executable, "-c", _HEAP_PROBE], capture_output=True, text=True, check=True, env=env
     )
-    outside, inside = json.loads(run.stdout)
+    (outside, inside), (outside_9, inside_9) = json.loads(run.stdout)
     assert outside > 400 * 200  # the probe sees the pinned behaviour: 256 faults per MiB
     assert inside < outside / 20
+    assert outside_9 > 40 * 9 * 200
+    assert inside_9 < outside_9 / 20  # a group's buffer is reused too
 
 
 class _Libc:
@@ -352,8 +357,8 @@ def test_the_mission_heap_is_set_back_after_the_mission(
         return
     mmap, trim = -3, -1
     assert libc.calls == [
-        ("mallopt", mmap, 4 << 20),
-        ("mallopt", trim, 8 << 20),
+        ("mallopt", mmap, 16 << 20),
+        ("mallopt", trim, 32 << 20),
         ("mallopt", mmap, restored[0]),
         ("mallopt", trim, restored[1]),
         ("malloc_trim", 0, 0),

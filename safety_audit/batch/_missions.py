@@ -272,9 +272,12 @@ _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 """glibc ``mallopt`` parameter: blocks this large or larger are mapped (``malloc.h``)."""
 
-_MISSION_MMAP_BYTES = 4 << 20
+_MISSION_MMAP_BYTES = 16 << 20
 """Largest block malloc takes from the heap (and reuses) during a mission, the rest mapped
-fresh; twice this stays in the heap when freed. [bytes]"""
+fresh; twice this stays in the heap when freed. A group of MCAP chunks is decoded from one
+buffer of 8 MiB and more (``readers._mcap_scan``): below that, every group is mapped and
+page-faulted anew (Dask's batch of 100 one-hour missions took 1.20x the local pool's time at
+4 MiB). [bytes]"""
 
 _GLIBC_BYTES = 128 << 10
 """glibc's default for either threshold, the mmap threshold's when it is fixed. [bytes]"""
