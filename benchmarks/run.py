@@ -10,7 +10,8 @@
 
 Floors (what the performance targets are multiples of): the physical work of each format and
 nothing else: the MCAP file read and every chunk decompressed, every message blob of the rosbag2
-sqlite3 storage read, the ROS 1 bag read and every chunk decompressed. Anchors (what users would
+sqlite3 storage read, the ROS 1 bag read and every chunk decompressed; each taken as its fastest
+run, ours as their medians. Anchors (what users would
 otherwise run): the ``mcap`` library's bare iteration over every message, ``mcap-ros2-support``'s
 decoding of every message, and rosbags' ``AnyReader`` with every message deserialised (ROS 2
 sqlite3 and ROS 1). Ours: ``extract_signals`` with the shipped Zarco profile on each format, the
@@ -407,6 +408,11 @@ class Timing:
         return statistics.median(self.seconds)
 
     @property
+    def fastest(self) -> float:
+        """The fastest run: what a floor is taken as (noise only ever adds to it)."""
+        return min(self.seconds)
+
+    @property
     def peak_mb(self) -> float:
         return max(self.rss_mb)
 
@@ -588,7 +594,7 @@ def report(
         if job.task in OURS or job.task in ("mcap_bare", "mcap_ros2", "rosbags", "rosbags_df"):
             floor = timings.get(_floor_job(job.fmt, job.hours))
             if floor is not None:
-                floor_ratio = f"{timing.median / floor.median:.1f}"
+                floor_ratio = f"{timing.median / floor.fastest:.1f}"
         low, high = min(timing.seconds), max(timing.seconds)
         out(
             f"| {job.hours} h | {job.label} | {timing.median:.2f} | {low:.2f}-{high:.2f} | "
@@ -599,7 +605,9 @@ def report(
         "Floors: the physical work of each format and nothing else, in the same run: the MCAP "
         "file read and every zstd chunk decompressed; every message blob of the rosbag2 bag's "
         "sqlite3 storage read; the ROS 1 bag read and every chunk decompressed (these are "
-        "uncompressed). `x floor` is a row's median over its format's floor. Anchors: MCAP rows "
+        "uncompressed). `x floor` is a row's median over its format's floor, taken as the floor's "
+        "fastest run (noise only ever adds time, and a floor's runs can differ by half; the "
+        "median would flatter every ratio). Anchors: MCAP rows "
         "are compared with the mcap bare iteration of the same file, ROS 2 and ROS 1 rows with "
         "rosbags AnyReader + deserialise of the same bag. The whole process row is the wall "
         "time of `safety-audit audit FILE --json OUT` from start to exit, imports included."
@@ -645,21 +653,21 @@ def floor_targets(timings: dict[Job, Timing], hours: list[int]) -> list[tuple[st
             floor = timings.get(_floor_job(fmt, h))
             ours = timings.get(Job(f"audit to JSON ({fmt})", "audit", fmt, h))
             if floor and ours and h == 1:
-                ratio = ours.median / floor.median
+                ratio = ours.median / floor.fastest
                 rows.append(
                     (
                         f"{fmt} {h} h: audit to JSON in-process <= {FLOOR_LIMIT:g} x floor",
-                        f"{ratio:.1f} x ({ours.median:.2f} s / {floor.median:.2f} s)",
+                        f"{ratio:.1f} x ({ours.median:.2f} s / {floor.fastest:.2f} s)",
                         ratio <= FLOOR_LIMIT,
                     )
                 )
             cli = timings.get(Job(f"{CLI_LABEL} ({fmt})", "cli_audit", fmt, h))
             if floor and cli and fmt == "mcap" and h == 1:
-                ratio = cli.median / floor.median
+                ratio = cli.median / floor.fastest
                 rows.append(
                     (
                         f"mcap 1 h: {CLI_LABEL} <= {CLI_FLOOR_LIMIT:g} x floor",
-                        f"{ratio:.1f} x ({cli.median:.2f} s / {floor.median:.2f} s)",
+                        f"{ratio:.1f} x ({cli.median:.2f} s / {floor.fastest:.2f} s)",
                         ratio <= CLI_FLOOR_LIMIT,
                     )
                 )
