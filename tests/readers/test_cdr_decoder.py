@@ -58,21 +58,31 @@ def _outcome(decode: object, data: bytes) -> tuple[str, object]:
         return (type(err).__name__, str(err))
 
 
-def _assert_same_outcome(store: Typestore, msgtype: str, data: bytes) -> None:
-    ours = _outcome(cdr_decoder(store, msgtype), data)
-    theirs = _outcome(lambda d: store.deserialize_cdr(d, msgtype), data)
+def _assert_same_outcome(
+    store: Typestore, msgtype: str, data: bytes, *, encoding: str = "cdr"
+) -> None:
+    """Our decoder and rosbags' of ``encoding`` (``cdr``, ``ros1``) return or raise the same."""
+    if encoding == "cdr":
+        ours = _outcome(cdr_decoder(store, msgtype), data)
+        theirs = _outcome(lambda d: store.deserialize_cdr(d, msgtype), data)
+    else:
+        ours = _outcome(ros1_decoder(store, msgtype), data)
+        theirs = _outcome(lambda d: store.deserialize_ros1(d, msgtype), data)
     assert ours[0] == theirs[0], (msgtype, ours, theirs)
     assert _same(ours[1], theirs[1]), (msgtype, ours, theirs)
 
 
-def _damaged(rng: random.Random, data: bytes) -> Iterator[bytes]:
+def _damaged(rng: random.Random, data: bytes, *, cdr: bool = True) -> Iterator[bytes]:
+    """Cut, a bit flipped, a huge length or count, bytes appended (CDR: other encapsulations)."""
     yield data[: rng.randrange(len(data) + 1)]
     if data:
         at = rng.randrange(len(data))
         yield data[:at] + bytes([data[at] ^ (1 << rng.randrange(8))]) + data[at + 1 :]
+        yield data[:at] + b"\xff\xff\xff\x7f" + data[at + 4 :]
     yield data + bytes(rng.randrange(256) for _ in range(rng.randint(1, 12)))
-    yield b"\x00\x00" + data[2:]
-    yield b"\x00\x02" + data[2:]
+    if cdr:
+        yield b"\x00\x00" + data[2:]
+        yield b"\x00\x02" + data[2:]
 
 
 def _samples(path: Path) -> list[tuple[str, str, str, bytes]]:
@@ -185,22 +195,6 @@ def test_the_spot_check_still_catches_a_fast_decoder_that_disagrees(
 # --- ROS 1: the same lean store, rosbags' deserialize_ros1 --------------------------------------
 
 
-def _assert_same_ros1(store: Typestore, msgtype: str, data: bytes) -> None:
-    ours = _outcome(ros1_decoder(store, msgtype), data)
-    theirs = _outcome(lambda d: store.deserialize_ros1(d, msgtype), data)
-    assert ours[0] == theirs[0], (msgtype, ours, theirs)
-    assert _same(ours[1], theirs[1]), (msgtype, ours, theirs)
-
-
-def _ros1_damaged(rng: random.Random, data: bytes) -> Iterator[bytes]:
-    yield data[: rng.randrange(len(data) + 1)]
-    if data:
-        at = rng.randrange(len(data))
-        yield data[:at] + bytes([data[at] ^ (1 << rng.randrange(8))]) + data[at + 1 :]
-        yield data[:at] + b"\xff\xff\xff\x7f" + data[at + 4 :]  # a huge length or count
-    yield data + bytes(rng.randrange(256) for _ in range(rng.randint(1, 12)))
-
-
 def _check_bag(path: Path, rng: random.Random) -> int:
     registry = TypeRegistry()
     checked = 0
@@ -215,9 +209,9 @@ def _check_bag(path: Path, rng: random.Random) -> int:
                 store = registry.store_for(msgtype, "msg", conn.msgdef.data)
             except Exception:
                 continue  # not a definition rosbags reads: neither decoder is made
-            _assert_same_ros1(store, msgtype, data)
-            for bad in _ros1_damaged(rng, data):
-                _assert_same_ros1(store, msgtype, bad)
+            _assert_same_outcome(store, msgtype, data, encoding="ros1")
+            for bad in _damaged(rng, data, cdr=False):
+                _assert_same_outcome(store, msgtype, bad, encoding="ros1")
             checked += 1
     return checked
 
