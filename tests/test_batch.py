@@ -311,8 +311,10 @@ def test_a_mission_reuses_its_arrays_where_the_environment_pinned_malloc(tmp_pat
     (outside, inside), (outside_9, inside_9) = json.loads(run.stdout)
     assert outside > 400 * 200  # the probe sees the pinned behaviour: 256 faults per MiB
     assert inside < outside / 20
-    assert outside_9 > 40 * 9 * 200
-    assert inside_9 < outside_9 / 20  # a group's buffer is reused too
+    # However large the pages the kernel faults in a fresh map (4 KiB, or folios of up to
+    # 2 MiB), each 9 MiB map takes several; reused, the buffer takes none after the first.
+    assert outside_9 > 40 * 4
+    assert inside_9 < outside_9 / 8  # a group's buffer is reused too
 
 
 class _Libc:

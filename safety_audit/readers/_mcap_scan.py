@@ -381,9 +381,19 @@ def _loaded(
 def _prepared(
     raws: list[bytes], indexes: list[ChunkIndex], size: int, wanted: frozenset[int]
 ) -> ChunkGroup:
-    """A group decompressed, and its wanted channels' messages found (on the worker)."""
-    buffer, lengths = _decompress_group(raws, indexes, size)
-    return _read_group(indexes, raws, buffer, lengths, wanted)
+    """A group decompressed, and its wanted channels' messages found (on the worker).
+
+    Raises:
+        ScanError: As `_decompress_group` and `_read_group` raise it, but raised afresh: the
+            error is kept in the worker's future, and a traceback through the frames that
+            held the group's buffer would keep that buffer (up to a whole decompression unit)
+            alive while the library path reads the file again.
+    """
+    try:  # no name here holds the buffer: it is gone with the frames of the first error
+        return _read_group(indexes, raws, *_decompress_group(raws, indexes, size), wanted)
+    except ScanError as err:
+        why = str(err)
+    raise ScanError(why)
 
 
 def _decompress_group(

@@ -148,6 +148,28 @@ def test_a_damaged_chunk_past_the_first_group_is_a_scan_error(tmp_path: Path) ->
         _scan(damaged, group_bytes=1)
 
 
+def test_a_group_that_fails_leaves_no_buffer_in_its_error() -> None:
+    """The error is kept in the worker's future: no frame of its traceback holds the group."""
+    summary = _summary(SAMPLE)
+    first = min(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    with SAMPLE.open("rb") as stream:
+        stream.seek(first.chunk_start_offset)
+        raw = stream.read(first.chunk_length + first.message_index_length)
+    # The message index no longer tiles the chunk: the group decompresses, then fails.
+    bad = bytearray(raw)
+    bad[first.chunk_length + 23 : first.chunk_length + 31] = (1 << 40).to_bytes(8, "little")
+    with pytest.raises(_mcap_scan.ScanError) as caught:
+        _mcap_scan._prepared([bytes(bad)], [first], first.uncompressed_size, frozenset({1}))
+    err = caught.value
+    assert err.__context__ is None
+    assert err.__cause__ is None
+    tb = err.__traceback__
+    while tb is not None:
+        held = [v for v in tb.tb_frame.f_locals.values() if isinstance(v, np.ndarray | memoryview)]
+        assert not held, tb.tb_frame.f_code.co_name
+        tb = tb.tb_next
+
+
 # --- ROS 1 ---------------------------------------------------------------------------------------
 
 BAG = SAMPLE.parent / "zarco_gps_jumps_ros1.bag"
