@@ -224,11 +224,17 @@ def test_resume_skips_what_is_up_to_date_and_gives_the_same_summary(
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
-def test_resume_audits_again_what_changed(tmp_path: Path) -> None:
+def _two_nominal_copies(tmp_path: Path) -> Path:
+    """A folder of two copies of the nominal sample, ``a.mcap`` and ``b.mcap``."""
     corpus = tmp_path / "corpus"
     corpus.mkdir()
     for name in ("a.mcap", "b.mcap"):
         shutil.copyfile(SAMPLES / "zarco_nominal.mcap", corpus / name)
+    return corpus
+
+
+def test_resume_audits_again_what_changed(tmp_path: Path) -> None:
+    corpus = _two_nominal_copies(tmp_path)
     out = tmp_path / "out"
     first = run_batch([corpus], out, load_profile(), jobs=1)
     assert [r.aborted for r in first.rows] == [False, False]
@@ -382,10 +388,7 @@ def _links(html: str) -> list[str]:
 
 
 def test_a_batch_without_html_writes_and_links_no_report(tmp_path: Path) -> None:
-    corpus = tmp_path / "corpus"
-    corpus.mkdir()
-    for name in ("a.mcap", "b.mcap"):
-        shutil.copyfile(SAMPLES / "zarco_nominal.mcap", corpus / name)
+    corpus = _two_nominal_copies(tmp_path)
     out = tmp_path / "out"
     first = run_batch([corpus], out, load_profile(), jobs=1, html=False)
     assert sorted(p.name for p in out.glob("*.html")) == ["index.html"]
