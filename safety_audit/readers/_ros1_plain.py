@@ -23,17 +23,16 @@ index records once more, in one read, and checks them against what was read here
 from __future__ import annotations
 
 import struct
+from functools import partial
 from typing import BinaryIO
 
 import numpy as np
 import numpy.typing as npt
 
 from safety_audit.readers._bounded import ROS1_MAGIC, Op, field_int, header_fields
-from safety_audit.readers._decode import decompression_limit
 from safety_audit.readers._fastcdr import gather_rows
+from safety_audit.readers._ros1_recover import chunk_problem
 from safety_audit.readers._ros1_scan import (
-    _CHUNK_SLACK,
-    _COMPRESSIONS,
     _HEAD_WINDOW,
     _INDEX_FIELDS,
     _INDEX_HEADER_BYTES,
@@ -51,8 +50,6 @@ from safety_audit.readers._ros1_scan import (
 
 __all__ = ["open_plain"]
 
-_LZ4_MAGIC = b"\x04\x22\x4d\x18"
-_LZ4_CONTENT_SIZE_FLAG = 0x08
 _ENTRY_BYTES = 12
 _BATCH_BYTES = 1 << 20  # index records checked at once [bytes]
 
@@ -196,7 +193,6 @@ def _places(
     shapes: _Shapes,
 ) -> tuple[tuple[ChunkPlace, ...], dict[int, int]]:
     """Each chunk's record header checked, and its index records read and checked in batches."""
-    limit = decompression_limit()
     template: npt.NDArray[np.uint8] | None = None
     slots = (0, 0)
     places: list[ChunkPlace] = []
@@ -209,17 +205,9 @@ def _places(
         compression = fields["compression"].decode()
         chunk_size = field_int(fields, "size", 4)
         data_len = data_end - data_at
-        if compression not in _COMPRESSIONS:
+        head = partial(file.read, data_at)
+        if chunk_problem(info.pos, compression, chunk_size, data_len, head) is not None:
             raise _NotPlainError
-        if chunk_size > limit or data_len > limit + _CHUNK_SLACK:
-            raise _NotPlainError
-        if compression == "none" and chunk_size != data_len:
-            raise _NotPlainError
-        if compression == "lz4" and data_len >= 14:
-            frame = file.read(data_at, 14)
-            sized = frame[:4] == _LZ4_MAGIC and frame[4] & _LZ4_CONTENT_SIZE_FLAG
-            if sized and int.from_bytes(frame[6:14], "little") != chunk_size:
-                raise _NotPlainError
         entries = pairs[:, 1].tolist()
         if entries and max(entries) * _ENTRY_BYTES >= 1 << 32:
             raise _NotPlainError

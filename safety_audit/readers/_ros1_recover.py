@@ -54,7 +54,7 @@ from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import RPath
 
-__all__ = ["BagFile", "Ros1Reader", "Ros1Scan", "ros1_index_problem"]
+__all__ = ["BagFile", "Ros1Reader", "Ros1Scan", "chunk_problem", "ros1_index_problem"]
 
 _ROS1_COMPRESSIONS = ("none", "bz2", "lz4")
 _U32 = struct.Struct("<I")
@@ -302,27 +302,45 @@ def _check_chunk(bag: BagFile, pos: int, limit: int) -> int:
     record = bag.whole(pos, Op.CHUNK, limit)
     compression = _field_text(record.fields, "compression")
     size = field_int(record.fields, "size", 4)
+    problem = chunk_problem(
+        pos, compression, size, record.data_length, lambda n: bag.read(record.data_at, n)
+    )
+    if problem is not None:
+        raise RecordError(problem)
+    return record.end
+
+
+def chunk_problem(
+    pos: int, compression: str, size: int, data_length: int, head: Callable[[int], bytes]
+) -> str | None:
+    """What is wrong with a chunk record's fields, as every ROS 1 reader here checks them.
+
+    Args:
+        pos: Where the record is in the file (for the message). [bytes]
+        compression: Its ``compression`` field.
+        size: Its ``size`` field, the decompressed size it declares. [bytes]
+        data_length: The length of its data. [bytes]
+        head: Reads the first ``n`` bytes of its data (an lz4 frame's declared size).
+
+    Returns:
+        One line, or None when the chunk may be read.
+    """
     if compression not in _ROS1_COMPRESSIONS:
-        raise RecordError(f"the chunk at byte {pos} has unknown compression {compression!r}")
+        return f"the chunk at byte {pos} has unknown compression {compression!r}"
     if size > decompression_limit():
-        raise RecordError(f"the chunk at byte {pos} {limit_error(size, declared=True)}")
-    if record.data_length > decompression_limit() + _CHUNK_SLACK:
-        what = limit_error(record.data_length, declared=True)
-        raise RecordError(f"the chunk at byte {pos} (its compressed data) {what}")
-    if compression == "none" and size != record.data_length:
-        raise RecordError(
-            f"the uncompressed chunk at byte {pos} declares {size} bytes but holds "
-            f"{record.data_length}"
-        )
-    if compression == "lz4" and record.data_length >= 14:
-        frame = bag.read(record.data_at, 14)
+        return f"the chunk at byte {pos} {limit_error(size, declared=True)}"
+    if data_length > decompression_limit() + _CHUNK_SLACK:
+        what = limit_error(data_length, declared=True)
+        return f"the chunk at byte {pos} (its compressed data) {what}"
+    if compression == "none" and size != data_length:
+        return f"the uncompressed chunk at byte {pos} declares {size} bytes but holds {data_length}"
+    if compression == "lz4" and data_length >= 14:
+        frame = head(14)
         if frame[:4] == _LZ4_MAGIC and frame[4] & _LZ4_CONTENT_SIZE_FLAG:
             declared = int.from_bytes(frame[6:14], "little")
             if declared != size:
-                raise RecordError(
-                    f"the lz4 chunk at byte {pos} declares {declared} bytes, its record {size}"
-                )
-    return record.end
+                return f"the lz4 chunk at byte {pos} declares {declared} bytes, its record {size}"
+    return None
 
 
 def _ros1_topic(name: str) -> str:

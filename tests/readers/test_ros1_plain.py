@@ -534,7 +534,7 @@ def test_a_chunk_over_the_decompression_limit_is_left_to_the_older_readers(
     }
     path = _write(tmp_path / "big.bag", recipe)
     assert _plain_as_before(path) is not None
-    for module in (_ros1_plain, _ros1_recover, _ros1_scan):
+    for module in (_ros1_recover, _ros1_scan):  # the plain reader checks through the former
         monkeypatch.setattr(module, "decompression_limit", lambda: 200)
     with path.open("rb") as stream:
         assert open_plain(stream) is None
