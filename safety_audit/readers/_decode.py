@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
 
 __all__ = [
+    "CHUNK_SLACK",
     "DEFAULT_MAX_MEMORY_BYTES",
     "MAX_CHUNK_BYTES",
     "MIN_MAX_MEMORY_BYTES",
@@ -77,6 +78,10 @@ _IDL_SEPARATOR = "=" * 80 + "\n"
 
 MAX_CHUNK_BYTES = 1 << 31
 """Largest decompressed chunk accepted (2 GiB); a larger declared size is taken as damage."""
+
+CHUNK_SLACK = 1 << 16
+"""What a chunk's stored data may exceed the decompression limit by: a chunk record's fields
+and a compressed stream's own overhead over its data. [bytes]"""
 
 _PIECE_BYTES = 1 << 20
 

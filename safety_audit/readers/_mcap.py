@@ -34,6 +34,7 @@ from mcap.summary import Summary
 from safety_audit.errors import one_line
 from safety_audit.readers._bounded import CutError, read_at
 from safety_audit.readers._decode import (
+    CHUNK_SLACK,
     MAX_CHUNK_BYTES,
     CorruptChunkError,
     Decoder,
@@ -61,7 +62,6 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publis
 _FOOTER_BODY = 20  # summary start, summary offset start, summary CRC
 _FOOTER_RECORD = _RECORD_HEAD.size + _FOOTER_BODY
 _CRC_BLOCK = 1 << 20
-_CHUNK_SLACK = 1 << 16  # a chunk record's fields and a compressed stream's overhead [bytes]
 _OP_MESSAGE = int(Opcode.MESSAGE)  # plain ints: compared once per record in the hot loop
 _OP_CHANNEL = int(Opcode.CHANNEL)
 _OP_SCHEMA = int(Opcode.SCHEMA)
@@ -360,7 +360,7 @@ class McapSource(LogSource):
         Raises:
             _BadRecordError: The chunk or its contents are malformed.
         """
-        if length > decompression_limit() + _CHUNK_SLACK:
+        if length > decompression_limit() + CHUNK_SLACK:
             raise _BadRecordError(str(limit_error(length, declared=True)))
         partial = body + length > self._size
         chunk = _chunk_fields(self._read(body, min(length, self._size - body)), partial=partial)

@@ -43,6 +43,7 @@ from safety_audit.readers._bounded import (
     read_at,
 )
 from safety_audit.readers._decode import (
+    CHUNK_SLACK,
     CorruptChunkError,
     decompress_bounded,
     decompression_limit,
@@ -54,15 +55,22 @@ from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import RPath
 
-__all__ = ["BagFile", "Ros1Reader", "Ros1Scan", "chunk_problem", "ros1_index_problem"]
+__all__ = [
+    "ROS1_COMPRESSIONS",
+    "BagFile",
+    "Ros1Reader",
+    "Ros1Scan",
+    "chunk_problem",
+    "ros1_index_problem",
+]
 
-_ROS1_COMPRESSIONS = ("none", "bz2", "lz4")
+ROS1_COMPRESSIONS = ("none", "bz2", "lz4")
+"""The compressions a ROS 1 chunk may name."""
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<II")  # sec, nsec
 _LZ4_MAGIC = b"\x04\x22\x4d\x18"
 _LZ4_CONTENT_SIZE_FLAG = 0x08
 _NS_PER_S = 1_000_000_000
-_CHUNK_SLACK = 1 << 16  # a compressed stream's overhead over its data [bytes]
 
 
 class Ros1Reader(_RosbagsRos1Reader):
@@ -325,11 +333,11 @@ def chunk_problem(
     Returns:
         One line, or None when the chunk may be read.
     """
-    if compression not in _ROS1_COMPRESSIONS:
+    if compression not in ROS1_COMPRESSIONS:
         return f"the chunk at byte {pos} has unknown compression {compression!r}"
     if size > decompression_limit():
         return f"the chunk at byte {pos} {limit_error(size, declared=True)}"
-    if data_length > decompression_limit() + _CHUNK_SLACK:
+    if data_length > decompression_limit() + CHUNK_SLACK:
         what = limit_error(data_length, declared=True)
         return f"the chunk at byte {pos} (its compressed data) {what}"
     if compression == "none" and size != data_length:
@@ -449,7 +457,7 @@ class Ros1Scan:
         try:
             compression = _field_text(record.fields, "compression")
             declared = field_int(record.fields, "size", 4)
-            if record.data_length > decompression_limit() + _CHUNK_SLACK:
+            if record.data_length > decompression_limit() + CHUNK_SLACK:
                 raise CorruptChunkError(
                     f"its compressed data {limit_error(record.data_length, declared=True)}"
                 )

@@ -50,8 +50,14 @@ from safety_audit.readers._bounded import (
     header_fields,
     read_at,
 )
-from safety_audit.readers._decode import CorruptChunkError, decompress_bounded, decompression_limit
+from safety_audit.readers._decode import (
+    CHUNK_SLACK,
+    CorruptChunkError,
+    decompress_bounded,
+    decompression_limit,
+)
 from safety_audit.readers._fastcdr import gather_rows
+from safety_audit.readers._ros1_recover import ROS1_COMPRESSIONS
 
 __all__ = [
     "NO_MESSAGES_START",
@@ -70,11 +76,9 @@ _PREADV = hasattr(os, "preadv")
 _GROUP_BYTES = 4 << 20
 """Decompressed bytes per group: two groups in flight (one decoding, the next decompressing)
 take what one 8 MiB group took before the worker thread."""
-_CHUNK_SLACK = 1 << 16  # a compressed stream's overhead over its data [bytes]
 _NS_PER_S = 1_000_000_000
 _ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 _U32 = np.dtype("<u4")
-_COMPRESSIONS = ("none", "bz2", "lz4")
 _INDEX_HEADER_BYTES = 47  # op, ver, conn and count: the only index record header rosbags reads
 _INDEX_FIELDS = {"op": 1, "ver": 4, "conn": 4, "count": 4}
 _INDEX_RECORD = 4 + _INDEX_HEADER_BYTES + 4  # an index record before its entries [bytes]
@@ -371,7 +375,7 @@ def count_entries(stream: BinaryIO, bag: Bag1) -> dict[int, int]:
     try:
         for info in bag.chunks:
             fields, data_at, data_len = file.record(info.pos, Op.CHUNK)
-            if fields["compression"].decode() not in _COMPRESSIONS:
+            if fields["compression"].decode() not in ROS1_COMPRESSIONS:
                 raise Bag1Error("unknown chunk compression")
             pos = data_at + data_len
             for _ in range(len(set(info.connections))):
@@ -418,7 +422,7 @@ def _index_record(file: _File, pos: int) -> tuple[list[str], int, int, int]:
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
     """A chunk's data, decompressed through the bounded decompressor to exactly ``size``."""
-    if compression not in _COMPRESSIONS:
+    if compression not in ROS1_COMPRESSIONS:
         raise Bag1Error(f"chunk compression {compression!r}")
     try:
         return decompress_bounded(compression, data, size)
@@ -426,12 +430,8 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
         raise Bag1Error(f"chunk: {err}") from None
 
 
-def _gather(u8: npt.NDArray[np.uint8], positions: Int64Array, width: int) -> npt.NDArray[np.uint8]:
-    return gather_rows(u8, positions, width)
-
-
 def _u32(u8: npt.NDArray[np.uint8], positions: Int64Array) -> Int64Array:
-    raw = np.ascontiguousarray(_gather(u8, positions, 4))
+    raw = np.ascontiguousarray(gather_rows(u8, positions, 4))
     return raw.view(_U32).reshape(-1).astype(np.int64)
 
 
@@ -461,7 +461,7 @@ def _locate(
             raise Bag1Error("malformed message header")
         conn_at = _value_at(data, first, length, "conn")
         time_at = _value_at(data, first, length, "time")
-        heads = _gather(u8, (off if chosen is None else off[chosen]) + 4, length)
+        heads = gather_rows(u8, (off if chosen is None else off[chosen]) + 4, length)
         fixed = np.ones(length, dtype=bool)
         fixed[conn_at : conn_at + 4] = False
         fixed[time_at : time_at + 8] = False
@@ -535,7 +535,7 @@ def _plan(file: _File, info: _ChunkInfo, wanted: frozenset[int]) -> _Planned | N
     if not entries:
         return None
     size = field_int(fields, "size", 4)
-    if size > decompression_limit() or data_len > decompression_limit() + _CHUNK_SLACK:
+    if size > decompression_limit() or data_len > decompression_limit() + CHUNK_SLACK:
         raise Bag1Error("chunk declares a size over the decompression limit")
     return _Planned(data_at, data_len, fields["compression"].decode(), size, entries)
 
@@ -546,7 +546,7 @@ def _plan_at(file: _File, place: ChunkPlace, wanted: frozenset[int]) -> _Planned
     if not chosen:
         return None
     limit = decompression_limit()
-    if place.size > limit or place.data_len > limit + _CHUNK_SLACK:
+    if place.size > limit or place.data_len > limit + CHUNK_SLACK:
         raise Bag1Error("chunk declares a size over the decompression limit")
     block = file.read(place.block_at, place.block_len)
     width = _INDEX_RECORD
@@ -772,7 +772,7 @@ def _locate_group(
         time_at = 4 + _value_at(buffer.data, first, length, "time")
     except (Bag1Error, struct.error):
         return None
-    rows = np.ascontiguousarray(_gather(buffer, off, width))
+    rows = np.ascontiguousarray(gather_rows(buffer, off, width))
     records = rows.reshape(-1).view(_header_dtype(width, conn_at, time_at))
     head = records[0]
     for name in records.dtype.names or ():
