@@ -69,10 +69,18 @@ def _sqlite_error(path: Path, err: sqlite3.Error, doing: str) -> FleetDBError:
 
 
 def _check_file(path: Path, *, must_exist: bool) -> bool:
-    """Whether the file exists; refuse one that is not a regular SQLite file. Reads 16 bytes."""
+    """Whether the file exists; refuse one that is not a regular SQLite file. Reads 16 bytes.
+
+    A link to an existing fleet database is followed (a shared database linked into a project);
+    a link to nothing is refused: SQLite would create the database wherever it points, and a
+    database is never created through a link.
+    """
     try:
         st = path.stat()
     except FileNotFoundError:
+        if path.is_symlink():
+            msg = f"{_where(path)}: a link to nothing (a database is never created through a link)"
+            raise FleetDBRefusedError(msg) from None
         if must_exist:
             raise FleetDBError(f"{_where(path)}: no such file") from None
         return False

@@ -258,6 +258,34 @@ def test_a_read_only_folder_is_refused(tmp_path: Path, monkeypatch: pytest.Monke
     assert not (tmp_path / "fleet.sqlite").exists()
 
 
+@pytest.mark.parametrize("target", ["elsewhere/../made.sqlite", "made.sqlite", "gone/made.sqlite"])
+def test_a_link_to_nothing_is_refused_and_nothing_is_made(
+    tmp_path: Path, sim_audits: dict[str, SimAudit], target: str
+) -> None:
+    """SQLite would create the database where a dangling link points (a planted link)."""
+    db = tmp_path / "fleet.sqlite"
+    db.symlink_to(tmp_path / target)
+    for write in (check_db, lambda p: record_result(p, _doc(sim_audits))):
+        with pytest.raises(FleetDBRefusedError, match="a link to nothing"):
+            write(db)
+    with pytest.raises(FleetDBRefusedError, match="a link to nothing"):
+        fleet_history(db)
+    assert sorted(os.listdir(tmp_path)) == ["fleet.sqlite"]
+
+
+def test_a_link_to_a_fleet_database_is_followed(
+    tmp_path: Path, sim_audits: dict[str, SimAudit]
+) -> None:
+    shared = _fleet_db(tmp_path, _doc(sim_audits))
+    link = tmp_path / "project" / "fleet.sqlite"
+    link.parent.mkdir()
+    link.symlink_to(shared)
+    check_db(link)
+    record_result(link, _doc(sim_audits, "gps_jumps"))
+    assert len(_rows(shared, "audits")) == 2
+    assert link.is_symlink()
+
+
 def test_a_missing_folder_is_refused(tmp_path: Path) -> None:
     with pytest.raises(FleetDBError, match="no folder"):
         check_db(tmp_path / "nowhere" / "fleet.sqlite")
