@@ -32,7 +32,7 @@ from rosbags.typesys.store import Typestore
 from safety_audit.errors import LogReadError, OutputError, one_line
 from safety_audit.inject._apply import Codec, Entry
 from safety_audit.outputs import atomic_output
-from safety_audit.readers import UserTypes
+from safety_audit.readers import UserTypes, definition_problem
 
 __all__ = ["Recording", "read_recording"]
 
@@ -89,8 +89,12 @@ def _codec(store: Typestore, name: str, encoding: str) -> Codec:
 def _cdr_codec(text: str, fmt: str, typename: str) -> Codec | None:
     store = get_typestore(Stores.EMPTY)
     name = _ros2_name(typename)
+    if definition_problem(name, text) is not None:
+        return None  # too large to parse: the topic cannot be changed
     try:
         types = get_types_from_idl(text) if fmt == "idl" else get_types_from_msg(text, name)
+        if definition_problem(name, text, types) is not None:
+            return None
         store.register(types)
     except Exception:  # a definition rosbags cannot parse: the topic cannot be changed
         return None
@@ -116,8 +120,13 @@ def _store_codec(store: Typestore, typename: str) -> Codec | None:
 def _ros1_codec(text: str, typename: str) -> Codec | None:
     store = get_typestore(Stores.EMPTY)
     name = _ros2_name(typename)
+    if definition_problem(name, text) is not None:
+        return None  # too large to parse
     try:
-        store.register(get_types_from_msg(text, name))
+        types = get_types_from_msg(text, name)
+        if definition_problem(name, text, types) is not None:
+            return None
+        store.register(types)
     except Exception:  # a definition rosbags cannot parse
         return None
     return _codec(store, name, "ros1")

@@ -21,7 +21,10 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # what mypy sees; at run time __getattr__ imports each on first use
     from safety_audit.readers._clock import check_clocks as check_clocks
     from safety_audit.readers._decode import DEFAULT_MAX_MEMORY_BYTES as DEFAULT_MAX_MEMORY_BYTES
+    from safety_audit.readers._decode import MAX_DEFINITION_CHARS as MAX_DEFINITION_CHARS
+    from safety_audit.readers._decode import MAX_DEFINITION_FIELDS as MAX_DEFINITION_FIELDS
     from safety_audit.readers._decode import check_budget as check_budget
+    from safety_audit.readers._decode import definition_problem as definition_problem
     from safety_audit.readers._decode import max_memory as max_memory
     from safety_audit.readers._decode import memory_budget as memory_budget
     from safety_audit.readers._decode import parse_size as parse_size
@@ -52,6 +55,8 @@ if TYPE_CHECKING:  # what mypy sees; at run time __getattr__ imports each on fir
 
 __all__ = [
     "DEFAULT_MAX_MEMORY_BYTES",
+    "MAX_DEFINITION_CHARS",
+    "MAX_DEFINITION_FIELDS",
     "MAX_DEPTH",
     "MAX_ENTRIES",
     "MAX_FIELDS",
@@ -72,6 +77,7 @@ __all__ = [
     "UserTypes",
     "check_budget",
     "check_clocks",
+    "definition_problem",
     "describe",
     "extract_signals",
     "is_recording",
@@ -106,7 +112,10 @@ _LAZY = {
     "RecordingInfo": "safety_audit.readers._info",
     "Signals": "safety_audit.readers._types",
     "TopicInfo": "safety_audit.readers._info",
+    "MAX_DEFINITION_CHARS": "safety_audit.readers._decode",
+    "MAX_DEFINITION_FIELDS": "safety_audit.readers._decode",
     "check_budget": "safety_audit.readers._decode",
+    "definition_problem": "safety_audit.readers._decode",
     "describe": "safety_audit.readers._info",
     "extract_signals": "safety_audit.readers._extract",
     "is_recording": "safety_audit.readers._recording",

@@ -42,7 +42,7 @@ from rosbags.typesys.store import Typestore
 
 from safety_audit.errors import ConfigError, one_line
 from safety_audit.readers._source import CAUSE_CHARS, MessageDecodeError, MissingDefinitionError
-from safety_audit.readers._usertypes import UserTypes, field_difference, references
+from safety_audit.readers._usertypes import MAX_FIELDS, UserTypes, field_difference, references
 
 if TYPE_CHECKING:
     from rosbags.interfaces.typing import Typesdict
@@ -51,6 +51,8 @@ __all__ = [
     "CHUNK_SLACK",
     "DEFAULT_MAX_MEMORY_BYTES",
     "MAX_CHUNK_BYTES",
+    "MAX_DEFINITION_CHARS",
+    "MAX_DEFINITION_FIELDS",
     "MIN_MAX_MEMORY_BYTES",
     "CorruptChunkError",
     "Decoder",
@@ -62,6 +64,7 @@ __all__ = [
     "decompress_bounded",
     "decompress_unit",
     "decompression_limit",
+    "definition_problem",
     "failing_decoder",
     "limit_error",
     "max_memory",
@@ -399,6 +402,46 @@ def store_by_distro(distro: str | None) -> Stores:
     return Stores.ROS2_HUMBLE
 
 
+MAX_DEFINITION_CHARS = 1 << 20
+"""The longest message definition a recording may carry for a type it is read with (1 Mi
+characters; a real one, its dependencies included, is a few KiB to some tens, and rosbags parses
+about 5 s a MiB)."""
+MAX_DEFINITION_FIELDS = 10 * MAX_FIELDS
+"""The most fields of all the types one definition defines (rosbags generates the code of a
+thousand in about a second, of sixty thousand in a minute)."""
+
+
+def definition_problem(msgtype: str, text: str, types: Typesdict | None = None) -> str | None:
+    """Why a recording's definition is too large to parse or to generate code for, or None.
+
+    Args:
+        msgtype: The type it defines.
+        text: Its text, checked before it is parsed.
+        types: The types parsed from it, checked before their code is generated.
+    """
+    if len(text) > MAX_DEFINITION_CHARS:
+        return (
+            f"the definition of {msgtype!r} is {len(text)} characters long, over the "
+            f"{MAX_DEFINITION_CHARS} a definition is read up to"
+        )
+    if types is None:
+        return None
+    widths = {name: len(definition[1]) for name, definition in types.items()}
+    widest = max(widths, key=widths.__getitem__, default=None)
+    if widest is not None and widths[widest] > MAX_FIELDS:
+        return (
+            f"the definition of {msgtype!r} gives {one_line(widest, CAUSE_CHARS)} "
+            f"{widths[widest]} fields, over the {MAX_FIELDS} of any real message type"
+        )
+    total = sum(widths.values())
+    if total > MAX_DEFINITION_FIELDS:
+        return (
+            f"the definition of {msgtype!r} defines {total} fields in {len(widths)} types, over "
+            f"the {MAX_DEFINITION_FIELDS} a definition is read up to"
+        )
+    return None
+
+
 _PARSED_CHARS = 1 << 16
 """Definitions up to this long are parsed once per process (a fleet's recordings share them)."""
 
@@ -571,6 +614,9 @@ class TypeRegistry:
         return MessageDecodeError(found) if isinstance(found, str) else found
 
     def _build_recorded(self, msgtype: str, fmt: DefinitionFormat, text: str) -> Typestore | str:
+        too_large = definition_problem(msgtype, text)
+        if too_large is not None:
+            return too_large
         try:
             # rosbags raises assorted exceptions on malformed definition text.
             types = _parse_definition(msgtype, fmt, text)
@@ -578,6 +624,9 @@ class TypeRegistry:
             return f"cannot parse the definition of {msgtype!r}: {one_line(err, CAUSE_CHARS)}"
         if msgtype not in types:
             return f"the stored definition does not define {msgtype!r}"
+        too_large = definition_problem(msgtype, text, types)
+        if too_large is not None:
+            return too_large
         if self._user is not None:
             self._conflicts[(msgtype, fmt, text)] = self._differences(types)
         try:
