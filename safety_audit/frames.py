@@ -140,8 +140,8 @@ def frames(result: AuditResult) -> Frames:
 
     return Frames(
         signals={
-            name: _timed(frame.index.to_numpy(dtype=np.int64), start, frame.reset_index(drop=True))
-            for name, frame in result.signals.frames.items()
+            name: _timed(table.t_ns, start, table.to_pandas().reset_index(drop=True))
+            for name, table in result.signals.frames.items()
         },
         primitives=_timed(
             grid,

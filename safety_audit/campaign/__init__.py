@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from safety_audit.batch import run_batch
 from safety_audit.campaign._expect import (
@@ -58,6 +57,7 @@ from safety_audit.outputs import write_text
 from safety_audit.pipeline import AuditResult, audit
 from safety_audit.profile import Profile
 from safety_audit.readers import IntegrityKind, TypesArg, open_log, resolve_types
+from safety_audit.tables import as_numbers
 
 __all__ = [
     "EXPECTATIONS",
@@ -290,8 +290,8 @@ def _motion(result: AuditResult, refs: Sequence[tuple[str, str]]) -> Motion:
         if frame is None:  # no topic: no motion to judge under
             out[f"{signal}.{column}"] = (np.zeros(0), np.zeros(0))
         elif column in frame:
-            t = (frame.index.to_numpy(dtype=np.int64) - t0) / 1e9
-            v = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=np.float64)
+            t = (frame.t_ns - t0) / 1e9
+            v = as_numbers(frame[column])
             out[f"{signal}.{column}"] = (np.asarray(t, dtype=np.float64), v)
     return out
 

@@ -20,9 +20,10 @@ from dataclasses import dataclass
 from enum import Enum
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import pandas as pd
+import numpy.typing as npt
 
 from safety_audit.detectors import (
     Detection,
@@ -38,6 +39,7 @@ from safety_audit.outputs import write_bytes
 from safety_audit.pipeline import tool_version
 from safety_audit.profile import Profile
 from safety_audit.readers import IntegrityIssue, IntegrityKind, Signals
+from safety_audit.tables import Table
 
 CACHE_ENV = "XDG_CACHE_HOME"
 """The cache lives in ``$XDG_CACHE_HOME/safety-audit`` (``~/.cache/safety-audit`` unset)."""
@@ -162,8 +164,10 @@ class _BadEntryError(Exception):
 
 
 _ENTRY_FORMAT = "safety-audit/detection-cache"
-_ENTRY_VERSION = 1
-"""Bumped whenever the entry layout changes; an entry of another version is a miss."""
+_ENTRY_VERSION = 2
+"""Bumped whenever the entry layout changes; an entry of another version is a miss.
+
+2: each signal is a `Table` (its times in ``t{i}``, no index name); 1 held DataFrames."""
 
 _META = "meta"
 
@@ -276,36 +280,23 @@ def _encode(entry: _Entry) -> bytes:
         raise _BadEntryError("Signals has fields this cache format does not know")
     arrays: dict[str, np.ndarray] = {}
     frames: list[dict[str, object]] = []
-    for i, (name, frame) in enumerate(signals.frames.items()):
-        if (
-            type(name) is not str
-            or frame.attrs
-            or frame.columns.name is not None
-            or frame.columns.has_duplicates
-            or not isinstance(frame.index, pd.Index)
-            or isinstance(frame.index, pd.MultiIndex)
-            or frame.index.dtype.kind not in _ARRAY_KINDS
-        ):
-            raise _BadEntryError(f"signal {name!r} is not a plain frame")
-        if type(frame.index.name) not in (str, type(None)):
-            raise _BadEntryError("an index name is not text")
-        arrays[f"i{i}"] = frame.index.to_numpy()
+    for i, (name, table) in enumerate(signals.frames.items()):
+        if type(name) is not str or type(table) is not Table:
+            raise _BadEntryError(f"signal {name!r} is not a plain table")
+        arrays[f"t{i}"] = table.t_ns
         columns: list[dict[str, object]] = []
-        for j, column in enumerate(frame.columns):
-            series = frame[column]
-            if type(column) is not str:
-                raise _BadEntryError("a column name is not text")
-            if series.dtype.kind in _ARRAY_KINDS and isinstance(series.dtype, np.dtype):
-                arrays[f"c{i}_{j}"] = series.to_numpy()
+        for j, (column, values) in enumerate(table.items()):
+            if values.dtype.kind in _ARRAY_KINDS:
+                arrays[f"c{i}_{j}"] = values
                 columns.append({"name": column, "array": f"c{i}_{j}"})
-            elif series.dtype == object:
-                values = series.tolist()
-                if any(type(v) not in _SCALARS for v in values):
+            elif values.dtype == object:
+                items = values.tolist()
+                if any(type(v) not in _SCALARS for v in items):
                     raise _BadEntryError("a text column holds other objects")
-                columns.append({"name": column, "values": values})
+                columns.append({"name": column, "values": items})
             else:
-                raise _BadEntryError(f"a column of dtype {series.dtype}")
-        frames.append({"name": name, "index_name": frame.index.name, "columns": columns})
+                raise _BadEntryError(f"a column of dtype {values.dtype}")
+        frames.append({"name": name, "columns": columns})
     meta = {
         "format": _ENTRY_FORMAT,
         "version": _ENTRY_VERSION,
@@ -351,23 +342,16 @@ def _decode(data: bytes, key: str, path: Path) -> _Entry:
         if meta.get("key") != key:
             raise _BadEntryError("entry of another key")
         sig = meta["signals"]
-        frames: dict[str, pd.DataFrame] = {}
+        frames: dict[str, Table] = {}
         for position, frame in enumerate(_items(sig["frames"])):
-            if type(frame) is not dict:
+            if type(frame) is not dict or set(frame) != {"name", "columns"}:
                 raise _BadEntryError("malformed frame")
-            index = pd.Index(arrays[f"i{position}"], name=frame["index_name"])
-            columns: dict[str, object] = {}
-            for column in _items(frame["columns"]):
-                if type(column) is not dict:
-                    raise _BadEntryError("malformed column")
-                if "array" in column:
-                    columns[str(column["name"])] = arrays[str(column["array"])]
-                else:
-                    values = _items(column["values"])
-                    if any(type(v) not in _SCALARS for v in values):
-                        raise _BadEntryError("malformed text column")
-                    columns[str(column["name"])] = pd.Series(values, dtype=object, index=index)
-            frames[str(frame["name"])] = pd.DataFrame(columns, index=index)
+            name = frame["name"]
+            if type(name) is not str or name in frames:
+                raise _BadEntryError("malformed signal name")
+            frames[name] = _table(arrays.pop(f"t{position}"), _items(frame["columns"]), arrays)
+        if arrays:
+            raise _BadEntryError("arrays no signal holds")
         integrity = _untree(sig["integrity"])
         topics = _untree(sig["topics"])
         detection = _untree(meta["detection"])
@@ -395,6 +379,40 @@ def _decode(data: bytes, key: str, path: Path) -> _Entry:
     except Exception as err:  # garbage of any shape: refused, never a traceback
         raise _BadEntryError(f"unreadable ({type(err).__name__})") from None
     return _Entry(key, signals, detection)
+
+
+def _table(
+    t_ns: npt.NDArray[Any], columns: list[object], arrays: dict[str, npt.NDArray[Any]]
+) -> Table:
+    """One signal's table from its times and the entry's columns, each array taken once.
+
+    Raises:
+        _BadEntryError: Times that are not sorted int64, or a column that is not one
+            :func:`_encode` writes (a number array or a list of scalars, one per row, its name
+            new).
+    """
+    if t_ns.dtype != np.int64 or t_ns.ndim != 1 or bool(np.any(t_ns[1:] < t_ns[:-1])):
+        raise _BadEntryError("times that are not sorted int64 nanoseconds")
+    data: dict[str, npt.NDArray[Any]] = {}
+    for column in columns:
+        if type(column) is not dict or len(column) != 2 or type(column.get("name")) is not str:
+            raise _BadEntryError("malformed column")
+        name = column["name"]
+        if name in data:
+            raise _BadEntryError("a column named twice")
+        if "array" in column:
+            values = arrays.pop(str(column["array"]))
+            if values.dtype.kind not in _ARRAY_KINDS or values.shape != t_ns.shape:
+                raise _BadEntryError("malformed number column")
+        else:
+            items = _items(column.get("values"))
+            if len(items) != len(t_ns) or any(type(v) not in _SCALARS for v in items):
+                raise _BadEntryError("malformed text column")
+            text = np.empty(len(items), dtype=object)
+            text[:] = items  # one scalar per element
+            values = text
+        data[name] = values
+    return Table(t_ns, data)
 
 
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)

@@ -13,7 +13,6 @@ import warnings
 from collections.abc import Callable, Mapping
 
 import numpy as np
-import pandas as pd
 
 from safety_audit.detectors._records import (
     Detection,
@@ -29,6 +28,7 @@ from safety_audit.domains import Availability, FaultSource
 from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import SKILL_PARAM_KEYS, Profile
 from safety_audit.readers import IntegrityKind, Signals
+from safety_audit.tables import Table
 
 __all__ = [
     "Detection",
@@ -43,7 +43,7 @@ __all__ = [
 
 Rule = Callable[[SkillRun, int, Profile], tuple[list[FaultDraft], list[Unknown]]]
 """A skill's rules bound to one recording's frames, for each of its runs."""
-_RULES: Mapping[str, Callable[[dict[str, pd.DataFrame]], Rule]] = {"goto": GotoRules}
+_RULES: Mapping[str, Callable[[dict[str, Table]], Rule]] = {"goto": GotoRules}
 """Detector rules per skill, bound to a recording's frames once (the work that does not
 depend on the run done once). A skill without rules is UNKNOWN whenever it runs."""
 
@@ -60,7 +60,7 @@ def skill_runs(signals: Signals, profile: Profile) -> tuple[SkillRun, ...]:
     runs: list[SkillRun] = []
     open_runs: dict[str, SkillRun] = {}
     bad = 0
-    for t_ns, text in zip(frame.index.to_numpy(dtype=np.int64), frame["text"], strict=True):
+    for t_ns, text in zip(frame.t_ns.tolist(), frame["text"].tolist(), strict=True):
         try:
             event = json.loads(str(text))
         except ValueError:
@@ -420,21 +420,21 @@ def _merged(intervals: list[Unknown]) -> tuple[Unknown, ...]:
     return tuple(sorted(out, key=lambda u: (u.start_ns, u.skill, u.primitive)))
 
 
-def _outcomes(frame: pd.DataFrame | None) -> tuple[ReconfigOutcome, ...]:
+def _outcomes(frame: Table | None) -> tuple[ReconfigOutcome, ...]:
     """Logged reconfiguration outcomes: a ``success`` column, true/false or 1/0 or text."""
     if frame is None or "success" not in frame:
         return ()
     out = []
-    for t_ns, value in zip(frame.index.to_numpy(dtype=np.int64), frame["success"], strict=True):
+    for t_ns, value in zip(frame.t_ns.tolist(), frame["success"].tolist(), strict=True):
         text = str(value).strip().lower()
         out.append(ReconfigOutcome(int(t_ns), text in {"1", "1.0", "true", "success", "ok"}))
     return tuple(out)
 
 
-def _modes(frame: pd.DataFrame | None) -> tuple[RecordedMode, ...]:
+def _modes(frame: Table | None) -> tuple[RecordedMode, ...]:
     if frame is None or "mode" not in frame:
         return ()
     return tuple(
         RecordedMode(int(t), str(m).strip().upper())
-        for t, m in zip(frame.index.to_numpy(dtype=np.int64), frame["mode"], strict=True)
+        for t, m in zip(frame.t_ns.tolist(), frame["mode"].tolist(), strict=True)
     )

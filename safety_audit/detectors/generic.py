@@ -21,12 +21,12 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from safety_audit.detectors import rules
 from safety_audit.detectors._records import FaultRecord, SkillRun, Unknown
 from safety_audit.domains import Availability, FaultSource, Persistence
 from safety_audit.profile import MonitorSpec, PrimitiveSpec, Profile, ResourceSpec, SignalSpec
+from safety_audit.tables import Table, as_numbers
 
 __all__ = ["WATCHDOG_FACTOR", "monitor_faults", "resource_chi"]
 
@@ -41,26 +41,25 @@ _NS = 1_000_000_000
 
 
 def _series(
-    frame: pd.DataFrame, column: str, origin: tuple[float, float] | None = None
+    frame: Table, column: str, origin: tuple[float, float] | None = None
 ) -> tuple[Ints, Floats]:
     """A column of a signal's frame as times and float values, derived columns computed."""
-    t = frame.index.to_numpy(dtype=np.int64)
+    t = frame.t_ns
     if column == "accel_mps2":
-        return t, _derivative(t, frame["vx_mps"].to_numpy(dtype=np.float64))
+        return t, _derivative(t, np.asarray(frame["vx_mps"], dtype=np.float64))
     if column in ("east_m", "north_m"):
         _, east, north = _planar(frame, origin)
         return t, east if column == "east_m" else north
     if column == "yaw_rad":
-        qz = frame["qz"].to_numpy(dtype=np.float64)
-        qw = frame["qw"].to_numpy(dtype=np.float64)
+        qz = np.asarray(frame["qz"], dtype=np.float64)
+        qw = np.asarray(frame["qw"], dtype=np.float64)
         yaw = 2.0 * np.arctan2(qz, qw)  # in (-2 pi, 2 pi]: wrapped below
         return t, np.asarray((yaw + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
     if column == "yaw_from_heading_rad":
-        heading = frame["heading_deg"].to_numpy(dtype=np.float64)
+        heading = np.asarray(frame["heading_deg"], dtype=np.float64)
         yaw = np.radians(90.0 - heading)
         return t, np.asarray((yaw + np.pi) % (2.0 * np.pi) - np.pi, dtype=np.float64)
-    values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=np.float64)
-    return t, values
+    return t, as_numbers(frame[column])
 
 
 _DERIVATIVE_NS = 500_000_000
@@ -81,38 +80,31 @@ def _derivative(t: Ints, v: Floats) -> Floats:
     return np.asarray(np.where(ok, out, np.nan), dtype=np.float64)
 
 
-def _planar(frame: pd.DataFrame, origin: tuple[float, float] | None) -> tuple[Ints, Floats, Floats]:
+def _planar(frame: Table, origin: tuple[float, float] | None) -> tuple[Ints, Floats, Floats]:
     """East and north metres of a fix (lat/lon about ``origin``) or a planar pose (x/y)."""
-    t = frame.index.to_numpy(dtype=np.int64)
+    t = frame.t_ns
     if "lat_deg" in frame and "lon_deg" in frame:
-        lat = frame["lat_deg"].to_numpy(dtype=np.float64)
-        lon = frame["lon_deg"].to_numpy(dtype=np.float64)
+        lat = np.asarray(frame["lat_deg"], dtype=np.float64)
+        lon = np.asarray(frame["lon_deg"], dtype=np.float64)
         if origin is None:
             return t, np.full(len(t), np.nan), np.full(len(t), np.nan)
         east, north = rules.latlon_to_local(lat, lon, origin[0], origin[1])
         return t, east, north
-    return t, frame["x_m"].to_numpy(dtype=np.float64), frame["y_m"].to_numpy(dtype=np.float64)
+    return t, np.asarray(frame["x_m"], dtype=np.float64), np.asarray(frame["y_m"], dtype=np.float64)
 
 
-def _origin(frames: Mapping[str, pd.DataFrame], names: Sequence[str]) -> tuple[float, float] | None:
+def _origin(frames: Mapping[str, Table], names: Sequence[str]) -> tuple[float, float] | None:
     """The first finite latitude/longitude of the first of ``names`` that has one."""
     for name in names:
         frame = frames.get(name)
         if frame is None or "lat_deg" not in frame or "lon_deg" not in frame:
             continue
-        lat = frame["lat_deg"].to_numpy(dtype=np.float64)
-        lon = frame["lon_deg"].to_numpy(dtype=np.float64)
+        lat = np.asarray(frame["lat_deg"], dtype=np.float64)
+        lon = np.asarray(frame["lon_deg"], dtype=np.float64)
         ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
         if len(ok):
             return float(lat[ok[0]]), float(lon[ok[0]])
     return None
-
-
-def _window(frame: pd.DataFrame, start_ns: int, stop_ns: int) -> pd.DataFrame:
-    index = frame.index.to_numpy(dtype=np.int64)
-    lo = int(np.searchsorted(index, start_ns, side="left"))
-    hi = int(np.searchsorted(index, stop_ns, side="right"))
-    return frame.iloc[lo:hi]
 
 
 def _gap_s(spec: SignalSpec) -> float | None:
@@ -121,7 +113,7 @@ def _gap_s(spec: SignalSpec) -> float | None:
 
 def _run_rule(
     mon: MonitorSpec,
-    frames: Mapping[str, pd.DataFrame],
+    frames: Mapping[str, Table],
     signals: Mapping[str, SignalSpec],
     start_ns: int,
     stop_ns: int,
@@ -134,12 +126,10 @@ def _run_rule(
     p = mon.params
     timing = {"confirm_s": mon.confirm_s, "heal_s": mon.heal_s}
     blind: list[tuple[int, int, str]] = []
-    cut: dict[str, pd.DataFrame] = {}
+    cut: dict[str, Table] = {}
     for role, (sig, _column) in mon.refs.items():
         frame = frames.get(sig)
-        cut[role] = (
-            _window(frame, start_ns, stop_ns) if frame is not None else pd.DataFrame(index=[])
-        )
+        cut[role] = frame.between(start_ns, stop_ns) if frame is not None else Table.empty()
     if mon.rule == "watchdog":
         sig = mon.refs["signal"][0]
         period = signals[sig].period_s
@@ -148,7 +138,7 @@ def _run_rule(
         if whole is None or len(whole) == 0:
             # A topic the recording never had is missing data, not a silence: UNKNOWN.
             return [], [(start_ns, stop_ns, f"no {sig} data for {mon.name}")]
-        t = cut["signal"].index.to_numpy(dtype=np.int64)
+        t = cut["signal"].t_ns
         factor = p.get("factor", WATCHDOG_FACTOR)
         found = rules.watchdog(t, period_s=period, factor=factor, start_ns=start_ns, end_ns=stop_ns)
         return found, blind
@@ -278,7 +268,7 @@ def _empty3() -> tuple[Ints, Floats, Floats]:
 def monitor_faults(
     run: SkillRun,
     stop_ns: int,
-    frames: Mapping[str, pd.DataFrame],
+    frames: Mapping[str, Table],
     profile: Profile,
     *,
     recording_end_ns: int,

@@ -23,7 +23,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from safety_audit.detectors._records import FaultRecord, SkillRun, Unknown
 from safety_audit.detectors._signal_ops import (
@@ -37,6 +36,7 @@ from safety_audit.detectors._signal_ops import (
 )
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.profile import DetectorParams, Profile
+from safety_audit.tables import Table
 
 __all__ = [
     "ACC_SMOOTHING_S",
@@ -71,11 +71,11 @@ _ACCEL = ("ax_mps2", "ay_mps2")
 _THRUST = ("left", "right")
 
 
-def _lacks(frame: pd.DataFrame | None, columns: tuple[str, ...], prefix: str) -> list[str]:
+def _lacks(frame: Table | None, columns: tuple[str, ...], prefix: str) -> list[str]:
     """Columns GoTo's rules read that a frame present in the recording does not have."""
     if frame is None:
         return []  # absent altogether: the callers say so
-    return [prefix + c for c in columns if c not in frame.columns]
+    return [prefix + c for c in columns if c not in frame]
 
 
 def _yaw_deg(qz: Floats, qw: Floats) -> Floats:
@@ -86,8 +86,8 @@ def _yaw_deg(qz: Floats, qw: Floats) -> Floats:
 class _Track:
     """A frame's log times and the float columns GoTo reads, as numpy arrays, taken once.
 
-    A run's window is a slice of these (the same samples `DataFrame.iloc` would give), so the
-    rules of each run cost no pandas indexing.
+    A run's window is a slice of these (the same samples `Table.rows` would give), so the
+    rules of each run index no table.
     """
 
     def __init__(self, t_ns: Ints, columns: dict[str, Floats]) -> None:
@@ -95,12 +95,12 @@ class _Track:
         self.columns = columns
 
     @staticmethod
-    def of(frame: pd.DataFrame | None, columns: tuple[str, ...]) -> _Track | None:
+    def of(frame: Table | None, columns: tuple[str, ...]) -> _Track | None:
         """The track of a frame (None for none), with those of ``columns`` it has."""
         if frame is None:
             return None
-        t_ns = frame.index.to_numpy(dtype=np.int64)
-        values = {c: frame[c].to_numpy(dtype=np.float64) for c in columns if c in frame.columns}
+        t_ns = frame.t_ns
+        values = {c: np.asarray(frame[c], dtype=np.float64) for c in columns if c in frame}
         return _Track(t_ns, values)
 
     def window(self, start_ns: int, stop_ns: int) -> _Track:
@@ -118,7 +118,7 @@ class _Track:
 class _Thrust:
     """Thruster feedback against the command in force: computed once per recording."""
 
-    def __init__(self, frames: Mapping[str, pd.DataFrame]) -> None:
+    def __init__(self, frames: Mapping[str, Table]) -> None:
         cmd, fb = frames.get("thrust_cmd"), frames.get("thrust_fb")
         self.available = (
             cmd is not None
@@ -134,14 +134,14 @@ class _Thrust:
         self.sorted = True
         if cmd is None or fb is None or not self.available:
             return
-        t_cmd = cmd.index.to_numpy(dtype=np.int64)
-        t_fb = fb.index.to_numpy(dtype=np.int64)
+        t_cmd = cmd.t_ns
+        t_fb = fb.t_ns
         # Compare each feedback sample with the command in force at its time (zero-order hold).
         at = np.clip(np.searchsorted(t_cmd, t_fb, side="right") - 1, 0, len(t_cmd) - 1)
         dev = np.zeros(len(t_fb))
         for side in ("left", "right"):
-            c = cmd[side].to_numpy(dtype=np.float64)[at]
-            f = fb[side].to_numpy(dtype=np.float64)
+            c = np.asarray(cmd[side], dtype=np.float64)[at]
+            f = np.asarray(fb[side], dtype=np.float64)
             dev = np.fmax(dev, np.abs(f - c))
         self.t_ns, self.dev = t_fb, dev
         self.sorted = bool(np.all(t_fb[1:] >= t_fb[:-1]))
@@ -247,7 +247,7 @@ def _trend_faults(
 def goto_faults(
     run: SkillRun,
     run_stop_ns: int,
-    frames: dict[str, pd.DataFrame],
+    frames: dict[str, Table],
     profile: Profile,
 ) -> tuple[list[FaultDraft], list[Unknown]]:
     """Rebuild the faults of one GoTo execution.
@@ -271,7 +271,7 @@ class GotoRules:
     recording and the arrays of the frames the rules read. Each run then reads slices of them.
     """
 
-    def __init__(self, frames: Mapping[str, pd.DataFrame]) -> None:
+    def __init__(self, frames: Mapping[str, Table]) -> None:
         self.thrust = _Thrust(frames)
         odom, goal, imu = frames.get("odom"), frames.get("goal"), frames.get("imu")
         self.pose_gaps = _lacks(odom, _POSE, "odom.") + _lacks(goal, _POSE, "goal.")

@@ -5,8 +5,8 @@ Python step per message: MCAP chunks through their message indexes, rosbag2 sqli
 ROS 1 chunks, with the mapped fields decoded by numpy; it takes the topics and files it can
 reproduce exactly and leaves the rest. The library path reads those in one pass over the
 remaining mapped topics: each message is decoded once, however many signals read it, field
-values go into preallocated per-column lists, and every frame is built once at the end, so no
-pandas operation runs per message.
+values go into preallocated per-column lists, and every signal's table is built once at the end,
+so no array operation runs per message.
 
 Integrity findings and the time they refer to:
 
@@ -43,10 +43,10 @@ from array import array
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from safety_audit.errors import ConfigError, one_line
 from safety_audit.profile import Profile, SignalSpec
@@ -67,6 +67,7 @@ from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError, read_error
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
 from safety_audit.readers._usertypes import TypesArg, UserTypes, resolve_types
+from safety_audit.tables import Table
 
 __all__ = ["extract_signals"]
 
@@ -399,7 +400,7 @@ def _extract(
 
     for topic in states:  # the decoders built: a TYPE_CONFLICT is known for every topic read
         source.missing_definition(topic, present[topic][0])
-    frames: dict[str, pd.DataFrame] = {}
+    frames: dict[str, Table] = {}
     damaged = any(i.topic == "" for i in source.integrity)
     for topic, state in states.items():
         if state.failed:
@@ -484,7 +485,7 @@ def _column(values: list[float | str]) -> npt.NDArray[np.float64] | npt.NDArray[
     return column
 
 
-def _frame(buf: _Buffer) -> pd.DataFrame:
+def _frame(buf: _Buffer) -> Table:
     rows = buf.rows()
     n = rows.n
     stamps = rows.stamp_ns
@@ -492,12 +493,10 @@ def _frame(buf: _Buffer) -> pd.DataFrame:
     if n > 1 and bool(np.any(stamps[1:] < stamps[:-1])):
         order = np.argsort(stamps, kind="stable")
         stamps = stamps[order]
-    index = pd.Index(stamps, dtype="int64", name="t_ns")
-    data: dict[str, pd.Series] = {}
+    data: dict[str, npt.NDArray[Any]] = {}
     for name, values in zip(buf.plan.columns, rows.columns, strict=True):
-        column = values if order is None else values[order]
-        data[name] = pd.Series(column, index=index, dtype=column.dtype, copy=False)
-    return pd.DataFrame(data, index=index, copy=False)
+        data[name] = values if order is None else values[order]
+    return Table(stamps, data)
 
 
 # --- integrity ------------------------------------------------------------------------------

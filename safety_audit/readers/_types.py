@@ -6,10 +6,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
-if TYPE_CHECKING:  # annotations only: reading a recording's index never loads pandas
-    import pandas as pd
+from safety_audit.tables import Table
 
 __all__ = ["IntegrityIssue", "IntegrityKind", "RawMessage", "Signals"]
 
@@ -93,10 +92,10 @@ class Signals:
         format: ``mcap``, ``ros2`` or ``ros1``.
         start_ns: Log time of the recording's first message. [ns]
         end_ns: Log time of its last message. [ns]
-        frames: Canonical signal name to a DataFrame indexed by int64 nanoseconds (index name
-            ``t_ns``, sorted, log time unless the profile asks for header stamps) with one column
-            per mapped field. Numeric fields are float64; text fields are object. A signal
-            absent from the recording has no entry here and a MISSING_TOPIC issue instead.
+        frames: Canonical signal name to a `Table` of its samples: ``t_ns`` int64 nanoseconds
+            (sorted, log time unless the profile asks for header stamps) and one column per
+            mapped field. Numeric fields are float64; text fields are object. A signal absent
+            from the recording has no entry here and a MISSING_TOPIC issue instead.
         integrity: Findings, sorted by (start_ns, kind, topic).
         topics: Every topic in the recording with its message type and count.
     """
@@ -105,6 +104,6 @@ class Signals:
     format: str
     start_ns: int
     end_ns: int
-    frames: Mapping[str, pd.DataFrame]
+    frames: Mapping[str, Table]
     integrity: tuple[IntegrityIssue, ...] = ()
     topics: Mapping[str, tuple[str, int]] = field(default_factory=dict)

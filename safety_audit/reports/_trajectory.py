@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from safety_audit.detectors.rules import latlon_to_local
+from safety_audit.tables import Table, as_numbers
 
 __all__ = ["MAX_POINTS", "MapMarker", "TrackView", "TrajectoryView", "trajectory"]
 
@@ -106,22 +106,22 @@ class _Track:
     north: Floats
 
 
-def _first_fix(frame: pd.DataFrame) -> tuple[int, float, float] | None:
-    lat = frame["lat_deg"].to_numpy(dtype=np.float64)
-    lon = frame["lon_deg"].to_numpy(dtype=np.float64)
+def _first_fix(frame: Table) -> tuple[int, float, float] | None:
+    lat = np.asarray(frame["lat_deg"], dtype=np.float64)
+    lon = np.asarray(frame["lon_deg"], dtype=np.float64)
     ok = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
     if len(ok) == 0:
         return None
     k = int(ok[0])
-    return int(frame.index[k]), float(lat[k]), float(lon[k])
+    return int(frame.t_ns[k]), float(lat[k]), float(lon[k])
 
 
 def _full_tracks(
-    frames: Mapping[str, pd.DataFrame], topics: Mapping[str, str]
+    frames: Mapping[str, Table], topics: Mapping[str, str]
 ) -> tuple[list[_Track], str]:
     """Every odometry and GNSS track at full rate, GNSS aligned to the odometry."""
     odometry: list[_Track] = []
-    gnss: list[tuple[str, pd.DataFrame]] = []
+    gnss: list[tuple[str, Table]] = []
     for name, frame in frames.items():
         if len(frame) == 0:
             continue
@@ -131,9 +131,9 @@ def _full_tracks(
                     name,
                     topics[name],
                     "odometry",
-                    frame.index.to_numpy(dtype=np.int64),
-                    pd.to_numeric(frame["x_m"], errors="coerce").to_numpy(dtype=np.float64),
-                    pd.to_numeric(frame["y_m"], errors="coerce").to_numpy(dtype=np.float64),
+                    frame.t_ns,
+                    as_numbers(frame["x_m"]),
+                    as_numbers(frame["y_m"]),
                 )
             )
         elif "lat_deg" in frame and "lon_deg" in frame and name in topics:
@@ -159,15 +159,15 @@ def _full_tracks(
             f"({lat0:.7f}, {lon0:.7f} deg), placed at {where}."
         )
         for name, frame in gnss:
-            lat = pd.to_numeric(frame["lat_deg"], errors="coerce").to_numpy(dtype=np.float64)
-            lon = pd.to_numeric(frame["lon_deg"], errors="coerce").to_numpy(dtype=np.float64)
+            lat = as_numbers(frame["lat_deg"])
+            lon = as_numbers(frame["lon_deg"])
             east, north = latlon_to_local(lat, lon, lat0, lon0)
             tracks.append(
                 _Track(
                     name,
                     topics[name],
                     "gnss",
-                    frame.index.to_numpy(dtype=np.int64),
+                    frame.t_ns,
                     np.asarray(east + de, dtype=np.float64),
                     np.asarray(north + dn, dtype=np.float64),
                 )
@@ -224,7 +224,7 @@ def _thin(track: _Track, start_ns: int) -> TrackView:
 
 
 def trajectory(
-    frames: Mapping[str, pd.DataFrame],
+    frames: Mapping[str, Table],
     topics: Mapping[str, str],
     start_ns: int,
     modes: Sequence[tuple[float, str]],
