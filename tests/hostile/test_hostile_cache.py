@@ -28,6 +28,7 @@ from safety_audit.errors import SafetyAuditWarning
 from safety_audit.profile import load_profile
 from safety_audit.readers._types import Signals
 from safety_audit.reports import replay_to_dict
+from safety_audit.tables import Table
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT / "sample_logs"
@@ -47,9 +48,14 @@ def private_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 def _frames_equal(a: Signals, b: Signals) -> None:
     assert list(a.frames) == list(b.frames)
-    for name in a.frames:
-        pd.testing.assert_frame_equal(a.frames[name], b.frames[name], check_exact=True)
-        assert a.frames[name].index.name == b.frames[name].index.name
+    for name, table in a.frames.items():
+        other = b.frames[name]
+        assert type(other) is Table
+        assert other.columns == table.columns
+        assert other.t_ns.dtype == np.int64
+        for column, values in table.items():
+            assert other[column].dtype == values.dtype, (name, column)
+        pd.testing.assert_frame_equal(table.to_pandas(), other.to_pandas(), check_exact=True)
 
 
 @pytest.mark.parametrize("sample", SAMPLE_LOGS, ids=lambda p: p.name)
@@ -292,3 +298,174 @@ def test_a_new_cache_folder_is_private(tmp_path: Path, stored: tuple[str, bytes]
     (entry,) = (tmp_path / "new").rglob("*.npz")
     assert oct(entry.stat().st_mode & 0o777) == oct(0o600)
     assert entry.read_bytes() == stored[1]
+
+
+# --- the signals' tables --------------------------------------------------------------------
+
+Arrays = dict[str, np.ndarray]
+
+
+def _parts(good: bytes) -> tuple[dict[str, object], Arrays]:
+    with np.load(io.BytesIO(good)) as npz:
+        arrays = {name: npz[name] for name in npz.files}
+    return json.loads(arrays.pop("meta").tobytes()), arrays
+
+
+def _pack(meta: object, arrays: Arrays) -> bytes:
+    buffer = io.BytesIO()
+    text = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(buffer, allow_pickle=False, meta=text, **arrays)
+    return buffer.getvalue()
+
+
+def _frame_list(meta: dict[str, object]) -> list[dict[str, object]]:
+    signals = meta["signals"]
+    assert isinstance(signals, dict)
+    frames = signals["frames"]
+    assert isinstance(frames, list)
+    return frames
+
+
+def _text_frame(frames: list[dict[str, object]]) -> int:
+    """The position of the first signal with a text column (the mission events)."""
+    return next(
+        i
+        for i, frame in enumerate(frames)
+        if any("values" in c for c in frame["columns"])  # type: ignore[attr-defined]
+    )
+
+
+def _damage(meta: dict[str, object], arrays: Arrays, name: str) -> None:
+    """One damage of the signals' tables, in place: each gives an entry that is not ours."""
+    frames = _frame_list(meta)
+    first = frames[0]["columns"]
+    assert isinstance(first, list)
+    assert "array" in first[0]
+    text = frames[_text_frame(frames)]["columns"]
+    assert isinstance(text, list)
+    (text_column,) = [c for c in text if "values" in c]
+    if name == "times not sorted":
+        arrays["t0"] = arrays["t0"][::-1].copy()
+    elif name == "times of floats":
+        arrays["t0"] = arrays["t0"].astype(np.float64)
+    elif name == "times of two dimensions":
+        arrays["t0"] = arrays["t0"].reshape(1, -1)
+    elif name == "no times":
+        del arrays["t0"]
+    elif name == "a number column cut short":
+        arrays[first[0]["array"]] = arrays[first[0]["array"]][:-1]
+    elif name == "a number column of text":
+        arrays[first[0]["array"]] = np.asarray(["x"] * len(arrays["t0"]))
+    elif name == "a number column it lacks":
+        del arrays[first[0]["array"]]
+    elif name == "a number column twice":
+        first.append(dict(first[0]))
+    elif name == "a text column with a row too many":
+        text_column["values"] = [*text_column["values"], "extra"]
+    elif name == "a text column holding a list":
+        text_column["values"] = [[1]] * len(text_column["values"])
+    elif name == "a column with another key":
+        first[0]["evil"] = 1
+    elif name == "a column name that is not text":
+        first[0]["name"] = 7
+    elif name == "a signal named twice":
+        frames.append(dict(frames[0]))
+    elif name == "a signal name that is not text":
+        frames[0]["name"] = ["odom"]
+    elif name == "a signal with an index name (version 1's layout)":
+        frames[0]["index_name"] = "t_ns"
+    elif name == "an array no signal holds":
+        arrays["planted"] = np.zeros(3)
+    elif name == "version 1, as the code before tables wrote it":
+        # Version 1 held DataFrames: index arrays i{n} and an index name; else the same.
+        for position, frame in enumerate(frames):
+            arrays[f"i{position}"] = arrays.pop(f"t{position}")
+            frame["index_name"] = "t_ns"
+        meta["version"] = 1
+    else:
+        raise AssertionError(name)
+
+
+TABLE_DAMAGES = [
+    "times not sorted",
+    "times of floats",
+    "times of two dimensions",
+    "no times",
+    "a number column cut short",
+    "a number column of text",
+    "a number column it lacks",
+    "a number column twice",
+    "a text column with a row too many",
+    "a text column holding a list",
+    "a column with another key",
+    "a column name that is not text",
+    "a signal named twice",
+    "a signal name that is not text",
+    "a signal with an index name (version 1's layout)",
+    "an array no signal holds",
+    "version 1, as the code before tables wrote it",
+]
+
+
+def test_the_parts_repacked_are_read_back(tmp_path: Path, stored: tuple[str, bytes]) -> None:
+    """The baseline of the damages below: unpacked and packed again, the entry is still read."""
+    meta, arrays = _parts(stored[1])
+    _plant(tmp_path, stored, _pack(meta, arrays))
+    entry = cf._DiskCache(tmp_path).load(stored[0])
+    assert entry is not None
+    _frames_equal(cf._decode(stored[1], stored[0], THRUSTER).signals, entry.signals)
+
+
+@pytest.mark.parametrize("name", TABLE_DAMAGES)
+def test_a_damaged_signal_table_is_refused(
+    tmp_path: Path, stored: tuple[str, bytes], name: str
+) -> None:
+    meta, arrays = _parts(stored[1])
+    _damage(meta, arrays, name)
+    _plant(tmp_path, stored, _pack(meta, arrays))
+    _refused(tmp_path, stored[0], "detection cache: entry .* is refused")
+
+
+def _random_table(rng: np.random.Generator) -> Table:
+    """Sorted times with repeats; float columns with NaN, infinities and -0.0; text mixed with
+    floats (what extraction gives a text field with missing values)."""
+    n = int(rng.integers(0, 40))
+    t_ns = np.sort(rng.integers(-(2**62), 2**62, n))
+    if n > 2:
+        t_ns[1] = t_ns[0]
+    data: dict[str, np.ndarray] = {}
+    for j in range(int(rng.integers(0, 4))):
+        if rng.random() < 0.5:
+            values = rng.normal(size=n)
+            special = np.asarray([np.nan, np.inf, -np.inf, -0.0, 5e-324])
+            mask = rng.random(n) < 0.3
+            values[mask] = rng.choice(special, int(mask.sum()))
+        else:
+            values = np.empty(n, dtype=object)
+            values[:] = [
+                float("nan") if rng.random() < 0.2 else f"v{k}\u00e9\n{rng.integers(9)}"
+                for k in range(n)
+            ]
+        data[f"c{j} {rng.integers(1000)}"] = values
+    return Table(t_ns, data)
+
+
+def test_any_table_round_trips_bit_for_bit(stored: tuple[str, bytes]) -> None:
+    """Generated tables of every shape the readers give round-trip: dtypes, bits, objects."""
+    entry = cf._decode(stored[1], stored[0], THRUSTER)
+    rng = np.random.default_rng(24)
+    for _ in range(30):
+        frames = {f"s{k}": _random_table(rng) for k in range(int(rng.integers(0, 4)))}
+        signals = dataclasses.replace(entry.signals, frames=frames)
+        data = cf._encode(cf._Entry(stored[0], signals, entry.detection))
+        again = cf._decode(data, stored[0], THRUSTER).signals
+        _frames_equal(signals, again)
+        for name, table in frames.items():
+            assert np.array_equal(table.t_ns, again.frames[name].t_ns)
+            for column, values in table.items():
+                got = again.frames[name][column]
+                if values.dtype == object:
+                    assert [type(v) for v in got] == [type(v) for v in values]
+                    assert [str(v) for v in got] == [str(v) for v in values]
+                else:
+                    assert np.array_equal(got.view(np.int64), values.view(np.int64))
