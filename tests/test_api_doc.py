@@ -195,10 +195,11 @@ def test_every_frame_has_the_time_axis(thruster: AuditResult) -> None:
         _timed(frame, start)
     for name, frame in frames.signals.items():
         source = thruster.signals.frames[name]
-        np.testing.assert_array_equal(frame["t_ns"].to_numpy(), source.index.to_numpy())
+        np.testing.assert_array_equal(frame["t_ns"].to_numpy(), source.t_ns)
         assert list(frame.columns[1:]) == list(source.columns)
         pd.testing.assert_frame_equal(
-            frame.drop(columns="t_ns").reset_index(drop=True), source.reset_index(drop=True)
+            frame.drop(columns="t_ns").reset_index(drop=True),
+            source.to_pandas().reset_index(drop=True),
         )
 
 

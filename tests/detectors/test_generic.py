@@ -7,13 +7,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import yaml
 
 from safety_audit.detectors import detect, skill_runs
 from safety_audit.detectors.generic import _series
 from safety_audit.profile import parse_profile
 from safety_audit.readers._types import Signals
+from safety_audit.tables import Table
 
 NS = 1_000_000_000
 
@@ -47,15 +47,10 @@ DOC: dict[str, Any] = {
 
 def signals(vx: np.ndarray, events: list[tuple[float, dict[str, str]]]) -> Signals:
     t = np.arange(len(vx)) * NS // 10
-    odom = pd.DataFrame(
-        {"vx_mps": vx, "qz": np.zeros(len(vx)), "qw": np.ones(len(vx))},
-        index=pd.Index(t, name="t_ns"),
-    )
-    ev = pd.DataFrame(
-        {"text": [json.dumps(e) for _, e in events]},
-        index=pd.Index([round(s * NS) for s, _ in events], dtype=np.int64, name="t_ns"),
-        dtype=object,
-    )
+    odom = Table(t, {"vx_mps": vx, "qz": np.zeros(len(vx)), "qw": np.ones(len(vx))})
+    text = np.empty(len(events), dtype=object)
+    text[:] = [json.dumps(e) for _, e in events]
+    ev = Table([round(s * NS) for s, _ in events], {"text": text})
     return Signals(Path("x.mcap"), "mcap", 0, int(t[-1]), {"odom": odom, "events": ev}, ())
 
 
@@ -79,9 +74,9 @@ def test_an_always_skill_ignores_events_that_name_it() -> None:
 
 def test_yaw_from_a_quaternion_is_wrapped_to_a_half_turn() -> None:
     angles = np.asarray([0.0, 3.0, -3.0, 3.2, -3.2])
-    frame = pd.DataFrame({"qz": np.sin(angles / 2), "qw": np.cos(angles / 2)})
-    frame.loc[len(frame)] = [-np.sin(1.0), -np.cos(1.0)]  # the same rotation as +2 rad
-    _, yaw = _series(frame.set_index(pd.Index(np.arange(len(frame)), name="t_ns")), "yaw_rad")
+    qz = np.append(np.sin(angles / 2), -np.sin(1.0))  # the last: the same rotation as +2 rad
+    qw = np.append(np.cos(angles / 2), -np.cos(1.0))
+    _, yaw = _series(Table(np.arange(len(qz)), {"qz": qz, "qw": qw}), "yaw_rad")
     expected = (np.append(angles, 2.0) + np.pi) % (2 * np.pi) - np.pi
     assert np.allclose(yaw, expected)
     assert np.all((yaw > -np.pi) & (yaw <= np.pi))

@@ -7,7 +7,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from safety_audit.detectors import detect, skill_runs
@@ -15,6 +14,7 @@ from safety_audit.detectors.goto import _healed, _Source, _Thrust
 from safety_audit.domains import FaultSource, Persistence
 from safety_audit.profile import load_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
+from safety_audit.tables import Table
 
 NS = 1_000_000_000
 PROFILE = load_profile()
@@ -29,12 +29,18 @@ PARAMS = {
 }
 
 
-def frame(t_s: np.ndarray, **cols: np.ndarray) -> pd.DataFrame:
-    index = pd.Index((t_s * NS).round().astype(np.int64), name="t_ns")
-    return pd.DataFrame({k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}, index=index)
+def frame(t_s: np.ndarray, **cols: np.ndarray) -> Table:
+    t_ns = (t_s * NS).round().astype(np.int64)
+    return Table(t_ns, {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()})
 
 
-def events(start_s: float, end_s: float | None, timeout_s: float = 120.0) -> pd.DataFrame:
+def text_column(values: list[str]) -> np.ndarray:
+    column = np.empty(len(values), dtype=object)
+    column[:] = values
+    return column
+
+
+def events(start_s: float, end_s: float | None, timeout_s: float = 120.0) -> Table:
     rows = [
         (0.0, {"event": "mission_start", "task": "inspection"}),
         (
@@ -54,8 +60,8 @@ def events(start_s: float, end_s: float | None, timeout_s: float = 120.0) -> pd.
                 {"event": "skill_end", "task": "inspection", "skill": "goto", "result": "success"},
             )
         )
-    index = pd.Index([round(t * NS) for t, _ in rows], dtype=np.int64, name="t_ns")
-    return pd.DataFrame({"text": [json.dumps(e) for _, e in rows]}, index=index, dtype=object)
+    t_ns = [round(t * NS) for t, _ in rows]
+    return Table(t_ns, {"text": text_column([json.dumps(e) for _, e in rows])})
 
 
 def mission(
@@ -190,9 +196,10 @@ def test_missing_odom_makes_motion_primitives_unknown() -> None:
 @pytest.mark.parametrize("text", ["not json", "[1, 2]"])
 def test_bad_event_text_is_skipped_with_a_warning(text: str) -> None:
     signals = mission()
-    ev = signals.frames["events"].copy()
-    ev.loc[1] = text
-    ev = ev.sort_index()
+    ev = signals.frames["events"]
+    t_ns = np.append(ev.t_ns, 1)  # a row at 1 ns, between the start's events and the end's
+    order = np.argsort(t_ns, kind="stable")
+    ev = Table(t_ns[order], {"text": text_column([*ev["text"].tolist(), text])[order]})
     frames = {**signals.frames, "events": ev}
     bad = Signals(signals.path, signals.format, 0, signals.end_ns, frames, ())
     with pytest.warns(UserWarning, match="not JSON objects"):
@@ -230,7 +237,8 @@ def test_a_column_the_rules_read_but_the_profile_does_not_map_is_unknown(
     """A profile that maps odom without its quaternion: UNKNOWN with the reason, no KeyError."""
     signals = mission()
     frames = dict(signals.frames)
-    frames[signal] = frames[signal].drop(columns=[column])
+    kept = {c: v for c, v in frames[signal].items() if c != column}
+    frames[signal] = Table(frames[signal].t_ns, kept)
     detection = detect(dataclasses.replace(signals, frames=frames), PROFILE)
     gaps = {u.primitive for u in detection.unknown if f"{signal}.{column}" in u.reason}
     assert gaps == primitives
@@ -240,8 +248,9 @@ def test_a_column_the_rules_read_but_the_profile_does_not_map_is_unknown(
 def test_a_run_without_vn_is_still_assessed() -> None:
     """The paper gives GoTo a nominal speed that no rule reads; its absence blinds nothing."""
     signals = mission()
-    events = signals.frames["events"].copy()
-    events["text"] = [t.replace('"vn_mps": 1.0, ', "") for t in events["text"]]
+    events = signals.frames["events"]
+    texts = [t.replace('"vn_mps": 1.0, ', "") for t in events["text"]]
+    events = Table(events.t_ns, {"text": text_column(texts)})
     no_default = dataclasses.replace(
         PROFILE.skills["goto"], params={k: v for k, v in PARAMS.items() if k != "vn_mps"}
     )
@@ -281,8 +290,8 @@ def test_source_window_matches_the_whole_recording_masks(shuffled: bool) -> None
         t_fb.sort()
         if shuffled:
             rng.shuffle(t_fb)
-        cmd = pd.DataFrame({"left": rng.random(n), "right": rng.random(n)}, index=pd.Index(t_cmd))
-        fb = pd.DataFrame({"left": rng.random(n), "right": rng.random(n)}, index=pd.Index(t_fb))
+        cmd = Table(t_cmd, {"left": rng.random(n), "right": rng.random(n)})
+        fb = Table(t_fb, {"left": rng.random(n), "right": rng.random(n)})
         thrust = _Thrust({"thrust_cmd": cmd, "thrust_fb": fb})
         source = _Source(thrust, params)
         for _ in range(10):

@@ -41,9 +41,10 @@ def test_the_library_path_grows_from_the_expected_count(
     assert fast.frames.keys() == slow.frames.keys()
     for name, frame in fast.frames.items():
         other = slow.frames[name]
-        assert np.array_equal(frame.index.to_numpy(), other.index.to_numpy())
+        assert np.array_equal(frame.t_ns, other.t_ns)
+        assert frame.columns == other.columns
         for column in frame.columns:
-            a, b = frame[column].to_numpy(), other[column].to_numpy()
+            a, b = frame[column], other[column]
             assert a.dtype == b.dtype
             if a.dtype == object:
                 assert list(a) == list(b)

@@ -15,6 +15,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -114,7 +115,7 @@ def test_each_defect_is_found_with_its_size(recordings, fmt: str, fast: bool) ->
         assert back.detail.startswith("header stamps step back 650 times in log-time order")
     # Information, not lost data: the frames are whole and sorted.
     imu = signals.frames["imu"]
-    assert imu.index.is_monotonic_increasing
+    assert bool(np.all(np.diff(imu.t_ns) >= 0))
     assert len(imu) == signals.topics["/zarco/imu/data"][1]
 
 

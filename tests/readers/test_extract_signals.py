@@ -55,7 +55,7 @@ def test_all_formats_give_identical_frames(rec) -> None:
     for other in results[1:]:
         assert list(other.frames) == list(reference.frames)
         for name, frame in reference.frames.items():
-            pd.testing.assert_frame_equal(other.frames[name], frame)
+            pd.testing.assert_frame_equal(other.frames[name].to_pandas(), frame.to_pandas())
         assert other.integrity == ()
         assert other.topics == reference.topics
         assert (other.start_ns, other.end_ns) == (reference.start_ns, reference.end_ns)
@@ -77,28 +77,27 @@ def test_compressed_ros2_bags_read_like_plain_ones(
     assert packed.integrity == ()
     assert list(packed.frames) == list(plain.frames)
     for name, frame in plain.frames.items():
-        pd.testing.assert_frame_equal(packed.frames[name], frame)
+        pd.testing.assert_frame_equal(packed.frames[name].to_pandas(), frame.to_pandas())
 
 
 def test_frame_layout_and_values(rec) -> None:
     recs = rec.zarco(2.0)
     signals = extract_signals(rec.mcap(recs), ZARCO)
     for name, frame in signals.frames.items():
-        assert frame.index.name == "t_ns"
-        assert frame.index.dtype == np.int64
-        assert frame.index.is_monotonic_increasing
+        assert frame.t_ns.dtype == np.int64
+        assert bool(np.all(np.diff(frame.t_ns) >= 0))
         assert list(frame.columns) == list(ZARCO.signals[name].fields)
     odom = signals.frames["odom"]
     assert len(odom) == 101  # 2 s at 0.02 s, both ends included
-    assert odom.index[0] == rec.t0_ns
-    assert (odom.dtypes == np.float64).all()
-    np.testing.assert_allclose(odom["x_m"].to_numpy(), 0.1 * np.arange(101))
+    assert odom.t_ns[0] == rec.t0_ns
+    assert all(values.dtype == np.float64 for _, values in odom.items())
+    np.testing.assert_allclose(odom["x_m"], 0.1 * np.arange(101))
     thrust = signals.frames["thrust_cmd"]
-    np.testing.assert_allclose(thrust["right"].to_numpy(), 0.4)
+    np.testing.assert_allclose(thrust["right"], 0.4)
     assert signals.frames["gps1"]["status"].dtype == np.float64
     events = signals.frames["events"]["text"]
     assert events.dtype == object
-    assert json.loads(events.iloc[2]) == {"event": "note", "k": 2}
+    assert json.loads(events[2]) == {"event": "note", "k": 2}
     assert signals.frames["heartbeat"]["frame_id"].tolist() == ["gcs-0", "gcs-1", "gcs-2"]
     assert signals.start_ns == recs[0].log_ns
     assert signals.end_ns == recs[-1].log_ns
@@ -152,7 +151,7 @@ def test_truncated_mcap_gives_frames_and_a_truncated_issue(rec) -> None:
     assert truncated[0].topic == ""
     odom = signals.frames["odom"]
     assert 0 < len(odom) < 201
-    np.testing.assert_allclose(odom["x_m"].to_numpy(), 0.1 * np.arange(len(odom)))
+    np.testing.assert_allclose(odom["x_m"], 0.1 * np.arange(len(odom)))
     assert signals.end_ns < recs[-1].log_ns
     # The last message read bounds the recording: no spurious trailing gaps are reported.
     assert all(i.kind is not IntegrityKind.UNREADABLE for i in signals.integrity)
@@ -241,8 +240,8 @@ def test_header_stamps_index_the_frame_and_reveal_disorder(rec) -> None:
     ]
     signals = extract_signals(rec.mcap(recs), prof)
     frame = signals.frames["odom"]
-    assert frame.index.is_monotonic_increasing
-    assert frame.index[0] == 5 * NS
+    assert bool(np.all(np.diff(frame.t_ns) >= 0))
+    assert frame.t_ns[0] == 5 * NS
     assert frame["x_m"].tolist() == [0.0, 1.0, 3.0, 2.0, 4.0, 5.0, 6.0, 7.0]
     by_kind = {i.kind: i for i in signals.integrity}
     # The stamps are in 1970 while log time is not: an unset clock, in order or not.
@@ -353,9 +352,9 @@ def test_json_encoded_mcap_through_attribute_access(tmp_path: Path) -> None:
     )
     signals = extract_signals(path, prof)
     frame = signals.frames["goal"]
-    assert frame.index.tolist() == [7 * NS, 7 * NS + 1, 7 * NS + 2]
+    assert frame.t_ns.tolist() == [7 * NS, 7 * NS + 1, 7 * NS + 2]
     assert frame["x_m"].tolist() == [0.0, 1.0, 2.0]
-    assert frame["y_m"].isna().all()
+    assert frame.to_pandas()["y_m"].isna().all()
     assert frame["w"].tolist() == [1.0, 1.0, 1.0]
     assert frame["frame"].tolist() == ["map"] * 3
     assert frame["tag"].tolist() == ["b"] * 3

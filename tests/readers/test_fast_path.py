@@ -62,8 +62,9 @@ def assert_same(fast: Signals, slow: Signals) -> None:
     assert dict(fast.topics) == dict(slow.topics)
     assert fast.integrity == slow.integrity
     assert list(fast.frames) == list(slow.frames)
-    for name, expected in slow.frames.items():
-        got = fast.frames[name]
+    for name, table in slow.frames.items():
+        assert fast.frames[name].t_ns.dtype == np.int64
+        got, expected = fast.frames[name].to_pandas(), table.to_pandas()
         pd.testing.assert_frame_equal(got, expected, check_exact=True)
         assert got.index.dtype == np.int64
         for column in expected.columns:
@@ -709,6 +710,6 @@ def test_stamps_of_noetic_headers(rec) -> None:
         for r in recs
         if r.topic == "/zarco/odom"
     ]
-    assert odom.index.tolist() == sent
-    assert math.isclose(odom.index[0], T0_NS)
+    assert odom.t_ns.tolist() == sent
+    assert math.isclose(odom.t_ns[0], T0_NS)
     assert NOETIC.fielddefs["std_msgs/msg/Header"][1][0][0] == "seq"

@@ -128,7 +128,9 @@ def _assert_same_signals(a: Signals, b: Signals) -> None:
     assert a.integrity == b.integrity
     assert list(a.frames) == list(b.frames)
     for name, frame in a.frames.items():
-        pd.testing.assert_frame_equal(frame, b.frames[name], check_exact=True)
+        pd.testing.assert_frame_equal(
+            frame.to_pandas(), b.frames[name].to_pandas(), check_exact=True
+        )
 
 
 # --- real recordings ---------------------------------------------------------------------------

@@ -60,13 +60,13 @@ def test_ros1_husky_drive(realdata: Path) -> None:
         "imu": 11865,
         "odom": 3952,
     }
-    gps = signals.frames["gps"]
+    gps = signals.frames["gps"].to_pandas()
     assert gps["lat_deg"].between(42.375799, 42.377113).all()
     assert gps["alt_m"].min() == pytest.approx(-28.0)
     assert gps["alt_m"].max() == pytest.approx(13.8)
     assert (gps["status"] == 1.0).all()
-    assert signals.frames["imu"]["az_mps2"].between(-7.53, 7.41).all()
-    assert signals.frames["odom"]["frame"].iloc[0] == "odom"
+    assert signals.frames["imu"].to_pandas()["az_mps2"].between(-7.53, 7.41).all()
+    assert signals.frames["odom"]["frame"][0] == "odom"
     assert (signals.end_ns - signals.start_ns) / 1e9 == pytest.approx(395.3, abs=0.1)
     lossy = {IntegrityKind.DECODE_ERROR, IntegrityKind.UNREADABLE, IntegrityKind.MISSING_TOPIC}
     assert not [i for i in signals.integrity if i.kind in lossy]
@@ -174,7 +174,7 @@ def test_ros2_dashing_bag_without_type_definitions(realdata: Path) -> None:
         ("imu", "battery", "pose"), 1565
     )
     assert (signals.frames["imu"]["az_mps2"] == 153.0).all()
-    assert signals.frames["battery"]["voltage_v"].between(-1.0, 1.0).all()
+    assert signals.frames["battery"].to_pandas()["voltage_v"].between(-1.0, 1.0).all()
 
 
 def test_ros2_bag_whose_qos_strings_disagree_still_reads(realdata: Path) -> None:
@@ -188,7 +188,7 @@ def test_ros2_bag_whose_qos_strings_disagree_still_reads(realdata: Path) -> None
     for storage in ("talker_sqlite3", "talker_mcap"):
         signals = extract_signals(realdata / "ros2/rosbag2" / storage, prof)
         assert len(signals.frames["chatter"]) == 10, storage
-        assert signals.frames["chatter"]["text"].iloc[0] == "Hello, world! 0"
+        assert signals.frames["chatter"]["text"][0] == "Hello, world! 0"
 
 
 def test_service_event_schema_breaks_only_its_own_topic(realdata: Path) -> None:

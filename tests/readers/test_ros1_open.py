@@ -146,7 +146,7 @@ def test_extracting_a_simulated_mission_never_opens_rosbags_reader(
     assert got.integrity == expected.integrity
     assert list(got.frames) == list(expected.frames)
     for name, frame in expected.frames.items():
-        assert got.frames[name].equals(frame), name
+        assert got.frames[name].to_pandas().equals(frame.to_pandas()), name
 
 
 @pytest.mark.parametrize("compression", [None, "bz2", "lz4"])

@@ -237,7 +237,7 @@ class Ran:
 def same_frames(a: Signals, b: Signals) -> None:
     assert list(a.frames) == list(b.frames)
     for name, frame in a.frames.items():
-        assert frame.equals(b.frames[name]), name
+        assert frame.to_pandas().equals(b.frames[name].to_pandas()), name
 
 
 # --- the Humble bag -------------------------------------------------------------------------
@@ -269,7 +269,8 @@ def test_with_types_the_humble_bag_audits_as_the_original(
     }
     for name in ("thrust_cmd", "thrust_fb"):
         ours, theirs = custom.signals.frames[name], original.signals.frames[name]
-        assert ours[["left", "right"]].equals(theirs[["left", "right"]])
+        ours_lr = ours.to_pandas()[["left", "right"]]
+        assert ours_lr.equals(theirs.to_pandas()[["left", "right"]])
 
 
 def test_the_fast_path_reads_the_custom_type(
@@ -475,7 +476,7 @@ def test_a_conflicting_user_definition_is_a_type_conflict_record(tmp_path: Path)
     assert "float64 effort" in record.detail
     assert str(odd / "zarco_msgs" / "msg" / "Thruster.msg") in record.detail
     same_frames(same, odd_read)  # decoded with the recording's definition
-    assert same.frames["thrust_cmd"]["left"].iloc[10] == pytest.approx(0.1)
+    assert same.frames["thrust_cmd"]["left"][10] == pytest.approx(0.1)
 
 
 def test_the_conflict_reaches_the_json_result(tmp_path: Path) -> None:

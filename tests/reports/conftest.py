@@ -19,7 +19,6 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from safety_audit.detectors._records import Detection, FaultRecord, SkillRun, Unknown
@@ -30,6 +29,7 @@ from safety_audit.pipeline import AuditedRecording, AuditResult, judge
 from safety_audit.profile import Profile, default_profile_path, load_profile, parse_profile
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, Signals
 from safety_audit.supervisor.replay import replay
+from safety_audit.tables import Table
 
 # Helpers beside this file (chromium_layout); pytest runs in importlib mode, so put them on the
 # path for the test modules here.
@@ -50,11 +50,10 @@ def at(seconds: float) -> int:
     return START_NS + round(seconds * S)
 
 
-def _frames(duration_s: float) -> dict[str, pd.DataFrame]:
+def _frames(duration_s: float) -> dict[str, Table]:
     t = np.arange(START_NS, at(duration_s), S // 10, dtype=np.int64)
-    index = pd.Index(t, name="t_ns")
-    odom = pd.DataFrame({"x_m": np.linspace(0.0, 30.0, len(t)), "vx_mps": 0.5}, index=index)
-    imu = pd.DataFrame({"ax_mps2": np.zeros(len(t))}, index=index)
+    odom = Table(t, {"x_m": np.linspace(0.0, 30.0, len(t)), "vx_mps": np.full(len(t), 0.5)})
+    imu = Table(t, {"ax_mps2": np.zeros(len(t))})
     return {"odom": odom, "imu": imu}
 
 

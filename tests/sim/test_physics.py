@@ -70,19 +70,19 @@ def _fixes_against_odometry(full: Full) -> dict[str, np.ndarray]:
     """Distance of every fix from the odometry, from the signals the audit extracted."""
     frames = full.audit.signals.frames
     odom = frames["odom"]
-    odom_t = odom.index.to_numpy(dtype=np.int64)
+    odom_t = odom.t_ns
     errors = {}
     for name in ("gps1", "gps2"):
         fixes = frames[name]
-        t = fixes.index.to_numpy(dtype=np.int64)
+        t = fixes.t_ns
         # Both describe the past: the odometry 20 ms, a fix 50 ms; compare like with like.
-        x = np.interp(t - 30_000_000, odom_t, odom["x_m"].to_numpy())
-        y = np.interp(t - 30_000_000, odom_t, odom["y_m"].to_numpy())
+        x = np.interp(t - 30_000_000, odom_t, odom["x_m"])
+        y = np.interp(t - 30_000_000, odom_t, odom["y_m"])
         lat_o, lon_o = enu_to_geodetic(x, y)
         m_per_deg_lat = 111_034.0
         m_per_deg_lon = 111_319.0 * math.cos(math.radians(41.14))
-        d_north = (fixes["lat_deg"].to_numpy() - lat_o) * m_per_deg_lat
-        d_east = (fixes["lon_deg"].to_numpy() - lon_o) * m_per_deg_lon
+        d_north = (fixes["lat_deg"] - lat_o) * m_per_deg_lat
+        d_east = (fixes["lon_deg"] - lon_o) * m_per_deg_lon
         errors[name] = np.hypot(d_north, d_east)
     return errors
 
@@ -105,9 +105,9 @@ def test_gnss_and_odometry_agree_within_the_noise(
 
 def _battery(full: Full) -> np.ndarray:
     battery = full.audit.signals.frames["battery"]
-    t_s = battery.index.to_numpy(dtype=np.int64) / 1e9
+    t_s = battery.t_ns / 1e9
     columns = [
-        battery[c].to_numpy(dtype=np.float64) for c in ("voltage_v", "current_a", "percentage")
+        np.asarray(battery[c], dtype=np.float64) for c in ("voltage_v", "current_a", "percentage")
     ]
     return np.column_stack([t_s, *columns])
 

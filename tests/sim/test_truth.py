@@ -97,8 +97,8 @@ def test_declared_effects_are_what_happened(name: str, full_run: Callable[[str],
             assert goto.arrival_error_m > 2.0 * goto.params["tolerance_m"]
         elif target == "imu" and fault.affects:
             imu = full.audit.signals.frames["imu"]
-            t = imu.index.to_numpy(dtype=np.int64)
-            a_h = np.hypot(imu["ax_mps2"].to_numpy(), imu["ay_mps2"].to_numpy())
+            t = imu.t_ns
+            a_h = np.hypot(imu["ax_mps2"], imu["ay_mps2"])
             inside = (t >= fault.start_ns) & (t < end_ns)
             assert np.mean(np.convolve(a_h, np.ones(20) / 20, "same")[inside] > 0.5) > 0.8
 
