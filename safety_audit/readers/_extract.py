@@ -1,4 +1,4 @@
-"""``extract_signals``: the profile's signals as frames, with the record of the data's integrity.
+"""``extract_signals``: the profile's signals as tables, with the record of the data's integrity.
 
 Two paths give the same rows. The fast path (:mod:`._fast`) reads whole topics without a
 Python step per message: MCAP chunks through their message indexes, rosbag2 sqlite3 rows and
@@ -14,8 +14,8 @@ Integrity findings and the time they refer to:
 - DECODE_ERROR: per topic, messages that do not deserialise, lack a mapped field, or carry a
   type other than the profile's (interval: first to last failing message).
 - GAP: a periodic signal silent for longer than ``gap_factor`` periods, counted on the log times
-  of the rows its frame holds, including the edges of the recording.
-- DUPLICATE: per topic, stamps (the frame's index stamps: log time, or header stamp) that
+  of the rows its table holds, including the edges of the recording.
+- DUPLICATE: per topic, stamps (the table's ``t_ns``: log time, or header stamp) that
   repeat.
 - OUT_OF_ORDER, CLOCK_OFFSET, CLOCK_JUMP, ZERO_STAMP: per mapped topic, the reconciliation of
   its clocks (:func:`._clock.reconcile`): log times going backwards in file order, header
@@ -23,7 +23,7 @@ Integrity findings and the time they refer to:
   unset (zero, 1970) header stamps. The header stamp is read for every mapped message whose
   type has one, whichever clock its signals use; the file order is known on the fast path for
   MCAP and ROS 1 (one connection per topic), and nowhere else (the libraries yield messages by
-  log time, so no log time goes backwards there). The frames are sorted by their index stamps
+  log time, so no log time goes backwards there). The tables are sorted by their ``t_ns``
   whatever the file order.
 - UNREADABLE: a topic from which fewer messages could be read than the recording's index lists.
 - TRUNCATED / UNREADABLE with topic '': damage the reader met in the file itself.
@@ -117,7 +117,7 @@ class _Rows:
 
     Attributes:
         log_ns: Log times. [ns]
-        stamp_ns: The frame's index stamps (the log times, or the header stamps).
+        stamp_ns: The table's ``t_ns`` (the log times, or the header stamps).
         columns: One array per mapped field (float64, or object for text).
     """
 
@@ -295,7 +295,7 @@ def extract_signals(
             decodes with the definitions ``open_log`` was given, and these must be the same.
 
     Returns:
-        One frame per signal found, and every integrity finding, sorted by (start_ns, kind,
+        One table per signal found, and every integrity finding, sorted by (start_ns, kind,
         topic).
 
     Raises:
@@ -474,7 +474,7 @@ def _rows(source: LogSource, raw: RawMessage, state: _Topic) -> str | None:
     return failure
 
 
-# --- frames -------------------------------------------------------------------------------
+# --- tables -------------------------------------------------------------------------------
 
 
 def _column(values: list[float | str]) -> npt.NDArray[np.float64] | npt.NDArray[np.object_]:
@@ -534,7 +534,7 @@ def _short_read(source: LogSource, topic: str, state: _Topic, declared: int) -> 
 
 
 def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
-    """Repeated index stamps (stamps going backwards are the reconciliation's)."""
+    """Repeated stamps of ``t_ns`` (stamps going backwards are the reconciliation's)."""
     rows = buf.rows()
     n = rows.n
     if n < 2:
