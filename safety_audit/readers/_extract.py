@@ -1,12 +1,12 @@
-"""``extract_signals``: the profile's signals as frames, with the record of the data's integrity.
+"""``extract_signals``: the profile's signals as tables, with the record of the data's integrity.
 
 Two paths give the same rows. The fast path (:mod:`._fast`) reads whole topics without a
 Python step per message: MCAP chunks through their message indexes, rosbag2 sqlite3 rows and
 ROS 1 chunks, with the mapped fields decoded by numpy; it takes the topics and files it can
 reproduce exactly and leaves the rest. The library path reads those in one pass over the
 remaining mapped topics: each message is decoded once, however many signals read it, field
-values go into preallocated per-column lists, and every frame is built once at the end, so no
-pandas operation runs per message.
+values go into preallocated per-column lists, and every signal's table is built once at the end,
+so no array operation runs per message.
 
 Integrity findings and the time they refer to:
 
@@ -14,8 +14,8 @@ Integrity findings and the time they refer to:
 - DECODE_ERROR: per topic, messages that do not deserialise, lack a mapped field, or carry a
   type other than the profile's (interval: first to last failing message).
 - GAP: a periodic signal silent for longer than ``gap_factor`` periods, counted on the log times
-  of the rows its frame holds, including the edges of the recording.
-- DUPLICATE: per topic, stamps (the frame's index stamps: log time, or header stamp) that
+  of the rows its table holds, including the edges of the recording.
+- DUPLICATE: per topic, stamps (the table's ``t_ns``: log time, or header stamp) that
   repeat.
 - OUT_OF_ORDER, CLOCK_OFFSET, CLOCK_JUMP, ZERO_STAMP: per mapped topic, the reconciliation of
   its clocks (:func:`._clock.reconcile`): log times going backwards in file order, header
@@ -23,7 +23,7 @@ Integrity findings and the time they refer to:
   unset (zero, 1970) header stamps. The header stamp is read for every mapped message whose
   type has one, whichever clock its signals use; the file order is known on the fast path for
   MCAP and ROS 1 (one connection per topic), and nowhere else (the libraries yield messages by
-  log time, so no log time goes backwards there). The frames are sorted by their index stamps
+  log time, so no log time goes backwards there). The tables are sorted by their ``t_ns``
   whatever the file order.
 - UNREADABLE: a topic from which fewer messages could be read than the recording's index lists.
 - TRUNCATED / UNREADABLE with topic '': damage the reader met in the file itself.
@@ -43,10 +43,10 @@ from array import array
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from safety_audit.errors import ConfigError, one_line
 from safety_audit.profile import Profile, SignalSpec
@@ -67,6 +67,7 @@ from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError, read_error
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
 from safety_audit.readers._usertypes import TypesArg, UserTypes, resolve_types
+from safety_audit.tables import Table
 
 __all__ = ["extract_signals"]
 
@@ -116,7 +117,7 @@ class _Rows:
 
     Attributes:
         log_ns: Log times. [ns]
-        stamp_ns: The frame's index stamps (the log times, or the header stamps).
+        stamp_ns: The table's ``t_ns`` (the log times, or the header stamps).
         columns: One array per mapped field (float64, or object for text).
     """
 
@@ -294,7 +295,7 @@ def extract_signals(
             decodes with the definitions ``open_log`` was given, and these must be the same.
 
     Returns:
-        One frame per signal found, and every integrity finding, sorted by (start_ns, kind,
+        One table per signal found, and every integrity finding, sorted by (start_ns, kind,
         topic).
 
     Raises:
@@ -399,7 +400,7 @@ def _extract(
 
     for topic in states:  # the decoders built: a TYPE_CONFLICT is known for every topic read
         source.missing_definition(topic, present[topic][0])
-    frames: dict[str, pd.DataFrame] = {}
+    frames: dict[str, Table] = {}
     damaged = any(i.topic == "" for i in source.integrity)
     for topic, state in states.items():
         if state.failed:
@@ -473,7 +474,7 @@ def _rows(source: LogSource, raw: RawMessage, state: _Topic) -> str | None:
     return failure
 
 
-# --- frames -------------------------------------------------------------------------------
+# --- tables -------------------------------------------------------------------------------
 
 
 def _column(values: list[float | str]) -> npt.NDArray[np.float64] | npt.NDArray[np.object_]:
@@ -484,7 +485,7 @@ def _column(values: list[float | str]) -> npt.NDArray[np.float64] | npt.NDArray[
     return column
 
 
-def _frame(buf: _Buffer) -> pd.DataFrame:
+def _frame(buf: _Buffer) -> Table:
     rows = buf.rows()
     n = rows.n
     stamps = rows.stamp_ns
@@ -492,12 +493,10 @@ def _frame(buf: _Buffer) -> pd.DataFrame:
     if n > 1 and bool(np.any(stamps[1:] < stamps[:-1])):
         order = np.argsort(stamps, kind="stable")
         stamps = stamps[order]
-    index = pd.Index(stamps, dtype="int64", name="t_ns")
-    data: dict[str, pd.Series] = {}
+    data: dict[str, npt.NDArray[Any]] = {}
     for name, values in zip(buf.plan.columns, rows.columns, strict=True):
-        column = values if order is None else values[order]
-        data[name] = pd.Series(column, index=index, dtype=column.dtype, copy=False)
-    return pd.DataFrame(data, index=index, copy=False)
+        data[name] = values if order is None else values[order]
+    return Table(stamps, data)
 
 
 # --- integrity ------------------------------------------------------------------------------
@@ -535,7 +534,7 @@ def _short_read(source: LogSource, topic: str, state: _Topic, declared: int) -> 
 
 
 def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
-    """Repeated index stamps (stamps going backwards are the reconciliation's)."""
+    """Repeated stamps of ``t_ns`` (stamps going backwards are the reconciliation's)."""
     rows = buf.rows()
     n = rows.n
     if n < 2:
