@@ -114,10 +114,12 @@ def frames(result: AuditResult) -> Frames:
     ran = scores.ran
     assessed = scores.assessed
 
-    primitives = scores.primitives.to_numpy(dtype=np.float64, copy=True)
-    for i, name in enumerate(scores.primitives.columns):
-        if str(name).partition(".")[0] not in ran:
-            primitives[:, i] = np.nan
+    primitives: dict[str, npt.NDArray[np.float64]] = {}
+    for name, values in scores.primitives.items():
+        column = np.array(values, dtype=np.float64, copy=True)
+        if name.partition(".")[0] not in ran:
+            column[:] = np.nan
+        primitives[name] = column
     skills: dict[str, npt.NDArray[np.float64]] = {}
     levels: dict[str, list[str]] = {}
     names = [Level(code).name for code in range(len(Level))]
@@ -126,14 +128,14 @@ def frames(result: AuditResult) -> Frames:
             skills[skill] = np.full(len(grid), np.nan)
             levels[skill] = [NOT_RUN] * len(grid)
             continue
-        skills[skill] = scores.skills[skill].to_numpy(dtype=np.float64, copy=True)
-        codes = scores.level_codes[skill].to_numpy(dtype=np.int64)
+        skills[skill] = np.array(scores.skills[skill], dtype=np.float64, copy=True)
+        codes = np.asarray(scores.level_codes[skill], dtype=np.int64)
         levels[skill] = [UNKNOWN if c < 0 else names[c] for c in codes.tolist()]
     tasks: dict[str, npt.NDArray[np.float64]] = {}
     for task in result.profile.tasks:
         if task.name not in scores.tasks.columns:
             continue
-        column = scores.tasks[task.name].to_numpy(dtype=np.float64, copy=True)
+        column = np.array(scores.tasks[task.name], dtype=np.float64, copy=True)
         if not any(s in assessed for s in task.skills):
             column[:] = np.nan
         tasks[task.name] = column
@@ -146,7 +148,7 @@ def frames(result: AuditResult) -> Frames:
         primitives=_timed(
             grid,
             start,
-            pd.DataFrame(primitives, columns=[str(c) for c in scores.primitives.columns]),
+            pd.DataFrame(primitives, index=pd.RangeIndex(len(grid)), columns=[*primitives]),
         ),
         skills=_timed(grid, start, skills),
         levels=_timed(grid, start, {k: pd.Series(v, dtype=object) for k, v in levels.items()}),

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from safety_audit.detectors import Detection, FaultRecord
 from safety_audit.errors import SafetyAuditWarning
@@ -21,6 +20,7 @@ from safety_audit.model.cause import Cause, fault_chi, fault_peak, fault_pieces,
 from safety_audit.model.occurrence import ObservedOccurrence, observed_occurrence, with_observed
 from safety_audit.model.score import Level, levels_of
 from safety_audit.profile import PrimitiveSpec, Profile
+from safety_audit.tables import Table
 
 __all__ = [
     "Cause",
@@ -28,6 +28,7 @@ __all__ = [
     "assessed_skills",
     "fault_chi",
     "fault_score",
+    "known_sum",
     "ran_skills",
     "score",
 ]
@@ -37,8 +38,9 @@ __all__ = [
 class ScoreTimeline:
     """Scores as step functions over the recording, with what each score is made of.
 
-    Row k of every frame holds from ``t_ns[k]`` until ``t_ns[k + 1]`` (the last row until
-    ``end_ns``). Every frame is indexed by ``t_ns`` (int64 nanoseconds, log time).
+    Row k of every table holds from ``t_ns[k]`` until ``t_ns[k + 1]`` (the last row until
+    ``end_ns``). Every table is a `~safety_audit.tables.Table` on the time axis ``t_ns``
+    (int64 nanoseconds, log time); ``AuditResult.frames()`` gives them as DataFrames.
 
     The timeline carries its own explanation, computed where the scores are: the profile the
     scores used, the observed occurrence, which skills ran and were assessed, and for every R
@@ -47,20 +49,23 @@ class ScoreTimeline:
     Attributes:
         t_ns: Change points, sorted, the first at the recording start. [ns]
         end_ns: End of the recording. [ns]
-        primitives: One column per ``skill.primitive``; NaN where UNKNOWN.
-        skills: One column per skill, R = max over its primitives; NaN where UNKNOWN (some
-            primitive UNKNOWN and none with a known fault).
-        argmax: Per skill, the primitive giving R ('' when R is 0 or UNKNOWN); ties go to the
-            first primitive in id order.
-        partial_unknown: Per skill, True where any primitive is UNKNOWN.
-        tasks: Per task, S = Σ R over its essential skills, UNKNOWN counted as 0.
+        primitives: Table of one float64 column per ``skill.primitive``; NaN where UNKNOWN.
+        skills: Table of one float64 column per skill, R = max over its primitives; NaN where
+            UNKNOWN (some primitive UNKNOWN and none with a known fault).
+        argmax: Table of one text (object) column per skill, the primitive giving R ('' when
+            R is 0 or UNKNOWN); ties go to the first primitive in id order.
+        partial_unknown: Table of one bool column per skill, True where any primitive is
+            UNKNOWN.
+        tasks: Table of one float64 column per task, S = Σ R over its essential skills,
+            UNKNOWN counted as 0.
         cutpoints: The level cut points used.
         start_ns: Start of the recording, ``t_ns[0]``. [ns]
         profile: The profile the scores used: the audit's, with the observed occurrence
             levels under ``model.occurrence: observed``.
         occurrence: Declared and observed occurrence of every primitive, in skill then
             primitive order.
-        level_codes: Per skill, the level code of R (0-4, -1 UNKNOWN) on the same index.
+        level_codes: Table of one int8 column per skill, the level code of R (0-4, -1
+            UNKNOWN), on the same time axis.
         causes: Per skill, one entry per row of ``t_ns``: the fault piece whose score is R
             there, with its factors; None where R is 0 or UNKNOWN. Among equal scores the
             primitive first in id order gives R, and within it the fault raised first (then by
@@ -74,24 +79,25 @@ class ScoreTimeline:
 
     t_ns: npt.NDArray[np.int64]
     end_ns: int
-    primitives: pd.DataFrame
-    skills: pd.DataFrame
-    argmax: pd.DataFrame
-    partial_unknown: pd.DataFrame
-    tasks: pd.DataFrame
+    primitives: Table
+    skills: Table
+    argmax: Table
+    partial_unknown: Table
+    tasks: Table
     cutpoints: tuple[float, float, float, float]
     start_ns: int
     profile: Profile
     occurrence: tuple[ObservedOccurrence, ...]
-    level_codes: pd.DataFrame
+    level_codes: Table
     causes: Mapping[str, tuple[Cause | None, ...]]
     fault_peaks: tuple[Cause | None, ...]
     ran: frozenset[str]
     assessed: frozenset[str]
 
-    def levels(self) -> pd.DataFrame:
-        """Return skill level codes (0-4, -1 UNKNOWN) on the same index."""
-        return self.level_codes.copy()
+    def levels(self) -> Table:
+        """Return a copy of the skill level codes (0-4, -1 UNKNOWN) on the same time axis."""
+        codes = self.level_codes
+        return Table(codes.t_ns.copy(), {name: values.copy() for name, values in codes.items()})
 
     def worst_level(self, skill: str) -> Level | None:
         """Return the skill's worst level; None (UNKNOWN) when it was never fully assessed.
@@ -99,8 +105,8 @@ class ScoreTimeline:
         A skill whose only known level is High but which was UNKNOWN at some time is reported
         UNKNOWN: missing data is not safety.
         """
-        values = self.skills[skill].to_numpy(dtype=np.float64)
-        codes = self.level_codes[skill].to_numpy(dtype=np.int64)
+        values = np.asarray(self.skills[skill], dtype=np.float64)
+        codes = np.asarray(self.level_codes[skill], dtype=np.int64)
         known = ~np.isnan(values)
         any_unknown = bool(self.partial_unknown[skill].any()) or not bool(known.all())
         if not known.any():
@@ -150,7 +156,7 @@ def _assessed(
     t_ns: npt.NDArray[np.int64],
     end_ns: int,
     skills: set[str],
-    primitives: pd.DataFrame,
+    primitives: Table,
     detection: Detection,
 ) -> frozenset[str]:
     out = {f.skill for f in detection.faults if f.skill in skills}
@@ -165,8 +171,7 @@ def _assessed(
             continue
         rows = (t_ns < stop) & (holds_until > run.start_ns)
         columns = [c for c in primitives.columns if c.partition(".")[0] == run.skill]
-        values = primitives[columns].to_numpy(dtype=np.float64)[rows]
-        if bool((~np.isnan(values)).any()):
+        if any(bool((~np.isnan(primitives[c][rows])).any()) for c in columns):
             out.add(run.skill)
     return frozenset(out)
 
@@ -208,7 +213,6 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
     grid = grid[(grid >= start_ns) & (grid < end_ns)]
     if len(grid) == 0 or grid[0] != start_ns:
         grid = np.concatenate([np.asarray([start_ns], dtype=np.int64), grid])
-    index = pd.Index(grid, name="t_ns")
     coefficients = dict(profile.model.coefficients)
     unit = all(v == 1.0 for v in coefficients.values())
     cutpoints = profile.model.cutpoints
@@ -297,7 +301,7 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
             for col, (row, value) in enumerate(zip(first.tolist(), best.tolist(), strict=True))
         )
 
-    skills = pd.DataFrame(skill_cols, index=index)
+    skills = Table(grid, skill_cols)
     task_cols: dict[str, npt.NDArray[np.float64]] = {}
     for task in profile.tasks:
         counted = [s for s in task.skills if profile.skills[s].essential]
@@ -328,29 +332,46 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
                 total += r
             task_cols[task.name] = total
         else:
-            task_cols[task.name] = skills[counted].fillna(0.0).sum(axis=1).to_numpy()
+            task_cols[task.name] = known_sum(skills, counted)
     _warn_shared(detection.faults, deduped=profile.model.dedupe_shared_faults)
     _warn_shared_resources(detection.faults, profile, deduped=profile.model.dedupe_shared_faults)
-    primitives = pd.DataFrame(prim_cols, index=index)
-    codes = levels_of(skills.to_numpy(dtype=np.float64), cutpoints)
+    primitives = Table(grid, prim_cols)
+    codes = {name: levels_of(values, cutpoints) for name, values in skills.items()}
     return ScoreTimeline(
         t_ns=grid,
         end_ns=end_ns,
         primitives=primitives,
         skills=skills,
-        argmax=pd.DataFrame(argmax_cols, index=index),
-        partial_unknown=pd.DataFrame(partial_cols, index=index),
-        tasks=pd.DataFrame(task_cols, index=index),
+        argmax=Table(grid, argmax_cols),
+        partial_unknown=Table(grid, partial_cols),
+        tasks=Table(grid, task_cols),
         cutpoints=cutpoints,
         start_ns=start_ns,
         profile=profile,
         occurrence=occurrence,
-        level_codes=pd.DataFrame(codes, index=index, columns=skills.columns),
+        level_codes=Table(grid, codes),
         causes=causes,
         fault_peaks=tuple(peak(f) for f in detection.faults),
         ran=ran_skills(detection, end_ns),
         assessed=_assessed(grid, end_ns, set(skills.columns), primitives, detection),
     )
+
+
+def known_sum(table: Table, names: Sequence[str]) -> npt.NDArray[np.float64]:
+    """Each row's sum of the columns ``names``, NaN (UNKNOWN) counted as 0 (S, MODEL.md 4.6).
+
+    The sum is taken as pandas took ``frame[names].fillna(0.0).sum(axis=1)``, to the bit: over
+    the columns stacked as pandas holds them (one column per row of memory, so numpy adds
+    each row's values in column order, pairwise only where a table has a single row).
+
+    Args:
+        table: Float64 columns, R per skill. [1]
+        names: The columns to add, in order; at least one.
+    """
+    stacked = np.stack([np.asarray(table[name], dtype=np.float64) for name in names])
+    stacked[np.isnan(stacked)] = 0.0
+    summed: npt.NDArray[np.float64] = stacked.T.sum(axis=1)
+    return summed
 
 
 def _linked(f: FaultRecord, g: FaultRecord, profile: Profile) -> bool:

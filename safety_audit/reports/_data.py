@@ -489,9 +489,9 @@ def _skill(
     if not ran:
         return _not_run(result, name, start)
     scores: ScoreTimeline = result.scores
-    values = scores.skills[name].to_numpy(dtype=np.float64)
-    codes = scores.level_codes[name].to_numpy(dtype=np.int64)
-    partial = scores.partial_unknown[name].to_numpy(dtype=bool)
+    values = np.asarray(scores.skills[name], dtype=np.float64)
+    codes = np.asarray(scores.level_codes[name], dtype=np.int64)
+    partial = np.asarray(scores.partial_unknown[name], dtype=bool)
     argmax = scores.argmax[name].tolist()
     times = [seconds_since(int(t), start) for t in scores.t_ns]
     end = seconds_since(scores.end_ns, start)
@@ -574,7 +574,7 @@ def _task(result: AuditResult, tr: TaskReplay, start: int, assessed: frozenset[s
     task_assessed = any(s in assessed for s in spec.skills)
     s_steps: list[tuple[float, float]] = []
     if task_assessed and tr.task in result.scores.tasks.columns:
-        column = result.scores.tasks[tr.task].to_numpy(dtype=np.float64)
+        column = np.asarray(result.scores.tasks[tr.task], dtype=np.float64)
         for t_ns, value in zip(result.scores.t_ns, column, strict=True):
             if not s_steps or s_steps[-1][1] != float(value):
                 s_steps.append((seconds_since(int(t_ns), start), float(value)))
@@ -683,11 +683,14 @@ def _requests(tr: TaskReplay, start: int) -> tuple[list[RequestRow], list[Outcom
 def _onboard(result: AuditResult, d: ModeDisagreement, start: int) -> OnboardRow:
     scores = result.scores
     at = int(np.searchsorted(scores.t_ns, d.start_ns, side="right")) - 1
-    task = scores.tasks[d.task].to_numpy(dtype=np.float64) if d.task in scores.tasks else None
+    task = np.asarray(scores.tasks[d.task], dtype=np.float64) if d.task in scores.tasks else None
     spec = next(t for t in result.profile.tasks if t.name == d.task)
-    skills = scores.skills[list(spec.skills)].to_numpy(dtype=np.float64)
     s_value = None if task is None or at < 0 or np.isnan(task[at]) else float(task[at])
-    row = skills[at] if at >= 0 else np.asarray([np.nan])
+    row = (
+        np.asarray([scores.skills[s][at] for s in spec.skills], dtype=np.float64)
+        if at >= 0
+        else np.asarray([np.nan])
+    )
     max_r = None if np.isnan(row).all() else float(np.nanmax(row))
     return OnboardRow(
         d.task,

@@ -179,7 +179,7 @@ def _skills(result: AuditResult, data: ReportData) -> _Table:
     cells: list[list[Cell]] = []
     rows = len(scores.t_ns)
     for name in result.profile.skill_order():
-        values = scores.skills[name].to_numpy(dtype=np.float64)
+        values = np.asarray(scores.skills[name], dtype=np.float64)
         columns += [f"{name}.R", f"{name}.level", f"{name}.primitive", f"{name}.partial_unknown"]
         kinds += ["float", "str", "str", "bool"]
         if name not in ran:  # not run: no score, no level, never 0 or HIGH
@@ -188,7 +188,7 @@ def _skills(result: AuditResult, data: ReportData) -> _Table:
         cells.append([_score(float(v)) for v in values])
         cells.append(_levels(values, scores.cutpoints))
         cells.append([str(p) for p in scores.argmax[name].tolist()])
-        cells.append([bool(p) for p in scores.partial_unknown[name].to_numpy(dtype=bool)])
+        cells.append([bool(p) for p in np.asarray(scores.partial_unknown[name], dtype=bool)])
     return _steps(result, columns, kinds, cells, "skills")
 
 
@@ -200,7 +200,7 @@ def _primitives(result: AuditResult, data: ReportData) -> _Table:
     cells: list[list[Cell]] = []
     rows = len(scores.t_ns)
     for name in scores.primitives.columns:
-        values = scores.primitives[name].to_numpy(dtype=np.float64)
+        values = np.asarray(scores.primitives[name], dtype=np.float64)
         columns += [f"{name}.R", f"{name}.level"]
         kinds += ["float", "str"]
         if name.partition(".")[0] not in ran:
@@ -217,7 +217,7 @@ def _tasks(result: AuditResult, data: ReportData) -> _Table:
     rows = len(scores.t_ns)
     columns = [f"{name}.S" for name in scores.tasks.columns]
     cells: list[list[Cell]] = [
-        [float(v) for v in scores.tasks[name].to_numpy(dtype=np.float64)]
+        [float(v) for v in np.asarray(scores.tasks[name], dtype=np.float64)]
         if name in assessed
         else [None] * rows  # an S of 0 on no data is no score
         for name in scores.tasks.columns

@@ -149,8 +149,9 @@ class Outcome:
     @property
     def goto_max_risk(self) -> float:
         """The largest GoTo score R over the recording."""
-        column = self.timeline.skills["goto"]
-        return float(column.max()) if column.notna().any() else 0.0
+        column = np.asarray(self.timeline.skills["goto"], dtype=np.float64)
+        known = column[~np.isnan(column)]
+        return float(known.max()) if len(known) else 0.0
 
     def worst_level(self) -> Level | None:
         """The worst level over every skill, as the audit's verdict takes it.

@@ -21,12 +21,12 @@ from dataclasses import dataclass
 from itertools import count
 
 import numpy as np
-import pandas as pd
+import numpy.typing as npt
 
 from safety_audit.detectors import Detection, ReconfigOutcome
 from safety_audit.domains import Availability, Persistence
 from safety_audit.model.score import Level, leite2018_score
-from safety_audit.model.timeline import ScoreTimeline
+from safety_audit.model.timeline import ScoreTimeline, known_sum
 from safety_audit.profile import Profile, TaskSpec
 from safety_audit.supervisor.machine import (
     Anomaly,
@@ -40,6 +40,7 @@ from safety_audit.supervisor.machine import (
     Update,
 )
 from safety_audit.supervisor.onboard import ModeDisagreement, disagreements
+from safety_audit.tables import Table
 
 __all__ = ["Replay", "TaskReplay", "replay", "resolve_policy"]
 
@@ -125,12 +126,28 @@ def resolve_policy(profile: Profile) -> str:
     return policy
 
 
-def _replay_scores(scores: ScoreTimeline, profile: Profile) -> tuple[pd.DataFrame, pd.Series]:
-    """Skill R as the replay sees it (UNKNOWN resolved) and where that resolution applied."""
+def _held(values: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Each NaN replaced by the last value before it, 0 before any (pandas' ffill, fillna)."""
+    known = ~np.isnan(values)
+    last = np.maximum.accumulate(np.where(known, np.arange(len(values)), -1))
+    return np.where(last >= 0, values[np.maximum(last, 0)], 0.0)
+
+
+def _replay_scores(scores: ScoreTimeline, profile: Profile) -> tuple[Table, npt.NDArray[np.bool_]]:
+    """Skill R as the replay sees it (UNKNOWN resolved) and where that resolution applied.
+
+    Returns:
+        Per skill of the profile, R with UNKNOWN resolved, on the timeline's grid; and per grid
+        row, whether any primitive was UNKNOWN there.
+    """
     prim = scores.primitives
-    unknown = prim.isna()
+    unknown = np.zeros(len(prim), dtype=np.bool_)
+    for _, values in prim.items():
+        unknown |= np.isnan(values)
+    filled: dict[str, npt.NDArray[np.float64]] = {}
     if profile.supervisor.unknown_policy == "hold":
-        filled = prim.ffill().fillna(0.0)
+        for name, values in prim.items():
+            filled[name] = _held(np.asarray(values, dtype=np.float64))
     else:
         worst: dict[str, float] = {}
         for skill in profile.skills.values():
@@ -142,28 +159,48 @@ def _replay_scores(scores: ScoreTimeline, profile: Profile) -> tuple[pd.DataFram
                     int(Persistence.PERMANENT),
                     int(p.occurrence),
                 )
-        filled = prim.fillna(pd.Series(worst))
-    skills: dict[str, np.ndarray] = {}
+        for name, values in prim.items():
+            column = np.asarray(values, dtype=np.float64)
+            filled[name] = np.where(np.isnan(column), worst.get(name, np.nan), column)
+    skills: dict[str, npt.NDArray[np.float64]] = {}
     for name, skill in profile.skills.items():
-        cols = [f"{name}.{p.name}" for p in skill.primitives]
-        skills[name] = filled[cols].max(axis=1).to_numpy(dtype=np.float64)
-    return pd.DataFrame(skills, index=prim.index), unknown.any(axis=1)
+        cols = [filled[f"{name}.{p.name}"] for p in skill.primitives]
+        # The max over the primitives that are known (pandas' skipna): NaN only where none is.
+        skills[name] = (
+            np.fmax.reduce(np.stack(cols), axis=0) if cols else np.full(len(prim), np.nan)
+        )
+    return Table(prim.t_ns, skills), unknown
 
 
-def _intervals(mask: pd.Series, end_ns: int) -> tuple[tuple[int, int], ...]:
-    out: list[tuple[int, int]] = []
-    index = mask.index.to_numpy(dtype=np.int64)
-    values = mask.to_numpy(dtype=bool)
-    start: int | None = None
-    for i, flag in enumerate(values):
-        if flag and start is None:
-            start = int(index[i])
-        elif not flag and start is not None:
-            out.append((start, int(index[i])))
-            start = None
-    if start is not None:
-        out.append((start, end_ns))
-    return tuple(out)
+def _on_grid(
+    t_ns: npt.NDArray[np.int64], values: npt.ArrayLike, grid: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
+    """``values`` (at the times ``t_ns`` [ns]) at each time of ``grid`` [ns]; NaN where absent.
+
+    The timeline's tables share the replay's grid, so this is the values themselves; a table on
+    another grid gives its value where a time is on both (pandas' ``reindex``).
+    """
+    column = np.asarray(values, dtype=np.float64)
+    if np.array_equal(t_ns, grid):
+        return column
+    out = np.full(len(grid), np.nan)
+    at = np.searchsorted(t_ns, grid)
+    found = at < len(t_ns)
+    found[found] = t_ns[at[found]] == grid[found]
+    out[found] = column[at[found]]
+    return out
+
+
+def _intervals(
+    t_ns: npt.NDArray[np.int64], mask: npt.NDArray[np.bool_], end_ns: int
+) -> tuple[tuple[int, int], ...]:
+    """The spans [start, stop) [ns] where ``mask`` holds, the last one closing at ``end_ns``."""
+    flags = np.asarray(mask, dtype=np.int8)
+    edges = np.diff(flags, prepend=np.int8(0), append=np.int8(0))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1)
+    times = [int(t) for t in t_ns.tolist()] + [int(end_ns)]
+    return tuple((times[a], times[b]) for a, b in zip(starts.tolist(), stops.tolist(), strict=True))
 
 
 def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None = None) -> Replay:
@@ -179,7 +216,7 @@ def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None 
     """
     policy = resolve_policy(profile)
     r_frame, unknown = _replay_scores(scores, profile)
-    unknown_spans = _intervals(unknown, scores.end_ns)
+    unknown_spans = _intervals(r_frame.t_ns, unknown, scores.end_ns)
     logged = detection.reconfig_outcomes if detection is not None else ()
     tasks = tuple(
         _replay_task(task, r_frame, scores, profile, policy, logged, unknown_spans)
@@ -199,7 +236,7 @@ def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None 
 
 def _replay_task(
     task: TaskSpec,
-    r_frame: pd.DataFrame,
+    r_frame: Table,
     scores: ScoreTimeline,
     profile: Profile,
     policy: str,
@@ -214,24 +251,24 @@ def _replay_task(
         counted=counted,
         cutpoints=profile.model.cutpoints,
     )
-    frame = r_frame[list(task.skills)]
-    times = frame.index.to_numpy(dtype=np.int64)
-    values = frame.to_numpy(dtype=np.float64)
-    names = list(frame.columns)
+    names = list(task.skills)
+    times = r_frame.t_ns
+    rows = [[float(v) for v in r_frame[name].tolist()] for name in names]
     shared = np.zeros(len(times))
     if profile.model.dedupe_shared_faults and counted:
         # The timeline's S counts each physical fault once; the sum of its skills' R (UNKNOWN
         # as none) minus that S is what one fault adds again in another skill. Known faults
         # are never UNKNOWN, so the difference holds for the R the replay resolves too.
-        summed = scores.skills[counted].fillna(0.0).sum(axis=1)
-        shared = (summed - scores.tasks[task.name]).reindex(frame.index).to_numpy()
+        summed = _on_grid(scores.skills.t_ns, known_sum(scores.skills, counted), times)
+        total = _on_grid(scores.tasks.t_ns, scores.tasks[task.name], times)
+        shared = summed - total
 
     # Events in time order; ties keep input order: updates, then logged outcomes, then the
     # outcomes this replay decides (they are scheduled as the requests appear).
     seq = count()
     queue: list[tuple[int, int, int, Event, str]] = []
-    for i, t in enumerate(times):
-        row = dict(zip(names, values[i].tolist(), strict=True))
+    for i, t in enumerate(times.tolist()):
+        row = {name: column[i] for name, column in zip(names, rows, strict=True)}
         update = Update(int(t), row, float(shared[i]))
         heapq.heappush(queue, (int(t), 0, next(seq), update, "update"))
     if policy == "logged":
@@ -251,7 +288,7 @@ def _replay_task(
         if isinstance(event, ReconfigResult):
             outcomes.append((event.t_ns, event.success, how))
         for request in machine.process(event):
-            scheduled = _decide(request, policy, times, frame, settle_ns)
+            scheduled = _decide(request, policy, times, r_frame, settle_ns)
             if scheduled is not None:
                 heapq.heappush(queue, (scheduled.t_ns, 2, next(seq), scheduled, policy))
     return TaskReplay(
@@ -272,8 +309,8 @@ def _replay_task(
 def _decide(
     request: ReconfigRequest,
     policy: str,
-    times: np.ndarray,
-    frame: pd.DataFrame,
+    times: npt.NDArray[np.int64],
+    frame: Table,
     settle_ns: int,
 ) -> ReconfigResult | None:
     """The outcome of a request under a non-logged policy, or None for ``logged``."""
@@ -284,7 +321,7 @@ def _decide(
     if policy != "score_drop":
         return None
     skill, before = request.skills[0], request.scores[0]
-    series = frame[skill].to_numpy(dtype=np.float64)
+    series = np.asarray(frame[skill], dtype=np.float64)
     window = (times > request.t_ns) & (times <= request.t_ns + settle_ns) & (series < before)
     hits = np.flatnonzero(window)
     if len(hits):
