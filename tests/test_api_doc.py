@@ -212,7 +212,9 @@ def test_the_score_frames_are_the_timelines(thruster: AuditResult) -> None:
     ):
         frame = getattr(frames, name)
         assert list(frame.columns[1:]) == [str(c) for c in table.columns]
-        np.testing.assert_array_equal(frame.drop(columns="t_ns").to_numpy(), table.to_numpy())
+        np.testing.assert_array_equal(
+            frame.drop(columns="t_ns").to_numpy(), table.to_pandas().to_numpy()
+        )
     names = {-1: "UNKNOWN", **{level.value: level.name for level in Level}}
     for skill in scores.skills.columns:
         codes = scores.level_codes[skill].tolist()

@@ -500,9 +500,9 @@ def test_husky_a_frozen_fix_while_the_odometry_is_lost_is_unknown_not_high(
         for u in gnss
     ), gnss
     scores = result.scores.primitives["localization.gnss"]
-    t_s = (scores.index.to_numpy() - result.signals.start_ns) / NS
+    t_s = (result.scores.primitives.t_ns - result.signals.start_ns) / NS
     rows = np.searchsorted(t_s, np.arange(96.0, 129.9, 0.5), side="right") - 1  # steps
-    assert np.isnan(scores.to_numpy()[rows]).all()  # UNKNOWN, never a score (High)
+    assert np.isnan(scores[rows]).all()  # UNKNOWN, never a score (High)
     assert not result.verdict.assessable
 
 

@@ -183,7 +183,7 @@ def test_test1_altitude_jumps_are_gnss_faults_where_they_happen(
     for fault, (_, _, peak) in zip(gnss, expected, strict=True):
         assert fault.evidence["peak"] == pytest.approx(peak, rel=1e-6)
     # Intermittent on an Eminent GNSS primitive: 2×2×(1 + 1×3) = 16, Medium; no abort.
-    assert result.scores.skills["localization"].max() == 16.0
+    assert np.nanmax(result.scores.skills["localization"]) == 16.0
     assert result.scores.worst_level("localization") is Level.MEDIUM
     assert not result.verdict.aborted
 
@@ -197,7 +197,8 @@ def test_test1_is_a_nominal_drive_for_the_other_rules(
     assert np.abs(odom["vx_mps"]).max() < 1.02 * HUSKY_TOP_SPEED_MPS
     assert [f.rule for f in result.detection.faults if f.rule != "altitude_jump"] == []
     for column in ("localization.heading_rate", "drive.speed"):
-        known = result.scores.primitives[column].dropna()
+        values = result.scores.primitives[column]
+        known = values[~np.isnan(values)]
         assert (known == 0.0).all(), column
     # Their only UNKNOWN is the instant before the odometry's first message.
     first_odom = result.recording.start_ns + int(odom["t_ns"][0])
@@ -215,7 +216,7 @@ def test_recordings_without_the_husky_topics_are_unknown_never_high(
     assert result.detection.faults == ()
     spans = [(u.start_ns, u.end_ns) for u in result.detection.unknown if u.primitive == "gnss"]
     assert spans == [(start, end)]
-    assert result.scores.primitives["localization.gnss"].isna().all()
+    assert np.isnan(result.scores.primitives["localization.gnss"]).all()
     assert result.scores.worst_level("localization") is None
     assert result.scores.worst_level("drive") is None
     assert result.verdict.worst_level is None

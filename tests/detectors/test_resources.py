@@ -321,7 +321,7 @@ def at(timeline: ScoreTimeline, column: str, t_s: float) -> float:
     """The step function's value at ``t_s``."""
     t = round(t_s * NS)
     k = int(np.searchsorted(timeline.t_ns, t, side="right")) - 1
-    return float(timeline.primitives[column].to_numpy()[k])
+    return float(timeline.primitives[column][k])
 
 
 def timeline_of(*faults: FaultRecord) -> ScoreTimeline:
@@ -340,7 +340,7 @@ def test_permanent_after_permanent_ns() -> None:
         assert at(tl, "drive.move", t) == paper(S, PERM)
     for t in (60, 99):
         assert at(tl, "drive.move", t) == 0.0
-    assert at(tl, "drive.move", 45) == tl.skills["drive"].to_numpy().max()
+    assert at(tl, "drive.move", 45) == tl.skills["drive"].max()
 
 
 def test_permanent_without_permanent_ns_is_permanent_throughout() -> None:
@@ -465,7 +465,7 @@ def test_score_follows_the_last_step(f: FaultRecord, probes: list[int]) -> None:
     tl = timeline_of(f)
     times = {*tl.t_ns.tolist(), *probes, *(t for t, _ in f.chi_steps if T0 <= t < T_END)}
     times |= {t - 1 for t in times if t > T0}
-    column = tl.primitives["drive.move"].to_numpy()
+    column = tl.primitives["drive.move"]
     for t in sorted(times):
         k = int(np.searchsorted(tl.t_ns, t, side="right")) - 1
         assert column[k] == expected_at(f, t), (t, f)

@@ -43,8 +43,8 @@ def _check_every_segment(timeline: ScoreTimeline, detection: Detection) -> int:
     for name in timeline.skills.columns:
         causes = timeline.causes[name]
         assert len(causes) == len(timeline.t_ns)
-        values = timeline.skills[name].to_numpy(dtype=np.float64)
-        codes = timeline.level_codes[name].to_numpy(dtype=np.int64)
+        values = np.asarray(timeline.skills[name], dtype=np.float64)
+        codes = np.asarray(timeline.level_codes[name], dtype=np.int64)
         for i, t in enumerate(timeline.t_ns.tolist()):
             r, cause = float(values[i]), causes[i]
             if math.isnan(r) or r == 0.0:
@@ -55,8 +55,8 @@ def _check_every_segment(timeline: ScoreTimeline, detection: Detection) -> int:
             # R is exactly Υ × (χ + ψ) of the carried fault, and the carried score.
             assert cause.upsilon * (cause.chi + cause.psi) == r == cause.score
             assert cause.skill == name
-            assert cause.primitive == timeline.argmax[name].iloc[i]
-            assert timeline.primitives[f"{name}.{cause.primitive}"].iloc[i] == r
+            assert cause.primitive == timeline.argmax[name][i]
+            assert timeline.primitives[f"{name}.{cause.primitive}"][i] == r
             assert int(cause.level) == codes[i]
             # The factors are the primitive's, as scored, and the fault's state then.
             prim = profile.skills[name].primitive(cause.primitive)
@@ -109,7 +109,8 @@ def gallery(request: pytest.FixtureRequest) -> AuditResult:
 def test_every_gallery_score_is_its_carried_fault(gallery: AuditResult) -> None:
     checked = _check_every_segment(gallery.scores, gallery.detection)
     faulty = sum(
-        int(((gallery.scores.skills[c].fillna(0.0)) > 0).sum()) for c in gallery.scores.skills
+        int((np.nan_to_num(gallery.scores.skills[c], nan=0.0) > 0).sum())
+        for c in gallery.scores.skills
     )
     assert checked == faulty
 

@@ -58,7 +58,7 @@ FAULTS = (
 def s_at(t_s: float, **model: object) -> float:
     with pytest.warns(SafetyAuditWarning, match="feed several skills"):
         timeline = score(Detection(faults=FAULTS), profile(**model), 0, 60 * NS)
-    return float(timeline.tasks["t"].asof(round(t_s * NS)))
+    return float(timeline.tasks.to_pandas()["t"].asof(round(t_s * NS)))
 
 
 def test_a_shared_fault_counts_once_per_skill_by_default() -> None:
@@ -71,7 +71,7 @@ def test_dedupe_counts_it_once_and_leaves_each_skills_r_alone() -> None:
     assert s_at(35, dedupe_shared_faults=True) == 36.0  # F2 is b's own: it counts
     with pytest.warns(SafetyAuditWarning, match="count once in S"):
         timeline = score(Detection(faults=FAULTS), profile(dedupe_shared_faults=True), 0, 60 * NS)
-    assert float(timeline.skills["b"].asof(15 * NS)) == 36.0
+    assert float(timeline.skills.to_pandas()["b"].asof(15 * NS)) == 36.0
 
 
 # --- one physical fault, several records: a shared unit or a feed links them -----------------
@@ -109,12 +109,12 @@ def test_records_linked_by_a_shared_unit_are_one_fault() -> None:
             Detection(faults=faults), linked_profile(dedupe_shared_faults=True), 0, 60 * NS
         )
     # F2 (a, first in the task) counts; F1 (b) is the same fault: left out of S, not of R(b).
-    assert float(plain.tasks["t"].asof(15 * NS)) == 36.0 + 36.0
-    assert float(once.tasks["t"].asof(15 * NS)) == 36.0
-    assert float(once.skills["b"].asof(15 * NS)) == 36.0
+    assert float(plain.tasks.to_pandas()["t"].asof(15 * NS)) == 36.0 + 36.0
+    assert float(once.tasks.to_pandas()["t"].asof(15 * NS)) == 36.0
+    assert float(once.skills.to_pandas()["b"].asof(15 * NS)) == 36.0
     # Before a's rule sees it, b's record is the only one of the fault: it counts.
-    assert float(once.tasks["t"].asof(11 * NS)) == 36.0
-    assert float(once.tasks["t"].asof(45 * NS)) == 36.0  # F3 alone
+    assert float(once.tasks.to_pandas()["t"].asof(11 * NS)) == 36.0
+    assert float(once.tasks.to_pandas()["t"].asof(45 * NS)) == 36.0  # F3 alone
 
 
 def test_the_supervisor_counts_s_as_the_timeline_does() -> None:

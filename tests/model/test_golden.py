@@ -115,24 +115,24 @@ def hardware_faults(persistence: Persistence, t0: int = 0) -> Detection:
 
 def test_SC_07_thruster_intermittent() -> None:
     timeline = score(hardware_faults(Persistence.INTERMITTENT), PROFILE, 0, 10)
-    row = timeline.primitives.iloc[0]
+    row = timeline.primitives.to_pandas().iloc[0]
     assert row["goto.line"] == 36  # the paper prints 24 (E2)
     assert row["goto.rotation"] == 16  # the paper prints 8 (E3)
     assert row["goto.acceleration_control"] == 60
-    assert timeline.skills["goto"].iloc[0] == 60
+    assert timeline.skills["goto"][0] == 60
     assert level_of(60) is Level.SERIOUS
-    assert timeline.argmax["goto"].iloc[0] == "acceleration_control"
+    assert timeline.argmax["goto"][0] == "acceleration_control"
 
 
 def test_SC_08_thruster_after_timeout() -> None:
     timeline = score(hardware_faults(Persistence.PERMANENT), PROFILE, 0, 10)
-    row = timeline.primitives.iloc[0]
+    row = timeline.primitives.to_pandas().iloc[0]
     assert (row["goto.line"], row["goto.rotation"], row["goto.acceleration_control"]) == (
         48,
         24,
         96,
     )
-    assert timeline.skills["goto"].iloc[0] == 96
+    assert timeline.skills["goto"][0] == 96
     assert level_of(96) is Level.FATAL
 
 
@@ -169,8 +169,8 @@ def test_SC_11_software_permanent() -> None:
 
 def test_SC_12_no_active_fault_scores_zero() -> None:
     timeline = score(Detection(faults=()), PROFILE, 0, 10)
-    assert (timeline.primitives.iloc[0] == 0).all()
-    assert timeline.skills["goto"].iloc[0] == 0
+    assert (timeline.primitives.to_pandas().iloc[0] == 0).all()
+    assert timeline.skills["goto"][0] == 0
     assert timeline.worst_level("goto") is Level.HIGH
     # A naive formula would give a healthy Line Υ×(χ+ψ) = 12 (E8).
     assert leite2018_score(6, 2, 0, 1, 1) == 12
@@ -209,7 +209,7 @@ def test_SC_14_two_faults_on_one_primitive_take_max() -> None:
         ),
     )
     timeline = score(Detection(faults=faults), PROFILE, 0, 10)
-    assert timeline.primitives["goto.acceleration_control"].iloc[0] == max(60, 72) == 72
+    assert timeline.primitives["goto.acceleration_control"][0] == max(60, 72) == 72
 
 
 @pytest.mark.parametrize(

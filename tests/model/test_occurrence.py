@@ -133,8 +133,8 @@ def test_scores_use_the_declared_level_unless_asked() -> None:
     assert changed.skills["s"].primitive("p").occurrence is Occurrence.RELATIVELY_HIGH
     assert changed.skills["s"].primitive("q").occurrence is Occurrence.VERY_LOW
     at = 60 * NS + 1
-    by_declared = score(detection, declared, 0, HOUR).primitives["s.p"].asof(at)
-    by_observed = score(detection, observed, 0, HOUR).primitives["s.p"].asof(at)
+    by_declared = score(detection, declared, 0, HOUR).primitives.to_pandas()["s.p"].asof(at)
+    by_observed = score(detection, observed, 0, HOUR).primitives.to_pandas()["s.p"].asof(at)
     assert by_declared == leite2018_score(6, 2, 2, 1, 1)  # 12 x (2 + 1) = 36
     assert by_observed == leite2018_score(6, 2, 2, 1, 4)  # 12 x (2 + 4) = 72
 

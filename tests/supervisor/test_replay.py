@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from safety_audit.detectors._records import Detection, FaultRecord, ReconfigOutcome, Unknown
@@ -130,7 +131,7 @@ def test_unknown_worst_uses_maximum_reachable_score() -> None:
 def test_skill_is_unknown_only_without_a_known_fault() -> None:
     det = Detection(faults=(), unknown=(Unknown("goto", "line", 0, 10 * NS, "no odom"),))
     timeline = score(det, BASE, 0, 20 * NS)
-    assert timeline.skills["goto"].isna().iloc[0]
+    assert np.isnan(timeline.skills["goto"][0])
     assert timeline.worst_level("goto") is None  # High elsewhere, UNKNOWN here: not High
 
 
