@@ -215,11 +215,11 @@ def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None 
         The replay, one entry per task.
     """
     policy = resolve_policy(profile)
-    r_frame, unknown = _replay_scores(scores, profile)
-    unknown_spans = _intervals(r_frame.t_ns, unknown, scores.end_ns)
+    r_table, unknown = _replay_scores(scores, profile)
+    unknown_spans = _intervals(r_table.t_ns, unknown, scores.end_ns)
     logged = detection.reconfig_outcomes if detection is not None else ()
     tasks = tuple(
-        _replay_task(task, r_frame, scores, profile, policy, logged, unknown_spans)
+        _replay_task(task, r_table, scores, profile, policy, logged, unknown_spans)
         for task in profile.tasks
     )
     recorded = detection.recorded_modes if detection is not None else ()
@@ -236,7 +236,7 @@ def replay(scores: ScoreTimeline, profile: Profile, detection: Detection | None 
 
 def _replay_task(
     task: TaskSpec,
-    r_frame: Table,
+    r_table: Table,
     scores: ScoreTimeline,
     profile: Profile,
     policy: str,
@@ -252,8 +252,8 @@ def _replay_task(
         cutpoints=profile.model.cutpoints,
     )
     names = list(task.skills)
-    times = r_frame.t_ns
-    rows = [[float(v) for v in r_frame[name].tolist()] for name in names]
+    times = r_table.t_ns
+    rows = [np.asarray(r_table[name], dtype=np.float64).tolist() for name in names]
     shared = np.zeros(len(times))
     if profile.model.dedupe_shared_faults and counted:
         # The timeline's S counts each physical fault once; the sum of its skills' R (UNKNOWN
@@ -288,7 +288,7 @@ def _replay_task(
         if isinstance(event, ReconfigResult):
             outcomes.append((event.t_ns, event.success, how))
         for request in machine.process(event):
-            scheduled = _decide(request, policy, times, r_frame, settle_ns)
+            scheduled = _decide(request, policy, times, r_table, settle_ns)
             if scheduled is not None:
                 heapq.heappush(queue, (scheduled.t_ns, 2, next(seq), scheduled, policy))
     return TaskReplay(
@@ -310,7 +310,7 @@ def _decide(
     request: ReconfigRequest,
     policy: str,
     times: npt.NDArray[np.int64],
-    frame: Table,
+    table: Table,
     settle_ns: int,
 ) -> ReconfigResult | None:
     """The outcome of a request under a non-logged policy, or None for ``logged``."""
@@ -321,7 +321,7 @@ def _decide(
     if policy != "score_drop":
         return None
     skill, before = request.skills[0], request.scores[0]
-    series = np.asarray(frame[skill], dtype=np.float64)
+    series = np.asarray(table[skill], dtype=np.float64)
     window = (times > request.t_ns) & (times <= request.t_ns + settle_ns) & (series < before)
     hits = np.flatnonzero(window)
     if len(hits):
