@@ -43,6 +43,7 @@ if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports eac
     from safety_audit.reports import write_json as write_json
     from safety_audit.supervisor import replay as replay
     from safety_audit.supervisor.machine import Mode as Mode
+    from safety_audit.tables import Table as Table
 
 __all__ = [
     "AuditResult",
@@ -58,6 +59,7 @@ __all__ = [
     "SafetyAuditError",
     "SafetyAuditWarning",
     "ScoringError",
+    "Table",
     "TimelineError",
     "audit",
     "build_report",
@@ -78,6 +80,7 @@ _LAZY = {
     "Level": "safety_audit.model.score",
     "Mode": "safety_audit.supervisor.machine",
     "Profile": "safety_audit.profile",
+    "Table": "safety_audit.tables",
     "audit": "safety_audit.pipeline",
     "build_report": "safety_audit.reports",
     "detect": "safety_audit.detectors",

@@ -204,6 +204,7 @@ def test_the_version_is_the_installed_distributions() -> None:
 
 
 AUDIT_JSON_NEVER = (
+    "pandas",
     "matplotlib",
     "jinja2",
     "pyarrow",
@@ -227,9 +228,10 @@ AUDIT_JSON_NEVER = (
     "safety_audit.reports._gallery",
     "safety_audit.reports._explain",
 )
-"""What ``safety-audit audit X --json OUT`` never loads: no figure is drawn and no page is
-rendered (matplotlib, jinja2), no DataFrame is built for a notebook (``frames``), no table is
-exported (pyarrow), and no other command's library is needed."""
+"""What ``safety-audit audit X --json OUT`` never loads: the pipeline holds its signals and
+scores as numpy tables (pandas), no figure is drawn and no page is rendered (matplotlib, jinja2),
+no DataFrame is built for a notebook (``frames``), no table is exported (pyarrow), and no other
+command's library is needed."""
 
 _AUDIT_PROBE = """
 import json, sys
@@ -288,6 +290,35 @@ def test_a_ros1_audit_loads_no_ros2_reader(tmp_path: Path) -> None:
         [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
     )
     assert json.loads(run.stderr.strip().splitlines()[-1])[1] == []
+
+
+@pytest.mark.parametrize(
+    "sample", ["zarco_thruster_fault.mcap", "zarco_gps_jumps_ros1.bag", "zarco_gps_jumps_ros2"]
+)
+def test_no_audit_output_loads_pandas(tmp_path: Path, sample: str) -> None:
+    """Every format, every output of ``audit`` (JSON, HTML, PDF, overlay, layout, CI files):
+    pandas is loaded only where a user asks for a DataFrame (``AuditResult.frames()``)."""
+    recording = PACKAGE.parents[1] / "sample_logs" / sample
+    code = _AUDIT_PROBE.format(never=("pandas", "safety_audit.frames"))
+    outputs = {
+        "--json": "o.json",
+        "-o": "o.html",
+        "--pdf": "o.pdf",
+        "--mcap-out": "o.mcap",
+        "--foxglove-layout": "o.layout.json",
+        "--junit": "o.xml",
+        "--summary-md": "o.md",
+    }
+    args = ["audit", str(recording), "-q"]
+    for option, name in outputs.items():
+        args += [option, str(tmp_path / name)]
+    run = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
+    exit_code, loaded, _ = json.loads(run.stderr.strip().splitlines()[-1])
+    assert exit_code == 0, run.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(outputs.values())
+    assert loaded == []
 
 
 def test_the_audit_probe_sees_a_renderer(tmp_path: Path) -> None:

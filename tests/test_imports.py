@@ -280,7 +280,9 @@ def test_import_safety_audit_loads_nothing_heavy() -> None:
 
 def test_the_heavy_check_sees_a_heavy_import() -> None:
     loaded = _heavy_after("import safety_audit; safety_audit.audit")
-    assert {"pandas", "numpy", "safety_audit.pipeline"} <= set(loaded)
+    assert {"numpy", "safety_audit.pipeline"} <= set(loaded)
+    assert "pandas" not in loaded  # the pipeline's tables are numpy's
+    assert "pandas" in _heavy_after("import safety_audit; safety_audit.Frames")
 
 
 def _lazy_table() -> tuple[dict[str, str], set[str], list[str]]:

@@ -49,6 +49,7 @@ from safety_audit.readers._decode import (
     decompression_limit,
     limit_error,
 )
+from safety_audit.readers._ros1_scan import ROS1_COMPRESSIONS
 from safety_audit.readers._source import read_error
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind
 
@@ -56,7 +57,6 @@ if TYPE_CHECKING:
     from rosbags.interfaces.typing import RPath
 
 __all__ = [
-    "ROS1_COMPRESSIONS",
     "BagFile",
     "Ros1Reader",
     "Ros1Scan",
@@ -64,8 +64,6 @@ __all__ = [
     "ros1_index_problem",
 ]
 
-ROS1_COMPRESSIONS = ("none", "bz2", "lz4")
-"""The compressions a ROS 1 chunk may name."""
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<II")  # sec, nsec
 _LZ4_MAGIC = b"\x04\x22\x4d\x18"

@@ -57,10 +57,10 @@ from safety_audit.readers._decode import (
     decompression_limit,
 )
 from safety_audit.readers._fastcdr import gather_rows
-from safety_audit.readers._ros1_recover import ROS1_COMPRESSIONS
 
 __all__ = [
     "NO_MESSAGES_START",
+    "ROS1_COMPRESSIONS",
     "Bag1",
     "Bag1Error",
     "Connection1",
@@ -71,6 +71,9 @@ __all__ = [
 ]
 
 Int64Array = npt.NDArray[np.int64]
+
+ROS1_COMPRESSIONS = ("none", "bz2", "lz4")
+"""The compressions a ROS 1 chunk may name."""
 
 _PREADV = hasattr(os, "preadv")
 _GROUP_BYTES = 4 << 20
