@@ -6,10 +6,13 @@
    ``--missions`` files (100 by default, 5.8 GB; real copies, because a batch audits a file once
    however many names it has, hard links included).
 2. Times ``safety-audit batch FLEET -o OUT`` as a user runs it, a whole process each: with
-   ``--jobs 1``, with ``--jobs 2``, and on a Dask cluster started as users start one:
-   ``dask scheduler`` and ``dask worker --nworkers 2 --nthreads 1`` as separate processes, the
-   batch given ``--scheduler``. The cluster's start-up is not timed; the batch's own is.
-3. Checks that the three batches wrote the same bytes, and prints the speed-ups (targets: 2
+   ``--jobs 1``, with ``--jobs 2``, and on a Dask cluster started as docs/batch.md tells users
+   to start one: ``dask scheduler`` and ``dask worker --nworkers 2 --nthreads 1`` as separate
+   processes, the workers with Dask's statistical profiler off
+   (``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``), the batch given ``--scheduler``;
+   and once more on a cluster with all of Dask's defaults, to show what the profiler costs.
+   Each cluster's start-up is not timed; the batch's own is.
+3. Checks that the four batches wrote the same bytes, and prints the speed-ups (targets: 2
    workers at least 1.9x faster than 1; Dask within 10 % of the local pool of 2) and the
    CPU-seconds each batch spent per mission: every process of the batch (the batch itself, the
    fork server and the pool's workers) or of the Dask cluster (scheduler, nannies, workers),
@@ -41,7 +44,10 @@ SPEEDUP = 1.9
 DASK_SLACK = 0.10
 """Dask with 2 worker processes within this fraction of the local pool of 2."""
 ENV = dict(os.environ, SOURCE_DATE_EPOCH="1780000000")
-"""The audits' time of writing pinned, so that the three batches can be compared byte for byte."""
+"""The audits' time of writing pinned, so that the batches can be compared byte for byte."""
+WORKER_ENV = {"DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+"""What docs/batch.md gives the Dask workers of an audit: no statistical profiler, which samples
+every task's stack a hundred times a second (about 8 % of a busy worker's CPU here)."""
 
 
 def ensure_fleet(source: Path, missions: int) -> Path:
@@ -194,8 +200,11 @@ for module in _PRELOAD:
 (as source: a function of this module would not unpickle where it is not importable)."""
 
 
-def start_cluster(workers: int, folder: Path) -> Cluster:
-    """``dask scheduler`` and ``dask worker --nworkers WORKERS --nthreads 1``, ready."""
+def start_cluster(workers: int, folder: Path, *, profiler: bool = False) -> Cluster:
+    """``dask scheduler`` and ``dask worker --nworkers WORKERS --nthreads 1``, ready.
+
+    The workers as docs/batch.md starts them (`WORKER_ENV`), or with Dask's own ``profiler``.
+    """
     dask = Path(sys.executable).with_name("dask")
     head = [str(dask)] if dask.is_file() else [sys.executable, "-m", "distributed.cli.dask_spec"]
     file = folder / "scheduler.json"
@@ -214,7 +223,8 @@ def start_cluster(workers: int, folder: Path) -> Cluster:
     worker = subprocess.Popen(
         [*head, "worker", address, "--nworkers", str(workers), "--nthreads", "1",
          "--dashboard-address", ":0", "--local-directory", str(folder)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        env=ENV if profiler else {**ENV, **WORKER_ENV},
     )  # fmt: skip
     cluster = Cluster(scheduler, worker, address)
     from distributed import Client
@@ -227,7 +237,7 @@ def start_cluster(workers: int, folder: Path) -> Cluster:
     return cluster
 
 
-LABELS = ("1 local worker", "2 local workers", "Dask, 2")
+LABELS = ("1 local worker", "2 local workers", "Dask, 2", "Dask, 2, its profiler on")
 
 
 def run_fleet(
@@ -236,7 +246,9 @@ def run_fleet(
     runs: int = 1,
     cpus: dict[str, list[float]] | None = None,
 ) -> dict[str, list[float]]:
-    """Time the three batches ``runs`` times each, interleaved; check they agree.
+    """Time the four batches ``runs`` times each, interleaved; check they agree.
+
+    Each Dask batch gets a cluster of its own, started before it and stopped after it.
 
     Returns the wall seconds of each batch by label, one per run; ``cpus``, when given, gets
     their CPU seconds the same way.
@@ -246,28 +258,31 @@ def run_fleet(
     cpus = {} if cpus is None else cpus
     cpus.update({label: [] for label in LABELS})
     digests: set[str] = set()
-    with tempfile.TemporaryDirectory() as tmp:
-        cluster = start_cluster(2, Path(tmp))
-        try:
-            for run in range(runs):
-                for label, extra in (
-                    ("1 local worker", ["--jobs", "1"]),
-                    ("2 local workers", ["--jobs", "2"]),
-                    ("Dask, 2", ["--scheduler", cluster.address]),
-                ):
-                    dask = label.startswith("Dask")
-                    roots = [cluster.scheduler.pid, cluster.worker.pid] if dask else []
+    for run in range(runs):
+        for label in LABELS:
+            with tempfile.TemporaryDirectory() as tmp:
+                cluster = None
+                if label.startswith("Dask"):
+                    cluster = start_cluster(2, Path(tmp), profiler="profiler on" in label)
+                try:
+                    if cluster is None:
+                        extra = ["--jobs", label.split()[0]]
+                        roots = []
+                    else:
+                        extra = ["--scheduler", cluster.address]
+                        roots = [cluster.scheduler.pid, cluster.worker.pid]
                     seconds, cpu, digest = run_batch(fleet, extra, roots)
-                    times[label].append(seconds)
-                    cpus[label].append(cpu)
-                    digests.add(digest)
-                    print(f"run {run + 1}/{runs}  fleet of {missions}, {label:16s} "
-                          f"{seconds:8.1f} s  {cpu / missions:5.2f} CPU s/mission",
-                          flush=True)  # fmt: skip
-        finally:
-            cluster.stop()
+                finally:
+                    if cluster is not None:
+                        cluster.stop()
+            times[label].append(seconds)
+            cpus[label].append(cpu)
+            digests.add(digest)
+            print(f"run {run + 1}/{runs}  fleet of {missions}, {label:25s} "
+                  f"{seconds:8.1f} s  {cpu / missions:5.2f} CPU s/mission",
+                  flush=True)  # fmt: skip
     if len(digests) != 1:
-        raise SystemExit("the three batches wrote different results")
+        raise SystemExit("the batches wrote different results")
     return times
 
 
@@ -275,6 +290,7 @@ def fleet_targets(times: dict[str, list[float]], missions: int) -> list[tuple[st
     one = statistics.median(times["1 local worker"])
     two = statistics.median(times["2 local workers"])
     dask = statistics.median(times["Dask, 2"])
+    default = statistics.median(times["Dask, 2, its profiler on"])
     return [
         (
             f"batch of {missions} one-hour missions: 2 workers >= {SPEEDUP} x faster than 1",
@@ -286,6 +302,11 @@ def fleet_targets(times: dict[str, list[float]], missions: int) -> list[tuple[st
             "local pool of 2",
             f"{dask / two:.3f} x ({dask:.1f} s / {two:.1f} s)",
             dask / two <= 1 + DASK_SLACK,
+        ),
+        (
+            "(not a target) the same with Dask's statistical profiler on, its default",
+            f"{default / two:.3f} x ({default:.1f} s / {two:.1f} s)",
+            default / two <= 1 + DASK_SLACK,
         ),
     ]
 

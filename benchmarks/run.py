@@ -619,7 +619,9 @@ def report(
             f"Fleet: `safety-audit batch` over {fleet_missions} copies of the 1-hour MCAP mission, "
             "each batch a whole process as a user runs it (pool start-up included); Dask: "
             "`dask scheduler` and `dask worker --nworkers 2 --nthreads 1` started as separate "
-            "processes beforehand (their start-up not timed). All three wrote the same results."
+            "processes beforehand (their start-up not timed), the workers as docs/batch.md starts "
+            "them, with Dask's statistical profiler off, and once more with it on (Dask's "
+            "default). All four wrote the same results."
         )
         out("")
         out("| batch | median (s) | runs (s) |")
