@@ -5,7 +5,8 @@
 1. Copies the cached 1-hour MCAP mission of ``run.py`` into ``benchmarks/.data/fleet/`` as
    ``--missions`` files (100 by default, 5.8 GB; real copies, because a batch audits a file once
    however many names it has, hard links included).
-2. Times ``safety-audit batch FLEET -o OUT`` as a user runs it, a whole process each: with
+2. Times ``safety-audit batch FLEET -o OUT`` as a user runs it, a whole process each, every
+   batch after reading the whole fleet once (so each starts with its files in memory): with
    ``--jobs 1``, with ``--jobs 2``, and on a Dask cluster started as docs/batch.md tells users
    to start one: ``dask scheduler`` and ``dask worker --nworkers 2 --nthreads 1`` as separate
    processes, the workers with Dask's statistical profiler off
@@ -68,6 +69,21 @@ def ensure_fleet(source: Path, missions: int) -> Path:
     if made:
         print(f"copied {made} mission(s) into {DATA}", flush=True)
     return DATA
+
+
+def warm(fleet: Path) -> int:
+    """Read every mission of ``fleet`` once, so that each batch starts with it in memory.
+
+    This machine's kernel reclaims cached file pages (minutes after a run, some missions were
+    only 72 % resident): without this, the first batch of a run read more of the fleet from
+    disk than the next, and one worker looked slower than it is. Returns the bytes read.
+    """
+    total = 0
+    for path in sorted(fleet.glob("*.mcap")):
+        with path.open("rb") as fh:
+            while block := fh.read(16 << 20):
+                total += len(block)
+    return total
 
 
 def _command() -> list[str]:
@@ -265,6 +281,7 @@ def run_fleet(
                 if label.startswith("Dask"):
                     cluster = start_cluster(2, Path(tmp), profiler="profiler on" in label)
                 try:
+                    warm(fleet)
                     if cluster is None:
                         extra = ["--jobs", label.split()[0]]
                         roots = []
