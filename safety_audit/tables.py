@@ -18,7 +18,7 @@ import numpy.typing as npt
 if TYPE_CHECKING:  # annotations only: a table never loads pandas unless asked for a frame
     import pandas as pd
 
-__all__ = ["Table", "as_numbers"]
+__all__ = ["Table", "as_numbers", "distinct"]
 
 Column = npt.NDArray[Any]
 """One column: float64, int64, bool or object (text) values, one per row."""
@@ -122,6 +122,21 @@ class Table:
             index=index,
             columns=list(self.columns),
         )
+
+
+def distinct(values: npt.NDArray[np.integer[Any]]) -> npt.NDArray[np.integer[Any]]:
+    """The distinct values of an integer array, ascending: ``np.unique(values)``.
+
+    Without ``np.unique``'s look for a masked array, which loads ``numpy.ma`` on its first call
+    (10 ms, in every audit that asks).
+    """
+    flat = np.sort(np.asarray(values).reshape(-1))
+    if len(flat) < 2:
+        return flat
+    keep = np.empty(len(flat), dtype=np.bool_)
+    keep[0] = True
+    np.not_equal(flat[1:], flat[:-1], out=keep[1:])
+    return flat[keep]
 
 
 def as_numbers(values: npt.ArrayLike) -> npt.NDArray[np.float64]:

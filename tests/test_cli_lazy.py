@@ -205,6 +205,7 @@ def test_the_version_is_the_installed_distributions() -> None:
 
 AUDIT_JSON_NEVER = (
     "pandas",
+    "numpy.ma",
     "matplotlib",
     "jinja2",
     "pyarrow",
@@ -318,6 +319,23 @@ def test_no_audit_output_loads_pandas(tmp_path: Path, sample: str) -> None:
     exit_code, loaded, _ = json.loads(run.stderr.strip().splitlines()[-1])
     assert exit_code == 0, run.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(outputs.values())
+    assert loaded == []
+
+
+@pytest.mark.parametrize(
+    "sample", ["zarco_gps_jumps.mcap", "zarco_gps_jumps_ros1.bag", "zarco_gps_jumps_ros2"]
+)
+def test_no_audit_loads_numpy_masked_arrays(tmp_path: Path, sample: str) -> None:
+    """``np.unique`` loads ``numpy.ma`` on its first call (10 ms of every audit); the pipeline
+    takes distinct values with `safety_audit.tables.distinct` instead, in every format."""
+    recording = PACKAGE.parents[1] / "sample_logs" / sample
+    code = _AUDIT_PROBE.format(never=("numpy.ma",))
+    args = ["audit", str(recording), "--json", str(tmp_path / "o.json"), "-q"]
+    run = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
+    exit_code, loaded, _ = json.loads(run.stderr.strip().splitlines()[-1])
+    assert exit_code in (0, 1), run.stderr
     assert loaded == []
 
 

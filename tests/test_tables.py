@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from safety_audit.tables import Table, as_numbers
+from safety_audit.tables import Table, as_numbers, distinct
 
 
 def _value(rng: random.Random) -> object:
@@ -110,3 +110,27 @@ def test_a_column_of_another_length_is_refused() -> None:
         Table([[1, 2]], {})
     assert len(Table.empty()) == 0
     assert Table.empty().to_pandas().empty
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_distinct_is_numpy_unique(seed: int) -> None:
+    """Sorted distinct values of integer arrays of every width and sign, as ``np.unique``."""
+    rng = np.random.default_rng(seed)
+    dtype = [np.int64, np.int32, np.uint64, np.uint32, np.int8, np.uint8][seed % 6]
+    info = np.iinfo(dtype)
+    n = int(rng.integers(0, 60))
+    spread = int(rng.integers(1, 10))
+    values = rng.integers(0, spread, size=n).astype(dtype)
+    if seed % 3 == 0 and n:  # the extremes of the type
+        values[rng.integers(0, n, size=min(n, 3))] = [info.min, info.max, info.min][: min(n, 3)]
+    shape = (n,) if seed % 4 else (1, n)
+    got = distinct(values.reshape(shape))
+    want = np.unique(values)
+    assert got.dtype == want.dtype
+    assert got.tolist() == want.tolist()
+
+
+def test_distinct_of_nothing_and_of_one() -> None:
+    assert distinct(np.zeros(0, dtype=np.int64)).tolist() == []
+    assert distinct(np.array([7], dtype=np.int64)).tolist() == [7]
+    assert distinct(np.array([3, 3, 3], dtype=np.int64)).tolist() == [3]

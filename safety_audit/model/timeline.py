@@ -20,7 +20,7 @@ from safety_audit.model.cause import Cause, fault_chi, fault_peak, fault_pieces,
 from safety_audit.model.occurrence import ObservedOccurrence, observed_occurrence, with_observed
 from safety_audit.model.score import Level, levels_of
 from safety_audit.profile import PrimitiveSpec, Profile
-from safety_audit.tables import Table
+from safety_audit.tables import Table, distinct
 
 __all__ = [
     "Cause",
@@ -208,7 +208,7 @@ def score(detection: Detection, profile: Profile, start_ns: int, end_ns: int) ->
         points.extend(t for t, _ in f.chi_steps)
     for u in detection.unknown:
         points.extend((u.start_ns, u.end_ns))
-    grid = np.unique(np.asarray(points, dtype=np.int64))
+    grid = distinct(np.asarray(points, dtype=np.int64))
     # A change at the very end would make a row of zero length: it holds for no time.
     grid = grid[(grid >= start_ns) & (grid < end_ns)]
     if len(grid) == 0 or grid[0] != start_ns:

@@ -67,7 +67,7 @@ from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import CAUSE_CHARS, LogSource, MessageDecodeError, read_error
 from safety_audit.readers._types import IntegrityIssue, IntegrityKind, RawMessage, Signals
 from safety_audit.readers._usertypes import TypesArg, UserTypes, resolve_types
-from safety_audit.tables import Table
+from safety_audit.tables import Table, distinct
 
 __all__ = ["extract_signals"]
 
@@ -549,8 +549,8 @@ def _stamp_issues(topic: str, buf: _Buffer) -> list[IntegrityIssue]:
     if not repeats.size:
         return []
     when = log_ns[repeats]
-    distinct = int(np.unique(ordered[1:][same]).size)
-    detail = f"{repeats.size} of {n} {which} stamps repeat an earlier one ({distinct} values)"
+    values = int(distinct(ordered[1:][same]).size)
+    detail = f"{repeats.size} of {n} {which} stamps repeat an earlier one ({values} values)"
     return [
         IntegrityIssue(
             IntegrityKind.DUPLICATE,

@@ -31,6 +31,8 @@ import numpy.typing as npt
 from numpy.lib.stride_tricks import sliding_window_view
 from rosbags.typesys.store import Typestore
 
+from safety_audit.tables import distinct
+
 __all__ = ["Decoded", "Encoding", "MessageLayout", "gather_rows"]
 
 Encoding = Literal["cdr", "ros1"]
@@ -845,7 +847,7 @@ def _strings(
         if len(start) == 0:
             continue
         single = bool((length == length[0]).all())  # one length: no sort, no selection
-        for size in [int(length[0])] if single else np.unique(length).tolist():
+        for size in [int(length[0])] if single else distinct(length).tolist():
             chosen = np.arange(len(length)) if single else np.flatnonzero(length == size)
             if size == 0:
                 if target is not None:
@@ -860,9 +862,9 @@ def _strings(
                     target[which[index[chosen]]] = decoded
                 continue
             keys = np.ascontiguousarray(rows).view(np.dtype((np.void, size))).reshape(-1)
-            distinct, inverse = np.unique(keys, return_inverse=True)
-            words = np.empty(len(distinct), dtype=object)
-            words[:] = [_utf8(bytes(d.tobytes())) for d in distinct]
+            keyed, inverse = np.unique(keys, return_inverse=True)
+            words = np.empty(len(keyed), dtype=object)
+            words[:] = [_utf8(bytes(d.tobytes())) for d in keyed]
             if target is not None:
                 target[which[index[chosen]]] = words[inverse.reshape(-1)]
 

@@ -57,6 +57,7 @@ from safety_audit.readers._decode import (
     decompression_limit,
 )
 from safety_audit.readers._fastcdr import gather_rows
+from safety_audit.tables import distinct
 
 __all__ = [
     "NO_MESSAGES_START",
@@ -453,7 +454,7 @@ def _locate(
     header_len = _u32(u8, off)
     if bool((off + 8 + header_len > size).any()):
         raise Bag1Error("message header past its chunk")
-    lengths = np.unique(header_len).tolist()
+    lengths = distinct(header_len).tolist()
     for length in lengths:
         chosen = np.flatnonzero(header_len == length) if len(lengths) > 1 else None
         first = int(off[0] if chosen is None else off[chosen[0]])

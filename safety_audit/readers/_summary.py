@@ -39,6 +39,7 @@ import numpy.typing as npt
 from safety_audit.readers._bounded import CutError, FormatError, Op, read_at
 from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._source import LogSource
+from safety_audit.tables import distinct
 
 if TYPE_CHECKING:  # the bag readers are imported when a bag is open (they are, by then)
     from safety_audit.readers._ros1_scan import Bag1
@@ -260,7 +261,7 @@ def _sqlite_times(path: Path, topics: Mapping[int, tuple[str, str]]) -> dict[str
             log_ns = np.fromiter(stamps, dtype=np.int64, count=len(stamps))
             if log_ns.min() < 0:
                 raise _NoIndexError("a negative log time")
-            for topic_id in np.unique(tid).tolist():
+            for topic_id in distinct(tid).tolist():
                 if topic_id not in topics:
                     raise _NoIndexError("a row of no topic")  # the reader skips and records it
                 times.setdefault(topics[topic_id][0], []).append(log_ns[tid == topic_id])
