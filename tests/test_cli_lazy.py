@@ -265,7 +265,15 @@ def test_audit_json_loads_only_what_it_uses(tmp_path: Path, extra: list[str]) ->
 def test_an_mcap_audit_loads_no_rosbag_reader(tmp_path: Path) -> None:
     """The rosbag readers are the ROS bags' alone: an MCAP audit should not load them."""
     recording = PACKAGE.parents[1] / "sample_logs" / "zarco_nominal.mcap"
-    bags = ("rosbags.rosbag2", "rosbags.rosbag1", "apsw", "sqlite3", "importlib.metadata")
+    bags = (
+        "rosbags.rosbag2",
+        "rosbags.rosbag1",
+        "apsw",
+        "sqlite3",
+        "importlib.metadata",
+        "safety_audit.readers._ros1_scan",
+        "safety_audit.readers._ros1_plain",
+    )
     code = _AUDIT_PROBE.format(never=bags)
     args = ["audit", str(recording), "--json", str(tmp_path / "o.json"), "-q"]
     run = subprocess.run(

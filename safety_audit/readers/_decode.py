@@ -231,39 +231,48 @@ def decompress_bounded(method: str, data: bytes, size: int, *, partial: bool = F
     return out
 
 
-def decompress_into(method: str, data: bytes, out: memoryview) -> memoryview:
-    """Decompress one chunk into ``out``, which it must fill exactly (the size it declares).
+def decompress_into(method: str, data: bytes, out: memoryview, size: int) -> memoryview:
+    """Decompress one chunk of ``size`` declared bytes into the start of ``out``.
 
     `decompress_bounded` for a caller that holds the buffer already (a group of chunks read
     as one): a zstd chunk decompresses in place, with no copy of its output; the others are
-    decompressed by `decompress_bounded` and copied in.
+    decompressed by `decompress_bounded` and copied in. ``out`` must hold at least ``size + 1``
+    bytes: a zstd chunk that decompresses to more than it declares is told by the byte past
+    ``size`` (asking the decompressor for more after it has filled a buffer exactly does not
+    tell, when the chunk is cut short). That byte may be written; nothing past it is.
+
+    Returns:
+        ``out[:size]``, filled.
 
     Raises:
         CorruptChunkError: As `decompress_bounded`: unknown method, a size over the limit, a
-            corrupt stream, or output of another size than ``len(out)``.
+            corrupt stream, or output of another size than ``size``.
+        ValueError: ``out`` has no room for the byte past ``size``.
     """
-    size = len(out)
+    if len(out) <= size:
+        raise ValueError(f"decompress_into needs {size + 1} bytes of room, not {len(out)}")
     if method != "zstd":
-        out[:] = decompress_bounded(method, data, size)
-        return out
+        out[:size] = decompress_bounded(method, data, size)
+        return out[:size]
     if size > decompression_limit():
         raise limit_error(size, declared=True)
     reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
+    room = out[: size + 1]
     got = 0
     try:
-        while got < size:
-            filled = reader.readinto(out[got:])
+        while got <= size:
+            filled = reader.readinto(room[got:])
             if not filled:
                 break
             got += filled
-        extra = reader.read(1)
     except zstandard.ZstdError as err:
         raise CorruptChunkError(f"zstd: {one_line(err, CAUSE_CHARS)}") from None
-    if got != size or extra:
-        more = "more than " if extra else ""
-        msg = f"decompresses to {more}{got} bytes, not the {size} its record declares"
+    if got != size:
+        more = "more than " if got > size else ""
+        shown = size if got > size else got
+        msg = f"decompresses to {more}{shown} bytes, not the {size} its record declares"
         raise CorruptChunkError(msg)
-    return out
+    return out[:size]
 
 
 def decompress_unit(method: str, data: bytes) -> bytes:

@@ -44,11 +44,10 @@ from safety_audit.readers._fields import compile_path, header_stamp_ns, leaf
 from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._mcap_scan import ScanError, scan_chunks
 from safety_audit.readers._progress import Progress
-from safety_audit.readers._ros1_scan import Bag1Error, iter_groups, open_bag1
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityKind, RawMessage
 
-if TYPE_CHECKING:  # the bag readers (rosbags.rosbag2, apsw) load only for a bag
+if TYPE_CHECKING:  # the bag readers (rosbags.rosbag2, apsw, the ROS 1 scan) load only for a bag
     from safety_audit.readers._rosbag import BagSource
 
 __all__ = ["Request", "TopicRows", "file_log_times", "read_fast"]
@@ -392,14 +391,14 @@ def file_log_times(source: LogSource, topics: Collection[str]) -> dict[str, Int6
     if source.integrity or not topics:
         return {}
     wanted_topics = frozenset(topics)
-    try:
-        if isinstance(source, McapSource):
+    if isinstance(source, McapSource):
+        try:
             return _mcap_file_order(source, wanted_topics)
-        bag = _bag_source(source)
-        if bag is not None and bag.format == "ros1":
-            return _ros1_file_order(bag, wanted_topics)
-    except (ScanError, Bag1Error, OSError):
-        return {}
+        except (ScanError, OSError):
+            return {}
+    bag = _bag_source(source)
+    if bag is not None and bag.format == "ros1":
+        return _ros1_file_order(bag, wanted_topics)
     return {}
 
 
@@ -431,6 +430,17 @@ def _mcap_file_order(source: McapSource, topics: frozenset[str]) -> dict[str, In
 
 
 def _ros1_file_order(source: BagSource, topics: frozenset[str]) -> dict[str, Int64Array]:
+    from safety_audit.readers._ros1_scan import Bag1Error  # noqa: PLC0415
+
+    try:
+        return _ros1_file_order_of(source, topics)
+    except (Bag1Error, OSError):
+        return {}
+
+
+def _ros1_file_order_of(source: BagSource, topics: frozenset[str]) -> dict[str, Int64Array]:
+    from safety_audit.readers._ros1_scan import iter_groups, open_bag1  # noqa: PLC0415
+
     with source.path.open("rb") as stream:
         bag = source.ros1_index
         if bag is None:
@@ -667,6 +677,8 @@ def _read_ros2(
 def _read_ros1(
     source: BagSource, requests: Mapping[str, Request], progress: Progress
 ) -> dict[str, TopicRows]:
+    from safety_audit.readers._ros1_scan import Bag1Error, iter_groups, open_bag1  # noqa: PLC0415
+
     try:
         stream = source.path.open("rb")
     except OSError:

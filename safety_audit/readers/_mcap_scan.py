@@ -110,7 +110,8 @@ def _parse_chunk(
 
     Only what every reader of the library path reads the same way is accepted: stored, zstd
     and lz4 chunks that decompress to exactly the size they declare. With ``out``, the chunk
-    decompresses into the start of it (a group's buffer), and the part it filled is returned.
+    decompresses into the start of it (a group's buffer, which keeps a byte of room past the
+    chunk: see `decompress_into`), and the part it filled is returned.
     """
     try:
         if raw[0] != _OP_CHUNK:
@@ -137,10 +138,10 @@ def _parse_chunk(
         data: bytes | memoryview
         if out is None:
             data = decompress_bounded(compression, records, uncompressed)
-        elif uncompressed > len(out):
+        elif uncompressed >= len(out):  # the buffer keeps one byte past every chunk's end
             raise ScanError("chunk larger than its index says")
         else:
-            data = decompress_into(compression, records, out[:uncompressed])
+            data = decompress_into(compression, records, out, uncompressed)
     except ScanError:
         raise
     except CorruptChunkError as err:
@@ -399,7 +400,8 @@ def _prepared(
 def _decompress_group(
     raws: list[bytes], indexes: list[ChunkIndex], size: int
 ) -> tuple[U8Array, list[int]]:
-    """Decompress the chunks one after the other into one buffer of ``size`` bytes.
+    """Decompress the chunks one after the other into one buffer of ``size`` bytes (and one
+    byte of room past them, which `decompress_into` needs).
 
     A group of one chunk is that chunk's own bytes, not copied: a chunk as large as the
     decompression limit takes that much memory once.
@@ -409,7 +411,7 @@ def _decompress_group(
         if len(data) > size:
             raise ScanError("chunk larger than its index says")
         return np.frombuffer(data, dtype=np.uint8), [len(data)]
-    buffer = np.empty(size, dtype=np.uint8)
+    buffer = np.empty(size + 1, dtype=np.uint8)  # room for the byte past the last chunk
     view = buffer.data
     lengths: list[int] = []
     base = 0

@@ -304,9 +304,9 @@ def test_small_batches_set_aside_give_the_library_rows(
     """Groups of one chunk (batches of every size), small ones decoded together or not."""
     path = SAMPLE.parent / name
     monkeypatch.setattr(_fast, "_SMALL_BATCH", small)
-    scan, groups = _fast.scan_chunks, _fast.iter_groups
+    scan, groups = _fast.scan_chunks, _ros1_scan.iter_groups  # the ROS 1 scan loads on use
     monkeypatch.setattr(_fast, "scan_chunks", lambda s, c, w: scan(s, c, w, group_bytes=1))
-    monkeypatch.setattr(_fast, "iter_groups", lambda s, b, w: groups(s, b, w, group_bytes=1))
+    monkeypatch.setattr(_ros1_scan, "iter_groups", lambda s, b, w: groups(s, b, w, group_bytes=1))
     assert fast_topics(path, ZARCO) == ZARCO_TOPICS & {t for t, _ in _topics(path)}
     compare(path, ZARCO)
 
