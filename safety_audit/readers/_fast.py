@@ -39,7 +39,7 @@ from safety_audit.readers._decode import (
     TypeRegistry,
     ros2_msgtype,
 )
-from safety_audit.readers._fastcdr import Encoding, MessageLayout
+from safety_audit.readers._fastcdr import Encoding, MessageLayout, gather_rows
 from safety_audit.readers._fields import compile_path, header_stamp_ns, leaf
 from safety_audit.readers._mcap import McapSource
 from safety_audit.readers._mcap_scan import ScanError, scan_chunks
@@ -61,9 +61,14 @@ _SAMPLED_BATCHES = frozenset(2**i for i in range(64)) | {0}
 the layout is one per topic, so a few samples over the whole recording check it as well as
 two a batch did, at a fiftieth of the library decodes on an hour."""
 _SMALL_BATCH = 256
-"""Batches of fewer messages than this are decoded together with the next ones."""
+"""Batches of fewer messages than this are set aside and decoded together with the next ones."""
+_SET_ASIDE_BYTES = 256 << 10
+"""...and so are batches of messages all of one size, up to this many bytes (copied out in one
+numpy pass): a topic of small fixed-size messages (a heading, thruster commands) is decoded
+once a megabyte instead of once a group, and each decode costs about 0.2 ms however few
+messages it holds."""
 _SMALL_BATCH_BYTES = 1 << 20
-"""...as long as they (and those set aside) hold at most this many bytes."""
+"""Batches set aside are decoded once they hold more than this many bytes (and at the end)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,7 +157,6 @@ class _Topic:
         self.batches = 0
         self.rows = 0
         self.pending: list[tuple[npt.NDArray[np.uint8], Int64Array, Int64Array, int]] = []
-        self.pending_rows = 0
         self.pending_bytes = 0
         self.failed = False
         self.file_known = file_known and not ranked
@@ -168,22 +172,30 @@ class _Topic:
         """Decode one batch; return how many messages it held (0 once the topic failed).
 
         ``rank`` orders the batches of several sources (connections) of one topic: at equal log
-        times the library yields the lower rank first. A small batch (a topic with few messages
-        in this group) is copied aside and decoded with the next ones, in the same order: one
-        numpy pass for many small batches instead of one each.
+        times the library yields the lower rank first. A small batch (few messages of a topic in
+        this group, or few bytes of messages all of one size) is copied aside and decoded with
+        the next ones, in the same order: one numpy pass for many small batches instead of one
+        each.
         """
         n = len(starts)
         if self.failed or n == 0:
             return 0
-        if n < _SMALL_BATCH and int(sizes.sum()) <= _SMALL_BATCH_BYTES:
-            spans = zip(starts.tolist(), sizes.tolist(), strict=True)
-            payloads = [buf[a : a + z] for a, z in spans]
-            self.pending.append((np.concatenate(payloads), sizes, log_ns, rank))
-            self.pending_rows += n
-            self.pending_bytes += len(self.pending[-1][0])
-            if self.pending_rows >= _SMALL_BATCH or self.pending_bytes > _SMALL_BATCH_BYTES:
-                self._flush()
-            return 0 if self.failed else n
+        total = int(sizes.sum())
+        few = n < _SMALL_BATCH
+        if total <= _SMALL_BATCH_BYTES and (few or total <= _SET_ASIDE_BYTES):
+            if few:
+                spans = zip(starts.tolist(), sizes.tolist(), strict=True)
+                payload = np.concatenate([buf[a : a + z] for a, z in spans])
+            elif bool((sizes == sizes[0]).all()):
+                payload = gather_rows(buf, starts, int(sizes[0])).reshape(-1)
+            else:
+                payload = None
+            if payload is not None:
+                self.pending.append((payload, sizes, log_ns, rank))
+                self.pending_bytes += total
+                if self.pending_bytes > _SMALL_BATCH_BYTES:
+                    self._flush()
+                return 0 if self.failed else n
         self._flush()
         return self._decode(buf, starts, sizes, log_ns, rank)
 
@@ -192,7 +204,7 @@ class _Topic:
         if not self.pending:
             return
         pieces, self.pending = self.pending, []
-        self.pending_rows = self.pending_bytes = 0
+        self.pending_bytes = 0
         buf = np.concatenate([p[0] for p in pieces])
         sizes = np.concatenate([p[1] for p in pieces]).astype(np.int64)
         starts = np.zeros(len(sizes), dtype=np.int64)

@@ -400,11 +400,11 @@ def _prepared(
 def _decompress_group(
     raws: list[bytes], indexes: list[ChunkIndex], size: int
 ) -> tuple[U8Array, list[int]]:
-    """Decompress the chunks one after the other into one buffer of ``size`` bytes (and one
-    byte of room past them, which `decompress_into` needs).
+    """Decompress the chunks one after the other into one buffer of ``size`` bytes.
 
-    A group of one chunk is that chunk's own bytes, not copied: a chunk as large as the
-    decompression limit takes that much memory once.
+    The buffer keeps one byte of room past them, which `decompress_into` needs. A group of
+    one chunk is that chunk's own bytes, not copied: a chunk as large as the decompression
+    limit takes that much memory once.
     """
     if len(raws) == 1:
         data, _ = _parse_chunk(raws[0], indexes[0])

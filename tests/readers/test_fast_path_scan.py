@@ -297,13 +297,18 @@ def test_ros1_reader_that_stops_early_leaves_no_thread() -> None:
 
 
 @pytest.mark.parametrize("small", [1, 7, 256, 1 << 30])
+@pytest.mark.parametrize(("aside", "flush"), [(0, 1 << 20), (256 << 10, 1 << 20), (1 << 30, 1500)])
 @pytest.mark.parametrize("name", [SAMPLE.name, BAG.name])
 def test_small_batches_set_aside_give_the_library_rows(
-    monkeypatch: pytest.MonkeyPatch, small: int, name: str
+    monkeypatch: pytest.MonkeyPatch, small: int, aside: int, flush: int, name: str
 ) -> None:
-    """Groups of one chunk (batches of every size), small ones decoded together or not."""
+    """Groups of one chunk (batches of every size), small ones decoded together or not: few
+    messages, or messages of one size up to ``aside`` bytes, decoded once more than ``flush``
+    bytes are set aside."""
     path = SAMPLE.parent / name
     monkeypatch.setattr(_fast, "_SMALL_BATCH", small)
+    monkeypatch.setattr(_fast, "_SET_ASIDE_BYTES", aside)
+    monkeypatch.setattr(_fast, "_SMALL_BATCH_BYTES", flush)
     scan, groups = _fast.scan_chunks, _ros1_scan.iter_groups  # the ROS 1 scan loads on use
     monkeypatch.setattr(_fast, "scan_chunks", lambda s, c, w: scan(s, c, w, group_bytes=1))
     monkeypatch.setattr(_ros1_scan, "iter_groups", lambda s, b, w: groups(s, b, w, group_bytes=1))
