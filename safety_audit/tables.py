@@ -10,7 +10,7 @@ wants, and `safety_audit.frames` builds every result's frame from these.
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -19,6 +19,8 @@ if TYPE_CHECKING:  # annotations only: a table never loads pandas unless asked f
     import pandas as pd
 
 __all__ = ["Table", "as_numbers", "distinct"]
+
+_Int = TypeVar("_Int", bound=np.integer[Any])
 
 Column = npt.NDArray[Any]
 """One column: float64, int64, bool or object (text) values, one per row."""
@@ -124,7 +126,7 @@ class Table:
         )
 
 
-def distinct(values: npt.NDArray[np.integer[Any]]) -> npt.NDArray[np.integer[Any]]:
+def distinct(values: npt.NDArray[_Int]) -> npt.NDArray[_Int]:
     """The distinct values of an integer array, ascending: ``np.unique(values)``.
 
     Without ``np.unique``'s look for a masked array, which loads ``numpy.ma`` on its first call

@@ -20,7 +20,6 @@ import heapq
 import itertools
 import os
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -33,6 +32,7 @@ from mcap.summary import Summary
 
 from safety_audit.errors import one_line
 from safety_audit.readers._bounded import CutError, read_at
+from safety_audit.readers._crc import crc32
 from safety_audit.readers._decode import (
     CHUNK_SLACK,
     MAX_CHUNK_BYTES,
@@ -302,7 +302,7 @@ class McapSource(LogSource):
             section = self._read(start, footer_at - start)
             if footer.summary_crc != 0:
                 covered = section + self._read(footer_at, _FOOTER_RECORD - 4)
-                if zlib.crc32(covered) != footer.summary_crc:
+                if crc32(covered) != footer.summary_crc:
                     raise _BadRecordError("the summary's CRC does not match its contents")
             summary = _summary_of(section)
         except (CutError, _BadRecordError) as err:
@@ -370,7 +370,7 @@ class McapSource(LogSource):
             )
         except CorruptChunkError as err:
             raise _BadRecordError(str(err)) from None
-        if not partial and chunk.crc != 0 and zlib.crc32(data) != chunk.crc:
+        if not partial and chunk.crc != 0 and crc32(data) != chunk.crc:
             raise _BadRecordError("its CRC does not match its contents")
         return _inner_records(data, partial=partial)
 
@@ -540,7 +540,7 @@ class McapSource(LogSource):
             return
         crc = 0
         for at in range(0, pos, _CRC_BLOCK):
-            crc = zlib.crc32(self._read(at, min(_CRC_BLOCK, pos - at)), crc)
+            crc = crc32(self._read(at, min(_CRC_BLOCK, pos - at)), crc)
         if crc != expected:
             detail = (
                 "the data section's CRC does not match its contents: bytes before byte "

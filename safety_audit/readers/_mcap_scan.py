@@ -18,7 +18,6 @@ failing decompression, a record that runs past its chunk, a log time past 2**63)
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Generator, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import closing
@@ -33,6 +32,7 @@ import numpy.typing as npt
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Schema
 
+from safety_audit.readers._crc import crc32
 from safety_audit.readers._decode import (
     CorruptChunkError,
     decompress_bounded,
@@ -148,7 +148,7 @@ def _parse_chunk(
         raise ScanError(f"chunk at {index.chunk_start_offset}: {err}") from None
     except Exception as err:  # struct, slicing and text errors of a damaged record
         raise ScanError(f"chunk at {index.chunk_start_offset}: {err}") from None
-    if crc != 0 and zlib.crc32(data) != crc:
+    if crc != 0 and crc32(data) != crc:
         raise ScanError("chunk CRC mismatch")
     return data, _RECORD_HEAD + length
 
@@ -348,7 +348,7 @@ def _loaded(
 
     The file is read here, on the caller's thread. The decompression, the CRCs and the
     message-index checks of the next group (:func:`_prepared`) run on one worker thread while
-    the caller decodes this one: zstd, lz4 and zlib release the GIL, numpy does in its larger
+    the caller decodes this one: zstd, lz4 and the CRC release the GIL, numpy does in its larger
     copies, and each chunk is indexed while it is still in cache. That holds as long as both
     groups together fit in one unit of :func:`decompression_limit` (the worker runs in a copy
     of the caller's context, where that budget is set); larger groups are read one after the
