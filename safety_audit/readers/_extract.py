@@ -377,11 +377,14 @@ def _extract(
         states.setdefault(topic, _Topic([])).buffers.append(_Buffer(plan, declared[1]))
 
     clocks: dict[str, _Clock] = {}
-    _refuse_undefined(source, states)
     if states:
         total = sum(present[topic][1] for topic in states)
         with Progress(total, f"reading {source.path.name}", progress) as bar:
+            # The fast read first: an MCAP file's first chunks decompress while it builds the
+            # decoders, which the refusal of an undefined type builds too (it then finds them
+            # built). The library reads nothing before that refusal.
             done = read_fast(source, _requests(states), bar) if fast else {}
+            _refuse_undefined(source, states)
             for topic, rows in done.items():
                 clocks[topic] = _fast_clock(rows)
                 state = states[topic]

@@ -25,7 +25,7 @@ without ``metadata.yaml``: the library path reads it from its storage files.
 from __future__ import annotations
 
 import struct
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -42,7 +42,7 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._fastcdr import Encoding, MessageLayout, gather_rows
 from safety_audit.readers._fields import compile_path, header_stamp_ns, leaf
 from safety_audit.readers._mcap import McapSource
-from safety_audit.readers._mcap_scan import ScanError, scan_chunks
+from safety_audit.readers._mcap_scan import ChunkGroup, ScanError, scan_chunks
 from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityKind, RawMessage
@@ -427,18 +427,28 @@ def _mcap_file_order(source: McapSource, topics: frozenset[str]) -> dict[str, In
                 by_topic.setdefault(summary.channels[cid].topic, []).append(cid)
         parts: dict[str, list[Int64Array]] = {topic: [] for topic in by_topic}
         wanted = frozenset(cid for cids in by_topic.values() for cid in cids)
-        for group in scan_chunks(stream, summary.chunk_indexes, wanted):
-            for topic, cids in by_topic.items():
-                found = [group.rows[cid] for cid in cids if cid in group.rows]
-                if len(found) == 1:
-                    parts[topic].append(found[0].log_ns)
-                elif found:  # several channels: back to file order
-                    log_ns, chunks, records = (
-                        np.concatenate([getattr(r, a) for r in found])
-                        for a in ("log_ns", "chunk_offsets", "record_offsets")
-                    )
-                    parts[topic].append(log_ns[np.lexsort((records, chunks))])
+        with scan_chunks(stream, summary.chunk_indexes, wanted) as groups:
+            _file_order_of(groups, by_topic, parts)
     return {t: np.concatenate(p) if p else np.empty(0, np.int64) for t, p in parts.items()}
+
+
+def _file_order_of(
+    groups: Iterable[ChunkGroup],
+    by_topic: Mapping[str, list[int]],
+    parts: Mapping[str, list[Int64Array]],
+) -> None:
+    """Each topic's log times of each group, in file order."""
+    for group in groups:
+        for topic, cids in by_topic.items():
+            found = [group.rows[cid] for cid in cids if cid in group.rows]
+            if len(found) == 1:
+                parts[topic].append(found[0].log_ns)
+            elif found:  # several channels: back to file order
+                log_ns, chunks, records = (
+                    np.concatenate([getattr(r, a) for r in found])
+                    for a in ("log_ns", "chunk_offsets", "record_offsets")
+                )
+                parts[topic].append(log_ns[np.lexsort((records, chunks))])
 
 
 def _ros1_file_order(source: BagSource, topics: frozenset[str]) -> dict[str, Int64Array]:
@@ -568,39 +578,21 @@ def _read_mcap(
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
         limit = _row_limit(path)
         topics: dict[str, _Topic] = {}
-        for topic, channels in by_topic.items():
-            expected = min(sum(counts.get(c.id, 0) for c in channels), limit)
-            state = _mcap_topic(
-                registry, topic, channels, summary.schemas, requests[topic], expected
-            )
-            if state is not None:
-                topics[topic] = state
-        if not topics:
-            return {}
         wanted = frozenset(ch.id for chs in by_topic.values() for ch in chs)
         try:
-            for group in scan_chunks(stream, summary.chunk_indexes, wanted):
-                for topic, state in topics.items():
-                    parts = [group.rows[c.id] for c in by_topic[topic] if c.id in group.rows]
-                    if not parts:
-                        continue
-                    if len(parts) == 1:
-                        rows = parts[0]
-                        batch = (rows.starts, rows.sizes, rows.log_ns)
-                    else:  # several channels: back to file order
-                        joined = [
-                            np.concatenate([getattr(r, a) for r in parts])
-                            for a in (
-                                "starts",
-                                "sizes",
-                                "log_ns",
-                                "chunk_offsets",
-                                "record_offsets",
-                            )
-                        ]
-                        order = np.lexsort((joined[4], joined[3]))
-                        batch = (joined[0][order], joined[1][order], joined[2][order])
-                    progress.advance(state.add(group.buffer, *batch))
+            # The first groups decompress while the decoders are built (the message definitions
+            # parsed, the types generated and the layouts compiled: 30 ms for the Zarco types).
+            with scan_chunks(stream, summary.chunk_indexes, wanted) as groups:
+                for topic, channels in by_topic.items():
+                    expected = min(sum(counts.get(c.id, 0) for c in channels), limit)
+                    state = _mcap_topic(
+                        registry, topic, channels, summary.schemas, requests[topic], expected
+                    )
+                    if state is not None:
+                        topics[topic] = state
+                if not topics:
+                    return {}
+                _decode_groups(groups, topics, by_topic, progress)
         except (ScanError, OSError):
             return {}
     out: dict[str, TopicRows] = {}
@@ -609,6 +601,37 @@ def _read_mcap(
         if rows_or_none is not None:
             out[topic] = rows_or_none
     return out
+
+
+def _decode_groups(
+    groups: Iterable[ChunkGroup],
+    topics: Mapping[str, _Topic],
+    by_topic: Mapping[str, list[Channel]],
+    progress: Progress,
+) -> None:
+    """Decode each topic's messages of each group, in file order."""
+    for group in groups:
+        for topic, state in topics.items():
+            parts = [group.rows[c.id] for c in by_topic[topic] if c.id in group.rows]
+            if not parts:
+                continue
+            if len(parts) == 1:
+                rows = parts[0]
+                batch = (rows.starts, rows.sizes, rows.log_ns)
+            else:  # several channels: back to file order
+                joined = [
+                    np.concatenate([getattr(r, a) for r in parts])
+                    for a in (
+                        "starts",
+                        "sizes",
+                        "log_ns",
+                        "chunk_offsets",
+                        "record_offsets",
+                    )
+                ]
+                order = np.lexsort((joined[4], joined[3]))
+                batch = (joined[0][order], joined[1][order], joined[2][order])
+            progress.advance(state.add(group.buffer, *batch))
 
 
 # --- ROS 2 (sqlite3) ----------------------------------------------------------------------------

@@ -18,9 +18,9 @@ failing decompression, a record that runs past its chunk, a log time past 2**63)
 from __future__ import annotations
 
 import struct
-from collections.abc import Generator, Iterator, Mapping, Sequence
+from collections import deque
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from contextlib import closing
 from contextvars import copy_context
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -41,7 +41,7 @@ from safety_audit.readers._decode import (
 )
 from safety_audit.readers._fastcdr import gather_rows
 
-__all__ = ["ChannelRows", "ChunkGroup", "ScanError", "scan_chunks"]
+__all__ = ["ChannelRows", "ChunkGroup", "ChunkScan", "ScanError", "scan_chunks"]
 
 Int64Array = npt.NDArray[np.int64]
 U8Array = npt.NDArray[np.uint8]
@@ -54,10 +54,14 @@ _OP_MESSAGE_INDEX = 0x07
 _RECORD_HEAD = 9  # opcode and uint64 length
 _MESSAGE_FIXED = 22  # channel id, sequence, log time, publish time
 _GROUP_BYTES = 8 << 20
-"""Decompressed bytes per group; two are in flight (one decoding, the next decompressing).
-Each group costs every wanted topic one vectorised decode: 8 MiB takes the 1-hour benchmark
-mission's main thread from 0.54 s to 0.37 s of CPU (against 4 MiB), for 20 MB more peak memory
-(16 MiB: 0.30 s, for 35 MB more)."""
+"""Decompressed bytes per group. Each group costs every wanted topic one vectorised decode:
+8 MiB took the 1-hour benchmark mission's main thread from 0.54 s to 0.37 s of CPU (against
+4 MiB), for 20 MB more peak memory (16 MiB: 0.30 s, for 35 MB more)."""
+_READ_AHEAD = 4
+"""Groups the worker may have decompressed (or be decompressing) beyond the one the caller
+decodes: it keeps working while the caller builds its decoders, and while the caller takes
+longer over a group than it does. At most 32 MiB more than one group ahead, early in the read,
+when the decoded signals are still small: the 1-hour mission's peak stays where it was."""
 _EMPTY_RUN = 1024
 """Consecutive empty records past which a chunk is taken as damage (zeroed or forged data)."""
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
@@ -294,15 +298,16 @@ def scan_chunks(
     chunk_indexes: Sequence[ChunkIndex],
     wanted: frozenset[int],
     group_bytes: int = _GROUP_BYTES,
-) -> Iterator[ChunkGroup]:
-    """Yield the wanted channels' messages, a group of decompressed chunks at a time.
+) -> ChunkScan:
+    """The wanted channels' messages, a group of decompressed chunks at a time.
 
     Reads the chunks whose index lists a wanted channel (the ones the library reads), in file
-    order, so each channel's rows come out in file order too. The next group is decompressed
-    and indexed on a second thread while this one is decoded (see :func:`_loaded`).
+    order, so each channel's rows come out in file order too. The groups are decompressed and
+    indexed on a second thread, ahead of the caller (see `ChunkScan`).
 
     Raises:
-        ScanError: Some chunk cannot be scanned safely (raised before its group is yielded).
+        ScanError: Some chunk cannot be scanned safely: a chunk index, here; a chunk, when
+            its group is asked for (before it is given).
     """
     chosen: list[ChunkIndex] = []
     limit = decompression_limit()
@@ -328,8 +333,7 @@ def scan_chunks(
             planned, planned_bytes = [], 0
     if planned:
         groups.append((planned, planned_bytes))
-    with closing(_loaded(stream, groups, wanted)) as loaded:
-        yield from loaded
+    return ChunkScan(stream, groups, wanted)
 
 
 def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
@@ -341,42 +345,97 @@ def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
     return raw
 
 
-def _loaded(
-    stream: BinaryIO, groups: Sequence[tuple[list[ChunkIndex], int]], wanted: frozenset[int]
-) -> Generator[ChunkGroup, None, None]:
-    """Each group of chunks read and decompressed, in order, one group ahead.
+class ChunkScan:
+    """Groups of chunks read and decompressed in order, on a worker thread, ahead of the caller.
 
-    The file is read here, on the caller's thread. The decompression, the CRCs and the
-    message-index checks of the next group (:func:`_prepared`) run on one worker thread while
-    the caller decodes this one: zstd, lz4 and the CRC release the GIL, numpy does in its larger
-    copies, and each chunk is indexed while it is still in cache. That holds as long as both
-    groups together fit in one unit of :func:`decompression_limit` (the worker runs in a copy
-    of the caller's context, where that budget is set); larger groups are read one after the
-    other, as without the worker.
+    An iterator of `ChunkGroup`, and a context manager: the worker starts at `start` (or on
+    entering a ``with`` block, or at the first ``next``), so a caller can prepare its decoding
+    while the first groups decompress, and it stops at `close` (on leaving the block, at the
+    end, or at the first error).
+
+    The file is read on the caller's thread. The decompression, the CRCs and the message-index
+    checks of each group (:func:`_prepared`) run on one worker thread while the caller decodes
+    the groups before it: zstd, lz4 and the CRC release the GIL, numpy does in its larger
+    copies, and each chunk is indexed while it is still in cache. The worker keeps up to
+    ``_READ_AHEAD`` groups ahead, as long as those and the group the caller holds fit in one
+    unit of :func:`decompression_limit` (it runs in a copy of the caller's context, where that
+    budget is set); a group that does not fit beside the others is read once the caller is done
+    with them.
     """
-    if not groups:
-        return
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks") as pool:
 
-        def start(indexes: list[ChunkIndex], size: int) -> Future[ChunkGroup]:
-            raws = [_read_raw(stream, index) for index in indexes]
-            return pool.submit(copy_context().run, _prepared, raws, indexes, size, wanted)
+    def __init__(
+        self,
+        stream: BinaryIO,
+        groups: Sequence[tuple[list[ChunkIndex], int]],
+        wanted: frozenset[int],
+    ) -> None:
+        self._stream = stream
+        self._groups = groups
+        self._wanted = wanted
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: deque[tuple[Future[ChunkGroup], int]] = deque()
+        self._next = 0  # the next group to submit
+        self._held = 0  # bytes of the group the caller was last given
+        self._done = not groups
 
-        limit = decompression_limit()
-        pending = start(*groups[0])
+    def start(self) -> ChunkScan:
+        """Start the worker on the first groups (again: nothing)."""
+        if self._pool is None and not self._done:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks")
+            self._submit()
+        return self
+
+    def __enter__(self) -> ChunkScan:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __iter__(self) -> ChunkScan:
+        return self
+
+    def __next__(self) -> ChunkGroup:
+        self.start()
+        self._held = 0  # the caller is done with the group it was given last
+        if self._pool is not None:
+            self._submit()  # a group that waited for room
+        if not self._pending:
+            self.close()
+            raise StopIteration
+        future, size = self._pending.popleft()
         try:
-            for at, (_, size) in enumerate(groups):
-                group = pending.result()
-                following = groups[at + 1] if at + 1 < len(groups) else None
-                ahead = following is not None and size + following[1] <= limit
-                if following is not None and ahead:
-                    pending = start(*following)
-                yield group
-                del group
-                if following is not None and not ahead:
-                    pending = start(*following)
-        finally:
-            pending.cancel()
+            group = future.result()
+            self._held = size
+            self._submit()
+        except BaseException:
+            self.close()
+            raise
+        return group
+
+    def close(self) -> None:
+        """Stop the worker: groups not started are dropped, the one it is on is waited for."""
+        self._done = True
+        for future, _ in self._pending:
+            future.cancel()
+        self._pending.clear()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def _submit(self) -> None:
+        """Read and hand the worker the next groups, as far ahead as they may go."""
+        assert self._pool is not None
+        limit = decompression_limit()
+        while self._next < len(self._groups) and len(self._pending) < _READ_AHEAD:
+            indexes, size = self._groups[self._next]
+            in_flight = self._held + sum(z for _, z in self._pending)
+            if in_flight and in_flight + size > limit:
+                break  # after the caller is done with what it holds
+            raws = [_read_raw(self._stream, index) for index in indexes]
+            work = copy_context().run
+            future = self._pool.submit(work, _prepared, raws, indexes, size, self._wanted)
+            self._pending.append((future, size))
+            self._next += 1
 
 
 def _prepared(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -134,6 +135,53 @@ def test_a_reader_that_stops_early_leaves_no_thread() -> None:
         assert any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
         groups.close()
     assert not any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
+
+
+def test_the_read_ahead_starts_on_entering_and_stays_bounded(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Entering the ``with`` block sets the worker going before any group is asked for (the
+    caller builds its decoders meanwhile), and it goes no further than ``_READ_AHEAD``."""
+    summary = _summary(SAMPLE)
+    assert len(summary.chunk_indexes) > _mcap_scan._READ_AHEAD
+    done: list[int] = []
+    prepared = _mcap_scan._prepared
+
+    def spy(*args):  # type: ignore[no-untyped-def]
+        group = prepared(*args)
+        done.append(1)
+        return group
+
+    monkeypatch.setattr(_mcap_scan, "_prepared", spy)
+    with SAMPLE.open("rb") as stream:
+        scan = scan_chunks(stream, summary.chunk_indexes, frozenset(summary.channels), 1)
+        with scan as groups:
+            deadline = time.monotonic() + 10
+            while len(done) < _mcap_scan._READ_AHEAD and time.monotonic() < deadline:
+                time.sleep(0.01)
+            time.sleep(0.1)  # room for a worker that would go further
+            assert len(done) == _mcap_scan._READ_AHEAD
+            first = next(groups)
+            assert first.rows
+    assert not any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
+
+
+def test_groups_that_cannot_sit_side_by_side_are_all_read(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Under a limit that holds one group but not two, each group is read once the caller is
+    done with the one before: every message still comes, as without the limit."""
+    summary = _summary(SAMPLE)
+    free = _scan(SAMPLE, group_bytes=1)
+    largest = max(c.uncompressed_size for c in summary.chunk_indexes)
+    monkeypatch.setattr(_mcap_scan, "decompression_limit", lambda: largest * 3 // 2)
+    tight = _scan(SAMPLE, group_bytes=1)
+    assert len(tight) == len(free) == len(summary.chunk_indexes)
+    a, b = _joined(free), _joined(tight)
+    assert a.keys() == b.keys()
+    for cid in a:
+        for x, y in zip(a[cid], b[cid], strict=True):
+            assert np.array_equal(x, y)
 
 
 def test_a_damaged_chunk_past_the_first_group_is_a_scan_error(tmp_path: Path) -> None:
