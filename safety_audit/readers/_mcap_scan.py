@@ -224,72 +224,104 @@ def _walk(data: bytes | memoryview, start: int, stop: int) -> None:
         raise ScanError("chunk records do not line up with the message index")
 
 
-def _index_chunk(
-    data: bytes | memoryview, entries: Mapping[int, npt.NDArray[np.void]], wanted: frozenset[int]
-) -> dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array]]:
-    """Check the message index tiles the chunk; return the wanted channels' rows.
+def _index_group(
+    data: bytes | memoryview,
+    chunks: Sequence[tuple[int, int, Mapping[int, npt.NDArray[np.void]]]],
+    wanted: frozenset[int],
+) -> dict[int, tuple[Int64Array, Int64Array, Int64Array, Int64Array, Int64Array]]:
+    """Check that each chunk's message index tiles it; return the wanted channels' rows.
 
-    Rows are (record offsets, payload offsets, payload sizes, log times), chunk-relative.
+    Args:
+        data: The chunks' records, back to back.
+        chunks: Per chunk, in order: where it starts in ``data``, its length, and its
+            channels' message index entries.
+        wanted: The channels whose rows to return.
+
+    Returns:
+        Per wanted channel, its rows in the order the chunks and their indexes list them:
+        (chunk numbers, record offsets in their chunk, payload offsets in ``data``, payload
+        sizes, log times). Every chunk is checked as on its own, in one pass over the group.
+
+    Raises:
+        ScanError: An entry that is not a message record of its channel inside its chunk,
+            records that overlap, a message record no entry lists, or other records the
+            library's walk of a chunk would refuse.
     """
     u8 = np.frombuffer(data, dtype=np.uint8)
-    size = len(data)
-    spans: list[tuple[int, int, int]] = []  # channel, first, stop in the concatenation
+    spans: list[tuple[int, int, int]] = []  # chunk, channel, entries
     pieces: list[npt.NDArray[np.uint64]] = []
-    at = 0
-    for cid, found in entries.items():
-        if len(found):
-            pieces.append(found["offset"])
-            spans.append((cid, at, at + len(found)))
-            at += len(found)
+    for c, (_, _, entries) in enumerate(chunks):
+        for cid, found in entries.items():
+            if len(found):
+                pieces.append(found["offset"])
+                spans.append((c, cid, len(found)))
     if not pieces:
-        _walk(data, 0, size)
+        for start, chunk_length, _ in chunks:
+            _walk(data, start, start + chunk_length)
         return {}
     raw_offsets = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
-    if int(raw_offsets.max()) > size - _RECORD_HEAD - _MESSAGE_FIXED:
+    counts = [k for _, _, k in spans]
+    chunk = np.repeat(np.array([c for c, _, _ in spans], dtype=np.int64), counts)
+    lengths = np.array([chunk_length for _, chunk_length, _ in chunks], dtype=np.int64)
+    bases = np.array([start for start, _, _ in chunks], dtype=np.int64)
+    size = lengths[chunk]  # each entry's chunk length
+    if int(raw_offsets.max()) >= 1 << 62:
         raise ScanError("message index offset past the chunk")
-    off = raw_offsets.astype(np.int64)
+    rel = raw_offsets.astype(np.int64)
+    if (rel > size - _RECORD_HEAD - _MESSAGE_FIXED).any():
+        raise ScanError("message index offset past the chunk")
+    off = rel + bases[chunk]
     head = gather_rows(u8, off, _RECORD_HEAD + _MESSAGE_FIXED).reshape(-1).view(_MESSAGE_HEAD)
     if (head["opcode"] != _OP_MESSAGE).any():
         raise ScanError("message index points at a non-message record")
     declared = head["length"]
-    if (declared < _MESSAGE_FIXED).any() or (declared > (size - _RECORD_HEAD) - off).any():
+    if int(declared.max()) >= 1 << 62 or (declared < _MESSAGE_FIXED).any():
         raise ScanError("message record of impossible length")
     length: Int64Array = declared.astype(np.int64)
-    channel = head["channel"]
-    log_raw = head["log_time"]
+    if (length > (size - _RECORD_HEAD) - rel).any():
+        raise ScanError("message record of impossible length")
     # Each record's channel against the one its index entry lists, and the wanted channels'
-    # log times, each in one pass over the chunk rather than one per channel.
-    counts = [stop - first for _, first, stop in spans]
-    listed = np.repeat(np.array([cid for cid, _, _ in spans], dtype=np.int64), counts)
-    if (channel != listed).any():
+    # log times, each in one pass over the group rather than one per chunk and channel.
+    listed = np.repeat(np.array([cid for _, cid, _ in spans], dtype=np.int64), counts)
+    if (head["channel"] != listed).any():
         raise ScanError("message record of another channel")
-    kept = np.repeat(np.array([cid in wanted for cid, _, _ in spans], dtype=np.bool_), counts)
+    kept = np.repeat(np.array([cid in wanted for _, cid, _ in spans], dtype=np.bool_), counts)
+    log_raw = head["log_time"]
     if ((log_raw >= np.uint64(1 << 63)) & kept).any():
         raise ScanError("log time beyond int64")
     payload = off + (_RECORD_HEAD + _MESSAGE_FIXED)
     sizes = length - _MESSAGE_FIXED
     log_ns = log_raw.astype(np.int64)  # wrapped only on channels not kept, never returned
-    rows = {
-        cid: (off[first:stop], payload[first:stop], sizes[first:stop], log_ns[first:stop])
-        for cid, first, stop in spans
-        if cid in wanted
-    }
+    rows = {}
+    for cid in sorted({cid for _, cid, _ in spans} & wanted):
+        at = np.flatnonzero(listed == cid)
+        rows[cid] = (chunk[at], rel[at], payload[at], sizes[at], log_ns[at])
     # The records in the order of their starts: they are disjoint exactly when each ends at
     # most where the next starts (every length is positive, so a start listed twice overlaps).
-    # One sort, and none when the index lists the records in file order (the usual case).
+    # A record ends inside its chunk, and the chunks lie in order, so one sort of the group
+    # orders each chunk's records (none when the index lists them in file order).
     if len(off) > 1 and bool((off[1:] < off[:-1]).any()):
         order = np.argsort(off, kind="stable")
-        every = off[order]
-        ends = every + _RECORD_HEAD + length[order]
+        every, within, ends = off[order], chunk[order], off[order] + _RECORD_HEAD + length[order]
     else:
-        every = off
-        ends = off + _RECORD_HEAD + length
+        every, within, ends = off, chunk, off + _RECORD_HEAD + length
     if (ends[:-1] > every[1:]).any():
         raise ScanError("message records overlap")
-    _walk(data, 0, int(every[0]))
-    for i in np.flatnonzero(ends[:-1] != every[1:]).tolist():
-        _walk(data, int(ends[i]), int(every[i + 1]))
-    _walk(data, int(ends[-1]), size)
+    # The other records: before each chunk's first message, between messages, after its last.
+    first = np.flatnonzero(np.concatenate([[True], within[1:] != within[:-1]]))
+    last = np.concatenate([first[1:] - 1, [len(every) - 1]])
+    runs = zip(first.tolist(), last.tolist(), strict=True)
+    with_messages = dict(zip(within[first].tolist(), runs, strict=True))
+    for c, (start, chunk_length, _) in enumerate(chunks):
+        run = with_messages.get(c)
+        if run is None:
+            _walk(data, start, start + chunk_length)
+            continue
+        a, b = run
+        _walk(data, start, int(every[a]))
+        for i in (a + np.flatnonzero(ends[a:b] != every[a + 1 : b + 1])).tolist():
+            _walk(data, int(ends[i]), int(every[i + 1]))
+        _walk(data, int(ends[b]), start + chunk_length)
     return rows
 
 
@@ -489,18 +521,15 @@ def _read_group(
     wanted: frozenset[int],
 ) -> ChunkGroup:
     """Find the wanted channels' messages in a group's decompressed chunks."""
-    view = buffer.data
-    parts: dict[int, list[tuple[Int64Array, ...]]] = {}
+    chunks = []
     base = 0
     for index, raw, length in zip(indexes, raws, lengths, strict=True):
-        data = view[base : base + length]
-        rows = _index_chunk(data, _message_indexes(raw, index), wanted)
-        for cid, (off, start, size, log_ns) in rows.items():
-            chunk_offsets = np.full(len(off), index.chunk_start_offset, dtype=np.int64)
-            parts.setdefault(cid, []).append((start + base, size, log_ns, chunk_offsets, off))
+        chunks.append((base, length, _message_indexes(raw, index)))
         base += length
+    starts = np.array([index.chunk_start_offset for index in indexes], dtype=np.int64)
     group = ChunkGroup(buffer)
-    for cid, pieces in parts.items():
-        columns = [np.concatenate(c) if len(c) > 1 else c[0] for c in zip(*pieces, strict=True)]
-        group.rows[cid] = ChannelRows(*columns)
+    for cid, (chunk, rel, payload, sizes, log_ns) in _index_group(
+        buffer.data, chunks, wanted
+    ).items():
+        group.rows[cid] = ChannelRows(payload, sizes, log_ns, starts[chunk], rel)
     return group
