@@ -217,9 +217,9 @@ def _thin(track: _Track, start_ns: int) -> TrackView:
         signal=track.signal,
         topic=track.topic,
         kind=track.kind,
-        t_s=tuple(float(v) for v in np.round(times, 3)),
-        east_m=tuple(float(v) for v in np.round(east, 3)),
-        north_m=tuple(float(v) for v in np.round(north, 3)),
+        t_s=tuple(np.round(times, 3).tolist()),
+        east_m=tuple(np.round(east, 3).tolist()),
+        north_m=tuple(np.round(north, 3).tolist()),
     )
 
 
