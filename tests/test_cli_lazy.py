@@ -206,6 +206,7 @@ def test_the_version_is_the_installed_distributions() -> None:
 AUDIT_JSON_NEVER = (
     "pandas",
     "numpy.ma",
+    "importlib.resources",
     "matplotlib",
     "jinja2",
     "pyarrow",

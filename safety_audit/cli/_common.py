@@ -174,9 +174,7 @@ def shipped_profile_names() -> tuple[str, ...]:
     Listed here from the package's ``profiles`` folder, so that a command's ``--help`` does not
     import the profile package (its YAML reader and validators: most of the help's start-up).
     """
-    from importlib import resources  # noqa: PLC0415 - not for the group's --help
-
-    folder = resources.files("safety_audit") / "profiles"
+    folder = Path(__file__).resolve().parents[1] / "profiles"
     return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
 
 

@@ -20,7 +20,7 @@ HTML, PDF, fleet, tuning or replay pages.
 from __future__ import annotations
 
 import importlib
-from importlib import resources
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # what mypy and IDEs see; at run time __getattr__ imports each on first use
@@ -210,7 +210,7 @@ __all__ = [
 
 def schema_path() -> str:
     """Return the path of the shipped JSON Schema of the result (``result.schema.json``)."""
-    return str(resources.files("safety_audit.reports") / "result.schema.json")
+    return str(Path(__file__).resolve().with_name("result.schema.json"))
 
 
 _LAZY = {
