@@ -18,6 +18,8 @@ failing decompression, a record that runs past its chunk, a log time past 2**63)
 from __future__ import annotations
 
 import struct
+import sys
+import threading
 from collections import deque
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -377,6 +379,36 @@ def _read_raw(stream: BinaryIO, index: ChunkIndex) -> bytes:
     return raw
 
 
+_SWITCH_INTERVAL_S = 0.0005
+"""The interpreter's thread switch interval while a scan runs (Python's default is 5 ms). The
+worker needs the GIL back after each decompression, CRC and numpy call, about 3,000 times over
+a one-hour recording, and waits up to the interval each time the caller is running Python code
+(building its decoders, decoding): 0.5 ms took the 1-hour audit from 0.436 to 0.423 s, and from
+0.431 to 0.423 s (medians of 12 interleaved pairs)."""
+_switching = threading.Lock()
+_scans = 0  # scans running in this process
+_interval_before = 0.0
+
+
+def _faster_switching() -> None:
+    """Set the scan's switch interval (the first of concurrent scans saves the one in force)."""
+    global _scans, _interval_before  # noqa: PLW0603 - one process-wide setting
+    with _switching:
+        if _scans == 0:
+            _interval_before = sys.getswitchinterval()
+            sys.setswitchinterval(min(_interval_before, _SWITCH_INTERVAL_S))
+        _scans += 1
+
+
+def _usual_switching() -> None:
+    """Put back the switch interval in force before the first scan, once the last one ends."""
+    global _scans  # noqa: PLW0603
+    with _switching:
+        _scans -= 1
+        if _scans == 0:
+            sys.setswitchinterval(_interval_before)
+
+
 class ChunkScan:
     """Groups of chunks read and decompressed in order, on a worker thread, ahead of the caller.
 
@@ -392,7 +424,7 @@ class ChunkScan:
     ``_READ_AHEAD`` groups ahead, as long as those and the group the caller holds fit in one
     unit of :func:`decompression_limit` (it runs in a copy of the caller's context, where that
     budget is set); a group that does not fit beside the others is read once the caller is done
-    with them.
+    with them. While it runs, the interpreter switches threads every ``_SWITCH_INTERVAL_S``.
     """
 
     def __init__(
@@ -413,8 +445,13 @@ class ChunkScan:
     def start(self) -> ChunkScan:
         """Start the worker on the first groups (again: nothing)."""
         if self._pool is None and not self._done:
+            _faster_switching()
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks")
-            self._submit()
+            try:
+                self._submit()
+            except BaseException:  # a chunk past the end of the file: nothing is left running
+                self.close()
+                raise
         return self
 
     def __enter__(self) -> ChunkScan:
@@ -453,6 +490,7 @@ class ChunkScan:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+            _usual_switching()
 
     def _submit(self) -> None:
         """Read and hand the worker the next groups, as far ahead as they may go."""

@@ -9,6 +9,7 @@ thread behind when its reader stops early.
 from __future__ import annotations
 
 import io
+import sys
 import threading
 import time
 from pathlib import Path
@@ -164,6 +165,53 @@ def test_the_read_ahead_starts_on_entering_and_stays_bounded(
             first = next(groups)
             assert first.rows
     assert not any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
+
+
+def test_a_scan_switches_threads_faster_while_it_runs_and_puts_the_interval_back() -> None:
+    """The interval is the scan's while one runs (two at once: until both end), never longer
+    than one set before, and the one in force before comes back at the end, at a close, and
+    after an error."""
+    summary = _summary(SAMPLE)
+    wanted = frozenset(summary.channels)
+    before = sys.getswitchinterval()
+    with SAMPLE.open("rb") as a, SAMPLE.open("rb") as b:
+        first = scan_chunks(a, summary.chunk_indexes, wanted, 1).start()
+        assert sys.getswitchinterval() == pytest.approx(_mcap_scan._SWITCH_INTERVAL_S, rel=0.05)
+        second = scan_chunks(b, summary.chunk_indexes, wanted, 1)
+        list(second)  # to its end
+        # The first still runs:
+        assert sys.getswitchinterval() == pytest.approx(_mcap_scan._SWITCH_INTERVAL_S, rel=0.05)
+        first.close()
+    assert sys.getswitchinterval() == pytest.approx(before, rel=0.05)
+    try:
+        sys.setswitchinterval(0.0001)  # shorter than the scan's: kept
+        with SAMPLE.open("rb") as stream, scan_chunks(stream, summary.chunk_indexes, wanted, 1):
+            assert sys.getswitchinterval() == pytest.approx(0.0001, rel=0.05)
+        assert sys.getswitchinterval() == pytest.approx(0.0001, rel=0.05)
+    finally:
+        sys.setswitchinterval(before)
+    damaged = bytearray(SAMPLE.read_bytes())
+    last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    middle = last.chunk_start_offset + last.chunk_length // 2
+    damaged[middle : middle + 16] = bytes(16)
+    scan = scan_chunks(io.BytesIO(bytes(damaged)), summary.chunk_indexes, wanted, 1)  # type: ignore[arg-type]
+    with pytest.raises(_mcap_scan.ScanError):
+        list(scan)
+    assert sys.getswitchinterval() == pytest.approx(before, rel=0.05)
+
+
+def test_a_file_cut_before_the_first_chunks_leaves_nothing_running() -> None:
+    """The first groups are read on entering the ``with`` block: a file cut short there fails
+    at once, with no worker left behind and the switch interval put back."""
+    summary = _summary(SAMPLE)
+    before = sys.getswitchinterval()
+    first = min(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    cut = io.BytesIO(SAMPLE.read_bytes()[: first.chunk_start_offset + 10])
+    scan = scan_chunks(cut, summary.chunk_indexes, frozenset(summary.channels), 1)  # type: ignore[arg-type]
+    with pytest.raises(_mcap_scan.ScanError, match="past the end"), scan:
+        pass
+    assert not any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
+    assert sys.getswitchinterval() == pytest.approx(before, rel=0.05)
 
 
 def test_groups_that_cannot_sit_side_by_side_are_all_read(
