@@ -65,10 +65,11 @@ _SMALL_BATCH = 256
 _SET_ASIDE_BYTES = 256 << 10
 """...and so are batches of messages all of one size, up to this many bytes (copied out in one
 numpy pass): a topic of small fixed-size messages (a heading, thruster commands) is decoded
-once a megabyte instead of once a group, and each decode costs about 0.2 ms however few
+once every 256 KiB instead of once a group, and each decode costs about 0.2 ms however few
 messages it holds."""
-_SMALL_BATCH_BYTES = 1 << 20
-"""Batches set aside are decoded once they hold more than this many bytes (and at the end)."""
+_SMALL_BATCH_BYTES = 256 << 10
+"""Batches set aside are decoded once they hold more than this many bytes (and at the end):
+at most this much more memory per topic."""
 
 
 @dataclass(frozen=True, slots=True)

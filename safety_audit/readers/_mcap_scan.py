@@ -60,10 +60,14 @@ _GROUP_BYTES = 8 << 20
 8 MiB took the 1-hour benchmark mission's main thread from 0.54 s to 0.37 s of CPU (against
 4 MiB), for 20 MB more peak memory (16 MiB: 0.30 s, for 35 MB more)."""
 _READ_AHEAD = 4
+"""Groups the worker may decompress before the caller asks for its first: it keeps working
+while the caller builds its decoders (the first 30 ms of a one-hour audit). Early in the read,
+when no signal is decoded yet, so the peak of memory is not raised by it."""
+_AHEAD = 1
 """Groups the worker may have decompressed (or be decompressing) beyond the one the caller
-decodes: it keeps working while the caller builds its decoders, and while the caller takes
-longer over a group than it does. At most 32 MiB more than one group ahead, early in the read,
-when the decoded signals are still small: the 1-hour mission's peak stays where it was."""
+decodes, once the caller has asked for its first: more in flight at the end of the read, when
+the signals are decoded, made the 1-hour audit's peak 130 to 153 MB from run to run, for
+nothing measurable in time."""
 _EMPTY_RUN = 1024
 """Consecutive empty records past which a chunk is taken as damage (zeroed or forged data)."""
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
@@ -421,10 +425,11 @@ class ChunkScan:
     checks of each group (:func:`_prepared`) run on one worker thread while the caller decodes
     the groups before it: zstd, lz4 and the CRC release the GIL, numpy does in its larger
     copies, and each chunk is indexed while it is still in cache. The worker keeps up to
-    ``_READ_AHEAD`` groups ahead, as long as those and the group the caller holds fit in one
-    unit of :func:`decompression_limit` (it runs in a copy of the caller's context, where that
-    budget is set); a group that does not fit beside the others is read once the caller is done
-    with them. While it runs, the interpreter switches threads every ``_SWITCH_INTERVAL_S``.
+    ``_READ_AHEAD`` groups ahead until the caller asks for its first, ``_AHEAD`` after that, as
+    long as those and the group the caller holds fit in one unit of
+    :func:`decompression_limit` (it runs in a copy of the caller's context, where that budget
+    is set); a group that does not fit beside the others is read once the caller is done with
+    them. While it runs, the interpreter switches threads every ``_SWITCH_INTERVAL_S``.
     """
 
     def __init__(
@@ -440,6 +445,7 @@ class ChunkScan:
         self._pending: deque[tuple[Future[ChunkGroup], int]] = deque()
         self._next = 0  # the next group to submit
         self._held = 0  # bytes of the group the caller was last given
+        self._asked = False  # whether the caller has asked for a group
         self._done = not groups
 
     def start(self) -> ChunkScan:
@@ -465,6 +471,7 @@ class ChunkScan:
 
     def __next__(self) -> ChunkGroup:
         self.start()
+        self._asked = True
         self._held = 0  # the caller is done with the group it was given last
         if self._pool is not None:
             self._submit()  # a group that waited for room
@@ -496,7 +503,8 @@ class ChunkScan:
         """Read and hand the worker the next groups, as far ahead as they may go."""
         assert self._pool is not None
         limit = decompression_limit()
-        while self._next < len(self._groups) and len(self._pending) < _READ_AHEAD:
+        ahead = _AHEAD if self._asked else _READ_AHEAD
+        while self._next < len(self._groups) and len(self._pending) < ahead:
             indexes, size = self._groups[self._next]
             in_flight = self._held + sum(z for _, z in self._pending)
             if in_flight and in_flight + size > limit:

@@ -142,7 +142,8 @@ def test_the_read_ahead_starts_on_entering_and_stays_bounded(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """Entering the ``with`` block sets the worker going before any group is asked for (the
-    caller builds its decoders meanwhile), and it goes no further than ``_READ_AHEAD``."""
+    caller builds its decoders meanwhile), and it goes no further than ``_READ_AHEAD``; once the
+    caller asks for groups, no further than ``_AHEAD`` beyond the one it holds."""
     summary = _summary(SAMPLE)
     assert len(summary.chunk_indexes) > _mcap_scan._READ_AHEAD
     done: list[int] = []
@@ -164,6 +165,12 @@ def test_the_read_ahead_starts_on_entering_and_stays_bounded(
             assert len(done) == _mcap_scan._READ_AHEAD
             first = next(groups)
             assert first.rows
+            time.sleep(0.1)  # with the first asked for, the worker keeps only _AHEAD ahead
+            assert len(done) == _mcap_scan._READ_AHEAD
+            for _ in range(_mcap_scan._READ_AHEAD):
+                next(groups)
+            time.sleep(0.1)
+            assert len(done) <= _mcap_scan._READ_AHEAD + 1 + _mcap_scan._AHEAD
     assert not any(t.name.startswith("mcap-chunks") for t in threading.enumerate())
 
 
