@@ -42,7 +42,7 @@ from safety_audit.readers._decode import (
 from safety_audit.readers._fastcdr import Encoding, MessageLayout, gather_rows
 from safety_audit.readers._fields import compile_path, header_stamp_ns, leaf
 from safety_audit.readers._mcap import McapSource
-from safety_audit.readers._mcap_scan import ChunkGroup, ScanError, scan_chunks
+from safety_audit.readers._mcap_scan import ChannelRows, ChunkGroup, ScanError, scan_chunks
 from safety_audit.readers._progress import Progress
 from safety_audit.readers._source import LogSource, MessageDecodeError
 from safety_audit.readers._types import IntegrityKind, RawMessage
@@ -441,44 +441,49 @@ def _file_order_of(
     """Each topic's log times of each group, in file order."""
     for group in groups:
         for topic, cids in by_topic.items():
-            found = [group.rows[cid] for cid in cids if cid in group.rows]
-            if len(found) == 1:
-                parts[topic].append(found[0].log_ns)
-            elif found:  # several channels: back to file order
-                log_ns, chunks, records = (
-                    np.concatenate([getattr(r, a) for r in found])
-                    for a in ("log_ns", "chunk_offsets", "record_offsets")
-                )
-                parts[topic].append(log_ns[np.lexsort((records, chunks))])
+            rows = _in_file_order(group, cids)
+            if rows is not None:
+                parts[topic].append(rows.log_ns)
+
+
+def _in_file_order(group: ChunkGroup, cids: Iterable[int]) -> ChannelRows | None:
+    """The rows of a topic's channels in a group, in file order (None: none in it).
+
+    One channel's are in file order already; several channels' are merged back into it, by
+    chunk and then by record offset (the library's order of equal log times).
+    """
+    found = [group.rows[cid] for cid in cids if cid in group.rows]
+    if len(found) < 2:
+        return found[0] if found else None
+    starts, sizes, log_ns, chunks, records = (
+        np.concatenate([getattr(r, a) for r in found])
+        for a in ("starts", "sizes", "log_ns", "chunk_offsets", "record_offsets")
+    )
+    order = np.lexsort((records, chunks))
+    return ChannelRows(*(a[order] for a in (starts, sizes, log_ns, chunks, records)))
 
 
 def _ros1_file_order(source: BagSource, topics: frozenset[str]) -> dict[str, Int64Array]:
-    from safety_audit.readers._ros1_scan import Bag1Error  # noqa: PLC0415
+    from safety_audit.readers._ros1_scan import Bag1Error, iter_groups, open_bag1  # noqa: PLC0415
 
     try:
-        return _ros1_file_order_of(source, topics)
+        with source.path.open("rb") as stream:
+            bag = source.ros1_index
+            if bag is None:
+                bag = open_bag1(stream)
+            by_topic: dict[str, list[int]] = {}
+            for conn in bag.connections:
+                if conn.topic in topics:
+                    by_topic.setdefault(conn.topic, []).append(conn.id)
+            single = {topic: cids[0] for topic, cids in by_topic.items() if len(cids) == 1}
+            parts: dict[str, list[Int64Array]] = {topic: [] for topic in single}
+            for group in iter_groups(stream, bag, frozenset(single.values())):
+                for topic, cid in single.items():
+                    found = group.rows.get(cid)
+                    if found is not None:
+                        parts[topic].append(found[2])
     except (Bag1Error, OSError):
         return {}
-
-
-def _ros1_file_order_of(source: BagSource, topics: frozenset[str]) -> dict[str, Int64Array]:
-    from safety_audit.readers._ros1_scan import iter_groups, open_bag1  # noqa: PLC0415
-
-    with source.path.open("rb") as stream:
-        bag = source.ros1_index
-        if bag is None:
-            bag = open_bag1(stream)
-        by_topic: dict[str, list[int]] = {}
-        for conn in bag.connections:
-            if conn.topic in topics:
-                by_topic.setdefault(conn.topic, []).append(conn.id)
-        single = {topic: cids[0] for topic, cids in by_topic.items() if len(cids) == 1}
-        parts: dict[str, list[Int64Array]] = {topic: [] for topic in single}
-        for group in iter_groups(stream, bag, frozenset(single.values())):
-            for topic, cid in single.items():
-                found = group.rows.get(cid)
-                if found is not None:
-                    parts[topic].append(found[2])
     return {t: np.concatenate(p) if p else np.empty(0, np.int64) for t, p in parts.items()}
 
 
@@ -613,26 +618,9 @@ def _decode_groups(
     """Decode each topic's messages of each group, in file order."""
     for group in groups:
         for topic, state in topics.items():
-            parts = [group.rows[c.id] for c in by_topic[topic] if c.id in group.rows]
-            if not parts:
-                continue
-            if len(parts) == 1:
-                rows = parts[0]
-                batch = (rows.starts, rows.sizes, rows.log_ns)
-            else:  # several channels: back to file order
-                joined = [
-                    np.concatenate([getattr(r, a) for r in parts])
-                    for a in (
-                        "starts",
-                        "sizes",
-                        "log_ns",
-                        "chunk_offsets",
-                        "record_offsets",
-                    )
-                ]
-                order = np.lexsort((joined[4], joined[3]))
-                batch = (joined[0][order], joined[1][order], joined[2][order])
-            progress.advance(state.add(group.buffer, *batch))
+            rows = _in_file_order(group, (c.id for c in by_topic[topic]))
+            if rows is not None:
+                progress.advance(state.add(group.buffer, rows.starts, rows.sizes, rows.log_ns))
 
 
 # --- ROS 2 (sqlite3) ----------------------------------------------------------------------------

@@ -388,7 +388,8 @@ _SWITCH_INTERVAL_S = 0.0005
 worker needs the GIL back after each decompression, CRC and numpy call, about 3,000 times over
 a one-hour recording, and waits up to the interval each time the caller is running Python code
 (building its decoders, decoding): 0.5 ms took the 1-hour audit from 0.436 to 0.423 s, and from
-0.431 to 0.423 s (medians of 12 interleaved pairs)."""
+0.431 to 0.423 s (medians of 12 interleaved pairs); two other, smaller sweeps showed no
+difference either way."""
 _switching = threading.Lock()
 _scans = 0  # scans running in this process
 _interval_before = 0.0
@@ -423,8 +424,8 @@ class ChunkScan:
 
     The file is read on the caller's thread. The decompression, the CRCs and the message-index
     checks of each group (:func:`_prepared`) run on one worker thread while the caller decodes
-    the groups before it: zstd, lz4 and the CRC release the GIL, numpy does in its larger
-    copies, and each chunk is indexed while it is still in cache. The worker keeps up to
+    the groups before it: zstd, lz4 and the CRC release the GIL, and numpy does in its larger
+    operations (the checks take one pass over each group). The worker keeps up to
     ``_READ_AHEAD`` groups ahead until the caller asks for its first, ``_AHEAD`` after that, as
     long as those and the group the caller holds fit in one unit of
     :func:`decompression_limit` (it runs in a copy of the caller's context, where that budget
