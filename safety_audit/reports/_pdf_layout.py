@@ -177,11 +177,18 @@ class Flow:
         self._has_figure = False
         self._number += 1
         self._y = _MARGIN_TOP
-        self._put(_MARGIN_X, self._height - 18.0, self._footer, SMALL, colour=MUTED)
+        from safety_audit.reports._text import FONT, clean, ellipsize, text_width_pt  # noqa: PLC0415
+
+        number = f"page {self._number}"
+        # The footer keeps clear of the page number: a long one (a deep recording path) ends in
+        # an ellipsis before it.
+        room = self.width - text_width_pt(number, SMALL) - 2 * SMALL
+        footer = ellipsize(clean(self._footer, FONT), room, SMALL)
+        self._put(_MARGIN_X, self._height - 18.0, footer, SMALL, colour=MUTED)
         self._put(
             _MARGIN_X + self.width,
             self._height - 18.0,
-            f"page {self._number}",
+            number,
             SMALL,
             colour=MUTED,
             ha="right",

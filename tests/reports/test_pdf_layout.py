@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 import shutil
 import subprocess
 from collections.abc import Callable
@@ -158,3 +159,30 @@ def test_the_engine_keeps_the_skill_caption_on_its_figure_page(tmp_path: Path) -
 
     placed = flow_into(tmp_path / "s.pdf", draw).placed
     assert {p.page for p in placed} == {1}, placed
+
+
+@needs_poppler
+def test_a_long_footer_ends_before_the_page_number(tmp_path: Path) -> None:
+    """A footer too long for the line (a deep recording path) is cut with an ellipsis, clear
+    of the page number, on every page."""
+    from matplotlib.backends.backend_pdf import PdfPages  # noqa: PLC0415
+
+    footer = "start of the footer " + "x" * 400 + " end of the footer"
+    with PdfPages(tmp_path / "f.pdf", metadata={"CreationDate": None}) as pdf:
+        flow = Flow(pdf, footer)
+        flow.para("one")
+        flow.new_page()
+        flow.para("two")
+        flow.finish()
+    text = subprocess.run(
+        ["pdftotext", "-layout", str(tmp_path / "f.pdf"), "-"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    pages = [p for p in text.split("\f") if p.strip()]
+    assert len(pages) == 2
+    for number, page in enumerate(pages, start=1):
+        line = next(ln for ln in page.splitlines() if "start of the footer" in ln)
+        assert "end of the footer" not in line  # cut short
+        assert re.fullmatch(rf".*x\S?\s{{2,}}page {number}", line.rstrip())  # clear of it
